@@ -1,0 +1,345 @@
+"""Guidance laws of the thesis, in SI units, ending in the device limits.
+
+Every law returns what a guidance service needs to send as an impedance
+command -- the *effective* stiffness and damping the device should render
+around a set-point -- plus the force at the current state (for simulation,
+logging, or a device that takes raw forces).  The device renders
+
+    f = -K_eff (theta - theta_hat) - B_eff (theta_dot - theta_hat_dot),
+
+clipped to its force limit, at its own servo rate.
+
+Laws (thesis equation numbers):
+
+* eq. 9 / 16 -- path guidance  f = -K (x - x_d), x_d the closest point of the
+  reference polyline:                                  :func:`path_guidance`
+* eq. 24 -- VIC  f = -K (theta - theta_hat) - B (theta_dot - theta_hat_dot): :func:`vic`
+* eq. 35 -- SG-VIC steering  f_s = -K / (d sin phi) (theta_s - theta_hat_s):
+  :func:`sg_vic_steering`
+* eq. 36 -- SG-VIC pedal  f_p = -K |v| cos phi (theta_p - theta_hat_p): :func:`sg_vic_pedal`
+* eq. 37 / 38 -- MG-VIC: the same scalings applied to a damping term as well:
+  :func:`mg_vic_steering`, :func:`mg_vic_pedal`
+* modes ``none`` and ``constant`` (CS-HG, 118 N/m) are gain choices, see
+  :class:`lbg_net.control.modulation.GainSchedule`; :func:`wheel_pedal_guidance`
+  dispatches the ch. 4 modes.
+
+Singular and invalid cases (see docs/control.md):
+
+* eq. 35/37: ``d sin phi`` is floored at ``ObstacleScaling.lateral_floor``
+  (head-on approach or contact, d = 0, phi = 0); the effective gain is then
+  saturated at the axis ``k_max`` / ``b_max``.  ``|phi|`` is used (the sensor
+  may sign the angle) and clipped to pi/2, so an obstacle beside or behind
+  acts like one beside: continuous in phi.
+* eq. 36/38: ``cos phi`` is clipped at 0 (moving away from / beside the
+  obstacle gives no pedal gain); ``|v| = 0`` gives zero gain exactly.
+* no obstacle in range (d non-finite, d < 0, d > range_max, phi non-finite):
+  steering uses ``d sin phi = range_max`` (the weakest in-range value) and the
+  pedal uses ``cos phi = ObstacleScaling.pedal_without_obstacle`` (0 by default,
+  the literal reading: no relative velocity to an obstacle).
+* a non-finite gain becomes 0; a non-finite set-point zeroes its gain (the
+  device cannot be pulled to an unknown target); a non-finite state sample
+  drops its term from the returned force; the force is clipped and never NaN.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from enum import StrEnum
+
+import numpy as np
+
+from lbg_net.control.limits import PHANTOM_OMNI, AxisLimits, StylusLimits
+from lbg_net.control.paths import Polyline
+from lbg_net.errors import ConfigError
+
+
+@dataclass(frozen=True)
+class AxisImpedance:
+    """Impedance command for one rotary/linear axis, after the device limits.
+
+    Attributes
+    ----------
+    stiffness : float
+        K_eff (N*m/rad, N/rad at the rim, or N/m -- the units of the gains given).
+    damping : float
+        B_eff (same units times s).
+    setpoint : float
+        theta_hat (rad or m).
+    setpoint_rate : float
+        theta_hat_dot (rad/s or m/s).
+    force : float
+        Force/torque at the state the law was evaluated at, clipped to force_max.
+    saturated : bool
+        True if a gain or the force hit its limit.
+    """
+
+    stiffness: float
+    damping: float
+    setpoint: float
+    setpoint_rate: float
+    force: float
+    saturated: bool = False
+
+    @staticmethod
+    def zero(setpoint: float = 0.0) -> AxisImpedance:
+        """No guidance."""
+        sp = float(setpoint) if math.isfinite(setpoint) else 0.0
+        return AxisImpedance(0.0, 0.0, sp, 0.0, 0.0, False)
+
+    def render(self, theta: float, theta_dot: float, force_max: float) -> float:
+        """Force the device should output at (theta, theta_dot); never NaN."""
+        return _impedance_force(self.stiffness, self.damping, theta, self.setpoint,
+                                theta_dot, self.setpoint_rate, force_max)[0]
+
+
+@dataclass(frozen=True)
+class PathImpedance:
+    """Result of eq. 9/16 for a stylus.
+
+    Attributes
+    ----------
+    stiffness : float, N/m (after limits)
+    target : ndarray (D,), x_d, the closest path point
+    force : ndarray (D,), N, clipped to the peak force
+    distance : float, |x - x_d| (m)
+    segment : int, path segment holding x_d
+    saturated : bool, stiffness or force limit hit
+    valid : bool, False when x was not finite (then everything is zero)
+    """
+
+    stiffness: float
+    target: np.ndarray
+    force: np.ndarray
+    distance: float
+    segment: int
+    saturated: bool
+    valid: bool = True
+
+
+@dataclass(frozen=True)
+class ObstacleScaling:
+    """Parameters of the obstacle geometry in eq. 35-38.
+
+    Attributes
+    ----------
+    lateral_floor : float, m, > 0
+        Floor of ``d sin phi`` (eq. 35/37); the steering scale is at most
+        ``1 / lateral_floor``.
+    range_max : float, m, > lateral_floor
+        Sensor range: readings beyond it mean "no obstacle".  The steering
+        scale without an obstacle is ``1 / range_max``.
+    pedal_without_obstacle : float in [0, 1]
+        ``cos phi`` used for the pedal when there is no obstacle (0: no pedal
+        guidance away from obstacles, the literal eq. 36).
+    """
+
+    lateral_floor: float = 0.05
+    range_max: float = 3.0
+    pedal_without_obstacle: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.lateral_floor) and self.lateral_floor > 0):
+            raise ConfigError(f"must be > 0 (got {self.lateral_floor!r})", key="lateral_floor")
+        if not (math.isfinite(self.range_max) and self.range_max > self.lateral_floor):
+            raise ConfigError(f"must be finite and > lateral_floor (got {self.range_max!r})",
+                              key="range_max")
+        if not 0.0 <= self.pedal_without_obstacle <= 1.0:
+            raise ConfigError(f"must be in [0, 1] (got {self.pedal_without_obstacle!r})",
+                              key="pedal_without_obstacle")
+
+    def obstacle_valid(self, d: float, phi: float) -> bool:
+        return (math.isfinite(d) and math.isfinite(phi) and 0.0 <= d <= self.range_max)
+
+    def steering_scale(self, d: float, phi: float) -> float:
+        """1 / max(d |sin phi|, lateral_floor) (eq. 35/37), 1/range_max with no obstacle."""
+        if not self.obstacle_valid(d, phi):
+            return 1.0 / self.range_max
+        lateral = d * math.sin(min(abs(phi), math.pi / 2))
+        return 1.0 / max(lateral, self.lateral_floor)
+
+    def pedal_scale(self, speed: float, d: float, phi: float) -> float:
+        """|v| max(cos phi, 0) (eq. 36/38); 0 for |v| = 0 or a non-finite speed."""
+        if not (math.isfinite(speed) and speed > 0.0):
+            return 0.0
+        if not self.obstacle_valid(d, phi):
+            return speed * self.pedal_without_obstacle
+        return speed * max(math.cos(phi), 0.0)
+
+
+def _finite(x: float) -> bool:
+    return math.isfinite(x)
+
+
+def _impedance_force(k: float, b: float, theta: float, theta_hat: float, theta_dot: float,
+                     theta_hat_dot: float, force_max: float) -> tuple[float, bool]:
+    """Clipped -k e - b e_dot; terms with non-finite inputs are dropped."""
+    f = 0.0
+    if k != 0.0 and _finite(theta) and _finite(theta_hat):
+        f -= k * (theta - theta_hat)
+    if b != 0.0 and _finite(theta_dot) and _finite(theta_hat_dot):
+        f -= b * (theta_dot - theta_hat_dot)
+    if not math.isfinite(f):
+        return 0.0, True
+    clipped = min(max(f, -force_max), force_max)
+    return clipped, clipped != f
+
+
+def _axis(theta: float, theta_hat: float, theta_dot: float, theta_hat_dot: float,
+          k_raw: float, b_raw: float, limits: AxisLimits) -> AxisImpedance:
+    """Apply set-point validity and the axis limits to raw effective gains."""
+    theta, theta_hat = float(theta), float(theta_hat)
+    theta_dot, theta_hat_dot = float(theta_dot), float(theta_hat_dot)
+    k_raw = float(k_raw) if _finite(float(k_raw)) else 0.0
+    b_raw = float(b_raw) if _finite(float(b_raw)) else 0.0
+    if not _finite(theta_hat):
+        k_raw, theta_hat = 0.0, 0.0
+    if not _finite(theta_hat_dot):
+        b_raw, theta_hat_dot = 0.0, 0.0
+    k = limits.clamp_stiffness(k_raw)
+    b = limits.clamp_damping(b_raw)
+    force, force_sat = _impedance_force(k, b, theta, theta_hat, theta_dot, theta_hat_dot,
+                                        limits.force_max)
+    saturated = force_sat or k != max(k_raw, 0.0) or b != max(b_raw, 0.0)
+    return AxisImpedance(k, b, theta_hat, theta_hat_dot, force, saturated)
+
+
+def vic(theta: float, theta_hat: float, theta_dot: float, theta_hat_dot: float,
+        k: float, b: float, limits: AxisLimits) -> AxisImpedance:
+    """Variable impedance control, eq. 24: f = -K (theta - theta_hat) - B (theta_dot - theta_hat_dot)."""
+    return _axis(theta, theta_hat, theta_dot, theta_hat_dot, k, b, limits)
+
+
+def sg_vic_steering(theta_s: float, theta_s_hat: float, k_lbg: float, d: float, phi: float,
+                    limits: AxisLimits, scaling: ObstacleScaling = ObstacleScaling(),
+                    theta_s_hat_dot: float = 0.0) -> AxisImpedance:
+    """SG-VIC steering, eq. 35: f_s = -K_LbG / (d sin phi) (theta_s - theta_hat_s).
+
+    ``k_lbg`` has the units of the axis stiffness times metres; ``d`` in m,
+    ``phi`` in rad (0 = obstacle straight ahead).  No damping term; the
+    set-point rate is passed through for the command only.
+    """
+    k_raw = float(k_lbg) * scaling.steering_scale(float(d), float(phi))
+    return _axis(theta_s, theta_s_hat, 0.0, theta_s_hat_dot, k_raw, 0.0, limits)
+
+
+def sg_vic_pedal(theta_p: float, theta_p_hat: float, k_lbg: float, speed: float, d: float,
+                 phi: float, limits: AxisLimits, scaling: ObstacleScaling = ObstacleScaling(),
+                 theta_p_hat_dot: float = 0.0) -> AxisImpedance:
+    """SG-VIC pedal, eq. 36: f_p = -K_LbG |v| cos phi (theta_p - theta_hat_p).
+
+    ``speed`` is |v| (m/s) relative to the obstacle (use :func:`speed_of` for
+    a vector); ``k_lbg`` has the units of the axis stiffness per (m/s).
+    """
+    k_raw = float(k_lbg) * scaling.pedal_scale(float(speed), float(d), float(phi))
+    return _axis(theta_p, theta_p_hat, 0.0, theta_p_hat_dot, k_raw, 0.0, limits)
+
+
+def mg_vic_steering(theta_s: float, theta_s_hat: float, theta_s_dot: float,
+                    theta_s_hat_dot: float, k_lbg: float, b_lbg: float, d: float, phi: float,
+                    limits: AxisLimits,
+                    scaling: ObstacleScaling = ObstacleScaling()) -> AxisImpedance:
+    """MG-VIC steering, eq. 37: eq. 35 plus -B_LbG / (d sin phi) (theta_s_dot - theta_hat_s_dot)."""
+    scale = scaling.steering_scale(float(d), float(phi))
+    return _axis(theta_s, theta_s_hat, theta_s_dot, theta_s_hat_dot,
+                 float(k_lbg) * scale, float(b_lbg) * scale, limits)
+
+
+def mg_vic_pedal(theta_p: float, theta_p_hat: float, theta_p_dot: float, theta_p_hat_dot: float,
+                 k_lbg: float, b_lbg: float, speed: float, d: float, phi: float,
+                 limits: AxisLimits,
+                 scaling: ObstacleScaling = ObstacleScaling()) -> AxisImpedance:
+    """MG-VIC pedal, eq. 38: eq. 36 plus -B_LbG |v| cos phi (theta_p_dot - theta_hat_p_dot)."""
+    scale = scaling.pedal_scale(float(speed), float(d), float(phi))
+    return _axis(theta_p, theta_p_hat, theta_p_dot, theta_p_hat_dot,
+                 float(k_lbg) * scale, float(b_lbg) * scale, limits)
+
+
+def speed_of(velocity: float | np.ndarray) -> float:
+    """|v| of a scalar or vector velocity; NaN if any component is non-finite."""
+    v = np.asarray(velocity, dtype=float).reshape(-1)
+    if not np.all(np.isfinite(v)):
+        return math.nan
+    return float(np.linalg.norm(v))
+
+
+def path_guidance(x: np.ndarray, path: Polyline, k: float,
+                  limits: StylusLimits = PHANTOM_OMNI) -> PathImpedance:
+    """Path guidance, eq. 9 / 16: f = -K (x - x_d), x_d the closest point of ``path``.
+
+    Parameters
+    ----------
+    x : array-like (D,), tool position (m)
+    path : Polyline, reference path
+    k : float, stiffness K_V / K_LbG (N/m), clipped to ``[0, limits.k_max]``
+    limits : StylusLimits, default Phantom Omni (222 N/m, 3.3 N peak)
+    """
+    q = np.asarray(x, dtype=float).reshape(-1)
+    if q.shape[0] != path.dim or not np.all(np.isfinite(q)):
+        zero = np.zeros(path.dim)
+        return PathImpedance(0.0, path.points[0].copy(), zero, 0.0, 0, False, valid=False)
+    k_raw = float(k) if math.isfinite(float(k)) else 0.0
+    k_eff = limits.clamp_stiffness(k_raw)
+    cp = path.closest(q)
+    raw_force = -k_eff * (q - cp.point)
+    force = limits.clamp_force(raw_force)
+    saturated = k_eff != max(k_raw, 0.0) or not np.array_equal(force, raw_force)
+    return PathImpedance(k_eff, cp.point, force, cp.distance, cp.segment, saturated)
+
+
+class VicMode(StrEnum):
+    """Guidance modes of ch. 4 (wheel and pedal)."""
+
+    NONE = "none"  # no guidance (NG)
+    VIC = "vic"  # eq. 24 without obstacle scaling
+    SG_VIC = "sg_vic"  # eq. 35, 36
+    MG_VIC = "mg_vic"  # eq. 37, 38
+
+
+@dataclass(frozen=True)
+class AxisReading:
+    """State of, or reference for, one axis: angle (rad) and rate (rad/s)."""
+
+    angle: float
+    rate: float = 0.0
+
+
+@dataclass(frozen=True)
+class WheelPedalImpedance:
+    steering: AxisImpedance
+    pedal: AxisImpedance
+
+
+def wheel_pedal_guidance(mode: VicMode | str, steering: AxisReading, steering_ref: AxisReading,
+                         pedal: AxisReading, pedal_ref: AxisReading, k_lbg: float, b_lbg: float,
+                         obstacle_distance: float, obstacle_angle: float, speed: float,
+                         steering_limits: AxisLimits, pedal_limits: AxisLimits,
+                         scaling: ObstacleScaling = ObstacleScaling()) -> WheelPedalImpedance:
+    """Both ch. 4 axes for one mode.
+
+    ``k_lbg`` / ``b_lbg`` come from the similarity (eq. 25/26, usually through a
+    :class:`~lbg_net.control.modulation.GainSchedule`); ``b_lbg`` is ignored by
+    SG-VIC.  ``VIC`` applies eq. 24 with the same gains on both axes, no
+    obstacle scaling.
+    """
+    mode = VicMode(mode)
+    if mode is VicMode.NONE:
+        return WheelPedalImpedance(AxisImpedance.zero(steering_ref.angle),
+                                   AxisImpedance.zero(pedal_ref.angle))
+    if mode is VicMode.VIC:
+        return WheelPedalImpedance(
+            vic(steering.angle, steering_ref.angle, steering.rate, steering_ref.rate,
+                k_lbg, b_lbg, steering_limits),
+            vic(pedal.angle, pedal_ref.angle, pedal.rate, pedal_ref.rate,
+                k_lbg, b_lbg, pedal_limits))
+    if mode is VicMode.SG_VIC:
+        return WheelPedalImpedance(
+            sg_vic_steering(steering.angle, steering_ref.angle, k_lbg, obstacle_distance,
+                            obstacle_angle, steering_limits, scaling, steering_ref.rate),
+            sg_vic_pedal(pedal.angle, pedal_ref.angle, k_lbg, speed, obstacle_distance,
+                         obstacle_angle, pedal_limits, scaling, pedal_ref.rate))
+    return WheelPedalImpedance(
+        mg_vic_steering(steering.angle, steering_ref.angle, steering.rate, steering_ref.rate,
+                        k_lbg, b_lbg, obstacle_distance, obstacle_angle, steering_limits, scaling),
+        mg_vic_pedal(pedal.angle, pedal_ref.angle, pedal.rate, pedal_ref.rate, k_lbg, b_lbg,
+                     speed, obstacle_distance, obstacle_angle, pedal_limits, scaling))
