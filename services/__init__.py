@@ -1,0 +1,67 @@
+"""Zenoh services: each wraps a device or a model and speaks the bus contract.
+
+:func:`resolve_service` turns a config entry into the service class with validated
+params (and its driver with validated device params); :func:`run_service` runs one
+in this process until SIGINT/SIGTERM or a duration.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+from typing import Any
+
+from lbg_net.config import ServiceEntry, SessionConfig, build
+from lbg_net.errors import ConfigError
+from lbg_net.registry import DRIVERS, SERVICES
+
+
+@dataclass(frozen=True)
+class ResolvedService:
+    cls: type
+    params: Any
+    driver_cls: type | None
+    device_params: Any
+
+    def validate(self) -> ResolvedService:
+        return self
+
+    def open_device(self):
+        if self.driver_cls is None:
+            return None
+        return self.driver_cls(self.device_params)
+
+
+def resolve_service(entry: ServiceEntry, *, file: str | None = None, key: str = "") -> ResolvedService:
+    cls = SERVICES.load(entry.kind, file=file, key=f"{key}.kind")
+    params = build(cls.Params, entry.params, file=file, key=f"{key}.params")
+    driver_cls = device_params = None
+    if cls.ROLE is not None:
+        if entry.driver is None:
+            raise ConfigError(f"a {entry.kind} service needs a driver (known: {', '.join(DRIVERS[cls.ROLE].names())})",
+                              file=file, key=f"{key}.driver")
+        driver_cls = DRIVERS[cls.ROLE].load(entry.driver, file=file, key=f"{key}.driver")
+        device_params = build(driver_cls.Params, entry.device, file=file, key=f"{key}.device")
+    elif entry.driver is not None or entry.device:
+        raise ConfigError(f"a {entry.kind} service has no device", file=file, key=f"{key}.driver")
+    return ResolvedService(cls, params, driver_cls, device_params)
+
+
+def run_service(name: str, entry: ServiceEntry, rig: str, session: SessionConfig, *,
+                duration_s: float | None = None, file: str | None = None, signals: bool = True) -> int:
+    """Run one service in this process; returns its exit code (0 clean, 1 fault)."""
+    from lbg_net.transport import Bus
+
+    resolved = resolve_service(entry, file=file, key=f"services.{name}")
+    bus = Bus.open(session, rig)
+    try:
+        device = resolved.open_device()
+    except Exception:
+        bus.close()
+        raise
+    service = resolved.cls(name, rig, resolved.params, bus, device)
+    if signals:
+        service.install_signal_handlers()
+    logging.getLogger(f"lbg_net.{name}").info("running (%s)", entry.kind)
+    service.run(duration_s)
+    return 1 if service.fault_detail and getattr(service, "exit_on_fault", False) else 0

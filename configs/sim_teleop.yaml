@@ -1,0 +1,29 @@
+# Whole simulated teleoperation setup on one machine (loopback, peer mode):
+# a simulated expert drives the simulated DaNI through the slalom with the
+# simulated haptic wheel and pedal. `lbg-net launch configs/sim_teleop.yaml`.
+rig: rig1
+session:
+  mode: peer
+  listen: [tcp/127.0.0.1:0]
+  multicast: false
+services:
+  wheel:
+    kind: wheel_pedal
+    driver: sim
+    params:
+      rate_hz: 500
+      operator: {skill: expert, seed: 1, world: worlds/slalom.yaml}
+  teleop:
+    kind: teleop
+  robot:
+    kind: dani
+    driver: sim
+    params:
+      timeout_s: 0.25
+    device:
+      world: worlds/slalom.yaml
+      ultrasonic: {range_m: 3.0, beam_width_rad: 1.0, noise_m: 0.005, dropout: 0.0}
+  guidance:
+    kind: guidance
+    params:
+      mode: none

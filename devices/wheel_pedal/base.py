@@ -1,0 +1,64 @@
+"""The wheel/pedal device role: one interface for the haptic steering wheel and gas
+pedal, whatever the backend (simulation, CAN, evdev)."""
+
+from __future__ import annotations
+
+import math
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+from typing import ClassVar
+
+from lbg_net.control.render import AxisLimits, clamp
+
+
+@dataclass(frozen=True)
+class WheelPedalSample:
+    """One reading: angles in rad (steer + left, pedal + pressed), rates in rad/s;
+    ``fault`` is 0 when healthy (bit field, see the driver)."""
+
+    steer_rad: float
+    steer_rate_rad_s: float
+    pedal_rad: float
+    pedal_rate_rad_s: float
+    fault: int = 0
+
+
+class WheelPedalDevice(ABC):
+    """Base class of wheel/pedal drivers. ``Params`` is the driver's typed config.
+
+    Torques sent through :meth:`write_torque` are clamped here, at the device, to
+    ``steer_limits``/``pedal_limits``; NaN becomes zero."""
+
+    Params: ClassVar[type]
+    servo_rate_hz: float = 500.0
+    steer_limits: AxisLimits
+    pedal_limits: AxisLimits
+
+    def open(self) -> None:
+        """Acquire the hardware (no-op for simulations)."""
+
+    def close(self) -> None:
+        """Zero the torques and release the hardware. Must be safe to call twice."""
+        self.write_torque(0.0, 0.0)
+
+    @abstractmethod
+    def read(self) -> WheelPedalSample:
+        """Latest angles and rates."""
+
+    def write_torque(self, steer_nm: float, pedal_nm: float) -> tuple[float, float]:
+        """Command torques (N·m), clamped to the device limits; returns what was sent."""
+        s = clamp(steer_nm, self.steer_limits.torque_max)
+        p = clamp(pedal_nm, self.pedal_limits.torque_max)
+        self._write_torque(s, p)
+        return s, p
+
+    @abstractmethod
+    def _write_torque(self, steer_nm: float, pedal_nm: float) -> None:
+        """Send already-clamped torques to the hardware."""
+
+    def step(self, dt: float) -> None:
+        """Advance by ``dt`` seconds: simulations integrate here; hardware does nothing."""
+
+
+def finite_or_zero(x: float) -> float:
+    return x if math.isfinite(x) else 0.0

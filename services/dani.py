@@ -1,0 +1,88 @@
+"""Robot proxy service: owns robot safety.
+
+Each cycle it drives the robot with the newest drive command only if that command
+is younger than ``timeout_s`` and every watched operator station is alive
+(liveliness tokens); otherwise it commands zero wheel speed and reports why.
+A link that returns nothing fresh is a fault, with zero output, until it recovers.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from lbg_net.devices.dani.physics import body_velocity, wheel_speeds
+from lbg_net.messages import DRIVE, ROBOT_STATE, ULTRASONIC, RobotState, UltrasonicReading
+from lbg_net.service import Service
+
+
+@dataclass(frozen=True)
+class DaniParams:
+    rate_hz: float = 50.0
+    timeout_s: float = 0.25
+    watch: tuple[str, ...] = ()   # services whose liveliness token must be present
+    max_linear_m_s: float = 0.6
+    max_angular_rad_s: float = 2.5
+
+
+class DaniService(Service):
+    KIND = "dani"
+    Params = DaniParams
+    ROLE = "dani"
+    SEGMENT = "robot"
+
+    def setup(self) -> None:
+        self.device.open()
+        self.drive_sub = self.bus.subscriber(DRIVE)
+        self.state_pub = self.bus.publisher(ROBOT_STATE)
+        self.echo_pub = self.bus.publisher(ULTRASONIC)
+        self.alive = {name: False for name in self.params.watch}
+        for name in self.params.watch:
+            self.bus.watch_alive(name, lambda up, name=name: self.alive.__setitem__(name, up))
+        self.stop_reason = "no command yet"
+        self.driving_since: float | None = None
+
+    def _command(self, now: float) -> tuple[float, float, str]:
+        missing = [n for n, up in self.alive.items() if not up]
+        if missing:
+            return 0.0, 0.0, f"operator station not alive: {', '.join(missing)}"
+        rec = self.drive_sub.latest()
+        if rec is None:
+            return 0.0, 0.0, "no command yet"
+        if now - rec.received_s > self.params.timeout_s:
+            return 0.0, 0.0, f"drive command older than {self.params.timeout_s:.3f} s"
+        p = self.params
+        v = min(max(rec.msg.linear_m_s, -p.max_linear_m_s), p.max_linear_m_s)
+        w = min(max(rec.msg.angular_rad_s, -p.max_angular_rad_s), p.max_angular_rad_s)
+        return v, w, ""
+
+    def step(self, now: float) -> None:
+        v, w, reason = self._command(now)
+        left, right = wheel_speeds(self.device.kinematics, v, w)
+        if reason and reason != self.stop_reason:
+            self.log.info("stopping robot: %s", reason)
+        self.stop_reason = reason
+        self.device.send_wheel_speeds(left, right)
+        fb = self.device.poll(now)
+        if fb is None:
+            self.set_fault("robot link silent")
+            return
+        if self.state == "fault":
+            self.clear_fault()
+        lin, ang = body_velocity(self.device.kinematics, fb.wheel_left_rad_s, fb.wheel_right_rad_s)
+        seq = self.next_seq()
+        self.state_pub.put(RobotState(
+            seq=seq, stamp_s=now, x_m=fb.x_m, y_m=fb.y_m, heading_rad=fb.heading_rad,
+            linear_m_s=lin, angular_rad_s=ang, wheel_left_rad_s=fb.wheel_left_rad_s,
+            wheel_right_rad_s=fb.wheel_right_rad_s, collision=fb.collision, collisions=fb.collisions,
+            finished=fb.finished, stop_reason=reason,
+        ))
+        self.echo_pub.put(UltrasonicReading(
+            seq=seq, stamp_s=now, distance_m=fb.distance_m, angle_rad=fb.angle_rad,
+            range_m=fb.range_m, valid=fb.echo_valid,
+        ))
+
+    def health_detail(self) -> str:
+        return self.fault_detail or self.stop_reason
+
+    def safe_stop(self) -> None:
+        self.device.close()

@@ -1,0 +1,36 @@
+"""Teleoperation mapping service: fresh wheel/pedal state -> drive command (50 Hz).
+
+It sends nothing when the wheel state is stale, so the robot proxy's deadman stops
+the robot; it never repeats an old command on its own."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from lbg_net.control.teleop import TeleopMapping
+from lbg_net.messages import DRIVE, WHEEL_STATE, DriveCommand
+from lbg_net.service import Service
+
+
+@dataclass(frozen=True)
+class TeleopParams:
+    rate_hz: float = 50.0
+    state_timeout_s: float = 0.1
+    mapping: TeleopMapping = TeleopMapping()
+
+
+class TeleopService(Service):
+    KIND = "teleop"
+    Params = TeleopParams
+    SEGMENT = "teleop"
+
+    def setup(self) -> None:
+        self.state_sub = self.bus.subscriber(WHEEL_STATE)
+        self.pub = self.bus.publisher(DRIVE)
+
+    def step(self, now: float) -> None:
+        s = self.state_sub.latest_if_fresh(self.params.state_timeout_s, now)
+        if s is None or s.fault:
+            return
+        v, w = self.params.mapping.drive(s.steer_rad, s.pedal_rad)
+        self.pub.put(DriveCommand(seq=self.next_seq(), stamp_s=now, linear_m_s=v, angular_rad_s=w))

@@ -1,0 +1,118 @@
+"""Wheel/pedal device I/O service: runs the device's servo loop (500 Hz), renders the
+latest impedance command per axis locally, publishes the device state.
+
+With a simulated device and an ``operator`` preset, a simulated human drives it,
+watching the robot over the bus.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from lbg_net.control.render import ImpedanceRenderer
+from lbg_net.control.teleop import TeleopMapping
+from lbg_net.errors import ConfigError
+from lbg_net.messages import IMPEDANCE_PEDAL, IMPEDANCE_STEER, ROBOT_STATE, WHEEL_STATE, WheelPedalState
+from lbg_net.service import Service
+
+
+@dataclass(frozen=True)
+class OperatorConfig:
+    skill: str = "expert"
+    seed: int = 0
+    world: Path | None = None
+    plan_rate_hz: float = 50.0
+
+
+@dataclass(frozen=True)
+class WheelPedalParams:
+    rate_hz: float = 500.0
+    late_threshold_s: float = 1e-3
+    publish_every: int = 1
+    fade_s: float = 0.02
+    operator: OperatorConfig | None = None
+    mapping: TeleopMapping = TeleopMapping()
+    robot_stale_s: float = 0.5
+
+
+class WheelPedalService(Service):
+    KIND = "wheel_pedal"
+    Params = WheelPedalParams
+    ROLE = "wheel_pedal"
+    SEGMENT = "wheel"
+
+    def setup(self) -> None:
+        p = self.params
+        dev = self.device
+        dev.open()
+        self.renderers = {
+            "steer": ImpedanceRenderer(dev.steer_limits, p.fade_s),
+            "pedal": ImpedanceRenderer(dev.pedal_limits, p.fade_s),
+        }
+        self.pub = self.bus.publisher(WHEEL_STATE)
+        for topic, axis in ((IMPEDANCE_STEER, "steer"), (IMPEDANCE_PEDAL, "pedal")):
+            self.bus.subscriber(topic, self._command_handler(axis))
+        self.operator = None
+        if p.operator is not None:
+            self._setup_operator(p.operator)
+        self._dt = 1.0 / p.rate_hz
+        self._cycle_n = 0
+        self._next_plan = 0.0
+
+    def _command_handler(self, axis: str):
+        renderer = self.renderers[axis]
+
+        def on_command(cmd) -> None:
+            if cmd.axis != axis:
+                self.bus.rejects.add(f"impedance/{axis}", "axis", f"command for {cmd.axis!r}")
+                return
+            renderer.set_command(cmd, time.monotonic())
+
+        return on_command
+
+    def _setup_operator(self, op: OperatorConfig) -> None:
+        from lbg_net.devices.dani.world import World
+        from lbg_net.devices.operators.driver import PRESETS, DriverOperator, preset
+
+        if not hasattr(self.device, "apply_human"):
+            raise ConfigError("a simulated operator needs a simulated device", key="params.operator")
+        if op.skill not in PRESETS:
+            raise ConfigError(f"unknown skill {op.skill!r} (known: {', '.join(PRESETS)})", key="params.operator.skill")
+        if op.world is None or not op.world.is_file():
+            raise ConfigError(f"world file not found: {op.world}", key="params.operator.world")
+        self.operator = DriverOperator(preset(op.skill, op.seed), World.load(op.world), self.params.mapping)
+        self.robot_sub = self.bus.subscriber(ROBOT_STATE)
+
+    def _drive_operator(self, now: float, s) -> None:
+        if now >= self._next_plan:
+            self._next_plan = now + 1.0 / self.params.operator.plan_rate_hz
+            rs = self.robot_sub.latest_if_fresh(self.params.robot_stale_s, now)
+            if rs is not None:
+                self.operator.observe(now, rs.x_m, rs.y_m, rs.heading_rad)
+            self.operator.plan(now)
+        hand, foot = self.operator.limb_torques(s.steer_rad, s.steer_rate_rad_s, s.pedal_rad, s.pedal_rate_rad_s)
+        self.device.apply_human(hand, foot)
+
+    def step(self, now: float) -> None:
+        dev = self.device
+        s = dev.read()
+        t_s = self.renderers["steer"].torque(s.steer_rad, s.steer_rate_rad_s, now)
+        t_p = self.renderers["pedal"].torque(s.pedal_rad, s.pedal_rate_rad_s, now)
+        t_s, t_p = dev.write_torque(t_s, t_p)
+        if self.operator is not None:
+            self._drive_operator(now, s)
+        dev.step(self._dt)
+        self._cycle_n += 1
+        if self._cycle_n % self.params.publish_every == 0:
+            self.pub.put(WheelPedalState(
+                seq=self.next_seq(), stamp_s=now, steer_rad=s.steer_rad, steer_rate_rad_s=s.steer_rate_rad_s,
+                pedal_rad=s.pedal_rad, pedal_rate_rad_s=s.pedal_rate_rad_s,
+                steer_torque_nm=t_s, pedal_torque_nm=t_p, fault=s.fault,
+            ))
+
+    def safe_stop(self) -> None:
+        for r in self.renderers.values():
+            r.clear()
+        self.device.close()
