@@ -1,0 +1,101 @@
+"""Scaled (non-log) forward-backward and log-space Viterbi, batched over sequences.
+
+Emissions enter as ``log_b`` (T, K) per sequence. Each row is shifted by its
+maximum before exponentiating (``e_t = exp(log_b_t − m_t)``, max 1), and the
+forward variable is renormalised every step (scale ``c_t``), so
+``log P(O) = Σ_t (log c_t + m_t)`` never under- or overflows.
+
+Sequences of different lengths are padded to a common length with emission 1
+in every state. That padding is exact, not an approximation: after the real
+end, rows of A sum to one, so the scale factors are 1 (log 0) and the backward
+variable at the true last step is exactly the vector of ones.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass
+class PaddedBatch:
+    """Sequences laid out as (N, T_max, ...) with a validity mask (N, T_max)."""
+
+    lengths: np.ndarray
+    mask: np.ndarray
+
+    @classmethod
+    def from_lengths(cls, lengths: np.ndarray) -> "PaddedBatch":
+        lengths = np.asarray(lengths, dtype=int)
+        t_max = int(lengths.max())
+        mask = np.arange(t_max)[None, :] < lengths[:, None]
+        return cls(lengths, mask)
+
+    def pad(self, flat: np.ndarray, fill: float) -> np.ndarray:
+        """(sum(lengths), ...) -> (N, T_max, ...)."""
+        out = np.full(self.mask.shape + flat.shape[1:], fill, dtype=flat.dtype)
+        out[self.mask] = flat
+        return out
+
+
+def scaled_emissions(log_b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """log_b (..., K) -> (e (..., K) with max 1, shift m (...,))."""
+    shift = log_b.max(axis=-1)
+    shift = np.where(np.isfinite(shift), shift, 0.0)
+    return np.exp(log_b - shift[..., None]), shift
+
+
+def forward_scaled(startprob: np.ndarray, transmat: np.ndarray, emis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Normalised forward variables and log scales.
+
+    emis: (N, T, K) scaled emissions. Returns alpha_hat (N, T, K) (each row
+    sums to one) and log_c (N, T). −inf in log_c means the observation is
+    impossible under the model.
+    """
+    n_seq, n_steps, n_states = emis.shape
+    alpha = np.empty_like(emis)
+    scale = np.empty((n_seq, n_steps))
+    a = startprob * emis[:, 0]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        for t in range(n_steps):
+            if t:
+                a = (alpha[:, t - 1] @ transmat) * emis[:, t]
+            s = a.sum(axis=1)
+            scale[:, t] = s
+            alpha[:, t] = a / s[:, None]
+        return alpha, np.log(scale)
+
+
+def backward_scaled(transmat: np.ndarray, emis: np.ndarray, log_c: np.ndarray) -> np.ndarray:
+    """Backward variables scaled with the forward scales. Returns beta_hat (N, T, K)."""
+    n_seq, n_steps, n_states = emis.shape
+    beta = np.empty_like(emis)
+    beta[:, -1] = 1.0
+    scale = np.exp(log_c)
+    for t in range(n_steps - 2, -1, -1):
+        beta[:, t] = ((emis[:, t + 1] * beta[:, t + 1]) @ transmat.T) / scale[:, t + 1, None]
+    return beta
+
+
+def log_likelihoods(startprob, transmat, log_b: np.ndarray) -> np.ndarray:
+    """log P(O_n | λ) per padded sequence. log_b (N, T, K) (padding = 0)."""
+    emis, shift = scaled_emissions(log_b)
+    _, log_c = forward_scaled(startprob, transmat, emis)
+    return log_c.sum(axis=1) + shift.sum(axis=1)
+
+
+def viterbi(log_startprob: np.ndarray, log_transmat: np.ndarray, log_b: np.ndarray) -> tuple[float, np.ndarray]:
+    """Most likely state path of one sequence. log_b (T, K). Returns (log prob, path (T,))."""
+    n_steps, n_states = log_b.shape
+    delta = log_startprob + log_b[0]
+    back = np.empty((n_steps, n_states), dtype=np.intp)
+    for t in range(1, n_steps):
+        cand = delta[:, None] + log_transmat  # (from, to)
+        back[t] = np.argmax(cand, axis=0)
+        delta = cand[back[t], np.arange(n_states)] + log_b[t]
+    path = np.empty(n_steps, dtype=np.intp)
+    path[-1] = int(np.argmax(delta))
+    for t in range(n_steps - 1, 0, -1):
+        path[t - 1] = back[t, path[t]]
+    return float(delta[path[-1]]), path

@@ -1,0 +1,136 @@
+"""GMMHMM: equality with hmmlearn, Baum-Welch recovery, Bakis zeros, floor, BIC."""
+
+import numpy as np
+import pytest
+from scipy.optimize import linear_sum_assignment
+
+from lbg_net.models.bic import select_n_states
+from lbg_net.models.hmm import GMMHMM
+
+hmmlearn_hmm = pytest.importorskip("hmmlearn.hmm")
+
+PARAMS = ("startprob_", "transmat_", "weights_", "means_", "covars_")
+
+
+def to_hmmlearn(model):
+    ref = hmmlearn_hmm.GMMHMM(model.n_components, model.n_mix, covariance_type="full", init_params="", params="")
+    for name in PARAMS:
+        setattr(ref, name, getattr(model, name).copy())
+    ref.n_features = model.n_features
+    return ref
+
+
+@pytest.mark.parametrize("seed", range(6))
+@pytest.mark.parametrize("topology", ["ergodic", "bakis"])
+def test_score_and_viterbi_equal_hmmlearn(random_model, seed, topology):
+    rng = np.random.default_rng(seed)
+    n_states, n_mix, n_dims = rng.integers(2, 7), rng.integers(1, 4), rng.integers(1, 5)
+    model = random_model(rng, n_states, n_mix, n_dims, topology=topology, max_jump=2)
+    ref = to_hmmlearn(model)
+    if topology == "bakis":  # sequences the model can produce (random ones may be impossible)
+        parts = [model.sample(int(n), random_state=rng)[0] for n in rng.integers(5, 60, size=3)]
+        X, lengths = np.concatenate(parts), [len(p) for p in parts]
+    else:
+        lengths = list(rng.integers(1, 60, size=4))
+        X = rng.normal(size=(sum(lengths), n_dims)) * 2.0
+    ours, theirs = model.score(X, lengths), ref.score(X, lengths)
+    assert ours == pytest.approx(theirs, rel=1e-8)
+    per_seq = model.score_sequences(X, lengths)
+    starts = np.cumsum([0] + lengths[:-1])
+    for s, n, value in zip(starts, lengths, per_seq):
+        assert value == pytest.approx(ref.score(X[s : s + n]), rel=1e-8)
+    logp, path = model.decode(X, lengths)
+    ref_logp, ref_path = ref.decode(X, lengths, algorithm="viterbi")
+    assert logp == pytest.approx(ref_logp, rel=1e-8)
+    np.testing.assert_array_equal(path, ref_path)
+
+
+def test_fitted_parameters_load_into_hmmlearn(random_model):
+    rng = np.random.default_rng(3)
+    truth = random_model(rng, 3, 2, 2, topology="ergodic")
+    X, _ = truth.sample(600, random_state=4)
+    model = GMMHMM(3, 2, topology="ergodic", n_iter=10, random_state=0).fit(X)
+    ref = to_hmmlearn(model)
+    ref._check()  # hmmlearn's own validation of names, shapes and stochasticity
+    assert model.score(X) == pytest.approx(ref.score(X), rel=1e-8)
+
+
+def _bakis_truth():
+    truth = GMMHMM(3, 2, topology="bakis", max_jump=1)
+    truth.startprob_ = np.array([1.0, 0.0, 0.0])
+    truth.transmat_ = np.array([[0.9, 0.1, 0.0], [0.0, 0.88, 0.12], [0.0, 0.0, 1.0]])
+    truth.weights_ = np.array([[0.5, 0.5], [0.3, 0.7], [0.6, 0.4]])
+    truth.means_ = np.array([[[0, 0], [2, 0]], [[5, 5], [5, 8]], [[-5, 5], [-8, 5]]], dtype=float)
+    truth.covars_ = np.tile(np.array([[0.3, 0.1], [0.1, 0.2]]), (3, 2, 1, 1))
+    return truth
+
+
+def test_baum_welch_recovers_bakis_model_and_keeps_zeros():
+    truth = _bakis_truth()
+    rng = np.random.default_rng(11)
+    # lengths near 3x the mean state duration, so uniform segmentation starts close
+    seqs = [truth.sample(int(n), random_state=rng)[0] for n in rng.integers(25, 36, size=80)]
+    model = GMMHMM(3, 2, topology="bakis", max_jump=1, n_iter=200, tol=1e-6, random_state=0).fit(seqs)
+    mask = model.transition_mask()
+    assert np.all(model.transmat_[~mask] == 0.0)
+    assert np.all(model.startprob_[1:] == 0.0)
+    np.testing.assert_allclose(model.transmat_, truth.transmat_, atol=0.03)
+    for k in range(3):  # components within a state may come out in either order
+        cost = np.linalg.norm(model.means_[k][:, None] - truth.means_[k][None], axis=-1)
+        rows, cols = linear_sum_assignment(cost)
+        np.testing.assert_allclose(model.means_[k][rows], truth.means_[k][cols], atol=0.15)
+        np.testing.assert_allclose(model.weights_[k][rows], truth.weights_[k][cols], atol=0.08)
+        np.testing.assert_allclose(model.covars_[k][rows], truth.covars_[k][cols], atol=0.08)
+
+
+@pytest.mark.parametrize("topology", ["ergodic", "bakis"])
+def test_em_log_likelihood_is_monotone(random_model, topology):
+    rng = np.random.default_rng(5)
+    truth = random_model(rng, 4, 2, 3, topology=topology, max_jump=2)
+    seqs = [truth.sample(int(n), random_state=rng)[0] for n in rng.integers(40, 120, size=8)]
+    model = GMMHMM(5, 2, topology=topology, max_jump=2, n_iter=40, tol=-np.inf, random_state=1).fit(seqs)
+    hist = np.array(model.history_)
+    assert len(hist) == 40
+    assert np.all(np.diff(hist) >= -1e-9 * np.abs(hist[1:]))
+    assert hist[-1] > hist[0]
+
+
+def test_covariance_floor_holds_after_every_m_step():
+    rng = np.random.default_rng(2)
+    X = np.column_stack([rng.normal(size=300), np.full(300, 0.5)])  # second feature constant
+    floor = 1e-2
+    for n_iter in (1, 5, 30):
+        model = GMMHMM(3, 2, topology="bakis", n_iter=n_iter, tol=-np.inf, min_covar=floor, random_state=0).fit(X)
+        assert np.linalg.eigvalsh(model.covars_).min() >= floor * (1 - 1e-9)
+        assert np.all(np.isfinite(model.history_))
+
+
+def test_sample_follows_bakis_structure():
+    X, states = _bakis_truth().sample(200, random_state=0)
+    assert X.shape == (200, 2) and states[0] == 0
+    assert np.all(np.diff(states) >= 0) and np.all(np.diff(states) <= 1)
+
+
+def test_free_parameters_skip_structural_zeros():
+    model = GMMHMM(5, 2, topology="bakis", max_jump=2)
+    model.means_ = np.zeros((5, 2, 3))
+    # start: 0; transitions: rows allow 3,3,3,2,1 targets -> 2+2+2+1+0; weights 5; gaussians 10*(3+6)
+    assert model.n_free_parameters() == 0 + 7 + 5 + 90
+    ergodic = GMMHMM(5, 2, topology="ergodic")
+    ergodic.means_ = model.means_
+    assert ergodic.n_free_parameters() == 4 + 20 + 5 + 90
+
+
+def test_bic_picks_the_generating_number_of_states():
+    truth = GMMHMM(3, 1, topology="bakis")
+    truth.startprob_ = np.array([1.0, 0.0, 0.0])
+    truth.transmat_ = np.array([[0.9, 0.1, 0.0], [0.0, 0.9, 0.1], [0.0, 0.0, 1.0]])
+    truth.weights_ = np.ones((3, 1))
+    truth.means_ = np.array([[[0.0, 0.0]], [[4.0, 4.0]], [[-4.0, 4.0]]])
+    truth.covars_ = np.tile(np.array([[0.5, 0.1], [0.1, 0.4]]), (3, 1, 1, 1))
+    rng = np.random.default_rng(8)
+    seqs = [truth.sample(int(n), random_state=rng)[0] for n in rng.integers(25, 36, size=40)]
+    template = GMMHMM(1, 1, topology="bakis", n_iter=60, random_state=0)
+    result = select_n_states(seqs, n_states=[1, 2, 3, 5, 7], template=template)
+    assert [row[0] for row in result.table] == [1, 2, 3, 5, 7]
+    assert result.best.n_components == 3
