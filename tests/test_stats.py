@@ -1,9 +1,18 @@
+import csv
 import math
 
 import numpy as np
 import pytest
 from scipy import stats as sps
 
+from lbg_net.report import (
+    bar_chart,
+    format_table,
+    summarize,
+    to_rows,
+    write_csv,
+    write_report,
+)
 from lbg_net.stats import (
     greenhouse_geisser_epsilon,
     mean_se,
@@ -115,3 +124,98 @@ def test_mean_se_by_hand():
     assert m == 2.5
     assert se == pytest.approx(math.sqrt(5 / 3) / 2)
     assert math.isnan(mean_se([3.0])[1])
+
+
+# ---- report.py (tables, CSV, charts) -------------------------------------------------
+
+MODES = ["NG", "SG-VIC", "MG-VIC"]
+
+
+def _study(seed=0, n=10):
+    rng = np.random.default_rng(seed)
+    rows = []
+    for s in range(n):
+        skill = rng.normal(0, 3)
+        for j, mode in enumerate(MODES):
+            for rep in range(2):  # two trials per subject and mode
+                rows.append({"subject": f"s{s:02d}", "mode": mode, "trial": rep,
+                             "time_s": 60 - 6 * j + skill + rng.normal(0, 1),
+                             "noise": rng.normal(0, 1)})
+    rows[0]["remark"] = "sensor glitch"  # a column only one trial has
+    return rows
+
+
+def test_summarize_repeated_means_and_test():
+    rows = _study()
+    time_summary, noise_summary = summarize(rows, ["time_s", "noise"], modes=MODES)
+    # per-mode mean across subjects equals the mean of per-subject means, computed directly
+    for j, mode in enumerate(MODES):
+        per_subject = [np.mean([r["time_s"] for r in rows if r["subject"] == s and
+                                r["mode"] == mode]) for s in sorted({r["subject"] for r in rows})]
+        ms = time_summary.modes[j]
+        assert ms.n == 10
+        assert ms.mean == pytest.approx(np.mean(per_subject))
+        assert ms.se == pytest.approx(np.std(per_subject, ddof=1) / np.sqrt(10))
+    assert (time_summary.anova.df_effect, time_summary.anova.df_error) == (2, 18)
+    assert time_summary.anova.p < 1e-6
+    assert {(p.a, p.b) for p in time_summary.significant_pairs} == {
+        ("NG", "SG-VIC"), ("NG", "MG-VIC"), ("SG-VIC", "MG-VIC")}
+    assert noise_summary.anova.p > 0.001
+
+
+def test_summarize_between_with_tukey_and_column_input():
+    rows = _study(seed=1)
+    cols = {k: [r.get(k) for r in rows] for k in ("subject", "mode", "time_s")}
+    (s,) = summarize(cols, ["time_s"], modes=MODES, design="between", posthoc="tukey")
+    assert s.anova.design == "one-way" and (s.anova.df_effect, s.anova.df_error) == (2, 27)
+    assert all(p.method == "Tukey-Kramer" for p in s.pairs)
+    assert len(to_rows(cols)) == len(rows)
+
+
+def test_table_text_has_every_mode_and_the_f_test():
+    summaries = summarize(_study(), ["time_s", "noise"], modes=MODES)
+    text = format_table(summaries, title="Table 7 (simulated)")
+    lines = text.splitlines()
+    assert lines[0] == "Table 7 (simulated)"
+    assert all(f"Mean±SE {m}" in lines[1] for m in MODES)
+    a = summaries[0].anova
+    assert f"F(2,18) = {a.f:.2f}" in text and "< 0.001" in text
+    assert "NG-MG-VIC" in text
+    m = summaries[0].modes[0]
+    assert f"{m.mean:.2f}±{m.se:.2f}" in text
+
+
+def test_too_few_subjects_is_reported_not_raised():
+    rows = [{"subject": "a", "mode": "NG", "x": 1.0}, {"subject": "a", "mode": "MG-VIC", "x": 2.0}]
+    (s,) = summarize(rows, ["x"])
+    assert s.anova is None and s.note
+    assert "n/a" in format_table([s])
+
+
+def test_csv_has_every_column_and_row(tmp_path):
+    rows = _study()
+    path = write_csv(rows, tmp_path / "out" / "trials.csv")
+    with path.open() as fh:
+        reader = csv.DictReader(fh)
+        got = list(reader)
+    assert reader.fieldnames[:2] == ["subject", "mode"]
+    assert set(reader.fieldnames) == {"subject", "mode", "trial", "time_s", "noise", "remark"}
+    assert len(got) == len(rows)
+    assert got[0]["remark"] == "sensor glitch" and got[1]["remark"] == ""
+    assert float(got[5]["time_s"]) == pytest.approx(rows[5]["time_s"])
+
+
+def test_bar_chart_png(tmp_path):
+    import matplotlib.image as mpimg
+
+    (s,) = summarize(_study(), ["time_s"], modes=MODES)
+    path = bar_chart(s, tmp_path / "time.png", dpi=100, size_in=(4.0, 3.0))
+    img = mpimg.imread(path)
+    assert img.shape[:2] == (300, 400)
+    assert img.std() > 0.01  # something was drawn
+
+
+def test_write_report(tmp_path):
+    table = write_report(_study(), ["time_s", "noise"], tmp_path, modes=MODES)
+    assert (tmp_path / "trials.csv").exists() and (tmp_path / "table.txt").read_text() == table
+    assert (tmp_path / "time_s.png").exists() and (tmp_path / "noise.png").exists()

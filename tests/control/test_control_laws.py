@@ -197,9 +197,9 @@ def test_path_guidance_nan():
 def test_wheel_pedal_dispatch():
     s, s_ref = AxisReading(0.2, 0.4), AxisReading(0.0, 0.1)
     p, p_ref = AxisReading(0.3, -0.2), AxisReading(0.1, 0.0)
-    args = dict(steering=s, steering_ref=s_ref, pedal=p, pedal_ref=p_ref, k_lbg=0.1,
-                b_lbg=0.05, obstacle_distance=1.0, obstacle_angle=PI / 6, speed=1.5,
-                steering_limits=WIDE, pedal_limits=WIDE, scaling=SCALING)
+    args = {"steering": s, "steering_ref": s_ref, "pedal": p, "pedal_ref": p_ref,
+            "k_lbg": 0.1, "b_lbg": 0.05, "obstacle_distance": 1.0, "obstacle_angle": PI / 6,
+            "speed": 1.5, "steering_limits": WIDE, "pedal_limits": WIDE, "scaling": SCALING}
     none = wheel_pedal_guidance(VicMode.NONE, **args)
     assert none.steering.force == 0.0 and none.pedal.stiffness == 0.0
     sg = wheel_pedal_guidance("sg_vic", **args)

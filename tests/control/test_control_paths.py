@@ -34,6 +34,7 @@ def test_closest_matches_brute_force_on_random_polylines(dim):
             assert cp.distance == pytest.approx(d, abs=1e-12)
             if cp.segment == i:  # ties (equal distances) may pick another segment
                 np.testing.assert_allclose(cp.point, p, atol=1e-9)
+                assert cp.t == pytest.approx(t, abs=1e-9)
             assert np.linalg.norm(x - cp.point) == pytest.approx(d, abs=1e-12)
             lengths = np.linalg.norm(np.diff(pts, axis=0), axis=1)
             assert cp.s == pytest.approx(lengths[:cp.segment].sum() + cp.t * lengths[cp.segment])
@@ -48,6 +49,7 @@ def test_closest_many_equals_single_queries():
     for k in range(0, 200, 17):
         cp = poly.closest(xs[k])
         assert d[k] == pytest.approx(cp.distance)
+        assert t[k] == pytest.approx(cp.t)
         np.testing.assert_allclose(p[k], cp.point)
         assert seg[k] == cp.segment
 
