@@ -32,7 +32,8 @@ Singular and invalid cases (see docs/control.md):
   acts like one beside: continuous in phi.
 * eq. 36/38: ``cos phi`` is clipped at 0 (moving away from / beside the
   obstacle gives no pedal gain); ``|v| = 0`` gives zero gain exactly.
-* no obstacle in range (d non-finite, d < 0, d > range_max, phi non-finite):
+* no obstacle in range (d non-finite, d < 0, d > range_max, phi non-finite;
+  pass d = NaN for a reading flagged invalid):
   steering uses ``d sin phi = range_max`` (the weakest in-range value) and the
   pedal uses ``cos phi = ObstacleScaling.pedal_without_obstacle`` (0 by default,
   the literal reading: no relative velocity to an obstacle).
@@ -100,15 +101,17 @@ class PathImpedance:
     Attributes
     ----------
     stiffness : float, N/m (after limits)
+    damping : float, N*s/m (after limits; 0 unless a damping gain was given)
     target : ndarray (D,), x_d, the closest path point
     force : ndarray (D,), N, clipped to the peak force
     distance : float, |x - x_d| (m)
     segment : int, path segment holding x_d
-    saturated : bool, stiffness or force limit hit
+    saturated : bool, stiffness, damping or force limit hit
     valid : bool, False when x was not finite (then everything is zero)
     """
 
     stiffness: float
+    damping: float
     target: np.ndarray
     force: np.ndarray
     distance: float
@@ -264,8 +267,12 @@ def speed_of(velocity: float | np.ndarray) -> float:
 
 
 def path_guidance(x: np.ndarray, path: Polyline, k: float,
-                  limits: StylusLimits = PHANTOM_OMNI) -> PathImpedance:
+                  limits: StylusLimits = PHANTOM_OMNI, velocity: np.ndarray | None = None,
+                  b: float = 0.0) -> PathImpedance:
     """Path guidance, eq. 9 / 16: f = -K (x - x_d), x_d the closest point of ``path``.
+
+    The thesis law has no damping; ``b`` > 0 with ``velocity`` adds -B x_dot
+    (the form :class:`lbg_net.messages.StylusImpedanceCommand` renders).
 
     Parameters
     ----------
@@ -273,18 +280,57 @@ def path_guidance(x: np.ndarray, path: Polyline, k: float,
     path : Polyline, reference path
     k : float, stiffness K_V / K_LbG (N/m), clipped to ``[0, limits.k_max]``
     limits : StylusLimits, default Phantom Omni (222 N/m, 3.3 N peak)
+    velocity : array-like (D,) or None, tool velocity (m/s) for the damping term
+    b : float, damping (N*s/m), clipped to ``[0, limits.b_max]``
     """
     q = np.asarray(x, dtype=float).reshape(-1)
     if q.shape[0] != path.dim or not np.all(np.isfinite(q)):
         zero = np.zeros(path.dim)
-        return PathImpedance(0.0, path.points[0].copy(), zero, 0.0, 0, False, valid=False)
+        return PathImpedance(0.0, 0.0, path.points[0].copy(), zero, 0.0, 0, False, valid=False)
     k_raw = float(k) if math.isfinite(float(k)) else 0.0
+    b_raw = float(b) if math.isfinite(float(b)) else 0.0
     k_eff = limits.clamp_stiffness(k_raw)
+    b_eff = limits.clamp_damping(b_raw)
     cp = path.closest(q)
     raw_force = -k_eff * (q - cp.point)
+    if b_eff > 0.0 and velocity is not None:
+        v = np.asarray(velocity, dtype=float).reshape(-1)
+        if v.shape == q.shape and np.all(np.isfinite(v)):
+            raw_force = raw_force - b_eff * v
     force = limits.clamp_force(raw_force)
-    saturated = k_eff != max(k_raw, 0.0) or not np.array_equal(force, raw_force)
-    return PathImpedance(k_eff, cp.point, force, cp.distance, cp.segment, saturated)
+    saturated = (k_eff != max(k_raw, 0.0) or b_eff != max(b_raw, 0.0)
+                 or not np.array_equal(force, raw_force))
+    return PathImpedance(k_eff, b_eff, cp.point, force, cp.distance, cp.segment, saturated)
+
+
+def axis_command(imp: AxisImpedance, axis: str, force_limit: float, *, seq: int,
+                 stamp_s: float, valid_until_s: float):
+    """The :class:`lbg_net.messages.ImpedanceCommand` for ``imp`` (``axis``: steer / pedal).
+
+    Gains must be in the message's units (N*m/rad, N*m*s/rad, torque limit in N*m).
+    """
+    from lbg_net.messages import ImpedanceCommand
+
+    return ImpedanceCommand(seq=seq, stamp_s=stamp_s, axis=axis, stiffness=imp.stiffness,
+                            damping=imp.damping, setpoint_rad=imp.setpoint,
+                            setpoint_rate_rad_s=imp.setpoint_rate, force_limit=force_limit,
+                            valid_until_s=valid_until_s)
+
+
+def stylus_command(res: PathImpedance, path_piece: np.ndarray, limits: StylusLimits, *,
+                   seq: int, stamp_s: float, valid_until_s: float):
+    """The :class:`lbg_net.messages.StylusImpedanceCommand` for a path-guidance result.
+
+    ``path_piece`` is (n, 3), e.g. :meth:`Polyline.local_piece`; an invalid
+    result sends zero gains.
+    """
+    from lbg_net.messages import StylusImpedanceCommand
+
+    piece = np.asarray(path_piece, dtype=float).reshape(-1, 3)
+    k, b = (res.stiffness, res.damping) if res.valid else (0.0, 0.0)
+    return StylusImpedanceCommand(seq=seq, stamp_s=stamp_s, stiffness=k, damping=b,
+                                  force_limit=limits.force_peak, valid_until_s=valid_until_s,
+                                  path_m=tuple(float(v) for v in piece.reshape(-1)))
 
 
 class VicMode(StrEnum):
@@ -314,15 +360,20 @@ def wheel_pedal_guidance(mode: VicMode | str, steering: AxisReading, steering_re
                          pedal: AxisReading, pedal_ref: AxisReading, k_lbg: float, b_lbg: float,
                          obstacle_distance: float, obstacle_angle: float, speed: float,
                          steering_limits: AxisLimits, pedal_limits: AxisLimits,
-                         scaling: ObstacleScaling = ObstacleScaling()) -> WheelPedalImpedance:
+                         scaling: ObstacleScaling = ObstacleScaling(),
+                         obstacle_valid: bool = True) -> WheelPedalImpedance:
     """Both ch. 4 axes for one mode.
 
     ``k_lbg`` / ``b_lbg`` come from the similarity (eq. 25/26, usually through a
     :class:`~lbg_net.control.modulation.GainSchedule`); ``b_lbg`` is ignored by
     SG-VIC.  ``VIC`` applies eq. 24 with the same gains on both axes, no
-    obstacle scaling.
+    obstacle scaling.  Pass ``obstacle_valid=False`` for a reading that saw
+    nothing (an :class:`~lbg_net.messages.UltrasonicReading` then carries the
+    range as its distance, which must not be taken as an obstacle).
     """
     mode = VicMode(mode)
+    if not obstacle_valid:
+        obstacle_distance = math.nan
     if mode is VicMode.NONE:
         return WheelPedalImpedance(AxisImpedance.zero(steering_ref.angle),
                                    AxisImpedance.zero(pedal_ref.angle))

@@ -210,3 +210,41 @@ def test_wheel_pedal_dispatch():
                                     WIDE, SCALING)
     plain = wheel_pedal_guidance("vic", **args)
     assert plain.steering.force == pytest.approx(-0.1 * 0.2 - 0.05 * 0.3)
+
+
+def test_path_guidance_optional_damping():
+    r = path_guidance([0.5, 0.3, 0.1], PATH, k=5.0, velocity=[0.1, 0.0, 0.2], b=2.0)
+    np.testing.assert_allclose(r.force, [-0.2, -1.5, -0.5 - 0.4])
+    assert r.damping == 2.0 and not r.saturated
+    r = path_guidance([0.5, 0.3, 0.1], PATH, k=5.0, velocity=[math.nan, 0.0, 0.0], b=2.0)
+    np.testing.assert_allclose(r.force, [0.0, -1.5, -0.5])
+    r = path_guidance([0.5, 0.3, 0.1], PATH, k=5.0, velocity=[0.1, 0.0, 0.2], b=50.0)
+    assert r.damping == StylusLimits().b_max and r.saturated
+
+
+def test_commands_survive_the_wire_codec():
+    from lbg_net.control.laws import axis_command, stylus_command
+    from lbg_net.messages import decode, encode
+
+    imp = mg_vic_steering(0.2, 0.0, 0.4, 0.1, 0.1, 0.05, 1.0, PI / 6, WIDE, SCALING)
+    cmd = decode(encode(axis_command(imp, "steer", 2.0, seq=3, stamp_s=1.0, valid_until_s=1.1)))
+    assert (cmd.stiffness, cmd.damping, cmd.setpoint_rad, cmd.setpoint_rate_rad_s) == (
+        imp.stiffness, imp.damping, imp.setpoint, imp.setpoint_rate)
+    res = path_guidance([0.5, 0.3, 0.1], PATH, k=10.0)
+    piece = PATH.local_piece([0.5, 0.3, 0.1])
+    scmd = decode(encode(stylus_command(res, piece, StylusLimits(), seq=1, stamp_s=1.0,
+                                        valid_until_s=1.1)))
+    assert scmd.stiffness == 10.0 and scmd.force_limit == 3.3
+    np.testing.assert_allclose(np.reshape(scmd.path_m, (-1, 3)), piece)
+
+
+def test_invalid_reading_is_not_an_obstacle_at_range():
+    s, ref = AxisReading(0.2), AxisReading(0.0)
+    # an invalid reading carries distance = range and angle 0: must not floor the denominator
+    out = wheel_pedal_guidance("sg_vic", s, ref, s, ref, 0.3, 0.0, 3.0, 0.0, 1.0, WIDE, WIDE,
+                               SCALING, obstacle_valid=False)
+    assert out.steering.stiffness == pytest.approx(0.3 / 3.0)
+    assert out.pedal.stiffness == 0.0
+    head_on = wheel_pedal_guidance("sg_vic", s, ref, s, ref, 0.3, 0.0, 3.0, 0.0, 1.0, WIDE,
+                                   WIDE, SCALING)
+    assert head_on.steering.stiffness == pytest.approx(0.3 / 0.05)
