@@ -13,6 +13,7 @@ is ``initial`` (default 0.0: no guidance).
 
 from __future__ import annotations
 
+import math
 from collections import deque
 
 import numpy as np
@@ -39,16 +40,18 @@ class MovingAverage:
             raise ConfigError(f"must be an integer >= 1 (got {window!r})", key="window")
         self.window = int(window)
         self.initial = float(initial)
-        self._buf: deque[np.ndarray] = deque(maxlen=self.window)
+        self._buf: deque[float | np.ndarray] = deque(maxlen=self.window)
         self.rejected = 0
 
     def push(self, x: float | np.ndarray) -> float | np.ndarray:
         """Add one sample and return the smoothed value (float for scalars)."""
         arr = np.asarray(x, dtype=float)
         if np.all(np.isfinite(arr)):
-            if self._buf and self._buf[0].shape != arr.shape:
-                raise ValueError(f"sample shape {arr.shape} != filter shape {self._buf[0].shape}")
-            self._buf.append(arr.copy())
+            if self._buf and np.shape(self._buf[0]) != arr.shape:
+                raise ValueError(
+                    f"sample shape {arr.shape} != filter shape {np.shape(self._buf[0])}")
+            # Scalars stay Python floats: the 50 Hz gain path then avoids numpy overhead.
+            self._buf.append(float(arr) if arr.ndim == 0 else arr.copy())
         else:
             self.rejected += 1
         return self.value
@@ -59,8 +62,9 @@ class MovingAverage:
         if not self._buf:
             return self.initial
         # Recompute from the (short) buffer rather than keep a running sum: no drift.
-        mean = np.mean(np.stack(self._buf), axis=0)
-        return float(mean) if mean.ndim == 0 else mean
+        if isinstance(self._buf[0], float):
+            return math.fsum(self._buf) / len(self._buf)
+        return np.mean(np.stack(self._buf), axis=0)
 
     @property
     def count(self) -> int:

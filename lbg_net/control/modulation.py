@@ -22,6 +22,7 @@ operator is doing well.  The result is never NaN.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from enum import StrEnum
 
@@ -69,6 +70,11 @@ class LinearModulation:
         return (self.k_max - self.k_min) / (self.s_min - self.s_max)
 
     def __call__(self, s: float | np.ndarray) -> float | np.ndarray:
+        if isinstance(s, (float, int)):  # fast path for the per-window scalar
+            s = float(s)
+            s = self.s_min if not math.isfinite(s) else min(max(s, self.s_min), self.s_max)
+            k = self.slope * (s - self.s_max) + self.k_min
+            return min(max(k, self.k_min), self.k_max)
         s_arr = np.asarray(s, dtype=float)
         finite = np.isfinite(s_arr)
         # Clamp the domain first: equivalent to clamping K and avoids inf*0.

@@ -71,3 +71,12 @@ def test_schedule_adaptive_filters_modulated_gain():
     np.testing.assert_allclose(out, [222.0, 166.5, 111.0, 37.0])
     sched.reset()
     assert sched.update(0.0) == 0.0
+
+
+def test_scalar_and_array_paths_agree():
+    s = np.concatenate([np.linspace(-3000, 100, 157), [np.nan, np.inf, -np.inf]])
+    k_arr = CH3_DRILLING(s)
+    k_scalar = [CH3_DRILLING(float(v)) for v in s]
+    np.testing.assert_allclose(k_arr, k_scalar, rtol=0, atol=1e-12)
+    assert CH3_DRILLING(np.float32(-1250.0)) == pytest.approx(125.0)
+    assert CH3_DRILLING(-1250) == pytest.approx(125.0)
