@@ -153,6 +153,12 @@ def positive(name: str, value: float) -> None:
         raise ValueError(f"{name} must be > 0 (got {value})")
 
 
+def existing_file(name: str, path: Path | None) -> None:
+    """Raise ValueError unless ``path`` names an existing file (for ``__post_init__``)."""
+    if path is not None and not Path(path).is_file():
+        raise ValueError(f"{name} file not found: {path}")
+
+
 # --------------------------------------------------------------------------- setup files
 
 

@@ -13,6 +13,7 @@ from pathlib import Path
 
 from lbg_net.control.render import ImpedanceRenderer
 from lbg_net.control.teleop import TeleopMapping
+from lbg_net.config import existing_file
 from lbg_net.errors import ConfigError
 from lbg_net.messages import IMPEDANCE_PEDAL, IMPEDANCE_STEER, ROBOT_STATE, WHEEL_STATE, WheelPedalState
 from lbg_net.service import Service
@@ -24,6 +25,11 @@ class OperatorConfig:
     seed: int = 0
     world: Path | None = None
     plan_rate_hz: float = 50.0
+
+    def __post_init__(self) -> None:
+        existing_file("world", self.world)
+        if self.world is None:
+            raise ValueError("a simulated operator needs a world file")
 
 
 @dataclass(frozen=True)
@@ -80,8 +86,6 @@ class WheelPedalService(Service):
             raise ConfigError("a simulated operator needs a simulated device", key="params.operator")
         if op.skill not in PRESETS:
             raise ConfigError(f"unknown skill {op.skill!r} (known: {', '.join(PRESETS)})", key="params.operator.skill")
-        if op.world is None or not op.world.is_file():
-            raise ConfigError(f"world file not found: {op.world}", key="params.operator.world")
         self.operator = DriverOperator(preset(op.skill, op.seed), World.load(op.world), self.params.mapping)
         self.robot_sub = self.bus.subscriber(ROBOT_STATE)
 

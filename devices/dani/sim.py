@@ -4,12 +4,12 @@ interface, advanced by wall-clock time at each poll."""
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 from lbg_net.devices.dani.base import RobotFeedback, RobotLink
 from lbg_net.devices.dani.physics import SimRobotBody, SimRobotParams, SkidSteerParams
 from lbg_net.devices.dani.world import UltrasonicParams, World
-from lbg_net.errors import ConfigError
-from pathlib import Path
+from lbg_net.config import existing_file
 
 
 @dataclass(frozen=True)
@@ -20,13 +20,14 @@ class SimRobotLinkParams:
     wheel_time_constant_s: float = 0.05
     seed: int = 0
 
+    def __post_init__(self) -> None:
+        existing_file("world", self.world)
+
 
 class SimRobotLink(RobotLink):
     Params = SimRobotLinkParams
 
     def __init__(self, params: SimRobotLinkParams):
-        if not params.world.is_file():
-            raise ConfigError(f"world file not found: {params.world}", key="device.world")
         self.params = params
         self.kinematics = params.kinematics
         self.world = World.load(params.world)

@@ -1,0 +1,16 @@
+"""Loopback Zenoh sessions for tests and benchmarks: peer mode, multicast off,
+a listener on a free 127.0.0.1 port and sessions that connect to it."""
+
+from __future__ import annotations
+
+from lbg_net.config import SessionConfig
+from lbg_net.launch import free_port
+
+
+def listener_config() -> tuple[SessionConfig, str]:
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    return SessionConfig(mode="peer", listen=(endpoint,)), endpoint
+
+
+def connector_config(endpoint: str) -> SessionConfig:
+    return SessionConfig(mode="peer", listen=("tcp/127.0.0.1:0",), connect=(endpoint,))

@@ -1,0 +1,58 @@
+"""End to end: the simulated teleoperation setup, every service its own process."""
+
+import os
+import signal
+import time
+from pathlib import Path
+
+import pytest
+
+from lbg_net.demo import drive_once
+from lbg_net.launch import Launcher
+from lbg_net.watch import SetupWatcher
+
+from conftest import wait_for
+
+pytestmark = pytest.mark.slow
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_expert_drives_the_slalom_to_the_finish():
+    obs, launcher = drive_once(ROOT / "configs" / "sim_teleop.yaml", timeout_s=120)
+    assert not launcher.failed
+    assert obs.finished_s is not None, "robot did not reach the goal"
+    assert 5.0 < obs.completion_time_s < 90.0
+    assert obs.collisions == obs.last_state.collisions
+    assert obs.mean_closeness_m is not None and 0.0 < obs.mean_closeness_m < 3.0
+    assert {"wheel", "teleop", "robot", "guidance"} <= set(obs.health)
+    assert obs.health["wheel"].cycles > 1000
+
+
+def test_collisions_are_counted(tmp_path):
+    cfg = (ROOT / "configs" / "sim_teleop.yaml").read_text()
+    cfg = cfg.replace("worlds/slalom.yaml", str(ROOT / "tests" / "worlds" / "blocked.yaml"))
+    p = tmp_path / "blocked.yaml"
+    p.write_text(cfg)
+    obs, launcher = drive_once(p, timeout_s=120)
+    assert obs.finished_s is not None
+    assert obs.collisions >= 1
+
+
+def test_robot_stops_within_0_3_s_when_teleop_is_killed():
+    launcher = Launcher(ROOT / "configs" / "sim_teleop.yaml", on_line=lambda n, l: None)
+    launcher.start()
+    watcher = SetupWatcher(launcher.setup.rig, launcher.hub_endpoint)
+    try:
+        assert wait_for(lambda: watcher.obs.last_state is not None and watcher.obs.last_state.linear_m_s > 0.15,
+                        timeout=40)
+        os.kill(launcher.pid("teleop"), signal.SIGKILL)
+        killed = time.monotonic()
+        assert wait_for(lambda: watcher.obs.last_state.stop_reason != "", timeout=3)
+        stopped_after = time.monotonic() - killed
+        assert stopped_after < 0.3, stopped_after
+        assert "older than" in watcher.obs.last_state.stop_reason
+        # and the robot actually comes to rest
+        assert wait_for(lambda: abs(watcher.obs.last_state.linear_m_s) < 0.01, timeout=2)
+    finally:
+        watcher.close()
+        launcher.stop()

@@ -1,0 +1,70 @@
+"""The launcher with real processes on loopback."""
+
+import os
+import signal
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+from lbg_net.launch import Launcher
+
+from conftest import wait_for
+
+pytestmark = pytest.mark.slow
+
+
+def two_services(tmp_path, restart="never"):
+    p = tmp_path / "two.yaml"
+    p.write_text(
+        "rig: t\nservices:\n"
+        f"  teleop: {{kind: teleop, restart: {restart}, max_restarts: 1, restart_delay_s: 0.1}}\n"
+        "  guidance: {kind: guidance}\n"
+    )
+    return p
+
+
+def test_reports_sigkilled_required_service_and_exits_nonzero(tmp_path):
+    lines = []
+    launcher = Launcher(two_services(tmp_path), on_line=lambda n, l: lines.append((n, l)))
+    result = {}
+    t = threading.Thread(target=lambda: result.setdefault("rc", launcher.run()))
+    t.start()
+    assert wait_for(lambda: any("running (teleop)" in l for _, l in lines), timeout=20)
+    os.kill(launcher.pid("teleop"), signal.SIGKILL)
+    t.join(20)
+    assert not t.is_alive()
+    assert result["rc"] == 1
+    assert "service teleop killed by SIGKILL" in launcher.events
+    assert launcher.failed == ["teleop"]
+    # the other service was stopped cleanly by the launcher (SIGTERM -> exit 0)
+    guidance = next(c for c in launcher.children if c.name == "guidance")
+    assert guidance.exit_codes == [0]
+    assert any(n == "guidance" for n, _ in lines)  # logs forwarded with the service name
+
+
+def test_restart_policy_restarts_then_gives_up(tmp_path):
+    lines = []
+    launcher = Launcher(two_services(tmp_path, restart="on-failure"), on_line=lambda n, l: lines.append(l))
+    launcher.start()
+    try:
+        assert wait_for(lambda: launcher.poll() and sum("running (teleop)" in l for l in lines) == 1, timeout=20)
+        first = launcher.pid("teleop")
+        os.kill(first, signal.SIGKILL)
+        assert wait_for(lambda: launcher.poll() and sum("running (teleop)" in l for l in lines) == 2, timeout=20)
+        assert launcher.pid("teleop") != first
+        assert "restarting teleop (1/1)" in launcher.events
+        os.kill(launcher.pid("teleop"), signal.SIGKILL)
+        assert wait_for(lambda: not launcher.poll() or launcher.failed, timeout=20)
+        assert launcher.failed == ["teleop"]
+    finally:
+        launcher.stop()
+
+
+def test_duration_stops_everything_cleanly(tmp_path):
+    launcher = Launcher(two_services(tmp_path), duration_s=1.5, on_line=lambda n, l: None)
+    t0 = time.monotonic()
+    assert launcher.run() == 0
+    assert time.monotonic() - t0 < 15
+    assert all(c.exit_codes == [0] for c in launcher.children)

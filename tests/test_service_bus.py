@@ -1,0 +1,97 @@
+"""Service runtime and transport over real Zenoh sessions on loopback."""
+
+import threading
+import time
+
+import msgpack
+import zenoh
+
+from lbg_net import messages as m
+from lbg_net.services.teleop import TeleopParams, TeleopService
+from lbg_net.transport import Bus
+from lbg_net.testing_bus import connector_config
+
+from conftest import wait_for
+
+
+def wheel_state(seq, steer=0.3, pedal=0.2):
+    return m.WheelPedalState(seq=seq, stamp_s=time.monotonic(), steer_rad=steer, steer_rate_rad_s=0.0,
+                             pedal_rad=pedal, pedal_rate_rad_s=0.0, steer_torque_nm=0.0,
+                             pedal_torque_nm=0.0, fault=0)
+
+
+def test_typed_pub_sub_and_reject_counting(bus_pair):
+    a, b, _ = bus_pair
+    got = []
+    b.subscriber(m.DRIVE, got.append)
+    pub = a.publisher(m.DRIVE)
+    time.sleep(0.3)
+    raw = a.session.declare_publisher(m.DRIVE.key("test"))
+    raw.put(b"\xc1garbage")
+    raw.put(m.encode(wheel_state(1)))  # wrong schema on this key
+    body = list(msgpack.unpackb(m.encode(m.DriveCommand(seq=1, stamp_s=1.0, linear_m_s=0.1, angular_rad_s=0.0))))
+    body[4] = float("nan")
+    raw.put(msgpack.packb(body))
+    for i in range(3):
+        pub.put(m.DriveCommand(seq=i, stamp_s=1.0, linear_m_s=0.1 * i, angular_rad_s=0.0))
+    assert wait_for(lambda: len(got) == 3 and b.rejects.total() == 3)
+    assert [c.seq for c in got] == [0, 1, 2]
+    counts = b.rejects.snapshot()
+    key = m.DRIVE.key("test")
+    assert counts == {f"{key}:malformed": 1, f"{key}:schema": 1, f"{key}:nonfinite": 1}
+    raw.undeclare()
+
+
+def test_service_runs_maps_and_stops_cleanly_undeclaring_token(bus_pair):
+    a, observer, endpoint = bus_pair
+    alive = []
+    observer.watch_alive("teleop", alive.append)
+    drives = []
+    observer.subscriber(m.DRIVE, drives.append)
+    health = []
+    observer.subscriber(m.health_topic("teleop"), health.append)
+    svc_bus = Bus.open(connector_config(endpoint), "test")
+    svc = TeleopService("teleop", "test", TeleopParams(rate_hz=100.0), svc_bus)
+    thread = threading.Thread(target=svc.run)
+    thread.start()
+    pub = a.publisher(m.WHEEL_STATE)
+    try:
+        assert wait_for(lambda: alive == [True])
+        deadline = time.monotonic() + 3
+        while time.monotonic() < deadline and len(drives) < 5:
+            pub.put(wheel_state(1))
+            time.sleep(0.01)
+        assert len(drives) >= 5
+        expect_v, expect_w = TeleopParams().mapping.drive(0.3, 0.2)
+        assert abs(drives[-1].linear_m_s - expect_v) < 1e-12 and abs(drives[-1].angular_rad_s - expect_w) < 1e-12
+        # stale state -> no more drive commands
+        time.sleep(0.2)
+        n = len(drives)
+        time.sleep(0.2)
+        assert len(drives) == n
+        assert wait_for(lambda: any(h.state == "running" and h.cycles > 0 for h in health))
+    finally:
+        svc.request_stop()
+        thread.join(5)
+    assert not thread.is_alive()
+    assert wait_for(lambda: alive[-1] is False), alive
+    assert health[-1].state == "stopping"
+    # the service's session is closed: its threads are gone
+    assert svc_bus.session.is_closed()
+
+
+def test_handler_exception_is_counted_not_fatal(bus_pair):
+    a, b, _ = bus_pair
+    seen = []
+
+    def bad_handler(msg):
+        seen.append(msg)
+        raise RuntimeError("boom")
+
+    b.subscriber(m.DRIVE, bad_handler)
+    pub = a.publisher(m.DRIVE)
+    time.sleep(0.3)
+    for i in range(2):
+        pub.put(m.DriveCommand(seq=i, stamp_s=1.0, linear_m_s=0.0, angular_rad_s=0.0))
+    assert wait_for(lambda: len(seen) == 2)
+    assert b.rejects.snapshot() == {f"{m.DRIVE.key('test')}:handler": 2}
