@@ -3,11 +3,28 @@
 * :mod:`.volume` -- voxel bone model, loading, thesis 3.4.6 index mapping
 * :mod:`.phantom` -- synthetic femur-like phantom with known geometry
 * :mod:`.segmentation` -- thresholds + region growing
+* :mod:`.materials`, :mod:`.contact` -- per-layer parameters; bit/voxel force and removal
+* :mod:`.thermal` -- bone temperature and necrosis thresholds
+* :mod:`.guidance` -- eq. 16/17 guidance force
+* :mod:`.sim` -- the 1 kHz :class:`DrillingSim` step
+* :mod:`.xray` -- digitally reconstructed radiographs
 """
 
 from lbg_net.drilling._errors import DrillingInputError
+from lbg_net.drilling.contact import Contact, VoxelContact, cap_depth_from_fraction
+from lbg_net.drilling.guidance import gain_from_similarity, guidance_force
+from lbg_net.drilling.materials import LayerMaterial, Materials
 from lbg_net.drilling.phantom import FemurGeometry, LayerDensities, make_femur_phantom
 from lbg_net.drilling.segmentation import SegmentationParams, dice, segment_bone, segment_volume
+from lbg_net.drilling.sim import DrillingConfig, DrillingSim, DrillStepResult
+from lbg_net.drilling.thermal import (
+    THESIS_NECROSIS_THRESHOLDS,
+    BoneThermalModel,
+    NecrosisEvent,
+    NecrosisMonitor,
+    NecrosisThreshold,
+    ThermalParams,
+)
 from lbg_net.drilling.volume import (
     BoneVolume,
     Layer,
@@ -18,13 +35,29 @@ from lbg_net.drilling.volume import (
 )
 
 __all__ = [
+    "THESIS_NECROSIS_THRESHOLDS",
+    "BoneThermalModel",
     "BoneVolume",
+    "Contact",
+    "DrillStepResult",
+    "DrillingConfig",
     "DrillingInputError",
+    "DrillingSim",
     "FemurGeometry",
     "Layer",
     "LayerDensities",
+    "LayerMaterial",
+    "Materials",
+    "NecrosisEvent",
+    "NecrosisMonitor",
+    "NecrosisThreshold",
     "SegmentationParams",
+    "ThermalParams",
+    "VoxelContact",
+    "cap_depth_from_fraction",
     "dice",
+    "gain_from_similarity",
+    "guidance_force",
     "load_ct_slices",
     "load_volume",
     "make_femur_phantom",
