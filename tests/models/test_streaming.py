@@ -1,0 +1,110 @@
+"""StreamingScorer == a full forward pass over the same window, at every step."""
+
+import numpy as np
+import pytest
+
+from lbg_net.models import forward_backward as fb
+from lbg_net.models.streaming import StreamingScorer
+
+
+def window_reference(model, window, prior):
+    """Independent reference: batched scaled forward pass from the given prior."""
+    log_b = model._emission_log_prob(window)
+    return fb.log_likelihoods(prior, model.transmat_, log_b[None])[0]
+
+
+def hmmlearn_window_reference(model, window, prior):
+    hmm = pytest.importorskip("hmmlearn.hmm")
+    ref = hmm.GMMHMM(model.n_components, model.weights_.shape[1], covariance_type="full", init_params="", params="")
+    ref.startprob_, ref.transmat_ = prior, model.transmat_
+    ref.weights_, ref.means_, ref.covars_ = model.weights_, model.means_, model.covars_
+    ref.n_features = model.n_features
+    return ref.score(window)
+
+
+@pytest.fixture
+def two_models(random_model):
+    rng = np.random.default_rng(1)
+    big = random_model(rng, 25, 2, 8, topology="bakis", max_jump=2)
+    small = random_model(rng, 7, 3, 8, topology="ergodic")
+    return big, small
+
+
+@pytest.mark.parametrize("start_prior", ["occupancy", "model"])
+def test_fixed_prior_matches_full_forward_on_every_step(two_models, start_prior):
+    big, small = two_models
+    n = 5
+    scorer = StreamingScorer([big, small], window=n, start_prior=start_prior)
+    stream, _ = big.sample(400, random_state=2)
+    stream[200:260] = small.sample(60, random_state=3)[0]  # part of the stream only the small model explains
+    for t, x in enumerate(stream):
+        got = scorer.push("rig1", x)
+        window = stream[max(0, t - n + 1) : t + 1]
+        for j, model in enumerate((big, small)):
+            prior = model.start_occupancy() if start_prior == "occupancy" else model.startprob_
+            want = window_reference(model, window, prior)
+            assert got[j] == pytest.approx(want, rel=1e-9, abs=1e-9), (t, j)
+
+
+def test_matches_hmmlearn_on_the_window(two_models):
+    big, _ = two_models
+    scorer = StreamingScorer([big], window=5)
+    stream, _ = big.sample(40, random_state=5)
+    for t, x in enumerate(stream):
+        got = scorer.push(0, x)[0]
+        window = stream[max(0, t - 4) : t + 1]
+        assert got == pytest.approx(hmmlearn_window_reference(big, window, big.start_occupancy()), rel=1e-8)
+
+
+def test_forward_prior_is_the_conditional_likelihood_of_the_window(two_models):
+    big, small = two_models
+    n = 5
+    scorer = StreamingScorer([big, small], window=n, start_prior="forward")
+    stream, _ = big.sample(120, random_state=7)
+    for t, x in enumerate(stream):
+        got = scorer.push("rig", x)
+        for j, model in enumerate((big, small)):
+            full = window_reference(model, stream[: t + 1], model.startprob_)
+            past = window_reference(model, stream[: t + 1 - n], model.startprob_) if t + 1 > n else 0.0
+            assert got[j] == pytest.approx(full - past, rel=1e-8, abs=1e-8), (t, j)
+            # and it equals a plain forward pass over the window from the reported prior
+            prior = scorer.window_prior("rig")[j, : model.n_components]
+            window = stream[max(0, t - n + 1) : t + 1]
+            assert got[j] == pytest.approx(window_reference(model, window, prior), rel=1e-8, abs=1e-8)
+
+
+def test_streams_are_independent_and_reset_restarts(two_models):
+    big, small = two_models
+    scorer = StreamingScorer([big, small], window=5)
+    a, _ = big.sample(30, random_state=8)
+    b, _ = small.sample(30, random_state=9)
+    solo = StreamingScorer([big, small], window=5)
+    solo_scores = [solo.push("b", x) for x in b]
+    for xa, xb, want in zip(a, b, solo_scores):
+        scorer.push("a", xa)
+        np.testing.assert_allclose(scorer.push("b", xb), want, rtol=1e-12)
+    scorer.reset("b")
+    np.testing.assert_allclose(scorer.push("b", b[0]), solo_scores[0], rtol=1e-12)
+    assert sorted(scorer.streams) == ["a", "b"]
+
+
+def test_underflowing_window_falls_back_to_exact_renormalised_pass(random_model):
+    rng = np.random.default_rng(4)
+    model = random_model(rng, 4, 1, 2, topology="ergodic", spread=30.0)
+    model.transmat_ = np.full((4, 4), 1e-120) + np.eye(4)
+    model.transmat_ /= model.transmat_.sum(axis=1, keepdims=True)
+    # every step jumps state: each transition costs ~1e-120, a 5-window ~1e-480
+    stream = np.array([model.means_[k % 4, 0] for k in range(12)])
+    scorer = StreamingScorer([model], window=5)
+    for t, x in enumerate(stream):
+        got = scorer.push(0, x)[0]
+        want = window_reference(model, stream[max(0, t - 4) : t + 1], model.start_occupancy())
+        assert np.isfinite(got)
+        assert got == pytest.approx(want, rel=1e-9)
+    assert got < -1000
+
+
+def test_rejects_wrong_sample_shape(two_models):
+    scorer = StreamingScorer(list(two_models), window=5)
+    with pytest.raises(ValueError, match="shape"):
+        scorer.push(0, np.zeros(3))
