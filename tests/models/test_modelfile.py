@@ -1,0 +1,117 @@
+"""Model files: round trip, and every kind of corruption rejected with a message naming file and field."""
+
+import io
+import json
+import zipfile
+
+import numpy as np
+import pytest
+
+from lbg_net.errors import ModelFileError
+from lbg_net.models.modelfile import load_model, save_model
+
+FEATURES = ["theta_s", "theta_s_dot"]
+UNITS = ["rad", "rad/s"]
+
+
+@pytest.fixture
+def hmm_file(tmp_path, random_model):
+    model = random_model(np.random.default_rng(0), 4, 2, 2, topology="bakis", max_jump=1)
+    model.occupancy_ = np.full(4, 0.25)
+    path = tmp_path / "skill.npz"
+    save_model(path, model, FEATURES, UNITS, training={"n_sequences": 3})
+    return path, model
+
+
+def rewrite(path, *, drop=None, replace=None, metadata=None):
+    """Copy a model file with one member dropped or replaced (bytes or array)."""
+    with zipfile.ZipFile(path) as zf:
+        members = {name: zf.read(name) for name in zf.namelist()}
+    if drop:
+        del members[drop]
+    for name, value in (replace or {}).items():
+        if isinstance(value, np.ndarray):
+            buf = io.BytesIO()
+            np.lib.format.write_array(buf, value)
+            value = buf.getvalue()
+        members[name] = value
+    if metadata is not None:
+        meta = json.loads(members["metadata.json"])
+        meta.update(metadata)
+        members["metadata.json"] = json.dumps(meta).encode()
+    with zipfile.ZipFile(path, "w") as zf:
+        for name, data in members.items():
+            zf.writestr(name, data)
+    return path
+
+
+def test_round_trip_preserves_parameters_and_metadata(hmm_file):
+    path, model = hmm_file
+    loaded = load_model(path, expected_features=FEATURES)
+    assert loaded.kind == "gmmhmm" and loaded.feature_names == FEATURES and loaded.units == UNITS
+    assert loaded.training == {"n_sequences": 3}
+    for name in ("startprob_", "transmat_", "weights_", "means_", "covars_", "occupancy_"):
+        np.testing.assert_array_equal(getattr(loaded.model, name), getattr(model, name))
+    assert loaded.model.get_params() == model.get_params()
+    X, _ = model.sample(30, random_state=1)
+    assert loaded.model.score(X) == model.score(X)
+    # readable by plain numpy, without pickle
+    with np.load(path, allow_pickle=False) as npz:
+        np.testing.assert_array_equal(npz["transmat_"], model.transmat_)
+
+
+def _bad_cov(model):
+    cov = model.covars_.copy()
+    cov[1, 0] = np.diag([1.0, -1.0])
+    return cov
+
+
+CORRUPTIONS = {
+    "missing array": (dict(drop="transmat_.npy"), "transmat_: missing"),
+    "missing metadata": (dict(drop="metadata.json"), "metadata.json: missing"),
+    "bad json": (dict(replace={"metadata.json": b"{not json"}), "metadata.json: invalid JSON"),
+    "format version": (dict(metadata={"format_version": 99}), "format_version: unsupported 99"),
+    "unknown kind": (dict(metadata={"kind": "svm"}), "kind: unknown 'svm'"),
+    "no feature names": (dict(metadata={"feature_names": []}), "feature_names: must be a non-empty"),
+    "nan mean": (dict(replace={"means_.npy": np.full((4, 2, 2), np.nan)}), "means_: contains NaN"),
+    "wrong shape": (dict(replace={"means_.npy": np.zeros((4, 2, 3))}), "means_: expected shape (4, 2, 2)"),
+    "rows not stochastic": (dict(replace={"transmat_.npy": np.eye(4) * 0.5}), "transmat_: row [0] sums to 0.5"),
+    "negative prob": (dict(replace={"weights_.npy": np.tile([1.5, -0.5], (4, 1))}), "weights_: has negative"),
+    "bakis zero broken": (dict(replace={"transmat_.npy": np.full((4, 4), 0.25)}), "transmat_: non-zero entries outside the bakis"),
+    "object array": (dict(replace={"startprob_.npy": np.array([None, 1], dtype=object)}), "startprob_: unreadable array"),
+    "hyper mismatch": (dict(metadata={"hyperparameters": {"n_components": 5, "topology": "bakis"}}), "hyperparameters.n_components: says 5"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(CORRUPTIONS))
+def test_corrupted_file_is_rejected_with_file_and_field(hmm_file, case):
+    path, _ = hmm_file
+    change, message = CORRUPTIONS[case]
+    rewrite(path, **change)
+    with pytest.raises(ModelFileError) as info:
+        load_model(path)
+    assert str(path) in str(info.value)
+    assert message in str(info.value)
+
+
+def test_non_positive_definite_covariance_rejected(hmm_file):
+    path, model = hmm_file
+    rewrite(path, replace={"covars_.npy": _bad_cov(model)})
+    with pytest.raises(ModelFileError, match=r"covars_: covariance \[1, 0\] is not positive definite"):
+        load_model(path)
+
+
+def test_truncated_and_missing_files(hmm_file, tmp_path):
+    path, _ = hmm_file
+    data = path.read_bytes()
+    path.write_bytes(data[: len(data) // 2])
+    with pytest.raises(ModelFileError, match="not a model file"):
+        load_model(path)
+    with pytest.raises(ModelFileError, match="file not found"):
+        load_model(tmp_path / "nope.npz")
+
+
+def test_feature_mismatch_names_both_lists(hmm_file):
+    path, _ = hmm_file
+    with pytest.raises(ModelFileError, match=r"feature_names: model expects \['theta_s', 'theta_s_dot'\], consumer provides \['theta_p', 'theta_p_dot'\]"):
+        load_model(path, expected_features=["theta_p", "theta_p_dot"])
