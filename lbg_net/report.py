@@ -185,9 +185,13 @@ def _fmt(v: float, digits: int) -> str:
     return "nan" if not math.isfinite(v) else f"{v:.{digits}f}"
 
 
-def format_table(summaries: Sequence[MetricSummary], digits: int = 2,
+def format_table(summaries: Sequence[MetricSummary], digits: int | Mapping[str, int] = 2,
                  title: str | None = None) -> str:
-    """Plain-text table like Tables 1, 6 and 7: Mean +- SE per mode, F(df1,df2), p, pairs."""
+    """Plain-text table like Tables 1, 6 and 7: Mean +- SE per mode, F(df1,df2), p, pairs.
+
+    ``digits`` is one number of decimals or one per metric (default 2).
+    Significant pairs are written ``A vs B``.
+    """
     if not summaries:
         return ""
     mode_names = [m.mode for m in summaries[0].modes]
@@ -195,14 +199,15 @@ def format_table(summaries: Sequence[MetricSummary], digits: int = 2,
                                                                   "significant pairs"]
     body = []
     for s in summaries:
+        nd = digits.get(s.metric, 2) if isinstance(digits, Mapping) else digits
         cells = [s.metric]
-        cells += [f"{_fmt(m.mean, digits)}±{_fmt(m.se, digits)}" for m in s.modes]
+        cells += [f"{_fmt(m.mean, nd)}±{_fmt(m.se, nd)}" for m in s.modes]
         if s.anova is None:
             cells += ["n/a", "n/a"]
         else:
             a = s.anova
             cells += [f"F({a.df_effect},{a.df_error}) = {_fmt(a.f, 2)}", format_p(a.p).lstrip("= ")]
-        sig = ", ".join(f"{p.a}-{p.b}" for p in s.significant_pairs) or "none"
+        sig = ", ".join(f"{p.a} vs {p.b}" for p in s.significant_pairs) or "none"
         cells.append(sig if not s.note else f"{sig} ({s.note})")
         body.append(cells)
     widths = [max(len(r[i]) for r in [header] + body) for i in range(len(header))]
@@ -251,13 +256,16 @@ def bar_chart(summary: MetricSummary, path: str | Path, ylabel: str | None = Non
     if summary.anova is not None:
         ax.set_title(summary.anova.format(), fontsize=9)
     top = float(np.nanmax(np.abs(means) + ses)) if np.any(np.isfinite(means)) else 1.0
-    step = 0.08 * (top if top > 0 else 1.0)
+    step = 0.12 * (top if top > 0 else 1.0)
     index = {n: i for i, n in enumerate(names)}
-    for level, pair in enumerate(summary.significant_pairs, start=1):
+    sig = summary.significant_pairs
+    for level, pair in enumerate(sig, start=1):
         i, j = index[pair.a], index[pair.b]
         y = top + level * step
-        ax.plot([i, i, j, j], [y - step * 0.3, y, y, y - step * 0.3], color="k", lw=0.8)
+        ax.plot([i, i, j, j], [y - step * 0.2, y, y, y - step * 0.2], color="k", lw=0.8)
         ax.text((i + j) / 2, y, "*", ha="center", va="bottom")
+    if sig:
+        ax.set_ylim(top=top + (len(sig) + 0.8) * step)
     fig.tight_layout()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -276,12 +284,12 @@ def save_bar_charts(summaries: Sequence[MetricSummary], directory: str | Path,
 def write_report(records: Records, metrics: Sequence[str], out_dir: str | Path,
                  modes: Sequence[str] | None = None, design: Design | str = Design.REPEATED,
                  posthoc: PostHoc | str = PostHoc.BONFERRONI, alpha: float = 0.05,
-                 title: str | None = None) -> str:
+                 title: str | None = None, digits: int | Mapping[str, int] = 2) -> str:
     """Summarise, write ``trials.csv``, ``table.txt`` and one chart per metric; return the table."""
     out_dir = Path(out_dir)
     summaries = summarize(records, metrics, modes, design, posthoc, alpha)
     write_csv(records, out_dir / "trials.csv")
-    table = format_table(summaries, title=title)
+    table = format_table(summaries, digits=digits, title=title)
     (out_dir / "table.txt").write_text(table)
     save_bar_charts(summaries, out_dir)
     return table

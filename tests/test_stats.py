@@ -180,9 +180,11 @@ def test_table_text_has_every_mode_and_the_f_test():
     assert all(f"Mean±SE {m}" in lines[1] for m in MODES)
     a = summaries[0].anova
     assert f"F(2,18) = {a.f:.2f}" in text and "< 0.001" in text
-    assert "NG-MG-VIC" in text
+    assert "NG vs MG-VIC" in text
     m = summaries[0].modes[0]
     assert f"{m.mean:.2f}±{m.se:.2f}" in text
+    m = summaries[1].modes[2]
+    assert f"{m.mean:.4f}±{m.se:.4f}" in format_table(summaries, digits={"noise": 4})
 
 
 def test_too_few_subjects_is_reported_not_raised():
