@@ -88,6 +88,23 @@ def test_greenhouse_geisser_bounds_and_spherical_case():
     assert 0.5 <= r.epsilon_gg <= 1.0 and r.p_gg >= r.p
 
 
+def test_greenhouse_geisser_matches_orthonormal_contrast_form():
+    # Box's epsilon from the eigenvalues of the covariance of orthonormal contrasts:
+    # eps = (sum lambda)^2 / ((k-1) sum lambda^2) -- a different route to the same number.
+    rng = np.random.default_rng(6)
+    y = rng.normal(size=(15, 4)) * np.array([1.0, 2.0, 0.5, 3.0])
+    k = y.shape[1]
+    helmert = np.zeros((k, k - 1))
+    for c in range(1, k):
+        helmert[:c, c - 1] = 1.0
+        helmert[c, c - 1] = -c
+        helmert[:, c - 1] /= np.linalg.norm(helmert[:, c - 1])
+    lam = np.linalg.eigvalsh(helmert.T @ np.cov(y, rowvar=False) @ helmert)
+    expected = lam.sum() ** 2 / ((k - 1) * (lam**2).sum())
+    assert greenhouse_geisser_epsilon(y) == pytest.approx(expected)
+    assert expected < 0.9  # unequal variances: clearly non-spherical
+
+
 def test_bonferroni_paired_t_against_scipy():
     rng = np.random.default_rng(4)
     y = rng.normal(size=(16, 3)) + np.array([0.0, 0.2, 1.5])
