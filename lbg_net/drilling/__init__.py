@@ -33,6 +33,7 @@ from lbg_net.drilling.volume import (
     model_to_voxel,
     voxel_to_model,
 )
+from lbg_net.drilling.xray import Radiograph, radiograph, standard_views
 
 __all__ = [
     "THESIS_NECROSIS_THRESHOLDS",
@@ -51,6 +52,7 @@ __all__ = [
     "NecrosisEvent",
     "NecrosisMonitor",
     "NecrosisThreshold",
+    "Radiograph",
     "SegmentationParams",
     "ThermalParams",
     "VoxelContact",
@@ -61,8 +63,10 @@ __all__ = [
     "load_ct_slices",
     "load_volume",
     "make_femur_phantom",
+    "radiograph",
     "model_to_voxel",
     "segment_bone",
     "segment_volume",
+    "standard_views",
     "voxel_to_model",
 ]
