@@ -1,0 +1,116 @@
+"""The haptic stylus device role: one interface for a 3-DoF force-feedback stylus
+(Phantom Omni / Geomagic Touch), whatever the backend (simulation, OpenHaptics).
+
+Frame and units: the device frame of the thesis (ch. 2): x right, y up, z out of
+the screen towards the user; positions in m, velocities in m/s, forces in N.
+
+Two kinds of driver:
+
+* ordinary drivers (the simulation): the service's 1 kHz loop calls
+  :meth:`StylusDevice.servo` (read, render, write) and :meth:`StylusDevice.step`;
+* self-servoing drivers (``self_servo = True``, OpenHaptics): the device's own
+  scheduler runs :meth:`StylusDevice.servo` at its rate; the service only swaps in
+  new commands (:meth:`StylusDevice.set_command`) and reads the latest state.
+
+Either way the impedance is rendered by the same :class:`StylusRenderer`, and every
+force goes through :meth:`StylusDevice.write_force`, which clamps it at the device.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+from typing import ClassVar
+
+import numpy as np
+
+from lbg_net.control.limits import PHANTOM_OMNI, StylusLimits
+from lbg_net.control.stylus_render import StylusRenderer
+from lbg_net.messages import StylusImpedanceCommand
+
+#: ``fault`` bits of a :class:`StylusSample`
+FAULT_DEVICE = 1 << 0        # the driver reported a device error (see the driver's detail)
+FAULT_FORCE = 1 << 1         # the driver reported a force error (max force / impulse / velocity)
+FAULT_STALE = 1 << 2         # the device's servo loop stopped updating the state
+
+
+@dataclass(frozen=True)
+class StylusSample:
+    """One reading of the tool tip.
+
+    Attributes
+    ----------
+    position_m : ndarray (3,), m
+    velocity_m_s : ndarray (3,), m/s
+    buttons : int, bit field (bit 0 = first button)
+    fault : int, 0 when healthy (``FAULT_*`` bits)
+    stamp_s : float, monotonic time of the reading (0 if the driver does not know)
+    """
+
+    position_m: np.ndarray
+    velocity_m_s: np.ndarray
+    buttons: int = 0
+    fault: int = 0
+    stamp_s: float = 0.0
+
+
+ZERO3 = np.zeros(3)
+ZERO3.setflags(write=False)
+
+
+class StylusDevice(ABC):
+    """Base class of stylus drivers. ``Params`` is the driver's typed config.
+
+    Forces sent through :meth:`write_force` are clamped here, at the device: the
+    vector is scaled to at most ``limits.force_peak`` keeping its direction; a
+    vector with any NaN/inf component becomes zero."""
+
+    Params: ClassVar[type]
+    servo_rate_hz: float = 1000.0
+    #: the device's own scheduler runs :meth:`servo` (the service must not)
+    self_servo: ClassVar[bool] = False
+    limits: StylusLimits = PHANTOM_OMNI
+
+    def init_rendering(self, fade_s: float = 0.02) -> None:
+        """Create the renderer; drivers call this in ``__init__`` once ``limits`` is known
+        (and again if they learn the real limits from the hardware)."""
+        self.renderer = StylusRenderer(self.limits, fade_s)
+        self.last_force_n = ZERO3
+
+    def open(self) -> None:
+        """Acquire the hardware (no-op for simulations)."""
+
+    def close(self) -> None:
+        """Drop the command, zero the force and release the hardware. Safe to call twice."""
+        self.renderer.clear()
+        self.write_force(ZERO3)
+
+    @abstractmethod
+    def read(self) -> StylusSample:
+        """Latest tool-tip state."""
+
+    def write_force(self, force_n: np.ndarray) -> np.ndarray:
+        """Command a force (N, shape (3,)), clamped to the device limits; returns what was sent."""
+        f = self.limits.clamp_force(np.asarray(force_n, dtype=float).reshape(3))
+        self._write_force(f)
+        self.last_force_n = f
+        return f
+
+    @abstractmethod
+    def _write_force(self, force_n: np.ndarray) -> None:
+        """Send an already-clamped force (3,) to the hardware."""
+
+    def step(self, dt: float) -> None:
+        """Advance by ``dt`` seconds: simulations integrate here; hardware does nothing."""
+
+    # -- rendering -------------------------------------------------------------
+    def set_command(self, cmd: StylusImpedanceCommand, received_s: float) -> None:
+        """Swap in a new impedance command (any thread); raises ValueError if malformed."""
+        self.renderer.set_command(cmd, received_s)
+
+    def servo(self, now: float) -> tuple[StylusSample, np.ndarray]:
+        """One servo cycle: read, render the latest command, write the clamped force.
+        Returns the sample read and the force sent (N, (3,))."""
+        s = self.read()
+        f = self.renderer.force(s.position_m, s.velocity_m_s, now)
+        return s, self.write_force(f)

@@ -1,0 +1,125 @@
+"""Local path-guidance rendering for a haptic stylus, at the device's servo rate.
+
+Renders the latest :class:`~lbg_net.messages.StylusImpedanceCommand` (eq. 9/16 plus
+a damping term):
+
+    f = -K (x - x_d) - B ẋ,    x_d = closest point of the command's polyline to x,
+
+then scales ``f`` to at most ``min(force_limit, device peak force)`` keeping its
+direction. K and B are clipped to the device's ``k_max`` / ``b_max``.
+
+The closest point is :meth:`lbg_net.control.paths.Polyline.closest` (vectorised
+over the segments; about 20 µs for a 32-point path, 2 % of a 1 kHz cycle).
+
+Fade-out is the one every device uses (:class:`lbg_net.control.render.ImpedanceRenderer`):
+a command is valid for ``valid_until_s - stamp_s`` after it was received, then the
+force ramps to zero over ``fade_s``. The renderer composes an ImpedanceRenderer as
+the command's fade clock rather than re-implementing it.
+
+Threading: :meth:`StylusRenderer.set_command` may run on the bus thread while
+:meth:`StylusRenderer.force` runs in the servo loop; the whole command state is one
+immutable object swapped in a single assignment, so the loop never sees half of it.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from lbg_net.control.limits import PHANTOM_OMNI, StylusLimits, clamp_force_vector
+from lbg_net.control.paths import Polyline
+from lbg_net.control.render import AxisLimits, ImpedanceRenderer
+from lbg_net.messages import ImpedanceCommand, StylusImpedanceCommand
+
+_NO_LIMITS = AxisLimits(0.0, 0.0, 0.0)  # the fade clock renders nothing itself
+
+
+def path_points(cmd: StylusImpedanceCommand) -> np.ndarray:
+    """The command's polyline as an (n, 3) array; ValueError if it is empty, not a
+    multiple of 3 long, or not finite."""
+    flat = np.asarray(cmd.path_m, dtype=float)
+    if flat.size == 0 or flat.size % 3:
+        raise ValueError(f"path_m must hold n >= 1 points of 3 coordinates (got {flat.size} numbers)")
+    if not np.all(np.isfinite(flat)):
+        raise ValueError("path_m must be finite")
+    return flat.reshape(-1, 3)
+
+
+@dataclass(frozen=True)
+class _Active:
+    path: Polyline
+    stiffness: float      # N/m, after the device limit
+    damping: float        # N·s/m, after the device limit
+    force_limit: float    # N, min(command, device peak)
+    clock: ImpedanceRenderer
+
+
+class StylusRenderer:
+    """Renders the latest stylus impedance command for one device.
+
+    Parameters
+    ----------
+    limits : StylusLimits, the device's limits (default Phantom Omni: 222 N/m, 3.3 N)
+    fade_s : float, s, ramp to zero after a command expires
+    """
+
+    def __init__(self, limits: StylusLimits = PHANTOM_OMNI, fade_s: float = 0.02):
+        self.limits = limits
+        self.fade_s = fade_s
+        self._active: _Active | None = None
+        #: x_d of the last :meth:`force` call (NaN when nothing was rendered)
+        self.last_target = np.full(3, np.nan)
+        self.last_force = np.zeros(3)
+
+    def set_command(self, cmd: StylusImpedanceCommand, received_s: float) -> None:
+        """Swap in ``cmd`` (received at local monotonic time ``received_s``).
+
+        Raises ValueError for a malformed path; the previous command then stays."""
+        path = Polyline(path_points(cmd))
+        lim = self.limits
+        clock = ImpedanceRenderer(_NO_LIMITS, self.fade_s)
+        clock.set_command(ImpedanceCommand(seq=cmd.seq, stamp_s=cmd.stamp_s, axis="stylus",
+                                           stiffness=0.0, damping=0.0, setpoint_rad=0.0,
+                                           setpoint_rate_rad_s=0.0, force_limit=0.0,
+                                           valid_until_s=cmd.valid_until_s), received_s)
+        self._active = _Active(
+            path=path,
+            stiffness=lim.clamp_stiffness(cmd.stiffness),
+            damping=lim.clamp_damping(cmd.damping),
+            force_limit=min(max(cmd.force_limit, 0.0), lim.force_peak),
+            clock=clock,
+        )
+
+    def clear(self) -> None:
+        """Forget the command: zero force until the next one."""
+        self._active = None
+
+    @property
+    def has_command(self) -> bool:
+        return self._active is not None
+
+    def fade_gain(self, now: float) -> float:
+        active = self._active
+        return 0.0 if active is None else active.clock.fade_gain(now)
+
+    def force(self, x: np.ndarray, v: np.ndarray, now: float) -> np.ndarray:
+        """Guidance force (N, (3,)) at tool position ``x`` (m) and velocity ``v`` (m/s).
+
+        Zero without a valid command, after the fade, or for a non-finite ``x``/``v``;
+        never NaN."""
+        active = self._active
+        gain = 0.0 if active is None else active.clock.fade_gain(now)
+        x = np.asarray(x, dtype=float)
+        v = np.asarray(v, dtype=float)
+        # one scalar check for NaN/inf in either (a sum is non-finite if any term is)
+        if gain == 0.0 or not math.isfinite(float(x.sum() + v.sum())):
+            self.last_target = np.full(3, np.nan)
+            self.last_force = np.zeros(3)
+            return self.last_force
+        target = active.path.closest(x).point
+        raw = -active.stiffness * (x - target) - active.damping * v
+        self.last_target = target
+        self.last_force = clamp_force_vector(gain * raw, active.force_limit)
+        return self.last_force
