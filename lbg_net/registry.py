@@ -71,5 +71,6 @@ SERVICES = LazyRegistry(
         "recorder": "lbg_net.services.recorder:RecorderService",
         "viewer": "lbg_net.services.viewer:ViewerService",
         "echo": "lbg_net.services.echo:EchoService",
+        "sim_robot": "lbg_net.services.sim_robot:SimRobotService",
     },
 )

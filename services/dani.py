@@ -8,6 +8,7 @@ A link that returns nothing fresh is a fault, with zero output, until it recover
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 from lbg_net.devices.dani.physics import body_velocity, wheel_speeds
@@ -56,18 +57,21 @@ class DaniService(Service):
         return v, w, ""
 
     def step(self, now: float) -> None:
+        fb = self.device.poll(now)
+        if fb is None:
+            # zero output while the link is lost, so a robot that comes back does not
+            # start on a command issued while nobody could see it
+            self.device.send_wheel_speeds(0.0, 0.0)
+            self.set_fault("robot link silent")
+            return
+        if self.state == "fault":
+            self.clear_fault()
         v, w, reason = self._command(now)
         left, right = wheel_speeds(self.device.kinematics, v, w)
         if reason and reason != self.stop_reason:
             self.log.info("stopping robot: %s", reason)
         self.stop_reason = reason
         self.device.send_wheel_speeds(left, right)
-        fb = self.device.poll(now)
-        if fb is None:
-            self.set_fault("robot link silent")
-            return
-        if self.state == "fault":
-            self.clear_fault()
         lin, ang = body_velocity(self.device.kinematics, fb.wheel_left_rad_s, fb.wheel_right_rad_s)
         seq = self.next_seq()
         self.state_pub.put(RobotState(
@@ -83,6 +87,14 @@ class DaniService(Service):
 
     def health_detail(self) -> str:
         return self.fault_detail or self.stop_reason
+
+    def health(self):
+        # datagrams the robot link dropped (UDP driver) count with the bus rejects
+        h = super().health()
+        link = getattr(self.device, "rejects", None)
+        if not link:
+            return h
+        return dataclasses.replace(h, rejected={**h.rejected, **{f"robot_link:{k}": n for k, n in link.items()}})
 
     def safe_stop(self) -> None:
         self.device.close()
