@@ -136,7 +136,7 @@ def make_femur_phantom(
     geometry : FemurGeometry actually used
     """
     geometry = geometry or FemurGeometry()
-    shape = tuple(int(round(s / spacing)) for s in geometry.size)
+    shape = tuple(round(s / spacing) for s in geometry.size)
     axes = [(np.arange(n) + 0.5) * spacing for n in shape]
     grid = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1)
     labels = geometry.labels_at(grid)

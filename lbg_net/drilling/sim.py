@@ -291,7 +291,8 @@ def _check_path(planned_path, volume: BoneVolume) -> Polyline | None:
         i = int(np.flatnonzero(outside)[0])
         lo, hi = volume.origin, volume.origin + volume.extent
         raise DrillingInputError(
-            f"vertex {i} {pts[i].tolist()} lies outside the volume box {lo.tolist()}..{hi.tolist()}",
+            f"vertex {i} {pts[i].tolist()} lies outside the volume box "
+            f"{lo.tolist()}..{hi.tolist()}",
             key="planned_path",
         )
     return Polyline(pts)

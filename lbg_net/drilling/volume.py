@@ -210,7 +210,9 @@ def validate_labels(labels, shape: tuple[int, ...]) -> np.ndarray:
     return np.ascontiguousarray(arr, dtype=np.uint8)
 
 
-def load_volume(path: str | os.PathLike, *, spacing=None, origin=None) -> tuple[np.ndarray, np.ndarray | None, np.ndarray, np.ndarray]:
+def load_volume(
+    path: str | os.PathLike, *, spacing=None, origin=None,
+) -> tuple[np.ndarray, np.ndarray | None, np.ndarray, np.ndarray]:
     """Read a density volume from ``.npy`` or ``.npz``.
 
     ``.npz`` keys: ``density`` (required), ``labels``, ``spacing``, ``origin``
@@ -240,9 +242,9 @@ def load_volume(path: str | os.PathLike, *, spacing=None, origin=None) -> tuple[
                         f"missing array (has {sorted(data.files)})", file=str(p), key="density"
                     )
                 density = data["density"]
-                labels = data["labels"] if "labels" in data else None
-                file_spacing = data["spacing"] if "spacing" in data else None
-                file_origin = data["origin"] if "origin" in data else None
+                labels = data.get("labels", None)
+                file_spacing = data.get("spacing", None)
+                file_origin = data.get("origin", None)
         else:
             raise DrillingInputError(f"expected .npy or .npz (got {p.suffix!r})", file=str(p))
     except (ValueError, OSError) as exc:
@@ -303,7 +305,7 @@ def load_ct_slices(
             raise DrillingInputError("image slices carry no spacing: pass spacing=", key="spacing")
         file_spacing = None
     else:
-        slices, file_spacing = _read_dicom_slices(files)
+        files, slices, file_spacing = _read_dicom_slices(files)  # files now in z order
     shape0 = slices[0].shape
     for f, s in zip(files, slices):
         if s.shape != shape0:
@@ -351,7 +353,9 @@ def _read_image_slice(path: Path) -> np.ndarray:
     return img
 
 
-def _read_dicom_slices(files: list[Path]) -> tuple[list[np.ndarray], np.ndarray | None]:
+def _read_dicom_slices(
+    files: list[Path],
+) -> tuple[list[Path], list[np.ndarray], np.ndarray | None]:
     try:
         import pydicom
     except ImportError as exc:
@@ -393,4 +397,4 @@ def _read_dicom_slices(files: list[Path]) -> tuple[list[np.ndarray], np.ndarray 
             step = float(getattr(first, "SliceThickness", 0.0))
         if step > 0:
             spacing = np.array([row, col, step]) * 1e-3  # DICOM lengths are mm
-    return slices, spacing
+    return [f for f, _ in datasets], slices, spacing

@@ -173,7 +173,7 @@ def _euler_view(volume: BoneVolume, euler, seq: str, pixel_size: float | None):
     if not (math.isfinite(step) and step > 0):
         raise DrillingInputError(f"must be > 0 (got {pixel_size!r})", key="pixel_size")
     diameter = float(np.linalg.norm(volume.extent))
-    n = int(math.ceil(diameter / step))
+    n = math.ceil(diameter / step)
     if n**2 > 16_000_000:
         raise DrillingInputError(f"image of {n}x{n} pixels is too large: raise pixel_size",
                                  key="pixel_size")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -31,7 +32,7 @@ def slab(density: float, layer: Layer = Layer.CORTICAL, n: int = N) -> BoneVolum
     """A flat bone surface: material below z = SURFACE_Z, empty above."""
     d = np.zeros((n, n, n), np.float64)
     lab = np.zeros((n, n, n), np.uint8)
-    k = int(round(SURFACE_Z / SPACING))
+    k = round(SURFACE_Z / SPACING)
     d[:, :, :k] = density
     lab[:, :, :k] = layer
     return BoneVolume(d, lab, SPACING)
@@ -67,7 +68,7 @@ def test_force_increases_with_density_and_is_zero_when_empty():
     forces = [np.linalg.norm(VoxelContact(slab(rho), R, mats).probe(tip).force)
               for rho in (0.0, 200.0, 600.0, 1200.0, 1850.0)]
     assert forces[0] == 0.0
-    assert all(b > a for a, b in zip(forces, forces[1:]))
+    assert all(b > a for a, b in itertools.pairwise(forces))
 
 
 def test_cortical_more_than_ten_times_stiffer_than_cancellous():
@@ -250,11 +251,11 @@ def test_drilling_heats_bone_only_in_contact():
 @pytest.mark.parametrize(
     "kwargs, key",
     [
-        (dict(tool_position=[np.nan, 0, 0], dt=1e-3, drill_speed=1.0), "tool_position"),
-        (dict(tool_position=[0, 0], dt=1e-3, drill_speed=1.0), "tool_position"),
-        (dict(tool_position=[0, 0, 0], dt=0.0, drill_speed=1.0), "dt"),
-        (dict(tool_position=[0, 0, 0], dt=1e-3, drill_speed=-1.0), "drill_speed"),
-        (dict(tool_position=[0, 0, 0], dt=1e-3, drill_speed=1.0, guidance_gain=10.0),
+        ({"tool_position": [np.nan, 0, 0], "dt": 1e-3, "drill_speed": 1.0}, "tool_position"),
+        ({"tool_position": [0, 0], "dt": 1e-3, "drill_speed": 1.0}, "tool_position"),
+        ({"tool_position": [0, 0, 0], "dt": 0.0, "drill_speed": 1.0}, "dt"),
+        ({"tool_position": [0, 0, 0], "dt": 1e-3, "drill_speed": -1.0}, "drill_speed"),
+        ({"tool_position": [0, 0, 0], "dt": 1e-3, "drill_speed": 1.0, "guidance_gain": 10.0},
          "planned_path"),
     ],
 )
@@ -280,3 +281,15 @@ def test_bad_sim_setup():
         DrillingConfig(bit_radius_m=0.0)
     with pytest.raises(ValueError, match="force_limit_n"):
         DrillingConfig(force_limit_n=float("inf"))
+
+
+def test_probe_touches_only_the_bit_neighbourhood():
+    # O(r^3): the block read and written is bounded by the bit, not by the volume
+    for n in (32, 96):
+        vol = slab(1850.0, n=n)
+        contact = VoxelContact(vol, R, Materials())
+        c = contact.probe(tip_at_depth(0.7e-3))
+        bound = int(np.ceil(2 * (R + 0.5 * SPACING) / SPACING)) + 1
+        sizes = [s.stop - s.start for s in c.block]
+        assert all(0 < size <= bound for size in sizes)
+        assert c.weights.shape == tuple(sizes)

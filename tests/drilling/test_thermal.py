@@ -20,7 +20,7 @@ DT = 1e-3
 def _hold(monitor: NecrosisMonitor, temperature: float, seconds: float, t0: float = 0.0):
     """Feed a constant temperature for ``seconds``; returns {threshold_c: fire time}."""
     fired = {}
-    n = int(round(seconds / DT))
+    n = round(seconds / DT)
     for i in range(1, n + 1):
         for ev in monitor.update(temperature, DT, t0 + i * DT):
             fired[ev.threshold.temperature_c] = ev.time_s

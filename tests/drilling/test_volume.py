@@ -126,17 +126,69 @@ def test_image_slices_need_spacing(tmp_path):
         load_ct_slices(tmp_path)
 
 
-def test_dicom_without_pydicom_is_clear(tmp_path):
-    try:
-        import pydicom  # noqa: F401
-    except ImportError:
-        pass
-    else:
-        pytest.skip("pydicom installed; the missing-library path cannot be exercised")
+def test_dicom_without_pydicom_is_clear(tmp_path, monkeypatch):
+    import sys
+
+    monkeypatch.setitem(sys.modules, "pydicom", None)  # makes `import pydicom` fail
     f = tmp_path / "slice1.dcm"
     f.write_bytes(b"\0" * 256)
     with pytest.raises(DrillingInputError, match="pydicom"):
         load_ct_slices([f])
+
+
+def _write_ct_slice(path, pixels, z_mm, instance):
+    from pydicom.dataset import Dataset, FileMetaDataset
+    from pydicom.uid import CTImageStorage, ExplicitVRLittleEndian, generate_uid
+
+    meta = FileMetaDataset()
+    meta.MediaStorageSOPClassUID = CTImageStorage
+    meta.MediaStorageSOPInstanceUID = generate_uid()
+    meta.TransferSyntaxUID = ExplicitVRLittleEndian
+    ds = Dataset()
+    ds.file_meta = meta
+    ds.SOPClassUID = CTImageStorage
+    ds.SOPInstanceUID = meta.MediaStorageSOPInstanceUID
+    ds.Modality = "CT"
+    ds.Rows, ds.Columns = pixels.shape
+    ds.SamplesPerPixel = 1
+    ds.PhotometricInterpretation = "MONOCHROME2"
+    ds.BitsAllocated = ds.BitsStored = 16
+    ds.HighBit = 15
+    ds.PixelRepresentation = 1
+    ds.RescaleSlope = 2.0
+    ds.RescaleIntercept = -1024.0
+    ds.PixelSpacing = [0.6, 0.7]
+    ds.SliceThickness = 1.25
+    ds.ImagePositionPatient = [0.0, 0.0, z_mm]
+    ds.InstanceNumber = instance
+    ds.PixelData = pixels.astype("<i2").tobytes()
+    ds.save_as(path, enforce_file_format=True)
+
+
+def test_dicom_slices_sorted_rescaled_and_spaced(tmp_path):
+    pytest.importorskip("pydicom")
+    rng = np.random.default_rng(5)
+    raw = rng.integers(0, 1500, size=(3, 6, 5))
+    # written out of order: the stack must follow ImagePositionPatient z
+    for k in (2, 0, 1):
+        _write_ct_slice(tmp_path / f"img{(5 - k):03d}.dcm", raw[k], z_mm=10.0 + 1.25 * k,
+                        instance=k + 1)
+    volume, spacing = load_ct_slices(tmp_path)
+    assert volume.shape == (6, 5, 3)
+    for k in range(3):
+        assert np.array_equal(volume[:, :, k], raw[k] * 2.0 - 1024.0)  # Hounsfield units
+    assert np.allclose(spacing, [0.6e-3, 0.7e-3, 1.25e-3])
+
+
+def test_dicom_slices_of_mismatched_size(tmp_path):
+    pytest.importorskip("pydicom")
+    # name order differs from z order: the error must name the odd file, not its neighbour
+    _write_ct_slice(tmp_path / "a.dcm", np.zeros((6, 5)), 0.0, 1)
+    _write_ct_slice(tmp_path / "b.dcm", np.zeros((6, 4)), 2.0, 3)
+    _write_ct_slice(tmp_path / "c.dcm", np.zeros((6, 5)), 1.0, 2)
+    with pytest.raises(DrillingInputError) as err:
+        load_ct_slices(tmp_path)
+    assert err.value.file.endswith("b.dcm") and err.value.key == "slices"
 
 
 def test_segmentation_recovers_noisy_phantom_layers(noisy_phantom):
@@ -157,7 +209,7 @@ def test_threshold_alone_cannot_find_necrosis(noisy_phantom):
 
 
 def test_segment_volume_clears_background(noisy_phantom):
-    vol, geom, _ = noisy_phantom
+    vol, _geom, _ = noisy_phantom
     seg = segment_volume(vol.density, vol.spacing, SegmentationParams())
     assert np.all(seg.density[seg.labels == Layer.NONE] == 0)
     assert seg.total_mass() > 0

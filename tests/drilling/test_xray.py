@@ -6,9 +6,15 @@ import numpy as np
 import pytest
 from scipy import ndimage
 
-from lbg_net.drilling import BoneVolume, DrillingInputError, Layer, make_femur_phantom
+from lbg_net.drilling import (
+    BoneVolume,
+    DrillingInputError,
+    Layer,
+    make_femur_phantom,
+    radiograph,
+    standard_views,
+)
 from lbg_net.drilling.phantom import sphere_chord
-from lbg_net.drilling import radiograph, standard_views
 
 S = 0.5e-3
 
