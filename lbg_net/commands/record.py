@@ -1,0 +1,54 @@
+"""`lbg-net record [CONFIG] -o FILE`: run a recorder in this process until Ctrl-C
+(or ``--duration``). With CONFIG, its session, rig and ``recorder`` service params
+are used (command-line options override them)."""
+
+from __future__ import annotations
+
+
+def register(sub) -> None:
+    p = sub.add_parser("record", help="record bus traffic to an MCAP file")
+    p.add_argument("config", nargs="?", default=None, help="setup YAML (session, rig, recorder params)")
+    p.add_argument("-o", "--output", default=None, help="MCAP file (default: the recorder params' path)")
+    p.add_argument("--connect", nargs="+", default=None, metavar="ENDPOINT", help="Zenoh endpoint(s) to connect to")
+    p.add_argument("--keys", nargs="+", default=None, metavar="KEYEXPR", help="key expressions (default lbg/**)")
+    p.add_argument("--rig", default=None, help="rig name for the file name and manifest")
+    p.add_argument("--duration", type=float, default=None, help="stop after S seconds")
+    p.add_argument("--operator", default=None)
+    p.add_argument("--subject", default=None)
+    p.add_argument("--notes", default=None)
+    p.set_defaults(func=main)
+
+
+def main(args) -> int:
+    import dataclasses
+    import sys
+    from pathlib import Path
+
+    from lbg_net.config import build, load_setup
+    from lbg_net.errors import LbgError
+    from lbg_net.logsetup import setup_logging
+    from lbg_net.record.session import session_config
+    from lbg_net.services.recorder import RecorderParams, RecorderService
+    from lbg_net.transport import Bus
+
+    setup_logging()
+    try:
+        cfg, rig = session_config(args.config, args.connect)
+        params = RecorderParams()
+        if args.config:
+            setup = load_setup(args.config, check_services=False)
+            entry = next((e for e in setup.services.values() if e.kind == "recorder"), None)
+            if entry is not None:
+                params = build(RecorderParams, entry.params, file=args.config, key="services.recorder.params")
+            params = dataclasses.replace(params, setup_file=params.setup_file or Path(args.config))
+        overrides = {"path": Path(args.output) if args.output else None, "keys": tuple(args.keys or ()) or None,
+                     "operator": args.operator, "subject": args.subject, "notes": args.notes}
+        params = dataclasses.replace(params, **{k: v for k, v in overrides.items() if v is not None})
+        bus = Bus.open(cfg, args.rig or rig or "rig1")
+    except (LbgError, ValueError) as exc:
+        print(f"lbg-net record: {exc}", file=sys.stderr)
+        return 2
+    service = RecorderService("recorder", bus.rig, params, bus)
+    service.install_signal_handlers()
+    service.run(args.duration)
+    return 1 if service.fault_detail else 0

@@ -1,0 +1,146 @@
+"""MCAP channel schemas for lbg messages, and a cheap look at a payload's envelope.
+
+A channel's schema is a JSON Schema (``encoding "jsonschema"``) describing the
+msgpack array layout ``[schema, version, field_1, ..., field_n]`` of one message
+type, generated from its dataclass; the message encoding is ``"msgpack"``. The
+schema name is the message's ``SCHEMA`` and the JSON carries its ``version``, so
+a reader knows whether this build can still decode a recorded channel.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, fields
+from typing import get_type_hints
+
+import msgpack
+
+from lbg_net.errors import DecodeError
+from lbg_net.messages import MAX_PAYLOAD_BYTES, REGISTRY, Message
+
+SCHEMA_ENCODING = "jsonschema"
+MESSAGE_ENCODING = "msgpack"
+#: channels of payloads the recorder could not attribute to a known message type
+REJECTED_PREFIX = "@rejected/"
+
+_JSON_TYPES = {
+    float: {"type": "number"},
+    int: {"type": "integer"},
+    bool: {"type": "boolean"},
+    str: {"type": "string"},
+    tuple[float, ...]: {"type": "array", "items": {"type": "number"}},
+    tuple[str, ...]: {"type": "array", "items": {"type": "string"}},
+    dict[str, int]: {"type": "object", "additionalProperties": {"type": "integer"}},
+}
+
+
+def message_fields(cls: type[Message]) -> list[str]:
+    """Field names in wire order (after schema and version)."""
+    return [f.name for f in fields(cls)]
+
+
+def json_schema(cls: type[Message]) -> dict:
+    """JSON Schema of ``cls``'s msgpack array layout."""
+    hints = get_type_hints(cls)
+    items = [
+        {"title": "schema", "const": cls.SCHEMA},
+        {"title": "version", "const": cls.VERSION},
+    ]
+    for f in fields(cls):
+        spec = dict(_JSON_TYPES[hints[f.name]], title=f.name)
+        meta = f.metadata
+        if meta.get("lo") is not None:
+            spec["minimum"] = meta["lo"]
+        if meta.get("hi") is not None:
+            spec["maximum"] = meta["hi"]
+        if meta.get("n_max"):
+            spec["maxItems"] = meta["n_max"]
+        items.append(spec)
+    return {
+        "$schema": "https://json-schema.org/draft/2020-12/schema",
+        "title": cls.SCHEMA,
+        "description": " ".join((cls.__doc__ or "").split()),
+        "version": cls.VERSION,
+        "type": "array",
+        "prefixItems": items,
+        "items": False,
+    }
+
+
+def schema_bytes(cls: type[Message]) -> bytes:
+    return json.dumps(json_schema(cls), sort_keys=True).encode()
+
+
+@dataclass(frozen=True)
+class ChannelSchema:
+    """What a recorded schema record says: name, version and field names."""
+
+    name: str
+    version: int | None
+    fields: tuple[str, ...]
+
+    def known_class(self) -> type[Message] | None:
+        """The message class of this build with the same name and version, else None."""
+        cls = REGISTRY.get(self.name)
+        if cls is None or self.version != cls.VERSION:
+            return None
+        if tuple(message_fields(cls)) != self.fields:
+            return None
+        return cls
+
+    def why_unknown(self) -> str:
+        cls = REGISTRY.get(self.name)
+        if cls is None:
+            return f"schema {self.name!r} is unknown to this build"
+        if self.version != cls.VERSION:
+            return f"{self.name} version {self.version} recorded, this build knows version {cls.VERSION}"
+        return f"{self.name} fields changed since the recording ({', '.join(self.fields)})"
+
+
+def parse_schema(name: str, encoding: str, data: bytes) -> ChannelSchema:
+    """Read back a schema record written by :func:`schema_bytes` (tolerating others)."""
+    if encoding != SCHEMA_ENCODING:
+        return ChannelSchema(name, None, ())
+    try:
+        spec = json.loads(data)
+        items = spec["prefixItems"][2:]
+        return ChannelSchema(name, spec.get("version"), tuple(it["title"] for it in items))
+    except (ValueError, KeyError, TypeError):
+        return ChannelSchema(name, None, ())
+
+
+@dataclass(frozen=True)
+class Envelope:
+    schema: str
+    version: int
+    seq: int
+    stamp_s: float | None
+    cls: type[Message]
+
+
+def envelope(payload: bytes) -> Envelope:
+    """Schema, version and stamp of a payload without validating the body.
+
+    Raises :class:`DecodeError` (``size``, ``malformed``, ``schema``, ``version``)
+    when the payload is not an lbg message this build knows. Field ranges are not
+    checked: the recorder keeps what was on the bus, receivers of a replay
+    validate it as they would live."""
+    if len(payload) > MAX_PAYLOAD_BYTES:
+        raise DecodeError("size", f"{len(payload)} bytes > {MAX_PAYLOAD_BYTES}")
+    try:
+        body = msgpack.unpackb(payload, raw=False, use_list=False, strict_map_key=False)
+    except (ValueError, TypeError, msgpack.ExtraData, msgpack.FormatError,
+            msgpack.StackError, UnicodeDecodeError) as exc:
+        raise DecodeError("malformed", f"not msgpack: {exc}") from None
+    if not isinstance(body, tuple) or len(body) < 2 or not isinstance(body[0], str):
+        raise DecodeError("malformed", "expected [schema, version, fields...]")
+    cls = REGISTRY.get(body[0])
+    if cls is None:
+        raise DecodeError("schema", f"unknown schema {body[0]!r}")
+    if body[1] != cls.VERSION:
+        raise DecodeError("version", f"{body[0]} version {body[1]!r}, this build knows {cls.VERSION}")
+    if len(body) != len(fields(cls)) + 2:
+        raise DecodeError("malformed", f"{body[0]}: {len(body) - 2} fields, expected {len(fields(cls))}")
+    seq, stamp = body[2], body[3]  # [schema, version, seq, stamp_s, ...]
+    return Envelope(body[0], body[1], seq if type(seq) is int and seq >= 0 else 0,
+                    float(stamp) if type(stamp) in (int, float) else None, cls)

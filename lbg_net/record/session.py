@@ -1,0 +1,27 @@
+"""Which bus a command-line tool joins: a setup file's session (``--config``), an
+explicit endpoint (``--connect``), or the launcher's hub from the environment."""
+
+from __future__ import annotations
+
+import dataclasses
+
+from lbg_net.config import SessionConfig, load_setup
+from lbg_net.errors import ConfigError
+from lbg_net.transport import hub_endpoints
+
+
+def session_config(config: str | None, connect: list[str] | None) -> tuple[SessionConfig, str | None]:
+    """(session config, rig or None). ``connect`` endpoints are added to the setup's
+    own; with neither a setup nor an endpoint nor a hub there is no bus to join."""
+    rig = None
+    if config:
+        setup = load_setup(config, check_services=False)
+        cfg, rig = setup.session, setup.rig
+    else:
+        cfg = SessionConfig(mode="peer", listen=("tcp/127.0.0.1:0",), multicast=False)
+    if connect:
+        cfg = dataclasses.replace(cfg, connect=tuple(cfg.connect) + tuple(connect))
+    if not config and not connect and not hub_endpoints():
+        raise ConfigError("no bus to join: give --config SETUP.yaml or --connect ENDPOINT "
+                          "(e.g. tcp/127.0.0.1:7447)")
+    return cfg, rig

@@ -1,0 +1,100 @@
+"""Recorder service: every sample on ``lbg/**`` (or the configured keys) into an
+MCAP file, without ever slowing the bus.
+
+The Zenoh callback only enqueues the raw bytes (a raw subscription, not the typed
+:meth:`Bus.subscriber`, so nothing is decoded on Zenoh's thread and every
+message type is kept); a writer thread picks each payload's channel by its
+schema name and writes chunked, compressed MCAP (see :mod:`lbg_net.record`).
+Payloads that are not a known lbg message go to a ``@rejected/<key>`` channel
+and are counted, queue overflows are counted as ``recorder:dropped``; both show
+in health. SIGINT/SIGTERM finalise the file; a disk-full error stops recording,
+closes the file at its last flush and puts the service in ``fault``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable, ClassVar, Literal
+
+from lbg_net.record.manifest import SessionInfo, build_manifest
+from lbg_net.record.recorder import Recorder
+from lbg_net.record.writer import FileSink, WriterOptions
+from lbg_net.service import Service
+
+
+@dataclass(frozen=True)
+class RecorderParams:
+    """``path`` may contain ``{rig}`` and ``{time}`` (UTC, ``YYYYmmdd-HHMMSS``);
+    relative paths are relative to the setup file. ``keys`` are Zenoh key
+    expressions. ``setup_file`` is stored in the manifest, and the model files and
+    world it names are found there too."""
+
+    rate_hz: float = 10.0
+    path: Path = Path("recordings/{rig}-{time}.mcap")
+    keys: tuple[str, ...] = ("lbg/**",)
+    chunk_size: int = 512 * 1024
+    compression: Literal["zstd", "lz4", "none"] = "zstd"
+    flush_period_s: float = 0.5
+    fsync_period_s: float = 1.0
+    max_queue: int = 50_000
+    keep_rejected: bool = True
+    operator: str = ""
+    subject: str = ""
+    notes: str = ""
+    models: tuple[Path, ...] = ()
+    setup_file: Path | None = None
+    world: Path | None = None
+
+    def __post_init__(self) -> None:
+        if not self.keys:
+            raise ValueError("keys must name at least one key expression")
+        if self.max_queue < 1:
+            raise ValueError(f"max_queue must be >= 1 (got {self.max_queue})")
+        WriterOptions(self.chunk_size, self.compression, self.flush_period_s, self.fsync_period_s)
+
+
+def expand_path(template: Path, rig: str) -> Path:
+    stamp = time.strftime("%Y%m%d-%H%M%S", time.gmtime())
+    return Path(str(template).format(rig=rig, time=stamp))
+
+
+class RecorderService(Service):
+    KIND = "recorder"
+    Params = RecorderParams
+    SEGMENT = "recorder"
+    #: makes the MCAP file object; a subclass may swap it (tests inject a full disk)
+    open_sink: ClassVar[Callable[[Path], FileSink]] = FileSink
+
+    def setup(self) -> None:
+        p: RecorderParams = self.params
+        self.path = expand_path(p.path, self.rig)
+        info = SessionInfo(operator=p.operator, subject=p.subject, notes=p.notes, setup_file=p.setup_file,
+                           world=p.world, models=p.models)
+        manifest = build_manifest(info, rig=self.rig, keys=p.keys, params=dataclasses.asdict(p))
+        options = WriterOptions(p.chunk_size, p.compression, p.flush_period_s, p.fsync_period_s)
+        self.recorder = Recorder(self.path, manifest, options=options, max_queue=p.max_queue,
+                                 keep_rejected=p.keep_rejected, rejects=self.bus.rejects,
+                                 open_sink=type(self).open_sink)
+        self._subs = [self.bus.session.declare_subscriber(k, self.recorder.on_sample) for k in p.keys]
+        self.log.info("recording %s to %s", ", ".join(p.keys), self.path)
+
+    def step(self, now: float) -> None:
+        if self.recorder.fault:
+            self.set_fault(self.recorder.fault)
+
+    def health_detail(self) -> str:
+        s = self.recorder.stats()
+        counts = f"{s.written} written, {s.dropped} dropped, {s.rejected} rejected, {s.queued} queued"
+        return f"{self.fault_detail} ({counts})" if self.fault_detail else f"{self.path.name}: {counts}"
+
+    def safe_stop(self) -> None:
+        for sub in getattr(self, "_subs", ()):
+            sub.undeclare()
+        if hasattr(self, "recorder"):
+            self.recorder.stop()
+            s = self.recorder.stats()
+            self.log.info("closed %s: %d messages, %d dropped, %d rejected", self.path, s.written, s.dropped,
+                          s.rejected)
