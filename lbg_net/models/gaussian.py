@@ -92,3 +92,29 @@ def logsumexp(a: np.ndarray, axis: int) -> np.ndarray:
     with np.errstate(divide="ignore"):
         out = np.log(np.sum(np.exp(a - amax), axis=axis, keepdims=True)) + amax
     return np.squeeze(out, axis=axis)
+
+
+def quadratic_form_weights(means: np.ndarray, covars: np.ndarray, log_w: np.ndarray) -> np.ndarray:
+    """Rows w_g with log(w_g N_g(x)) = w_g · [vec(x xᵀ), x, 1], shape (G, D² + D + 1).
+
+    means (G, D), covars (G, D, D), log_w (G,) (−inf marks padding components).
+    log N = −½ (D log 2π + log|Σ| + xᵀPx − 2 μᵀPx + μᵀPμ), P = Σ⁻¹ = U Uᵀ.
+    One matrix-vector product then evaluates every component on a sample,
+    which is what the per-sample hot paths use. Expand around a centre close
+    to the data (pass means − centre, evaluate x − centre) to keep the terms small.
+    """
+    n_comp, D = means.shape
+    prec_chol, log_det = precision_cholesky(covars)
+    prec = prec_chol @ np.swapaxes(prec_chol, -1, -2)
+    p_mu = np.einsum("gij,gj->gi", prec, means)
+    with np.errstate(invalid="ignore"):
+        const = log_w - 0.5 * (D * LOG_2PI + log_det + np.einsum("gi,gi->g", means, p_mu))
+    quad = np.empty((n_comp, D * D + D + 1))
+    quad[:, : D * D] = -0.5 * prec.reshape(n_comp, D * D)
+    quad[:, D * D : -1] = p_mu
+    quad[:, -1] = const
+    # Padding components: a finite, very negative constant keeps the matvec NaN-free.
+    pad = ~np.isfinite(const)
+    quad[pad] = 0.0
+    quad[pad, -1] = -1e300
+    return quad

@@ -30,6 +30,7 @@ import numpy as np
 
 from lbg_net.errors import ModelFileError
 from lbg_net.models.hmm import GMMHMM
+from lbg_net.models.hmm_gmr import HMMGMR
 from lbg_net.models.topology import TOPOLOGIES, transition_mask
 
 FORMAT = "lbg_net.model"
@@ -170,6 +171,28 @@ def _decode_gmmhmm(reader: _Reader, hyper: dict, n_features: int, extra: dict) -
     return model
 
 
+# --------------------------------------------------------------- HMM-GMR codec
+def _encode_hmm_gmr(model: HMMGMR) -> tuple[dict, dict, dict]:
+    arrays, hyper, _ = _encode_gmmhmm(model.model)
+    extra = {
+        "theta_dims": model.theta_dims,
+        "theta_dot_dims": model.theta_dot_dims,
+        "weights": model.weights,
+        "start_prior": model.start_prior,
+    }
+    return arrays, hyper, extra
+
+
+def _decode_hmm_gmr(reader: _Reader, hyper: dict, n_features: int, extra: dict) -> HMMGMR:
+    hmm = _decode_gmmhmm(reader, hyper, n_features, {})
+    try:
+        return HMMGMR(hmm, extra["theta_dims"], extra["theta_dot_dims"], extra.get("weights", "joint"), extra.get("start_prior", "occupancy"))
+    except KeyError as exc:
+        raise reader.error(f"extra.{exc.args[0]}", "missing") from None
+    except (TypeError, ValueError, IndexError) as exc:
+        raise reader.error("extra", str(exc)) from None
+
+
 @dataclass(frozen=True)
 class _Codec:
     cls: type
@@ -180,6 +203,7 @@ class _Codec:
 def _codecs() -> dict[str, _Codec]:
     return {
         "gmmhmm": _Codec(GMMHMM, _encode_gmmhmm, _decode_gmmhmm),
+        "hmm_gmr": _Codec(HMMGMR, _encode_hmm_gmr, _decode_hmm_gmr),
     }
 
 

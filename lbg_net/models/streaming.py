@@ -52,6 +52,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from lbg_net.models.gaussian import quadratic_form_weights
 from lbg_net.models.hmm import GMMHMM
 
 START_PRIORS = ("occupancy", "forward", "model")
@@ -127,7 +128,7 @@ class StreamingScorer:
                 log_w[j, :k, :mm] = np.log(m.weights_)
         # Expanding the quadratic form around a common centre keeps its terms small.
         self._center = means.reshape(-1, D)[np.isfinite(log_w).reshape(-1)].mean(axis=0)
-        quad = _quadratic_form_weights(means.reshape(-1, D) - self._center, covars.reshape(-1, D, D), log_w.reshape(-1))
+        quad = quadratic_form_weights(means.reshape(-1, D) - self._center, covars.reshape(-1, D, D), log_w.reshape(-1))
         self._quad = quad.reshape(J, K * M, -1)
         self._shape = (J, K, M)
         self._ones = np.ones(K)
@@ -237,26 +238,3 @@ class StreamingScorer:
                 log_total += np.log(s)
                 a = a / s[:, None]
         return log_total
-
-
-def _quadratic_form_weights(means: np.ndarray, covars: np.ndarray, log_w: np.ndarray) -> np.ndarray:
-    """Rows w_g with log(w_g N_g(x)) = w_g · [vec(x xᵀ), x, 1].
-
-    means (G, D), covars (G, D, D), log_w (G,) (−inf for padding components).
-    log N = −½ (D log 2π + log|Σ| + xᵀPx − 2 μᵀPx + μᵀPμ), P = Σ⁻¹ = U Uᵀ.
-    """
-    from lbg_net.models.gaussian import LOG_2PI, precision_cholesky
-
-    n_comp, D = means.shape
-    prec_chol, log_det = precision_cholesky(covars)
-    prec = prec_chol @ np.swapaxes(prec_chol, -1, -2)
-    p_mu = np.einsum("gij,gj->gi", prec, means)
-    const = log_w - 0.5 * (D * LOG_2PI + log_det + np.einsum("gi,gi->g", means, p_mu))
-    quad = np.empty((n_comp, D * D + D + 1))
-    quad[:, : D * D] = -0.5 * prec.reshape(n_comp, D * D)
-    quad[:, D * D : -1] = p_mu
-    quad[:, -1] = const
-    # Padding components: a finite, very negative constant keeps the matvec NaN-free.
-    quad[~np.isfinite(const)] = 0.0
-    quad[~np.isfinite(const), -1] = -1e300
-    return quad

@@ -115,3 +115,19 @@ def test_feature_mismatch_names_both_lists(hmm_file):
     path, _ = hmm_file
     with pytest.raises(ModelFileError, match=r"feature_names: model expects \['theta_s', 'theta_s_dot'\], consumer provides \['theta_p', 'theta_p_dot'\]"):
         load_model(path, expected_features=["theta_p", "theta_p_dot"])
+
+
+def test_hmm_gmr_round_trip(tmp_path, random_model):
+    from lbg_net.models.hmm_gmr import HMMGMR
+
+    hmm = random_model(np.random.default_rng(3), 5, 1, 2, topology="bakis")
+    original = HMMGMR(hmm, [0], [1], weights="input", start_prior="model")
+    path = save_model(tmp_path / "gmr.npz", original, FEATURES, UNITS)
+    loaded = load_model(path, expected_features=FEATURES)
+    assert loaded.kind == "hmm_gmr"
+    assert (loaded.model.weights, loaded.model.start_prior) == ("input", "model")
+    for x in np.random.default_rng(4).normal(size=(10, 2)):
+        a = original.step(0, x[:1], x[1:])
+        b = loaded.model.step(0, x[:1], x[1:])
+        np.testing.assert_array_equal(a[0], b[0])
+        np.testing.assert_array_equal(a[1], b[1])

@@ -1,0 +1,151 @@
+"""HMM-GMR (thesis eq. 19-22): reference position and velocity from a skill HMM.
+
+Each state i of a single-Gaussian HMM holds a joint Gaussian over (θ, θ̇)
+(eq. 19). The GMR weights are the normalised forward variable
+h_i = α_{i,t} / Σ_k α_{k,t} (eq. 20), updated one sample at a time. With the
+symbols of eq. 21-22 corrected (EQUATIONS.md):
+
+    θ̂  = Σ_i h_i [μ_i^θ  + Σ_i^{θθ̇} (Σ_i^{θ̇})⁻¹ (θ̇ − μ_i^{θ̇})]
+    θ̂̇ = Σ_i h_i [μ_i^{θ̇} + Σ_i^{θ̇θ} (Σ_i^θ)⁻¹ (θ − μ_i^θ)]
+
+Which observation drives the forward variable (``weights``):
+
+- ``"joint"`` (default): one forward variable on the joint density
+  N(θ, θ̇) — the HMM's own forward variable for o_t = (θ, θ̇), as eq. 20
+  writes h_i(o_t) — shared by both outputs. On time-warped demonstrations
+  this tracks the phase far better than ``"input"``.
+- ``"input"``: each output has its own forward variable whose
+  emissions are the marginal density of that output's *input* — N(θ̇) for θ̂,
+  N(θ) for θ̂̇. This is GMR's own weighting with the HMM's temporal
+  information added; with an uninformative transition matrix (A_ij = π_j) it
+  reduces exactly to plain GMR (the ``gmr`` package's ``GMM.predict``).
+
+A stream starts mid-motion, so the forward variable starts from the state
+occupancy by default (``start_prior="occupancy"``, as the streaming scorer),
+or from π (``"model"``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Hashable, Sequence
+
+import numpy as np
+
+from lbg_net.models.gaussian import quadratic_form_weights
+from lbg_net.models.hmm import GMMHMM
+
+WEIGHTS = ("joint", "input")
+
+
+class HMMGMR:
+    """Per-stream HMM-GMR on top of a fitted single-Gaussian GMMHMM.
+
+    model : GMMHMM with n_mix == 1 over features that include θ and θ̇.
+    theta_dims, theta_dot_dims : feature indices of θ and θ̇ (same length).
+    """
+
+    def __init__(
+        self,
+        model: GMMHMM,
+        theta_dims: Sequence[int],
+        theta_dot_dims: Sequence[int],
+        weights: str = "joint",
+        start_prior: str = "occupancy",
+    ):
+        if model.weights_.shape[1] != 1:
+            raise ValueError(f"HMM-GMR needs one Gaussian per state (n_mix=1), got n_mix={model.weights_.shape[1]}")
+        if weights not in WEIGHTS:
+            raise ValueError(f"weights must be one of {WEIGHTS}, got {weights!r}")
+        if start_prior not in ("occupancy", "model"):
+            raise ValueError(f"start_prior must be 'occupancy' or 'model', got {start_prior!r}")
+        self.theta_dims = [int(i) for i in theta_dims]
+        self.theta_dot_dims = [int(i) for i in theta_dot_dims]
+        if not self.theta_dims or not self.theta_dot_dims or set(self.theta_dims) & set(self.theta_dot_dims):
+            raise ValueError("theta_dims and theta_dot_dims must be non-empty and disjoint")
+        self.model = model
+        self.weights = weights
+        self.start_prior = start_prior
+        self._build()
+        self._alpha: dict[Hashable, np.ndarray] = {}
+
+    def _build(self) -> None:
+        m = self.model
+        mu, cov = m.means_[:, 0], m.covars_[:, 0]
+        p, v = np.array(self.theta_dims), np.array(self.theta_dot_dims)
+        self._transmat = m.transmat_
+        self._prior = m.start_occupancy() if self.start_prior == "occupancy" else m.startprob_
+        K, dp, dv = mu.shape[0], len(p), len(v)
+        self._K, self._dp, self._dv = K, dp, dv
+        # Per-state regressions of each output on its input, stacked so one
+        # matrix-vector product on [θ̇, θ] gives every state's (θ̂_i, θ̂̇_i).
+        reg_pos = np.linalg.solve(cov[:, v][:, :, v], cov[:, v][:, :, p]).transpose(0, 2, 1)  # Σ^{θθ̇} (Σ^{θ̇})⁻¹
+        reg_vel = np.linalg.solve(cov[:, p][:, :, p], cov[:, p][:, :, v]).transpose(0, 2, 1)  # Σ^{θ̇θ} (Σ^θ)⁻¹
+        gain = np.zeros((K, dp + dv, dv + dp))
+        gain[:, :dp, :dv] = reg_pos
+        gain[:, dp:, dv:] = reg_vel
+        self._gain = gain.reshape(K * (dp + dv), dv + dp)
+        offset = np.concatenate(
+            [mu[:, p] - np.einsum("kij,kj->ki", reg_pos, mu[:, v]), mu[:, v] - np.einsum("kij,kj->ki", reg_vel, mu[:, p])],
+            axis=1,
+        )
+        self._offset = offset.reshape(-1)
+        self._inputs = np.empty(dv + dp)  # [θ̇, θ]
+        # Emission log-densities as quadratic forms in the centred input
+        # u = [θ̇, θ] − centre: one product with [vec(uuᵀ), u, 1] gives every
+        # row's log-densities (cross terms between θ and θ̇ get zero weight in
+        # "input" mode).
+        n_in = dv + dp
+        self._center_in = np.concatenate([mu[:, v].mean(axis=0), mu[:, p].mean(axis=0)])
+        mu_in = np.concatenate([mu[:, v], mu[:, p]], axis=1) - self._center_in
+        order = np.concatenate([v, p])
+        cov_in = cov[:, order][:, :, order]
+        blocks = [np.arange(dv), np.arange(dv, n_in)] if self.weights == "input" else [np.arange(n_in)]
+        self._n_rows = len(blocks)
+        self._quad = np.zeros((len(blocks), K, n_in * n_in + n_in + 1))
+        for row, idx in enumerate(blocks):
+            q = quadratic_form_weights(mu_in[:, idx], cov_in[:, idx][:, :, idx], np.zeros(K))
+            d = len(idx)
+            quad = self._quad[row, :, : n_in * n_in].reshape(K, n_in, n_in)
+            quad[:, idx[:, None], idx[None, :]] = q[:, : d * d].reshape(K, d, d)
+            self._quad[row][:, n_in * n_in + idx] = q[:, d * d : d * d + d]
+            self._quad[row, :, -1] = q[:, -1]
+        self._quad = self._quad.reshape(len(blocks) * K, -1)
+        self._features = np.zeros(n_in * n_in + n_in + 1)
+        self._features[-1] = 1.0
+        self._outer = self._features[: n_in * n_in].reshape(n_in, n_in)
+        self._linear = self._features[n_in * n_in : -1]
+
+    # ------------------------------------------------------------------ API
+    def reset(self, stream_id: Hashable) -> None:
+        self._alpha.pop(stream_id, None)
+
+    def weights_of(self, stream_id: Hashable) -> np.ndarray:
+        """Current GMR weights h (n_rows, K): row 0 for θ̂, row 1 for θ̂̇ (one row in joint mode)."""
+        return self._alpha[stream_id].copy()
+
+    def step(self, stream_id: Hashable, theta, theta_dot) -> tuple[np.ndarray, np.ndarray]:
+        """Feed one observed (θ, θ̇), each (d,) or scalar; return (θ̂ (d,), θ̂̇ (d,))."""
+        u = self._inputs
+        u[: self._dv] = theta_dot
+        u[self._dv :] = theta
+        c = np.subtract(u, self._center_in, out=self._linear)
+        np.multiply(c[:, None], c, out=self._outer)
+        log_b = (self._quad @ self._features).reshape(self._n_rows, self._K)
+        log_b -= np.maximum.reduce(log_b, axis=1, keepdims=True)
+        e = np.exp(log_b, out=log_b)
+        alpha = self._alpha.get(stream_id)
+        a = self._prior * e if alpha is None else (alpha @ self._transmat) * e
+        a /= np.add.reduce(a, axis=1, keepdims=True)
+        self._alpha[stream_id] = a
+        per_state = (self._gain @ u + self._offset).reshape(self._K, -1)  # (K, dp + dv)
+        out = a @ per_state
+        return out[0, : self._dp], out[-1, self._dp :]
+
+    def predict_sequence(self, theta: np.ndarray, theta_dot: np.ndarray, stream_id: Hashable = "_sequence") -> tuple[np.ndarray, np.ndarray]:
+        """Run :meth:`step` along whole arrays (T, d); returns (θ̂ (T, d), θ̂̇ (T, d))."""
+        self.reset(stream_id)
+        theta = np.asarray(theta, dtype=float).reshape(len(theta), -1)
+        theta_dot = np.asarray(theta_dot, dtype=float).reshape(len(theta_dot), -1)
+        out = [self.step(stream_id, a, b) for a, b in zip(theta, theta_dot)]
+        self.reset(stream_id)
+        return np.array([o[0] for o in out]), np.array([o[1] for o in out])
