@@ -59,6 +59,13 @@ class WheelPedalDevice(ABC):
     def step(self, dt: float) -> None:
         """Advance by ``dt`` seconds: simulations integrate here; hardware does nothing."""
 
+    @classmethod
+    def probe(cls, params) -> str:
+        """Open, read a few samples with zero torque, close; report (``lbg-net probe``)."""
+        from lbg_net.devices.wheel_pedal.probing import probe_device
+
+        return probe_device(cls(params))
+
 
 def finite_or_zero(x: float) -> float:
     return x if math.isfinite(x) else 0.0

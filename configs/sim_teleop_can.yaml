@@ -1,0 +1,30 @@
+# The simulated teleoperation setup of sim_teleop.yaml, with the wheel/pedal reached
+# over CAN: `driver: can_sim` runs a simulated ECU on a python-can virtual channel in
+# the wheel service process and talks to it through the DBC (configs/can/lbg_wheel_pedal.dbc),
+# exactly as `driver: can` talks to a real ECU. `lbg-net demo --config configs/sim_teleop_can.yaml`.
+rig: rig1
+session:
+  mode: peer
+  listen: [tcp/127.0.0.1:0]
+  multicast: false
+services:
+  wheel:
+    kind: wheel_pedal
+    driver: can_sim
+    params:
+      rate_hz: 500
+      operator: {skill: expert, seed: 1, world: worlds/slalom.yaml}
+  teleop:
+    kind: teleop
+  robot:
+    kind: dani
+    driver: sim
+    params:
+      timeout_s: 0.25
+    device:
+      world: worlds/slalom.yaml
+      ultrasonic: {range_m: 3.0, beam_width_rad: 1.0, noise_m: 0.005, dropout: 0.0}
+  guidance:
+    kind: guidance
+    params:
+      mode: none
