@@ -11,11 +11,14 @@ the exact solution for piecewise-constant input, so it is stable for any dt:
 
     T_eq = T_body + a |F| omega tau,   T <- T_eq + (T - T_eq) exp(-dt / tau).
 
-Defaults: ``T_body = 37 C``, ``tau = 30 s``, ``a = 2.5e-3 K/(N rad)``.  At a
-typical 1000 rpm (105 rad/s) and 2 N the site tends to 53 C (86 % of the
-way after a minute), and at 3 N to 60 C; this matches the spread the thesis reports
-(Table 6: 42-58 C mean temperatures) and the 40-60+ C range of drilling
-experiments [76], which the thesis does not give as a formula.
+Defaults: ``T_body = 37 C``, ``tau = 30 s``, ``a = 1e-2 K/(N rad)``.  The
+thesis gives no formula, only that temperature depends on drilling speed,
+time and force [76] and the resulting means (Table 6: 42-58 C).  The
+heating coefficient is calibrated to *haptic-scale* forces -- the rendered
+contact force stays below the 3.3 N device limit, far below real thrust
+forces of 10-50 N: at 1000 rpm (105 rad/s) and 0.5 N the site tends to 53 C,
+at 1 N to 69 C (1 K/s initial rise), so a careful operator stays in the 40s
+and a heavy-handed one crosses the necrosis thresholds, as in the study.
 
 Necrosis thresholds [76, 77]: > 60 C at once; 50 C for 30 s; 47 C for 60 s;
 45 C for 600 s.  Each threshold has a cumulative timer of the time spent
@@ -40,7 +43,7 @@ class ThermalParams:
     """Parameters of the first-order site temperature model (see module docstring)."""
 
     body_temperature_c: float = BODY_TEMPERATURE_C
-    heating_k_per_n_rad: float = 2.5e-3
+    heating_k_per_n_rad: float = 1e-2
     time_constant_s: float = 30.0
 
     def __post_init__(self) -> None:

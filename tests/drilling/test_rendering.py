@@ -293,3 +293,13 @@ def test_probe_touches_only_the_bit_neighbourhood():
         sizes = [s.stop - s.start for s in c.block]
         assert all(0 < size <= bound for size in sizes)
         assert c.weights.shape == tuple(sizes)
+
+
+def test_demo_drills_through_the_layers():
+    from lbg_net.drilling.demo import run
+
+    summary = run(None, feed_mm_s=4.0, rpm=1000.0, similarity=-1000.0)
+    layers = [name for _, name in summary["timeline"]]
+    assert layers[:4] == ["NONE", "CORTICAL", "CANCELLOUS", "NECROSIS"]
+    assert 0 < summary["peak_force_n"] <= 3.3
+    assert summary["removed_mass_g"] > 0 and summary["final_temperature_c"] > 37.0
