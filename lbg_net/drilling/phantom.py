@@ -5,9 +5,9 @@ Geometry (model frame, metres, femur long axis = z):
 * shaft: a cylinder along z (outer radius ``shaft_radius``) with a cortical
   wall ``cortical_thickness`` thick, cancellous inside, and a marrow cavity
   (radius ``marrow_radius``) between ``marrow_z``;
-* head: a sphere (``head_radius``) on top of the shaft, offset laterally by
-  ``head_offset_x`` (a crude neck), cortical shell of the same thickness,
-  cancellous core;
+* head: a sphere (``head_radius``, ``head_centre``) over the top of the shaft,
+  offset 5 mm laterally from its axis (no separate neck), cortical shell of
+  the same thickness, cancellous core;
 * necrosis: a sphere (``necrosis_radius``) inside the head at
   ``necrosis_centre`` -- separated from the marrow by cancellous bone, so a
   threshold alone cannot tell them apart but region growing from a seed can
