@@ -1,0 +1,1 @@
+"""TLS certificates, authentication files and access-control policies for lbg sessions."""
