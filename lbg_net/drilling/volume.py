@@ -93,7 +93,7 @@ def model_to_voxel(point, spacing, origin=(0.0, 0.0, 0.0)) -> np.ndarray:
     return (np.asarray(point, dtype=float) - origin) / spacing
 
 
-@dataclass
+@dataclass(eq=False, repr=False)  # arrays: no element-wise == or giant reprs
 class BoneVolume:
     """A voxel bone model.
 
@@ -119,6 +119,10 @@ class BoneVolume:
         self.labels = validate_labels(labels, self.density.shape)
         self.spacing = _as_vector3(spacing, "spacing", positive=True)
         self.origin = _as_vector3(origin, "origin", positive=False)
+
+    def __repr__(self) -> str:
+        return (f"BoneVolume(shape={self.shape}, dtype={self.density.dtype}, "
+                f"spacing={self.spacing.tolist()}, origin={self.origin.tolist()})")
 
     @property
     def shape(self) -> tuple[int, int, int]:

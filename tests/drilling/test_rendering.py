@@ -7,6 +7,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from lbg_net.drilling import (
     BoneVolume,
@@ -303,3 +305,20 @@ def test_demo_drills_through_the_layers():
     assert layers[:4] == ["NONE", "CORTICAL", "CANCELLOUS", "NECROSIS"]
     assert 0 < summary["peak_force_n"] <= 3.3
     assert summary["removed_mass_g"] > 0 and summary["final_temperature_c"] > 37.0
+
+
+_finite = {"allow_nan": False, "allow_infinity": False}
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    p=st.tuples(*[st.floats(-0.05, 0.05, **_finite)] * 3),
+    gain=st.floats(0.0, 1e9, **_finite),
+    speed=st.floats(0.0, 5000.0, **_finite),
+    dt=st.floats(1e-6, 0.1, **_finite),
+)
+def test_any_finite_input_gives_a_bounded_finite_force(p, gain, speed, dt):
+    sim = DrillingSim(slab(1850.0), planned_path=[[2e-3, 2e-3, 2e-3], [14e-3, 14e-3, 6e-3]])
+    r = sim.step(np.array(p) + 8e-3, dt, speed, guidance_gain=gain)
+    assert np.all(np.isfinite(r.force)) and np.linalg.norm(r.force) <= 3.3 * (1 + 1e-12)
+    assert np.isfinite(r.temperature) and r.removed_mass >= 0.0
