@@ -81,6 +81,7 @@ class SimEcu:
         self._stop.set()
         self._thread.join(timeout=1.0)
         self._thread = None
+        self._drain(float("-inf"))  # frames already on the wire count as received (commanded)
         self._bus.shutdown()
         self._bus = None
 

@@ -305,3 +305,50 @@ def test_can_sim_driver_runs_the_physics_and_forwards_the_operator():
     finally:
         dev.close()
     assert dev.ecu.cycles > 100
+
+
+# ----------------------------------------------------------------------------- service over Zenoh
+
+def test_wheel_pedal_service_with_can_sim_over_zenoh(monkeypatch):
+    """WheelPedalService + driver can_sim on a real loopback Zenoh session: an impedance
+    command pulls the wheel to its setpoint, and the published state shows it."""
+    import threading
+
+    from lbg_net.config import SessionConfig
+    from lbg_net.launch import free_port
+    from lbg_net.messages import IMPEDANCE_STEER, WHEEL_STATE, ImpedanceCommand
+    from lbg_net.services.wheel_pedal import WheelPedalParams, WheelPedalService
+    from lbg_net.transport import HUB_ENV, Bus
+
+    monkeypatch.delenv(HUB_ENV, raising=False)
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    service_bus = Bus.open(SessionConfig(listen=(endpoint,)), "rigcan")
+    svc = WheelPedalService("wheel", "rigcan", WheelPedalParams(), service_bus, SimEcuWheelPedal())
+    runner = threading.Thread(target=svc.run, daemon=True)
+    runner.start()
+    client = Bus.open(SessionConfig(listen=(f"tcp/127.0.0.1:{free_port()}",), connect=(endpoint,)), "rigcan")
+    states = []
+    client.subscriber(WHEEL_STATE, states.append)
+    pub = client.publisher(IMPEDANCE_STEER)
+    try:
+        assert wait_for(lambda: len(states) > 50, 5.0), "no WheelPedalState from the service"
+        assert abs(states[-1].steer_rad) < 0.01 and states[-1].fault == 0
+        seq = itertools.count(1)
+        end = time.monotonic() + 1.0
+        while time.monotonic() < end:
+            now = time.monotonic()
+            pub.put(ImpedanceCommand(seq=next(seq), stamp_s=now, axis="steer", stiffness=6.0, damping=0.6,
+                                     setpoint_rad=0.5, setpoint_rate_rad_s=0.0, force_limit=3.0,
+                                     valid_until_s=now + 0.2))
+            time.sleep(0.02)
+        last = states[-1]
+        # equilibrium of K=6 against the 0.3 N·m/rad autocentre spring: 6·0.5/6.3 = 0.476 rad
+        assert 0.3 < last.steer_rad < 0.55
+        assert max(s.steer_torque_nm for s in states) > 1.0  # the guidance torque was rendered and sent
+        assert all(s.fault == 0 for s in states[-100:])
+    finally:
+        svc.request_stop()
+        runner.join(timeout=5.0)
+        client.close()
+    assert not runner.is_alive()
+    assert svc.device.ecu.commanded == (0.0, 0.0)  # safe_stop's last word to the ECU was zero torque
