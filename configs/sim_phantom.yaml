@@ -1,0 +1,25 @@
+# Simulated haptic stylus on one machine (loopback, peer mode): a simulated novice
+# traces the square task {down, right, up, left} of thesis ch. 2 on the simulated
+# Phantom (eq. 3 at 1 kHz); the guidance service runs in mode none (no force).
+# `lbg-net launch configs/sim_phantom.yaml`
+rig: rig1
+session:
+  mode: peer
+  listen: [tcp/127.0.0.1:0]
+  multicast: false
+services:
+  phantom:
+    kind: phantom
+    driver: sim
+    params:
+      rate_hz: 1000
+      late_threshold_s: 0.0005
+      publish_every: 2            # StylusState at 500 Hz
+      operator: {task: square, skill: novice, seed: 1, laps: 0}
+    device:
+      mass_kg: [0.08, 0.08, 0.08]
+      damping_ns_m: [1.0, 1.0, 1.0]
+  guidance:
+    kind: guidance
+    params:
+      mode: none

@@ -1,0 +1,172 @@
+"""Test doubles that production code may also use (demos, dry runs).
+
+:class:`FakeHD` is an in-memory OpenHaptics HD layer (the
+:class:`lbg_net.devices.phantom.openhaptics.HDLayer` interface): a tool you place,
+nominal limits you choose, errors you inject, and a scheduler that runs the driver's
+servo callback only when you :meth:`FakeHD.tick` it (deterministic tests) or, with
+``threaded=True``, on a background thread at ``rate_hz`` (like the HD scheduler).
+It behaves like the HD API where the driver depends on it: forces may only be set
+inside a frame (otherwise ``HD_ILLEGAL_BEGIN``-style errors are queued), errors
+wait on a stack until popped, a failed init returns the invalid handle.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Callable
+
+import numpy as np
+
+HD_INVALID_HANDLE = 0xFFFFFFFF
+HD_INVALID_OPERATION = 0x0103
+HD_ILLEGAL_END = 0x0401
+HD_FRAME_ERROR = 0x0402
+
+
+class FakeHD:
+    """Fake HD layer with a settable tool and recorded forces.
+
+    Parameters
+    ----------
+    max_force_n, max_continuous_force_n : nominal forces the "device" reports (N)
+    max_stiffness_n_mm, max_damping_ns_mm : nominal stiffness/damping, per mm as OpenHaptics reports
+    init_error : HD error code hdInitDevice fails with (0: it succeeds)
+    threaded : run scheduled callbacks on a thread at ``rate_hz`` once the scheduler starts
+    """
+
+    def __init__(self, *, max_force_n: float = 3.3, max_continuous_force_n: float = 0.88,
+                 max_stiffness_n_mm: float = 1.26, max_damping_ns_mm: float = 0.005,
+                 init_error: int = 0, threaded: bool = False, rate_hz: float = 1000.0):
+        self.nominal = {0x2603: max_force_n, 0x2604: max_continuous_force_n,
+                        0x2602: max_stiffness_n_mm, 0x2609: max_damping_ns_mm}
+        self.init_error = init_error
+        self.threaded = threaded
+        self.rate_hz = rate_hz
+        self.position_mm = np.zeros(3)
+        self.velocity_mm_s = np.zeros(3)
+        self.buttons = 0
+        self.forces: list[np.ndarray] = []       # every force set, in order (N)
+        self.force_enabled = False
+        self.scheduler_running = False
+        self.device_open = False
+        self.in_frame = False
+        self.ticks = 0
+        self._errors: list[tuple[int, int]] = []
+        self._callbacks: dict[int, Callable[[], bool]] = {}
+        self._next_handle = 1
+        self._lock = threading.RLock()
+        self._thread: threading.Thread | None = None
+
+    # -- test controls ----------------------------------------------------------
+    def place(self, position_mm, velocity_mm_s=(0.0, 0.0, 0.0)) -> None:
+        self.position_mm = np.asarray(position_mm, dtype=float).reshape(3)
+        self.velocity_mm_s = np.asarray(velocity_mm_s, dtype=float).reshape(3)
+
+    def inject_error(self, code: int, internal: int = 0) -> None:
+        self._errors.append((code, internal))
+
+    def tick(self, n: int = 1) -> None:
+        """Run every scheduled callback ``n`` times (one scheduler tick each)."""
+        for _ in range(n):
+            with self._lock:
+                for handle, cb in list(self._callbacks.items()):
+                    if not cb():
+                        self._callbacks.pop(handle, None)
+                self.ticks += 1
+
+    @property
+    def last_force(self) -> np.ndarray:
+        return self.forces[-1] if self.forces else np.zeros(3)
+
+    # -- HDLayer ------------------------------------------------------------------
+    def init_device(self, name: str | None) -> int:
+        if self.init_error:
+            self._errors.append((self.init_error, 0))
+            return HD_INVALID_HANDLE
+        self.device_open = True
+        return 1
+
+    def close_device(self, handle: int) -> None:
+        self.device_open = False
+
+    def enable_force(self) -> None:
+        self.force_enabled = True
+
+    def start_scheduler(self) -> None:
+        self.scheduler_running = True
+        if self.threaded:
+            self._thread = threading.Thread(target=self._run, name="fake-hd-scheduler", daemon=True)
+            self._thread.start()
+        else:
+            self.tick()  # the first servo tick happens as the scheduler starts
+
+    def stop_scheduler(self) -> None:
+        self.scheduler_running = False
+        if self._thread is not None:
+            self._thread.join(1.0)
+            self._thread = None
+
+    def _run(self) -> None:
+        period = 1.0 / self.rate_hz
+        deadline = time.monotonic()
+        while self.scheduler_running:
+            self.tick()
+            deadline += period
+            delay = deadline - time.monotonic()
+            if delay > 0:
+                time.sleep(delay)
+
+    def schedule_async(self, callback: Callable[[], bool]) -> int:
+        with self._lock:
+            handle = self._next_handle
+            self._next_handle += 1
+            self._callbacks[handle] = callback
+        return handle
+
+    def unschedule(self, handle: int) -> None:
+        with self._lock:
+            self._callbacks.pop(handle, None)
+
+    def run_sync(self, callback: Callable[[], None]) -> None:
+        if not self.scheduler_running:
+            self._errors.append((HD_INVALID_OPERATION, 0))
+            return
+        with self._lock:  # between two ticks, as the HD scheduler would
+            callback()
+
+    def begin_frame(self, handle: int) -> None:
+        if self.in_frame:
+            self._errors.append((HD_FRAME_ERROR, 0))
+        self.in_frame = True
+
+    def end_frame(self, handle: int) -> None:
+        if not self.in_frame:
+            self._errors.append((HD_ILLEGAL_END, 0))
+        self.in_frame = False
+
+    def get_double(self, code: int) -> float:
+        if code not in self.nominal:
+            self._errors.append((0x0100, 0))  # HD_INVALID_ENUM
+            return 0.0
+        return float(self.nominal[code])
+
+    def get_transform(self):
+        m = np.eye(4)
+        m[3, :3] = self.position_mm
+        return m.tolist()
+
+    def get_velocity(self):
+        return self.velocity_mm_s.tolist()
+
+    def get_buttons(self) -> int:
+        return self.buttons
+
+    def set_force(self, force_n) -> None:
+        if not self.in_frame:
+            self._errors.append((HD_INVALID_OPERATION, 0))
+            return
+        self.forces.append(np.array(force_n, dtype=float).reshape(3))
+
+    def pop_error(self) -> tuple[int, int] | None:
+        return self._errors.pop(0) if self._errors else None

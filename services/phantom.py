@@ -1,0 +1,113 @@
+"""Haptic stylus (Phantom Omni / Touch) device I/O service.
+
+Runs the device's 1 kHz servo loop: read the tool, render the latest
+:class:`~lbg_net.messages.StylusImpedanceCommand` (path guidance, eq. 9/16) locally,
+write the clamped force, step the device; publishes :class:`StylusState` every
+``publish_every`` cycles. Commands arrive on the bus thread and are only swapped in;
+they expire on the device, so no guidance means no force.
+
+A self-servoing driver (OpenHaptics) renders in its own scheduler; this loop then
+only reads its latest state and publishes it.
+
+With the simulated stylus and an ``operator``, a simulated human traces the
+square or peg task (see :mod:`lbg_net.devices.operators.stylus`); the gesture it is
+performing is kept in :attr:`PhantomService.gesture` (no bus message carries it yet).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Literal
+
+from lbg_net.devices.phantom.base import FAULT_STALE
+from lbg_net.errors import ConfigError
+from lbg_net.messages import IMPEDANCE_STYLUS, STYLUS_STATE, StylusImpedanceCommand, StylusState
+from lbg_net.service import Service
+
+
+@dataclass(frozen=True)
+class StylusOperatorConfig:
+    task: Literal["square", "peg"] = "square"
+    skill: Literal["expert", "novice"] = "expert"
+    seed: int = 0
+    task_seed: int | None = None     # peg task: None = the default route, else a random one
+    laps: int = 0                    # 0 = trace the task forever
+
+
+@dataclass(frozen=True)
+class PhantomParams:
+    rate_hz: float = 1000.0
+    late_threshold_s: float = 0.5e-3
+    publish_every: int = 1           # 1: 1 kHz state, 2: 500 Hz
+    fade_s: float = 0.02
+    operator: StylusOperatorConfig | None = None
+
+    def __post_init__(self) -> None:
+        if self.publish_every < 1:
+            raise ValueError(f"publish_every must be >= 1 (got {self.publish_every})")
+
+
+class PhantomService(Service):
+    KIND = "phantom"
+    Params = PhantomParams
+    ROLE = "phantom"
+    SEGMENT = "phantom"
+
+    def setup(self) -> None:
+        p = self.params
+        dev = self.device
+        dev.init_rendering(p.fade_s)
+        self.operator = None
+        #: index into GESTURE_LABELS of the simulated operator's current gesture (-1: none)
+        self.gesture = -1
+        if p.operator is not None:
+            self._setup_operator(p.operator)
+        dev.open()
+        self.pub = self.bus.publisher(STYLUS_STATE)
+        self._cmd_key = IMPEDANCE_STYLUS.key(self.rig)
+        self.bus.subscriber(IMPEDANCE_STYLUS, self._on_command)
+        self._dt = 1.0 / p.rate_hz
+        self._cycle_n = 0
+
+    def _setup_operator(self, op: StylusOperatorConfig) -> None:
+        from lbg_net.devices.operators.stylus import make_operator
+
+        if not hasattr(self.device, "apply_human"):
+            raise ConfigError("a simulated operator needs a simulated stylus (driver: sim)", key="params.operator")
+        self.operator = make_operator(op.task, op.skill, seed=op.seed, laps=op.laps, task_seed=op.task_seed)
+        self.device.reset(self.operator.task.points[0])
+
+    def _on_command(self, cmd: StylusImpedanceCommand) -> None:
+        try:
+            self.device.set_command(cmd, time.monotonic())
+        except ValueError as exc:
+            self.bus.rejects.add(self._cmd_key, "path", str(exc))
+
+    def step(self, now: float) -> None:
+        dev = self.device
+        if dev.self_servo:
+            s, force = dev.read(), dev.last_force_n
+        else:
+            s, force = dev.servo(now)
+        if self.operator is not None:
+            dev.apply_human(self.operator.hand_force(now, s.position_m, s.velocity_m_s))
+            self.gesture = self.operator.gesture_at(self.operator.elapsed(now))
+        dev.step(self._dt)
+        self._watch_fault(s.fault)
+        self._cycle_n += 1
+        if self._cycle_n % self.params.publish_every == 0 and not s.fault & FAULT_STALE:
+            self.pub.put(StylusState(
+                seq=self.next_seq(), stamp_s=now, position_m=tuple(s.position_m.tolist()),
+                velocity_m_s=tuple(s.velocity_m_s.tolist()), force_n=tuple(force.tolist()),
+                buttons=s.buttons, fault=s.fault,
+            ))
+
+    def _watch_fault(self, fault: int) -> None:
+        if fault:
+            self.set_fault(f"stylus fault 0x{fault:x} {getattr(self.device, 'fault_detail', '')}".strip())
+        elif self.state == "fault":
+            self.clear_fault()
+
+    def safe_stop(self) -> None:
+        self.device.close()
