@@ -29,6 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from lbg_net.errors import ModelFileError
+from lbg_net.models.hcrf import HCRF
 from lbg_net.models.hmm import GMMHMM
 from lbg_net.models.hmm_gmr import HMMGMR
 from lbg_net.models.topology import TOPOLOGIES, transition_mask
@@ -193,6 +194,44 @@ def _decode_hmm_gmr(reader: _Reader, hyper: dict, n_features: int, extra: dict) 
         raise reader.error("extra", str(exc)) from None
 
 
+# ------------------------------------------------------------------ HCRF codec
+_HCRF_ARRAYS = ("obs_weights_", "label_weights_", "trans_weights_", "feature_mean_", "feature_scale_")
+
+
+def _encode_hcrf(model: HCRF) -> tuple[dict, dict, dict]:
+    arrays = {name: np.asarray(getattr(model, name), dtype=float) for name in _HCRF_ARRAYS}
+    return arrays, model.get_params(), {"classes": [str(c) for c in model.classes_]}
+
+
+def _decode_hcrf(reader: _Reader, hyper: dict, n_features: int, extra: dict) -> HCRF:
+    classes = extra.get("classes")
+    if not isinstance(classes, list) or len(classes) < 2 or len(set(map(str, classes))) != len(classes):
+        raise reader.error("extra.classes", "must list at least two distinct class labels")
+    obs = reader.array("obs_weights_", 2)
+    H, Y = obs.shape[0], len(classes)
+    reader.shape("obs_weights_", obs, (H, 2 * n_features))
+    lam = reader.array("label_weights_", 2)
+    reader.shape("label_weights_", lam, (Y, H))
+    tau = reader.array("trans_weights_", 3)
+    reader.shape("trans_weights_", tau, (Y, H, H))
+    mean = reader.array("feature_mean_", 1)
+    reader.shape("feature_mean_", mean, (n_features,))
+    scale = reader.array("feature_scale_", 1)
+    reader.shape("feature_scale_", scale, (n_features,))
+    if np.any(scale <= 0):
+        raise reader.error("feature_scale_", "must be positive")
+    if hyper.get("n_hidden", H) != H:
+        raise reader.error("hyperparameters.n_hidden", f"says {hyper['n_hidden']} but the arrays have {H}")
+    try:
+        model = HCRF(**{k: v for k, v in hyper.items() if k in HCRF().get_params()})
+    except TypeError as exc:
+        raise reader.error("hyperparameters", str(exc)) from None
+    model.classes_ = np.array([str(c) for c in classes])
+    model.obs_weights_, model.label_weights_, model.trans_weights_ = obs, lam, tau
+    model.feature_mean_, model.feature_scale_ = mean, scale
+    return model
+
+
 @dataclass(frozen=True)
 class _Codec:
     cls: type
@@ -204,6 +243,7 @@ def _codecs() -> dict[str, _Codec]:
     return {
         "gmmhmm": _Codec(GMMHMM, _encode_gmmhmm, _decode_gmmhmm),
         "hmm_gmr": _Codec(HMMGMR, _encode_hmm_gmr, _decode_hmm_gmr),
+        "hcrf": _Codec(HCRF, _encode_hcrf, _decode_hcrf),
     }
 
 

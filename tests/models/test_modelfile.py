@@ -131,3 +131,18 @@ def test_hmm_gmr_round_trip(tmp_path, random_model):
         b = loaded.model.step(0, x[:1], x[1:])
         np.testing.assert_array_equal(a[0], b[0])
         np.testing.assert_array_equal(a[1], b[1])
+
+
+def test_hcrf_round_trip_and_bad_class_list(tmp_path):
+    from lbg_net.models.hcrf import HCRF
+    from lbg_net.models.synthetic import GESTURE_FEATURES, gestures
+
+    seqs, labels = gestures(3, seed=0)
+    model = HCRF(n_hidden=3, max_iter=15, random_state=0).fit(seqs, labels)
+    path = save_model(tmp_path / "hcrf.npz", model, GESTURE_FEATURES, training={"n_sequences": len(seqs)})
+    loaded = load_model(path, expected_features=GESTURE_FEATURES).model
+    np.testing.assert_array_equal(loaded.predict_log_proba(seqs), model.predict_log_proba(seqs))
+    np.testing.assert_array_equal(loaded.predict(seqs), model.predict(seqs))
+    rewrite(path, metadata={"extra": {"classes": ["up"]}})
+    with pytest.raises(ModelFileError, match="extra.classes: must list at least two"):
+        load_model(path)

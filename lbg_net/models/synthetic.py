@@ -1,0 +1,65 @@
+"""Synthetic demonstrations for tests, benchmarks and examples (no real data needed).
+
+``gestures``: the six chapter-2 gestures right/up/left/down/in/out as 3-D
+tool-tip strokes at 50 Hz with a minimum-jerk speed profile, random start,
+length, duration and noise; features x, ẋ, ẍ (9 values) by finite differences.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+GESTURES = {
+    "right": (1.0, 0.0, 0.0),
+    "up": (0.0, 1.0, 0.0),
+    "left": (-1.0, 0.0, 0.0),
+    "down": (0.0, -1.0, 0.0),
+    "in": (0.0, 0.0, -1.0),
+    "out": (0.0, 0.0, 1.0),
+}
+GESTURE_FEATURES = ["x", "y", "z", "vx", "vy", "vz", "ax", "ay", "az"]
+GESTURE_UNITS = ["m"] * 3 + ["m/s"] * 3 + ["m/s^2"] * 3
+
+
+def minimum_jerk(n: int) -> np.ndarray:
+    s = np.linspace(0.0, 1.0, n)
+    return 10 * s**3 - 15 * s**4 + 6 * s**5
+
+
+def gesture(direction, rng: np.random.Generator, rate_hz: float = 50.0, noise_m: float = 5e-4) -> np.ndarray:
+    """One stroke (T, 9): position, velocity, acceleration."""
+    steps = int(rng.integers(30, 60))
+    length = rng.uniform(0.05, 0.12)
+    d = np.asarray(direction, dtype=float) + rng.normal(scale=0.15, size=3)  # imperfect human stroke
+    d /= np.linalg.norm(d)
+    start = rng.uniform(-0.05, 0.05, size=3)
+    pos = start + length * minimum_jerk(steps)[:, None] * d
+    pos += rng.normal(scale=noise_m, size=pos.shape)
+    dt = 1.0 / rate_hz
+    vel = np.gradient(pos, dt, axis=0)
+    acc = np.gradient(vel, dt, axis=0)
+    return np.hstack([pos, vel, acc])
+
+
+def gestures(n_per_class: int, seed: int = 0) -> tuple[list[np.ndarray], list[str]]:
+    """``n_per_class`` strokes of each of the six gestures, shuffled."""
+    rng = np.random.default_rng(seed)
+    seqs, labels = [], []
+    for name, direction in GESTURES.items():
+        for _ in range(n_per_class):
+            seqs.append(gesture(direction, rng))
+            labels.append(name)
+    order = rng.permutation(len(seqs))
+    return [seqs[i] for i in order], [labels[i] for i in order]
+
+
+def windows(sequences, labels, length: int, per_sequence: int, seed: int = 0):
+    """Random fixed-length windows cut from labelled sequences."""
+    rng = np.random.default_rng(seed)
+    out, out_labels = [], []
+    for seq, lab in zip(sequences, labels):
+        for _ in range(per_sequence):
+            start = int(rng.integers(0, len(seq) - length + 1))
+            out.append(seq[start : start + length])
+            out_labels.append(lab)
+    return out, out_labels
