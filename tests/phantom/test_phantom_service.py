@@ -1,0 +1,123 @@
+"""PhantomService over real Zenoh sessions on loopback."""
+
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from lbg_net import messages as m
+from lbg_net.devices.operators.stylus import GESTURE_LABELS
+from lbg_net.devices.phantom.sim import SimStylus, SimStylusParams
+from lbg_net.services.phantom import PhantomParams, PhantomService, StylusOperatorConfig
+from lbg_net.testing_bus import connector_config, listener_config
+from lbg_net.transport import Bus
+
+
+def wait_until(pred, timeout=5.0):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if pred():
+            return True
+        time.sleep(0.01)
+    return pred()
+
+
+@pytest.fixture
+def rig():
+    """An observer Bus listening on loopback and a function that runs a PhantomService
+    on its own Bus in a thread (stopped at teardown)."""
+    cfg, endpoint = listener_config()
+    observer = Bus.open(cfg, "test")
+    started = []
+
+    def start(params, device=None):
+        svc = PhantomService("phantom", "test", params, Bus.open(connector_config(endpoint), "test"),
+                             device or SimStylus())
+        thread = threading.Thread(target=svc.run)
+        thread.start()
+        started.append((svc, thread))
+        return svc
+
+    yield observer, start
+    for svc, thread in started:
+        svc.request_stop()
+        thread.join(5)
+        assert not thread.is_alive()
+    observer.close()
+
+
+def rate_of(sub, seconds):
+    c0, t0 = sub.count, time.monotonic()
+    time.sleep(seconds)
+    return (sub.count - c0) / (time.monotonic() - t0)
+
+
+@pytest.mark.parametrize("publish_every, expected_hz", [(1, 1000.0), (2, 500.0)])
+def test_stylus_state_published_at_the_expected_rate(rig, publish_every, expected_hz):
+    observer, start = rig
+    states = observer.subscriber(m.STYLUS_STATE)
+    start(PhantomParams(publish_every=publish_every))
+    assert wait_until(lambda: states.count > 50)
+    hz = rate_of(states, 1.0)
+    assert 0.85 * expected_hz < hz < 1.1 * expected_hz, hz
+    s = states.latest().msg
+    assert len(s.position_m) == 3 and s.fault == 0 and s.force_n == (0.0, 0.0, 0.0)
+
+
+def test_impedance_command_changes_the_force_and_expires(rig):
+    observer, start = rig
+    states = observer.subscriber(m.STYLUS_STATE)
+    pub = observer.publisher(m.IMPEDANCE_STYLUS)
+    svc = start(PhantomParams(publish_every=1))
+    assert wait_until(lambda: states.count > 20)
+    assert states.latest().msg.force_n == (0.0, 0.0, 0.0)
+    path = (-0.05, 0.01, 0.0, 0.05, 0.01, 0.0)  # a line 1 cm above the tool at rest at the origin
+    t_end = time.monotonic() + 0.5
+    forces = []
+    while time.monotonic() < t_end:  # a 50 Hz guidance stream
+        now = time.monotonic()
+        pub.put(m.StylusImpedanceCommand(seq=1, stamp_s=now, stiffness=100.0, damping=0.5, force_limit=3.3,
+                                         valid_until_s=now + 0.1, path_m=path))
+        forces.append(states.latest().msg.force_n)
+        time.sleep(0.02)
+    f = np.array(forces)
+    assert f[:, 1].max() > 0.5  # pulled up towards the line (1 N at the start)
+    assert np.allclose(f[:, 0], 0.0, atol=0.05)
+    assert svc.device.x[1] > 0.002  # and the simulated tool moved there
+    # commands stop: after validity + fade the force is zero again
+    time.sleep(0.3)
+    assert states.latest().msg.force_n == (0.0, 0.0, 0.0)
+
+
+def test_malformed_path_is_rejected_and_counted(rig):
+    observer, start = rig
+    states = observer.subscriber(m.STYLUS_STATE)
+    pub = observer.publisher(m.IMPEDANCE_STYLUS)
+    svc = start(PhantomParams())
+    assert wait_until(lambda: states.count > 20)
+    now = time.monotonic()
+    for _ in range(3):
+        pub.put(m.StylusImpedanceCommand(seq=1, stamp_s=now, stiffness=100.0, damping=0.0, force_limit=3.3,
+                                         valid_until_s=now + 1.0, path_m=(0.0, 0.01, 0.0, 1.0)))
+        time.sleep(0.02)
+    key = m.IMPEDANCE_STYLUS.key("test")
+    assert wait_until(lambda: svc.bus.rejects.snapshot().get(f"{key}:path", 0) >= 1)
+    assert states.latest().msg.force_n == (0.0, 0.0, 0.0)
+
+
+def test_simulated_operator_moves_the_stylus_and_reports_gestures(rig):
+    observer, start = rig
+    states = observer.subscriber(m.STYLUS_STATE)
+    svc = start(PhantomParams(publish_every=2, operator=StylusOperatorConfig(task="square", skill="expert", seed=1)),
+                SimStylus(SimStylusParams()))
+    assert wait_until(lambda: states.count > 10)
+    seen, ys = set(), []
+    deadline = time.monotonic() + 2.0
+    while time.monotonic() < deadline:
+        seen.add(svc.gesture)
+        ys.append(states.latest().msg.position_m[1])
+        time.sleep(0.01)
+    # the square starts at its top-left corner (y = +5 cm) and goes down first, then right
+    assert {GESTURE_LABELS.index("down"), GESTURE_LABELS.index("right")} <= seen
+    assert ys[0] > 0.04 and min(ys) < -0.04
