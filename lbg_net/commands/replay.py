@@ -25,7 +25,7 @@ def main(args) -> int:
     from lbg_net.errors import LbgError
     from lbg_net.record.reader import RecordingReader
     from lbg_net.record.replay import Replayer, ReplayOptions, parse_remap
-    from lbg_net.record.session import session_config
+    from lbg_net.record.session import session_config, wait_connected
     from lbg_net.transport import open_session
 
     def note(text: str) -> None:
@@ -44,6 +44,8 @@ def main(args) -> int:
     stop = threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
     session = open_session(cfg)
+    if not wait_connected(session):
+        note("no peer or router reachable yet; publishing anyway")
     replayer = Replayer(args.file, session, options, on_note=note)
     try:
         report = replayer.run(stop)

@@ -121,7 +121,11 @@ class RecordingReader:
                     self.complete = True
                     return
                 except Exception as exc:  # noqa: BLE001 - mcap, struct, zstd, lz4 each raise their own types
-                    self.damage = Damage(good_end, self.size, _describe(exc))
+                    if good_end == self.size and type(exc).__name__ == "EndOfFile":
+                        reason = "file ends after a complete record without a footer (writer did not finish)"
+                    else:
+                        reason = _describe(exc)
+                    self.damage = Damage(good_end, self.size, reason)
                     return
                 if isinstance(rec, Schema):
                     self.schemas.setdefault(rec.id, (rec.name, rec.encoding, rec.data))

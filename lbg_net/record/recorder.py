@@ -110,12 +110,17 @@ class Recorder:
                     time.sleep(_IDLE_SLEEP_S)
             self.log.finish(self._summary("stopped"))
         except OSError as exc:
-            self._accepting = False
             name = errno.errorcode.get(exc.errno or 0, "error")
-            outcome = self.log.abort()
-            self.fault = f"write to {self.path} failed ({name}: {exc.strerror}); recording stopped; {outcome}"
-            log.error("%s", self.fault)
-            q.clear()
+            self._fail(f"write to {self.path} failed ({name}: {exc.strerror})")
+        except Exception as exc:  # noqa: BLE001 - any writer bug must still close the file and show in health
+            self._fail(f"writer error {exc!r}")
+
+    def _fail(self, what: str) -> None:
+        self._accepting = False
+        outcome = self.log.abort()
+        self.fault = f"{what}; recording stopped; {outcome}"
+        log.error("%s", self.fault)
+        self._queue.clear()
 
     def _summary(self, reason: str) -> dict[str, str]:
         return summary_metadata(

@@ -25,3 +25,17 @@ def session_config(config: str | None, connect: list[str] | None) -> tuple[Sessi
         raise ConfigError("no bus to join: give --config SETUP.yaml or --connect ENDPOINT "
                           "(e.g. tcp/127.0.0.1:7447)")
     return cfg, rig
+
+
+def wait_connected(session, timeout_s: float = 5.0, settle_s: float = 0.3) -> bool:
+    """Wait until ``session`` has a peer or router, then ``settle_s`` more so the
+    other side's subscriptions are known (a put before that reaches no one)."""
+    import time
+
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if list(session.info.peers_zid()) or list(session.info.routers_zid()):
+            time.sleep(settle_s)
+            return True
+        time.sleep(0.02)
+    return False

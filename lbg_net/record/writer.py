@@ -78,15 +78,15 @@ class FileSink:
         return len(data)
 
     def _drain(self) -> None:
-        view = memoryview(self._buf)
         done = 0
         try:
-            while done < len(view):
-                n = self._os_write(view[done:])
-                done += n
-                self._offset += n
+            with memoryview(self._buf) as view:
+                while done < len(view):
+                    with view[done:] as part:
+                        n = self._os_write(part)
+                    done += n
+                    self._offset += n
         finally:
-            view.release()
             del self._buf[:done]
 
     def tell(self) -> int:

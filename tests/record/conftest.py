@@ -1,0 +1,109 @@
+"""Real Zenoh sessions on loopback for the recording tests (fixtures only)."""
+
+from __future__ import annotations
+
+import socket
+import threading
+import time
+
+import pytest
+
+from lbg_net.config import SessionConfig
+from lbg_net.transport import Bus, open_session
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+class LoopbackBus:
+    """One listening peer; every other session connects to it."""
+
+    def __init__(self):
+        self.endpoint = f"tcp/127.0.0.1:{_free_port()}"
+        self.hub = open_session(SessionConfig(listen=(self.endpoint,), connect=()))
+        self.buses: list[Bus] = []
+
+    def bus(self, rig: str = "rig1") -> Bus:
+        b = Bus(open_session(SessionConfig(listen=("tcp/127.0.0.1:0",), connect=(self.endpoint,))), rig)
+        self.buses.append(b)
+        return b
+
+    def close(self) -> None:
+        for b in self.buses:
+            try:
+                b.close()
+            except Exception:  # noqa: BLE001 - a service may have closed its bus already
+                pass
+        self.hub.close()
+
+
+@pytest.fixture
+def loopback():
+    lb = LoopbackBus()
+    yield lb
+    lb.close()
+
+
+class ServiceThread:
+    """Runs a Service in a thread; ``stop()`` asks it to stop and waits."""
+
+    def __init__(self, service):
+        self.service = service
+        self.thread = threading.Thread(target=service.run, daemon=True)
+        self.thread.start()
+
+    def stop(self, timeout: float = 10.0) -> None:
+        self.service.request_stop()
+        self.thread.join(timeout)
+        assert not self.thread.is_alive(), f"{self.service.name} did not stop"
+
+
+@pytest.fixture
+def run_service():
+    threads: list[ServiceThread] = []
+
+    def start(service) -> ServiceThread:
+        t = ServiceThread(service)
+        threads.append(t)
+        return t
+
+    yield start
+    for t in threads:
+        if t.thread.is_alive():
+            t.stop()
+
+
+def wait_until(pred, timeout: float = 5.0, period: float = 0.01) -> bool:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if pred():
+            return True
+        time.sleep(period)
+    return pred()
+
+
+@pytest.fixture
+def wait():
+    return wait_until
+
+
+def wheel_state(seq: int, t: float):
+    from lbg_net.messages import WheelPedalState
+
+    return WheelPedalState(seq=seq, stamp_s=t, steer_rad=0.001 * seq, steer_rate_rad_s=0.5, pedal_rad=0.2,
+                           pedal_rate_rad_s=-0.1, steer_torque_nm=0.01 * (seq % 7), pedal_torque_nm=0.0, fault=0)
+
+
+def drive(seq: int, t: float):
+    from lbg_net.messages import DriveCommand
+
+    return DriveCommand(seq=seq, stamp_s=t, linear_m_s=0.3, angular_rad_s=0.01 * seq)
+
+
+@pytest.fixture
+def messages():
+    """Factories ``wheel_state(seq, t)`` and ``drive(seq, t)`` with seq-dependent values."""
+    return {"wheel_state": wheel_state, "drive": drive}

@@ -1,0 +1,161 @@
+"""Recorder service over a real Zenoh bus: channels, counts, order, values, manifest,
+rejected payloads, health, and a full disk."""
+
+from __future__ import annotations
+
+import errno
+import json
+import time
+
+import pytest
+
+from lbg_net.messages import DRIVE, WHEEL_STATE, Health, WheelPedalState, decode, health_topic
+from lbg_net.record.reader import RecordingReader
+from lbg_net.record.recorder import Recorder
+from lbg_net.record.writer import FileSink, WriterOptions
+from lbg_net.services.recorder import RecorderParams, RecorderService
+
+
+def _start_recorder(loopback, run_service, wait, path, **params):
+    rec_bus = loopback.bus()
+    svc = RecorderService("recorder", "rig1", RecorderParams(path=path, **params), rec_bus)
+    thread = run_service(svc)
+    assert wait(lambda: hasattr(svc, "recorder"))
+    return svc, thread
+
+
+def _until_recorded(pub_bus, svc, wait):
+    """Probe until the recorder's subscription sees this publisher (Zenoh declares propagate)."""
+    probe = pub_bus.session.declare_publisher("lbg/rig1/probe/x")
+    seen = lambda: any(k.startswith("lbg/rig1/probe/x:") for k in svc.bus.rejects.snapshot())  # noqa: E731
+    assert wait(lambda: (probe.put(b"probe"), seen())[1], timeout=10)
+    probe.undeclare()
+    time.sleep(0.3)  # let gossip finish connecting the peers directly
+
+
+def test_records_channels_counts_order_values(tmp_path, loopback, run_service, wait, messages):
+    path = tmp_path / "s.mcap"
+    svc, thread = _start_recorder(loopback, run_service, wait, path, operator="op7", subject="s3",
+                                  notes="bench run")
+    pub_bus = loopback.bus()
+    _until_recorded(pub_bus, svc, wait)
+    wheel, drv = pub_bus.publisher(WHEEL_STATE), pub_bus.publisher(DRIVE)
+    raw = pub_bus.session.declare_publisher("lbg/rig1/junk/x")
+    sent_wheel, sent_drive = [], []
+    t0 = time.monotonic()
+    for i in range(600):
+        m = messages["wheel_state"](i, time.monotonic())
+        wheel.put(m)
+        sent_wheel.append(m)
+        if i % 10 == 0:
+            d = messages["drive"](i // 10, time.monotonic())
+            drv.put(d)
+            sent_drive.append(d)
+        if i % 200 == 0:
+            raw.put(b"\x93not an lbg message")
+        time.sleep(max(0.0, t0 + (i + 1) / 500 - time.monotonic()))
+    assert wait(lambda: svc.recorder.stats().written >= 600 + 60 + 3 + 1, timeout=10)
+    thread.stop()
+
+    reader = RecordingReader(path)
+    got: dict[str, list] = {}
+    log_times = []
+    for m in reader.messages():
+        got.setdefault(m.channel.topic, []).append(m)
+        log_times.append(m.log_time_ns)
+    assert reader.finalised and reader.complete and reader.damage is None
+    wheel_ch = next(c for c in reader.channels.values() if c.topic == "lbg/rig1/wheel/state")
+    assert wheel_ch.message_encoding == "msgpack"
+    assert wheel_ch.schema.name == "lbg.WheelPedalState" and wheel_ch.schema.version == 1
+    assert wheel_ch.schema.known_class() is WheelPedalState
+    # values and order survive byte for byte
+    assert [decode(m.data) for m in got["lbg/rig1/wheel/state"]] == sent_wheel
+    assert [decode(m.data) for m in got["lbg/rig1/teleop/drive"]] == sent_drive
+    assert log_times == sorted(log_times)
+    # publish_time is the sender's stamp
+    first = got["lbg/rig1/wheel/state"][0]
+    assert first.publish_time_ns == int(sent_wheel[0].stamp_s * 1e9)
+    assert first.sequence == 0 and got["lbg/rig1/wheel/state"][-1].sequence == 599
+    # undecodable payloads are kept apart and counted
+    assert len(got["@rejected/lbg/rig1/junk/x"]) == 3
+    assert all(m.data == b"\x93not an lbg message" for m in got["@rejected/lbg/rig1/junk/x"])
+    assert svc.recorder.stats().rejected >= 3 + 1  # + the probe
+    assert svc.recorder.stats().dropped == 0
+    # the recorder's own health was recorded too, and says what it wrote
+    assert any(k.endswith("/recorder/health") for k in got)
+    man = reader.session
+    assert (man["operator"], man["subject"], man["notes"], man["rig"]) == ("op7", "s3", "bench run", "rig1")
+    assert json.loads(man["keys"]) == ["lbg/**"]
+    assert json.loads(man["software"])["mcap"]
+    end = reader.session_end
+    assert end["reason"] == "stopped" and int(end["dropped"]) == 0
+    assert json.loads(end["channel_counts"])["lbg/rig1/wheel/state"] == 600
+
+
+def test_flushes_chunks_on_time(tmp_path, messages):
+    """Without finishing, the file holds every message older than the flush period."""
+    path = tmp_path / "t.mcap"
+    rec = Recorder(path, {}, options=WriterOptions(flush_period_s=0.2, chunk_size=1 << 20))
+    from lbg_net.messages import encode
+
+    for i in range(50):
+        rec.offer("lbg/rig1/wheel/state", encode(messages["wheel_state"](i, time.monotonic())))
+    time.sleep(0.6)
+    reader = RecordingReader(path)
+    n = sum(1 for _ in reader.messages())  # the writer is still open: read what is on disk
+    rec.stop()
+    assert not reader.finalised
+    assert n == 50
+
+
+class FullDisk(FileSink):
+    """A disk with room for ``capacity`` bytes: writes past it fail with ENOSPC."""
+
+    capacity = 60_000
+
+    def _os_write(self, data):
+        room = self.capacity - self._offset
+        if room <= 0:
+            raise OSError(errno.ENOSPC, "No space left on device")
+        return super()._os_write(data[:room])
+
+
+def test_full_disk_stops_with_fault_and_readable_file(tmp_path, loopback, run_service, wait, messages):
+    class FullDiskRecorder(RecorderService):
+        open_sink = FullDisk
+
+    path = tmp_path / "full.mcap"
+    rec_bus = loopback.bus()
+    svc = FullDiskRecorder("recorder", "rig1", RecorderParams(path=path, flush_period_s=0.05,
+                                                               compression="none"), rec_bus)
+    thread = run_service(svc)
+    watcher = loopback.bus()
+    healths: list[Health] = []
+    watcher.subscriber(health_topic("recorder"), healths.append)
+    assert wait(lambda: hasattr(svc, "recorder"))
+    pub_bus = loopback.bus()
+    _until_recorded(pub_bus, svc, wait)
+    wheel = pub_bus.publisher(WHEEL_STATE)
+    for i in range(3000):
+        wheel.put(messages["wheel_state"](i, time.monotonic()))
+        time.sleep(0.001)  # a control topic drops under congestion; stay below it
+        if svc.recorder.fault:
+            break
+    assert wait(lambda: any(h.state == "fault" for h in healths), timeout=5)
+    fault = next(h for h in healths if h.state == "fault")
+    assert "ENOSPC" in fault.detail
+    thread.stop()
+    reader = RecordingReader(path)
+    recorded = [decode(m.data) for m in reader.messages() if m.channel.topic == "lbg/rig1/wheel/state"]
+    assert reader.damage is None and reader.finalised  # closed cleanly at the last flush
+    assert path.stat().st_size <= FullDisk.capacity
+    assert recorded, "everything up to the last flush is kept"
+    seqs = [m.seq for m in recorded]
+    assert seqs == list(range(seqs[0], seqs[0] + len(seqs)))
+
+
+def test_params_validation():
+    with pytest.raises(ValueError):
+        RecorderParams(flush_period_s=2.0)
+    with pytest.raises(ValueError):
+        RecorderParams(keys=())

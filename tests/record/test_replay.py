@@ -1,0 +1,169 @@
+"""Replay: a recorded session republished at 1x reaches subscribers as the same
+messages in the same order with the same timing; unknown schemas are skipped per
+channel; key selection and remapping from the command line.
+
+(No inference service exists yet, so fidelity is checked against a live
+subscriber of the same session rather than against live similarities.)"""
+
+from __future__ import annotations
+
+import json
+import threading
+import time
+
+from mcap.writer import Writer
+
+from lbg_net.cli import main as cli
+from lbg_net.messages import DRIVE, WHEEL_STATE, decode, encode
+from lbg_net.record.reader import RecordingReader
+from lbg_net.record.replay import Replayer, ReplayOptions, is_control_key, remap_key
+from lbg_net.record.schema import schema_bytes
+from lbg_net.record.session import wait_connected
+from lbg_net.services.recorder import RecorderParams, RecorderService
+
+KEYS = ("lbg/rig1/wheel/state", "lbg/rig1/teleop/drive")
+
+
+def _replay_session(loopback):
+    session = loopback.bus().session
+    assert wait_connected(session)
+    return session
+
+
+class Capture:
+    """Raw subscriber on a key expression: (key, payload, receive time) in arrival order."""
+
+    def __init__(self, bus, keyexpr):
+        self.items: list[tuple[str, bytes, float]] = []
+        self._lock = threading.Lock()
+        self.sub = bus.session.declare_subscriber(keyexpr, self._on)
+
+    def _on(self, sample):
+        with self._lock:
+            self.items.append((str(sample.key_expr), sample.payload.to_bytes(), time.monotonic()))
+
+    def of(self, keys):
+        return [(k, p) for k, p, _ in self.items if k in keys]
+
+
+def _record_live_session(tmp_path, loopback, run_service, wait, messages, seconds=1.0):
+    path = tmp_path / "live.mcap"
+    svc = RecorderService("recorder", "rig1", RecorderParams(path=path), loopback.bus())
+    thread = run_service(svc)
+    live = Capture(loopback.bus(), "lbg/rig1/**")
+    pub_bus = loopback.bus()
+    wheel, drv = pub_bus.publisher(WHEEL_STATE), pub_bus.publisher(DRIVE)
+    assert wait(lambda: hasattr(svc, "recorder"))
+    time.sleep(0.5)
+    t0 = time.monotonic()
+    n = int(seconds * 500)
+    for i in range(n):
+        wheel.put(messages["wheel_state"](i, time.monotonic()))
+        if i % 10 == 0:
+            drv.put(messages["drive"](i // 10, time.monotonic()))
+        time.sleep(max(0.0, t0 + (i + 1) / 500 - time.monotonic()))
+    assert wait(lambda: sum(1 for k, _ in live.of(KEYS)) >= n + n // 10, timeout=5)
+    assert wait(lambda: svc.recorder.stats().queued == 0)
+    thread.stop()
+    live.sub.undeclare()
+    return path, live
+
+
+def test_replay_1x_reproduces_the_live_sequence_and_timing(tmp_path, loopback, run_service, wait, messages):
+    path, live = _record_live_session(tmp_path, loopback, run_service, wait, messages)
+    recorded = [(m.channel.topic, m.data, m.log_time_ns) for m in RecordingReader(path).messages()
+                if m.channel.topic in KEYS]
+    assert [(k, p) for k, p, _ in recorded] == live.of(KEYS)
+
+    rx_bus = loopback.bus()
+    replayed = Capture(rx_bus, "lbg/rig1/**")
+    typed = []
+    rx_bus.subscriber(WHEEL_STATE, typed.append)  # the typed path validates replayed payloads
+    time.sleep(0.3)
+    replayer = Replayer(path, _replay_session(loopback), ReplayOptions(rate=1.0, keys=("lbg/rig1/wheel/**",
+                                                                                    "lbg/rig1/teleop/**")))
+    report = replayer.run()
+    assert wait(lambda: len(replayed.of(KEYS)) >= len(recorded), timeout=5)
+    replayer.close()
+    assert replayed.of(KEYS) == live.of(KEYS)
+    assert [m.seq for m in typed] == list(range(500))
+    # timing: arrival offsets follow the recorded log times
+    rec_t = [(t - recorded[0][2]) * 1e-9 for _, _, t in recorded]
+    rx = [t for k, _, t in replayed.items if k in KEYS]
+    rx_t = [t - rx[0] for t in rx]
+    errors = sorted(abs(a - b) for a, b in zip(rx_t, rec_t))
+    assert errors[int(0.99 * len(errors))] < 0.005, f"p99 arrival error {errors[int(0.99 * len(errors))]:.4f} s"
+    p50, p99, _ = report.lateness_percentiles()
+    assert p99 < 0.002
+    assert report.messages == len(recorded)
+
+
+def test_rate_zero_is_fast_and_complete(tmp_path, loopback, run_service, wait, messages):
+    path, live = _record_live_session(tmp_path, loopback, run_service, wait, messages, seconds=1.0)
+    rx = Capture(loopback.bus(), "lbg/rig1/**")
+    time.sleep(0.3)
+    replayer = Replayer(path, _replay_session(loopback), ReplayOptions(rate=0.0))
+    t = time.monotonic()
+    report = replayer.run()
+    elapsed = time.monotonic() - t
+    replayer.close()
+    assert elapsed < 0.5  # the recording spans > 1 s
+    assert report.messages >= 550
+    assert wait(lambda: len(rx.of(KEYS)) >= 550, timeout=5)
+
+
+def test_unknown_schema_version_is_skipped_per_channel(tmp_path, loopback, wait, messages):
+    path = tmp_path / "old.mcap"
+    with path.open("wb") as f:
+        w = Writer(f)
+        w.start("lbg", "test")
+        spec = json.loads(schema_bytes(type(messages["drive"](0, 0.0))))
+        spec["version"] = 2
+        old = w.register_schema("lbg.DriveCommand", "jsonschema", json.dumps(spec).encode())
+        good = w.register_schema("lbg.WheelPedalState", "jsonschema", schema_bytes(type(messages["wheel_state"](0, 0))))
+        c_old = w.register_channel("lbg/rig1/teleop/drive", "msgpack", old)
+        c_good = w.register_channel("lbg/rig1/wheel/state", "msgpack", good)
+        for i in range(20):
+            w.add_message(c_old, log_time=i * 1_000_000, publish_time=0, data=b"\x93whatever")
+            w.add_message(c_good, log_time=i * 1_000_000, publish_time=0,
+                          data=encode(messages["wheel_state"](i, 1.0)))
+        w.finish()
+    rx = Capture(loopback.bus(), "lbg/rig1/**")
+    time.sleep(0.3)
+    notes = []
+    replayer = Replayer(path, _replay_session(loopback), ReplayOptions(rate=0), on_note=notes.append)
+    report = replayer.run()
+    replayer.close()
+    assert report.skipped == {"lbg/rig1/teleop/drive": "lbg.DriveCommand version 2 recorded, this build knows version 1"}
+    assert len(notes) == 1 and "teleop/drive" in notes[0]
+    assert wait(lambda: len(rx.items) >= 20)
+    assert {k for k, _, _ in rx.items} == {"lbg/rig1/wheel/state"}
+
+
+def test_cli_keys_and_remap(tmp_path, loopback, run_service, wait, messages, capsys):
+    path, _ = _record_live_session(tmp_path, loopback, run_service, wait, messages, seconds=0.4)
+    rx = Capture(loopback.bus(), "lbg/**")
+    time.sleep(0.3)
+    code = cli(["replay", str(path), "--rate", "0", "--connect", loopback.endpoint,
+                "--keys", "lbg/rig1/teleop/**", "--remap", "lbg/rig1=lbg/rig9"])
+    assert code == 0
+    assert "replayed 20 messages on 1 keys" in capsys.readouterr().out
+    assert wait(lambda: len(rx.items) >= 20)
+    time.sleep(0.2)
+    assert {k for k, _, _ in rx.items} == {"lbg/rig9/teleop/drive"}
+    assert [decode(p).seq for _, p, _ in rx.items] == list(range(20))
+
+
+def test_remap_and_qos_helpers():
+    assert remap_key("lbg/rig1/wheel/state", (("lbg/rig1", "lbg/r2"),)) == "lbg/r2/wheel/state"
+    assert remap_key("lbg/rig10/wheel/state", (("lbg/rig1", "lbg/r2"),)) == "lbg/rig10/wheel/state"
+    assert is_control_key("lbg/x/wheel/state") and not is_control_key("lbg/x/wheel/health")
+
+
+def test_cli_replay_errors(tmp_path, capsys):
+    bad = tmp_path / "bad.mcap"
+    bad.write_bytes(b"nope")
+    assert cli(["replay", str(bad), "--connect", "tcp/127.0.0.1:1"]) == 2
+    assert "not an MCAP file" in capsys.readouterr().err
+    assert cli(["replay", str(bad), "--remap", "nonsense", "--connect", "tcp/127.0.0.1:1"]) == 2
+    assert "OLD=NEW" in capsys.readouterr().err
