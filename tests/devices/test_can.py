@@ -9,8 +9,10 @@ from __future__ import annotations
 
 import itertools
 import math
+import dataclasses
 import os
 import time
+from pathlib import Path
 
 import can
 import pytest
@@ -352,3 +354,33 @@ def test_wheel_pedal_service_with_can_sim_over_zenoh(monkeypatch):
         client.close()
     assert not runner.is_alive()
     assert svc.device.ecu.commanded == (0.0, 0.0)  # safe_stop's last word to the ECU was zero torque
+
+
+# ----------------------------------------------------------------------------- shipped setups
+
+CONFIGS = Path(__file__).resolve().parents[2] / "configs"
+
+
+def test_shipped_can_setups_validate():
+    from lbg_net.config import load_setup
+
+    station = load_setup(CONFIGS / "operator_station_can.yaml")  # resolves driver + device params
+    wheel = station.services["wheel"]
+    assert (wheel.driver, wheel.device["bus"]["interface"], wheel.device["bus"]["channel"]) == ("can", "socketcan", "can0")
+    sim = load_setup(CONFIGS / "sim_teleop.yaml")
+    can_sim = load_setup(CONFIGS / "sim_teleop_can.yaml")
+    assert can_sim.services["wheel"].driver == "can_sim"
+    # the same setup but for the wheel's driver
+    assert {n: dataclasses.replace(e, driver="x") if n == "wheel" else e for n, e in can_sim.services.items()} == \
+        {n: dataclasses.replace(e, driver="x") if n == "wheel" else e for n, e in sim.services.items()}
+    assert (can_sim.rig, can_sim.session) == (sim.rig, sim.session)
+
+
+@pytest.mark.slow
+def test_demo_with_can_sim_finishes_the_track():
+    from lbg_net.demo import drive_once
+
+    obs, launcher = drive_once(CONFIGS / "sim_teleop_can.yaml", timeout_s=90.0)
+    assert not launcher.failed
+    assert obs.finished_s is not None, "the robot did not reach the finish line"
+    assert obs.health["wheel"].rate_hz == pytest.approx(500.0)
