@@ -6,6 +6,7 @@ bus it only has a liveliness token and a health message."""
 from __future__ import annotations
 
 from lbg_net.devices.dani.robot_sim import RobotSimParams, RobotSimulator
+
 from lbg_net.service import Service
 
 

@@ -17,11 +17,12 @@ import threading
 from dataclasses import dataclass
 from pathlib import Path
 
-from lbg_net.config import positive
 from lbg_net.devices.dani import protocol as proto
 from lbg_net.devices.dani.physics import SimRobotBody, SimRobotParams, SkidSteerParams
 from lbg_net.devices.dani.udp import new_session_id, stamp_ms
 from lbg_net.devices.dani.world import UltrasonicParams, World
+
+from lbg_net.config import positive
 from lbg_net.errors import ConfigError, DeviceError
 
 log = logging.getLogger("lbg_net.devices.dani.robot_sim")

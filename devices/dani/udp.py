@@ -17,10 +17,11 @@ import socket
 import time
 from dataclasses import dataclass
 
-from lbg_net.config import positive
 from lbg_net.devices.dani import protocol as proto
 from lbg_net.devices.dani.base import RobotFeedback, RobotLink
 from lbg_net.devices.dani.physics import SkidSteerParams, body_velocity
+
+from lbg_net.config import positive
 from lbg_net.errors import DeviceError
 
 log = logging.getLogger("lbg_net.devices.dani.udp")
@@ -81,6 +82,7 @@ class UdpRobotLink(RobotLink):
         self.send_errors = 0
         self.received = 0
         self.robot_rx_rejects = 0
+        self.robot_flags = 0  # flags of the newest feedback (protocol.Flag)
         self.session = new_session_id()
         self.seq = 0
         self.guard = proto.SequenceGuard(params.link_timeout_s)
@@ -187,6 +189,7 @@ class UdpRobotLink(RobotLink):
 
     def _to_feedback(self, fb: proto.Feedback, stamp: int) -> RobotFeedback:
         self.robot_rx_rejects = fb.rx_rejects
+        self.robot_flags = fb.flags
         if fb.rx_rejects:
             self.rejects["robot_side"] = fb.rx_rejects
         if fb.has(proto.Flag.POSE_VALID):
@@ -244,11 +247,14 @@ class UdpRobotLink(RobotLink):
                 fb = link.poll(time.monotonic())
                 if fb is not None:
                     rtt = time.monotonic() - start
+                    flags = link.robot_flags
                     return (
-                        f"DaNI at {params.host}:{params.port}: protocol v{proto.VERSION}, session "
-                        f"{link.guard.session:#010x}, first feedback after {rtt * 1e3:.1f} ms; wheels "
-                        f"{fb.wheel_left_rad_s:+.2f}/{fb.wheel_right_rad_s:+.2f} rad/s, echo "
-                        f"{f'{fb.distance_m:.2f} m' if fb.echo_valid else 'none'}, robot-side rejects "
+                        f"{'simulated ' if flags & proto.Flag.SIM else ''}DaNI at {params.host}:{params.port}: "
+                        f"protocol v{proto.VERSION}, session {link.guard.session:#010x}, first feedback after "
+                        f"{rtt * 1e3:.1f} ms; wheels {fb.wheel_left_rad_s:+.2f}/{fb.wheel_right_rad_s:+.2f} rad/s, "
+                        f"pose {'reported' if flags & proto.Flag.POSE_VALID else 'dead-reckoned'}, echo "
+                        f"{f'{fb.distance_m:.2f} m at {fb.angle_rad:+.2f} rad' if fb.echo_valid else 'none'}, "
+                        f"robot deadman {'engaged' if flags & proto.Flag.DEADMAN else 'off'}, robot-side rejects "
                         f"{link.robot_rx_rejects}, our rejects {dict(link.rejects) or 'none'}"
                     )
             seen = f"rejected {link.rejects}" if link.rejects else "nothing received"

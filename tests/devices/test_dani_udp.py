@@ -4,7 +4,6 @@ robot proxy service over real Zenoh against the simulator running as a process."
 from __future__ import annotations
 
 import math
-import os
 import select
 import signal
 import socket
@@ -16,12 +15,12 @@ import time
 from pathlib import Path
 
 import pytest
-
-from lbg_net.config import SessionConfig
 from lbg_net.devices.dani import protocol as proto
 from lbg_net.devices.dani.protocol import CommandFlag, Flag, ProtocolError
 from lbg_net.devices.dani.robot_sim import RobotSimParams, RobotSimulator
 from lbg_net.devices.dani.udp import UdpRobotLink, UdpRobotLinkParams
+
+from lbg_net.config import SessionConfig
 from lbg_net.errors import DeviceError
 from lbg_net.messages import DRIVE, ROBOT_STATE, DriveCommand, health_topic
 from lbg_net.transport import Bus, open_session
@@ -186,7 +185,7 @@ def test_payload_length_must_match_the_type():
 
 def test_sequence_guard_replay_stale_session_and_takeover():
     g = proto.SequenceGuard(takeover_s=0.25)
-    dg = lambda session, seq: proto.unpack(proto.pack(proto.Heartbeat(), session=session, seq=seq))  # noqa: E731
+    dg = lambda session, seq: proto.unpack(proto.pack(proto.Heartbeat(), session=session, seq=seq))
     assert g.check(dg(1, 10), 0.0) is True
     assert g.check(dg(1, 11), 0.01) is False
     for (session, seq), kind in (((1, 11), "replay"), ((1, 5), "stale"), ((2, 100), "session")):
@@ -608,3 +607,42 @@ def test_proxy_service_process_drives_sim_robot_and_both_deadmen_work(tmp_path):
             proxy.wait()
         bus.close()
         assert sim.stop() == 0
+
+
+@pytest.mark.slow
+def test_sim_teleop_udp_setup_launches_and_the_robot_drives():
+    """The shipped setup: launcher, the sim_robot service and the proxy over UDP."""
+    from lbg_net.launch import Launcher
+    from lbg_net.watch import SetupWatcher
+
+    lines: list[str] = []
+    launcher = Launcher(REPO / "configs" / "sim_teleop_udp.yaml", on_line=lambda n, l: lines.append(f"[{n}] {l}"))
+    launcher.start()
+    watcher = SetupWatcher(launcher.setup.rig, launcher.hub_endpoint)
+    try:
+        def moving_and_healthy() -> bool:
+            h = watcher.obs.health
+            s = watcher.obs.last_state
+            return (s is not None and s.x_m > 0.3 and h.get("robot") is not None and h["robot"].state == "running"
+                    and h.get("robot_sim") is not None and h["robot_sim"].state == "running")
+
+        assert wait_for(moving_and_healthy, 30.0), "\n".join(lines[-30:])
+        assert not launcher.failed
+    finally:
+        watcher.close()
+        launcher.stop()
+
+
+def test_the_documented_example_datagrams_check_and_decode_as_described():
+    text = (REPO / "docs" / "dani_protocol.md").read_text()
+    blocks = [bytes.fromhex(b.strip()) for b in text.split("```\n")[1::2] if b.startswith("44 41 4E 49")]
+    assert [len(b) for b in blocks] == [36, 68, 24]
+    for data in blocks:  # an independent CRC implementation agrees with each trailer
+        assert int.from_bytes(data[-4:], "big") == crc32_bitwise(data[:-4])
+    cmd, fb, hb = (proto.unpack(b) for b in blocks)
+    assert (cmd.session, cmd.seq, cmd.stamp_ms) == (0x12345678, 1, 1000)
+    assert cmd.body == proto.Command(1.5, -1.5, 250, 0)
+    assert (fb.session, fb.seq, fb.body.ack_seq) == (0x0A0B0C0D, 7, 1)
+    assert (fb.body.x_m, fb.body.y_m, fb.body.heading_rad, fb.body.distance_m) == (0.5, 0.25, 0.125, 1.25)
+    assert fb.body.flags == Flag.POSE_VALID | Flag.ECHO_VALID
+    assert hb.type is proto.MsgType.HEARTBEAT and hb.seq == 2
