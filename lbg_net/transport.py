@@ -39,6 +39,10 @@ def zenoh_config(cfg: SessionConfig, *, extra_connect: tuple[str, ...] = ()) -> 
     Missing TLS or auth files are reported here, naming the file, rather than as a
     connect timeout later."""
     zc = zenoh.Config()
+    if cfg.tls is not None or cfg.auth is not None:
+        from lbg_net.security.preflight import check_session_security
+
+        check_session_security(cfg)  # names the bad file instead of a later connect timeout
 
     def put(key: str, value: object) -> None:
         try:
@@ -179,6 +183,7 @@ class Subscriber(Generic[M]):
         message: type[M],
         rejects: RejectCounter,
         handler: Callable[[M], None] | None = None,
+        max_rate_hz: float | None = None,
     ):
         self.key_expr = key_expr
         self.message = message
@@ -186,9 +191,19 @@ class Subscriber(Generic[M]):
         self._rejects = rejects
         self._handler = handler
         self._latest: Received[M] | None = None
+        self._limiter = None
+        if max_rate_hz is not None:
+            from lbg_net.ratelimit import RateLimiter
+
+            self._limiter = RateLimiter(max_rate_hz)
         self._sub = session.declare_subscriber(key_expr, self._on_sample)
 
     def _on_sample(self, sample: zenoh.Sample) -> None:
+        if self._limiter is not None:
+            where = str(sample.key_expr)
+            if not self._limiter.allow(where):
+                self._rejects.add(where, "rate", f"faster than {self._limiter.rate_hz:g} Hz")
+                return
         try:
             msg = decode(sample.payload.to_bytes(), self.message)
         except DecodeError as exc:
@@ -238,9 +253,12 @@ class Bus:
         return pub
 
     def subscriber(
-        self, topic: Topic, handler: Callable[[Message], None] | None = None, *, rig: str | None = None
+        self, topic: Topic, handler: Callable[[Message], None] | None = None, *, rig: str | None = None,
+        max_rate_hz: float | None = None,
     ) -> Subscriber:
-        sub = Subscriber(self.session, topic.key(rig or self.rig), topic.message, self.rejects, handler)
+        """``max_rate_hz`` drops (and counts as ``rate``) samples beyond that rate per key."""
+        sub = Subscriber(self.session, topic.key(rig or self.rig), topic.message, self.rejects, handler,
+                         max_rate_hz)
         self._entities.append(sub)
         return sub
 

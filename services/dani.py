@@ -12,6 +12,7 @@ import dataclasses
 from dataclasses import dataclass
 
 from lbg_net.devices.dani.physics import body_velocity, wheel_speeds
+from lbg_net.linkwatch import RouterLink
 from lbg_net.messages import DRIVE, ROBOT_STATE, ULTRASONIC, RobotState, UltrasonicReading
 from lbg_net.service import Service
 
@@ -23,6 +24,8 @@ class DaniParams:
     watch: tuple[str, ...] = ()   # services whose liveliness token must be present
     max_linear_m_s: float = 0.6
     max_angular_rad_s: float = 2.5
+    require_router: bool = False  # stop while this session has no router (multi-host setups)
+    drive_max_rate_hz: float = 200.0  # drive commands beyond this rate are dropped and counted
 
 
 class DaniService(Service):
@@ -33,7 +36,8 @@ class DaniService(Service):
 
     def setup(self) -> None:
         self.device.open()
-        self.drive_sub = self.bus.subscriber(DRIVE)
+        self.drive_sub = self.bus.subscriber(DRIVE, max_rate_hz=self.params.drive_max_rate_hz)
+        self.router_link = RouterLink(self.bus.session) if self.params.require_router else None
         self.state_pub = self.bus.publisher(ROBOT_STATE)
         self.echo_pub = self.bus.publisher(ULTRASONIC)
         self.alive = {name: False for name in self.params.watch}
@@ -43,6 +47,8 @@ class DaniService(Service):
         self.driving_since: float | None = None
 
     def _command(self, now: float) -> tuple[float, float, str]:
+        if self.router_link is not None and not self.router_link.connected():
+            return 0.0, 0.0, "no router connection"
         missing = [n for n, up in self.alive.items() if not up]
         if missing:
             return 0.0, 0.0, f"operator station not alive: {', '.join(missing)}"
@@ -98,3 +104,5 @@ class DaniService(Service):
 
     def safe_stop(self) -> None:
         self.device.close()
+        if getattr(self, "router_link", None) is not None:
+            self.router_link.undeclare()

@@ -41,6 +41,7 @@ class WheelPedalParams:
     operator: OperatorConfig | None = None
     mapping: TeleopMapping = TeleopMapping()
     robot_stale_s: float = 0.5
+    command_max_rate_hz: float = 500.0  # impedance commands beyond this rate per axis are dropped, counted
 
 
 class WheelPedalService(Service):
@@ -59,7 +60,7 @@ class WheelPedalService(Service):
         }
         self.pub = self.bus.publisher(WHEEL_STATE)
         for topic, axis in ((IMPEDANCE_STEER, "steer"), (IMPEDANCE_PEDAL, "pedal")):
-            self.bus.subscriber(topic, self._command_handler(axis))
+            self.bus.subscriber(topic, self._command_handler(axis), max_rate_hz=p.command_max_rate_hz)
         self.operator = None
         if p.operator is not None:
             self._setup_operator(p.operator)
