@@ -29,6 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from lbg_net.errors import ModelFileError
+from lbg_net.models.classify import HMMClassifier
 from lbg_net.models.hcrf import HCRF
 from lbg_net.models.hmm import GMMHMM
 from lbg_net.models.hmm_gmr import HMMGMR
@@ -232,6 +233,34 @@ def _decode_hcrf(reader: _Reader, hyper: dict, n_features: int, extra: dict) -> 
     return model
 
 
+# -------------------------------------------------------- HMM classifier codec
+def _encode_hmm_classifier(model: HMMClassifier) -> tuple[dict, dict, dict]:
+    arrays, per_class = {}, []
+    for i, hmm in enumerate(model.models_):
+        sub, hyper, _ = _encode_gmmhmm(hmm)
+        arrays.update({f"models/{i}/{name}": arr for name, arr in sub.items()})
+        per_class.append(hyper)
+    extra = {"classes": [str(c) for c in model.classes_], "per_class_hyperparameters": per_class}
+    return arrays, model.get_params(), extra
+
+
+def _decode_hmm_classifier(reader: _Reader, hyper: dict, n_features: int, extra: dict) -> HMMClassifier:
+    classes = extra.get("classes")
+    per_class = extra.get("per_class_hyperparameters")
+    if not isinstance(classes, list) or len(classes) < 2 or len(set(map(str, classes))) != len(classes):
+        raise reader.error("extra.classes", "must list at least two distinct class labels")
+    if not isinstance(per_class, list) or len(per_class) != len(classes):
+        raise reader.error("extra.per_class_hyperparameters", f"must be a list of {len(classes)} objects")
+    template = hyper.get("template", {})
+    try:
+        clf = HMMClassifier(GMMHMM(**{k: v for k, v in template.items() if k in GMMHMM().get_params()}), hyper.get("n_states_range"))
+    except TypeError as exc:
+        raise reader.error("hyperparameters.template", str(exc)) from None
+    clf.classes_ = np.array([str(c) for c in classes])
+    clf.models_ = [_decode_gmmhmm(reader.sub(f"models/{i}/"), h, n_features, {}) for i, h in enumerate(per_class)]
+    return clf
+
+
 @dataclass(frozen=True)
 class _Codec:
     cls: type
@@ -244,6 +273,7 @@ def _codecs() -> dict[str, _Codec]:
         "gmmhmm": _Codec(GMMHMM, _encode_gmmhmm, _decode_gmmhmm),
         "hmm_gmr": _Codec(HMMGMR, _encode_hmm_gmr, _decode_hmm_gmr),
         "hcrf": _Codec(HCRF, _encode_hcrf, _decode_hcrf),
+        "hmm_classifier": _Codec(HMMClassifier, _encode_hmm_classifier, _decode_hmm_classifier),
     }
 
 

@@ -26,14 +26,24 @@ def minimum_jerk(n: int) -> np.ndarray:
     return 10 * s**3 - 15 * s**4 + 6 * s**5
 
 
-def gesture(direction, rng: np.random.Generator, rate_hz: float = 50.0, noise_m: float = 5e-4) -> np.ndarray:
-    """One stroke (T, 9): position, velocity, acceleration."""
+def gesture(
+    direction, rng: np.random.Generator, rate_hz: float = 50.0, noise_m: float = 5e-4, wobble_m: float = 0.0
+) -> np.ndarray:
+    """One stroke (T, 9): position, velocity, acceleration.
+
+    ``wobble_m``: amplitude of a sideways oscillation (a novice's corrections).
+    """
     steps = int(rng.integers(30, 60))
     length = rng.uniform(0.05, 0.12)
     d = np.asarray(direction, dtype=float) + rng.normal(scale=0.15, size=3)  # imperfect human stroke
     d /= np.linalg.norm(d)
     start = rng.uniform(-0.05, 0.05, size=3)
     pos = start + length * minimum_jerk(steps)[:, None] * d
+    if wobble_m:
+        side = np.cross(d, rng.normal(size=3))
+        side /= np.linalg.norm(side)
+        cycles = rng.uniform(1.5, 3.0)
+        pos += wobble_m * np.sin(2 * np.pi * cycles * np.linspace(0, 1, steps))[:, None] * side
     pos += rng.normal(scale=noise_m, size=pos.shape)
     dt = 1.0 / rate_hz
     vel = np.gradient(pos, dt, axis=0)
@@ -41,13 +51,17 @@ def gesture(direction, rng: np.random.Generator, rate_hz: float = 50.0, noise_m:
     return np.hstack([pos, vel, acc])
 
 
-def gestures(n_per_class: int, seed: int = 0) -> tuple[list[np.ndarray], list[str]]:
-    """``n_per_class`` strokes of each of the six gestures, shuffled."""
+SKILL_LEVELS = {"expert": (5e-4, 0.0), "novice": (1.5e-3, 0.008)}  # (noise, wobble) in m
+
+
+def gestures(n_per_class: int, seed: int = 0, level: str = "expert") -> tuple[list[np.ndarray], list[str]]:
+    """``n_per_class`` strokes of each of the six gestures, shuffled; ``level`` from SKILL_LEVELS."""
     rng = np.random.default_rng(seed)
+    noise, wobble = SKILL_LEVELS[level]
     seqs, labels = [], []
     for name, direction in GESTURES.items():
         for _ in range(n_per_class):
-            seqs.append(gesture(direction, rng))
+            seqs.append(gesture(direction, rng, noise_m=noise, wobble_m=wobble))
             labels.append(name)
     order = rng.permutation(len(seqs))
     return [seqs[i] for i in order], [labels[i] for i in order]

@@ -146,3 +146,19 @@ def test_hcrf_round_trip_and_bad_class_list(tmp_path):
     rewrite(path, metadata={"extra": {"classes": ["up"]}})
     with pytest.raises(ModelFileError, match="extra.classes: must list at least two"):
         load_model(path)
+
+
+def test_hmm_classifier_round_trip_and_nested_field_in_errors(tmp_path):
+    from lbg_net.models.classify import HMMClassifier
+    from lbg_net.models.hmm import GMMHMM
+    from lbg_net.models.synthetic import GESTURE_FEATURES, gestures
+
+    seqs, labels = gestures(4, seed=0)
+    clf = HMMClassifier(GMMHMM(2, 1, n_iter=5, min_covar=1e-6, random_state=0)).fit(seqs, labels)
+    path = save_model(tmp_path / "clf.npz", clf, GESTURE_FEATURES)
+    loaded = load_model(path, expected_features=GESTURE_FEATURES).model
+    np.testing.assert_array_equal(loaded.score_matrix(seqs), clf.score_matrix(seqs))
+    assert list(loaded.classes_) == list(clf.classes_)
+    rewrite(path, replace={"models/2/covars_.npy": np.zeros((2, 1, 9, 9))})
+    with pytest.raises(ModelFileError, match=r"clf.npz: models/2/covars_: covariance \[0, 0\] is not positive definite"):
+        load_model(path)

@@ -1,0 +1,81 @@
+"""Metrics, cross-validation, HMM classifier and skill discrimination."""
+
+import numpy as np
+import pytest
+
+from lbg_net.models.classify import HMMClassifier, SkillDiscriminator
+from lbg_net.models.crossval import cross_validate, evaluate, k_fold, leave_one_out
+from lbg_net.models.hmm import GMMHMM
+from lbg_net.models.synthetic import gestures
+
+
+def test_report_rates_from_a_hand_counted_confusion():
+    report = evaluate(["a", "a", "b", "b", "c"], ["a", "b", "b", "b", "a"])
+    np.testing.assert_array_equal(report.confusion, [[1, 1, 0], [0, 2, 0], [1, 0, 0]])
+    assert report.accuracy == pytest.approx(3 / 5)
+    np.testing.assert_allclose(report.recognition_rate, [0.5, 1.0, 0.0])
+    # eq. 11 one-vs-rest: a: TP1 FP1 FN1 TN2; b: TP2 FP1 FN0 TN2; c: TP0 FP0 FN1 TN4
+    np.testing.assert_allclose(report.binary_accuracy, [3 / 5, 4 / 5, 4 / 5])
+    text = report.format()
+    assert "accuracy: 60.0 %" in text and "confusion" in text
+
+
+def test_k_fold_is_a_stratified_partition():
+    y = np.array(["a"] * 10 + ["b"] * 7 + ["c"] * 5)
+    folds = k_fold(y, 4, random_state=0)
+    tested = np.concatenate([test for _, test in folds])
+    np.testing.assert_array_equal(np.sort(tested), np.arange(len(y)))
+    for train, test in folds:
+        assert not set(train) & set(test) and len(train) + len(test) == len(y)
+        for label, total in (("a", 10), ("b", 7), ("c", 5)):
+            assert abs(np.sum(y[test] == label) - total / 4) <= 1
+
+
+def test_leave_one_out_by_group():
+    folds = leave_one_out(6, groups=[0, 0, 1, 1, 2, 2])
+    assert [test.tolist() for _, test in folds] == [[0, 1], [2, 3], [4, 5]]
+    assert len(leave_one_out(4)) == 4
+
+
+@pytest.fixture(scope="module")
+def gesture_data():
+    return gestures(12, seed=10), gestures(6, seed=11)
+
+
+def hmm_template():
+    # Few states: 9-D full covariances need ~100 samples per state not to overfit.
+    return GMMHMM(3, 1, topology="bakis", n_iter=15, min_covar=1e-6, random_state=0)
+
+
+def test_hmm_classifier_recognises_gestures(gesture_data):
+    (train, y_train), (test, y_test) = gesture_data
+    clf = HMMClassifier(hmm_template()).fit(train, y_train)
+    report = evaluate(y_test, clf.predict(test))
+    print(report.format())
+    assert report.accuracy >= 0.9
+    proba = np.exp(clf.predict_log_proba(test))
+    np.testing.assert_allclose(proba.sum(axis=1), 1.0)
+    window = test[0][10:15]
+    assert clf.similarity(window) == pytest.approx(max(m.score(window) for m in clf.models_))
+
+
+def test_cross_validation_pools_every_prediction(gesture_data):
+    seqs, y = gestures(15, seed=12)
+    report = cross_validate(lambda: HMMClassifier(hmm_template()), seqs, y, k_fold(y, 3, random_state=0))
+    assert report.n == len(seqs)
+    assert report.accuracy >= 0.85
+
+
+def test_skill_discrimination_expert_vs_novice():
+    expert = HMMClassifier(hmm_template()).fit(*gestures(20, seed=20, level="expert"))
+    novice = HMMClassifier(hmm_template()).fit(*gestures(20, seed=21, level="novice"))
+    disc = SkillDiscriminator({"expert": expert, "novice": novice})
+    correct_segments, trials = [], []
+    for level, seed in (("expert", 30), ("novice", 31)):
+        segments, labels = gestures(3, seed=seed, level=level)
+        predicted = disc.predict(segments, labels)
+        correct_segments.extend(predicted == level)
+        trials.append(disc.predict_trial(segments, labels) == level)
+    print(f"skill discrimination: {np.mean(correct_segments):.3f} of segments")
+    assert np.mean(correct_segments) >= 0.9
+    assert all(trials)
