@@ -14,6 +14,7 @@ Test hooks: :meth:`pause`/:meth:`resume` (stop/restart sending, physics keeps ru
 from __future__ import annotations
 
 import itertools
+import sys
 import threading
 from dataclasses import dataclass
 from pathlib import Path
@@ -168,3 +169,38 @@ class SimEcu:
             return {"InfoPage": 1, "SteerMotorTemp": 30.0 + 5.0 * abs(self.applied[0]),
                     "PedalMotorTemp": 30.0 + 5.0 * abs(self.applied[1])}
         return {"InfoPage": 2, "SupplyVoltage": 24.0}
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m lbg_net.devices.wheel_pedal.can_ecu --interface socketcan --channel vcan0``:
+    a stand-in ECU on a real (or vcan) interface, to test the host side without hardware."""
+    import argparse
+
+    ap = argparse.ArgumentParser(prog="python -m lbg_net.devices.wheel_pedal.can_ecu", description=main.__doc__)
+    ap.add_argument("--interface", default="socketcan")
+    ap.add_argument("--channel", default="vcan0")
+    ap.add_argument("--bitrate", type=int, default=None)
+    ap.add_argument("--duration", type=float, default=None, help="stop after S seconds (default: Ctrl-C)")
+    args = ap.parse_args(argv)
+    from lbg_net.errors import LbgError
+
+    try:
+        ecu = SimEcu(SimEcuParams(bus=CanBusConfig(args.interface, args.channel, args.bitrate)))
+        ecu.start()
+    except (LbgError, ValueError) as exc:
+        print(f"sim ECU: {exc}", file=sys.stderr)
+        return 1
+    print(f"simulated wheel/pedal ECU on {ecu.params.bus.describe()} (Ctrl-C stops)", flush=True)
+    stop = threading.Event()
+    try:
+        stop.wait(args.duration)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        ecu.stop()
+    print(f"{ecu.cycles} cycles, rejected {ecu.rejects or 'nothing'}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
