@@ -1,0 +1,45 @@
+# configs/sim_teleop.yaml plus a recorder (MCAP) and a viewer that saves a Rerun .rrd.
+# `lbg-net launch configs/sim_teleop_recorded.yaml`, then `lbg-net info FILE`,
+# `lbg-net view FILE.mcap` or `lbg-net replay FILE --connect ENDPOINT`.
+rig: rig1
+session:
+  mode: peer
+  listen: [tcp/127.0.0.1:0]
+  multicast: false
+services:
+  wheel:
+    kind: wheel_pedal
+    driver: sim
+    params:
+      rate_hz: 500
+      operator: {skill: expert, seed: 1, world: worlds/slalom.yaml}
+  teleop:
+    kind: teleop
+  robot:
+    kind: dani
+    driver: sim
+    params:
+      timeout_s: 0.25
+    device:
+      world: worlds/slalom.yaml
+      ultrasonic: {range_m: 3.0, beam_width_rad: 1.0, noise_m: 0.005, dropout: 0.0}
+  guidance:
+    kind: guidance
+    params:
+      mode: none
+  recorder:
+    kind: recorder
+    required: false
+    params:
+      path: ~/lbg_recordings/{rig}-{time}.mcap
+      setup_file: sim_teleop_recorded.yaml    # stored in the manifest, with the world it names
+      operator: sim-expert
+      notes: simulated expert, slalom, no guidance
+  viewer:
+    kind: viewer
+    required: false
+    params:
+      sink: save
+      save: ~/lbg_recordings/rig1-view.rrd
+      world: worlds/slalom.yaml
+      display: {max_rate_hz: 50, map_rate_hz: 20}
