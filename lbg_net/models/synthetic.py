@@ -77,3 +77,43 @@ def windows(sequences, labels, length: int, per_sequence: int, seed: int = 0):
             out.append(seq[start : start + length])
             out_labels.append(lab)
     return out, out_labels
+
+
+def steering_demos(n: int, seed: int = 0, rate_hz: float = 50.0) -> list[np.ndarray]:
+    """Time-warped steering manoeuvres θ_s(s) = 0.5 sin(2πs) + 0.15 s (rad), with θ̇_s; (T, 2) each."""
+    rng = np.random.default_rng(seed)
+    demos = []
+    for _ in range(n):
+        steps = int(rng.integers(80, 121))
+        s = np.linspace(0, 1, steps) ** rng.uniform(0.85, 1.15)
+        theta = 0.5 * np.sin(2 * np.pi * s) + 0.15 * s + rng.normal(scale=0.002, size=steps)
+        demos.append(np.column_stack([theta, np.gradient(theta, 1.0 / rate_hz)]))
+    return demos
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Write example data: ``python -m lbg_net.models.synthetic {gestures,steering} --out FILE``."""
+    import argparse
+
+    from lbg_net.models.data import SequenceSet, save_csv, save_npz
+
+    parser = argparse.ArgumentParser(prog="python -m lbg_net.models.synthetic")
+    parser.add_argument("kind", choices=["gestures", "steering"])
+    parser.add_argument("--out", required=True, help=".csv or .npz")
+    parser.add_argument("--per-class", type=int, default=20, help="gestures per class / steering demos")
+    parser.add_argument("--level", choices=sorted(SKILL_LEVELS), default="expert")
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args(argv)
+    if args.kind == "gestures":
+        seqs, labels = gestures(args.per_class, seed=args.seed, level=args.level)
+        data = SequenceSet(seqs, labels, GESTURE_FEATURES, GESTURE_UNITS)
+    else:
+        seqs = steering_demos(args.per_class, seed=args.seed)
+        data = SequenceSet(seqs, ["steer"] * len(seqs), ["theta_s", "theta_s_dot"], ["rad", "rad/s"])
+    (save_npz if args.out.endswith(".npz") else save_csv)(args.out, data)
+    print(f"wrote {args.out}: {len(seqs)} sequences")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
