@@ -34,13 +34,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import can
-
-from lbg_net.config import positive
-from lbg_net.control.render import AxisLimits
 from lbg_net.devices.wheel_pedal.base import WheelPedalDevice, WheelPedalSample
 from lbg_net.devices.wheel_pedal.can_bus import CanBusConfig, error_classes, is_restart_only
 from lbg_net.devices.wheel_pedal.can_codec import DbcCodec, FrameReject
 from lbg_net.devices.wheel_pedal.sim import SimWheelPedalParams
+
+from lbg_net.config import positive
+from lbg_net.control.render import AxisLimits
 from lbg_net.errors import DeviceError
 
 FAULT_NO_STATE = 1 << 0

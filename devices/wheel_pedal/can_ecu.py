@@ -20,11 +20,11 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import can
-
-from lbg_net.config import positive
 from lbg_net.devices.wheel_pedal.can_bus import CanBusConfig
 from lbg_net.devices.wheel_pedal.can_codec import DbcCodec, FrameReject
 from lbg_net.devices.wheel_pedal.sim import SimWheelPedal, SimWheelPedalParams
+
+from lbg_net.config import positive
 from lbg_net.service import RateLoop
 
 ECU_INIT, ECU_READY, ECU_FAULT, ECU_SAFE_STOP = 0, 1, 2, 3

@@ -29,12 +29,14 @@ import errno
 import math
 import os
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
+from lbg_net.devices.wheel_pedal.base import WheelPedalDevice, WheelPedalSample
+
 from lbg_net.config import positive
 from lbg_net.control.render import AxisLimits
-from lbg_net.devices.wheel_pedal.base import WheelPedalDevice, WheelPedalSample
 from lbg_net.errors import ConfigError, DeviceError
 
 FAULT_DISCONNECTED = 1 << 0
@@ -142,7 +144,7 @@ def torque_to_level(torque_nm: float, full_scale_nm: float, invert: bool = False
         return 0
     x = torque_nm / full_scale_nm * LEVEL_MAX
     x = -x if invert else x
-    return int(round(min(max(x, -LEVEL_MAX), LEVEL_MAX)))
+    return round(min(max(x, -LEVEL_MAX), LEVEL_MAX))
 
 
 def constant_force_effect(level: int, effect_id: int = -1, direction: int = DIRECTION_WHEEL):
@@ -180,7 +182,7 @@ def abs_code(name: str) -> int:
     return code
 
 
-def match_devices(spec: str, candidates: list[tuple[str, str]]) -> list[str]:
+def match_devices(spec: str, candidates: Sequence[tuple[str, str]]) -> list[str]:
     """Paths among ``(path, name)`` that ``spec`` names: a /dev path, or a case-insensitive
     substring of the device name."""
     if spec.startswith("/dev/"):

@@ -7,23 +7,31 @@ vcan0, or two cabled adapters with LBG_CAN_ECU_CHANNEL naming the ECU side).
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import math
-import dataclasses
 import os
 import time
 from pathlib import Path
 
 import can
 import pytest
-
 from lbg_net.devices.wheel_pedal.can import (
-    ECU_WORD_SHIFT, FAULT_BUS, FAULT_CLOSED, FAULT_ECU, FAULT_NO_STATE, FAULT_NO_STATUS,
-    CanWheelPedal, CanWheelPedalParams, SimEcuWheelPedal, SimEcuWheelPedalParams,
+    ECU_WORD_SHIFT,
+    FAULT_BUS,
+    FAULT_CLOSED,
+    FAULT_ECU,
+    FAULT_NO_STATE,
+    FAULT_NO_STATUS,
+    CanWheelPedal,
+    CanWheelPedalParams,
+    SimEcuWheelPedal,
+    SimEcuWheelPedalParams,
 )
 from lbg_net.devices.wheel_pedal.can_bus import CAN_ERR_BUSOFF, CAN_ERR_RESTARTED, CanBusConfig
 from lbg_net.devices.wheel_pedal.can_codec import DbcCodec, FrameReject, default_dbc
 from lbg_net.devices.wheel_pedal.can_ecu import ECU_READY, ECU_SAFE_STOP, SimEcu, SimEcuParams
+
 from lbg_net.errors import ConfigError, DeviceError
 
 _channels = itertools.count()
@@ -316,10 +324,11 @@ def test_wheel_pedal_service_with_can_sim_over_zenoh(monkeypatch):
     command pulls the wheel to its setpoint, and the published state shows it."""
     import threading
 
+    from lbg_net.services.wheel_pedal import WheelPedalParams, WheelPedalService
+
     from lbg_net.config import SessionConfig
     from lbg_net.launch import free_port
     from lbg_net.messages import IMPEDANCE_STEER, WHEEL_STATE, ImpedanceCommand
-    from lbg_net.services.wheel_pedal import WheelPedalParams, WheelPedalService
     from lbg_net.transport import HUB_ENV, Bus
 
     monkeypatch.delenv(HUB_ENV, raising=False)

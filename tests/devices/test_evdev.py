@@ -11,15 +11,25 @@ import sys
 import pytest
 
 evdev = pytest.importorskip("evdev")
-from evdev import ecodes, ff  # noqa: E402
-
-from lbg_net.config import build  # noqa: E402
-from lbg_net.devices.wheel_pedal.evdev import (  # noqa: E402
-    DIRECTION_WHEEL, FAULT_CLOSED, LEVEL_MAX, AxisCalibration, EvdevWheelPedal, EvdevWheelPedalParams,
-    RateEstimator, abs_code, check_ff_capabilities, constant_force_effect, match_devices, resolve_axis,
+from evdev import ecodes, ff
+from lbg_net.devices.wheel_pedal.evdev import (
+    DIRECTION_WHEEL,
+    FAULT_CLOSED,
+    LEVEL_MAX,
+    AxisCalibration,
+    EvdevWheelPedal,
+    EvdevWheelPedalParams,
+    RateEstimator,
+    abs_code,
+    check_ff_capabilities,
+    constant_force_effect,
+    match_devices,
+    resolve_axis,
     torque_to_level,
 )
-from lbg_net.errors import ConfigError, DeviceError  # noqa: E402
+
+from lbg_net.config import build
+from lbg_net.errors import ConfigError, DeviceError
 
 G29_STEER = AxisCalibration("ABS_X", invert=True, angle_range_rad=math.radians(900.0))
 
@@ -117,8 +127,8 @@ class TestForceFeedback:
 
 
 class TestDeviceSelection:
-    CANDIDATES = [("/dev/input/event3", "Logitech USB Receiver Mouse"),
-                  ("/dev/input/event7", "Logitech G29 Driving Force Racing Wheel")]
+    CANDIDATES = (("/dev/input/event3", "Logitech USB Receiver Mouse"),
+                  ("/dev/input/event7", "Logitech G29 Driving Force Racing Wheel"))
 
     def test_match_by_substring_or_path(self):
         assert match_devices("g29", self.CANDIDATES) == ["/dev/input/event7"]

@@ -8,8 +8,6 @@ import sys
 import textwrap
 from pathlib import Path
 
-import pytest
-
 from lbg_net.cli import main
 
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"
@@ -86,6 +84,6 @@ def test_bad_arguments_exit_2(capsys, tmp_path):
 def test_exit_status_of_the_command_line(tmp_path):
     cfg = write_setup(tmp_path, "evdev", "{device: /dev/input/event-lbg-none}")
     run = subprocess.run([sys.executable, "-m", "lbg_net.cli", "probe", "evdev", "--config", cfg],
-                         capture_output=True, text=True, timeout=60)
+                         check=False, capture_output=True, text=True, timeout=60)
     assert run.returncode == 1
     assert run.stderr.startswith("lbg-net probe: wheel_pedal/evdev: no input device")
