@@ -20,7 +20,9 @@ def check_dictionary(path: Path, key: str = "session.auth.dictionary_file") -> d
     users: dict[str, str] = {}
     for n, line in enumerate(text.splitlines(), 1):
         if not line.strip() or line.lstrip().startswith("#"):
-            continue
+            # Zenoh's parser takes every line as user:password ("invalid format" otherwise)
+            raise ConfigError(f"line {n}: blank lines and comments are not allowed, only user:password",
+                              file=str(path), key=key)
         user, sep, password = line.partition(":")
         if not sep or not user or not password:
             raise ConfigError(f"line {n}: expected user:password", file=str(path), key=key)
