@@ -50,11 +50,20 @@ FAULT_ECU = 1 << 3
 FAULT_CLOSED = 1 << 4
 ECU_WORD_SHIFT = 16
 
+#: FaultWord bit names, bit 0 first (see the DBC's comment on ECU_Status.FaultWord)
+FAULT_WORD_BITS = ("steer_overcurrent", "pedal_overcurrent", "overtemperature", "encoder",
+                   "undervoltage", "emergency_stop", "watchdog")
+
 ECU_STATE_FAULT = 2
 HOST_IDLE, HOST_ACTIVE = 0, 1
 
 #: how often the reception thread asks adapters that know it (pcan, kvaser...) for the bus state
 STATE_POLL_S = 0.1
+
+
+def fault_word_names(word: int) -> list[str]:
+    """The set bits of an ECU FaultWord, by name (``bit<n>`` for reserved ones)."""
+    return [FAULT_WORD_BITS[i] if i < len(FAULT_WORD_BITS) else f"bit{i}" for i in range(16) if word >> i & 1]
 
 
 @dataclass(frozen=True)
@@ -286,6 +295,8 @@ class CanWheelPedal(WheelPedalDevice):
         lines = [f"bus {self.params.bus.describe()}, DBC {self.codec.path.name}",
                  "frames " + ", ".join(f"{k} {n}" for k, n in sorted(self.frames.items())),
                  "ECU " + ", ".join(f"{k}={v:g}" if isinstance(v, float) else f"{k}={v}" for k, v in st.items())]
+        if st["fault_word"]:
+            lines.append(f"ECU FAULT 0x{st['fault_word']:04x}: {', '.join(fault_word_names(st['fault_word']))}")
         if self.rejects or self.bus_errors:
             lines.append(self._reject_summary())
         return lines

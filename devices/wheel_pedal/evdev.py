@@ -284,9 +284,11 @@ class EvdevWheelPedal(WheelPedalDevice):
     def open(self) -> None:
         if self._dev is not None:
             return
-        self._attach(find_device(self.params.device))
+        self.attach(find_device(self.params.device))
 
-    def _attach(self, dev) -> None:
+    def attach(self, dev) -> None:
+        """Take over an open ``evdev.InputDevice`` (what :meth:`open` found, or e.g. a
+        uinput test device): check it, calibrate, autocentre off, start the effect."""
         evdev = import_evdev()
         ecodes = evdev.ecodes
         p = self.params
@@ -382,7 +384,7 @@ class EvdevWheelPedal(WheelPedalDevice):
             return
         self._next_reopen = now + REOPEN_EVERY_S
         try:
-            self._attach(_open_input(import_evdev(), self._path))
+            self.attach(_open_input(import_evdev(), self._path))
         except DeviceError:
             pass  # still gone: stay faulted, try again later
 

@@ -27,6 +27,7 @@ from lbg_net.devices.wheel_pedal.can import (
     CanWheelPedalParams,
     SimEcuWheelPedal,
     SimEcuWheelPedalParams,
+    fault_word_names,
 )
 from lbg_net.devices.wheel_pedal.can_bus import CAN_ERR_BUSOFF, CAN_ERR_RESTARTED, CanBusConfig
 from lbg_net.devices.wheel_pedal.can_codec import DbcCodec, FrameReject, default_dbc
@@ -250,6 +251,7 @@ class TestBackToBack:
         ecu.set_fault_word(0x0005)  # steer overcurrent + overtemperature
         assert wait_for(lambda: dev.read().fault & FAULT_ECU, 1.0)
         assert dev.read().fault >> ECU_WORD_SHIFT == 0x0005
+        assert fault_word_names(dev.read().fault >> ECU_WORD_SHIFT) == ["steer_overcurrent", "overtemperature"]
         assert drive(dev, 1.0, 1.0, 0.05) == (0.0, 0.0)
         assert ecu.applied == (0.0, 0.0)
         ecu.set_fault_word(0)

@@ -5,6 +5,7 @@ structures, and the error paths when there is no device (this machine has no
 from __future__ import annotations
 
 import ctypes
+import errno
 import math
 import sys
 
@@ -163,3 +164,131 @@ class TestDeviceSelection:
     def test_pedal_torque_is_ignored(self):
         dev = EvdevWheelPedal()
         assert dev.pedal_limits.torque_max == 0.0
+
+
+# ----------------------------------------------------------------------------- driver lifecycle
+
+class FakeWheel:
+    """Stands in for the ``evdev.InputDevice`` of a G29 (no /dev/input here): python-evdev's
+    real AbsInfo/InputEvent/ff structures go through it, and it records what the driver
+    asks of the kernel."""
+
+    name = "Logitech G29 Driving Force Racing Wheel"
+    path = "/dev/input/event7"
+    phys = "usb-0000:00:14.0-1/input0"
+    ff_effects_count = 16
+
+    def __init__(self, ff_codes=(ecodes.FF_CONSTANT, ecodes.FF_AUTOCENTER, ecodes.FF_GAIN),
+                 axes=(ecodes.ABS_X, ecodes.ABS_Y, ecodes.ABS_Z, ecodes.ABS_RZ)):
+        self.ff_codes, self.axes = list(ff_codes), list(axes)
+        self.writes, self.uploads, self.erased, self.events = [], [], [], []
+        self.closed = self.gone = False
+
+    def capabilities(self, absinfo=True):
+        return {ecodes.EV_ABS: self.axes, ecodes.EV_FF: self.ff_codes}
+
+    def absinfo(self, code):
+        return evdev.AbsInfo(value=32767, min=0, max=65535, fuzz=0, flat=0, resolution=0) if code == ecodes.ABS_X \
+            else evdev.AbsInfo(value=255, min=0, max=255, fuzz=0, flat=0, resolution=0)
+
+    def _alive(self):
+        if self.gone:
+            raise OSError(errno.ENODEV, "No such device")
+
+    def write(self, etype, code, value):
+        self._alive()
+        self.writes.append((etype, code, value))
+
+    def upload_effect(self, effect):
+        self._alive()
+        assert isinstance(effect, ff.Effect)
+        eid = 0 if effect.id == -1 else effect.id
+        self.uploads.append((eid, effect.type, effect.direction, effect.u.ff_constant_effect.level))
+        return eid
+
+    def erase_effect(self, eid):
+        self._alive()
+        self.erased.append(eid)
+
+    def read(self):
+        self._alive()
+        if not self.events:
+            raise BlockingIOError(errno.EAGAIN, "Resource temporarily unavailable")
+        events, self.events = self.events, []
+        yield from events
+
+    def close(self):
+        self.closed = True
+
+
+def ev(code, value):
+    return evdev.InputEvent(0, 0, ecodes.EV_ABS, code, value)
+
+
+class TestDriverLifecycle:
+    @pytest.fixture
+    def wheel(self):
+        return FakeWheel()
+
+    @pytest.fixture
+    def dev(self, wheel):
+        d = EvdevWheelPedal(EvdevWheelPedalParams(full_scale_torque_nm=2.3, steer_torque_max_nm=2.0))
+        d.attach(wheel)
+        yield d
+        d.close()
+
+    def test_open_turns_autocentre_off_and_starts_a_zero_effect(self, dev, wheel):
+        assert (ecodes.EV_FF, ecodes.FF_AUTOCENTER, 0) in wheel.writes
+        assert (ecodes.EV_FF, ecodes.FF_GAIN, 0xFFFF) in wheel.writes
+        assert wheel.uploads == [(0, ecodes.FF_CONSTANT, 0x4000, 0)]
+        assert wheel.writes[-1] == (ecodes.EV_FF, 0, 1)  # play effect 0
+        s = dev.read()
+        assert s.fault == 0 and abs(s.steer_rad) < 1e-3 and s.pedal_rad == 0.0
+
+    def test_events_are_calibrated(self, dev, wheel):
+        wheel.events = [ev(ecodes.ABS_X, 0), ev(ecodes.ABS_Z, 0), ev(ecodes.ABS_Y, 17)]
+        s = dev.read()
+        assert s.steer_rad == pytest.approx(math.radians(450.0))  # full left
+        assert s.pedal_rad == pytest.approx(0.35)                 # floored
+        assert dev.read().steer_rad == s.steer_rad                # no new events: same position
+
+    def test_torque_becomes_a_clamped_constant_force_level(self, dev, wheel):
+        sent = dev.write_torque(1.15, 5.0)
+        assert wheel.uploads[-1] == (0, ecodes.FF_CONSTANT, 0x4000, round(0x7FFF / 2))
+        assert sent[0] == pytest.approx(1.15, abs=1e-4) and sent[1] == 0.0  # no pedal motor
+        dev.write_torque(100.0, 0.0)  # clamped at the device limit 2.0 N·m first
+        assert wheel.uploads[-1][3] == round(2.0 / 2.3 * 0x7FFF)
+        n = len(wheel.uploads)
+        dev.write_torque(2.0 - 0.001, 0.0)  # < min_level_step: not worth a USB transfer
+        assert len(wheel.uploads) == n
+        dev.write_torque(-2.0, 0.0)
+        assert wheel.uploads[-1][3] == -round(2.0 / 2.3 * 0x7FFF)
+        assert all(u[0] == 0 for u in wheel.uploads)  # always updates the one effect
+
+    def test_unplugging_faults_and_zeroes(self, dev, wheel):
+        dev.write_torque(1.0, 0.0)
+        wheel.gone = True
+        assert dev.read().fault == 1  # FAULT_DISCONNECTED
+        assert wheel.closed
+        assert dev.write_torque(1.0, 0.0) == (0.0, 0.0)
+
+    def test_close_stops_erases_and_restores_autocentre(self, dev, wheel):
+        dev.write_torque(1.0, 0.0)
+        dev.close()
+        assert wheel.uploads[-1][3] == 0  # zero force first, then stop the effect, then autocentre back
+        i_stop = wheel.writes.index((ecodes.EV_FF, 0, 0))
+        i_auto = wheel.writes.index((ecodes.EV_FF, ecodes.FF_AUTOCENTER, 0xFFFF))
+        assert i_stop < i_auto
+        assert wheel.erased == [0] and wheel.closed
+        assert dev.read().fault == FAULT_CLOSED
+        dev.close()  # twice is fine
+
+    def test_devices_without_constant_force_or_the_axis_are_refused(self):
+        rumble = FakeWheel(ff_codes=(ecodes.FF_RUMBLE,))
+        with pytest.raises(DeviceError, match="FF_CONSTANT"):
+            EvdevWheelPedal().attach(rumble)
+        assert rumble.closed and rumble.uploads == []
+        no_pedal = FakeWheel(axes=(ecodes.ABS_X,))
+        with pytest.raises(DeviceError, match="no axis ABS_Z"):
+            EvdevWheelPedal().attach(no_pedal)
+        assert no_pedal.closed
