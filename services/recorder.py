@@ -44,6 +44,7 @@ class RecorderParams:
     operator: str = ""
     subject: str = ""
     notes: str = ""
+    label: str = ""
     models: tuple[Path, ...] = ()
     setup_file: Path | None = None
     world: Path | None = None
@@ -71,7 +72,8 @@ class RecorderService(Service):
     def setup(self) -> None:
         p: RecorderParams = self.params
         self.path = expand_path(p.path, self.rig)
-        info = SessionInfo(operator=p.operator, subject=p.subject, notes=p.notes, setup_file=p.setup_file,
+        info = SessionInfo(operator=p.operator, subject=p.subject, notes=p.notes, label=p.label,
+                           setup_file=p.setup_file,
                            world=p.world, models=p.models)
         manifest = build_manifest(info, rig=self.rig, keys=p.keys, params=dataclasses.asdict(p))
         options = WriterOptions(p.chunk_size, p.compression, p.flush_period_s, p.fsync_period_s)

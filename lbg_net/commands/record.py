@@ -16,6 +16,7 @@ def register(sub) -> None:
     p.add_argument("--operator", default=None)
     p.add_argument("--subject", default=None)
     p.add_argument("--notes", default=None)
+    p.add_argument("--label", default=None, help="class of this demonstration, for training")
     p.set_defaults(func=main)
 
 
@@ -42,7 +43,7 @@ def main(args) -> int:
                 params = build(RecorderParams, entry.params, file=args.config, key="services.recorder.params")
             params = dataclasses.replace(params, setup_file=params.setup_file or Path(args.config))
         overrides = {"path": Path(args.output) if args.output else None, "keys": tuple(args.keys or ()) or None,
-                     "operator": args.operator, "subject": args.subject, "notes": args.notes}
+                     "operator": args.operator, "subject": args.subject, "notes": args.notes, "label": args.label}
         params = dataclasses.replace(params, **{k: v for k, v in overrides.items() if v is not None})
         bus = Bus.open(cfg, args.rig or rig or "rig1")
     except (LbgError, ValueError) as exc:

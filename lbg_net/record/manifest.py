@@ -26,11 +26,13 @@ MODEL_SUFFIXES = (".npz", ".json")
 
 @dataclass(frozen=True)
 class SessionInfo:
-    """Who and what a recording is about (all optional)."""
+    """Who and what a recording is about (all optional). ``label`` is the class of
+    the demonstration (e.g. ``expert``) when the recording is used as training data."""
 
     operator: str = ""
     subject: str = ""
     notes: str = ""
+    label: str = ""
     setup_file: Path | None = None
     world: Path | None = None
     models: tuple[Path, ...] = ()
@@ -107,6 +109,7 @@ def build_manifest(info: SessionInfo, *, rig: str, keys: tuple[str, ...], params
         "operator": info.operator,
         "subject": info.subject,
         "notes": info.notes,
+        "label": info.label,
         "started_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
         "host": socket.gethostname(),
         "software": json.dumps({
