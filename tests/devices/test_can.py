@@ -16,6 +16,8 @@ from pathlib import Path
 
 import can
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from lbg_net.devices.wheel_pedal.can import (
     ECU_WORD_SHIFT,
     FAULT_BUS,
@@ -58,6 +60,9 @@ def drive(dev, steer_nm: float, pedal_nm: float, seconds: float) -> tuple[float,
 
 
 # ----------------------------------------------------------------------------- DBC codec
+
+HOST, ECU = DbcCodec(None, "HOST"), DbcCodec(None, "ECU")
+
 
 class TestDbc:
     def test_every_signal_is_little_endian_and_ids_are_standard(self):
@@ -105,6 +110,18 @@ class TestDbc:
             assert (sent["SteerTorqueCmd"], sent["PedalTorqueCmd"]) == want
             assert d.values["SteerTorqueCmd"] == pytest.approx(want[0])
             assert d.values["PedalTorqueCmd"] == pytest.approx(want[1])
+
+    @given(steer=st.floats(allow_nan=True, allow_infinity=True), pedal=st.floats(allow_nan=True, allow_infinity=True))
+    @settings(max_examples=300, deadline=None)
+    def test_any_float_encodes_inside_the_range(self, steer, pedal):
+        msg, _ = HOST.encode("HOST_TorqueCmd", {"SteerTorqueCmd": steer, "PedalTorqueCmd": pedal})
+        d = ECU.decode(msg)  # would raise FrameReject("range") if encoding had wrapped
+        for name, x in (("SteerTorqueCmd", steer), ("PedalTorqueCmd", pedal)):
+            assert -20.0 <= d.values[name] <= 20.0
+            if math.isfinite(x) and abs(x) <= 20.0:
+                assert d.values[name] == pytest.approx(x, abs=0.0005 + 1e-12)
+            elif not math.isnan(x):
+                assert d.values[name] == math.copysign(20.0, x)  # saturates with the sign kept
 
     @pytest.mark.parametrize("frame, kind", [
         (can.Message(arbitration_id=0x7FF, data=b"\0\0\0\0", is_extended_id=False), "unknown_id"),
