@@ -355,6 +355,8 @@ class EchoRobot(threading.Thread):
                 data, self.robot.peer = self.robot.sock.recvfrom(1024)
             except TimeoutError:
                 continue
+            except OSError:  # closed under us at the end of a test
+                return
             dg = proto.unpack(data)
             if isinstance(dg.body, proto.Command):
                 self.commands.append((time.monotonic(), dg.body.left_rad_s))
@@ -431,6 +433,7 @@ def test_proxy_service_over_zenoh_faults_with_zero_output_and_recovers():
         assert wait_for(lambda: health.latest().msg.state == "running", 2.0)
     finally:
         driver.stop.set()
+        driver.join(2)
         service.request_stop()
         thread.join(5)
         robot.stop.set()
@@ -513,31 +516,37 @@ def test_sim_robot_process_rejects_replayed_and_stale_commands():
     sock.settimeout(0.5)
     target = ("127.0.0.1", sim.port)
 
-    def exchange(data: bytes) -> proto.Feedback:
+    def exchange(data: bytes, done, timeout: float = 3.0) -> list[proto.Feedback]:
+        """Send ``data`` then collect feedback until ``done(feedback)`` (the machine may be slow)."""
         sock.sendto(data, target)
-        time.sleep(0.05)
-        last = None
-        sock.setblocking(False)
-        try:
-            while True:
-                last = proto.unpack(sock.recv(1024)).body
-        except BlockingIOError:
-            pass
-        sock.settimeout(0.5)
-        return last
+        seen: list[proto.Feedback] = []
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline and not (seen and done(seen[-1])):
+            try:
+                seen.append(proto.unpack(sock.recv(1024)).body)
+            except TimeoutError:
+                pass
+        return seen
 
     try:
         seq = 100
-        for _ in range(10):  # drive at 3 rad/s
+        fb = None
+        for _ in range(100):  # drive at 3 rad/s until the wheels are there
             seq += 1
-            fb = exchange(good_command(seq, session=42, left=3.0, right=3.0))
+            fb = exchange(good_command(seq, session=42, left=3.0, right=3.0), lambda f: f.ack_seq == seq)[-1]
+            if abs(fb.wheel_left_rad_s - 3.0) < 0.05:
+                break
         assert fb.ack_seq == seq and fb.wheel_left_rad_s == pytest.approx(3.0, abs=0.05)
         replay = good_command(seq, session=42, left=14.0, right=14.0)  # same number, other content
         stale = good_command(seq - 5, session=42, left=-14.0, right=-14.0)
-        fb = exchange(replay)
-        fb = exchange(stale)
-        assert fb.rx_rejects == 2 and fb.ack_seq == seq
-        assert fb.wheel_left_rad_s == pytest.approx(3.0, abs=0.05)  # neither reached the motors
+        seen = exchange(replay, lambda f: f.rx_rejects >= 1)
+        seen += exchange(stale, lambda f: f.rx_rejects >= 2)
+        seen += exchange(b"", lambda f: False, timeout=0.1)  # (an empty datagram: one more reject)
+        assert seen[-1].rx_rejects == 3 and all(f.ack_seq == seq for f in seen)
+        # neither reached the motors: no spin-up towards +14, no reversal towards -14
+        # (the wheels may only coast down when the deadman fires on a slow machine)
+        assert max(f.wheel_left_rad_s for f in seen) < 3.05
+        assert min(f.wheel_left_rad_s for f in seen) > -0.01
     finally:
         sock.close()
         assert sim.stop() == 0
@@ -601,6 +610,7 @@ def test_proxy_service_process_drives_sim_robot_and_both_deadmen_work(tmp_path):
         assert stopped and stopped[0] < 0.25 + 0.35 + 0.2  # deadman + spin-down (τ 0.05 s) + slack
     finally:
         driver.stop.set()
+        driver.join(2)
         monitor.close()
         if proxy.poll() is None:
             proxy.kill()
@@ -610,13 +620,19 @@ def test_proxy_service_process_drives_sim_robot_and_both_deadmen_work(tmp_path):
 
 
 @pytest.mark.slow
-def test_sim_teleop_udp_setup_launches_and_the_robot_drives():
-    """The shipped setup: launcher, the sim_robot service and the proxy over UDP."""
+def test_sim_teleop_udp_setup_launches_and_the_robot_drives(tmp_path):
+    """The shipped setup: launcher, the sim_robot service and the proxy over UDP (on a
+    free port instead of 9750, so parallel runs do not collide)."""
     from lbg_net.launch import Launcher
     from lbg_net.watch import SetupWatcher
 
+    shipped = (REPO / "configs" / "sim_teleop_udp.yaml").read_text()
+    assert shipped.count("port: 9750") == 2  # the proxy and the simulated robot agree
+    config = tmp_path / "sim_teleop_udp.yaml"
+    config.write_text(shipped.replace("port: 9750", f"port: {free_port()}")
+                      .replace("worlds/slalom.yaml", str(WORLD)))
     lines: list[str] = []
-    launcher = Launcher(REPO / "configs" / "sim_teleop_udp.yaml", on_line=lambda n, l: lines.append(f"[{n}] {l}"))
+    launcher = Launcher(config, on_line=lambda n, l: lines.append(f"[{n}] {l}"))
     launcher.start()
     watcher = SetupWatcher(launcher.setup.rig, launcher.hub_endpoint)
     try:
