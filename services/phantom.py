@@ -16,6 +16,8 @@ performing is kept in :attr:`PhantomService.gesture` (no bus message carries it 
 
 from __future__ import annotations
 
+import os
+import threading
 import time
 from dataclasses import dataclass
 from typing import Literal
@@ -42,10 +44,25 @@ class PhantomParams:
     publish_every: int = 1           # 1: 1 kHz state, 2: 500 Hz
     fade_s: float = 0.02
     operator: StylusOperatorConfig | None = None
+    #: > 0: run the servo loop thread SCHED_FIFO at this priority (1-99; needs CAP_SYS_NICE
+    #: or an rtprio limit). On a loaded 2-core host this is what keeps 1 kHz cycles on time.
+    realtime_priority: int = 0
 
     def __post_init__(self) -> None:
         if self.publish_every < 1:
             raise ValueError(f"publish_every must be >= 1 (got {self.publish_every})")
+        if not 0 <= self.realtime_priority <= 99:
+            raise ValueError(f"realtime_priority must be in [0, 99] (got {self.realtime_priority})")
+
+
+def set_realtime(priority: int, log) -> bool:
+    """Make the calling thread SCHED_FIFO at ``priority``; warns and returns False if not allowed."""
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))  # 0: this thread (Linux)
+    except (AttributeError, OSError) as exc:
+        log.warning("servo loop stays at normal scheduling: SCHED_FIFO priority %d refused (%s)", priority, exc)
+        return False
+    return True
 
 
 class PhantomService(Service):
@@ -69,6 +86,9 @@ class PhantomService(Service):
         self.bus.subscriber(IMPEDANCE_STYLUS, self._on_command)
         self._dt = 1.0 / p.rate_hz
         self._cycle_n = 0
+        self._rt_threads: set[int] = set()
+        if p.realtime_priority:
+            set_realtime(p.realtime_priority, self.log)
 
     def _setup_operator(self, op: StylusOperatorConfig) -> None:
         from lbg_net.devices.operators.stylus import make_operator
@@ -79,6 +99,13 @@ class PhantomService(Service):
         self.device.reset(self.operator.task.points[0])
 
     def _on_command(self, cmd: StylusImpedanceCommand) -> None:
+        prio = self.params.realtime_priority
+        if prio > 1 and threading.get_ident() not in self._rt_threads:
+            # The bus thread that runs this handler holds the GIL while it decodes; if the
+            # OS preempts it meanwhile, the real-time servo loop waits for the GIL behind
+            # it (priority inversion). Run it just below the servo loop instead.
+            self._rt_threads.add(threading.get_ident())
+            set_realtime(prio - 1, self.log)
         try:
             self.device.set_command(cmd, time.monotonic())
         except ValueError as exc:

@@ -121,3 +121,14 @@ def test_simulated_operator_moves_the_stylus_and_reports_gestures(rig):
     # the square starts at its top-left corner (y = +5 cm) and goes down first, then right
     assert {GESTURE_LABELS.index("down"), GESTURE_LABELS.index("right")} <= seen
     assert ys[0] > 0.04 and min(ys) < -0.04
+
+
+def test_params_from_config_are_validated():
+    from lbg_net.config import build
+    from lbg_net.errors import ConfigError
+
+    p = build(PhantomParams, {"publish_every": 2, "operator": {"task": "peg", "skill": "novice"}}, key="params")
+    assert p.rate_hz == 1000.0 and p.late_threshold_s == 0.5e-3 and p.operator.task == "peg"
+    for bad in ({"publish_every": 0}, {"realtime_priority": 100}, {"operator": {"task": "circle"}}):
+        with pytest.raises(ConfigError):
+            build(PhantomParams, bad, file="x.yaml", key="params")
