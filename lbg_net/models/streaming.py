@@ -158,7 +158,14 @@ class StreamingScorer:
         self._streams.pop(stream_id, None)
 
     def emission(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Scaled emission of one sample for all models: e (J, K) with max 1, shift m (J, 1)."""
+        """Scaled emission of one sample for all models: e (J, K) with max 1, and its log-scale m (J,)."""
+        J, K, _ = self._shape
+        e, shift = np.empty((J, K)), np.empty(J)
+        self._emission_into(x, e, shift)
+        return e, shift
+
+    def _emission_into(self, x: np.ndarray, e_out: np.ndarray, shift_out: np.ndarray) -> None:
+        """Write e (J, K) and m (J,) of sample x straight into the stream's ring slots."""
         if getattr(x, "shape", None) != (self.n_features,):
             x = np.asarray(x, dtype=float)
             if x.shape != (self.n_features,):
@@ -167,43 +174,45 @@ class StreamingScorer:
         xc = np.subtract(x, self._center, out=self._linear)
         np.multiply(xc[:, None], xc, out=self._outer)
         log_c = self._quad @ self._features  # (J, K*M)
-        shift = np.maximum.reduce(log_c, axis=1, keepdims=True)  # ufunc: skips the .max wrapper
-        log_c -= shift
+        shift = np.maximum.reduce(log_c, axis=1, out=shift_out)  # ufunc: skips the .max wrapper
+        log_c -= shift[:, None]
         e = np.exp(log_c, out=log_c)
-        if M == 2:
-            e = e[:, 0::2] + e[:, 1::2]
-        elif M > 2:
-            e = e.reshape(J, K, M).sum(axis=2)
-        return e, shift
+        if M == 1:
+            e_out[...] = e
+        elif M == 2:
+            np.add(e[:, 0::2], e[:, 1::2], out=e_out)
+        else:
+            np.add.reduce(e.reshape(J, K, M), axis=2, out=e_out)
 
     def push(self, stream_id: Hashable, x: np.ndarray) -> np.ndarray:
         """Add one sample (n_features,) to a stream; return log P(window | λ_j), shape (n_models,)."""
         st = self._streams.get(stream_id)
         if st is None:
             st = self._streams[stream_id] = self._new_stream()
-        e, shift = self.emission(x)
         n = self.window
         t = st.count
         p = t % n
+        e = st.emis[p]
+        self._emission_into(x, e, st.shift[p])
         st.count = t + 1
         # Extend every live window start by the new sample, then start a new one
         # in the expired row p.
         if t:
-            st.rows = st.rows @ (self._transmat * e[:, None, :])
+            st.rows = (st.rows @ self._transmat) * e[:, None, :]
         prior = self._prior if self._prior is not None else self._forward_prior(st)
         new_row = st.rows[:, p]
         np.multiply(prior, e, out=new_row)
         if self._prior is None:
             st.priors[p] = prior
             st.filtered = new_row / np.add.reduce(new_row, axis=1, keepdims=True)
-        st.emis[p] = e
-        st.shift[p] = shift[:, 0]
         start = (t + 1 - n) % n if t + 1 >= n else 0
         total = st.rows[:, start] @ self._ones
         # Unfilled slots hold shift 0, so summing the whole ring is right during warm-up too.
         log_shift = np.add.reduce(st.shift, axis=0)
         if np.minimum.reduce(total) > _UNDERFLOW:
-            return np.log(total) + log_shift
+            np.log(total, out=total)
+            total += log_shift
+            return total
         return self._renormalised(st, start, t) + log_shift
 
     def window_prior(self, stream_id: Hashable) -> np.ndarray:

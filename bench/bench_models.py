@@ -1,0 +1,174 @@
+"""Skill-model benchmarks against hmmlearn, measured in the same run.
+
+    python bench/bench_models.py            # all
+    python bench/bench_models.py --only similarity gmr
+
+1. similarity: one 25-state, 2-component, 8-D full-covariance Bakis HMM on a
+   5-sample window — StreamingScorer.push per step vs hmmlearn GMMHMM.score on
+   the same window (same start prior). Targets: >= 300x, < 20 µs per model per step.
+2. gmr: one HMM-GMR step (25 states; steering θ, θ̇ 1-D each, and 3-D each). Target < 20 µs.
+3. baum-welch: 30 sequences x 500 samples, 25 states (2 components, 8-D), same
+   initial parameters, 10 EM iterations each. Target: no slower than hmmlearn.
+4. hcrf: training on 600 windows (5 samples) of 9 features, 15 hidden states, 6 labels. Target < 60 s.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+import warnings
+
+import numpy as np
+
+from lbg_net.models.hmm import GMMHMM
+from lbg_net.models.topology import transition_mask
+
+
+def stats(samples_s: list[float]) -> str:
+    a = np.asarray(samples_s) * 1e6
+    return f"median {np.median(a):9.2f} µs   p99 {np.percentile(a, 99):9.2f} µs"
+
+
+def random_bakis(rng, n_states=25, n_mix=2, n_dims=8, max_jump=2) -> GMMHMM:
+    model = GMMHMM(n_states, n_mix, topology="bakis", max_jump=max_jump)
+    model.startprob_ = np.eye(n_states)[0]
+    trans = rng.dirichlet(np.ones(n_states), size=n_states) * transition_mask(n_states, "bakis", max_jump)
+    trans[np.arange(n_states), np.arange(n_states)] += 3.0  # realistic dwell times
+    model.transmat_ = trans / trans.sum(axis=1, keepdims=True)
+    model.weights_ = rng.dirichlet(np.ones(n_mix) * 3, size=n_states)
+    model.means_ = np.cumsum(rng.normal(size=(n_states, n_mix, n_dims)), axis=0)
+    a = rng.normal(size=(n_states, n_mix, n_dims, n_dims)) * 0.4
+    model.covars_ = a @ np.swapaxes(a, -1, -2) + 0.2 * np.eye(n_dims)
+    return model
+
+
+def to_hmmlearn(model: GMMHMM, startprob=None):
+    from hmmlearn.hmm import GMMHMM as Ref
+
+    ref = Ref(model.n_components, model.weights_.shape[1], covariance_type="full", init_params="", params="")
+    ref.startprob_ = model.startprob_ if startprob is None else startprob
+    ref.transmat_, ref.weights_, ref.means_, ref.covars_ = model.transmat_, model.weights_, model.means_, model.covars_
+    ref.n_features = model.n_features
+    return ref
+
+
+def bench_similarity(rng) -> None:
+    from lbg_net.models.streaming import StreamingScorer
+
+    print("\n== similarity: 25 states x 2 components, 8-D full covariance, window 5 ==")
+    model = random_bakis(rng)
+    stream, _ = model.sample(3000, random_state=1)
+    scorer = StreamingScorer([model], window=5)
+    for x in stream[:10]:
+        scorer.push("rig", x)
+    ours = []
+    for x in stream:
+        t0 = time.perf_counter()
+        scorer.push("rig", x)
+        ours.append(time.perf_counter() - t0)
+    ref = to_hmmlearn(model, startprob=model.start_occupancy())
+    theirs = []
+    for t in range(5, 800):
+        window = stream[t - 5 : t]
+        t0 = time.perf_counter()
+        ref.score(window)
+        theirs.append(time.perf_counter() - t0)
+    check = StreamingScorer([model], window=5)
+    got = [check.push(0, x)[0] for x in stream[:50]][-1]
+    assert abs(got - ref.score(stream[45:50])) < 1e-8 * abs(got), "scorer disagrees with hmmlearn"
+    print(f"ours   StreamingScorer.push (1 model)   {stats(ours)}")
+    print(f"hmmlearn GMMHMM.score(window)            {stats(theirs)}")
+    print(f"ratio (median hmmlearn / ours)           {np.median(theirs) / np.median(ours):9.1f} x   (target >= 300 x)")
+    for n_models in (4, 8):
+        models = [random_bakis(np.random.default_rng(s)) for s in range(n_models)]
+        multi = StreamingScorer(models, window=5)
+        times = []
+        for x in stream[:2000]:
+            t0 = time.perf_counter()
+            multi.push("rig", x)
+            times.append(time.perf_counter() - t0)
+        per = np.median(times) / n_models * 1e6
+        print(f"ours   {n_models} models per push                {stats(times)}   = {per:.2f} µs per model")
+
+
+def bench_gmr(rng) -> None:
+    from lbg_net.models.hmm_gmr import HMMGMR
+
+    for dim in (1, 3):
+        print(f"\n== HMM-GMR step: 25 states, theta {dim}-D, theta_dot {dim}-D ==")
+        model = random_bakis(rng, n_states=25, n_mix=1, n_dims=2 * dim, max_jump=1)
+        stream, _ = model.sample(3000, random_state=2)
+        for weights in ("joint", "input"):
+            gmr = HMMGMR(model, list(range(dim)), list(range(dim, 2 * dim)), weights=weights)
+            times = []
+            for x in stream:
+                theta, theta_dot = x[:dim], x[dim:]
+                t0 = time.perf_counter()
+                gmr.step("rig", theta, theta_dot)
+                times.append(time.perf_counter() - t0)
+            print(f"HMMGMR.step weights={weights:5s}              {stats(times)}   (target < 20 µs)")
+
+
+def bench_baum_welch(rng, n_iter: int = 10) -> None:
+    from hmmlearn.hmm import GMMHMM as Ref
+
+    print(f"\n== Baum-Welch: 30 sequences x 500 samples, 25 states x 2 components, 8-D, {n_iter} iterations ==")
+    truth = random_bakis(rng)
+    seqs = [truth.sample(500, random_state=100 + i)[0] for i in range(30)]
+    X, lengths = np.concatenate(seqs), [500] * 30
+    init = GMMHMM(25, 2, topology="bakis", max_jump=2, n_iter=0, random_state=0).fit(X, lengths)
+    ours = GMMHMM(25, 2, topology="bakis", max_jump=2, n_iter=n_iter, tol=-np.inf, init="none", min_covar=1e-3)
+    for name in ("startprob_", "transmat_", "weights_", "means_", "covars_"):
+        setattr(ours, name, getattr(init, name).copy())
+    t0 = time.perf_counter()
+    ours.fit(X, lengths)
+    t_ours = time.perf_counter() - t0
+    ref = Ref(25, 2, covariance_type="full", n_iter=n_iter, tol=-np.inf, init_params="", params="stmcw")
+    ref.startprob_, ref.transmat_ = init.startprob_.copy(), init.transmat_.copy()
+    ref.weights_, ref.means_, ref.covars_ = init.weights_.copy(), init.means_.copy(), init.covars_.copy()
+    ref.n_features = 8
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        t0 = time.perf_counter()
+        ref.fit(X, lengths)
+        t_ref = time.perf_counter() - t0
+    print(f"ours      {t_ours:8.2f} s  ({t_ours / n_iter * 1e3:7.1f} ms/iter)  final log L {ours.score(X, lengths):.6g}")
+    print(f"hmmlearn  {t_ref:8.2f} s  ({t_ref / n_iter * 1e3:7.1f} ms/iter)  final log L {ref.score(X, lengths):.6g}")
+    print(f"ratio (hmmlearn / ours)  {t_ref / t_ours:6.1f} x   (target >= 1 x)")
+
+
+def bench_hcrf() -> None:
+    from lbg_net.models.hcrf import HCRF
+    from lbg_net.models.synthetic import gestures, windows
+
+    print("\n== HCRF training: 600 windows x 5 samples, 9 features, 15 hidden states, 6 labels ==")
+    seqs, labels = gestures(10, seed=0)
+    wins, wlabels = windows(seqs, labels, 5, 10, seed=1)
+    t0 = time.perf_counter()
+    model = HCRF(n_hidden=15, sigma2=10.0, max_iter=300, random_state=0).fit(wins, wlabels)
+    elapsed = time.perf_counter() - t0
+    test, test_labels = gestures(5, seed=2)
+    twins, tlabels = windows(test, test_labels, 5, 5, seed=3)
+    acc = np.mean(model.predict(twins) == np.array(tlabels))
+    print(f"fit {elapsed:6.2f} s, {model.n_iter_} L-BFGS iterations, converged={model.converged_}, "
+          f"held-out window accuracy {100 * acc:.1f} %   (target < 60 s)")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--only", nargs="*", choices=["similarity", "gmr", "baum-welch", "hcrf"])
+    args = parser.parse_args()
+    chosen = set(args.only or ["similarity", "gmr", "baum-welch", "hcrf"])
+    rng = np.random.default_rng(0)
+    if "similarity" in chosen:
+        bench_similarity(rng)
+    if "gmr" in chosen:
+        bench_gmr(rng)
+    if "baum-welch" in chosen:
+        bench_baum_welch(rng)
+    if "hcrf" in chosen:
+        bench_hcrf()
+
+
+if __name__ == "__main__":
+    main()
