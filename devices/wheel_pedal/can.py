@@ -290,7 +290,7 @@ class CanWheelPedal(WheelPedalDevice):
         if not self.wait_ready(0.0) and not any(self.frames.values()):
             raise DeviceError(f"CAN {self.params.bus.describe()}: no frames from the ECU within "
                               f"{self.params.open_wait_s} s (ECU powered? bitrate right? termination fitted? "
-                              f"another id set? {self._reject_summary()})")
+                              f"same DBC? {self._reject_summary()})")
         st = self.status()
         lines = [f"bus {self.params.bus.describe()}, DBC {self.codec.path.name}",
                  "frames " + ", ".join(f"{k} {n}" for k, n in sorted(self.frames.items())),
