@@ -9,6 +9,8 @@ def register(sub) -> None:
     p.add_argument("--rate", type=float, default=1.0, help="speed factor (1 = real time, 0 = as fast as possible)")
     p.add_argument("--loop", action="store_true", help="start over at the end until interrupted")
     p.add_argument("--keys", nargs="+", default=(), metavar="KEYEXPR", help="replay only these key expressions")
+    p.add_argument("--reliable", action="store_true", default=None,
+                   help="never drop under congestion (default only with --rate 0)")
     p.add_argument("--remap", nargs="+", default=(), metavar="OLD=NEW",
                    help="rewrite key prefixes, e.g. lbg/rig1=lbg/replay")
     bus = p.add_mutually_exclusive_group()
@@ -33,7 +35,7 @@ def main(args) -> int:
 
     try:
         options = ReplayOptions(rate=args.rate, loop=args.loop, keys=tuple(args.keys),
-                                remap=parse_remap(args.remap))
+                                remap=parse_remap(args.remap), reliable=args.reliable)
         cfg, _ = session_config(args.config, args.connect)
         reader = RecordingReader(args.file)  # fails early on a missing or non-MCAP file
     except (LbgError, ValueError) as exc:

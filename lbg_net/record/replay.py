@@ -35,12 +35,20 @@ _SPIN_S = 0.0003
 @dataclass(frozen=True)
 class ReplayOptions:
     """``keys``: key expressions to replay (empty: all); ``remap``: ``(old, new)``
-    key prefixes, matched on whole segments (``lbg/rig1`` -> ``lbg/replay``)."""
+    key prefixes, matched on whole segments (``lbg/rig1`` -> ``lbg/replay``).
+    ``reliable``: publish every key with congestion control BLOCK instead of the
+    topic's own QoS (control topics DROP under congestion); None means reliable
+    only at ``rate`` 0, where "as fast as possible" would otherwise drop."""
 
     rate: float = 1.0
     loop: bool = False
     keys: tuple[str, ...] = ()
     remap: tuple[tuple[str, str], ...] = ()
+    reliable: bool | None = None
+
+    @property
+    def block(self) -> bool:
+        return self.reliable if self.reliable is not None else self.rate == 0
 
     def __post_init__(self) -> None:
         if not self.rate >= 0:
@@ -143,7 +151,7 @@ class Replayer:
         if pub is None:
             from lbg_net.transport import Publisher
 
-            pub = Publisher(self.session, key, is_control_key(key))
+            pub = Publisher(self.session, key, is_control_key(key) and not self.options.block)
             self._publishers[key] = pub
         return pub
 

@@ -107,3 +107,25 @@ def drive(seq: int, t: float):
 def messages():
     """Factories ``wheel_state(seq, t)`` and ``drive(seq, t)`` with seq-dependent values."""
     return {"wheel_state": wheel_state, "drive": drive}
+
+
+class ReliablePublisher:
+    """Publishes a topic's messages with congestion control BLOCK: control topics
+    normally DROP under load, which would make exact-count assertions depend on
+    the machine's load rather than on the code under test."""
+
+    def __init__(self, bus: Bus, topic):
+        import zenoh
+
+        self.key = topic.key(bus.rig)
+        self._pub = bus.session.declare_publisher(self.key, congestion_control=zenoh.CongestionControl.BLOCK)
+
+    def put(self, msg) -> None:
+        from lbg_net.messages import encode
+
+        self._pub.put(encode(msg))
+
+
+@pytest.fixture
+def reliable():
+    return ReliablePublisher

@@ -24,7 +24,7 @@ def _record_process(endpoint, path):
         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=dict(os.environ, LBG_LOG="WARNING"))
 
 
-def _publish_then_signal(loopback, wait, messages, path, sig):
+def _publish_then_signal(loopback, wait, messages, path, sig, reliable):
     proc = _record_process(loopback.endpoint, path)
     try:
         bus = loopback.bus()
@@ -32,7 +32,7 @@ def _publish_then_signal(loopback, wait, messages, path, sig):
         bus.subscriber(health_topic("recorder"), healths.append)
         assert wait(lambda: any(h.state == "running" for h in healths), timeout=20)
         time.sleep(0.3)
-        pub = bus.publisher(WHEEL_STATE)
+        pub = reliable(bus, WHEEL_STATE)
         t0 = time.monotonic()
         i = 0
         while time.monotonic() < t0 + 3.0:
@@ -54,20 +54,20 @@ def _wheel(path):
     return [decode(m.data) for m in reader.messages() if m.channel.topic == "lbg/rig1/wheel/state"], reader
 
 
-def test_sigterm_finalises(tmp_path, loopback, wait, messages):
+def test_sigterm_finalises(tmp_path, loopback, wait, messages, reliable):
     path = tmp_path / "term.mcap"
-    sent, t_signal = _publish_then_signal(loopback, wait, messages, path, signal.SIGTERM)
+    sent, t_signal = _publish_then_signal(loopback, wait, messages, path, signal.SIGTERM, reliable)
     got, reader = _wheel(path)
     assert reader.finalised and reader.damage is None
     assert reader.session_end["reason"] == "stopped"
-    assert len(got) >= 0.99 * sent  # DROP-congestion control topic; recorder itself drops nothing
+    assert [m.seq for m in got] == list(range(sent))
     assert int(reader.session_end["dropped"]) == 0
     assert t_signal - got[-1].stamp_s < 0.05
 
 
-def test_sigkill_loses_at_most_the_last_second(tmp_path, loopback, wait, messages):
+def test_sigkill_loses_at_most_the_last_second(tmp_path, loopback, wait, messages, reliable):
     path = tmp_path / "kill.mcap"
-    sent, t_kill = _publish_then_signal(loopback, wait, messages, path, signal.SIGKILL)
+    sent, t_kill = _publish_then_signal(loopback, wait, messages, path, signal.SIGKILL, reliable)
     _, damaged = _wheel(path)
     assert not damaged.finalised
     report = recover(path)
@@ -75,7 +75,7 @@ def test_sigkill_loses_at_most_the_last_second(tmp_path, loopback, wait, message
     assert fixed.finalised and fixed.damage is None
     assert got, "chunks flushed before the kill are readable"
     seqs = [m.seq for m in got]
-    assert seqs == sorted(seqs) and len(set(seqs)) == len(seqs)
+    assert seqs == list(range(len(seqs))), "a prefix of what was sent, nothing missing inside it"
     lost_s = t_kill - got[-1].stamp_s
     assert lost_s <= 1.0, f"lost the last {lost_s:.3f} s"
     assert fixed.session["rig"] == "rig1"

@@ -33,13 +33,13 @@ def _until_recorded(pub_bus, svc, wait):
     time.sleep(0.3)  # let gossip finish connecting the peers directly
 
 
-def test_records_channels_counts_order_values(tmp_path, loopback, run_service, wait, messages):
+def test_records_channels_counts_order_values(tmp_path, loopback, run_service, wait, messages, reliable):
     path = tmp_path / "s.mcap"
     svc, thread = _start_recorder(loopback, run_service, wait, path, operator="op7", subject="s3",
                                   notes="bench run")
     pub_bus = loopback.bus()
     _until_recorded(pub_bus, svc, wait)
-    wheel, drv = pub_bus.publisher(WHEEL_STATE), pub_bus.publisher(DRIVE)
+    wheel, drv = reliable(pub_bus, WHEEL_STATE), reliable(pub_bus, DRIVE)
     raw = pub_bus.session.declare_publisher("lbg/rig1/junk/x")
     sent_wheel, sent_drive = [], []
     t0 = time.monotonic()
@@ -120,7 +120,7 @@ class FullDisk(FileSink):
         return super()._os_write(data[:room])
 
 
-def test_full_disk_stops_with_fault_and_readable_file(tmp_path, loopback, run_service, wait, messages):
+def test_full_disk_stops_with_fault_and_readable_file(tmp_path, loopback, run_service, wait, messages, reliable):
     class FullDiskRecorder(RecorderService):
         open_sink = FullDisk
 
@@ -135,10 +135,10 @@ def test_full_disk_stops_with_fault_and_readable_file(tmp_path, loopback, run_se
     assert wait(lambda: hasattr(svc, "recorder"))
     pub_bus = loopback.bus()
     _until_recorded(pub_bus, svc, wait)
-    wheel = pub_bus.publisher(WHEEL_STATE)
+    wheel = reliable(pub_bus, WHEEL_STATE)
     for i in range(3000):
         wheel.put(messages["wheel_state"](i, time.monotonic()))
-        time.sleep(0.001)  # a control topic drops under congestion; stay below it
+        time.sleep(0.001)
         if svc.recorder.fault:
             break
     assert wait(lambda: any(h.state == "fault" for h in healths), timeout=5)
