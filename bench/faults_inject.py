@@ -33,7 +33,7 @@ def run(args) -> int:
     results: dict[str, list] = {k: [] for k in kinds}
     with tempfile.TemporaryDirectory(prefix="lbg-faults-") as tmp, FaultRig(Path(tmp), opts) as rig:
         if rig.wait_ready(60) is None:
-            print("setup never became ready:\n" + "\n".join(rig.lines), file=sys.stderr)
+            print("setup never became ready:\n" + rig.log_tail(), file=sys.stderr)
             return 1
         for i in range(args.n):
             for kind in kinds:

@@ -32,10 +32,12 @@ import yaml
 
 from lbg_net.config import SessionConfig
 from lbg_net.messages import (
+    DRIVE,
     IMPEDANCE_PEDAL,
     IMPEDANCE_STEER,
     ROBOT_STATE,
     WHEEL_STATE,
+    DriveCommand,
     ImpedanceCommand,
     RobotState,
     WheelPedalState,
@@ -67,7 +69,7 @@ class RigOptions:
     restart_delay_s: float = 0.3
     max_restarts: int = 1000
     drive_max_rate_hz: float = 200.0
-    command_max_rate_hz: float = 500.0
+    command_max_rate_hz: float = 200.0
     #: "hub": the launcher's loopback hub, services are peers (the default setup);
     #: "router": services are clients of ``router_endpoint`` (a separate router process)
     topology: str = "hub"
@@ -124,6 +126,8 @@ class Observer:
         self.robot: deque[RobotState] = deque(maxlen=20000)
         self.wheel: deque[WheelPedalState] = deque(maxlen=50000)
         self.commands: deque[tuple[float, ImpedanceCommand]] = deque(maxlen=20000)
+        self.drive: deque[DriveCommand] = deque(maxlen=20000)
+        self.bus.subscriber(DRIVE, self.drive.append)
         self.bus.subscriber(ROBOT_STATE, self.robot.append)
         self.bus.subscriber(WHEEL_STATE, self.wheel.append)
         for topic in (IMPEDANCE_STEER, IMPEDANCE_PEDAL):
@@ -163,12 +167,27 @@ class FaultRig:
 
         self.opts = opts
         self.config = write_setup(directory, opts)
-        self.lines: deque[str] = deque(maxlen=400)
-        self.launcher = Launcher(self.config, on_line=(None if verbose else
-                                                       lambda n, l: self.lines.append(f"[{n}] {l}")))
+        #: (arrival time, "[service] line") of the services' log output
+        self.lines: deque[tuple[float, str]] = deque(maxlen=2000)
+        self._verbose = verbose
+        self.launcher = Launcher(self.config, on_line=self._on_line)
         self.observer: Observer | None = None
         self._stop = threading.Event()
         self._poller = threading.Thread(target=self._poll, daemon=True)
+
+    def _on_line(self, name: str, line: str) -> None:
+        self.lines.append((time.monotonic(), f"[{name}] {line}"))
+        if self._verbose:
+            print(f"[{name}] {line}", flush=True)
+
+    def log_tail(self, n: int = 40) -> str:
+        return "\n".join(text for _, text in list(self.lines)[-n:])
+
+    def first_line_after(self, t: float, needle: str) -> float | None:
+        for when, text in list(self.lines):
+            if when >= t and needle in text:
+                return when
+        return None
 
     def __enter__(self) -> FaultRig:
         self.launcher.start()
@@ -292,3 +311,102 @@ def percentile(values: list[float], q: float) -> float:
         return math.nan
     k = min(len(vals) - 1, max(0, int(math.ceil(q / 100.0 * len(vals))) - 1))
     return vals[k]
+
+
+class RouterProcess:
+    """``lbg-net router CONFIG`` as a child process (restartable on the same endpoint)."""
+
+    def __init__(self, config: Path, endpoint: str):
+        self.config = config
+        self.endpoint = endpoint
+        self.proc = None
+
+    @classmethod
+    def plain(cls, directory: Path, endpoint: str, lease_ms: int = 300) -> RouterProcess:
+        directory.mkdir(parents=True, exist_ok=True)
+        path = directory / "router.yaml"
+        path.write_text(yaml.safe_dump({"session": {"listen": [endpoint], "multicast": False, "gossip": False,
+                                                    "lease_ms": lease_ms}}))
+        return cls(path, endpoint)
+
+    def start(self, timeout_s: float = 20.0, netns: str | None = None) -> None:
+        import subprocess
+        import sys
+
+        argv = [sys.executable, "-m", "lbg_net.cli", "router", str(self.config)]
+        if netns:
+            argv = ["ip", "netns", "exec", netns, *argv]
+        self.proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        line = _wait_line(self.proc, "listening on", timeout_s)
+        if line is None:
+            self.stop()
+            raise RuntimeError(f"router did not start ({self.config})")
+
+    def kill(self) -> None:
+        if self.proc is not None and self.proc.poll() is None:
+            self.proc.kill()
+            self.proc.wait()
+
+    def stop(self) -> None:
+        if self.proc is not None and self.proc.poll() is None:
+            self.proc.terminate()
+            try:
+                self.proc.wait(5)
+            except Exception:  # noqa: BLE001 - any failure to stop politely ends in a kill
+                self.proc.kill()
+                self.proc.wait()
+
+
+def _wait_line(proc, needle: str, timeout_s: float) -> str | None:
+    """Read ``proc``'s stdout until a line contains ``needle`` (then keep draining it)."""
+    found: list[str] = []
+    ready = threading.Event()
+
+    def reader() -> None:
+        for line in proc.stdout:
+            if not ready.is_set() and needle in line:
+                found.append(line)
+                ready.set()
+        ready.set()
+
+    threading.Thread(target=reader, daemon=True).start()
+    ready.wait(timeout_s)
+    return found[0] if found else None
+
+
+def _observe_main(argv: list[str] | None = None) -> int:
+    """``python -m lbg_net.faults observe SETUP``: print every robot state as a JSON line
+    (``stamp_s``, ``stop_reason``, ``linear_m_s``), using SETUP's session (run it in
+    another network namespace with ``ip netns exec``)."""
+    import argparse
+    import json
+    import sys
+
+    from lbg_net.config import load_setup
+
+    p = argparse.ArgumentParser(prog="python -m lbg_net.faults")
+    p.add_argument("action", choices=["observe"])
+    p.add_argument("setup")
+    args = p.parse_args(argv)
+    setup = load_setup(args.setup, check_services=False)
+    bus = Bus(open_session(setup.session), setup.rig)
+
+    def on_state(s: RobotState) -> None:
+        sys.stdout.write(json.dumps({"stamp_s": s.stamp_s, "stop_reason": s.stop_reason,
+                                     "linear_m_s": s.linear_m_s}) + "\n")
+        sys.stdout.flush()
+
+    bus.subscriber(ROBOT_STATE, on_state)
+    print(json.dumps({"ready": True}), flush=True)
+    stop = threading.Event()
+    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    try:
+        stop.wait()
+    except KeyboardInterrupt:
+        pass
+    bus.close()
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(_observe_main())
