@@ -41,7 +41,7 @@ class WheelPedalParams:
     operator: OperatorConfig | None = None
     mapping: TeleopMapping = TeleopMapping()
     robot_stale_s: float = 0.5
-    command_max_rate_hz: float = 500.0  # impedance commands beyond this rate per axis are dropped, counted
+    command_max_rate_hz: float = 1000.0  # per axis: a device uses at most one command per servo cycle
 
 
 class WheelPedalService(Service):
