@@ -62,7 +62,7 @@ def _eval(model_path: str, data_paths: list[str], window: int | None) -> int:
             th, thd = gmr.predict_sequence(s[:, gmr.theta_dims], s[:, gmr.theta_dot_dims])
             errs_pos.append(th - s[:, gmr.theta_dims])
             errs_vel.append(thd - s[:, gmr.theta_dot_dims])
-        rmse = lambda e: np.sqrt(np.mean(np.concatenate(e) ** 2, axis=0))  # noqa: E731
+        rmse = lambda e: np.sqrt(np.mean(np.concatenate(e) ** 2, axis=0))
         names = loaded.feature_names
         for dims, err in ((gmr.theta_dims, errs_pos), (gmr.theta_dot_dims, errs_vel)):
             for name, value in zip((names[i] for i in dims), rmse(err)):

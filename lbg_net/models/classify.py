@@ -39,7 +39,7 @@ class HMMClassifier:
     def get_params(self) -> dict:
         return {"template": self.template.get_params(), "n_states_range": self.n_states_range}
 
-    def fit(self, sequences: Sequence[np.ndarray], y: Sequence) -> "HMMClassifier":
+    def fit(self, sequences: Sequence[np.ndarray], y: Sequence) -> HMMClassifier:
         y = np.asarray(y).astype(str)
         if len(sequences) != len(y):
             raise ValueError(f"{len(sequences)} sequences but {len(y)} labels")

@@ -66,7 +66,7 @@ class SequenceSet:
     def __len__(self) -> int:
         return len(self.sequences)
 
-    def select(self, features: Sequence[str]) -> "SequenceSet":
+    def select(self, features: Sequence[str]) -> SequenceSet:
         """Keep and order the given feature columns."""
         index = []
         for name in features:

@@ -26,7 +26,7 @@ class PaddedBatch:
     mask: np.ndarray
 
     @classmethod
-    def from_lengths(cls, lengths: np.ndarray) -> "PaddedBatch":
+    def from_lengths(cls, lengths: np.ndarray) -> PaddedBatch:
         lengths = np.asarray(lengths, dtype=int)
         t_max = int(lengths.max())
         mask = np.arange(t_max)[None, :] < lengths[:, None]
@@ -53,7 +53,7 @@ def forward_scaled(startprob: np.ndarray, transmat: np.ndarray, emis: np.ndarray
     sums to one) and log_c (N, T). −inf in log_c means the observation is
     impossible under the model.
     """
-    n_seq, n_steps, n_states = emis.shape
+    n_seq, n_steps, _n_states = emis.shape
     alpha = np.empty_like(emis)
     scale = np.empty((n_seq, n_steps))
     a = startprob * emis[:, 0]
@@ -69,7 +69,7 @@ def forward_scaled(startprob: np.ndarray, transmat: np.ndarray, emis: np.ndarray
 
 def backward_scaled(transmat: np.ndarray, emis: np.ndarray, log_c: np.ndarray) -> np.ndarray:
     """Backward variables scaled with the forward scales. Returns beta_hat (N, T, K)."""
-    n_seq, n_steps, n_states = emis.shape
+    _n_seq, n_steps, _n_states = emis.shape
     beta = np.empty_like(emis)
     beta[:, -1] = 1.0
     scale = np.exp(log_c)

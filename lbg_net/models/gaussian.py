@@ -67,7 +67,7 @@ class StackedGaussians:
     n_dims: int
 
     @classmethod
-    def build(cls, means: np.ndarray, covars: np.ndarray, log_weights: np.ndarray) -> "StackedGaussians":
+    def build(cls, means: np.ndarray, covars: np.ndarray, log_weights: np.ndarray) -> StackedGaussians:
         """means (G, D), covars (G, D, D), log_weights (G,)."""
         n_comp, n_dims = means.shape
         prec_chol, log_det = precision_cholesky(covars)

@@ -175,7 +175,7 @@ class HCRF:
     @staticmethod
     def _log_partition_log_space(u: np.ndarray, tau: np.ndarray, need_grad: bool):
         """Same as the fast path, in log space (slow, never under- or overflows)."""
-        Y, N, T, H = u.shape
+        Y, _N, T, H = u.shape
         la = np.empty_like(u)
         la[:, :, 0] = u[:, :, 0]
         for t in range(1, T):
@@ -223,7 +223,7 @@ class HCRF:
         return -(total - penalty), -grad
 
     # ------------------------------------------------------------------ fit
-    def fit(self, sequences: Sequence[np.ndarray], y: Sequence) -> "HCRF":
+    def fit(self, sequences: Sequence[np.ndarray], y: Sequence) -> HCRF:
         """sequences: list of (T_i, D) arrays; y: one label per sequence."""
         if len(sequences) != len(y):
             raise ValueError(f"{len(sequences)} sequences but {len(y)} labels")
@@ -238,10 +238,8 @@ class HCRF:
         theta0 = rng.normal(scale=self.init_scale, size=size)
         self.history_: list[float] = []
 
-        def on_iteration(intermediate):
-            value = -float(intermediate.fun) if hasattr(intermediate, "fun") else None
-            if value is None:
-                value = -self._objective(intermediate.x if hasattr(intermediate, "x") else intermediate, batches)[0]
+        def on_iteration(intermediate_result):  # this parameter name makes scipy pass .fun (no recompute)
+            value = -float(intermediate_result.fun)
             self.history_.append(value)
             if self.callback is not None:
                 self.callback(len(self.history_) - 1, value)

@@ -188,7 +188,7 @@ class GMMHMM:
         return X, states
 
     # -------------------------------------------------------------------- fit
-    def fit(self, X, lengths=None) -> "GMMHMM":
+    def fit(self, X, lengths=None) -> GMMHMM:
         """Baum-Welch on one or more sequences. X (n_samples, D) + lengths, or a list."""
         if self.init not in INITS:
             raise ValueError(f"init must be one of {INITS}, got {self.init!r}")

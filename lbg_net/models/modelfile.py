@@ -65,7 +65,7 @@ class _Reader:
     def error(self, name: str, reason: str) -> ModelFileError:
         return ModelFileError(f"{self.path}: {self.prefix}{name}: {reason}")
 
-    def sub(self, prefix: str) -> "_Reader":
+    def sub(self, prefix: str) -> _Reader:
         return _Reader(self.path, self.zf, self.prefix + prefix)
 
     def array(self, name: str, ndim: int, *, dtype_kind: str = "f") -> np.ndarray:
@@ -309,7 +309,7 @@ def save_model(
         "hyperparameters": hyper,
         "training": training or {},
         "extra": extra,
-        "created": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+        "created": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
     }
     tmp = path.with_name(path.name + ".tmp")
     with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_DEFLATED) as zf:

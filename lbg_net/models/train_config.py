@@ -201,8 +201,7 @@ def _settings(cls, raw: dict, section: str, fail, extra: dict | None = None):
             if key != "tol" and value <= 0:
                 raise fail(f"{section}.{key}", f"must be > 0 (got {value})")
             value = float(value)
-        elif key in ("window", "window_step"):
-            if not isinstance(value, int) or value < 1:
-                raise fail(f"{section}.{key}", f"must be a positive integer (got {value!r})")
+        elif key in ("window", "window_step") and (not isinstance(value, int) or value < 1):
+            raise fail(f"{section}.{key}", f"must be a positive integer (got {value!r})")
         values[key] = value
     return cls(**values)

@@ -25,7 +25,7 @@ def small_problem(seed=0, n_hidden=3, n_labels=3, n_dims=2):
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_gradient_matches_finite_differences(seed):
     model, _, _, batches, theta = small_problem(seed)
-    value, grad = model._objective(theta, batches)
+    _value, grad = model._objective(theta, batches)
     eps = 1e-6
     numeric = np.empty_like(theta)
     for i in range(len(theta)):
@@ -56,7 +56,7 @@ def test_marginalisation_equals_brute_force_enumeration():
 
 
 def test_extreme_weights_fall_back_to_log_space_exactly():
-    model, seqs, _, batches, theta = small_problem(4)
+    model, _seqs, _, batches, theta = small_problem(4)
     big = theta * 300.0  # potentials of ~1e3: the scaled pass underflows
     value, grad = model._objective(big, batches)
     assert np.isfinite(value) and np.all(np.isfinite(grad))

@@ -67,19 +67,19 @@ def _bad_cov(model):
 
 
 CORRUPTIONS = {
-    "missing array": (dict(drop="transmat_.npy"), "transmat_: missing"),
-    "missing metadata": (dict(drop="metadata.json"), "metadata.json: missing"),
-    "bad json": (dict(replace={"metadata.json": b"{not json"}), "metadata.json: invalid JSON"),
-    "format version": (dict(metadata={"format_version": 99}), "format_version: unsupported 99"),
-    "unknown kind": (dict(metadata={"kind": "svm"}), "kind: unknown 'svm'"),
-    "no feature names": (dict(metadata={"feature_names": []}), "feature_names: must be a non-empty"),
-    "nan mean": (dict(replace={"means_.npy": np.full((4, 2, 2), np.nan)}), "means_: contains NaN"),
-    "wrong shape": (dict(replace={"means_.npy": np.zeros((4, 2, 3))}), "means_: expected shape (4, 2, 2)"),
-    "rows not stochastic": (dict(replace={"transmat_.npy": np.eye(4) * 0.5}), "transmat_: row [0] sums to 0.5"),
-    "negative prob": (dict(replace={"weights_.npy": np.tile([1.5, -0.5], (4, 1))}), "weights_: has negative"),
-    "bakis zero broken": (dict(replace={"transmat_.npy": np.full((4, 4), 0.25)}), "transmat_: non-zero entries outside the bakis"),
-    "object array": (dict(replace={"startprob_.npy": np.array([None, 1], dtype=object)}), "startprob_: unreadable array"),
-    "hyper mismatch": (dict(metadata={"hyperparameters": {"n_components": 5, "topology": "bakis"}}), "hyperparameters.n_components: says 5"),
+    "missing array": ({"drop": "transmat_.npy"}, "transmat_: missing"),
+    "missing metadata": ({"drop": "metadata.json"}, "metadata.json: missing"),
+    "bad json": ({"replace": {"metadata.json": b"{not json"}}, "metadata.json: invalid JSON"),
+    "format version": ({"metadata": {"format_version": 99}}, "format_version: unsupported 99"),
+    "unknown kind": ({"metadata": {"kind": "svm"}}, "kind: unknown 'svm'"),
+    "no feature names": ({"metadata": {"feature_names": []}}, "feature_names: must be a non-empty"),
+    "nan mean": ({"replace": {"means_.npy": np.full((4, 2, 2), np.nan)}}, "means_: contains NaN"),
+    "wrong shape": ({"replace": {"means_.npy": np.zeros((4, 2, 3))}}, "means_: expected shape (4, 2, 2)"),
+    "rows not stochastic": ({"replace": {"transmat_.npy": np.eye(4) * 0.5}}, "transmat_: row [0] sums to 0.5"),
+    "negative prob": ({"replace": {"weights_.npy": np.tile([1.5, -0.5], (4, 1))}}, "weights_: has negative"),
+    "bakis zero broken": ({"replace": {"transmat_.npy": np.full((4, 4), 0.25)}}, "transmat_: non-zero entries outside the bakis"),
+    "object array": ({"replace": {"startprob_.npy": np.array([None, 1], dtype=object)}}, "startprob_: unreadable array"),
+    "hyper mismatch": ({"metadata": {"hyperparameters": {"n_components": 5, "topology": "bakis"}}}, "hyperparameters.n_components: says 5"),
 }
 
 
