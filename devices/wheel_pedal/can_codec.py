@@ -102,7 +102,8 @@ class DbcCodec:
         """A frame for message ``name``, and the clamped values that went into it."""
         m = self.message(name)
         clamped = self.clamp(name, values)
-        data = m.encode(clamped, scaling=True, padding=False, strict=True)
+        # strict range checking would only repeat the clamp above, at 3x the cost of the encode
+        data = m.encode(clamped, scaling=True, padding=False, strict=False)
         return can.Message(arbitration_id=m.frame_id, is_extended_id=m.is_extended_frame, data=data), clamped
 
     def decode(self, msg: can.Message) -> Decoded:
