@@ -16,8 +16,9 @@ from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
-from mcap.records import Attachment, Channel, Footer, Header, Message, Metadata, Schema
-from mcap.stream_reader import StreamReader
+from mcap.opcode import Opcode
+from mcap.records import Attachment, Channel, Chunk, Footer, Header, Message, Metadata, Schema
+from mcap.stream_reader import StreamReader, get_chunk_data_stream
 from mcap.writer import MCAP0_MAGIC
 
 from lbg_net.errors import LbgError
@@ -110,8 +111,8 @@ class RecordingReader:
         """Every record in file order (schemas, channels, messages, metadata...),
         stopping at the first damaged one (see :attr:`damage`)."""
         with self.path.open("rb") as f:
-            reader = StreamReader(f, validate_crcs=True, record_size_limit=RECORD_SIZE_LIMIT)
-            it = reader.records
+            reader = StreamReader(f, validate_crcs=True, emit_chunks=True, record_size_limit=RECORD_SIZE_LIMIT)
+            it = _unchunked(reader.records)
             good_end = 0
             while True:
                 try:
@@ -187,6 +188,28 @@ class RecordingReader:
         firsts = [c.first_ns for c in self.channels.values() if c.first_ns is not None]
         lasts = [c.last_ns for c in self.channels.values() if c.last_ns is not None]
         return (min(firsts), max(lasts)) if firsts else None
+
+
+def _unchunked(records: Iterator[object]) -> Iterator[object]:
+    """Records with each chunk's content parsed lazily, one record per ``next``:
+    a replay then pays for a chunk message by message instead of in one burst
+    at the chunk boundary. The chunk's CRC is checked before its first record."""
+    for rec in records:
+        if not isinstance(rec, Chunk):
+            yield rec
+            continue
+        stream, length = get_chunk_data_stream(rec, validate_crc=True)
+        while stream.count < length:
+            opcode = stream.read1()
+            size = stream.read8()
+            if opcode == Opcode.MESSAGE:
+                yield Message.read(stream, size)
+            elif opcode == Opcode.CHANNEL:
+                yield Channel.read(stream)
+            elif opcode == Opcode.SCHEMA:
+                yield Schema.read(stream)
+            else:
+                stream.read(size)
 
 
 def _describe(exc: BaseException) -> str:

@@ -1,0 +1,232 @@
+"""Recorder throughput and CPU, and replay timing, against baselines in the same run.
+
+1. A publisher process sends the full simulated setup's traffic on loopback:
+   stylus state 1 kHz, wheel state 500 Hz, and at 50 Hz drive, robot state,
+   ultrasonic, impedance steer/pedal/stylus (with a 64-point path), similarity,
+   set-points, plus health at 2 Hz, with congestion control BLOCK (the bus's
+   control topics DROP under congestion, and this machine is shared: BLOCK makes
+   "sent == in the file" a test of the recorder, not of the machine's load).
+   - baseline: this process only counts the samples (raw subscriber on lbg/**);
+   - recorder: this process records them (lbg_net.record.Recorder, as the service does).
+   CPU of this process (utime+stime from /proc/self/stat, all threads) per wall
+   second, drops (recorder queue) and messages missing from the file.
+2. Replay of the recording at 1x: how late each message goes out against its
+   schedule (p50/p99/max), against a plain ``time.sleep`` loop on the same schedule.
+
+    python bench/bench_recorder.py [--duration 10]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+
+from lbg_net import messages as m
+from lbg_net.testing_bus import connector_config, listener_config
+from lbg_net.transport import open_session
+
+CLK_TCK = os.sysconf("SC_CLK_TCK")
+
+
+def cpu_seconds() -> float:
+    """utime + stime of this process (all threads), from /proc/self/stat."""
+    fields = Path("/proc/self/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / CLK_TCK
+
+
+# --------------------------------------------------------------------------- publisher process
+
+
+def _traffic(t: float, seq: int):
+    """(topic, message) pairs due at tick ``seq`` of a 1 kHz clock."""
+    out = [(m.STYLUS_STATE, m.StylusState(seq=seq, stamp_s=t, position_m=(0.01, 0.02, 0.03),
+                                          velocity_m_s=(0.1, 0.0, 0.0), force_n=(0.5, 0.0, -0.2), buttons=0, fault=0))]
+    if seq % 2 == 0:
+        out.append((m.WHEEL_STATE, m.WheelPedalState(seq=seq, stamp_s=t, steer_rad=0.1, steer_rate_rad_s=0.2,
+                                                     pedal_rad=0.05, pedal_rate_rad_s=0.0, steer_torque_nm=0.3,
+                                                     pedal_torque_nm=0.1, fault=0)))
+    if seq % 20 == 0:
+        imp = dict(seq=seq, stamp_s=t, stiffness=10.0, damping=1.0, setpoint_rad=0.1, setpoint_rate_rad_s=0.0,
+                   force_limit=2.0, valid_until_s=t + 0.1)
+        out += [
+            (m.DRIVE, m.DriveCommand(seq=seq, stamp_s=t, linear_m_s=0.4, angular_rad_s=0.1)),
+            (m.ROBOT_STATE, m.RobotState(seq=seq, stamp_s=t, x_m=1.0, y_m=0.2, heading_rad=0.1, linear_m_s=0.4,
+                                         angular_rad_s=0.1, wheel_left_rad_s=5.0, wheel_right_rad_s=5.2,
+                                         collision=False, collisions=0, finished=False, stop_reason="")),
+            (m.ULTRASONIC, m.UltrasonicReading(seq=seq, stamp_s=t, distance_m=1.2, angle_rad=0.1, range_m=3.0,
+                                               valid=True)),
+            (m.IMPEDANCE_STEER, m.ImpedanceCommand(axis="steer", **imp)),
+            (m.IMPEDANCE_PEDAL, m.ImpedanceCommand(axis="pedal", **imp)),
+            (m.IMPEDANCE_STYLUS, m.StylusImpedanceCommand(seq=seq, stamp_s=t, stiffness=200.0, damping=5.0,
+                                                          force_limit=3.0, valid_until_s=t + 0.1,
+                                                          path_m=tuple(np.linspace(0, 0.1, 192)))),
+            (m.SIMILARITY, m.Similarity(seq=seq, stamp_s=t, models=("expert", "novice"), scores=(-3.2, -7.9),
+                                        stiffness=20.0, damping=2.0)),
+            (m.SETPOINTS, m.Setpoints(seq=seq, stamp_s=t, steer_rad=0.1, steer_rate_rad_s=0.0, pedal_rad=0.05,
+                                      pedal_rate_rad_s=0.0)),
+        ]
+    if seq % 500 == 0:
+        out.append((m.health_topic("bench"), m.Health(seq=seq, stamp_s=t, service="bench", state="running",
+                                                      rate_hz=1000.0, cycles=seq, late_cycles=0, max_late_s=0.0,
+                                                      p99_late_s=0.0, rejected={}, detail="")))
+    return out
+
+
+def publisher_main(endpoint: str, duration: float) -> None:
+    import zenoh
+
+    session = open_session(connector_config(endpoint))
+    pubs = {}
+    time.sleep(1.0)  # let the session meet the subscriber
+    sent: dict[str, int] = {}
+    t0 = time.monotonic()
+    seq = 0
+    while True:
+        now = time.monotonic()
+        if now - t0 >= duration:
+            break
+        for topic, msg in _traffic(now, seq):
+            pub = pubs.get(topic.key("bench"))
+            if pub is None:
+                pub = pubs[topic.key("bench")] = session.declare_publisher(
+                    topic.key("bench"), congestion_control=zenoh.CongestionControl.BLOCK)
+            pub.put(m.encode(msg))
+            sent[topic.key("bench")] = sent.get(topic.key("bench"), 0) + 1
+        seq += 1
+        delay = t0 + seq / 1000 - time.monotonic()
+        if delay > 0:
+            time.sleep(delay)
+    time.sleep(0.5)
+    print(json.dumps({"sent": sent, "wall": time.monotonic() - t0}), flush=True)
+    session.close()
+
+
+# --------------------------------------------------------------------------- measured side
+
+
+def _run_publisher(endpoint: str, duration: float) -> dict:
+    proc = subprocess.run([sys.executable, __file__, "--publisher", endpoint, "--duration", str(duration)],
+                          capture_output=True, text=True, timeout=duration + 60)
+    if proc.returncode != 0:
+        raise SystemExit(f"publisher failed:\n{proc.stderr}")
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def measure(mode: str, duration: float, path: Path) -> dict:
+    from lbg_net.record.recorder import Recorder
+
+    cfg, endpoint = listener_config()
+    session = open_session(cfg)
+    count = [0]
+    recorder = None
+    if mode == "recorder":
+        recorder = Recorder(path, {"bench": "recorder"})
+        sub = session.declare_subscriber("lbg/**", recorder.on_sample)
+    else:
+        def on_sample(sample, count=count):
+            sample.payload.to_bytes()  # what the recorder's callback does besides queueing
+            count[0] += 1
+        sub = session.declare_subscriber("lbg/**", on_sample)
+    result = {}
+    done = threading.Event()
+
+    def run():
+        result.update(_run_publisher(endpoint, duration))
+        done.set()
+
+    threading.Thread(target=run, daemon=True).start()
+    time.sleep(1.0)  # publisher start-up: not measured
+    c0, w0 = cpu_seconds(), time.monotonic()
+    done.wait(duration + 60)
+    c1, w1 = cpu_seconds(), time.monotonic()
+    out = {"cpu_pct": 100.0 * (c1 - c0) / (w1 - w0), "sent": sum(result["sent"].values())}
+    if recorder is not None:
+        recorder.stop()
+        s = recorder.stats()
+        out.update(received=s.received, written=s.written, dropped=s.dropped, rejected=s.rejected)
+    else:
+        out.update(received=count[0])
+    sub.undeclare()
+    session.close()
+    return out
+
+
+def replay_timing(path: Path, limit_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """Lateness of replayed messages, and of a plain sleep loop on the same schedule (s)."""
+    from lbg_net.record.reader import RecordingReader
+    from lbg_net.record.replay import Replayer, ReplayOptions
+
+    times = []
+    for msg in RecordingReader(path).messages():
+        if msg.channel.rejected:
+            continue
+        times.append(msg.log_time_ns)
+        if (msg.log_time_ns - times[0]) * 1e-9 > limit_s:
+            break
+    sched = (np.asarray(times) - times[0]) * 1e-9
+    base = np.empty(len(sched))
+    t0 = time.monotonic()
+    for i, s in enumerate(sched):
+        delay = t0 + s - time.monotonic()
+        if delay > 0:
+            time.sleep(delay)
+        base[i] = time.monotonic() - (t0 + s)
+
+    cfg, _ = listener_config()
+    session = open_session(cfg)
+    replayer = Replayer(path, session, ReplayOptions(rate=1.0))
+    stop = threading.Event()
+    threading.Timer(limit_s + 0.05, stop.set).start()
+    report = replayer.run(stop)
+    replayer.close()
+    session.close()
+    return np.asarray(report.lateness_s), base
+
+
+def fmt(a: np.ndarray) -> str:
+    p50, p99 = np.percentile(a, [50, 99]) * 1e3
+    return f"p50 {p50:.3f} ms  p99 {p99:.3f} ms  max {a.max() * 1e3:.3f} ms  (n={len(a)})"
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--duration", type=float, default=10.0)
+    ap.add_argument("--publisher", default=None, help=argparse.SUPPRESS)
+    args = ap.parse_args()
+    if args.publisher:
+        publisher_main(args.publisher, args.duration)
+        return
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "bench.mcap"
+        print(f"publisher: stylus 1 kHz + wheel 500 Hz + 8 topics at 50 Hz + health, {args.duration:.0f} s, "
+              f"another process; {os.cpu_count()} cores, load {os.getloadavg()[0]:.1f}")
+        base = measure("baseline", args.duration, path)
+        rec = measure("recorder", args.duration, path)
+        from lbg_net.record.reader import RecordingReader
+
+        reader = RecordingReader(path).scan()
+        in_file = sum(c.count for c in reader.channels.values())
+        print(f"baseline (count only): CPU {base['cpu_pct']:.1f} % of one core, received {base['received']} "
+              f"of {base['sent']}")
+        print(f"recorder             : CPU {rec['cpu_pct']:.1f} % of one core, received {rec['received']} "
+              f"of {rec['sent']}, written {rec['written']}, queue drops {rec['dropped']}, "
+              f"rejected {rec['rejected']}, in file {in_file}, {path.stat().st_size / 1e6:.2f} MB")
+        print(f"recorder CPU / baseline CPU: {rec['cpu_pct'] / max(base['cpu_pct'], 1e-9):.2f}x; "
+              f"recorder overhead {rec['cpu_pct'] - base['cpu_pct']:.1f} % of one core")
+        late, sleep_base = replay_timing(path, min(args.duration - 2, 8.0))
+        print(f"replay 1x timing error : {fmt(late)}")
+        print(f"plain sleep loop       : {fmt(sleep_base)}")
+        print(f"p99 ratio replay / sleep loop: {np.percentile(late, 99) / max(np.percentile(sleep_base, 99), 1e-9):.2f}")
+
+
+if __name__ == "__main__":
+    main()
