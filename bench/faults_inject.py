@@ -73,6 +73,17 @@ def run(args) -> int:
               f"{percentile(good, 99) * 1e3:>7.1f}ms{max(good) * 1e3 if good else float('nan'):>7.1f}ms"
               f"{len(rec):>7}/{len(injs):<3}{statistics.median(rec) if rec else float('nan'):>12.2f} s"
               f"{(statistics.median(still) * 1e3 if still else float('nan')):>15.0f}ms")
+    for kind, injs in results.items():
+        if kind.startswith("guidance"):
+            slow = [x for x in injs if x.fade_s is not None and x.fade_s > args.fade_deadline]
+            for x in slow:
+                print(f"  {kind} over the deadline: {x.fade_s * 1e3:.1f} ms after valid_until, "
+                      f"{(x.fade_from_expiry_s or 0) * 1e3:.1f} ms after the renderer's expiry (arrival + validity), "
+                      f"longest servo-loop gap {(x.servo_gap_s or 0) * 1e3:.1f} ms")
+            exp = [x.fade_from_expiry_s for x in injs if x.fade_from_expiry_s is not None]
+            if exp:
+                print(f"  {kind}: fade from the renderer's expiry: median {statistics.median(exp) * 1e3:.1f} ms, "
+                      f"max {max(exp) * 1e3:.1f} ms")
     print(f"baseline (no liveliness, deadman only): robot stops <= {opts.robot_timeout_s * 1e3:.0f} ms + 1 cycle "
           f"after the last drive command; wheel faults add teleop's 100 ms state timeout")
     return 0 if ok else 1

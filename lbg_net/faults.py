@@ -155,6 +155,8 @@ class Injection:
     robot_stop_s: float | None = None      # injection -> zero commanded
     wheels_still_s: float | None = None    # injection -> wheel speeds below 10 % of before
     fade_s: float | None = None            # last valid_until -> zero torque
+    fade_from_expiry_s: float | None = None  # renderer expiry (arrival + validity) -> zero torque
+    servo_gap_s: float | None = None       # longest gap between wheel states around the fade (loop stalls)
     recovered_s: float | None = None       # resume/restart -> driving (and force) again
     notes: list[str] = field(default_factory=list)
 
@@ -281,6 +283,14 @@ class FaultRig:
 
         inj.fade_s = _wait(faded, timeout_s)
         if inj.fade_s is not None:
+            # where the time went: the command's delivery (the renderer counts validity from
+            # arrival, so clocks never need to agree) or a stall of the wheel's servo loop
+            recv_t, last = max(list(self.observer.commands), key=lambda tc: tc[1].valid_until_s)
+            expiry = recv_t + (last.valid_until_s - last.stamp_s)
+            t_zero = last.valid_until_s + inj.fade_s
+            inj.fade_from_expiry_s = t_zero - expiry
+            stamps = [s.stamp_s for s in list(self.observer.wheel) if expiry - 0.01 <= s.stamp_s <= t_zero]
+            inj.servo_gap_s = max((b - a for a, b in zip(stamps, stamps[1:])), default=None)
             # a force must never reappear without a new command
             last_valid_until = max(c.valid_until_s for _, c in list(self.observer.commands))
             late = [s for s in list(self.observer.wheel)

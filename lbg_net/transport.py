@@ -61,6 +61,9 @@ def zenoh_config(cfg: SessionConfig, *, extra_connect: tuple[str, ...] = ()) -> 
         put("connect/timeout_ms", {"peer": -1, "client": -1})
         put("connect/exit_on_failure", {"peer": False, "client": False})
     put("transport/link/rx/max_message_size", cfg.max_message_size)
+    # Zenoh's same-host shared-memory optimisation carries payloads over 3 KiB around the
+    # link, and so around max_message_size; lbg messages are small (overrides can re-enable it)
+    put("transport/shared_memory/enabled", False)
     put("transport/link/tx/lease", cfg.lease_ms)
     put("transport/link/tx/keep_alive", cfg.keep_alive)
     if cfg.tls is not None:
