@@ -222,13 +222,15 @@ _HEALTH_STATES = ("starting", "running", "fault", "stopping")
 
 
 class _FieldCheck:
-    __slots__ = ("name", "kind", "lo", "hi", "finite", "n_max")
+    __slots__ = ("name", "kind", "lo", "hi", "flo", "fhi", "finite", "n_max")
 
     def __init__(self, name: str, kind: str, meta: dict[str, Any]):
         self.name = name
         self.kind = kind
         self.lo = meta.get("lo")
         self.hi = meta.get("hi")
+        self.flo = -math.inf if self.lo is None else self.lo
+        self.fhi = math.inf if self.hi is None else self.hi
         self.finite = meta.get("finite", True)
         self.n_max = meta.get("n_max", 0)
 
@@ -303,10 +305,19 @@ def decode(payload: bytes, expected: type[Message] | None = None) -> Message:
     checks = _CHECKS[cls]
     if len(body) != len(checks) + 2:
         raise DecodeError("malformed", f"{schema}: {len(body) - 2} fields, expected {len(checks)}")
-    values = {c.name: _check(schema, c, v) for c, v in zip(checks, body[2:])}
+    values = {}
+    for c, v in zip(checks, body[2:]):
+        # fast path: an in-range float (NaN fails the comparison and takes the slow path)
+        if c.kind == "float" and type(v) is float and c.flo <= v <= c.fhi:
+            values[c.name] = v
+        else:
+            values[c.name] = _check(schema, c, v)
     if cls is Health and values["state"] not in _HEALTH_STATES:
         raise DecodeError("range", f"{schema}.state {values['state']!r} not in {_HEALTH_STATES}")
-    return cls(**values)
+    # every field was validated above; bypass the frozen __init__ (the hot path of every receiver)
+    msg = object.__new__(cls)
+    msg.__dict__.update(values)
+    return msg
 
 
 def _check_number(schema: str, c: _FieldCheck, v: float) -> None:
