@@ -58,8 +58,9 @@ def sleep_loop(duration_s: float) -> np.ndarray:
 
 def run_guidance(endpoint: str, rig: str) -> None:
     """(child process) Stream CS-HG path guidance for the square task at 50 Hz."""
-    from lbg_net.config import SessionConfig
     from lbg_net.devices.operators.stylus import square_task
+
+    from lbg_net.config import SessionConfig
     from lbg_net.messages import IMPEDANCE_STYLUS, STYLUS_STATE, StylusImpedanceCommand
     from lbg_net.transport import Bus
 
@@ -87,10 +88,11 @@ def set_fifo(priority: int) -> None:
 
 
 def phantom_loop(duration_s: float, endpoint: str, rig: str, publish_every: int, rt_priority: int):
-    from lbg_net.config import SessionConfig
     from lbg_net.devices.phantom.sim import SimStylus
-    from lbg_net.service import LoopStats
     from lbg_net.services.phantom import PhantomParams, PhantomService, StylusOperatorConfig
+
+    from lbg_net.config import SessionConfig
+    from lbg_net.service import LoopStats
     from lbg_net.transport import Bus
 
     step_s: list[float] = []

@@ -15,6 +15,7 @@ services:
       rate_hz: 1000
       late_threshold_s: 0.0005
       publish_every: 2            # StylusState at 500 Hz
+      realtime_priority: 20       # SCHED_FIFO servo thread; only warns where not permitted
       operator: {task: square, skill: novice, seed: 1, laps: 0}
     device:
       mass_kg: [0.08, 0.08, 0.08]

@@ -23,6 +23,7 @@ from dataclasses import dataclass
 from typing import Literal
 
 from lbg_net.devices.phantom.base import FAULT_STALE
+
 from lbg_net.errors import ConfigError
 from lbg_net.messages import IMPEDANCE_STYLUS, STYLUS_STATE, StylusImpedanceCommand, StylusState
 from lbg_net.service import Service

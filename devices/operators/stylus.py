@@ -377,7 +377,7 @@ class StylusTrial:
         ẍ is the central difference of the servo-rate velocity, then every k-th
         sample is kept (k = servo rate / rate_hz)."""
         dt = float(np.median(np.diff(self.t)))
-        k = max(1, int(round(1.0 / (rate_hz * dt))))
+        k = max(1, round(1.0 / (rate_hz * dt)))
         acc = np.gradient(self.v, dt, axis=0)
         obs = np.hstack([self.x, self.v, acc])[::k]
         return obs, self.labels[::k]
@@ -393,6 +393,7 @@ def run_trial(operator: StylusOperator, *, stiffness: float = 0.0, damping: floa
     K = 118 N/m); 0 is no guidance. ``device`` defaults to a :class:`SimStylus` at the
     task's start."""
     from lbg_net.devices.phantom.sim import SimStylus
+
     from lbg_net.messages import StylusImpedanceCommand
 
     dev = device or SimStylus()

@@ -34,13 +34,21 @@ from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
+from lbg_net.devices.phantom.base import (
+    FAULT_DEVICE,
+    FAULT_FORCE,
+    FAULT_STALE,
+    ZERO3,
+    StylusDevice,
+    StylusSample,
+)
 
 from lbg_net.control.limits import StylusLimits
-from lbg_net.devices.phantom.base import FAULT_DEVICE, FAULT_FORCE, FAULT_STALE, ZERO3, StylusDevice, StylusSample
 from lbg_net.errors import DeviceError
 
 # OpenHaptics HD API constants (HD/hdDefines.h)
 HD_SUCCESS = 0x0000
+HD_INVALID_HANDLE = 0xFFFFFFFF
 HD_CURRENT_BUTTONS = 0x2000
 HD_CURRENT_VELOCITY = 0x2051
 HD_CURRENT_TRANSFORM = 0x2052
@@ -251,10 +259,23 @@ class OpenHapticsStylus(StylusDevice):
 
     # -- lifecycle -------------------------------------------------------------
     def open(self) -> None:
+        """Initialise the device, read its limits, start the servo callback; on any
+        failure release what was acquired and raise DeviceError."""
+        try:
+            self._open()
+        except DeviceError:
+            self.close()
+            raise
+
+    def _open(self) -> None:
         p, hd = self.params, self.hd
-        self.fault, self.fault_detail, self._stopping = 0, "", False
-        self.handle = hd.init_device(p.device_name)
+        self.fault, self.fault_detail, self._stopping, self._latest = 0, "", False, None
+        handle = hd.init_device(p.device_name)
         self._check(f"hdInitDevice({p.device_name!r})")
+        if handle is None or handle == HD_INVALID_HANDLE:
+            raise DeviceError(f"OpenHaptics hdInitDevice({p.device_name!r}) returned no device "
+                              "(is the Touch connected and configured in Touch Setup?)")
+        self.handle = handle
         peak = self._nominal(HD_NOMINAL_MAX_FORCE, "HD_NOMINAL_MAX_FORCE")
         cont = self._nominal(HD_NOMINAL_MAX_CONTINUOUS_FORCE, "HD_NOMINAL_MAX_CONTINUOUS_FORCE")
         k = self._nominal(HD_NOMINAL_MAX_STIFFNESS, "HD_NOMINAL_MAX_STIFFNESS", 1e3)  # N/mm -> N/m
@@ -275,7 +296,6 @@ class OpenHapticsStylus(StylusDevice):
         while self._latest is None and time.monotonic() < deadline:
             time.sleep(0.002)
         if self._latest is None:
-            self.close()
             raise DeviceError(f"OpenHaptics scheduler ran no servo callback within {p.first_sample_timeout_s} s")
 
     def close(self) -> None:

@@ -20,10 +20,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from lbg_net.devices.phantom.base import StylusDevice, StylusSample
 
 from lbg_net.config import positive
 from lbg_net.control.limits import StylusLimits
-from lbg_net.devices.phantom.base import StylusDevice, StylusSample
 
 Vec3 = tuple[float, float, float]
 

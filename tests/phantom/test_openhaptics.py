@@ -7,9 +7,9 @@ import sys
 
 import numpy as np
 import pytest
-
 from lbg_net.devices.phantom.base import FAULT_FORCE, FAULT_STALE
 from lbg_net.devices.phantom.openhaptics import OpenHapticsParams, OpenHapticsStylus
+
 from lbg_net.errors import DeviceError
 from lbg_net.messages import StylusImpedanceCommand
 from lbg_net.registry import DRIVERS
@@ -172,7 +172,7 @@ def test_error_in_the_servo_loop_latches_a_fault_and_zero_force():
 
 
 def test_stale_servo_loop_is_flagged():
-    dev, hd, clock = opened()
+    dev, _, clock = opened()
     assert dev.read().fault == 0
     clock.t += 0.2  # no scheduler tick for 200 ms
     assert dev.read().fault & FAULT_STALE
@@ -194,3 +194,22 @@ def test_threaded_fake_runs_the_servo_loop_at_its_rate():
     assert any(np.allclose(f, (0.0, -1.0, 0.0)) for f in hd.forces)
     with pytest.raises(RuntimeError):
         dev.servo(0.0)
+
+
+def test_bad_nominal_limit_fails_open_and_releases_the_device():
+    hd = FakeHD(max_force_n=0.0)
+    dev = OpenHapticsStylus(OpenHapticsParams(), hd=hd)
+    with pytest.raises(DeviceError, match="HD_NOMINAL_MAX_FORCE"):
+        dev.open()
+    assert not hd.device_open and not hd.scheduler_running
+
+
+def test_reopen_after_close_renders_again():
+    dev, hd, clock = opened()
+    dev.close()
+    dev.open()
+    hd.place((0.0, 10.0, 0.0))
+    dev.set_command(command(valid_for=10.0), clock())
+    hd.tick()
+    assert np.allclose(hd.last_force, (0.0, -1.0, 0.0))
+    dev.close()

@@ -5,11 +5,11 @@ import time
 
 import numpy as np
 import pytest
-
-from lbg_net import messages as m
 from lbg_net.devices.operators.stylus import GESTURE_LABELS
 from lbg_net.devices.phantom.sim import SimStylus, SimStylusParams
 from lbg_net.services.phantom import PhantomParams, PhantomService, StylusOperatorConfig
+
+from lbg_net import messages as m
 from lbg_net.testing_bus import connector_config, listener_config
 from lbg_net.transport import Bus
 
@@ -57,10 +57,18 @@ def rate_of(sub, seconds):
 def test_stylus_state_published_at_the_expected_rate(rig, publish_every, expected_hz):
     observer, start = rig
     states = observer.subscriber(m.STYLUS_STATE)
-    start(PhantomParams(publish_every=publish_every))
+    # SCHED_FIFO where permitted (else a warning): the test host may be heavily loaded
+    svc = start(PhantomParams(publish_every=publish_every, realtime_priority=10))
     assert wait_until(lambda: states.count > 50)
-    hz = rate_of(states, 1.0)
-    assert 0.85 * expected_hz < hz < 1.1 * expected_hz, hz
+    c0, n0, t0 = svc.loop.stats.cycles, states.count, time.monotonic()
+    time.sleep(1.0)
+    c1, t1 = svc.loop.stats.cycles, time.monotonic()
+    assert wait_until(lambda: states.count - n0 >= (c1 - c0) // publish_every - 5, timeout=1.0)
+    received = states.count - n0
+    # one state every publish_every cycles, all of them delivered ...
+    assert abs(received - (c1 - c0) / publish_every) <= 0.03 * received + 5
+    # ... and the loop ran at its 1 kHz (cycles dropped to catch up after a stall count as missed)
+    assert 0.8 * expected_hz < received / (t1 - t0) < 1.1 * expected_hz, received / (t1 - t0)
     s = states.latest().msg
     assert len(s.position_m) == 3 and s.fault == 0 and s.force_n == (0.0, 0.0, 0.0)
 

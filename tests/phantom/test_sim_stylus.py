@@ -4,9 +4,9 @@ import math
 
 import numpy as np
 import pytest
+from lbg_net.devices.phantom.sim import SimStylus, SimStylusParams
 
 from lbg_net.config import build
-from lbg_net.devices.phantom.sim import SimStylus, SimStylusParams
 from lbg_net.errors import ConfigError
 from lbg_net.messages import StylusImpedanceCommand
 

@@ -2,9 +2,15 @@
 
 import numpy as np
 import pytest
-
 from lbg_net.devices.operators.stylus import (
-    GESTURE_LABELS, IDLE, StylusOperator, make_operator, peg_task, run_trial, square_task, stylus_preset,
+    GESTURE_LABELS,
+    IDLE,
+    StylusOperator,
+    make_operator,
+    peg_task,
+    run_trial,
+    square_task,
+    stylus_preset,
 )
 from lbg_net.devices.phantom.sim import SimStylusParams
 
