@@ -48,36 +48,130 @@ def cpu_seconds() -> float:
 
 def _traffic(t: float, seq: int):
     """(topic, message) pairs due at tick ``seq`` of a 1 kHz clock."""
-    out = [(m.STYLUS_STATE, m.StylusState(seq=seq, stamp_s=t, position_m=(0.01, 0.02, 0.03),
-                                          velocity_m_s=(0.1, 0.0, 0.0), force_n=(0.5, 0.0, -0.2), buttons=0, fault=0))]
+    out = [
+        (
+            m.STYLUS_STATE,
+            m.StylusState(
+                seq=seq,
+                stamp_s=t,
+                position_m=(0.01, 0.02, 0.03),
+                velocity_m_s=(0.1, 0.0, 0.0),
+                force_n=(0.5, 0.0, -0.2),
+                buttons=0,
+                fault=0,
+            ),
+        )
+    ]
     if seq % 2 == 0:
-        out.append((m.WHEEL_STATE, m.WheelPedalState(seq=seq, stamp_s=t, steer_rad=0.1, steer_rate_rad_s=0.2,
-                                                     pedal_rad=0.05, pedal_rate_rad_s=0.0, steer_torque_nm=0.3,
-                                                     pedal_torque_nm=0.1, fault=0)))
+        out.append(
+            (
+                m.WHEEL_STATE,
+                m.WheelPedalState(
+                    seq=seq,
+                    stamp_s=t,
+                    steer_rad=0.1,
+                    steer_rate_rad_s=0.2,
+                    pedal_rad=0.05,
+                    pedal_rate_rad_s=0.0,
+                    steer_torque_nm=0.3,
+                    pedal_torque_nm=0.1,
+                    fault=0,
+                ),
+            )
+        )
     if seq % 20 == 0:
-        imp = dict(seq=seq, stamp_s=t, stiffness=10.0, damping=1.0, setpoint_rad=0.1, setpoint_rate_rad_s=0.0,
-                   force_limit=2.0, valid_until_s=t + 0.1)
+        imp = dict(
+            seq=seq,
+            stamp_s=t,
+            stiffness=10.0,
+            damping=1.0,
+            setpoint_rad=0.1,
+            setpoint_rate_rad_s=0.0,
+            force_limit=2.0,
+            valid_until_s=t + 0.1,
+        )
         out += [
             (m.DRIVE, m.DriveCommand(seq=seq, stamp_s=t, linear_m_s=0.4, angular_rad_s=0.1)),
-            (m.ROBOT_STATE, m.RobotState(seq=seq, stamp_s=t, x_m=1.0, y_m=0.2, heading_rad=0.1, linear_m_s=0.4,
-                                         angular_rad_s=0.1, wheel_left_rad_s=5.0, wheel_right_rad_s=5.2,
-                                         collision=False, collisions=0, finished=False, stop_reason="")),
-            (m.ULTRASONIC, m.UltrasonicReading(seq=seq, stamp_s=t, distance_m=1.2, angle_rad=0.1, range_m=3.0,
-                                               valid=True)),
+            (
+                m.ROBOT_STATE,
+                m.RobotState(
+                    seq=seq,
+                    stamp_s=t,
+                    x_m=1.0,
+                    y_m=0.2,
+                    heading_rad=0.1,
+                    linear_m_s=0.4,
+                    angular_rad_s=0.1,
+                    wheel_left_rad_s=5.0,
+                    wheel_right_rad_s=5.2,
+                    collision=False,
+                    collisions=0,
+                    finished=False,
+                    stop_reason="",
+                ),
+            ),
+            (
+                m.ULTRASONIC,
+                m.UltrasonicReading(
+                    seq=seq, stamp_s=t, distance_m=1.2, angle_rad=0.1, range_m=3.0, valid=True
+                ),
+            ),
             (m.IMPEDANCE_STEER, m.ImpedanceCommand(axis="steer", **imp)),
             (m.IMPEDANCE_PEDAL, m.ImpedanceCommand(axis="pedal", **imp)),
-            (m.IMPEDANCE_STYLUS, m.StylusImpedanceCommand(seq=seq, stamp_s=t, stiffness=200.0, damping=5.0,
-                                                          force_limit=3.0, valid_until_s=t + 0.1,
-                                                          path_m=tuple(np.linspace(0, 0.1, 192)))),
-            (m.SIMILARITY, m.Similarity(seq=seq, stamp_s=t, models=("expert", "novice"), scores=(-3.2, -7.9),
-                                        stiffness=20.0, damping=2.0)),
-            (m.SETPOINTS, m.Setpoints(seq=seq, stamp_s=t, steer_rad=0.1, steer_rate_rad_s=0.0, pedal_rad=0.05,
-                                      pedal_rate_rad_s=0.0)),
+            (
+                m.IMPEDANCE_STYLUS,
+                m.StylusImpedanceCommand(
+                    seq=seq,
+                    stamp_s=t,
+                    stiffness=200.0,
+                    damping=5.0,
+                    force_limit=3.0,
+                    valid_until_s=t + 0.1,
+                    path_m=tuple(np.linspace(0, 0.1, 192)),
+                ),
+            ),
+            (
+                m.SIMILARITY,
+                m.Similarity(
+                    seq=seq,
+                    stamp_s=t,
+                    models=("expert", "novice"),
+                    scores=(-3.2, -7.9),
+                    stiffness=20.0,
+                    damping=2.0,
+                ),
+            ),
+            (
+                m.SETPOINTS,
+                m.Setpoints(
+                    seq=seq,
+                    stamp_s=t,
+                    steer_rad=0.1,
+                    steer_rate_rad_s=0.0,
+                    pedal_rad=0.05,
+                    pedal_rate_rad_s=0.0,
+                ),
+            ),
         ]
     if seq % 500 == 0:
-        out.append((m.health_topic("bench"), m.Health(seq=seq, stamp_s=t, service="bench", state="running",
-                                                      rate_hz=1000.0, cycles=seq, late_cycles=0, max_late_s=0.0,
-                                                      p99_late_s=0.0, rejected={}, detail="")))
+        out.append(
+            (
+                m.health_topic("bench"),
+                m.Health(
+                    seq=seq,
+                    stamp_s=t,
+                    service="bench",
+                    state="running",
+                    rate_hz=1000.0,
+                    cycles=seq,
+                    late_cycles=0,
+                    max_late_s=0.0,
+                    p99_late_s=0.0,
+                    rejected={},
+                    detail="",
+                ),
+            )
+        )
     return out
 
 
@@ -98,7 +192,8 @@ def publisher_main(endpoint: str, duration: float) -> None:
             pub = pubs.get(topic.key("bench"))
             if pub is None:
                 pub = pubs[topic.key("bench")] = session.declare_publisher(
-                    topic.key("bench"), congestion_control=zenoh.CongestionControl.BLOCK)
+                    topic.key("bench"), congestion_control=zenoh.CongestionControl.BLOCK
+                )
             pub.put(m.encode(msg))
             sent[topic.key("bench")] = sent.get(topic.key("bench"), 0) + 1
         seq += 1
@@ -114,8 +209,13 @@ def publisher_main(endpoint: str, duration: float) -> None:
 
 
 def _run_publisher(endpoint: str, duration: float) -> dict:
-    proc = subprocess.run([sys.executable, __file__, "--publisher", endpoint, "--duration", str(duration)],
-                          capture_output=True, text=True, timeout=duration + 60)
+    proc = subprocess.run(
+        [sys.executable, __file__, "--publisher", endpoint, "--duration", str(duration)],
+        capture_output=True,
+        text=True,
+        timeout=duration + 60,
+        check=False,
+    )
     if proc.returncode != 0:
         raise SystemExit(f"publisher failed:\n{proc.stderr}")
     return json.loads(proc.stdout.strip().splitlines()[-1])
@@ -132,9 +232,11 @@ def measure(mode: str, duration: float, path: Path) -> dict:
         recorder = Recorder(path, {"bench": "recorder"})
         sub = session.declare_subscriber("lbg/**", recorder.on_sample)
     else:
+
         def on_sample(sample, count=count):
             sample.payload.to_bytes()  # what the recorder's callback does besides queueing
             count[0] += 1
+
         sub = session.declare_subscriber("lbg/**", on_sample)
     result = {}
     done = threading.Event()
@@ -207,25 +309,35 @@ def main() -> None:
         return
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "bench.mcap"
-        print(f"publisher: stylus 1 kHz + wheel 500 Hz + 8 topics at 50 Hz + health, {args.duration:.0f} s, "
-              f"another process; {os.cpu_count()} cores, load {os.getloadavg()[0]:.1f}")
+        print(
+            f"publisher: stylus 1 kHz + wheel 500 Hz + 8 topics at 50 Hz + health, {args.duration:.0f} s, "
+            f"another process; {os.cpu_count()} cores, load {os.getloadavg()[0]:.1f}"
+        )
         base = measure("baseline", args.duration, path)
         rec = measure("recorder", args.duration, path)
         from lbg_net.record.reader import RecordingReader
 
         reader = RecordingReader(path).scan()
         in_file = sum(c.count for c in reader.channels.values())
-        print(f"baseline (count only): CPU {base['cpu_pct']:.1f} % of one core, received {base['received']} "
-              f"of {base['sent']}")
-        print(f"recorder             : CPU {rec['cpu_pct']:.1f} % of one core, received {rec['received']} "
-              f"of {rec['sent']}, written {rec['written']}, queue drops {rec['dropped']}, "
-              f"rejected {rec['rejected']}, in file {in_file}, {path.stat().st_size / 1e6:.2f} MB")
-        print(f"recorder CPU / baseline CPU: {rec['cpu_pct'] / max(base['cpu_pct'], 1e-9):.2f}x; "
-              f"recorder overhead {rec['cpu_pct'] - base['cpu_pct']:.1f} % of one core")
+        print(
+            f"baseline (count only): CPU {base['cpu_pct']:.1f} % of one core, received {base['received']} "
+            f"of {base['sent']}"
+        )
+        print(
+            f"recorder             : CPU {rec['cpu_pct']:.1f} % of one core, received {rec['received']} "
+            f"of {rec['sent']}, written {rec['written']}, queue drops {rec['dropped']}, "
+            f"rejected {rec['rejected']}, in file {in_file}, {path.stat().st_size / 1e6:.2f} MB"
+        )
+        print(
+            f"recorder CPU / baseline CPU: {rec['cpu_pct'] / max(base['cpu_pct'], 1e-9):.2f}x; "
+            f"recorder overhead {rec['cpu_pct'] - base['cpu_pct']:.1f} % of one core"
+        )
         late, sleep_base = replay_timing(path, min(args.duration - 2, 8.0))
         print(f"replay 1x timing error : {fmt(late)}")
         print(f"plain sleep loop       : {fmt(sleep_base)}")
-        print(f"p99 ratio replay / sleep loop: {np.percentile(late, 99) / max(np.percentile(sleep_base, 99), 1e-9):.2f}")
+        print(
+            f"p99 ratio replay / sleep loop: {np.percentile(late, 99) / max(np.percentile(sleep_base, 99), 1e-9):.2f}"
+        )
 
 
 if __name__ == "__main__":

@@ -33,6 +33,7 @@ import numpy as np
 
 from lbg_net.errors import LbgError
 from lbg_net.messages import (
+    DriveCommand,
     Health,
     ImpedanceCommand,
     Message,
@@ -43,7 +44,6 @@ from lbg_net.messages import (
     StylusState,
     UltrasonicReading,
     WheelPedalState,
-    DriveCommand,
 )
 
 APP_ID = "lbg_net"
@@ -77,7 +77,13 @@ class DisplayParams:
     window_s: float = 30.0
 
     def __post_init__(self) -> None:
-        for name in ("max_rate_hz", "map_rate_hz", "beam_width_rad", "force_scale_m_per_n", "window_s"):
+        for name in (
+            "max_rate_hz",
+            "map_rate_hz",
+            "beam_width_rad",
+            "force_scale_m_per_n",
+            "window_s",
+        ):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} must be > 0 (got {getattr(self, name)})")
         if self.trail_points < 2:
@@ -93,8 +99,11 @@ def blueprint(window_s: float = 30.0):
     loop statistics and health events right."""
     import rerun.blueprint as rrb
 
-    recent = rrb.VisibleTimeRange(TIMELINE, start=rrb.TimeRangeBoundary.cursor_relative(seconds=-window_s),
-                                  end=rrb.TimeRangeBoundary.cursor_relative())
+    recent = rrb.VisibleTimeRange(
+        TIMELINE,
+        start=rrb.TimeRangeBoundary.cursor_relative(seconds=-window_s),
+        end=rrb.TimeRangeBoundary.cursor_relative(),
+    )
 
     def series(origin: str, name: str):
         return rrb.TimeSeriesView(origin=origin, name=name, time_ranges=[recent])
@@ -162,9 +171,11 @@ class TelemetryLogger:
         rr = self.rr
         lines = rr.SeriesLines
         styles = {
-            "/angles/steer": ("steer", [31, 119, 180]), "/angles/steer_setpoint": ("steer set-point", [255, 127, 14]),
+            "/angles/steer": ("steer", [31, 119, 180]),
+            "/angles/steer_setpoint": ("steer set-point", [255, 127, 14]),
             "/angles/steer_command": ("steer command", [255, 187, 120]),
-            "/angles/pedal": ("pedal", [44, 160, 44]), "/angles/pedal_setpoint": ("pedal set-point", [214, 39, 40]),
+            "/angles/pedal": ("pedal", [44, 160, 44]),
+            "/angles/pedal_setpoint": ("pedal set-point", [214, 39, 40]),
             "/angles/pedal_command": ("pedal command", [255, 152, 150]),
         }
         for path, (name, color) in styles.items():
@@ -177,23 +188,44 @@ class TelemetryLogger:
         rr = self.rr
         circles = spec.get("circles") or []
         if circles:
-            self.rec.log("/map/world/obstacles", rr.LineStrips2D([_circle(*c) for c in circles],
-                                                                 colors=[[200, 80, 60]], radii=0.01), static=True)
+            self.rec.log(
+                "/map/world/obstacles",
+                rr.LineStrips2D([_circle(*c) for c in circles], colors=[[200, 80, 60]], radii=0.01),
+                static=True,
+            )
         segments = spec.get("segments") or []
         if segments:
-            self.rec.log("/map/world/walls", rr.LineStrips2D(
-                [[_flip(a, b), _flip(c, d)] for a, b, c, d in segments], colors=[[90, 90, 90]], radii=0.02),
-                static=True)
+            self.rec.log(
+                "/map/world/walls",
+                rr.LineStrips2D(
+                    [[_flip(a, b), _flip(c, d)] for a, b, c, d in segments],
+                    colors=[[90, 90, 90]],
+                    radii=0.02,
+                ),
+                static=True,
+            )
         route = spec.get("route") or []
         if route:
-            self.rec.log("/map/world/route", rr.LineStrips2D([[_flip(x, y) for x, y in route]],
-                                                             colors=[[120, 170, 220]], radii=0.005), static=True)
+            self.rec.log(
+                "/map/world/route",
+                rr.LineStrips2D(
+                    [[_flip(x, y) for x, y in route]], colors=[[120, 170, 220]], radii=0.005
+                ),
+                static=True,
+            )
         if "goal_x_m" in spec:
             ys = [y for s in segments for y in (s[1], s[3])] or [-1.0, 1.0]
             gx = spec["goal_x_m"]
-            self.rec.log("/map/world/goal", rr.LineStrips2D([[_flip(gx, min(ys)), _flip(gx, max(ys))]],
-                                                            colors=[[40, 180, 40]], radii=0.015,
-                                                            labels=["goal"]), static=True)
+            self.rec.log(
+                "/map/world/goal",
+                rr.LineStrips2D(
+                    [[_flip(gx, min(ys)), _flip(gx, max(ys))]],
+                    colors=[[40, 180, 40]],
+                    radii=0.015,
+                    labels=["goal"],
+                ),
+                static=True,
+            )
 
     # -- messages ------------------------------------------------------------------
     def _scalar(self, path: str, value: float) -> None:
@@ -242,10 +274,17 @@ class TelemetryLogger:
             del self._trail[: len(self._trail) - self.p.trail_points]
         color = [220, 40, 40] if m.collision else [30, 30, 200]
         self.rec.log("/map/robot/pose", rr.Points2D([pos], radii=0.18, colors=[color]))
-        self.rec.log("/map/robot/heading", rr.Arrows2D(
-            origins=[pos], vectors=[_flip(0.4 * math.cos(m.heading_rad), 0.4 * math.sin(m.heading_rad))],
-            colors=[color]))
-        self.rec.log("/map/robot/trail", rr.LineStrips2D([self._trail], colors=[[30, 30, 200]], radii=0.01))
+        self.rec.log(
+            "/map/robot/heading",
+            rr.Arrows2D(
+                origins=[pos],
+                vectors=[_flip(0.4 * math.cos(m.heading_rad), 0.4 * math.sin(m.heading_rad))],
+                colors=[color],
+            ),
+        )
+        self.rec.log(
+            "/map/robot/trail", rr.LineStrips2D([self._trail], colors=[[30, 30, 200]], radii=0.01)
+        )
         self._scalar("/robot/linear", m.linear_m_s)
         self._scalar("/robot/angular", m.angular_rad_s)
         self._scalar("/robot/collisions", float(m.collisions))
@@ -275,17 +314,27 @@ class TelemetryLogger:
         if len(self._stylus_trail) > self.p.trail_points:
             del self._stylus_trail[: len(self._stylus_trail) - self.p.trail_points]
         self.rec.log("/stylus/tip", rr.Points3D([tip], radii=0.002, colors=[[30, 30, 200]]))
-        self.rec.log("/stylus/trail", rr.LineStrips3D([self._stylus_trail], radii=0.0005, colors=[[30, 30, 200]]))
+        self.rec.log(
+            "/stylus/trail",
+            rr.LineStrips3D([self._stylus_trail], radii=0.0005, colors=[[30, 30, 200]]),
+        )
         scale = self.p.force_scale_m_per_n
-        self.rec.log("/stylus/force", rr.Arrows3D(origins=[tip], vectors=[[scale * f for f in m.force_n]],
-                                                  colors=[[220, 40, 40]]))
+        self.rec.log(
+            "/stylus/force",
+            rr.Arrows3D(
+                origins=[tip], vectors=[[scale * f for f in m.force_n]], colors=[[220, 40, 40]]
+            ),
+        )
         for axis, f in zip("xyz", m.force_n):
             self._scalar(f"/effort/force/stylus/{axis}", f)
 
     def _stylus_command(self, key: str, m: StylusImpedanceCommand) -> None:
         pts = np.asarray(m.path_m, float).reshape(-1, 3)
         if len(pts) >= 2:
-            self.rec.log("/stylus/reference", self.rr.LineStrips3D([pts], radii=0.001, colors=[[40, 180, 40]]))
+            self.rec.log(
+                "/stylus/reference",
+                self.rr.LineStrips3D([pts], radii=0.001, colors=[[40, 180, 40]]),
+            )
         self._scalar("/gains/stylus/K", m.stiffness)
         self._scalar("/gains/stylus/B", m.damping)
 
@@ -299,7 +348,9 @@ class TelemetryLogger:
         if before != h.state:
             self._health_state[h.service] = h.state
             level = "ERROR" if h.state == "fault" else "INFO"
-            text = f"{h.service}: {before or 'new'} -> {h.state}" + (f": {h.detail}" if h.detail else "")
+            text = f"{h.service}: {before or 'new'} -> {h.state}" + (
+                f": {h.detail}" if h.detail else ""
+            )
             self.rec.log("/events", self.rr.TextLog(text, level=level))
 
 

@@ -15,9 +15,10 @@ from __future__ import annotations
 
 import dataclasses
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, ClassVar, Literal
+from typing import ClassVar, Literal
 
 from lbg_net.record.manifest import SessionInfo, build_manifest
 from lbg_net.record.recorder import Recorder
@@ -72,15 +73,29 @@ class RecorderService(Service):
     def setup(self) -> None:
         p: RecorderParams = self.params
         self.path = expand_path(p.path, self.rig)
-        info = SessionInfo(operator=p.operator, subject=p.subject, notes=p.notes, label=p.label,
-                           setup_file=p.setup_file,
-                           world=p.world, models=p.models)
+        info = SessionInfo(
+            operator=p.operator,
+            subject=p.subject,
+            notes=p.notes,
+            label=p.label,
+            setup_file=p.setup_file,
+            world=p.world,
+            models=p.models,
+        )
         manifest = build_manifest(info, rig=self.rig, keys=p.keys, params=dataclasses.asdict(p))
         options = WriterOptions(p.chunk_size, p.compression, p.flush_period_s, p.fsync_period_s)
-        self.recorder = Recorder(self.path, manifest, options=options, max_queue=p.max_queue,
-                                 keep_rejected=p.keep_rejected, rejects=self.bus.rejects,
-                                 open_sink=type(self).open_sink)
-        self._subs = [self.bus.session.declare_subscriber(k, self.recorder.on_sample) for k in p.keys]
+        self.recorder = Recorder(
+            self.path,
+            manifest,
+            options=options,
+            max_queue=p.max_queue,
+            keep_rejected=p.keep_rejected,
+            rejects=self.bus.rejects,
+            open_sink=type(self).open_sink,
+        )
+        self._subs = [
+            self.bus.session.declare_subscriber(k, self.recorder.on_sample) for k in p.keys
+        ]
         self.log.info("recording %s to %s", ", ".join(p.keys), self.path)
 
     def step(self, now: float) -> None:
@@ -89,8 +104,14 @@ class RecorderService(Service):
 
     def health_detail(self) -> str:
         s = self.recorder.stats()
-        counts = f"{s.written} written, {s.dropped} dropped, {s.rejected} rejected, {s.queued} queued"
-        return f"{self.fault_detail} ({counts})" if self.fault_detail else f"{self.path.name}: {counts}"
+        counts = (
+            f"{s.written} written, {s.dropped} dropped, {s.rejected} rejected, {s.queued} queued"
+        )
+        return (
+            f"{self.fault_detail} ({counts})"
+            if self.fault_detail
+            else f"{self.path.name}: {counts}"
+        )
 
     def safe_stop(self) -> None:
         for sub in getattr(self, "_subs", ()):
@@ -98,5 +119,10 @@ class RecorderService(Service):
         if hasattr(self, "recorder"):
             self.recorder.stop()
             s = self.recorder.stats()
-            self.log.info("closed %s: %d messages, %d dropped, %d rejected", self.path, s.written, s.dropped,
-                          s.rejected)
+            self.log.info(
+                "closed %s: %d messages, %d dropped, %d rejected",
+                self.path,
+                s.written,
+                s.dropped,
+                s.rejected,
+            )

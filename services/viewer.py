@@ -88,8 +88,10 @@ class ViewerService(Service):
         lg = getattr(self, "logger", None)
         if lg is None:
             return self.fault_detail
-        return (f"{self.params.sink}: {lg.logged} logged, {lg.skipped} decimated, "
-                f"{getattr(self, 'dropped', 0)} dropped")
+        return (
+            f"{self.params.sink}: {lg.logged} logged, {lg.skipped} decimated, "
+            f"{getattr(self, 'dropped', 0)} dropped"
+        )
 
     def safe_stop(self) -> None:
         for sub in getattr(self, "_subs", ()):

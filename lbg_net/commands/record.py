@@ -7,10 +7,26 @@ from __future__ import annotations
 
 def register(sub) -> None:
     p = sub.add_parser("record", help="record bus traffic to an MCAP file")
-    p.add_argument("config", nargs="?", default=None, help="setup YAML (session, rig, recorder params)")
-    p.add_argument("-o", "--output", default=None, help="MCAP file (default: the recorder params' path)")
-    p.add_argument("--connect", nargs="+", default=None, metavar="ENDPOINT", help="Zenoh endpoint(s) to connect to")
-    p.add_argument("--keys", nargs="+", default=None, metavar="KEYEXPR", help="key expressions (default lbg/**)")
+    p.add_argument(
+        "config", nargs="?", default=None, help="setup YAML (session, rig, recorder params)"
+    )
+    p.add_argument(
+        "-o", "--output", default=None, help="MCAP file (default: the recorder params' path)"
+    )
+    p.add_argument(
+        "--connect",
+        nargs="+",
+        default=None,
+        metavar="ENDPOINT",
+        help="Zenoh endpoint(s) to connect to",
+    )
+    p.add_argument(
+        "--keys",
+        nargs="+",
+        default=None,
+        metavar="KEYEXPR",
+        help="key expressions (default lbg/**)",
+    )
     p.add_argument("--rig", default=None, help="rig name for the file name and manifest")
     p.add_argument("--duration", type=float, default=None, help="stop after S seconds")
     p.add_argument("--operator", default=None)
@@ -40,11 +56,21 @@ def main(args) -> int:
             setup = load_setup(args.config, check_services=False)
             entry = next((e for e in setup.services.values() if e.kind == "recorder"), None)
             if entry is not None:
-                params = build(RecorderParams, entry.params, file=args.config, key="services.recorder.params")
+                params = build(
+                    RecorderParams, entry.params, file=args.config, key="services.recorder.params"
+                )
             params = dataclasses.replace(params, setup_file=params.setup_file or Path(args.config))
-        overrides = {"path": Path(args.output) if args.output else None, "keys": tuple(args.keys or ()) or None,
-                     "operator": args.operator, "subject": args.subject, "notes": args.notes, "label": args.label}
-        params = dataclasses.replace(params, **{k: v for k, v in overrides.items() if v is not None})
+        overrides = {
+            "path": Path(args.output) if args.output else None,
+            "keys": tuple(args.keys or ()) or None,
+            "operator": args.operator,
+            "subject": args.subject,
+            "notes": args.notes,
+            "label": args.label,
+        }
+        params = dataclasses.replace(
+            params, **{k: v for k, v in overrides.items() if v is not None}
+        )
         bus = Bus.open(cfg, args.rig or rig or "rig1")
     except (LbgError, ValueError) as exc:
         print(f"lbg-net record: {exc}", file=sys.stderr)

@@ -8,13 +8,27 @@ def register(sub) -> None:
     p = sub.add_parser("view", help="show live or recorded telemetry in Rerun")
     p.add_argument("target", nargs="?", default=None, help="setup YAML (live) or recording .mcap")
     where = p.add_mutually_exclusive_group()
-    where.add_argument("--connect", default=None, metavar="URL",
-                       help="send to a running viewer, e.g. rerun+http://host:9876/proxy")
-    where.add_argument("--save", default=None, metavar="FILE.rrd", help="write an .rrd file instead of showing")
-    p.add_argument("--bus", nargs="+", default=None, metavar="ENDPOINT", help="Zenoh endpoint(s) to join (live)")
+    where.add_argument(
+        "--connect",
+        default=None,
+        metavar="URL",
+        help="send to a running viewer, e.g. rerun+http://host:9876/proxy",
+    )
+    where.add_argument(
+        "--save", default=None, metavar="FILE.rrd", help="write an .rrd file instead of showing"
+    )
+    p.add_argument(
+        "--bus",
+        nargs="+",
+        default=None,
+        metavar="ENDPOINT",
+        help="Zenoh endpoint(s) to join (live)",
+    )
     p.add_argument("--rig", default=None, help="rig to show (live; default: the setup's)")
     p.add_argument("--world", default=None, help="obstacle world YAML to draw on the map")
-    p.add_argument("--max-rate", type=float, default=None, metavar="HZ", help="display rate per stream")
+    p.add_argument(
+        "--max-rate", type=float, default=None, metavar="HZ", help="display rate per stream"
+    )
     p.add_argument("--duration", type=float, default=None, help="stop after S seconds (live)")
     p.set_defaults(func=main)
 
@@ -28,8 +42,13 @@ def main(args) -> int:
     from lbg_net.errors import LbgError
     from lbg_net.viz import DisplayParams, Sink
 
-    sink = (Sink("save", path=args.save) if args.save else Sink("connect", url=args.connect) if args.connect
-            else Sink("spawn"))
+    sink = (
+        Sink("save", path=args.save)
+        if args.save
+        else Sink("connect", url=args.connect)
+        if args.connect
+        else Sink("spawn")
+    )
     try:
         if args.target and Path(args.target).suffix == ".mcap":
             from lbg_net.record.view import view_recording
@@ -37,10 +56,14 @@ def main(args) -> int:
             display = DisplayParams(max_rate_hz=args.max_rate) if args.max_rate else DisplayParams()
             world = load_yaml(args.world) if args.world else None
             rep = view_recording(args.target, sink, display, world)
-            print(f"lbg-net view: {rep.messages} messages, {rep.logged} shown, {rep.decimated} decimated"
-                  + (f"; skipped {', '.join(rep.skipped_channels)}" if rep.skipped_channels else ""))
+            print(
+                f"lbg-net view: {rep.messages} messages, {rep.logged} shown, {rep.decimated} decimated"
+                + (f"; skipped {', '.join(rep.skipped_channels)}" if rep.skipped_channels else "")
+            )
             if rep.damage:
-                print(f"lbg-net view: {args.target}: {rep.damage}; shown up to there", file=sys.stderr)
+                print(
+                    f"lbg-net view: {args.target}: {rep.damage}; shown up to there", file=sys.stderr
+                )
                 return 1
             return 0
         from lbg_net.logsetup import setup_logging
@@ -55,8 +78,14 @@ def main(args) -> int:
             setup = load_setup(args.target, check_services=False)
             entry = next((e for e in setup.services.values() if e.kind == "viewer"), None)
             if entry is not None:
-                params = build(ViewerParams, entry.params, file=args.target, key="services.viewer.params")
-        changes = {"sink": sink.kind, "url": sink.url, "save": Path(sink.path) if sink.path else None}
+                params = build(
+                    ViewerParams, entry.params, file=args.target, key="services.viewer.params"
+                )
+        changes = {
+            "sink": sink.kind,
+            "url": sink.url,
+            "save": Path(sink.path) if sink.path else None,
+        }
         if args.world:
             changes["world"] = Path(args.world)
         if args.max_rate:

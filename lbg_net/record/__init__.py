@@ -11,5 +11,13 @@ from lbg_net.record.reader import RecordedMessage, RecordingError, RecordingRead
 from lbg_net.record.recorder import Recorder, RecorderStats
 from lbg_net.record.writer import FileSink, McapLog, WriterOptions
 
-__all__ = ["FileSink", "McapLog", "RecordedMessage", "Recorder", "RecorderStats", "RecordingError",
-           "RecordingReader", "WriterOptions"]
+__all__ = [
+    "FileSink",
+    "McapLog",
+    "RecordedMessage",
+    "Recorder",
+    "RecorderStats",
+    "RecordingError",
+    "RecordingReader",
+    "WriterOptions",
+]

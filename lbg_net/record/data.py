@@ -44,9 +44,16 @@ class FieldSpec:
     def parse(cls, text: str) -> FieldSpec:
         m = _SPEC.match(text.strip())
         if m is None:
-            raise ValueError(f"field {text!r}: expected KEY:FIELD or KEY:FIELD[i], e.g. wheel/state:steer_rad")
+            raise ValueError(
+                f"field {text!r}: expected KEY:FIELD or KEY:FIELD[i], e.g. wheel/state:steer_rad"
+            )
         index = m.group("index")
-        return cls(m.group("key").strip("/"), m.group("field"), int(index) if index is not None else None, text)
+        return cls(
+            m.group("key").strip("/"),
+            m.group("field"),
+            int(index) if index is not None else None,
+            text,
+        )
 
     def matches(self, topic: str) -> bool:
         return topic == self.key or topic.endswith("/" + self.key)
@@ -54,12 +61,16 @@ class FieldSpec:
     def value(self, msg: Message, path: Path) -> float:
         if not hasattr(msg, self.field):
             names = ", ".join(f.name for f in msg.__dataclass_fields__.values())
-            raise RecordingError(f"{path}: {self.text}: {msg.SCHEMA} has no field {self.field!r} (fields: {names})")
+            raise RecordingError(
+                f"{path}: {self.text}: {msg.SCHEMA} has no field {self.field!r} (fields: {names})"
+            )
         v: Any = getattr(msg, self.field)
         if isinstance(v, tuple):
             if self.index is None:
-                raise RecordingError(f"{path}: {self.text}: {self.field} is a list; pick an element, "
-                                     f"e.g. {self.key}:{self.field}[0]")
+                raise RecordingError(
+                    f"{path}: {self.text}: {self.field} is a list; pick an element, "
+                    f"e.g. {self.key}:{self.field}[0]"
+                )
             if self.index >= len(v):
                 return float("nan")
             v = v[self.index]
@@ -75,8 +86,10 @@ def _resolve(specs: list[FieldSpec], topic: str, bound: dict[str, str], path: Pa
         if s.matches(topic):
             other = bound.get(s.key)
             if other is not None and other != topic:
-                raise RecordingError(f"{path}: {s.text}: key {s.key!r} matches both {other} and {topic}; "
-                                     f"use the full key")
+                raise RecordingError(
+                    f"{path}: {s.text}: key {s.key!r} matches both {other} and {topic}; "
+                    f"use the full key"
+                )
             bound[s.key] = topic
             hit.append(i)
     return hit
@@ -93,10 +106,17 @@ def _runs(values: list, keep) -> list[tuple[int, int, Any]]:
     return out
 
 
-def load_mcap_sequences(path: str | Path, fields: Sequence[str], *, names: Sequence[str] | None = None,
-                        time_ranges: Sequence[tuple[float, float]] | None = None, label: str | None = None,
-                        label_values: Container | None = None, default_label: str = "",
-                        min_length: int = 2):
+def load_mcap_sequences(
+    path: str | Path,
+    fields: Sequence[str],
+    *,
+    names: Sequence[str] | None = None,
+    time_ranges: Sequence[tuple[float, float]] | None = None,
+    label: str | None = None,
+    label_values: Container | None = None,
+    default_label: str = "",
+    min_length: int = 2,
+):
     """Sequences of ``fields`` from one recording, as a ``SequenceSet``.
 
     ``names`` name the features (default: the field specs). ``time_ranges``
@@ -115,7 +135,6 @@ def load_mcap_sequences(path: str | Path, fields: Sequence[str], *, names: Seque
     if len(names) != len(specs):
         raise ValueError(f"{len(names)} names for {len(specs)} fields")
     label_spec = FieldSpec.parse(label) if label else None
-    ref_key = specs[0].key
     reader = RecordingReader(path)
     bound: dict[str, str] = {}
     routes: dict[int, tuple[list[int], bool, bool]] = {}
@@ -147,7 +166,9 @@ def load_mcap_sequences(path: str | Path, fields: Sequence[str], *, names: Seque
         if is_label:
             v = getattr(msg, label_spec.field, None)
             if v is None:
-                raise RecordingError(f"{path}: {label}: {msg.SCHEMA} has no field {label_spec.field!r}")
+                raise RecordingError(
+                    f"{path}: {label}: {msg.SCHEMA} has no field {label_spec.field!r}"
+                )
             label_now = v
         for i in idx:
             current[i] = specs[i].value(msg, path)
@@ -159,8 +180,12 @@ def load_mcap_sequences(path: str | Path, fields: Sequence[str], *, names: Seque
     missing = [s.text for s in specs if s.key not in bound]
     if missing:
         topics = sorted({c.topic for c in reader.channels.values()})
-        raise RecordingError(f"{path}: no channel for {', '.join(missing)} (channels: {', '.join(topics)})")
-    if label_spec is not None and not any(label_spec.matches(c.topic) for c in reader.channels.values()):
+        raise RecordingError(
+            f"{path}: no channel for {', '.join(missing)} (channels: {', '.join(topics)})"
+        )
+    if label_spec is not None and not any(
+        label_spec.matches(c.topic) for c in reader.channels.values()
+    ):
         raise RecordingError(f"{path}: no channel for label {label}")
     X = np.asarray(rows, float).reshape(-1, len(specs))
     t = np.asarray(times, float)
@@ -172,26 +197,58 @@ def load_mcap_sequences(path: str | Path, fields: Sequence[str], *, names: Seque
         if not sel.size:
             continue
         if label_spec is None:
-            tag = default_label if not time_ranges else f"{default_label}{'@' if default_label else ''}{t0:g}-{t1:g}"
+            tag = (
+                default_label
+                if not time_ranges
+                else f"{default_label}{'@' if default_label else ''}{t0:g}-{t1:g}"
+            )
             pieces.append((sel, tag))
             continue
         for a, b, value in _runs([labels[i] for i in sel], keep):
             pieces.append((sel[a:b], str(value)))
-    seqs = [(X[sel], tag, f"{path.stem}@{t[sel[0]]:.3f}s") for sel, tag in pieces if len(sel) >= min_length]
+    seqs = [
+        (X[sel], tag, f"{path.stem}@{t[sel[0]]:.3f}s")
+        for sel, tag in pieces
+        if len(sel) >= min_length
+    ]
     source = str(path) + (f" (read up to damage: {reader.damage})" if reader.damage else "")
-    return SequenceSet([s for s, _, _ in seqs], [lab for _, lab, _ in seqs], names,
-                       ids=[i for _, _, i in seqs], source=source)
+    return SequenceSet(
+        [s for s, _, _ in seqs],
+        [lab for _, lab, _ in seqs],
+        names,
+        ids=[i for _, _, i in seqs],
+        source=source,
+    )
 
 
 # --------------------------------------------------------------------------- training hook
 
-_WHEEL = [("theta_s", "wheel/state:steer_rad"), ("theta_s_dot", "wheel/state:steer_rate_rad_s"),
-          ("theta_p", "wheel/state:pedal_rad"), ("theta_p_dot", "wheel/state:pedal_rate_rad_s")]
-_STYLUS = [(f"{n}", f"phantom/state:{f}[{i}]") for f, ns in (("position_m", "xyz"), ("velocity_m_s", ("vx", "vy", "vz")))
-           for i, n in enumerate(ns)]
-_UNITS = {"theta_s": "rad", "theta_s_dot": "rad/s", "theta_p": "rad", "theta_p_dot": "rad/s",
-          "x": "m", "y": "m", "z": "m", "vx": "m/s", "vy": "m/s", "vz": "m/s", "ax": "m/s^2", "ay": "m/s^2",
-          "az": "m/s^2"}
+_WHEEL = [
+    ("theta_s", "wheel/state:steer_rad"),
+    ("theta_s_dot", "wheel/state:steer_rate_rad_s"),
+    ("theta_p", "wheel/state:pedal_rad"),
+    ("theta_p_dot", "wheel/state:pedal_rate_rad_s"),
+]
+_STYLUS = [
+    (f"{n}", f"phantom/state:{f}[{i}]")
+    for f, ns in (("position_m", "xyz"), ("velocity_m_s", ("vx", "vy", "vz")))
+    for i, n in enumerate(ns)
+]
+_UNITS = {
+    "theta_s": "rad",
+    "theta_s_dot": "rad/s",
+    "theta_p": "rad",
+    "theta_p_dot": "rad/s",
+    "x": "m",
+    "y": "m",
+    "z": "m",
+    "vx": "m/s",
+    "vy": "m/s",
+    "vz": "m/s",
+    "ax": "m/s^2",
+    "ay": "m/s^2",
+    "az": "m/s^2",
+}
 
 
 def load_mcap(path: str | Path):
@@ -201,13 +258,22 @@ def load_mcap(path: str | Path):
     topics = [c.topic for c in reader.channels.values() if not c.rejected]
     label = reader.session.get("label", "")
     if any(t.endswith("/phantom/state") for t in topics):
-        data = load_mcap_sequences(path, [f for _, f in _STYLUS], names=[n for n, _ in _STYLUS],
-                                   default_label=label, min_length=3)
+        data = load_mcap_sequences(
+            path,
+            [f for _, f in _STYLUS],
+            names=[n for n, _ in _STYLUS],
+            default_label=label,
+            min_length=3,
+        )
         data = _with_acceleration(path, data)
     elif any(t.endswith("/wheel/state") for t in topics):
-        data = load_mcap_sequences(path, [f for _, f in _WHEEL], names=[n for n, _ in _WHEEL], default_label=label)
+        data = load_mcap_sequences(
+            path, [f for _, f in _WHEEL], names=[n for n, _ in _WHEEL], default_label=label
+        )
     else:
-        raise RecordingError(f"{path}: no wheel/pedal or stylus state recorded (channels: {', '.join(topics)})")
+        raise RecordingError(
+            f"{path}: no wheel/pedal or stylus state recorded (channels: {', '.join(topics)})"
+        )
     data.units = [_UNITS.get(n, "") for n in data.feature_names]
     return data
 
@@ -218,7 +284,11 @@ def _with_acceleration(path: Path, data):
     out = []
     for seq, st in zip(data.sequences, stamps.sequences):
         t = st[:, 0]
-        acc = np.gradient(seq[:, 3:6], t, axis=0) if np.all(np.diff(t) > 0) else np.zeros((len(seq), 3))
+        acc = (
+            np.gradient(seq[:, 3:6], t, axis=0)
+            if np.all(np.diff(t) > 0)
+            else np.zeros((len(seq), 3))
+        )
         out.append(np.hstack([seq, acc]))
     data.sequences = out
     data.feature_names = data.feature_names + ["ax", "ay", "az"]

@@ -85,7 +85,9 @@ def find_in_setup(setup: Any, base: Path) -> tuple[list[Path], Path | None]:
     return models, world
 
 
-def build_manifest(info: SessionInfo, *, rig: str, keys: tuple[str, ...], params: dict[str, Any]) -> dict[str, str]:
+def build_manifest(
+    info: SessionInfo, *, rig: str, keys: tuple[str, ...], params: dict[str, Any]
+) -> dict[str, str]:
     """The ``lbg.session`` metadata record."""
     setup_text = ""
     models = list(info.models)
@@ -94,12 +96,20 @@ def build_manifest(info: SessionInfo, *, rig: str, keys: tuple[str, ...], params
         try:
             setup_text = info.setup_file.read_text()
         except OSError as exc:
-            raise ConfigError(f"cannot read setup file: {exc.strerror}", file=str(info.setup_file)) from None
-        found_models, found_world = find_in_setup(load_yaml(info.setup_file), info.setup_file.resolve().parent)
+            raise ConfigError(
+                f"cannot read setup file: {exc.strerror}", file=str(info.setup_file)
+            ) from None
+        found_models, found_world = find_in_setup(
+            load_yaml(info.setup_file), info.setup_file.resolve().parent
+        )
         models += [m for m in found_models if m not in models]
         world = world or found_world
     model_rows = [
-        {"path": str(m), "sha256": _sha256(m) if m.is_file() else "missing", "bytes": m.stat().st_size if m.is_file() else 0}
+        {
+            "path": str(m),
+            "sha256": _sha256(m) if m.is_file() else "missing",
+            "bytes": m.stat().st_size if m.is_file() else 0,
+        }
         for m in models
     ]
     world_data = load_yaml(world) if world is not None and world.is_file() else None
@@ -112,10 +122,17 @@ def build_manifest(info: SessionInfo, *, rig: str, keys: tuple[str, ...], params
         "label": info.label,
         "started_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
         "host": socket.gethostname(),
-        "software": json.dumps({
-            "lbg_net": _version("lbg-net"), "python": sys.version.split()[0], "platform": platform.platform(),
-            "eclipse-zenoh": _version("eclipse-zenoh"), "mcap": _version("mcap"), "msgpack": _version("msgpack"),
-        }, sort_keys=True),
+        "software": json.dumps(
+            {
+                "lbg_net": _version("lbg-net"),
+                "python": sys.version.split()[0],
+                "platform": platform.platform(),
+                "eclipse-zenoh": _version("eclipse-zenoh"),
+                "mcap": _version("mcap"),
+                "msgpack": _version("msgpack"),
+            },
+            sort_keys=True,
+        ),
         "setup_file": str(info.setup_file) if info.setup_file else "",
         "setup_yaml": setup_text,
         "models": json.dumps(model_rows),

@@ -105,13 +105,17 @@ class RecordingReader:
         if ch.schema_id in self.schemas:
             name, enc, data = self.schemas[ch.schema_id]
             schema = parse_schema(name, enc, data)
-        self.channels[ch.id] = ChannelInfo(ch.id, ch.topic, ch.message_encoding, schema, dict(ch.metadata))
+        self.channels[ch.id] = ChannelInfo(
+            ch.id, ch.topic, ch.message_encoding, schema, dict(ch.metadata)
+        )
 
     def records(self, *, emit_messages: bool = True) -> Iterator[object]:
         """Every record in file order (schemas, channels, messages, metadata...),
         stopping at the first damaged one (see :attr:`damage`)."""
         with self.path.open("rb") as f:
-            reader = StreamReader(f, validate_crcs=True, emit_chunks=True, record_size_limit=RECORD_SIZE_LIMIT)
+            reader = StreamReader(
+                f, validate_crcs=True, emit_chunks=True, record_size_limit=RECORD_SIZE_LIMIT
+            )
             it = _unchunked(reader.records)
             good_end = 0
             while True:
@@ -135,7 +139,9 @@ class RecordingReader:
                 elif isinstance(rec, Message):
                     ch = self.channels.get(rec.channel_id)
                     if ch is None:
-                        self.damage = Damage(f.tell(), self.size, f"message on unknown channel {rec.channel_id}")
+                        self.damage = Damage(
+                            f.tell(), self.size, f"message on unknown channel {rec.channel_id}"
+                        )
                         return
                     ch.count += 1
                     if ch.first_ns is None:
@@ -157,8 +163,13 @@ class RecordingReader:
         """Messages in file (= arrival) order."""
         for rec in self.records():
             if isinstance(rec, Message):
-                yield RecordedMessage(self.channels[rec.channel_id], rec.log_time, rec.publish_time,
-                                      rec.sequence, rec.data)
+                yield RecordedMessage(
+                    self.channels[rec.channel_id],
+                    rec.log_time,
+                    rec.publish_time,
+                    rec.sequence,
+                    rec.data,
+                )
 
     def scan(self) -> RecordingReader:
         """Read everything once (counts, metadata, damage) without keeping messages."""
@@ -168,8 +179,10 @@ class RecordingReader:
 
     def raise_if_damaged(self) -> None:
         if self.damage is not None:
-            raise RecordingError(f"{self.path}: {self.damage}; "
-                                 f"`lbg-net recover {self.path}` writes a readable copy of what precedes it")
+            raise RecordingError(
+                f"{self.path}: {self.damage}; "
+                f"`lbg-net recover {self.path}` writes a readable copy of what precedes it"
+            )
 
     @property
     def session(self) -> dict[str, str]:

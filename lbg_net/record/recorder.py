@@ -15,9 +15,9 @@ import logging
 import threading
 import time
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable
 
 from lbg_net.errors import DecodeError
 from lbg_net.record.schema import envelope
@@ -47,9 +47,17 @@ class Recorder:
     not a known lbg message (``<key>:<kind>``) and queue drops (``recorder:dropped``).
     """
 
-    def __init__(self, path: str | Path, manifest: dict[str, str], *, options: WriterOptions = WriterOptions(),
-                 max_queue: int = 50_000, keep_rejected: bool = True, rejects: RejectCounter | None = None,
-                 open_sink: Callable[[Path], FileSink] = FileSink):
+    def __init__(
+        self,
+        path: str | Path,
+        manifest: dict[str, str],
+        *,
+        options: WriterOptions = WriterOptions(),
+        max_queue: int = 50_000,
+        keep_rejected: bool = True,
+        rejects: RejectCounter | None = None,
+        open_sink: Callable[[Path], FileSink] = FileSink,
+    ):
         self.path = Path(path)
         self.max_queue = max_queue
         self.keep_rejected = keep_rejected
@@ -124,9 +132,14 @@ class Recorder:
 
     def _summary(self, reason: str) -> dict[str, str]:
         return summary_metadata(
-            reason=reason, stopped_ns=time.time_ns(), started_ns=self._started_ns,
-            received=self._received, written=self.log.messages, dropped=self._dropped,
-            rejected=self._rejected, channel_counts=self.log.channel_counts,
+            reason=reason,
+            stopped_ns=time.time_ns(),
+            started_ns=self._started_ns,
+            received=self._received,
+            written=self.log.messages,
+            dropped=self._dropped,
+            rejected=self._rejected,
+            channel_counts=self.log.channel_counts,
         )
 
     # -- control -----------------------------------------------------------------
@@ -136,13 +149,22 @@ class Recorder:
         self._stop.set()
         self._thread.join(timeout_s)
         if self._thread.is_alive():
-            log.error("writer thread did not finish within %.1f s; %s may need `lbg-net recover`",
-                      timeout_s, self.path)
+            log.error(
+                "writer thread did not finish within %.1f s; %s may need `lbg-net recover`",
+                timeout_s,
+                self.path,
+            )
 
     @property
     def running(self) -> bool:
         return self._thread.is_alive()
 
     def stats(self) -> RecorderStats:
-        return RecorderStats(self._received, self.log.messages, self._dropped, self._rejected,
-                             len(self._queue), self.fault)
+        return RecorderStats(
+            self._received,
+            self.log.messages,
+            self._dropped,
+            self._rejected,
+            len(self._queue),
+            self.fault,
+        )

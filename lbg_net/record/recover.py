@@ -38,8 +38,10 @@ class RecoverReport:
     def describe(self) -> str:
         state = "finalised" if self.was_finalised else "not finalised"
         tail = f"; stopped at: {self.damage}" if self.damage else "; no damage found"
-        return (f"{self.source} ({state}): saved {self.messages} messages on {self.channels} channels, "
-                f"{self.duration_s:.3f} s, to {self.output}{tail}")
+        return (
+            f"{self.source} ({state}): saved {self.messages} messages on {self.channels} channels, "
+            f"{self.duration_s:.3f} s, to {self.output}{tail}"
+        )
 
 
 def default_output(path: Path) -> Path:
@@ -68,14 +70,23 @@ def recover(path: str | Path, output: str | Path | None = None) -> RecoverReport
                     schema_ids[rec.id] = w.register_schema(rec.name, rec.encoding, rec.data)
             elif isinstance(rec, Channel):
                 if rec.id not in channel_ids:
-                    channel_ids[rec.id] = w.register_channel(rec.topic, rec.message_encoding,
-                                                             schema_ids.get(rec.schema_id, 0), dict(rec.metadata))
+                    channel_ids[rec.id] = w.register_channel(
+                        rec.topic,
+                        rec.message_encoding,
+                        schema_ids.get(rec.schema_id, 0),
+                        dict(rec.metadata),
+                    )
             elif isinstance(rec, Message):
                 cid = channel_ids.get(rec.channel_id)
                 if cid is None:
                     continue
-                w.add_message(cid, log_time=rec.log_time, data=rec.data, publish_time=rec.publish_time,
-                              sequence=rec.sequence)
+                w.add_message(
+                    cid,
+                    log_time=rec.log_time,
+                    data=rec.data,
+                    publish_time=rec.publish_time,
+                    sequence=rec.sequence,
+                )
                 messages += 1
                 first = rec.log_time if first is None else min(first, rec.log_time)
                 last = rec.log_time if last is None else max(last, rec.log_time)
@@ -86,11 +97,20 @@ def recover(path: str | Path, output: str | Path | None = None) -> RecoverReport
         damage = str(reader.damage) if reader.damage else ""
         if not reader.finalised and not damage:
             damage = "file ends without a footer (writer did not finish)"
-        w.add_metadata("lbg.recovered", summary_metadata(
-            source=str(src), messages=messages, channels=len(channel_ids), was_finalised=reader.finalised,
-            damage=damage))
+        w.add_metadata(
+            "lbg.recovered",
+            summary_metadata(
+                source=str(src),
+                messages=messages,
+                channels=len(channel_ids),
+                was_finalised=reader.finalised,
+                damage=damage,
+            ),
+        )
         w.finish()
-    return RecoverReport(src, out, messages, len(channel_ids), first, last, reader.finalised, damage)
+    return RecoverReport(
+        src, out, messages, len(channel_ids), first, last, reader.finalised, damage
+    )
 
 
-__all__ = ["RecoverReport", "RecordingError", "recover", "default_output"]
+__all__ = ["RecordingError", "RecoverReport", "default_output", "recover"]

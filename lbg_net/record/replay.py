@@ -87,7 +87,7 @@ def parse_remap(items: list[str] | tuple[str, ...]) -> tuple[tuple[str, str], ..
 def remap_key(key: str, remap: tuple[tuple[str, str], ...]) -> str:
     for old, new in remap:
         if key == old or key.startswith(old + "/"):
-            return new + key[len(old):]
+            return new + key[len(old) :]
     return key
 
 
@@ -105,8 +105,15 @@ def is_control_key(key: str) -> bool:
 class Replayer:
     """Republishes one recording on a Zenoh session."""
 
-    def __init__(self, path: str | Path, session, options: ReplayOptions = ReplayOptions(), *,
-                 on_note: Callable[[str], None] = lambda text: None, record_lateness: bool = True):
+    def __init__(
+        self,
+        path: str | Path,
+        session,
+        options: ReplayOptions = ReplayOptions(),
+        *,
+        on_note: Callable[[str], None] = lambda text: None,
+        record_lateness: bool = True,
+    ):
         self.path = Path(path)
         self.session = session
         self.options = options
@@ -172,7 +179,9 @@ class Replayer:
                 break
         return report
 
-    def _one_pass(self, reader: RecordingReader, report: ReplayReport, stop: threading.Event) -> None:
+    def _one_pass(
+        self, reader: RecordingReader, report: ReplayReport, stop: threading.Event
+    ) -> None:
         rate = self.options.rate
         t0 = first_ns = None
         lateness = report.lateness_s if self.record_lateness else None

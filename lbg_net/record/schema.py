@@ -129,8 +129,14 @@ def envelope(payload: bytes) -> Envelope:
         raise DecodeError("size", f"{len(payload)} bytes > {MAX_PAYLOAD_BYTES}")
     try:
         body = msgpack.unpackb(payload, raw=False, use_list=False, strict_map_key=False)
-    except (ValueError, TypeError, msgpack.ExtraData, msgpack.FormatError,
-            msgpack.StackError, UnicodeDecodeError) as exc:
+    except (
+        ValueError,
+        TypeError,
+        msgpack.ExtraData,
+        msgpack.FormatError,
+        msgpack.StackError,
+        UnicodeDecodeError,
+    ) as exc:
         raise DecodeError("malformed", f"not msgpack: {exc}") from None
     if not isinstance(body, tuple) or len(body) < 2 or not isinstance(body[0], str):
         raise DecodeError("malformed", "expected [schema, version, fields...]")
@@ -138,9 +144,18 @@ def envelope(payload: bytes) -> Envelope:
     if cls is None:
         raise DecodeError("schema", f"unknown schema {body[0]!r}")
     if body[1] != cls.VERSION:
-        raise DecodeError("version", f"{body[0]} version {body[1]!r}, this build knows {cls.VERSION}")
+        raise DecodeError(
+            "version", f"{body[0]} version {body[1]!r}, this build knows {cls.VERSION}"
+        )
     if len(body) != len(fields(cls)) + 2:
-        raise DecodeError("malformed", f"{body[0]}: {len(body) - 2} fields, expected {len(fields(cls))}")
+        raise DecodeError(
+            "malformed", f"{body[0]}: {len(body) - 2} fields, expected {len(fields(cls))}"
+        )
     seq, stamp = body[2], body[3]  # [schema, version, seq, stamp_s, ...]
-    return Envelope(body[0], body[1], seq if type(seq) is int and seq >= 0 else 0,
-                    float(stamp) if type(stamp) in (int, float) else None, cls)
+    return Envelope(
+        body[0],
+        body[1],
+        seq if type(seq) is int and seq >= 0 else 0,
+        float(stamp) if type(stamp) in (int, float) else None,
+        cls,
+    )

@@ -10,7 +10,9 @@ from lbg_net.errors import ConfigError
 from lbg_net.transport import hub_endpoints
 
 
-def session_config(config: str | None, connect: list[str] | None) -> tuple[SessionConfig, str | None]:
+def session_config(
+    config: str | None, connect: list[str] | None
+) -> tuple[SessionConfig, str | None]:
     """(session config, rig or None). ``connect`` endpoints are added to the setup's
     own; with neither a setup nor an endpoint nor a hub there is no bus to join."""
     rig = None
@@ -22,8 +24,10 @@ def session_config(config: str | None, connect: list[str] | None) -> tuple[Sessi
     if connect:
         cfg = dataclasses.replace(cfg, connect=tuple(cfg.connect) + tuple(connect))
     if not config and not connect and not hub_endpoints():
-        raise ConfigError("no bus to join: give --config SETUP.yaml or --connect ENDPOINT "
-                          "(e.g. tcp/127.0.0.1:7447)")
+        raise ConfigError(
+            "no bus to join: give --config SETUP.yaml or --connect ENDPOINT "
+            "(e.g. tcp/127.0.0.1:7447)"
+        )
     return cfg, rig
 
 

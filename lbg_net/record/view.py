@@ -23,8 +23,12 @@ class ViewReport:
     damage: str
 
 
-def view_recording(path: str | Path, sink: Sink, display: DisplayParams = DisplayParams(),
-                   world: dict | None = None) -> ViewReport:
+def view_recording(
+    path: str | Path,
+    sink: Sink,
+    display: DisplayParams = DisplayParams(),
+    world: dict | None = None,
+) -> ViewReport:
     reader = RecordingReader(path)
     rec = open_stream(sink, window_s=display.window_s)
     logger = TelemetryLogger(rec, display)
@@ -40,7 +44,11 @@ def view_recording(path: str | Path, sink: Sink, display: DisplayParams = Displa
             ch = m.channel
             if ch.rejected or ch.schema is None or ch.schema.known_class() is None:
                 if ch.topic not in skipped:
-                    skipped[ch.topic] = ch.schema.why_unknown() if ch.schema and not ch.rejected else "not decodable"
+                    skipped[ch.topic] = (
+                        ch.schema.why_unknown()
+                        if ch.schema and not ch.rejected
+                        else "not decodable"
+                    )
                 continue
             seen += 1
             if not logger.due(ch.topic, m.log_time_ns):

@@ -16,21 +16,32 @@ from __future__ import annotations
 import json
 import os
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, Literal
+from typing import Literal
 
 from mcap.data_stream import RecordBuilder
 from mcap.records import DataEnd, Footer
 from mcap.writer import MCAP0_MAGIC, CompressionType, Writer
 
-from lbg_net.record.schema import MESSAGE_ENCODING, REJECTED_PREFIX, SCHEMA_ENCODING, Envelope, schema_bytes
+from lbg_net.record.schema import (
+    MESSAGE_ENCODING,
+    REJECTED_PREFIX,
+    SCHEMA_ENCODING,
+    Envelope,
+    schema_bytes,
+)
 
 PROFILE = "lbg"
 SESSION_METADATA = "lbg.session"
 SESSION_END_METADATA = "lbg.session_end"
 
-_COMPRESSION = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}
+_COMPRESSION = {
+    "zstd": CompressionType.ZSTD,
+    "lz4": CompressionType.LZ4,
+    "none": CompressionType.NONE,
+}
 
 
 @dataclass(frozen=True)
@@ -136,13 +147,19 @@ def library_id() -> str:
 class McapLog:
     """An MCAP file being written. Not thread-safe: one writer thread owns it."""
 
-    def __init__(self, path: str | Path, options: WriterOptions, manifest: dict[str, str],
-                 open_sink: Callable[[Path], FileSink] = FileSink):
+    def __init__(
+        self,
+        path: str | Path,
+        options: WriterOptions,
+        manifest: dict[str, str],
+        open_sink: Callable[[Path], FileSink] = FileSink,
+    ):
         self.path = Path(path)
         self.options = options
         self.sink = open_sink(self.path)
-        self._writer = Writer(self.sink, chunk_size=options.chunk_size,
-                              compression=_COMPRESSION[options.compression])
+        self._writer = Writer(
+            self.sink, chunk_size=options.chunk_size, compression=_COMPRESSION[options.compression]
+        )
         self._schemas: dict[str, int] = {}
         self._channels: dict[tuple[str, str], int] = {}
         self.channel_counts: dict[str, int] = {}
@@ -171,10 +188,13 @@ class McapLog:
         if cid is None:
             if env is None:
                 # no schema: bytes kept as they came, so nothing on the bus is lost
-                cid = self._writer.register_channel(REJECTED_PREFIX + key, "", 0, {"rejected": "true"})
+                cid = self._writer.register_channel(
+                    REJECTED_PREFIX + key, "", 0, {"rejected": "true"}
+                )
             else:
-                cid = self._writer.register_channel(key, MESSAGE_ENCODING, self._schema_id(env),
-                                                    {"version": str(env.version)})
+                cid = self._writer.register_channel(
+                    key, MESSAGE_ENCODING, self._schema_id(env), {"version": str(env.version)}
+                )
             self._channels[(key, label)] = cid
         return cid
 
@@ -187,7 +207,9 @@ class McapLog:
             publish_ns, seq = int(env.stamp_s * 1e9), env.seq & 0xFFFFFFFF
         else:
             publish_ns, seq = log_ns, 0
-        self._writer.add_message(cid, log_time=log_ns, data=payload, publish_time=publish_ns, sequence=seq)
+        self._writer.add_message(
+            cid, log_time=log_ns, data=payload, publish_time=publish_ns, sequence=seq
+        )
         self.messages += 1
         self._unflushed += 1
         topic = key if env is not None else REJECTED_PREFIX + key
@@ -232,8 +254,10 @@ class McapLog:
             os.fsync(self.sink.fd)
             outcome = f"file closed at byte {self.good_offset + len(tail)} (readable up to the last flush)"
         except OSError as exc:
-            outcome = (f"could not close the file ({exc.strerror}); "
-                       f"`lbg-net recover {self.path}` reads it up to the last flush")
+            outcome = (
+                f"could not close the file ({exc.strerror}); "
+                f"`lbg-net recover {self.path}` reads it up to the last flush"
+            )
         finally:
             try:
                 os.close(self.sink.fd)
@@ -246,4 +270,6 @@ class McapLog:
 
 def summary_metadata(**values: object) -> dict[str, str]:
     """MCAP metadata values are strings: JSON for everything but strings."""
-    return {k: v if isinstance(v, str) else json.dumps(v, sort_keys=True) for k, v in values.items()}
+    return {
+        k: v if isinstance(v, str) else json.dumps(v, sort_keys=True) for k, v in values.items()
+    }

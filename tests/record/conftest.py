@@ -27,7 +27,9 @@ class LoopbackBus:
         self.buses: list[Bus] = []
 
     def bus(self, rig: str = "rig1") -> Bus:
-        b = Bus(open_session(SessionConfig(listen=("tcp/127.0.0.1:0",), connect=(self.endpoint,))), rig)
+        b = Bus(
+            open_session(SessionConfig(listen=("tcp/127.0.0.1:0",), connect=(self.endpoint,))), rig
+        )
         self.buses.append(b)
         return b
 
@@ -93,8 +95,17 @@ def wait():
 def wheel_state(seq: int, t: float):
     from lbg_net.messages import WheelPedalState
 
-    return WheelPedalState(seq=seq, stamp_s=t, steer_rad=0.001 * seq, steer_rate_rad_s=0.5, pedal_rad=0.2,
-                           pedal_rate_rad_s=-0.1, steer_torque_nm=0.01 * (seq % 7), pedal_torque_nm=0.0, fault=0)
+    return WheelPedalState(
+        seq=seq,
+        stamp_s=t,
+        steer_rad=0.001 * seq,
+        steer_rate_rad_s=0.5,
+        pedal_rad=0.2,
+        pedal_rate_rad_s=-0.1,
+        steer_torque_nm=0.01 * (seq % 7),
+        pedal_torque_nm=0.0,
+        fault=0,
+    )
 
 
 def drive(seq: int, t: float):
@@ -118,7 +129,9 @@ class ReliablePublisher:
         import zenoh
 
         self.key = topic.key(bus.rig)
-        self._pub = bus.session.declare_publisher(self.key, congestion_control=zenoh.CongestionControl.BLOCK)
+        self._pub = bus.session.declare_publisher(
+            self.key, congestion_control=zenoh.CongestionControl.BLOCK
+        )
 
     def put(self, msg) -> None:
         from lbg_net.messages import encode

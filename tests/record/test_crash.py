@@ -20,8 +20,22 @@ pytestmark = pytest.mark.slow
 
 def _record_process(endpoint, path):
     return subprocess.Popen(
-        [sys.executable, "-m", "lbg_net.cli", "record", "--connect", endpoint, "--rig", "rig1", "-o", str(path)],
-        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=dict(os.environ, LBG_LOG="WARNING"))
+        [
+            sys.executable,
+            "-m",
+            "lbg_net.cli",
+            "record",
+            "--connect",
+            endpoint,
+            "--rig",
+            "rig1",
+            "-o",
+            str(path),
+        ],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        env=dict(os.environ, LBG_LOG="WARNING"),
+    )
 
 
 def _publish_then_signal(loopback, wait, messages, path, sig, reliable):
@@ -51,7 +65,9 @@ def _publish_then_signal(loopback, wait, messages, path, sig, reliable):
 
 def _wheel(path):
     reader = RecordingReader(path)
-    return [decode(m.data) for m in reader.messages() if m.channel.topic == "lbg/rig1/wheel/state"], reader
+    return [
+        decode(m.data) for m in reader.messages() if m.channel.topic == "lbg/rig1/wheel/state"
+    ], reader
 
 
 def test_sigterm_finalises(tmp_path, loopback, wait, messages, reliable):
@@ -67,7 +83,7 @@ def test_sigterm_finalises(tmp_path, loopback, wait, messages, reliable):
 
 def test_sigkill_loses_at_most_the_last_second(tmp_path, loopback, wait, messages, reliable):
     path = tmp_path / "kill.mcap"
-    sent, t_kill = _publish_then_signal(loopback, wait, messages, path, signal.SIGKILL, reliable)
+    _, t_kill = _publish_then_signal(loopback, wait, messages, path, signal.SIGKILL, reliable)
     _, damaged = _wheel(path)
     assert not damaged.finalised
     report = recover(path)

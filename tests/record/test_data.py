@@ -18,9 +18,21 @@ T0 = 1_000_000_000_000
 
 
 def _robot(i, x, collision=False):
-    return RobotState(seq=i, stamp_s=1.0 + i * 0.02, x_m=x, y_m=0.0, heading_rad=0.0, linear_m_s=0.0,
-                      angular_rad_s=0.0, wheel_left_rad_s=0.0, wheel_right_rad_s=0.0, collision=collision,
-                      collisions=0, finished=False, stop_reason="")
+    return RobotState(
+        seq=i,
+        stamp_s=1.0 + i * 0.02,
+        x_m=x,
+        y_m=0.0,
+        heading_rad=0.0,
+        linear_m_s=0.0,
+        angular_rad_s=0.0,
+        wheel_left_rad_s=0.0,
+        wheel_right_rad_s=0.0,
+        collision=collision,
+        collisions=0,
+        finished=False,
+        stop_reason="",
+    )
 
 
 def _put(log, key, msg, t_ns):
@@ -50,7 +62,9 @@ def session(tmp_path, messages):
 
 def test_fields_are_aligned_on_the_first_fields_key(session):
     path, wheel, robot = session
-    data = load_mcap_sequences(path, ["wheel/state:steer_rad", "robot/state:x_m"], names=["steer", "x"])
+    data = load_mcap_sequences(
+        path, ["wheel/state:steer_rad", "robot/state:x_m"], names=["steer", "x"]
+    )
     assert data.feature_names == ["steer", "x"] and len(data) == 1
     X = data.sequences[0]
     first_robot_t = robot[0][0]
@@ -61,13 +75,15 @@ def test_fields_are_aligned_on_the_first_fields_key(session):
             expected.append((w.steer_rad, before[-1].x_m))
     assert X.shape == (len(expected), 2)
     np.testing.assert_array_equal(X, np.array(expected))
-    assert all(t >= first_robot_t for t, _ in wheel[-len(expected):])
+    assert all(t >= first_robot_t for t, _ in wheel[-len(expected) :])
 
 
 def test_time_ranges(session):
     path, wheel, _ = session
     ranges = [(0.1, 0.3), (0.5, 0.6)]
-    data = load_mcap_sequences(path, ["lbg/rig1/wheel/state:steer_rad"], time_ranges=ranges, default_label="a")
+    data = load_mcap_sequences(
+        path, ["lbg/rig1/wheel/state:steer_rad"], time_ranges=ranges, default_label="a"
+    )
     t_first = wheel[0][0]
     for (t0, t1), seq in zip(ranges, data.sequences):
         want = [w.steer_rad for t, w in wheel if t0 <= (t - t_first) / 1e9 < t1]
@@ -83,14 +99,17 @@ def test_label_segments(session):
     colliding_to = next(t for t, r in robot if t > colliding_from and not r.collision)
     want = [w.steer_rad for t, w in wheel if colliding_from <= t < colliding_to]
     np.testing.assert_array_equal(data.sequences[0][:, 0], want)
-    both = load_mcap_sequences(path, ["wheel/state:steer_rad"], label="robot/state:collision",
-                               label_values={True, False})
+    both = load_mcap_sequences(
+        path, ["wheel/state:steer_rad"], label="robot/state:collision", label_values={True, False}
+    )
     assert both.labels == ["False", "True", "False"]
 
 
 def test_errors_name_what_is_missing(session, tmp_path, messages):
     path, _, _ = session
-    with pytest.raises(RecordingError, match=r"no channel for phantom/state:x_m .*lbg/rig1/wheel/state"):
+    with pytest.raises(
+        RecordingError, match=r"no channel for phantom/state:x_m .*lbg/rig1/wheel/state"
+    ):
         load_mcap_sequences(path, ["phantom/state:x_m"])
     with pytest.raises(RecordingError, match=r"has no field 'steer'.*steer_rad"):
         load_mcap_sequences(path, ["wheel/state:steer"])
@@ -122,8 +141,15 @@ def test_stylus_features_with_acceleration(tmp_path):
     log = McapLog(path, WriterOptions(), {"label": "up"})
     for i in range(200):  # 1 kHz, velocity ramps at 0.5 m/s^2 in y
         t = i * 1e-3
-        m = StylusState(seq=i, stamp_s=5.0 + t, position_m=(0.0, 0.25 * t * t, 0.0), velocity_m_s=(0.0, 0.5 * t, 0.0),
-                        force_n=(0.0, 0.0, 0.0), buttons=0, fault=0)
+        m = StylusState(
+            seq=i,
+            stamp_s=5.0 + t,
+            position_m=(0.0, 0.25 * t * t, 0.0),
+            velocity_m_s=(0.0, 0.5 * t, 0.0),
+            force_n=(0.0, 0.0, 0.0),
+            buttons=0,
+            fault=0,
+        )
         _put(log, "lbg/rig1/phantom/state", m, T0 + i * 1_000_000)
     log.finish({})
     data = load_mcap(path)

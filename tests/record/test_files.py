@@ -25,11 +25,20 @@ def _write(path, messages, *, finish=True):
         for k in range(PER_CHUNK):
             i = c * PER_CHUNK + k
             m = messages["wheel_state"](i, 100.0 + i * 1e-3)
-            log.write("lbg/rig1/wheel/state", encode(m), 1_000_000_000 + i * 1_000_000, envelope(encode(m)))
+            log.write(
+                "lbg/rig1/wheel/state",
+                encode(m),
+                1_000_000_000 + i * 1_000_000,
+                envelope(encode(m)),
+            )
             sent.append(m)
         d = messages["drive"](c, 100.0 + c * 0.025)
-        log.write("lbg/rig1/teleop/drive", encode(d), 1_000_000_000 + (c * PER_CHUNK + PER_CHUNK - 1) * 1_000_000,
-                  envelope(encode(d)))
+        log.write(
+            "lbg/rig1/teleop/drive",
+            encode(d),
+            1_000_000_000 + (c * PER_CHUNK + PER_CHUNK - 1) * 1_000_000,
+            envelope(encode(d)),
+        )
         log.flush()  # one chunk
     if finish:
         log.finish({"reason": "stopped"})
@@ -49,10 +58,16 @@ def test_roundtrip_and_info(tmp_path, messages, capsys):
     assert _wheel(reader) == sent
     assert reader.finalised and reader.damage is None
     assert {c.topic: c.count for c in reader.channels.values()} == {
-        "lbg/rig1/wheel/state": N_CHUNKS * PER_CHUNK, "lbg/rig1/teleop/drive": N_CHUNKS}
+        "lbg/rig1/wheel/state": N_CHUNKS * PER_CHUNK,
+        "lbg/rig1/teleop/drive": N_CHUNKS,
+    }
     assert cli(["info", str(path)]) == 0
     out = capsys.readouterr().out
-    assert "lbg/rig1/wheel/state" in out and "lbg.WheelPedalState v1" in out and str(N_CHUNKS * PER_CHUNK) in out
+    assert (
+        "lbg/rig1/wheel/state" in out
+        and "lbg.WheelPedalState v1" in out
+        and str(N_CHUNKS * PER_CHUNK) in out
+    )
     assert "0.499 s" in out  # 500 messages 1 ms apart
     assert "ann" in out
 
@@ -139,4 +154,7 @@ def test_channel_schema_is_json_schema_of_the_layout(tmp_path, messages):
     titles = [it["title"] for it in spec["prefixItems"]]
     assert titles[:4] == ["schema", "version", "seq", "stamp_s"]
     if name == "lbg.WheelPedalState":
-        assert "steer_rad" in titles and spec["prefixItems"][titles.index("steer_rad")]["maximum"] == 10.0
+        assert (
+            "steer_rad" in titles
+            and spec["prefixItems"][titles.index("steer_rad")]["maximum"] == 10.0
+        )

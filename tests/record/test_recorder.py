@@ -8,12 +8,12 @@ import json
 import time
 
 import pytest
+from lbg_net.services.recorder import RecorderParams, RecorderService
 
 from lbg_net.messages import DRIVE, WHEEL_STATE, Health, WheelPedalState, decode, health_topic
 from lbg_net.record.reader import RecordingReader
 from lbg_net.record.recorder import Recorder
 from lbg_net.record.writer import FileSink, WriterOptions
-from lbg_net.services.recorder import RecorderParams, RecorderService
 
 
 def _start_recorder(loopback, run_service, wait, path, **params):
@@ -27,16 +27,19 @@ def _start_recorder(loopback, run_service, wait, path, **params):
 def _until_recorded(pub_bus, svc, wait):
     """Probe until the recorder's subscription sees this publisher (Zenoh declares propagate)."""
     probe = pub_bus.session.declare_publisher("lbg/rig1/probe/x")
-    seen = lambda: any(k.startswith("lbg/rig1/probe/x:") for k in svc.bus.rejects.snapshot())  # noqa: E731
+    seen = lambda: any(k.startswith("lbg/rig1/probe/x:") for k in svc.bus.rejects.snapshot())
     assert wait(lambda: (probe.put(b"probe"), seen())[1], timeout=10)
     probe.undeclare()
     time.sleep(0.3)  # let gossip finish connecting the peers directly
 
 
-def test_records_channels_counts_order_values(tmp_path, loopback, run_service, wait, messages, reliable):
+def test_records_channels_counts_order_values(
+    tmp_path, loopback, run_service, wait, messages, reliable
+):
     path = tmp_path / "s.mcap"
-    svc, thread = _start_recorder(loopback, run_service, wait, path, operator="op7", subject="s3",
-                                  notes="bench run")
+    svc, thread = _start_recorder(
+        loopback, run_service, wait, path, operator="op7", subject="s3", notes="bench run"
+    )
     pub_bus = loopback.bus()
     _until_recorded(pub_bus, svc, wait)
     wheel, drv = reliable(pub_bus, WHEEL_STATE), reliable(pub_bus, DRIVE)
@@ -84,7 +87,12 @@ def test_records_channels_counts_order_values(tmp_path, loopback, run_service, w
     # the recorder's own health was recorded too, and says what it wrote
     assert any(k.endswith("/recorder/health") for k in got)
     man = reader.session
-    assert (man["operator"], man["subject"], man["notes"], man["rig"]) == ("op7", "s3", "bench run", "rig1")
+    assert (man["operator"], man["subject"], man["notes"], man["rig"]) == (
+        "op7",
+        "s3",
+        "bench run",
+        "rig1",
+    )
     assert json.loads(man["keys"]) == ["lbg/**"]
     assert json.loads(man["software"])["mcap"]
     end = reader.session_end
@@ -120,14 +128,20 @@ class FullDisk(FileSink):
         return super()._os_write(data[:room])
 
 
-def test_full_disk_stops_with_fault_and_readable_file(tmp_path, loopback, run_service, wait, messages, reliable):
+def test_full_disk_stops_with_fault_and_readable_file(
+    tmp_path, loopback, run_service, wait, messages, reliable
+):
     class FullDiskRecorder(RecorderService):
         open_sink = FullDisk
 
     path = tmp_path / "full.mcap"
     rec_bus = loopback.bus()
-    svc = FullDiskRecorder("recorder", "rig1", RecorderParams(path=path, flush_period_s=0.05,
-                                                               compression="none"), rec_bus)
+    svc = FullDiskRecorder(
+        "recorder",
+        "rig1",
+        RecorderParams(path=path, flush_period_s=0.05, compression="none"),
+        rec_bus,
+    )
     thread = run_service(svc)
     watcher = loopback.bus()
     healths: list[Health] = []
@@ -146,7 +160,9 @@ def test_full_disk_stops_with_fault_and_readable_file(tmp_path, loopback, run_se
     assert "ENOSPC" in fault.detail
     thread.stop()
     reader = RecordingReader(path)
-    recorded = [decode(m.data) for m in reader.messages() if m.channel.topic == "lbg/rig1/wheel/state"]
+    recorded = [
+        decode(m.data) for m in reader.messages() if m.channel.topic == "lbg/rig1/wheel/state"
+    ]
     assert reader.damage is None and reader.finalised  # closed cleanly at the last flush
     assert path.stat().st_size <= FullDisk.capacity
     assert recorded, "everything up to the last flush is kept"

@@ -11,6 +11,7 @@ import json
 import threading
 import time
 
+from lbg_net.services.recorder import RecorderParams, RecorderService
 from mcap.writer import Writer
 
 from lbg_net.cli import main as cli
@@ -19,7 +20,6 @@ from lbg_net.record.reader import RecordingReader
 from lbg_net.record.replay import Replayer, ReplayOptions, is_control_key, remap_key
 from lbg_net.record.schema import schema_bytes
 from lbg_net.record.session import wait_connected
-from lbg_net.services.recorder import RecorderParams, RecorderService
 
 KEYS = ("lbg/rig1/wheel/state", "lbg/rig1/teleop/drive")
 
@@ -69,10 +69,15 @@ def _record_live_session(tmp_path, loopback, run_service, wait, messages, reliab
     return path, live
 
 
-def test_replay_1x_reproduces_the_live_sequence_and_timing(tmp_path, loopback, run_service, wait, messages, reliable):
+def test_replay_1x_reproduces_the_live_sequence_and_timing(
+    tmp_path, loopback, run_service, wait, messages, reliable
+):
     path, live = _record_live_session(tmp_path, loopback, run_service, wait, messages, reliable)
-    recorded = [(m.channel.topic, m.data, m.log_time_ns) for m in RecordingReader(path).messages()
-                if m.channel.topic in KEYS]
+    recorded = [
+        (m.channel.topic, m.data, m.log_time_ns)
+        for m in RecordingReader(path).messages()
+        if m.channel.topic in KEYS
+    ]
     assert [(k, p) for k, p, _ in recorded] == live.of(KEYS)
 
     rx_bus = loopback.bus()
@@ -81,8 +86,11 @@ def test_replay_1x_reproduces_the_live_sequence_and_timing(tmp_path, loopback, r
     rx_bus.subscriber(WHEEL_STATE, typed.append)  # the typed path validates replayed payloads
     time.sleep(0.3)
     # reliable: under load a DROP control topic may lose samples, which is not what this tests
-    replayer = Replayer(path, _replay_session(loopback),
-                        ReplayOptions(rate=1.0, keys=("lbg/rig1/wheel/**", "lbg/rig1/teleop/**"), reliable=True))
+    replayer = Replayer(
+        path,
+        _replay_session(loopback),
+        ReplayOptions(rate=1.0, keys=("lbg/rig1/wheel/**", "lbg/rig1/teleop/**"), reliable=True),
+    )
     report = replayer.run()
     assert wait(lambda: len(replayed.of(KEYS)) >= len(recorded), timeout=5)
     replayer.close()
@@ -94,14 +102,18 @@ def test_replay_1x_reproduces_the_live_sequence_and_timing(tmp_path, loopback, r
     rx_t = [t - rx[0] for t in rx]
     errors = sorted(abs(a - b) for a, b in zip(rx_t, rec_t))
     # loose bounds: the test machine is shared; bench/bench_recorder.py measures the real figures
-    assert errors[int(0.99 * len(errors))] < 0.02, f"p99 arrival error {errors[int(0.99 * len(errors))]:.4f} s"
+    assert errors[int(0.99 * len(errors))] < 0.02, (
+        f"p99 arrival error {errors[int(0.99 * len(errors))]:.4f} s"
+    )
     p50, p99, _ = report.lateness_percentiles()
     assert p50 < 0.001 and p99 < 0.01
     assert report.messages == len(recorded)
 
 
 def test_rate_zero_is_fast_and_complete(tmp_path, loopback, run_service, wait, messages, reliable):
-    path, live = _record_live_session(tmp_path, loopback, run_service, wait, messages, reliable, seconds=1.0)
+    path, live = _record_live_session(
+        tmp_path, loopback, run_service, wait, messages, reliable, seconds=1.0
+    )
     rx = Capture(loopback.bus(), "lbg/rig1/**")
     time.sleep(0.3)
     replayer = Replayer(path, _replay_session(loopback), ReplayOptions(rate=0.0))
@@ -122,32 +134,56 @@ def test_unknown_schema_version_is_skipped_per_channel(tmp_path, loopback, wait,
         spec = json.loads(schema_bytes(type(messages["drive"](0, 0.0))))
         spec["version"] = 2
         old = w.register_schema("lbg.DriveCommand", "jsonschema", json.dumps(spec).encode())
-        good = w.register_schema("lbg.WheelPedalState", "jsonschema", schema_bytes(type(messages["wheel_state"](0, 0))))
+        good = w.register_schema(
+            "lbg.WheelPedalState", "jsonschema", schema_bytes(type(messages["wheel_state"](0, 0)))
+        )
         c_old = w.register_channel("lbg/rig1/teleop/drive", "msgpack", old)
         c_good = w.register_channel("lbg/rig1/wheel/state", "msgpack", good)
         for i in range(20):
             w.add_message(c_old, log_time=i * 1_000_000, publish_time=0, data=b"\x93whatever")
-            w.add_message(c_good, log_time=i * 1_000_000, publish_time=0,
-                          data=encode(messages["wheel_state"](i, 1.0)))
+            w.add_message(
+                c_good,
+                log_time=i * 1_000_000,
+                publish_time=0,
+                data=encode(messages["wheel_state"](i, 1.0)),
+            )
         w.finish()
     rx = Capture(loopback.bus(), "lbg/rig1/**")
     time.sleep(0.3)
     notes = []
-    replayer = Replayer(path, _replay_session(loopback), ReplayOptions(rate=0), on_note=notes.append)
+    replayer = Replayer(
+        path, _replay_session(loopback), ReplayOptions(rate=0), on_note=notes.append
+    )
     report = replayer.run()
     replayer.close()
-    assert report.skipped == {"lbg/rig1/teleop/drive": "lbg.DriveCommand version 2 recorded, this build knows version 1"}
+    assert report.skipped == {
+        "lbg/rig1/teleop/drive": "lbg.DriveCommand version 2 recorded, this build knows version 1"
+    }
     assert len(notes) == 1 and "teleop/drive" in notes[0]
     assert wait(lambda: len(rx.items) >= 20)
     assert {k for k, _, _ in rx.items} == {"lbg/rig1/wheel/state"}
 
 
 def test_cli_keys_and_remap(tmp_path, loopback, run_service, wait, messages, capsys, reliable):
-    path, _ = _record_live_session(tmp_path, loopback, run_service, wait, messages, reliable, seconds=0.4)
+    path, _ = _record_live_session(
+        tmp_path, loopback, run_service, wait, messages, reliable, seconds=0.4
+    )
     rx = Capture(loopback.bus(), "lbg/**")
     time.sleep(0.3)
-    code = cli(["replay", str(path), "--rate", "0", "--connect", loopback.endpoint,
-                "--keys", "lbg/rig1/teleop/**", "--remap", "lbg/rig1=lbg/rig9"])
+    code = cli(
+        [
+            "replay",
+            str(path),
+            "--rate",
+            "0",
+            "--connect",
+            loopback.endpoint,
+            "--keys",
+            "lbg/rig1/teleop/**",
+            "--remap",
+            "lbg/rig1=lbg/rig9",
+        ]
+    )
     assert code == 0
     assert "replayed 20 messages on 1 keys" in capsys.readouterr().out
     assert wait(lambda: len(rx.items) >= 20)

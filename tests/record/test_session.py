@@ -25,8 +25,9 @@ def _config(tmp_path) -> Path:
     world = str(shipped.parent / "worlds" / "slalom.yaml")
     setup["services"]["wheel"]["params"]["operator"]["world"] = world
     setup["services"]["robot"]["device"]["world"] = world
-    setup["services"]["recorder"]["params"].update(path=str(tmp_path / "session.mcap"),
-                                                   setup_file=str(shipped))
+    setup["services"]["recorder"]["params"].update(
+        path=str(tmp_path / "session.mcap"), setup_file=str(shipped)
+    )
     setup["services"]["viewer"]["params"].update(save=str(tmp_path / "view.rrd"), world=world)
     path = tmp_path / "setup.yaml"
     path.write_text(yaml.safe_dump(setup))
@@ -35,7 +36,9 @@ def _config(tmp_path) -> Path:
 
 def test_launched_session_is_recorded_and_viewed(tmp_path):
     lines = []
-    launcher = Launcher(_config(tmp_path), duration_s=DURATION_S, on_line=lambda n, l: lines.append(f"[{n}] {l}"))
+    launcher = Launcher(
+        _config(tmp_path), duration_s=DURATION_S, on_line=lambda n, l: lines.append(f"[{n}] {l}")
+    )
     assert launcher.run() == 0, "\n".join(lines[-30:])
     reader = RecordingReader(tmp_path / "session.mcap")
     per_key: dict[str, list] = {}
@@ -43,9 +46,17 @@ def test_launched_session_is_recorded_and_viewed(tmp_path):
         if not m.channel.rejected:
             per_key.setdefault(m.channel.topic, []).append(decode(m.data))
     assert reader.finalised and reader.damage is None
-    for key in ("lbg/rig1/wheel/state", "lbg/rig1/teleop/drive", "lbg/rig1/robot/state", "lbg/rig1/robot/ultrasonic",
-                "lbg/rig1/guidance/impedance/steer", "lbg/rig1/guidance/impedance/pedal",
-                "lbg/rig1/wheel/health", "lbg/rig1/robot/health", "lbg/rig1/recorder/health"):
+    for key in (
+        "lbg/rig1/wheel/state",
+        "lbg/rig1/teleop/drive",
+        "lbg/rig1/robot/state",
+        "lbg/rig1/robot/ultrasonic",
+        "lbg/rig1/guidance/impedance/steer",
+        "lbg/rig1/guidance/impedance/pedal",
+        "lbg/rig1/wheel/health",
+        "lbg/rig1/robot/health",
+        "lbg/rig1/recorder/health",
+    ):
         assert key in per_key, f"{key} not recorded"
     wheel = per_key["lbg/rig1/wheel/state"]
     span = wheel[-1].stamp_s - wheel[0].stamp_s
@@ -67,7 +78,9 @@ def test_launched_session_is_recorded_and_viewed(tmp_path):
             shown.setdefault(f"{chunk.entity_path}:{col}", []).extend(values)
     steer_on_bus = {m.steer_rad for m in wheel}
     steer_shown = [v[0] for v in shown["/angles/steer:Scalars:scalars"]]
-    assert len(steer_shown) > 100 and len(set(steer_shown) & steer_on_bus) > 0.9 * len(set(steer_shown))
+    assert len(steer_shown) > 100 and len(set(steer_shown) & steer_on_bus) > 0.9 * len(
+        set(steer_shown)
+    )
     assert "/map/world/obstacles:LineStrips2D:strips" in shown
     xs_on_bus = {round(m.x_m, 5) for m in robot}  # positions are float32 in Rerun
     xs_shown = {round(p[0][0], 5) for p in shown["/map/robot/pose:Points2D:positions"]}

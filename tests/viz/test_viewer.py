@@ -11,6 +11,7 @@ import threading
 import time
 
 import pytest
+from lbg_net.services.viewer import ViewerParams, ViewerService
 
 from lbg_net.messages import (
     ROBOT_STATE,
@@ -26,29 +27,56 @@ from lbg_net.messages import (
 from lbg_net.record.schema import envelope
 from lbg_net.record.view import view_recording
 from lbg_net.record.writer import McapLog, WriterOptions
-from lbg_net.services.viewer import ViewerParams, ViewerService
 from lbg_net.viz import DisplayParams, RerunMissing, Sink, require_rerun
 
-WORLD = {"circles": [[2.0, 0.35, 0.25]], "segments": [[-1.0, 1.2, 10.0, 1.2]], "goal_x_m": 9.0,
-         "route": [[0.0, 0.0], [9.0, 0.0]]}
+WORLD = {
+    "circles": [[2.0, 0.35, 0.25]],
+    "segments": [[-1.0, 1.2, 10.0, 1.2]],
+    "goal_x_m": 9.0,
+    "route": [[0.0, 0.0], [9.0, 0.0]],
+}
 
 
 def _wheel(i, t):
-    return WheelPedalState(seq=i, stamp_s=t, steer_rad=0.3 * math.sin(i / 50), steer_rate_rad_s=0.0,
-                           pedal_rad=0.1 + 0.001 * i, pedal_rate_rad_s=0.0, steer_torque_nm=0.01 * (i % 5),
-                           pedal_torque_nm=0.0, fault=0)
+    return WheelPedalState(
+        seq=i,
+        stamp_s=t,
+        steer_rad=0.3 * math.sin(i / 50),
+        steer_rate_rad_s=0.0,
+        pedal_rad=0.1 + 0.001 * i,
+        pedal_rate_rad_s=0.0,
+        steer_torque_nm=0.01 * (i % 5),
+        pedal_torque_nm=0.0,
+        fault=0,
+    )
 
 
 def _robot(i, t):
-    return RobotState(seq=i, stamp_s=t, x_m=0.05 * i, y_m=0.2 + 0.01 * i, heading_rad=0.1, linear_m_s=0.4,
-                      angular_rad_s=0.0, wheel_left_rad_s=1.0, wheel_right_rad_s=1.0, collision=False,
-                      collisions=0, finished=False, stop_reason="")
+    return RobotState(
+        seq=i,
+        stamp_s=t,
+        x_m=0.05 * i,
+        y_m=0.2 + 0.01 * i,
+        heading_rad=0.1,
+        linear_m_s=0.4,
+        angular_rad_s=0.0,
+        wheel_left_rad_s=1.0,
+        wheel_right_rad_s=1.0,
+        collision=False,
+        collisions=0,
+        finished=False,
+        stop_reason="",
+    )
 
 
 def test_live_viewer_saves_rrd_with_decimated_series(tmp_path, loopback_bus, read_rrd):
     rrd = tmp_path / "live.rrd"
-    svc = ViewerService("viewer", "rig1", ViewerParams(sink="save", save=rrd, display=DisplayParams(max_rate_hz=50)),
-                        loopback_bus())
+    svc = ViewerService(
+        "viewer",
+        "rig1",
+        ViewerParams(sink="save", save=rrd, display=DisplayParams(max_rate_hz=50)),
+        loopback_bus(),
+    )
     thread = threading.Thread(target=svc.run, daemon=True)
     thread.start()
     pub_bus = loopback_bus()
@@ -62,27 +90,54 @@ def test_live_viewer_saves_rrd_with_decimated_series(tmp_path, loopback_bus, rea
         wheel.put(m)
         steer_sent.add(m.steer_rad)
         if i % 10 == 0:
-            sp.put(Setpoints(seq=i, stamp_s=time.monotonic(), steer_rad=0.2, steer_rate_rad_s=0.0, pedal_rad=0.1,
-                             pedal_rate_rad_s=0.0))
+            sp.put(
+                Setpoints(
+                    seq=i,
+                    stamp_s=time.monotonic(),
+                    steer_rad=0.2,
+                    steer_rate_rad_s=0.0,
+                    pedal_rad=0.1,
+                    pedal_rate_rad_s=0.0,
+                )
+            )
             r = _robot(i // 10, time.monotonic())
             robot.put(r)
             poses_sent.add((r.x_m, -r.y_m))
-            echo.put(UltrasonicReading(seq=i, stamp_s=time.monotonic(), distance_m=1.0, angle_rad=0.1, range_m=3.0,
-                                       valid=True))
+            echo.put(
+                UltrasonicReading(
+                    seq=i,
+                    stamp_s=time.monotonic(),
+                    distance_m=1.0,
+                    angle_rad=0.1,
+                    range_m=3.0,
+                    valid=True,
+                )
+            )
         time.sleep(max(0.0, t0 + (i + 1) / 500 - time.monotonic()))
     time.sleep(0.3)
     svc.request_stop()
     thread.join(10)
     data = read_rrd(rrd)
-    for entity in ("/angles/steer", "/angles/steer_setpoint", "/angles/pedal", "/effort/torque/steer",
-                   "/map/robot/pose", "/map/robot/trail", "/map/robot/beam", "/map/robot/echo",
-                   "/health/viewer/p99_late_ms", "/events"):
+    for entity in (
+        "/angles/steer",
+        "/angles/steer_setpoint",
+        "/angles/pedal",
+        "/effort/torque/steer",
+        "/map/robot/pose",
+        "/map/robot/trail",
+        "/map/robot/beam",
+        "/map/robot/echo",
+        "/health/viewer/p99_late_ms",
+        "/events",
+    ):
         assert entity in data, f"{entity} missing"
     steer = [v[0] for v in data["/angles/steer"]["Scalars:scalars"]]
     assert 70 <= len(steer) <= 105, f"{len(steer)} rows for 2 s at a 50 Hz display rate"
     assert set(steer) <= steer_sent  # every shown value was on the bus
     poses = {tuple(p[0]) for p in data["/map/robot/pose"]["Points2D:positions"]}
-    assert poses and all(any(abs(a - x) < 1e-6 and abs(b - y) < 1e-6 for x, y in poses_sent) for a, b in poses)
+    assert poses and all(
+        any(abs(a - x) < 1e-6 and abs(b - y) < 1e-6 for x, y in poses_sent) for a, b in poses
+    )
     assert svc.logger.skipped > 800  # the 500 Hz stream was decimated before decoding
 
 
@@ -91,14 +146,18 @@ def test_view_recording_without_bus(tmp_path, read_rrd):
     log = McapLog(mcap, WriterOptions(), {"world": json.dumps(WORLD)})
     for i in range(100):  # 2 s at 50 Hz
         r = _robot(i, 10.0 + i * 0.02)
-        log.write("lbg/rig1/robot/state", encode(r), 5_000_000_000 + i * 20_000_000, envelope(encode(r)))
+        log.write(
+            "lbg/rig1/robot/state", encode(r), 5_000_000_000 + i * 20_000_000, envelope(encode(r))
+        )
     log.write("lbg/rig1/junk/x", b"\x01\x02", 7_000_000_000, None)
     log.finish({})
     rrd = tmp_path / "s.rrd"
     rep = view_recording(mcap, Sink("save", path=str(rrd)), DisplayParams(map_rate_hz=10))
     assert rep.skipped_channels == {"@rejected/lbg/rig1/junk/x": "not decodable"}
     data = read_rrd(rrd)
-    assert "/map/world/obstacles" in data and "/map/world/walls" in data and "/map/world/goal" in data
+    assert (
+        "/map/world/obstacles" in data and "/map/world/walls" in data and "/map/world/goal" in data
+    )
     obstacle = data["/map/world/obstacles"]["LineStrips2D:strips"][0][0]
     assert all(abs(math.hypot(x - 2.0, -y - 0.35) - 0.25) < 1e-5 for x, y in obstacle)
     poses = [tuple(p[0]) for p in data["/map/robot/pose"]["Points2D:positions"]]
