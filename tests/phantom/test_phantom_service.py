@@ -140,3 +140,26 @@ def test_params_from_config_are_validated():
     for bad in ({"publish_every": 0}, {"realtime_priority": 100}, {"operator": {"task": "circle"}}):
         with pytest.raises(ConfigError):
             build(PhantomParams, bad, file="x.yaml", key="params")
+
+
+def test_self_servoing_openhaptics_driver_over_the_bus(rig):
+    from lbg_net.devices.phantom.openhaptics import OpenHapticsParams, OpenHapticsStylus
+    from lbg_net.testing import FakeHD
+
+    observer, start = rig
+    states = observer.subscriber(m.STYLUS_STATE)
+    pub = observer.publisher(m.IMPEDANCE_STYLUS)
+    hd = FakeHD(threaded=True, max_force_n=2.0)
+    hd.place((10.0, 20.0, 0.0))  # mm
+    start(PhantomParams(rate_hz=500.0), OpenHapticsStylus(OpenHapticsParams(ramp_s=0.0), hd=hd))
+    assert wait_until(lambda: states.count > 20)
+    assert np.allclose(states.latest().msg.position_m, (0.01, 0.02, 0.0))
+    deadline = time.monotonic() + 1.0
+    while time.monotonic() < deadline and states.latest().msg.force_n == (0.0, 0.0, 0.0):
+        now = time.monotonic()
+        pub.put(m.StylusImpedanceCommand(seq=1, stamp_s=now, stiffness=200.0, damping=0.0, force_limit=3.3,
+                                         valid_until_s=now + 0.1, path_m=(-0.05, 0.0, 0.0, 0.05, 0.0, 0.0)))
+        time.sleep(0.02)
+    # rendered in the (fake) HD scheduler: -200 N/m * 0.02 m = -4 N, clamped to the device's 2 N
+    assert np.allclose(states.latest().msg.force_n, (0.0, -2.0, 0.0))
+    assert np.allclose(hd.last_force, (0.0, -2.0, 0.0))
