@@ -248,9 +248,10 @@ class CanWheelPedal(WheelPedalDevice):
             self._bus_problem("bus_state_error", "adapter reports bus-off/error state")
 
     def _bus_problem(self, kind: str, detail: str) -> None:
-        self.bus_errors[kind] = self.bus_errors.get(kind, 0) + 1
-        self.last_reject = f"{kind}: {detail}"
+        # called from the servo thread (send) and the reception thread: count under the lock
         with self._lock:
+            self.bus_errors[kind] = self.bus_errors.get(kind, 0) + 1
+            self.last_reject = f"{kind}: {detail}"
             self._latest.bus_fault_until = time.monotonic() + self.params.bus_error_hold_s
 
     def _reject(self, kind: str, detail: str) -> None:
