@@ -18,31 +18,33 @@ is the wrong prior for its first sample. ``start_prior`` chooses:
   is then a context-free "how well does this window fit somewhere in the
   motion".
 - ``"forward"``: the forward prediction from the stream's own past: the
-  filtered state distribution just before the window (computed from π at the
-  stream's start, one sample at a time as samples leave the window),
-  propagated by A. The score is log P(O_window | O_past).
+  filtered state distribution of the sample before the window (filtered from
+  π at the stream's start, one sample at a time), propagated by A. The score
+  is log P(O_window | O_past).
 - ``"model"``: π itself (only sensible for windows that start with the motion).
 
 Hot path
 --------
-No Python loops over states, samples or window positions. Per push, for all
-models at once:
+No Python loops over states, samples or window positions. Internally every
+(state i, component m) pair is a sub-state with transitions
+A'[(i,m), (j,m')] = a_ij w_jm' and emission N_jm'(x); the forward recursion
+over sub-states gives exactly the mixture HMM's likelihood and saves the
+per-sample sum over components. Per push, for all models at once:
 
-1. emission: one matrix-vector product gives every component's log-density
-   (the Gaussian log-density expanded as w·[vec(xxᵀ), x, 1] around a common
-   centre; precision Cholesky factors, log-determinants and log weights are
-   folded into w at construction), then scaled to e_t = exp(log b_t − m_t);
-2. forward rows: the scorer keeps, for each of the n window starts s still
-   alive, the unnormalised forward row f_s = (prior_s ⊙ e_s)·M_{s+1}⋯M_t with
-   M = A·diag(e). A new sample multiplies all n rows by M_t in one batched
-   (n × K)·(K × K) product and replaces the expired row with prior_t ⊙ e_t;
-3. log P(window) = log Σ f_{t−n+1} + Σ m over the window.
+1. emission: one matrix-vector product gives every component's density
+   exp(log N(x) − c_j), the Gaussian log-density expanded as
+   w·[vec(xxᵀ), x, 1] around a common centre; precision Cholesky factors and
+   log-determinants are folded into w at construction, and c_j (model j's
+   highest density peak) keeps every factor <= 1;
+2. forward rows: for each of the n window starts s still alive the scorer
+   keeps the unnormalised forward row f_s = (prior_s ⊙ e_s)·M_{s+1}⋯M_t with
+   M = A'·diag(e). A new sample multiplies all n rows by M_t in one batched
+   (n × S)·(S × S) product and replaces the expired row with prior_t ⊙ e_t;
+3. log P(window) = log Σ f_{t−n+1} + L·c_j (L = window length).
 
-Rows are products of at most n scaled emissions (max 1) and stochastic rows,
-so they cannot overflow; if the answer underflows (a window far outside a
-model), the window is recomputed from the ring of emissions with per-step
-renormalisation — slower but exact. A scorer is not thread-safe; use one per
-thread.
+Rows cannot overflow (factors <= 1, stochastic rows). If the answer underflows
+(a window far outside a model) the window is recomputed exactly in log space
+from the ring of raw samples. A scorer is not thread-safe; use one per thread.
 """
 
 from __future__ import annotations
@@ -52,7 +54,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from lbg_net.models.gaussian import quadratic_form_weights
+from lbg_net.models.gaussian import LOG_2PI, logsumexp, precision_cholesky, quadratic_form_weights
 from lbg_net.models.hmm import GMMHMM
 
 START_PRIORS = ("occupancy", "forward", "model")
@@ -63,12 +65,12 @@ _UNDERFLOW = 1e-280
 class _StreamState:
     """Per-stream rings over the last n samples; the slot of sample t is t mod n."""
 
-    rows: np.ndarray  # (J, n, K) unnormalised forward rows, one per live window start
-    emis: np.ndarray  # (n, J, K) scaled emissions e_t (for the renormalised fallback)
-    priors: np.ndarray  # (n, J, K) start prior used by the row of sample t
-    shift: np.ndarray  # (n, J) log-scale m_t of e_t; unfilled slots are 0
+    rows: np.ndarray  # (J, n, S) unnormalised forward rows, one per live window start
+    spare: np.ndarray  # (J, n, S) scratch for the row update (no allocation per push)
+    samples: np.ndarray  # (n, D) raw samples, for the exact log-space fallback
+    priors: np.ndarray  # (n, J, S) start prior of each sample's row ("forward" mode)
     count: int = 0
-    filtered: np.ndarray | None = None  # (J, K) running forward filter, "forward" mode
+    filtered: np.ndarray | None = None  # (J, S) running forward filter ("forward" mode)
 
 
 class StreamingScorer:
@@ -109,43 +111,59 @@ class StreamingScorer:
         K = max(m.n_components for m in models)
         M = max(m.weights_.shape[1] for m in models)
         self.n_states = K
-        # Padding states: prior 0, no way in, emission 0 -> contribute exactly nothing.
-        self._transmat = np.zeros((J, K, K))
-        self._startprob = np.zeros((J, K))
-        self._occupancy = np.zeros((J, K))
+        S = K * M
+        self._shape = (J, K, M)
+        # Padding: states and components with weight 0 and density 0 contribute exactly nothing.
+        trans = np.zeros((J, K, K))
+        weights = np.zeros((J, K, M))
+        start = np.zeros((J, K))
+        occupancy = np.zeros((J, K))
         means = np.zeros((J, K, M, D))
         covars = np.broadcast_to(np.eye(D), (J, K, M, D, D)).copy()
-        log_w = np.full((J, K, M), -np.inf)
+        real = np.zeros((J, K, M), dtype=bool)
         for j, m in enumerate(models):
             k, mm = m.weights_.shape
-            self._transmat[j] = np.eye(K)
-            self._transmat[j, :k, :k] = m.transmat_
-            self._startprob[j, :k] = m.startprob_
-            self._occupancy[j, :k] = m.start_occupancy(horizon)
+            trans[j, :k, :k] = m.transmat_
+            weights[j, :k, :mm] = m.weights_
+            start[j, :k] = m.startprob_
+            occupancy[j, :k] = m.start_occupancy(horizon)
             means[j, :k, :mm] = m.means_
             covars[j, :k, :mm] = m.covars_
-            with np.errstate(divide="ignore"):
-                log_w[j, :k, :mm] = np.log(m.weights_)
-        # Expanding the quadratic form around a common centre keeps its terms small.
-        self._center = means.reshape(-1, D)[np.isfinite(log_w).reshape(-1)].mean(axis=0)
-        quad = quadratic_form_weights(means.reshape(-1, D) - self._center, covars.reshape(-1, D, D), log_w.reshape(-1))
-        self._quad = quad.reshape(J, K * M, -1)
-        self._shape = (J, K, M)
-        self._ones = np.ones(K)
+            real[j, :k, :mm] = True
+        # Sub-state chain: A'[(i,m),(j,m')] = a_ij w_jm', prior'(j,m) = prior_j w_jm.
+        sub = np.broadcast_to(trans[:, :, None, :, None] * weights[:, None, None, :, :], (J, K, M, K, M))
+        self._transmat = np.ascontiguousarray(sub).reshape(J, S, S)
+        self._startprob = (start[:, :, None] * weights).reshape(J, S)
+        self._occupancy = (occupancy[:, :, None] * weights).reshape(J, S)
+        with np.errstate(divide="ignore"):
+            self._log_transmat = np.log(self._transmat)
+        flat_means = means.reshape(-1, D)
+        self._center = flat_means[real.reshape(-1)].mean(axis=0)
+        log_w = np.where(real, 0.0, -np.inf).reshape(-1)
+        quad = quadratic_form_weights(flat_means - self._center, covars.reshape(-1, D, D), log_w).reshape(J, S, -1)
+        # c_j: the highest density peak of model j, so every scaled density is <= 1.
+        _, log_det = precision_cholesky(covars.reshape(-1, D, D))
+        peak = np.where(real.reshape(-1), -0.5 * (D * LOG_2PI + log_det), -np.inf).reshape(J, S)
+        self._peak = peak.max(axis=1)  # (J,)
+        quad[:, :, -1] -= self._peak[:, None]
+        self._quad = quad
+        self._ones = np.ones(S)
         self._prior = {"occupancy": self._occupancy, "model": self._startprob, "forward": None}[self.start_prior]
         self._features = np.zeros(D * D + D + 1)
         self._features[-1] = 1.0
         self._outer = self._features[: D * D].reshape(D, D)
         self._linear = self._features[D * D : D * D + D]
+        # log P(window) = log Σ rows + L·c_j, per window length L.
+        self._offsets = [length * self._peak for length in range(self.window + 1)]
 
     def _new_stream(self) -> _StreamState:
-        J, K, _ = self._shape
+        J, K, M = self._shape
         n = self.window
         return _StreamState(
-            rows=np.zeros((J, n, K)),
-            emis=np.zeros((n, J, K)),
-            priors=np.zeros((n, J, K)),
-            shift=np.zeros((n, J)),
+            rows=np.zeros((J, n, K * M)),
+            spare=np.zeros((J, n, K * M)),
+            samples=np.zeros((n, self.n_features)),
+            priors=np.zeros((n, J, K * M)),
         )
 
     # ------------------------------------------------------------------ API
@@ -157,93 +175,89 @@ class StreamingScorer:
         """Forget a stream's history (e.g. a rig restarted its motion)."""
         self._streams.pop(stream_id, None)
 
-    def emission(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Scaled emission of one sample for all models: e (J, K) with max 1, and its log-scale m (J,)."""
-        J, K, _ = self._shape
-        e, shift = np.empty((J, K)), np.empty(J)
-        self._emission_into(x, e, shift)
-        return e, shift
+    def log_emission(self, x: np.ndarray) -> np.ndarray:
+        """log b_k(x) of one sample for every model and state, (n_models, n_states)."""
+        J, K, M = self._shape
+        return logsumexp(self._log_densities(np.atleast_2d(x))[0].reshape(J, K, M), axis=2) + self._peak[:, None]
 
-    def _emission_into(self, x: np.ndarray, e_out: np.ndarray, shift_out: np.ndarray) -> None:
-        """Write e (J, K) and m (J,) of sample x straight into the stream's ring slots."""
+    def push(self, stream_id: Hashable, x: np.ndarray) -> np.ndarray:
+        """Add one sample (n_features,) to a stream; return log P(window | λ_j), shape (n_models,)."""
         if getattr(x, "shape", None) != (self.n_features,):
             x = np.asarray(x, dtype=float)
             if x.shape != (self.n_features,):
                 raise ValueError(f"sample must have shape ({self.n_features},), got {x.shape}")
-        J, K, M = self._shape
-        xc = np.subtract(x, self._center, out=self._linear)
-        np.multiply(xc[:, None], xc, out=self._outer)
-        log_c = self._quad @ self._features  # (J, K*M)
-        shift = np.maximum.reduce(log_c, axis=1, out=shift_out)  # ufunc: skips the .max wrapper
-        log_c -= shift[:, None]
-        e = np.exp(log_c, out=log_c)
-        if M == 1:
-            e_out[...] = e
-        elif M == 2:
-            np.add(e[:, 0::2], e[:, 1::2], out=e_out)
-        else:
-            np.add.reduce(e.reshape(J, K, M), axis=2, out=e_out)
-
-    def push(self, stream_id: Hashable, x: np.ndarray) -> np.ndarray:
-        """Add one sample (n_features,) to a stream; return log P(window | λ_j), shape (n_models,)."""
         st = self._streams.get(stream_id)
         if st is None:
             st = self._streams[stream_id] = self._new_stream()
         n = self.window
         t = st.count
         p = t % n
-        e = st.emis[p]
-        self._emission_into(x, e, st.shift[p])
         st.count = t + 1
-        # Extend every live window start by the new sample, then start a new one
-        # in the expired row p.
+        st.samples[p] = x
+        # Emission of every sub-state of every model: one product, one exp.
+        xc = np.subtract(x, self._center, out=self._linear)
+        np.multiply(xc[:, None], xc, out=self._outer)
+        e = self._quad @ self._features  # (J, S)
+        np.exp(e, out=e)
+        # Extend every live window start by the new sample, then start a new
+        # one in the expired row p.
         if t:
-            st.rows = (st.rows @ self._transmat) * e[:, None, :]
+            np.matmul(st.rows, self._transmat, out=st.spare)
+            np.multiply(st.spare, e[:, None, :], out=st.rows)
         prior = self._prior if self._prior is not None else self._forward_prior(st)
         new_row = st.rows[:, p]
         np.multiply(prior, e, out=new_row)
         if self._prior is None:
             st.priors[p] = prior
-            st.filtered = new_row / np.add.reduce(new_row, axis=1, keepdims=True)
+            mass = np.add.reduce(new_row, axis=1, keepdims=True)
+            if np.minimum.reduce(mass[:, 0]) > _UNDERFLOW:
+                st.filtered = new_row / mass
+            else:  # every density underflowed: filter this sample in log space
+                with np.errstate(divide="ignore"):
+                    log_u = np.log(prior) + self._log_densities(x[None])[0]
+                st.filtered = np.exp(log_u - logsumexp(log_u, axis=1)[:, None])
+        length = n if t + 1 >= n else t + 1
         start = (t + 1 - n) % n if t + 1 >= n else 0
         total = st.rows[:, start] @ self._ones
-        # Unfilled slots hold shift 0, so summing the whole ring is right during warm-up too.
-        log_shift = np.add.reduce(st.shift, axis=0)
         if np.minimum.reduce(total) > _UNDERFLOW:
             np.log(total, out=total)
-            total += log_shift
+            total += self._offsets[length]
             return total
-        return self._renormalised(st, start, t) + log_shift
+        return self._log_space(st, start, length)
 
     def window_prior(self, stream_id: Hashable) -> np.ndarray:
-        """Start prior of the stream's current window, (n_models, n_states) (padded states 0)."""
+        """Start prior over states of the stream's current window, (n_models, n_states) (padded states 0)."""
+        J, K, M = self._shape
         if self._prior is not None:
-            return self._prior.copy()
-        st = self._streams[stream_id]
-        n = self.window
-        start = (st.count - n) % n if st.count >= n else 0
-        return st.priors[start].copy()
+            prior = self._prior
+        else:
+            st = self._streams[stream_id]
+            n = self.window
+            prior = st.priors[(st.count - n) % n if st.count >= n else 0]
+        return prior.reshape(J, K, M).sum(axis=2)
 
     # ------------------------------------------------------------- internals
     def _forward_prior(self, st: _StreamState) -> np.ndarray:
-        """P(S_t | O_1..t−1): the running filter pushed through A (π at the stream's start)."""
+        """P(S_t | O_1..t−1): the running filter pushed through A' (π' at the stream's start)."""
         if st.filtered is None:
             return self._startprob
         return np.matmul(st.filtered[:, None, :], self._transmat)[:, 0]
 
-    def _renormalised(self, st: _StreamState, start: int, t: int) -> np.ndarray:
-        """The window's log-likelihood by a renormalised forward pass over the emission ring."""
+    def _log_densities(self, X: np.ndarray) -> np.ndarray:
+        """log N(x) − c_j for every sub-state, (T, J, S)."""
+        Xc = X - self._center
+        T, D = Xc.shape
+        feats = np.concatenate([(Xc[:, :, None] * Xc[:, None, :]).reshape(T, D * D), Xc, np.ones((T, 1))], axis=1)
+        return np.einsum("tf,jsf->tjs", feats, self._quad)
+
+    def _log_space(self, st: _StreamState, start: int, length: int) -> np.ndarray:
+        """The window's log-likelihood by an exact log-space forward pass over the raw samples."""
         n = self.window
-        length = min(t + 1, n)
         slots = [(start + i) % n for i in range(length)]
+        log_b = self._log_densities(st.samples[slots])  # (L, J, S)
         prior = self._prior if self._prior is not None else st.priors[start]
-        log_total = np.zeros(self.n_models)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            a = prior * st.emis[slots[0]]
-            for i, slot in enumerate(slots):
-                if i:
-                    a = np.matmul(a[:, None, :], self._transmat)[:, 0] * st.emis[slot]
-                s = a.sum(axis=1)
-                log_total += np.log(s)
-                a = a / s[:, None]
-        return log_total
+        with np.errstate(divide="ignore"):
+            la = np.log(prior) + log_b[0]
+        for i in range(1, length):
+            la = logsumexp(la[:, :, None] + self._log_transmat, axis=1) + log_b[i]
+        return logsumexp(la, axis=1) + self._offsets[length]

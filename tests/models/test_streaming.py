@@ -108,3 +108,24 @@ def test_rejects_wrong_sample_shape(two_models):
     scorer = StreamingScorer(list(two_models), window=5)
     with pytest.raises(ValueError, match="shape"):
         scorer.push(0, np.zeros(3))
+
+
+@pytest.mark.parametrize("start_prior", ["occupancy", "forward"])
+def test_far_outlier_sample_is_scored_exactly(two_models, start_prior):
+    """A sample whose every density underflows (≈1e4 σ away) still gets the exact, finite score."""
+    big, small = two_models
+    scorer = StreamingScorer([big, small], window=5, start_prior=start_prior)
+    stream, _ = big.sample(20, random_state=11)
+    stream[7] = stream[7] + 500.0
+    for t, x in enumerate(stream):
+        got = scorer.push("rig", x)
+        window = stream[max(0, t - 4) : t + 1]
+        for j, model in enumerate((big, small)):
+            if start_prior == "forward":
+                full = window_reference(model, stream[: t + 1], model.startprob_)
+                past = window_reference(model, stream[: t - 4], model.startprob_) if t > 4 else 0.0
+                want = full - past
+            else:
+                want = window_reference(model, window, model.start_occupancy())
+            assert np.isfinite(got[j])
+            assert got[j] == pytest.approx(want, rel=1e-8), (t, j)
