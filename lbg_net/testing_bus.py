@@ -14,3 +14,15 @@ def listener_config() -> tuple[SessionConfig, str]:
 
 def connector_config(endpoint: str) -> SessionConfig:
     return SessionConfig(mode="peer", listen=("tcp/127.0.0.1:0",), connect=(endpoint,))
+
+
+def wait_for(pred, timeout: float = 5.0, period: float = 0.01) -> bool:
+    """Poll ``pred`` until it is true or ``timeout`` passes; returns its last value."""
+    import time
+
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if pred():
+            return True
+        time.sleep(period)
+    return bool(pred())

@@ -103,6 +103,10 @@ class WheelPedalService(Service):
     def step(self, now: float) -> None:
         dev = self.device
         s = dev.read()
+        if s.fault:
+            self.set_fault(f"device fault 0x{s.fault:x}")
+        elif self.state == "fault":
+            self.clear_fault()
         t_s = self.renderers["steer"].torque(s.steer_rad, s.steer_rate_rad_s, now)
         t_p = self.renderers["pedal"].torque(s.pedal_rad, s.pedal_rate_rad_s, now)
         t_s, t_p = dev.write_torque(t_s, t_p)

@@ -2,7 +2,7 @@ import time
 
 import pytest
 
-from lbg_net.testing_bus import connector_config, listener_config
+from lbg_net.testing_bus import connector_config, listener_config, wait_for  # noqa: F401
 from lbg_net.transport import Bus
 
 
@@ -16,12 +16,3 @@ def bus_pair():
     yield a, b, endpoint
     b.close()
     a.close()
-
-
-def wait_for(pred, timeout=5.0, period=0.01):
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if pred():
-            return True
-        time.sleep(period)
-    return pred()

@@ -10,7 +10,7 @@ import pytest
 
 from lbg_net.launch import Launcher
 
-from conftest import wait_for
+from lbg_net.testing_bus import wait_for
 
 pytestmark = pytest.mark.slow
 

@@ -11,7 +11,7 @@ from lbg_net.services.teleop import TeleopParams, TeleopService
 from lbg_net.transport import Bus
 from lbg_net.testing_bus import connector_config
 
-from conftest import wait_for
+from lbg_net.testing_bus import wait_for
 
 
 def wheel_state(seq, steer=0.3, pedal=0.2):
