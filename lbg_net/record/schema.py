@@ -118,6 +118,9 @@ class Envelope:
     cls: type[Message]
 
 
+_N_FIELDS: dict[type[Message], int] = {}
+
+
 def envelope(payload: bytes) -> Envelope:
     """Schema, version and stamp of a payload without validating the body.
 

@@ -10,6 +10,7 @@ import sys
 import threading
 import time
 
+import numpy as np
 import pytest
 from lbg_net.services.viewer import ViewerParams, ViewerService
 
@@ -181,3 +182,105 @@ def test_missing_rerun_is_a_clear_error(monkeypatch):
     monkeypatch.setitem(sys.modules, "rerun", None)
     with pytest.raises(RerunMissing, match=r"pip install 'lbg-net\[viz\]'"):
         require_rerun()
+
+
+def test_stylus_similarity_and_health_from_a_recording(tmp_path, read_rrd, capsys):
+    from lbg_net.cli import main as cli
+    from lbg_net.messages import Health, Similarity, StylusImpedanceCommand, StylusState
+
+    mcap = tmp_path / "stylus.mcap"
+    log = McapLog(mcap, WriterOptions(), {})
+    path_pts = (0.0, 0.0, 0.0, 0.1, 0.0, 0.0, 0.2, 0.0, 0.0)
+    msgs = []
+    for i in range(10):  # 10 Hz: below every display rate, so nothing is decimated
+        t = 1.0 + 0.1 * i
+        msgs.append(
+            StylusState(
+                seq=i,
+                stamp_s=t,
+                position_m=(0.01 * i, 0.0, 0.0),
+                velocity_m_s=(0.1, 0.0, 0.0),
+                force_n=(0.0, 2.0, 0.0),
+                buttons=0,
+                fault=0,
+            )
+        )
+        msgs.append(
+            StylusImpedanceCommand(
+                seq=i,
+                stamp_s=t,
+                stiffness=300.0,
+                damping=4.0,
+                force_limit=3.0,
+                valid_until_s=t + 0.1,
+                path_m=path_pts,
+            )
+        )
+        msgs.append(
+            Similarity(
+                seq=i,
+                stamp_s=t,
+                models=("expert", "novice"),
+                scores=(-1.0 * i, float("-inf")),
+                stiffness=50.0 + i,
+                damping=1.0,
+            )
+        )
+        msgs.append(
+            Health(
+                seq=i,
+                stamp_s=t,
+                service="phantom",
+                state="running" if i < 5 else "fault",
+                rate_hz=1000.0,
+                cycles=100 * i,
+                late_cycles=i,
+                max_late_s=0.002,
+                p99_late_s=0.0005,
+                rejected={"x:range": i},
+                detail="device unplugged" if i >= 5 else "",
+            )
+        )
+    keys = {
+        StylusState: "phantom/state",
+        StylusImpedanceCommand: "guidance/impedance/stylus",
+        Similarity: "inference/similarity",
+        Health: "phantom/health",
+    }
+    for k, msg in enumerate(msgs):
+        log.write(
+            f"lbg/rig1/{keys[type(msg)]}",
+            encode(msg),
+            10**9 * 100 + k * 25_000_000,
+            envelope(encode(msg)),
+        )
+    log.finish({})
+    rrd = tmp_path / "stylus.rrd"
+    assert cli(["view", str(mcap), "--save", str(rrd)]) == 0
+    assert "40 messages, 40 shown" in capsys.readouterr().out
+    data = read_rrd(rrd)
+    force = data["/stylus/force"]
+    assert force["Arrows3D:vectors"][0][0] == pytest.approx([0.0, 0.02, 0.0])  # 2 N x 0.01 m/N
+    assert force["Arrows3D:origins"][3][0] == pytest.approx([0.03, 0.0, 0.0])
+    np.testing.assert_allclose(
+        data["/stylus/reference"]["LineStrips3D:strips"][0][0],
+        [[0.0, 0.0, 0.0], [0.1, 0.0, 0.0], [0.2, 0.0, 0.0]],
+        rtol=1e-6,
+    )
+    assert len(data["/stylus/trail"]["LineStrips3D:strips"][-1][0]) == 10
+    assert [v[0] for v in data["/similarity/expert"]["Scalars:scalars"]] == [
+        -1.0 * i for i in range(10)
+    ]
+    assert "/similarity/novice" not in data  # -inf is not drawn
+    assert [v[0] for v in data["/gains/model/K"]["Scalars:scalars"]] == [
+        50.0 + i for i in range(10)
+    ]
+    assert [v[0] for v in data["/gains/stylus/K"]["Scalars:scalars"]] == [300.0] * 10
+    assert [v[0] for v in data["/health/phantom/rejected"]["Scalars:scalars"]] == [
+        float(i) for i in range(10)
+    ]
+    events = data["/events"]["TextLog:text"]
+    assert [e[0] for e in events] == [
+        "phantom: new -> running",
+        "phantom: running -> fault: device unplugged",
+    ]
