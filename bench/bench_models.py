@@ -73,11 +73,18 @@ def bench_similarity(rng) -> None:
         t0 = time.perf_counter()
         ref.score(window)
         theirs.append(time.perf_counter() - t0)
+    plain = []
+    for t in range(5, 800):
+        window = stream[t - 5 : t]
+        t0 = time.perf_counter()
+        model.score(window)
+        plain.append(time.perf_counter() - t0)
     check = StreamingScorer([model], window=5)
     got = [check.push(0, x)[0] for x in stream[:50]][-1]
     assert abs(got - ref.score(stream[45:50])) < 1e-8 * abs(got), "scorer disagrees with hmmlearn"
     print(f"ours   StreamingScorer.push (1 model)   {stats(ours)}")
     print(f"hmmlearn GMMHMM.score(window)            {stats(theirs)}")
+    print(f"ours   GMMHMM.score(window) (no streaming) {stats(plain)}")
     print(f"ratio (median hmmlearn / ours)           {np.median(theirs) / np.median(ours):9.1f} x   (target >= 300 x)")
     for n_models in (4, 8):
         models = [random_bakis(np.random.default_rng(s)) for s in range(n_models)]
@@ -133,7 +140,15 @@ def bench_baum_welch(rng, n_iter: int = 10) -> None:
         ref.fit(X, lengths)
         t_ref = time.perf_counter() - t0
     print(f"ours      {t_ours:8.2f} s  ({t_ours / n_iter * 1e3:7.1f} ms/iter)  final log L {ours.score(X, lengths):.6g}")
-    print(f"hmmlearn  {t_ref:8.2f} s  ({t_ref / n_iter * 1e3:7.1f} ms/iter)  final log L {ref.score(X, lengths):.6g}")
+    try:
+        ref_final = f"final log L {ref.score(X, lengths):.6g}"
+    except ValueError as exc:  # hmmlearn floors covariances only at init; they can collapse in EM
+        ref_final = f"score failed after fit: {exc}"
+    ref_hist = getattr(ref.monitor_, "history", [])
+    print(f"hmmlearn  {t_ref:8.2f} s  ({t_ref / n_iter * 1e3:7.1f} ms/iter)  {ref_final}")
+    print(f"          last EM log L: ours {ours.history_[-1]:.6g}, hmmlearn {ref_hist[-1] if ref_hist else float('nan'):.6g}; "
+          f"ours min covariance eigenvalue {np.linalg.eigvalsh(ours.covars_).min():.3g}, "
+          f"hmmlearn {np.linalg.eigvalsh(ref.covars_).min():.3g}")
     print(f"ratio (hmmlearn / ours)  {t_ref / t_ours:6.1f} x   (target >= 1 x)")
 
 

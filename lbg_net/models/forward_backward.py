@@ -79,10 +79,31 @@ def backward_scaled(transmat: np.ndarray, emis: np.ndarray, log_c: np.ndarray) -
 
 
 def log_likelihoods(startprob, transmat, log_b: np.ndarray) -> np.ndarray:
-    """log P(O_n | λ) per padded sequence. log_b (N, T, K) (padding = 0)."""
+    """log P(O_n | λ) per padded sequence. log_b (N, T, K) (padding = 0).
+
+    Sequences whose scaled pass underflows (an observation whose every
+    reachable state has a density below ~1e-308 relative to the best state)
+    are redone exactly in log space.
+    """
     emis, shift = scaled_emissions(log_b)
     _, log_c = forward_scaled(startprob, transmat, emis)
-    return log_c.sum(axis=1) + shift.sum(axis=1)
+    out = log_c.sum(axis=1) + shift.sum(axis=1)
+    bad = ~np.isfinite(out) | (log_c.min(axis=1) < -600.0)
+    if np.any(bad):
+        with np.errstate(divide="ignore"):
+            log_start, log_trans = np.log(startprob), np.log(transmat)
+        out[bad] = [forward_log(log_start, log_trans, seq) for seq in log_b[bad]]
+    return out
+
+
+def forward_log(log_startprob: np.ndarray, log_transmat: np.ndarray, log_b: np.ndarray) -> float:
+    """log P(O | λ) of one sequence by the log-space forward recursion (slow, exact). log_b (T, K)."""
+    from lbg_net.models.gaussian import logsumexp
+
+    la = log_startprob + log_b[0]
+    for t in range(1, len(log_b)):
+        la = logsumexp(la[:, None] + log_transmat, axis=0) + log_b[t]
+    return float(logsumexp(la, axis=0))
 
 
 def viterbi(log_startprob: np.ndarray, log_transmat: np.ndarray, log_b: np.ndarray) -> tuple[float, np.ndarray]:

@@ -228,7 +228,10 @@ class GMMHMM:
         alpha, log_c = fb.forward_scaled(self.startprob_, self.transmat_, emis)
         log_likelihood = float(log_c.sum() + shift.sum())
         if not np.isfinite(log_likelihood):
-            raise FloatingPointError("an observation sequence has zero probability under the current model")
+            raise FloatingPointError(
+                "a training sequence underflows under the current parameters (an extreme outlier, "
+                "or a Bakis model that cannot reach the states explaining it); check the data or raise min_covar"
+            )
         beta = fb.backward_scaled(self.transmat_, emis, log_c)
         gamma_padded = alpha * beta
         gamma = gamma_padded[batch.mask]

@@ -134,3 +134,14 @@ def test_bic_picks_the_generating_number_of_states():
     result = select_n_states(seqs, n_states=[1, 2, 3, 5, 7], template=template)
     assert [row[0] for row in result.table] == [1, 2, 3, 5, 7]
     assert result.best.n_components == 3
+
+
+def test_score_of_an_extreme_outlier_is_finite_and_exact():
+    """Bakis: the outlier sits near the last state, unreachable at t=0, so every reachable density underflows."""
+    model = _bakis_truth()
+    X = np.array([[0.0, 0.0], [-8.0, 5.0], [0.1, 0.0]])
+    X[0] = [-300.0, 200.0]
+    ours = model.score(X)
+    ref = to_hmmlearn(model).score(X)  # hmmlearn works in log space throughout
+    assert np.isfinite(ours)
+    assert ours == pytest.approx(ref, rel=1e-10)
