@@ -216,7 +216,7 @@ class StreamingScorer:
                 with np.errstate(divide="ignore"):
                     log_u = np.log(prior) + self._log_densities(x[None])[0]
                 st.filtered = np.exp(log_u - logsumexp(log_u, axis=1)[:, None])
-        length = n if t + 1 >= n else t + 1
+        length = min(n, t + 1)
         start = (t + 1 - n) % n if t + 1 >= n else 0
         total = st.rows[:, start] @ self._ones
         if np.minimum.reduce(total) > _UNDERFLOW:
