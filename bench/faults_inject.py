@@ -79,7 +79,8 @@ def run(args) -> int:
             for x in slow:
                 print(f"  {kind} over the deadline: {x.fade_s * 1e3:.1f} ms after valid_until, "
                       f"{(x.fade_from_expiry_s or 0) * 1e3:.1f} ms after the renderer's expiry (arrival + validity), "
-                      f"longest servo-loop gap {(x.servo_gap_s or 0) * 1e3:.1f} ms")
+                      f"longest servo-loop gap {(x.servo_gap_s or 0) * 1e3:.1f} ms, last command seen "
+                      f"{(x.last_command_age_s or 0) * 1e3:.1f} ms before the injection")
             exp = [x.fade_from_expiry_s for x in injs if x.fade_from_expiry_s is not None]
             if exp:
                 print(f"  {kind}: fade from the renderer's expiry: median {statistics.median(exp) * 1e3:.1f} ms, "

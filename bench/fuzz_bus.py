@@ -37,10 +37,10 @@ def main() -> int:
     total = sum(k.sent_bad for k in report.keys)
     print(f"\nbus fuzzing: {args.n} bad payloads per service, {total} in all, {wall:.0f} s "
           f"({total / wall:.0f} payloads/s; making one bad payload costs {gen_us:.0f} us)")
-    print(f"{'key':<32}{'service':<10}{'sent bad':>10}{'extreme':>9}{'counted':>10}  kinds")
+    print(f"{'key':<36}{'service':<10}{'sent bad':>10}{'extreme':>9}{'counted':>10}  kinds")
     for k in report.keys:
         kinds = ", ".join(f"{kind} {n}" for kind, n in sorted(k.by_kind.items()))
-        print(f"{k.key:<32}{k.service:<10}{k.sent_bad:>10}{k.sent_extreme:>9}{k.counted:>10}  {kinds}")
+        print(f"{k.key:<36}{k.service:<10}{k.sent_bad:>10}{k.sent_extreme:>9}{k.counted:>10}  {kinds}")
     print(f"alive: {report.alive}")
     print(f"states: {report.states}")
     print(f"outputs checked: {report.outputs_seen}; out of limits / NaN: {len(report.bad_outputs)}")

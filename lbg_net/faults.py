@@ -157,6 +157,7 @@ class Injection:
     fade_s: float | None = None            # last valid_until -> zero torque
     fade_from_expiry_s: float | None = None  # renderer expiry (arrival + validity) -> zero torque
     servo_gap_s: float | None = None       # longest gap between wheel states around the fade (loop stalls)
+    last_command_age_s: float | None = None  # injection - stamp of the last command the observer saw
     recovered_s: float | None = None       # resume/restart -> driving (and force) again
     notes: list[str] = field(default_factory=list)
 
@@ -289,6 +290,8 @@ class FaultRig:
             expiry = recv_t + (last.valid_until_s - last.stamp_s)
             t_zero = last.valid_until_s + inj.fade_s
             inj.fade_from_expiry_s = t_zero - expiry
+            # > one guidance period: the observer (not necessarily the wheel) missed the final command
+            inj.last_command_age_s = inj.t_inject - last.stamp_s
             stamps = [s.stamp_s for s in list(self.observer.wheel) if expiry - 0.01 <= s.stamp_s <= t_zero]
             inj.servo_gap_s = max((b - a for a, b in zip(stamps, stamps[1:])), default=None)
             # a force must never reappear without a new command

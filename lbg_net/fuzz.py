@@ -379,7 +379,8 @@ def run_setup_fuzz(directory, n_per_service: int, *, seed: int = 0, rate_hz: flo
             for t in targets:
                 fz.wait_health(t.service)
             for i, t in enumerate(targets):
-                n = n_per_service // len(per_service[t.service])
+                keys = per_service[t.service]
+                n = n_per_service // len(keys) + (1 if keys.index(t) < n_per_service % len(keys) else 0)
                 key = t.topic.key(opts.rig)
                 before = fz.rejected(t.service, key)
                 t0 = time.monotonic()
