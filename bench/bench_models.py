@@ -32,7 +32,9 @@ def stats(samples_s: list[float]) -> str:
 def random_bakis(rng, n_states=25, n_mix=2, n_dims=8, max_jump=2) -> GMMHMM:
     model = GMMHMM(n_states, n_mix, topology="bakis", max_jump=max_jump)
     model.startprob_ = np.eye(n_states)[0]
-    trans = rng.dirichlet(np.ones(n_states), size=n_states) * transition_mask(n_states, "bakis", max_jump)
+    trans = rng.dirichlet(np.ones(n_states), size=n_states) * transition_mask(
+        n_states, "bakis", max_jump
+    )
     trans[np.arange(n_states), np.arange(n_states)] += 3.0  # realistic dwell times
     model.transmat_ = trans / trans.sum(axis=1, keepdims=True)
     model.weights_ = rng.dirichlet(np.ones(n_mix) * 3, size=n_states)
@@ -45,9 +47,20 @@ def random_bakis(rng, n_states=25, n_mix=2, n_dims=8, max_jump=2) -> GMMHMM:
 def to_hmmlearn(model: GMMHMM, startprob=None):
     from hmmlearn.hmm import GMMHMM as Ref
 
-    ref = Ref(model.n_components, model.weights_.shape[1], covariance_type="full", init_params="", params="")
+    ref = Ref(
+        model.n_components,
+        model.weights_.shape[1],
+        covariance_type="full",
+        init_params="",
+        params="",
+    )
     ref.startprob_ = model.startprob_ if startprob is None else startprob
-    ref.transmat_, ref.weights_, ref.means_, ref.covars_ = model.transmat_, model.weights_, model.means_, model.covars_
+    ref.transmat_, ref.weights_, ref.means_, ref.covars_ = (
+        model.transmat_,
+        model.weights_,
+        model.means_,
+        model.covars_,
+    )
     ref.n_features = model.n_features
     return ref
 
@@ -85,7 +98,9 @@ def bench_similarity(rng) -> None:
     print(f"ours   StreamingScorer.push (1 model)   {stats(ours)}")
     print(f"hmmlearn GMMHMM.score(window)            {stats(theirs)}")
     print(f"ours   GMMHMM.score(window) (no streaming) {stats(plain)}")
-    print(f"ratio (median hmmlearn / ours)           {np.median(theirs) / np.median(ours):9.1f} x   (target >= 300 x)")
+    print(
+        f"ratio (median hmmlearn / ours)           {np.median(theirs) / np.median(ours):9.1f} x   (target >= 300 x)"
+    )
     for n_models in (4, 8):
         models = [random_bakis(np.random.default_rng(s)) for s in range(n_models)]
         multi = StreamingScorer(models, window=5)
@@ -95,7 +110,9 @@ def bench_similarity(rng) -> None:
             multi.push("rig", x)
             times.append(time.perf_counter() - t0)
         per = np.median(times) / n_models * 1e6
-        print(f"ours   {n_models} models per push                {stats(times)}   = {per:.2f} µs per model")
+        print(
+            f"ours   {n_models} models per push                {stats(times)}   = {per:.2f} µs per model"
+        )
 
 
 def bench_gmr(rng) -> None:
@@ -113,42 +130,58 @@ def bench_gmr(rng) -> None:
                 t0 = time.perf_counter()
                 gmr.step("rig", theta, theta_dot)
                 times.append(time.perf_counter() - t0)
-            print(f"HMMGMR.step weights={weights:5s}              {stats(times)}   (target < 20 µs)")
+            print(
+                f"HMMGMR.step weights={weights:5s}              {stats(times)}   (target < 20 µs)"
+            )
 
 
 def bench_baum_welch(rng, n_iter: int = 10) -> None:
     from hmmlearn.hmm import GMMHMM as Ref
 
-    print(f"\n== Baum-Welch: 30 sequences x 500 samples, 25 states x 2 components, 8-D, {n_iter} iterations ==")
+    print(
+        f"\n== Baum-Welch: 30 sequences x 500 samples, 25 states x 2 components, 8-D, {n_iter} iterations =="
+    )
     truth = random_bakis(rng)
     seqs = [truth.sample(500, random_state=100 + i)[0] for i in range(30)]
     X, lengths = np.concatenate(seqs), [500] * 30
     init = GMMHMM(25, 2, topology="bakis", max_jump=2, n_iter=0, random_state=0).fit(X, lengths)
-    ours = GMMHMM(25, 2, topology="bakis", max_jump=2, n_iter=n_iter, tol=-np.inf, init="none", min_covar=1e-3)
+    ours = GMMHMM(
+        25, 2, topology="bakis", max_jump=2, n_iter=n_iter, tol=-np.inf, init="none", min_covar=1e-3
+    )
     for name in ("startprob_", "transmat_", "weights_", "means_", "covars_"):
         setattr(ours, name, getattr(init, name).copy())
     t0 = time.perf_counter()
     ours.fit(X, lengths)
     t_ours = time.perf_counter() - t0
-    ref = Ref(25, 2, covariance_type="full", n_iter=n_iter, tol=-np.inf, init_params="", params="stmcw")
+    ref = Ref(
+        25, 2, covariance_type="full", n_iter=n_iter, tol=-np.inf, init_params="", params="stmcw"
+    )
     ref.startprob_, ref.transmat_ = init.startprob_.copy(), init.transmat_.copy()
-    ref.weights_, ref.means_, ref.covars_ = init.weights_.copy(), init.means_.copy(), init.covars_.copy()
+    ref.weights_, ref.means_, ref.covars_ = (
+        init.weights_.copy(),
+        init.means_.copy(),
+        init.covars_.copy(),
+    )
     ref.n_features = 8
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         t0 = time.perf_counter()
         ref.fit(X, lengths)
         t_ref = time.perf_counter() - t0
-    print(f"ours      {t_ours:8.2f} s  ({t_ours / n_iter * 1e3:7.1f} ms/iter)  final log L {ours.score(X, lengths):.6g}")
+    print(
+        f"ours      {t_ours:8.2f} s  ({t_ours / n_iter * 1e3:7.1f} ms/iter)  final log L {ours.score(X, lengths):.6g}"
+    )
     try:
         ref_final = f"final log L {ref.score(X, lengths):.6g}"
     except ValueError as exc:  # hmmlearn floors covariances only at init; they can collapse in EM
         ref_final = f"score failed after fit: {exc}"
     ref_hist = getattr(ref.monitor_, "history", [])
     print(f"hmmlearn  {t_ref:8.2f} s  ({t_ref / n_iter * 1e3:7.1f} ms/iter)  {ref_final}")
-    print(f"          last EM log L: ours {ours.history_[-1]:.6g}, hmmlearn {ref_hist[-1] if ref_hist else float('nan'):.6g}; "
-          f"ours min covariance eigenvalue {np.linalg.eigvalsh(ours.covars_).min():.3g}, "
-          f"hmmlearn {np.linalg.eigvalsh(ref.covars_).min():.3g}")
+    print(
+        f"          last EM log L: ours {ours.history_[-1]:.6g}, hmmlearn {ref_hist[-1] if ref_hist else float('nan'):.6g}; "
+        f"ours min covariance eigenvalue {np.linalg.eigvalsh(ours.covars_).min():.3g}, "
+        f"hmmlearn {np.linalg.eigvalsh(ref.covars_).min():.3g}"
+    )
     print(f"ratio (hmmlearn / ours)  {t_ref / t_ours:6.1f} x   (target >= 1 x)")
 
 
@@ -165,12 +198,16 @@ def bench_hcrf() -> None:
     test, test_labels = gestures(5, seed=2)
     twins, tlabels = windows(test, test_labels, 5, 5, seed=3)
     acc = np.mean(model.predict(twins) == np.array(tlabels))
-    print(f"fit {elapsed:6.2f} s, {model.n_iter_} L-BFGS iterations, converged={model.converged_}, "
-          f"held-out window accuracy {100 * acc:.1f} %   (target < 60 s)")
+    print(
+        f"fit {elapsed:6.2f} s, {model.n_iter_} L-BFGS iterations, converged={model.converged_}, "
+        f"held-out window accuracy {100 * acc:.1f} %   (target < 60 s)"
+    )
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("--only", nargs="*", choices=["similarity", "gmr", "baum-welch", "hcrf"])
     args = parser.parse_args()
     chosen = set(args.only or ["similarity", "gmr", "baum-welch", "hcrf"])

@@ -14,8 +14,15 @@ def register(subparsers) -> None:
         "matrix. Single HMMs: log-likelihood per sequence and label; HMM-GMR: also reproduction RMSE.",
     )
     parser.add_argument("model", help="model file (.npz) written by lbg-net train")
-    parser.add_argument("data", nargs="+", help="CSV/NPZ sequence files (features are matched by name)")
-    parser.add_argument("--window", type=int, default=None, help="classify every window of this many samples instead of whole sequences")
+    parser.add_argument(
+        "data", nargs="+", help="CSV/NPZ sequence files (features are matched by name)"
+    )
+    parser.add_argument(
+        "--window",
+        type=int,
+        default=None,
+        help="classify every window of this many samples instead of whole sequences",
+    )
     parser.set_defaults(func=run)
 
 
@@ -45,16 +52,24 @@ def _eval(model_path: str, data_paths: list[str], window: int | None) -> int:
         seqs, labels = _windows(seqs, labels, window, 1)
     print(f"{loaded.kind} from {model_path}: {len(seqs)} {'windows' if window else 'sequences'}")
     if loaded.kind in ("hmm_classifier", "hcrf"):
-        report = evaluate(labels, loaded.model.predict(seqs), labels=sorted(set(labels) | set(map(str, loaded.model.classes_))))
+        report = evaluate(
+            labels,
+            loaded.model.predict(seqs),
+            labels=sorted(set(labels) | set(map(str, loaded.model.classes_))),
+        )
         print(report.format())
         return 0
     hmm = loaded.model.model if loaded.kind == "hmm_gmr" else loaded.model
     per_seq = hmm.score_sequences(seqs)
     per_sample = per_seq / np.array([len(s) for s in seqs])
-    print(f"log-likelihood per sample: mean {per_sample.mean():.4g}, min {per_sample.min():.4g}, max {per_sample.max():.4g}")
+    print(
+        f"log-likelihood per sample: mean {per_sample.mean():.4g}, min {per_sample.min():.4g}, max {per_sample.max():.4g}"
+    )
     for label in sorted(set(labels)):
         mask = np.array(labels) == label
-        print(f"  {label or '(no label)'}: {mask.sum()} sequences, mean {per_sample[mask].mean():.4g} per sample")
+        print(
+            f"  {label or '(no label)'}: {mask.sum()} sequences, mean {per_sample[mask].mean():.4g} per sample"
+        )
     if loaded.kind == "hmm_gmr":
         gmr = loaded.model
         errs_pos, errs_vel = [], []

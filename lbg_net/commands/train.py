@@ -12,7 +12,9 @@ def register(subparsers) -> None:
         help="train a skill model (HMM, HMM classifier, HMM-GMR, HCRF) from a YAML config",
         description="Train a skill model; see docs/models.md for the YAML keys and data formats.",
     )
-    parser.add_argument("config", help="training YAML (model kind, features, states or BIC range, data, output)")
+    parser.add_argument(
+        "config", help="training YAML (model kind, features, states or BIC range, data, output)"
+    )
     parser.add_argument("-q", "--quiet", action="store_true", help="no per-iteration progress")
     parser.set_defaults(func=run)
 
@@ -41,13 +43,27 @@ def _train(config_path: str, quiet: bool) -> int:
         if not keep:
             from lbg_net.errors import ConfigError
 
-            raise ConfigError(f"no sequences labelled {cfg.label!r} in the data", file=str(cfg.path), key="label")
-        data = data_io.SequenceSet([data.sequences[i] for i in keep], [cfg.label] * len(keep), data.feature_names, data.units, [data.ids[i] for i in keep], data.source)
+            raise ConfigError(
+                f"no sequences labelled {cfg.label!r} in the data", file=str(cfg.path), key="label"
+            )
+        data = data_io.SequenceSet(
+            [data.sequences[i] for i in keep],
+            [cfg.label] * len(keep),
+            data.feature_names,
+            data.units,
+            [data.ids[i] for i in keep],
+            data.source,
+        )
     units = list(cfg.units) if cfg.units is not None else data.units
-    print(f"{cfg.model}: {len(data)} sequences, {sum(map(len, data.sequences))} samples, features {', '.join(cfg.features)}")
+    print(
+        f"{cfg.model}: {len(data)} sequences, {sum(map(len, data.sequences))} samples, features {', '.join(cfg.features)}"
+    )
     started = time.perf_counter()
     model = _fit(cfg, data, quiet)
-    summary = data.summary() | {"config": str(cfg.path), "fit_seconds": round(time.perf_counter() - started, 3)}
+    summary = data.summary() | {
+        "config": str(cfg.path),
+        "fit_seconds": round(time.perf_counter() - started, 3),
+    }
     save_model(cfg.output, model, list(cfg.features), units, training=summary)
     print(f"wrote {cfg.output} ({summary['fit_seconds']} s)")
     return 0
@@ -68,8 +84,17 @@ def _hmm_template(cfg, callback):
 
     h = cfg.hmm
     n_mix = 1 if cfg.model == "hmm_gmr" else h.n_mix
-    return GMMHMM(h.n_states, n_mix, topology=h.topology, max_jump=h.max_jump, n_iter=h.n_iter, tol=h.tol,
-                  min_covar=h.min_covar, random_state=h.random_state, callback=callback)
+    return GMMHMM(
+        h.n_states,
+        n_mix,
+        topology=h.topology,
+        max_jump=h.max_jump,
+        n_iter=h.n_iter,
+        tol=h.tol,
+        min_covar=h.min_covar,
+        random_state=h.random_state,
+        callback=callback,
+    )
 
 
 def _fit_hmm(cfg, sequences, quiet, prefix=""):
@@ -83,7 +108,9 @@ def _fit_hmm(cfg, sequences, quiet, prefix=""):
     def candidate(k, bic):
         print(f"  {prefix}K = {k:3d}  BIC = {bic:.6g}", flush=True)
 
-    result = select_n_states(sequences, n_states=range(lo, hi + 1), template=template, on_candidate=candidate)
+    result = select_n_states(
+        sequences, n_states=range(lo, hi + 1), template=template, on_candidate=candidate
+    )
     print(f"  {prefix}BIC chose K = {result.best.n_components}")
     return result.best
 
@@ -96,7 +123,12 @@ def _fit(cfg, data, quiet):
 
         hmm = _fit_hmm(cfg, data.sequences, quiet)
         index = list(cfg.features).index
-        return HMMGMR(hmm, [index(n) for n in cfg.gmr.theta], [index(n) for n in cfg.gmr.theta_dot], weights=cfg.gmr.weights)
+        return HMMGMR(
+            hmm,
+            [index(n) for n in cfg.gmr.theta],
+            [index(n) for n in cfg.gmr.theta_dot],
+            weights=cfg.gmr.weights,
+        )
     if cfg.model == "hmm_classifier":
         import numpy as np
 
@@ -117,8 +149,14 @@ def _fit(cfg, data, quiet):
     if h.window is not None:
         seqs, labels = _windows(seqs, labels, h.window, h.window_step)
         print(f" {len(seqs)} windows of {h.window} samples")
-    model = HCRF(n_hidden=h.n_hidden, sigma2=h.sigma2, max_iter=h.max_iter, tol=h.tol, random_state=h.random_state,
-                 callback=_progress("", quiet))
+    model = HCRF(
+        n_hidden=h.n_hidden,
+        sigma2=h.sigma2,
+        max_iter=h.max_iter,
+        tol=h.tol,
+        random_state=h.random_state,
+        callback=_progress("", quiet),
+    )
     return model.fit(seqs, labels)
 
 

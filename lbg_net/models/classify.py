@@ -83,7 +83,9 @@ def segment_score(model, X: np.ndarray, label: str | None = None) -> float:
     the best class when ``label`` is None; log P(O | λ) for a single HMM."""
     if isinstance(model, GMMHMM):
         return model.score(X)
-    scores = model.predict_log_proba([X])[0] if isinstance(model, HCRF) else model.score_matrix([X])[0]
+    scores = (
+        model.predict_log_proba([X])[0] if isinstance(model, HCRF) else model.score_matrix([X])[0]
+    )
     if label is None:
         return float(scores.max())
     idx = np.flatnonzero(model.classes_.astype(str) == str(label))
@@ -101,15 +103,26 @@ class SkillDiscriminator:
         self.levels = list(models)
         self.models = dict(models)
 
-    def scores(self, segments: Sequence[np.ndarray], labels: Sequence[str] | None = None) -> np.ndarray:
+    def scores(
+        self, segments: Sequence[np.ndarray], labels: Sequence[str] | None = None
+    ) -> np.ndarray:
         """(n_segments, n_levels) segment scores under each level's model."""
         labels = [None] * len(segments) if labels is None else list(labels)
-        return np.array([[segment_score(self.models[lv], X, lab) for lv in self.levels] for X, lab in zip(segments, labels)])
+        return np.array(
+            [
+                [segment_score(self.models[lv], X, lab) for lv in self.levels]
+                for X, lab in zip(segments, labels)
+            ]
+        )
 
-    def predict(self, segments: Sequence[np.ndarray], labels: Sequence[str] | None = None) -> np.ndarray:
+    def predict(
+        self, segments: Sequence[np.ndarray], labels: Sequence[str] | None = None
+    ) -> np.ndarray:
         """Skill level of every segment."""
         return np.array(self.levels)[np.argmax(self.scores(segments, labels), axis=1)]
 
-    def predict_trial(self, segments: Sequence[np.ndarray], labels: Sequence[str] | None = None) -> str:
+    def predict_trial(
+        self, segments: Sequence[np.ndarray], labels: Sequence[str] | None = None
+    ) -> str:
         """Skill level of a whole trial: the level with the largest summed segment score."""
         return self.levels[int(np.argmax(self.scores(segments, labels).sum(axis=0)))]

@@ -51,19 +51,28 @@ class ClassificationReport:
         for label, support, rate, acc in zip(
             self.labels, self.confusion.sum(axis=1), self.recognition_rate, self.binary_accuracy
         ):
-            lines.append(label.ljust(width) + f"{support:6d}" + f"{100 * rate:9.1f}" + f"{100 * acc:9.1f}")
+            lines.append(
+                label.ljust(width) + f"{support:6d}" + f"{100 * rate:9.1f}" + f"{100 * acc:9.1f}"
+            )
         lines += ["", "confusion (rows: true, columns: predicted)"]
-        lines.append("".ljust(width) + "".join(label[: width - 1].rjust(width) for label in self.labels))
+        lines.append(
+            "".ljust(width) + "".join(label[: width - 1].rjust(width) for label in self.labels)
+        )
         for label, row in zip(self.labels, self.confusion):
             lines.append(label.ljust(width) + "".join(f"{v:{width}d}" for v in row))
         return "\n".join(lines)
 
 
-def evaluate(y_true: Sequence, y_pred: Sequence, labels: Sequence | None = None) -> ClassificationReport:
+def evaluate(
+    y_true: Sequence, y_pred: Sequence, labels: Sequence | None = None
+) -> ClassificationReport:
     y_true, y_pred = np.asarray(y_true).astype(str), np.asarray(y_pred).astype(str)
     if y_true.shape != y_pred.shape:
         raise ValueError(f"{len(y_true)} true labels but {len(y_pred)} predictions")
-    labels = [str(v) for v in (labels if labels is not None else np.unique(np.concatenate([y_true, y_pred])))]
+    labels = [
+        str(v)
+        for v in (labels if labels is not None else np.unique(np.concatenate([y_true, y_pred])))
+    ]
     index = {label: i for i, label in enumerate(labels)}
     confusion = np.zeros((len(labels), len(labels)), dtype=int)
     for t, p in zip(y_true, y_pred):
@@ -71,7 +80,9 @@ def evaluate(y_true: Sequence, y_pred: Sequence, labels: Sequence | None = None)
     return ClassificationReport(labels, confusion)
 
 
-def k_fold(y: Sequence, k: int, random_state: int | None = None) -> list[tuple[np.ndarray, np.ndarray]]:
+def k_fold(
+    y: Sequence, k: int, random_state: int | None = None
+) -> list[tuple[np.ndarray, np.ndarray]]:
     """Stratified k folds: (train indices, test indices) pairs; every sample is tested once."""
     y = np.asarray(y)
     if k < 2 or k > len(y):
@@ -81,7 +92,9 @@ def k_fold(y: Sequence, k: int, random_state: int | None = None) -> list[tuple[n
     offset = 0
     for label in np.unique(y):
         idx = rng.permutation(np.flatnonzero(y == label))
-        fold_of[idx] = (np.arange(len(idx)) + offset) % k  # continue round-robin so folds stay balanced
+        fold_of[idx] = (
+            np.arange(len(idx)) + offset
+        ) % k  # continue round-robin so folds stay balanced
         offset += len(idx)
     return [(np.flatnonzero(fold_of != f), np.flatnonzero(fold_of == f)) for f in range(k)]
 

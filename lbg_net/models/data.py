@@ -71,7 +71,10 @@ class SequenceSet:
         index = []
         for name in features:
             if name not in self.feature_names:
-                raise DataFileError(self.source, f"feature {name!r} not in the file (has: {', '.join(self.feature_names)})")
+                raise DataFileError(
+                    self.source,
+                    f"feature {name!r} not in the file (has: {', '.join(self.feature_names)})",
+                )
             index.append(self.feature_names.index(name))
         return SequenceSet(
             [s[:, index] for s in self.sequences],
@@ -102,7 +105,9 @@ def concat(sets: Sequence[SequenceSet]) -> SequenceSet:
     names = sets[0].feature_names
     for s in sets[1:]:
         if s.feature_names != names:
-            raise DataFileError(s.source, f"features {s.feature_names} differ from {sets[0].source}'s {names}")
+            raise DataFileError(
+                s.source, f"features {s.feature_names} differ from {sets[0].source}'s {names}"
+            )
     return SequenceSet(
         [x for s in sets for x in s.sequences],
         [lab for s in sets for lab in s.labels],
@@ -120,7 +125,11 @@ RESERVED_COLUMNS = ("sequence", "label", "time")
 def load_csv(path: Path) -> SequenceSet:
     try:
         with open(path, newline="") as fh:
-            rows = [row for row in csv.reader(line for line in fh if not line.lstrip().startswith("#")) if row]
+            rows = [
+                row
+                for row in csv.reader(line for line in fh if not line.lstrip().startswith("#"))
+                if row
+            ]
     except FileNotFoundError:
         raise DataFileError(path, "file not found") from None
     except (OSError, UnicodeDecodeError, csv.Error) as exc:
@@ -133,34 +142,51 @@ def load_csv(path: Path) -> SequenceSet:
     feature_cols = [i for i, h in enumerate(header) if h not in RESERVED_COLUMNS]
     if not feature_cols:
         raise DataFileError(path, "no feature columns", "header")
-    seq_col, label_col = header.index("sequence"), header.index("label") if "label" in header else None
+    seq_col, label_col = (
+        header.index("sequence"),
+        header.index("label") if "label" in header else None,
+    )
     ids, labels, blocks, seen = [], [], [], set()
     for line_no, row in enumerate(rows[1:], start=2):
         if len(row) != len(header):
-            raise DataFileError(path, f"{len(row)} fields, header has {len(header)}", f"line {line_no}")
+            raise DataFileError(
+                path, f"{len(row)} fields, header has {len(header)}", f"line {line_no}"
+            )
         sid = row[seq_col].strip()
         label = row[label_col].strip() if label_col is not None else ""
         if not ids or ids[-1] != sid:
             if sid in seen:
-                raise DataFileError(path, f"rows of sequence {sid!r} are not contiguous", f"line {line_no}")
+                raise DataFileError(
+                    path, f"rows of sequence {sid!r} are not contiguous", f"line {line_no}"
+                )
             seen.add(sid)
             ids.append(sid)
             labels.append(label)
             blocks.append([])
         elif labels[-1] != label:
-            raise DataFileError(path, f"label {label!r} differs from {labels[-1]!r} earlier in sequence {sid!r}", f"line {line_no}")
+            raise DataFileError(
+                path,
+                f"label {label!r} differs from {labels[-1]!r} earlier in sequence {sid!r}",
+                f"line {line_no}",
+            )
         try:
             values = [float(row[i]) for i in feature_cols]
         except ValueError:
             bad = next(header[i] for i in feature_cols if not _is_float(row[i]))
-            raise DataFileError(path, f"not a number: {row[header.index(bad)]!r}", f"line {line_no}, column {bad!r}") from None
+            raise DataFileError(
+                path, f"not a number: {row[header.index(bad)]!r}", f"line {line_no}, column {bad!r}"
+            ) from None
         if not all(np.isfinite(values)):
             raise DataFileError(path, "NaN or infinite value", f"line {line_no}")
         blocks[-1].append(values)
     if not blocks:
         raise DataFileError(path, "no data rows")
     return SequenceSet(
-        [np.array(b, dtype=float) for b in blocks], labels, [header[i] for i in feature_cols], ids=ids, source=str(path)
+        [np.array(b, dtype=float) for b in blocks],
+        labels,
+        [header[i] for i in feature_cols],
+        ids=ids,
+        source=str(path),
     )
 
 
@@ -180,7 +206,11 @@ def save_csv(path: str | os.PathLike, data: SequenceSet, rate_hz: float | None =
         writer.writerow(["sequence", "label"] + (["time"] if rate_hz else []) + data.feature_names)
         for sid, label, seq in zip(data.ids, data.labels, data.sequences):
             for t, row in enumerate(seq):
-                writer.writerow([sid, label] + ([f"{t / rate_hz:.6f}"] if rate_hz else []) + [repr(float(v)) for v in row])
+                writer.writerow(
+                    [sid, label]
+                    + ([f"{t / rate_hz:.6f}"] if rate_hz else [])
+                    + [repr(float(v)) for v in row]
+                )
     return path
 
 
@@ -193,6 +223,7 @@ def load_npz(path: Path) -> SequenceSet:
     except (OSError, ValueError) as exc:
         raise DataFileError(path, f"not a readable npz file ({exc})") from None
     with npz:
+
         def get(name, required=True):
             if name not in npz.files:
                 if required:
@@ -209,7 +240,12 @@ def load_npz(path: Path) -> SequenceSet:
         raise DataFileError(path, f"must be a 2-D numeric array, got {X.dtype} {X.shape}", "X")
     if not np.all(np.isfinite(X)):
         raise DataFileError(path, "contains NaN or infinite values", "X")
-    if lengths.ndim != 1 or lengths.dtype.kind not in "iu" or np.any(lengths <= 0) or lengths.sum() != len(X):
+    if (
+        lengths.ndim != 1
+        or lengths.dtype.kind not in "iu"
+        or np.any(lengths <= 0)
+        or lengths.sum() != len(X)
+    ):
         raise DataFileError(path, f"must be positive integers summing to {len(X)}", "lengths")
     if names.shape != (X.shape[1],):
         raise DataFileError(path, f"must have {X.shape[1]} entries", "feature_names")
@@ -257,6 +293,8 @@ def load_sequences(path: str | os.PathLike, features: Sequence[str] | None = Non
     path = Path(path)
     loader = LOADERS.get(path.suffix.lower())
     if loader is None:
-        raise DataFileError(path, f"unknown data format {path.suffix!r} (known: {', '.join(sorted(LOADERS))})")
+        raise DataFileError(
+            path, f"unknown data format {path.suffix!r} (known: {', '.join(sorted(LOADERS))})"
+        )
     data = loader(path)
     return data.select(features) if features is not None else data

@@ -46,7 +46,9 @@ def scaled_emissions(log_b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.exp(log_b - shift[..., None]), shift
 
 
-def forward_scaled(startprob: np.ndarray, transmat: np.ndarray, emis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def forward_scaled(
+    startprob: np.ndarray, transmat: np.ndarray, emis: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """Normalised forward variables and log scales.
 
     emis: (N, T, K) scaled emissions. Returns alpha_hat (N, T, K) (each row
@@ -106,7 +108,9 @@ def forward_log(log_startprob: np.ndarray, log_transmat: np.ndarray, log_b: np.n
     return float(logsumexp(la, axis=0))
 
 
-def viterbi(log_startprob: np.ndarray, log_transmat: np.ndarray, log_b: np.ndarray) -> tuple[float, np.ndarray]:
+def viterbi(
+    log_startprob: np.ndarray, log_transmat: np.ndarray, log_b: np.ndarray
+) -> tuple[float, np.ndarray]:
     """Most likely state path of one sequence. log_b (T, K). Returns (log prob, path (T,))."""
     n_steps, n_states = log_b.shape
     delta = log_startprob + log_b[0]

@@ -67,11 +67,15 @@ class StackedGaussians:
     n_dims: int
 
     @classmethod
-    def build(cls, means: np.ndarray, covars: np.ndarray, log_weights: np.ndarray) -> StackedGaussians:
+    def build(
+        cls, means: np.ndarray, covars: np.ndarray, log_weights: np.ndarray
+    ) -> StackedGaussians:
         """means (G, D), covars (G, D, D), log_weights (G,)."""
         n_comp, n_dims = means.shape
         prec_chol, log_det = precision_cholesky(covars)
-        proj = np.ascontiguousarray(np.transpose(prec_chol, (1, 0, 2)).reshape(n_dims, n_comp * n_dims))
+        proj = np.ascontiguousarray(
+            np.transpose(prec_chol, (1, 0, 2)).reshape(n_dims, n_comp * n_dims)
+        )
         offset = np.einsum("gd,gde->ge", means, prec_chol).reshape(-1)
         log_const = log_weights - 0.5 * (n_dims * LOG_2PI + log_det)
         return cls(proj, offset, log_const, n_dims)

@@ -89,7 +89,9 @@ class HCRF:
     def n_features(self) -> int:
         return int(self.feature_mean_.shape[0])
 
-    def _batches(self, sequences: Sequence[np.ndarray], labels: np.ndarray | None) -> tuple[list[_Batch], list[np.ndarray]]:
+    def _batches(
+        self, sequences: Sequence[np.ndarray], labels: np.ndarray | None
+    ) -> tuple[list[_Batch], list[np.ndarray]]:
         """Group sequences by length. Returns batches and each batch's original indices."""
         lengths = np.array([len(s) for s in sequences])
         if np.any(lengths == 0):
@@ -118,7 +120,9 @@ class HCRF:
         return out
 
     def _pack(self) -> np.ndarray:
-        return np.concatenate([self.obs_weights_.ravel(), self.label_weights_.ravel(), self.trans_weights_.ravel()])
+        return np.concatenate(
+            [self.obs_weights_.ravel(), self.label_weights_.ravel(), self.trans_weights_.ravel()]
+        )
 
     # ------------------------------------------------------- inference core
     def _log_partition(self, batch: _Batch, W, lam, tau, need_grad: bool):
@@ -152,7 +156,11 @@ class HCRF:
                 s = a.sum(axis=2)
                 scale[:, :, t] = s
                 alpha[:, :, t] = a / s[:, :, None]
-            log_z = np.log(scale).sum(axis=2) + u_shift[..., 0].sum(axis=2) + (T - 1) * tau_shift[:, None]  # (Y, N)
+            log_z = (
+                np.log(scale).sum(axis=2)
+                + u_shift[..., 0].sum(axis=2)
+                + (T - 1) * tau_shift[:, None]
+            )  # (Y, N)
         if not np.all(np.isfinite(log_z)) or scale.min() < 1e-250:
             return self._log_partition_log_space(u, tau, need_grad)
         if not need_grad:
@@ -185,13 +193,19 @@ class HCRF:
             return log_z.T, None, None
         lb = np.zeros_like(u)
         for t in range(T - 2, -1, -1):
-            lb[:, :, t] = logsumexp(tau[:, None] + (u[:, :, t + 1] + lb[:, :, t + 1])[:, :, None, :], axis=3)
+            lb[:, :, t] = logsumexp(
+                tau[:, None] + (u[:, :, t + 1] + lb[:, :, t + 1])[:, :, None, :], axis=3
+            )
         node_marg = np.exp(la + lb - log_z[:, :, None, None])
 
         def edge_expectation(wy: np.ndarray) -> np.ndarray:
             out = np.zeros((Y, H, H))
             for t in range(T - 1):
-                log_xi = la[:, :, t, :, None] + tau[:, None] + (u[:, :, t + 1] + lb[:, :, t + 1])[:, :, None, :]
+                log_xi = (
+                    la[:, :, t, :, None]
+                    + tau[:, None]
+                    + (u[:, :, t + 1] + lb[:, :, t + 1])[:, :, None, :]
+                )
                 out += np.einsum("yn,ynhk->yhk", wy, np.exp(log_xi - log_z[:, :, None, None]))
             return out
 
@@ -203,7 +217,9 @@ class HCRF:
         gW, glam, gtau = np.zeros_like(W), np.zeros_like(lam), np.zeros_like(tau)
         total = 0.0
         for batch in batches:
-            log_z, node_marg, edge_expectation = self._log_partition(batch, W, lam, tau, need_grad=True)
+            log_z, node_marg, edge_expectation = self._log_partition(
+                batch, W, lam, tau, need_grad=True
+            )
             log_norm = logsumexp(log_z, axis=1)
             n = np.arange(len(batch.labels))
             total += float(np.sum(log_z[n, batch.labels] - log_norm))
@@ -238,7 +254,9 @@ class HCRF:
         theta0 = rng.normal(scale=self.init_scale, size=size)
         self.history_: list[float] = []
 
-        def on_iteration(intermediate_result):  # this parameter name makes scipy pass .fun (no recompute)
+        def on_iteration(
+            intermediate_result,
+        ):  # this parameter name makes scipy pass .fun (no recompute)
             value = -float(intermediate_result.fun)
             self.history_.append(value)
             if self.callback is not None:
@@ -253,7 +271,9 @@ class HCRF:
             callback=on_iteration,
             options={"maxiter": self.max_iter, "ftol": self.tol, "gtol": 1e-6, "maxcor": 20},
         )
-        self.obs_weights_, self.label_weights_, self.trans_weights_ = (p.copy() for p in self._unpack(result.x))
+        self.obs_weights_, self.label_weights_, self.trans_weights_ = (
+            p.copy() for p in self._unpack(result.x)
+        )
         self.n_iter_ = int(result.nit)
         self.converged_ = bool(result.success)
         self.objective_ = -float(result.fun)
@@ -265,7 +285,9 @@ class HCRF:
         batches, index = self._batches(list(sequences), None)
         out = np.empty((len(sequences), len(self.classes_)))
         for batch, idx in zip(batches, index):
-            log_z, _, _ = self._log_partition(batch, self.obs_weights_, self.label_weights_, self.trans_weights_, need_grad=False)
+            log_z, _, _ = self._log_partition(
+                batch, self.obs_weights_, self.label_weights_, self.trans_weights_, need_grad=False
+            )
             out[idx] = log_z - logsumexp(log_z, axis=1)[:, None]
         return out
 

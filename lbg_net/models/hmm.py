@@ -124,10 +124,14 @@ class GMMHMM:
         K, M, D = self.means_.shape
         with np.errstate(divide="ignore"):
             log_w = np.log(self.weights_).reshape(K * M)
-        return StackedGaussians.build(self.means_.reshape(K * M, D), self.covars_.reshape(K * M, D, D), log_w)
+        return StackedGaussians.build(
+            self.means_.reshape(K * M, D), self.covars_.reshape(K * M, D, D), log_w
+        )
 
     # -------------------------------------------------------------- emissions
-    def _component_log_prob(self, X: np.ndarray, gauss: StackedGaussians | None = None) -> np.ndarray:
+    def _component_log_prob(
+        self, X: np.ndarray, gauss: StackedGaussians | None = None
+    ) -> np.ndarray:
         """(n_samples, K*M) weighted component log-densities."""
         return (gauss or self._gaussians()).log_prob(X)
 
@@ -170,7 +174,9 @@ class GMMHMM:
         """Most likely state of every sample (Viterbi), shape (n_samples,)."""
         return self.decode(X, lengths)[1]
 
-    def sample(self, n_samples: int = 1, random_state: int | np.random.Generator | None = None) -> tuple[np.ndarray, np.ndarray]:
+    def sample(
+        self, n_samples: int = 1, random_state: int | np.random.Generator | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Draw one sequence. Returns X (n_samples, D) and states (n_samples,)."""
         self._check_fitted()
         rng = np.random.default_rng(self.random_state if random_state is None else random_state)
@@ -198,9 +204,15 @@ class GMMHMM:
         else:
             self._check_fitted()
         self.history_ = []
-        self.converged_, stats = self._run_em(X, lengths, self.n_iter, self.tol, self.history_, self.callback)
+        self.converged_, stats = self._run_em(
+            X, lengths, self.n_iter, self.tol, self.history_, self.callback
+        )
         # Occupancy at the final parameters: the start prior of sliding windows.
-        self.occupancy_ = stats.occupancy if self.converged_ else self._e_step(X, fb.PaddedBatch.from_lengths(lengths)).occupancy
+        self.occupancy_ = (
+            stats.occupancy
+            if self.converged_
+            else self._e_step(X, fb.PaddedBatch.from_lengths(lengths)).occupancy
+        )
         return self
 
     def _run_em(self, X, lengths, n_iter, tol, history, callback) -> tuple[bool, _Stats]:
@@ -239,8 +251,12 @@ class GMMHMM:
         right = emis[:, 1:] * beta[:, 1:] / np.exp(log_c[:, 1:, None])
         right *= batch.mask[:, 1:, None]
         trans = self.transmat_ * (alpha[:, :-1].reshape(-1, K).T @ right.reshape(-1, K))
-        comp_resp = (gamma[:, :, None] * np.exp(logc.reshape(-1, K, M) - log_b[:, :, None])).reshape(-1, K * M)
-        return _Stats(log_likelihood, gamma_padded[:, 0].sum(0), trans, comp_resp, gamma.mean(axis=0))
+        comp_resp = (
+            gamma[:, :, None] * np.exp(logc.reshape(-1, K, M) - log_b[:, :, None])
+        ).reshape(-1, K * M)
+        return _Stats(
+            log_likelihood, gamma_padded[:, 0].sum(0), trans, comp_resp, gamma.mean(axis=0)
+        )
 
     def _m_step(self, Xc: np.ndarray, center: np.ndarray, outer: np.ndarray, stats: _Stats) -> None:
         K, M, D = self.means_.shape
@@ -311,7 +327,9 @@ class GMMHMM:
         self.covars_ = np.repeat(self.covars_[:, :1], n_mix, axis=1)
         self.weights_ = np.full((self.n_components, n_mix), 1.0 / n_mix)
 
-    def _params_from_labels(self, X: np.ndarray, lengths: np.ndarray, labels: np.ndarray, rng) -> None:
+    def _params_from_labels(
+        self, X: np.ndarray, lengths: np.ndarray, labels: np.ndarray, rng
+    ) -> None:
         """One Gaussian per state and transition counts from a hard state labelling."""
         K = self.n_components
         mask = self.transition_mask()
@@ -325,7 +343,9 @@ class GMMHMM:
             smask += np.bincount(labels[np.cumsum(lengths) - lengths], minlength=K)
         self.startprob_ = smask / smask.sum()
         D = X.shape[1]
-        global_cov = floor_covariances(np.atleast_2d(np.cov(X.T)) if X.shape[0] > 1 else np.eye(D), self.min_covar)
+        global_cov = floor_covariances(
+            np.atleast_2d(np.cov(X.T)) if X.shape[0] > 1 else np.eye(D), self.min_covar
+        )
         self.means_ = np.empty((K, 1, D))
         self.covars_ = np.empty((K, 1, D, D))
         self.weights_ = np.ones((K, 1))
@@ -335,14 +355,18 @@ class GMMHMM:
                 Xk = X[rng.integers(len(X), size=1)]
             self.means_[k, 0] = Xk.mean(axis=0)
             self.covars_[k, 0] = (
-                floor_covariances(np.atleast_2d(np.cov(Xk.T)), self.min_covar) if len(Xk) > D else global_cov
+                floor_covariances(np.atleast_2d(np.cov(Xk.T)), self.min_covar)
+                if len(Xk) > D
+                else global_cov
             )
 
     # --------------------------------------------------------------- checks
     def _check_fitted(self) -> None:
         for name in ("startprob_", "transmat_", "weights_", "means_", "covars_"):
             if not hasattr(self, name):
-                raise AttributeError(f"GMMHMM is not fitted: {name} missing (call fit or set the parameters)")
+                raise AttributeError(
+                    f"GMMHMM is not fitted: {name} missing (call fit or set the parameters)"
+                )
 
     def start_occupancy(self, horizon: int = 100) -> np.ndarray:
         """State distribution at a random instant of a sequence (K,).

@@ -53,14 +53,20 @@ class HMMGMR:
         start_prior: str = "occupancy",
     ):
         if model.weights_.shape[1] != 1:
-            raise ValueError(f"HMM-GMR needs one Gaussian per state (n_mix=1), got n_mix={model.weights_.shape[1]}")
+            raise ValueError(
+                f"HMM-GMR needs one Gaussian per state (n_mix=1), got n_mix={model.weights_.shape[1]}"
+            )
         if weights not in WEIGHTS:
             raise ValueError(f"weights must be one of {WEIGHTS}, got {weights!r}")
         if start_prior not in ("occupancy", "model"):
             raise ValueError(f"start_prior must be 'occupancy' or 'model', got {start_prior!r}")
         self.theta_dims = [int(i) for i in theta_dims]
         self.theta_dot_dims = [int(i) for i in theta_dot_dims]
-        if not self.theta_dims or not self.theta_dot_dims or set(self.theta_dims) & set(self.theta_dot_dims):
+        if (
+            not self.theta_dims
+            or not self.theta_dot_dims
+            or set(self.theta_dims) & set(self.theta_dot_dims)
+        ):
             raise ValueError("theta_dims and theta_dot_dims must be non-empty and disjoint")
         self.model = model
         self.weights = weights
@@ -78,14 +84,21 @@ class HMMGMR:
         self._K, self._dp, self._dv = K, dp, dv
         # Per-state regressions of each output on its input, stacked so one
         # matrix-vector product on [θ̇, θ] gives every state's (θ̂_i, θ̂̇_i).
-        reg_pos = np.linalg.solve(cov[:, v][:, :, v], cov[:, v][:, :, p]).transpose(0, 2, 1)  # Σ^{θθ̇} (Σ^{θ̇})⁻¹
-        reg_vel = np.linalg.solve(cov[:, p][:, :, p], cov[:, p][:, :, v]).transpose(0, 2, 1)  # Σ^{θ̇θ} (Σ^θ)⁻¹
+        reg_pos = np.linalg.solve(cov[:, v][:, :, v], cov[:, v][:, :, p]).transpose(
+            0, 2, 1
+        )  # Σ^{θθ̇} (Σ^{θ̇})⁻¹
+        reg_vel = np.linalg.solve(cov[:, p][:, :, p], cov[:, p][:, :, v]).transpose(
+            0, 2, 1
+        )  # Σ^{θ̇θ} (Σ^θ)⁻¹
         gain = np.zeros((K, dp + dv, dv + dp))
         gain[:, :dp, :dv] = reg_pos
         gain[:, dp:, dv:] = reg_vel
         self._gain = gain.reshape(K * (dp + dv), dv + dp)
         offset = np.concatenate(
-            [mu[:, p] - np.einsum("kij,kj->ki", reg_pos, mu[:, v]), mu[:, v] - np.einsum("kij,kj->ki", reg_vel, mu[:, p])],
+            [
+                mu[:, p] - np.einsum("kij,kj->ki", reg_pos, mu[:, v]),
+                mu[:, v] - np.einsum("kij,kj->ki", reg_vel, mu[:, p]),
+            ],
             axis=1,
         )
         self._offset = offset.reshape(-1)
@@ -99,7 +112,9 @@ class HMMGMR:
         mu_in = np.concatenate([mu[:, v], mu[:, p]], axis=1) - self._center_in
         order = np.concatenate([v, p])
         cov_in = cov[:, order][:, :, order]
-        blocks = [np.arange(dv), np.arange(dv, n_in)] if self.weights == "input" else [np.arange(n_in)]
+        blocks = (
+            [np.arange(dv), np.arange(dv, n_in)] if self.weights == "input" else [np.arange(n_in)]
+        )
         self._n_rows = len(blocks)
         self._quad = np.zeros((len(blocks), K, n_in * n_in + n_in + 1))
         for row, idx in enumerate(blocks):
@@ -141,7 +156,9 @@ class HMMGMR:
         out = a @ per_state
         return out[0, : self._dp], out[-1, self._dp :]
 
-    def predict_sequence(self, theta: np.ndarray, theta_dot: np.ndarray, stream_id: Hashable = "_sequence") -> tuple[np.ndarray, np.ndarray]:
+    def predict_sequence(
+        self, theta: np.ndarray, theta_dot: np.ndarray, stream_id: Hashable = "_sequence"
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Run :meth:`step` along whole arrays (T, d); returns (θ̂ (T, d), θ̂̇ (T, d))."""
         self.reset(stream_id)
         theta = np.asarray(theta, dtype=float).reshape(len(theta), -1)

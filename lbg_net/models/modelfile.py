@@ -104,7 +104,9 @@ class _Reader:
         bad = np.abs(sums - 1.0) > _STOCHASTIC_TOL
         if np.any(bad):
             where = np.argwhere(np.atleast_1d(bad))[0].tolist()
-            raise self.error(name, f"row {where} sums to {np.atleast_1d(sums)[tuple(where)]:.6g}, not 1")
+            raise self.error(
+                name, f"row {where} sums to {np.atleast_1d(sums)[tuple(where)]:.6g}, not 1"
+            )
 
     def positive_definite(self, name: str, covs: np.ndarray) -> None:
         """covs (..., D, D): symmetric positive definite."""
@@ -116,7 +118,9 @@ class _Reader:
                 np.linalg.cholesky(cov)
             except np.linalg.LinAlgError:
                 index = np.unravel_index(i, covs.shape[:-2])
-                raise self.error(name, f"covariance {list(map(int, index))} is not positive definite") from None
+                raise self.error(
+                    name, f"covariance {list(map(int, index))} is not positive definite"
+                ) from None
 
 
 def _meta_error(path: str, key: str, reason: str) -> ModelFileError:
@@ -153,18 +157,31 @@ def _decode_gmmhmm(reader: _Reader, hyper: dict, n_features: int, extra: dict) -
     reader.positive_definite("covars_", covars)
     topology = hyper.get("topology", "ergodic")
     if topology not in TOPOLOGIES:
-        raise reader.error("hyperparameters.topology", f"must be one of {TOPOLOGIES}, got {topology!r}")
+        raise reader.error(
+            "hyperparameters.topology", f"must be one of {TOPOLOGIES}, got {topology!r}"
+        )
     for key, value in (("n_components", K), ("n_mix", M)):
         if key in hyper and hyper[key] != value:
-            raise reader.error(f"hyperparameters.{key}", f"says {hyper[key]} but the arrays have {value}")
+            raise reader.error(
+                f"hyperparameters.{key}", f"says {hyper[key]} but the arrays have {value}"
+            )
     try:
         model = GMMHMM(**{k: v for k, v in hyper.items() if k in GMMHMM().get_params()})
     except TypeError as exc:
         raise reader.error("hyperparameters", str(exc)) from None
     mask = transition_mask(K, topology, int(hyper.get("max_jump", 1)))
     if np.any(trans[~mask] != 0):
-        raise reader.error("transmat_", f"non-zero entries outside the {topology} structure (max_jump={model.max_jump})")
-    model.startprob_, model.transmat_, model.weights_, model.means_, model.covars_ = start, trans, weights, means, covars
+        raise reader.error(
+            "transmat_",
+            f"non-zero entries outside the {topology} structure (max_jump={model.max_jump})",
+        )
+    model.startprob_, model.transmat_, model.weights_, model.means_, model.covars_ = (
+        start,
+        trans,
+        weights,
+        means,
+        covars,
+    )
     if reader.has("occupancy_"):
         occ = reader.array("occupancy_", 1)
         reader.shape("occupancy_", occ, (K,))
@@ -188,7 +205,13 @@ def _encode_hmm_gmr(model: HMMGMR) -> tuple[dict, dict, dict]:
 def _decode_hmm_gmr(reader: _Reader, hyper: dict, n_features: int, extra: dict) -> HMMGMR:
     hmm = _decode_gmmhmm(reader, hyper, n_features, {})
     try:
-        return HMMGMR(hmm, extra["theta_dims"], extra["theta_dot_dims"], extra.get("weights", "joint"), extra.get("start_prior", "occupancy"))
+        return HMMGMR(
+            hmm,
+            extra["theta_dims"],
+            extra["theta_dot_dims"],
+            extra.get("weights", "joint"),
+            extra.get("start_prior", "occupancy"),
+        )
     except KeyError as exc:
         raise reader.error(f"extra.{exc.args[0]}", "missing") from None
     except (TypeError, ValueError, IndexError) as exc:
@@ -196,7 +219,13 @@ def _decode_hmm_gmr(reader: _Reader, hyper: dict, n_features: int, extra: dict) 
 
 
 # ------------------------------------------------------------------ HCRF codec
-_HCRF_ARRAYS = ("obs_weights_", "label_weights_", "trans_weights_", "feature_mean_", "feature_scale_")
+_HCRF_ARRAYS = (
+    "obs_weights_",
+    "label_weights_",
+    "trans_weights_",
+    "feature_mean_",
+    "feature_scale_",
+)
 
 
 def _encode_hcrf(model: HCRF) -> tuple[dict, dict, dict]:
@@ -206,7 +235,11 @@ def _encode_hcrf(model: HCRF) -> tuple[dict, dict, dict]:
 
 def _decode_hcrf(reader: _Reader, hyper: dict, n_features: int, extra: dict) -> HCRF:
     classes = extra.get("classes")
-    if not isinstance(classes, list) or len(classes) < 2 or len(set(map(str, classes))) != len(classes):
+    if (
+        not isinstance(classes, list)
+        or len(classes) < 2
+        or len(set(map(str, classes))) != len(classes)
+    ):
         raise reader.error("extra.classes", "must list at least two distinct class labels")
     obs = reader.array("obs_weights_", 2)
     H, Y = obs.shape[0], len(classes)
@@ -222,7 +255,9 @@ def _decode_hcrf(reader: _Reader, hyper: dict, n_features: int, extra: dict) -> 
     if np.any(scale <= 0):
         raise reader.error("feature_scale_", "must be positive")
     if hyper.get("n_hidden", H) != H:
-        raise reader.error("hyperparameters.n_hidden", f"says {hyper['n_hidden']} but the arrays have {H}")
+        raise reader.error(
+            "hyperparameters.n_hidden", f"says {hyper['n_hidden']} but the arrays have {H}"
+        )
     try:
         model = HCRF(**{k: v for k, v in hyper.items() if k in HCRF().get_params()})
     except TypeError as exc:
@@ -244,20 +279,34 @@ def _encode_hmm_classifier(model: HMMClassifier) -> tuple[dict, dict, dict]:
     return arrays, model.get_params(), extra
 
 
-def _decode_hmm_classifier(reader: _Reader, hyper: dict, n_features: int, extra: dict) -> HMMClassifier:
+def _decode_hmm_classifier(
+    reader: _Reader, hyper: dict, n_features: int, extra: dict
+) -> HMMClassifier:
     classes = extra.get("classes")
     per_class = extra.get("per_class_hyperparameters")
-    if not isinstance(classes, list) or len(classes) < 2 or len(set(map(str, classes))) != len(classes):
+    if (
+        not isinstance(classes, list)
+        or len(classes) < 2
+        or len(set(map(str, classes))) != len(classes)
+    ):
         raise reader.error("extra.classes", "must list at least two distinct class labels")
     if not isinstance(per_class, list) or len(per_class) != len(classes):
-        raise reader.error("extra.per_class_hyperparameters", f"must be a list of {len(classes)} objects")
+        raise reader.error(
+            "extra.per_class_hyperparameters", f"must be a list of {len(classes)} objects"
+        )
     template = hyper.get("template", {})
     try:
-        clf = HMMClassifier(GMMHMM(**{k: v for k, v in template.items() if k in GMMHMM().get_params()}), hyper.get("n_states_range"))
+        clf = HMMClassifier(
+            GMMHMM(**{k: v for k, v in template.items() if k in GMMHMM().get_params()}),
+            hyper.get("n_states_range"),
+        )
     except TypeError as exc:
         raise reader.error("hyperparameters.template", str(exc)) from None
     clf.classes_ = np.array([str(c) for c in classes])
-    clf.models_ = [_decode_gmmhmm(reader.sub(f"models/{i}/"), h, n_features, {}) for i, h in enumerate(per_class)]
+    clf.models_ = [
+        _decode_gmmhmm(reader.sub(f"models/{i}/"), h, n_features, {})
+        for i, h in enumerate(per_class)
+    ]
     return clf
 
 
@@ -322,7 +371,9 @@ def save_model(
     return path
 
 
-def load_model(path: str | os.PathLike, expected_features: Sequence[str] | None = None) -> ModelFile:
+def load_model(
+    path: str | os.PathLike, expected_features: Sequence[str] | None = None
+) -> ModelFile:
     """Read and validate a model file; ``expected_features`` must equal its feature names (in order)."""
     spath = str(path)
     try:
@@ -330,17 +381,32 @@ def load_model(path: str | os.PathLike, expected_features: Sequence[str] | None 
     except FileNotFoundError:
         raise ModelFileError(f"{spath}: file not found") from None
     except (zipfile.BadZipFile, OSError) as exc:
-        raise ModelFileError(f"{spath}: not a model file (not a readable zip/npz archive: {exc})") from None
+        raise ModelFileError(
+            f"{spath}: not a model file (not a readable zip/npz archive: {exc})"
+        ) from None
     with zf:
         meta = _read_metadata(spath, zf)
         names, units = meta["feature_names"], meta["units"]
         if expected_features is not None and list(expected_features) != names:
             raise _meta_error(
-                spath, "feature_names", f"model expects {names}, consumer provides {list(expected_features)}"
+                spath,
+                "feature_names",
+                f"model expects {names}, consumer provides {list(expected_features)}",
             )
         codec = _codecs()[meta["kind"]]
-        model = codec.decode(_Reader(spath, zf), meta["hyperparameters"], len(names), meta.get("extra", {}))
-    return ModelFile(model, meta["kind"], names, units, meta["hyperparameters"], meta["training"], meta["extra"], spath)
+        model = codec.decode(
+            _Reader(spath, zf), meta["hyperparameters"], len(names), meta.get("extra", {})
+        )
+    return ModelFile(
+        model,
+        meta["kind"],
+        names,
+        units,
+        meta["hyperparameters"],
+        meta["training"],
+        meta["extra"],
+        spath,
+    )
 
 
 def _read_metadata(path: str, zf: zipfile.ZipFile) -> dict:
@@ -359,7 +425,11 @@ def _read_metadata(path: str, zf: zipfile.ZipFile) -> dict:
     if meta.get("format") != FORMAT:
         raise _meta_error(path, "format", f"expected {FORMAT!r}, got {meta.get('format')!r}")
     if meta.get("format_version") != FORMAT_VERSION:
-        raise _meta_error(path, "format_version", f"unsupported {meta.get('format_version')!r} (this build reads {FORMAT_VERSION})")
+        raise _meta_error(
+            path,
+            "format_version",
+            f"unsupported {meta.get('format_version')!r} (this build reads {FORMAT_VERSION})",
+        )
     kinds = sorted(_codecs())
     if meta.get("kind") not in kinds:
         raise _meta_error(path, "kind", f"unknown {meta.get('kind')!r} (known: {', '.join(kinds)})")

@@ -22,7 +22,9 @@ def concatenate(X, lengths=None) -> tuple[np.ndarray, np.ndarray]:
             lengths = np.array([X.shape[0]])
         lengths = np.asarray(lengths, dtype=int)
         if lengths.sum() != X.shape[0] or np.any(lengths <= 0):
-            raise ValueError(f"lengths must be positive and sum to {X.shape[0]}, got sum {lengths.sum()}")
+            raise ValueError(
+                f"lengths must be positive and sum to {X.shape[0]}, got sum {lengths.sum()}"
+            )
         return X, lengths
     seqs = [np.atleast_2d(np.asarray(s, dtype=float)) for s in X]
     if lengths is not None:

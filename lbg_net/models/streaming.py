@@ -131,7 +131,9 @@ class StreamingScorer:
             covars[j, :k, :mm] = m.covars_
             real[j, :k, :mm] = True
         # Sub-state chain: A'[(i,m),(j,m')] = a_ij w_jm', prior'(j,m) = prior_j w_jm.
-        sub = np.broadcast_to(trans[:, :, None, :, None] * weights[:, None, None, :, :], (J, K, M, K, M))
+        sub = np.broadcast_to(
+            trans[:, :, None, :, None] * weights[:, None, None, :, :], (J, K, M, K, M)
+        )
         self._transmat = np.ascontiguousarray(sub).reshape(J, S, S)
         self._startprob = (start[:, :, None] * weights).reshape(J, S)
         self._occupancy = (occupancy[:, :, None] * weights).reshape(J, S)
@@ -140,7 +142,9 @@ class StreamingScorer:
         flat_means = means.reshape(-1, D)
         self._center = flat_means[real.reshape(-1)].mean(axis=0)
         log_w = np.where(real, 0.0, -np.inf).reshape(-1)
-        quad = quadratic_form_weights(flat_means - self._center, covars.reshape(-1, D, D), log_w).reshape(J, S, -1)
+        quad = quadratic_form_weights(
+            flat_means - self._center, covars.reshape(-1, D, D), log_w
+        ).reshape(J, S, -1)
         # c_j: the highest density peak of model j, so every scaled density is <= 1.
         _, log_det = precision_cholesky(covars.reshape(-1, D, D))
         peak = np.where(real.reshape(-1), -0.5 * (D * LOG_2PI + log_det), -np.inf).reshape(J, S)
@@ -148,7 +152,9 @@ class StreamingScorer:
         quad[:, :, -1] -= self._peak[:, None]
         self._quad = quad
         self._ones = np.ones(S)
-        self._prior = {"occupancy": self._occupancy, "model": self._startprob, "forward": None}[self.start_prior]
+        self._prior = {"occupancy": self._occupancy, "model": self._startprob, "forward": None}[
+            self.start_prior
+        ]
         self._features = np.zeros(D * D + D + 1)
         self._features[-1] = 1.0
         self._outer = self._features[: D * D].reshape(D, D)
@@ -178,7 +184,10 @@ class StreamingScorer:
     def log_emission(self, x: np.ndarray) -> np.ndarray:
         """log b_k(x) of one sample for every model and state, (n_models, n_states)."""
         J, K, M = self._shape
-        return logsumexp(self._log_densities(np.atleast_2d(x))[0].reshape(J, K, M), axis=2) + self._peak[:, None]
+        return (
+            logsumexp(self._log_densities(np.atleast_2d(x))[0].reshape(J, K, M), axis=2)
+            + self._peak[:, None]
+        )
 
     def push(self, stream_id: Hashable, x: np.ndarray) -> np.ndarray:
         """Add one sample (n_features,) to a stream; return log P(window | λ_j), shape (n_models,)."""
@@ -247,7 +256,9 @@ class StreamingScorer:
         """log N(x) − c_j for every sub-state, (T, J, S)."""
         Xc = X - self._center
         T, D = Xc.shape
-        feats = np.concatenate([(Xc[:, :, None] * Xc[:, None, :]).reshape(T, D * D), Xc, np.ones((T, 1))], axis=1)
+        feats = np.concatenate(
+            [(Xc[:, :, None] * Xc[:, None, :]).reshape(T, D * D), Xc, np.ones((T, 1))], axis=1
+        )
         return np.einsum("tf,jsf->tjs", feats, self._quad)
 
     def _log_space(self, st: _StreamState, start: int, length: int) -> np.ndarray:

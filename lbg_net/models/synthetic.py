@@ -27,7 +27,11 @@ def minimum_jerk(n: int) -> np.ndarray:
 
 
 def gesture(
-    direction, rng: np.random.Generator, rate_hz: float = 50.0, noise_m: float = 5e-4, wobble_m: float = 0.0
+    direction,
+    rng: np.random.Generator,
+    rate_hz: float = 50.0,
+    noise_m: float = 5e-4,
+    wobble_m: float = 0.0,
 ) -> np.ndarray:
     """One stroke (T, 9): position, velocity, acceleration.
 
@@ -35,7 +39,9 @@ def gesture(
     """
     steps = int(rng.integers(30, 60))
     length = rng.uniform(0.05, 0.12)
-    d = np.asarray(direction, dtype=float) + rng.normal(scale=0.15, size=3)  # imperfect human stroke
+    d = np.asarray(direction, dtype=float) + rng.normal(
+        scale=0.15, size=3
+    )  # imperfect human stroke
     d /= np.linalg.norm(d)
     start = rng.uniform(-0.05, 0.05, size=3)
     pos = start + length * minimum_jerk(steps)[:, None] * d
@@ -54,7 +60,9 @@ def gesture(
 SKILL_LEVELS = {"expert": (5e-4, 0.0), "novice": (1.5e-3, 0.008)}  # (noise, wobble) in m
 
 
-def gestures(n_per_class: int, seed: int = 0, level: str = "expert") -> tuple[list[np.ndarray], list[str]]:
+def gestures(
+    n_per_class: int, seed: int = 0, level: str = "expert"
+) -> tuple[list[np.ndarray], list[str]]:
     """``n_per_class`` strokes of each of the six gestures, shuffled; ``level`` from SKILL_LEVELS."""
     rng = np.random.default_rng(seed)
     noise, wobble = SKILL_LEVELS[level]
@@ -100,7 +108,9 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m lbg_net.models.synthetic")
     parser.add_argument("kind", choices=["gestures", "steering"])
     parser.add_argument("--out", required=True, help=".csv or .npz")
-    parser.add_argument("--per-class", type=int, default=20, help="gestures per class / steering demos")
+    parser.add_argument(
+        "--per-class", type=int, default=20, help="gestures per class / steering demos"
+    )
     parser.add_argument("--level", choices=sorted(SKILL_LEVELS), default="expert")
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args(argv)
@@ -109,7 +119,9 @@ def main(argv: list[str] | None = None) -> int:
         data = SequenceSet(seqs, labels, GESTURE_FEATURES, GESTURE_UNITS)
     else:
         seqs = steering_demos(args.per_class, seed=args.seed)
-        data = SequenceSet(seqs, ["steer"] * len(seqs), ["theta_s", "theta_s_dot"], ["rad", "rad/s"])
+        data = SequenceSet(
+            seqs, ["steer"] * len(seqs), ["theta_s", "theta_s_dot"], ["rad", "rad/s"]
+        )
     (save_npz if args.out.endswith(".npz") else save_csv)(args.out, data)
     print(f"wrote {args.out}: {len(seqs)} sequences")
     return 0

@@ -132,7 +132,12 @@ def parse_train_config(raw, path: Path) -> TrainConfig:
         if set(n_states) != {"bic"}:
             raise fail("hmm.n_states", "an integer or {bic: [min, max]}")
         rng = n_states["bic"]
-        if not (isinstance(rng, list) and len(rng) == 2 and all(isinstance(v, int) and v >= 1 for v in rng) and rng[0] <= rng[1]):
+        if not (
+            isinstance(rng, list)
+            and len(rng) == 2
+            and all(isinstance(v, int) and v >= 1 for v in rng)
+            and rng[0] <= rng[1]
+        ):
             raise fail("hmm.n_states.bic", f"must be [min, max] with 1 <= min <= max (got {rng!r})")
         bic_range, n_states = (rng[0], rng[1]), rng[0]
     hmm_raw["n_states"] = n_states
@@ -186,7 +191,10 @@ def _settings(cls, raw: dict, section: str, fail, extra: dict | None = None):
     values = dict(extra or {})
     for key, value in raw.items():
         if key not in known or key in values:
-            raise fail(f"{section}.{key}", f"unknown key (allowed: {', '.join(k for k in known if k not in values)})")
+            raise fail(
+                f"{section}.{key}",
+                f"unknown key (allowed: {', '.join(k for k in known if k not in values)})",
+            )
         default = known[key].default
         if isinstance(default, bool) or value is None:
             pass

@@ -61,7 +61,9 @@ def test_hmm_classifier_recognises_gestures(gesture_data):
 
 def test_cross_validation_pools_every_prediction(gesture_data):
     seqs, y = gestures(15, seed=12)
-    report = cross_validate(lambda: HMMClassifier(hmm_template()), seqs, y, k_fold(y, 3, random_state=0))
+    report = cross_validate(
+        lambda: HMMClassifier(hmm_template()), seqs, y, k_fold(y, 3, random_state=0)
+    )
     assert report.n == len(seqs)
     assert report.accuracy >= 0.85
 

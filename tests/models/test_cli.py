@@ -11,8 +11,12 @@ from lbg_net.models.synthetic import GESTURE_FEATURES, GESTURE_UNITS, gestures, 
 
 @pytest.fixture
 def gesture_files(tmp_path):
-    train = save_csv(tmp_path / "train.csv", SequenceSet(*gestures(12, seed=0), GESTURE_FEATURES, GESTURE_UNITS))
-    test = save_npz(tmp_path / "test.npz", SequenceSet(*gestures(5, seed=1), GESTURE_FEATURES, GESTURE_UNITS))
+    train = save_csv(
+        tmp_path / "train.csv", SequenceSet(*gestures(12, seed=0), GESTURE_FEATURES, GESTURE_UNITS)
+    )
+    test = save_npz(
+        tmp_path / "test.npz", SequenceSet(*gestures(5, seed=1), GESTURE_FEATURES, GESTURE_UNITS)
+    )
     return train, test
 
 
@@ -23,13 +27,16 @@ def write_config(tmp_path, text):
 
 
 def test_train_and_eval_hmm_classifier(tmp_path, gesture_files, capsys):
-    cfg = write_config(tmp_path, f"""
+    cfg = write_config(
+        tmp_path,
+        f"""
 model: hmm_classifier
 features: {GESTURE_FEATURES}
 data: [train.csv]
 output: out/gestures.npz
 hmm: {{n_states: {{bic: [2, 3]}}, n_iter: 10, min_covar: 1.0e-6}}
-""")
+""",
+    )
     (tmp_path / "out").mkdir()
     assert main(["train", str(cfg)]) == 0
     out = capsys.readouterr().out
@@ -43,13 +50,16 @@ hmm: {{n_states: {{bic: [2, 3]}}, n_iter: 10, min_covar: 1.0e-6}}
 
 
 def test_train_hcrf_on_windows_and_eval(tmp_path, gesture_files, capsys):
-    cfg = write_config(tmp_path, f"""
+    cfg = write_config(
+        tmp_path,
+        f"""
 model: hcrf
 features: {GESTURE_FEATURES}
 data: train.csv
 output: hcrf.npz
 hcrf: {{n_hidden: 4, max_iter: 40, window: 10, window_step: 10}}
-""")
+""",
+    )
     assert main(["train", str(cfg), "--quiet"]) == 0
     assert "windows of 10 samples" in capsys.readouterr().out
     assert main(["eval", str(tmp_path / "hcrf.npz"), str(gesture_files[1]), "--window", "10"]) == 0
@@ -59,15 +69,21 @@ hcrf: {{n_hidden: 4, max_iter: 40, window: 10, window_step: 10}}
 
 def test_train_hmm_gmr_and_eval_reports_rmse(tmp_path, capsys):
     demos = steering_demos(8, seed=0)
-    save_csv(tmp_path / "steer.csv", SequenceSet(demos, ["steer"] * 8, ["theta_s", "theta_s_dot"], ["rad", "rad/s"]))
-    cfg = write_config(tmp_path, """
+    save_csv(
+        tmp_path / "steer.csv",
+        SequenceSet(demos, ["steer"] * 8, ["theta_s", "theta_s_dot"], ["rad", "rad/s"]),
+    )
+    cfg = write_config(
+        tmp_path,
+        """
 model: hmm_gmr
 features: [theta_s, theta_s_dot]
 data: [steer.csv]
 output: gmr.npz
 hmm: {n_states: 12, min_covar: 1.0e-6, n_iter: 30}
 gmr: {theta: [theta_s], theta_dot: [theta_s_dot]}
-""")
+""",
+    )
     assert main(["train", str(cfg), "-q"]) == 0
     assert main(["eval", str(tmp_path / "gmr.npz"), str(tmp_path / "steer.csv")]) == 0
     out = capsys.readouterr().out
@@ -78,11 +94,26 @@ gmr: {theta: [theta_s], theta_dot: [theta_s_dot]}
 @pytest.mark.parametrize(
     "text,message",
     [
-        ("model: svm\nfeatures: [x]\ndata: [d.csv]\noutput: o.npz\n", "train.yaml: model: must be one of"),
-        ("model: gmmhmm\nfeatures: [x]\ndata: [d.csv]\noutput: o.npz\nhmm: {n_stats: 3}\n", "train.yaml: hmm.n_stats: unknown key"),
-        ("model: gmmhmm\nfeatures: [x]\ndata: [d.csv]\noutput: o.npz\nhmm: {n_states: {bic: [5, 2]}}\n", "hmm.n_states.bic: must be [min, max]"),
-        ("model: gmmhmm\nfeatures: [x]\ndata: [d.csv]\noutput: o.npz\nhmm: {n_iter: -1}\n", "hmm.n_iter: must be > 0"),
-        ("model: gmmhmm\nfeatures: [nope]\ndata: [train.csv]\noutput: o.npz\n", "train.csv: feature 'nope' not in the file"),
+        (
+            "model: svm\nfeatures: [x]\ndata: [d.csv]\noutput: o.npz\n",
+            "train.yaml: model: must be one of",
+        ),
+        (
+            "model: gmmhmm\nfeatures: [x]\ndata: [d.csv]\noutput: o.npz\nhmm: {n_stats: 3}\n",
+            "train.yaml: hmm.n_stats: unknown key",
+        ),
+        (
+            "model: gmmhmm\nfeatures: [x]\ndata: [d.csv]\noutput: o.npz\nhmm: {n_states: {bic: [5, 2]}}\n",
+            "hmm.n_states.bic: must be [min, max]",
+        ),
+        (
+            "model: gmmhmm\nfeatures: [x]\ndata: [d.csv]\noutput: o.npz\nhmm: {n_iter: -1}\n",
+            "hmm.n_iter: must be > 0",
+        ),
+        (
+            "model: gmmhmm\nfeatures: [nope]\ndata: [train.csv]\noutput: o.npz\n",
+            "train.csv: feature 'nope' not in the file",
+        ),
         ("features: [x]\ndata: [d.csv]\noutput: o.npz\n", "train.yaml: model: required"),
     ],
 )

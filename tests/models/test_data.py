@@ -17,14 +17,20 @@ from lbg_net.models.data import (
 def data():
     rng = np.random.default_rng(0)
     seqs = [rng.normal(size=(n, 3)) for n in (4, 7, 5)]
-    return SequenceSet(seqs, ["up", "down", "up"], ["x", "y", "z"], ["m", "m", "m"], ["a", "b", "c"])
+    return SequenceSet(
+        seqs, ["up", "down", "up"], ["x", "y", "z"], ["m", "m", "m"], ["a", "b", "c"]
+    )
 
 
 @pytest.mark.parametrize("save,suffix", [(save_csv, ".csv"), (save_npz, ".npz")])
 def test_round_trip(tmp_path, data, save, suffix):
     path = save(tmp_path / f"d{suffix}", data)
     loaded = load_sequences(path)
-    assert loaded.labels == data.labels and loaded.feature_names == data.feature_names and loaded.ids == data.ids
+    assert (
+        loaded.labels == data.labels
+        and loaded.feature_names == data.feature_names
+        and loaded.ids == data.ids
+    )
     for a, b in zip(loaded.sequences, data.sequences):
         np.testing.assert_array_equal(a, b)
     picked = load_sequences(path, features=["z", "x"])
@@ -41,7 +47,10 @@ def test_csv_time_column_is_not_a_feature(tmp_path, data):
     "text,message",
     [
         ("label,x\nup,1\n", "header: missing required column 'sequence'"),
-        ("sequence,label,x\na,up,1\nb,up,2\na,up,3\n", "line 4: rows of sequence 'a' are not contiguous"),
+        (
+            "sequence,label,x\na,up,1\nb,up,2\na,up,3\n",
+            "line 4: rows of sequence 'a' are not contiguous",
+        ),
         ("sequence,label,x\na,up,1\na,down,2\n", "line 3: label 'down' differs"),
         ("sequence,label,x\na,up,oops\n", "line 2, column 'x': not a number: 'oops'"),
         ("sequence,label,x\na,up,1,2\n", "line 2: 4 fields, header has 3"),

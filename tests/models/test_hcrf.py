@@ -31,7 +31,9 @@ def test_gradient_matches_finite_differences(seed):
     for i in range(len(theta)):
         step = np.zeros_like(theta)
         step[i] = eps
-        numeric[i] = (model._objective(theta + step, batches)[0] - model._objective(theta - step, batches)[0]) / (2 * eps)
+        numeric[i] = (
+            model._objective(theta + step, batches)[0] - model._objective(theta - step, batches)[0]
+        ) / (2 * eps)
     assert np.linalg.norm(grad - numeric) / np.linalg.norm(numeric) < 1e-5
 
 
@@ -52,7 +54,9 @@ def test_marginalisation_equals_brute_force_enumeration():
             ]
             scores.append(np.logaddexp.reduce(psi))
         scores = np.array(scores)
-        np.testing.assert_allclose(row, scores - np.logaddexp.reduce(scores), rtol=1e-10, atol=1e-10)
+        np.testing.assert_allclose(
+            row, scores - np.logaddexp.reduce(scores), rtol=1e-10, atol=1e-10
+        )
 
 
 def test_extreme_weights_fall_back_to_log_space_exactly():
@@ -70,7 +74,9 @@ def test_extreme_weights_fall_back_to_log_space_exactly():
     i = len(theta) - 1
     step = np.zeros_like(theta)
     step[i] = eps
-    numeric = (model._objective(big + step, batches)[0] - model._objective(big - step, batches)[0]) / (2 * eps)
+    numeric = (
+        model._objective(big + step, batches)[0] - model._objective(big - step, batches)[0]
+    ) / (2 * eps)
     assert grad[i] == pytest.approx(numeric, rel=1e-4, abs=1e-6)
 
 

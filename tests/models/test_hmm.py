@@ -13,7 +13,9 @@ PARAMS = ("startprob_", "transmat_", "weights_", "means_", "covars_")
 
 
 def to_hmmlearn(model):
-    ref = hmmlearn_hmm.GMMHMM(model.n_components, model.n_mix, covariance_type="full", init_params="", params="")
+    ref = hmmlearn_hmm.GMMHMM(
+        model.n_components, model.n_mix, covariance_type="full", init_params="", params=""
+    )
     for name in PARAMS:
         setattr(ref, name, getattr(model, name).copy())
     ref.n_features = model.n_features
@@ -70,7 +72,9 @@ def test_baum_welch_recovers_bakis_model_and_keeps_zeros():
     rng = np.random.default_rng(11)
     # lengths near 3x the mean state duration, so uniform segmentation starts close
     seqs = [truth.sample(int(n), random_state=rng)[0] for n in rng.integers(25, 36, size=80)]
-    model = GMMHMM(3, 2, topology="bakis", max_jump=1, n_iter=200, tol=1e-6, random_state=0).fit(seqs)
+    model = GMMHMM(3, 2, topology="bakis", max_jump=1, n_iter=200, tol=1e-6, random_state=0).fit(
+        seqs
+    )
     mask = model.transition_mask()
     assert np.all(model.transmat_[~mask] == 0.0)
     assert np.all(model.startprob_[1:] == 0.0)
@@ -88,7 +92,9 @@ def test_em_log_likelihood_is_monotone(random_model, topology):
     rng = np.random.default_rng(5)
     truth = random_model(rng, 4, 2, 3, topology=topology, max_jump=2)
     seqs = [truth.sample(int(n), random_state=rng)[0] for n in rng.integers(40, 120, size=8)]
-    model = GMMHMM(5, 2, topology=topology, max_jump=2, n_iter=40, tol=-np.inf, random_state=1).fit(seqs)
+    model = GMMHMM(5, 2, topology=topology, max_jump=2, n_iter=40, tol=-np.inf, random_state=1).fit(
+        seqs
+    )
     hist = np.array(model.history_)
     assert len(hist) == 40
     assert np.all(np.diff(hist) >= -1e-9 * np.abs(hist[1:]))
@@ -100,7 +106,9 @@ def test_covariance_floor_holds_after_every_m_step():
     X = np.column_stack([rng.normal(size=300), np.full(300, 0.5)])  # second feature constant
     floor = 1e-2
     for n_iter in (1, 5, 30):
-        model = GMMHMM(3, 2, topology="bakis", n_iter=n_iter, tol=-np.inf, min_covar=floor, random_state=0).fit(X)
+        model = GMMHMM(
+            3, 2, topology="bakis", n_iter=n_iter, tol=-np.inf, min_covar=floor, random_state=0
+        ).fit(X)
         assert np.linalg.eigvalsh(model.covars_).min() >= floor * (1 - 1e-9)
         assert np.all(np.isfinite(model.history_))
 

@@ -28,11 +28,20 @@ def test_degenerate_case_equals_gmr(seed, n_states, dim):
     model = uninformative_model(rng, n_states, 2 * dim)
     pos, vel = np.arange(dim), np.arange(dim, 2 * dim)
     ours = HMMGMR(model, pos, vel, weights="input")
-    oracle = gmr.GMM(n_components=n_states, priors=model.startprob_, means=model.means_[:, 0], covariances=model.covars_[:, 0])
+    oracle = gmr.GMM(
+        n_components=n_states,
+        priors=model.startprob_,
+        means=model.means_[:, 0],
+        covariances=model.covars_[:, 0],
+    )
     for x in rng.normal(size=(30, 2 * dim)):
         theta_hat, theta_dot_hat = ours.step("rig", x[pos], x[vel])
-        np.testing.assert_allclose(theta_hat, oracle.predict(vel, x[None, vel])[0], rtol=1e-9, atol=1e-12)
-        np.testing.assert_allclose(theta_dot_hat, oracle.predict(pos, x[None, pos])[0], rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(
+            theta_hat, oracle.predict(vel, x[None, vel])[0], rtol=1e-9, atol=1e-12
+        )
+        np.testing.assert_allclose(
+            theta_dot_hat, oracle.predict(pos, x[None, pos])[0], rtol=1e-9, atol=1e-12
+        )
 
 
 def test_joint_weights_degenerate_case_equals_responsibility_weighted_conditionals():
@@ -76,16 +85,27 @@ def test_reproduces_demonstrated_trajectory(skill_model, weights, pos_tol):
     model, tests = skill_model
     ours = HMMGMR(model, [0], [1], weights=weights, start_prior="model")
     # Baseline: plain GMR over the same states (no temporal information).
-    plain = gmr.GMM(model.n_components, priors=model.start_occupancy(), means=model.means_[:, 0], covariances=model.covars_[:, 0])
+    plain = gmr.GMM(
+        model.n_components,
+        priors=model.start_occupancy(),
+        means=model.means_[:, 0],
+        covariances=model.covars_[:, 0],
+    )
     for demo in tests:
         theta_hat, theta_dot_hat = ours.predict_sequence(demo[:, 0], demo[:, 1])
         rmse_pos = np.sqrt(np.mean((theta_hat[:, 0] - demo[:, 0]) ** 2))
         rmse_vel = np.sqrt(np.mean((theta_dot_hat[:, 0] - demo[:, 1]) ** 2))
-        rmse_plain = np.sqrt(np.mean((plain.predict(np.array([1]), demo[:, 1:])[:, 0] - demo[:, 0]) ** 2))
-        print(f"HMM-GMR ({weights}) RMSE: theta {rmse_pos:.4f} (range {np.ptp(demo[:, 0]):.2f}, plain GMR "
-              f"{rmse_plain:.4f}), theta_dot {rmse_vel:.4f} (range {np.ptp(demo[:, 1]):.2f})")
+        rmse_plain = np.sqrt(
+            np.mean((plain.predict(np.array([1]), demo[:, 1:])[:, 0] - demo[:, 0]) ** 2)
+        )
+        print(
+            f"HMM-GMR ({weights}) RMSE: theta {rmse_pos:.4f} (range {np.ptp(demo[:, 0]):.2f}, plain GMR "
+            f"{rmse_plain:.4f}), theta_dot {rmse_vel:.4f} (range {np.ptp(demo[:, 1]):.2f})"
+        )
         assert rmse_pos < pos_tol * np.ptp(demo[:, 0])
-        assert rmse_pos < 0.5 * rmse_plain  # the forward variable resolves where θ̇ alone is ambiguous
+        assert (
+            rmse_pos < 0.5 * rmse_plain
+        )  # the forward variable resolves where θ̇ alone is ambiguous
         assert rmse_vel < 0.10 * np.ptp(demo[:, 1])
 
 
@@ -95,13 +115,20 @@ def test_weights_are_the_normalised_forward_variable(skill_model):
     ours = HMMGMR(model, [0], [1], weights="input", start_prior="model")
     mu, cov = model.means_[:, 0], model.covars_[:, 0]
     for col, row in ((1, 0), (0, 1)):  # θ̂ is weighted by N(θ̇), θ̂̇ by N(θ)
-        log_b = np.column_stack([multivariate_normal(mu[i, col], cov[i, col, col]).logpdf(demo[:, col]) for i in range(model.n_components)])
+        log_b = np.column_stack(
+            [
+                multivariate_normal(mu[i, col], cov[i, col, col]).logpdf(demo[:, col])
+                for i in range(model.n_components)
+            ]
+        )
         emis, _ = fb.scaled_emissions(log_b[None])
         alpha, _ = fb.forward_scaled(model.startprob_, model.transmat_, emis)
         ours.reset("s")
         for t in range(len(demo)):
             ours.step("s", demo[t, :1], demo[t, 1:])
-            np.testing.assert_allclose(ours.weights_of("s")[row], alpha[0, t], rtol=1e-7, atol=1e-12)
+            np.testing.assert_allclose(
+                ours.weights_of("s")[row], alpha[0, t], rtol=1e-7, atol=1e-12
+            )
 
 
 def test_rejects_mixtures_and_overlapping_dims(skill_model):

@@ -74,12 +74,30 @@ CORRUPTIONS = {
     "unknown kind": ({"metadata": {"kind": "svm"}}, "kind: unknown 'svm'"),
     "no feature names": ({"metadata": {"feature_names": []}}, "feature_names: must be a non-empty"),
     "nan mean": ({"replace": {"means_.npy": np.full((4, 2, 2), np.nan)}}, "means_: contains NaN"),
-    "wrong shape": ({"replace": {"means_.npy": np.zeros((4, 2, 3))}}, "means_: expected shape (4, 2, 2)"),
-    "rows not stochastic": ({"replace": {"transmat_.npy": np.eye(4) * 0.5}}, "transmat_: row [0] sums to 0.5"),
-    "negative prob": ({"replace": {"weights_.npy": np.tile([1.5, -0.5], (4, 1))}}, "weights_: has negative"),
-    "bakis zero broken": ({"replace": {"transmat_.npy": np.full((4, 4), 0.25)}}, "transmat_: non-zero entries outside the bakis"),
-    "object array": ({"replace": {"startprob_.npy": np.array([None, 1], dtype=object)}}, "startprob_: unreadable array"),
-    "hyper mismatch": ({"metadata": {"hyperparameters": {"n_components": 5, "topology": "bakis"}}}, "hyperparameters.n_components: says 5"),
+    "wrong shape": (
+        {"replace": {"means_.npy": np.zeros((4, 2, 3))}},
+        "means_: expected shape (4, 2, 2)",
+    ),
+    "rows not stochastic": (
+        {"replace": {"transmat_.npy": np.eye(4) * 0.5}},
+        "transmat_: row [0] sums to 0.5",
+    ),
+    "negative prob": (
+        {"replace": {"weights_.npy": np.tile([1.5, -0.5], (4, 1))}},
+        "weights_: has negative",
+    ),
+    "bakis zero broken": (
+        {"replace": {"transmat_.npy": np.full((4, 4), 0.25)}},
+        "transmat_: non-zero entries outside the bakis",
+    ),
+    "object array": (
+        {"replace": {"startprob_.npy": np.array([None, 1], dtype=object)}},
+        "startprob_: unreadable array",
+    ),
+    "hyper mismatch": (
+        {"metadata": {"hyperparameters": {"n_components": 5, "topology": "bakis"}}},
+        "hyperparameters.n_components: says 5",
+    ),
 }
 
 
@@ -97,7 +115,9 @@ def test_corrupted_file_is_rejected_with_file_and_field(hmm_file, case):
 def test_non_positive_definite_covariance_rejected(hmm_file):
     path, model = hmm_file
     rewrite(path, replace={"covars_.npy": _bad_cov(model)})
-    with pytest.raises(ModelFileError, match=r"covars_: covariance \[1, 0\] is not positive definite"):
+    with pytest.raises(
+        ModelFileError, match=r"covars_: covariance \[1, 0\] is not positive definite"
+    ):
         load_model(path)
 
 
@@ -113,7 +133,10 @@ def test_truncated_and_missing_files(hmm_file, tmp_path):
 
 def test_feature_mismatch_names_both_lists(hmm_file):
     path, _ = hmm_file
-    with pytest.raises(ModelFileError, match=r"feature_names: model expects \['theta_s', 'theta_s_dot'\], consumer provides \['theta_p', 'theta_p_dot'\]"):
+    with pytest.raises(
+        ModelFileError,
+        match=r"feature_names: model expects \['theta_s', 'theta_s_dot'\], consumer provides \['theta_p', 'theta_p_dot'\]",
+    ):
         load_model(path, expected_features=["theta_p", "theta_p_dot"])
 
 
@@ -139,7 +162,9 @@ def test_hcrf_round_trip_and_bad_class_list(tmp_path):
 
     seqs, labels = gestures(3, seed=0)
     model = HCRF(n_hidden=3, max_iter=15, random_state=0).fit(seqs, labels)
-    path = save_model(tmp_path / "hcrf.npz", model, GESTURE_FEATURES, training={"n_sequences": len(seqs)})
+    path = save_model(
+        tmp_path / "hcrf.npz", model, GESTURE_FEATURES, training={"n_sequences": len(seqs)}
+    )
     loaded = load_model(path, expected_features=GESTURE_FEATURES).model
     np.testing.assert_array_equal(loaded.predict_log_proba(seqs), model.predict_log_proba(seqs))
     np.testing.assert_array_equal(loaded.predict(seqs), model.predict(seqs))
@@ -160,5 +185,8 @@ def test_hmm_classifier_round_trip_and_nested_field_in_errors(tmp_path):
     np.testing.assert_array_equal(loaded.score_matrix(seqs), clf.score_matrix(seqs))
     assert list(loaded.classes_) == list(clf.classes_)
     rewrite(path, replace={"models/2/covars_.npy": np.zeros((2, 1, 9, 9))})
-    with pytest.raises(ModelFileError, match=r"clf.npz: models/2/covars_: covariance \[0, 0\] is not positive definite"):
+    with pytest.raises(
+        ModelFileError,
+        match=r"clf.npz: models/2/covars_: covariance \[0, 0\] is not positive definite",
+    ):
         load_model(path)

@@ -28,7 +28,9 @@ def basic_motions():
 
 def report(name, y_true, y_pred):
     rep = evaluate(y_true, y_pred)
-    rates = ", ".join(f"{label} {100 * r:.0f} %" for label, r in zip(rep.labels, rep.recognition_rate))
+    rates = ", ".join(
+        f"{label} {100 * r:.0f} %" for label, r in zip(rep.labels, rep.recognition_rate)
+    )
     print(f"\nBasicMotions {name}: accuracy {100 * rep.accuracy:.1f} % ({rates})")
     return rep
 
@@ -37,7 +39,9 @@ def test_hmm_hcrf_and_dtw_on_basic_motions(basic_motions):
     X_train, y_train, X_test, y_test = basic_motions
     train = [x.T for x in X_train]  # (channels, time) -> (time, channels)
     test = [x.T for x in X_test]
-    hmm = HMMClassifier(GMMHMM(3, 1, topology="bakis", n_iter=30, min_covar=1e-3, random_state=0)).fit(train, y_train)
+    hmm = HMMClassifier(
+        GMMHMM(3, 1, topology="bakis", n_iter=30, min_covar=1e-3, random_state=0)
+    ).fit(train, y_train)
     hmm_report = report("HMM classifier (Bakis, 3 states)", y_test, hmm.predict(test))
     hcrf = HCRF(n_hidden=4, sigma2=10.0, max_iter=100, random_state=0).fit(train, y_train)
     hcrf_report = report("HCRF (4 hidden states)", y_test, hcrf.predict(test))

@@ -15,7 +15,13 @@ def window_reference(model, window, prior):
 
 def hmmlearn_window_reference(model, window, prior):
     hmm = pytest.importorskip("hmmlearn.hmm")
-    ref = hmm.GMMHMM(model.n_components, model.weights_.shape[1], covariance_type="full", init_params="", params="")
+    ref = hmm.GMMHMM(
+        model.n_components,
+        model.weights_.shape[1],
+        covariance_type="full",
+        init_params="",
+        params="",
+    )
     ref.startprob_, ref.transmat_ = prior, model.transmat_
     ref.weights_, ref.means_, ref.covars_ = model.weights_, model.means_, model.covars_
     ref.n_features = model.n_features
@@ -36,7 +42,9 @@ def test_fixed_prior_matches_full_forward_on_every_step(two_models, start_prior)
     n = 5
     scorer = StreamingScorer([big, small], window=n, start_prior=start_prior)
     stream, _ = big.sample(400, random_state=2)
-    stream[200:260] = small.sample(60, random_state=3)[0]  # part of the stream only the small model explains
+    stream[200:260] = small.sample(60, random_state=3)[
+        0
+    ]  # part of the stream only the small model explains
     for t, x in enumerate(stream):
         got = scorer.push("rig1", x)
         window = stream[max(0, t - n + 1) : t + 1]
@@ -53,7 +61,9 @@ def test_matches_hmmlearn_on_the_window(two_models):
     for t, x in enumerate(stream):
         got = scorer.push(0, x)[0]
         window = stream[max(0, t - 4) : t + 1]
-        assert got == pytest.approx(hmmlearn_window_reference(big, window, big.start_occupancy()), rel=1e-8)
+        assert got == pytest.approx(
+            hmmlearn_window_reference(big, window, big.start_occupancy()), rel=1e-8
+        )
 
 
 def test_forward_prior_is_the_conditional_likelihood_of_the_window(two_models):
@@ -65,12 +75,16 @@ def test_forward_prior_is_the_conditional_likelihood_of_the_window(two_models):
         got = scorer.push("rig", x)
         for j, model in enumerate((big, small)):
             full = window_reference(model, stream[: t + 1], model.startprob_)
-            past = window_reference(model, stream[: t + 1 - n], model.startprob_) if t + 1 > n else 0.0
+            past = (
+                window_reference(model, stream[: t + 1 - n], model.startprob_) if t + 1 > n else 0.0
+            )
             assert got[j] == pytest.approx(full - past, rel=1e-8, abs=1e-8), (t, j)
             # and it equals a plain forward pass over the window from the reported prior
             prior = scorer.window_prior("rig")[j, : model.n_components]
             window = stream[max(0, t - n + 1) : t + 1]
-            assert got[j] == pytest.approx(window_reference(model, window, prior), rel=1e-8, abs=1e-8)
+            assert got[j] == pytest.approx(
+                window_reference(model, window, prior), rel=1e-8, abs=1e-8
+            )
 
 
 def test_streams_are_independent_and_reset_restarts(two_models):
