@@ -59,8 +59,16 @@ class RecorderParams:
 
 
 def expand_path(template: Path, rig: str) -> Path:
+    """Fill in ``{rig}`` and ``{time}``; never reuse an existing file (a restarted
+    recorder, or two in the same second, get ``-1``, ``-2``... suffixes)."""
     stamp = time.strftime("%Y%m%d-%H%M%S", time.gmtime())
-    return Path(str(template).format(rig=rig, time=stamp))
+    path = Path(str(template).format(rig=rig, time=stamp))
+    n = 0
+    candidate = path
+    while candidate.exists():
+        n += 1
+        candidate = path.with_name(f"{path.stem}-{n}{path.suffix}")
+    return candidate
 
 
 class RecorderService(Service):

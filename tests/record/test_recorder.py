@@ -175,3 +175,14 @@ def test_params_validation():
         RecorderParams(flush_period_s=2.0)
     with pytest.raises(ValueError):
         RecorderParams(keys=())
+
+
+def test_never_overwrites_an_existing_recording(tmp_path):
+    from lbg_net.services.recorder import expand_path
+
+    (tmp_path / "rig1-x.mcap").write_bytes(b"precious")
+    first = expand_path(tmp_path / "{rig}-x.mcap", "rig1")
+    assert first == tmp_path / "rig1-x-1.mcap"
+    first.write_bytes(b"")
+    assert expand_path(tmp_path / "{rig}-x.mcap", "rig1") == tmp_path / "rig1-x-2.mcap"
+    assert (tmp_path / "rig1-x.mcap").read_bytes() == b"precious"

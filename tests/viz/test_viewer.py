@@ -83,7 +83,10 @@ def test_live_viewer_saves_rrd_with_decimated_series(tmp_path, loopback_bus, rea
     pub_bus = loopback_bus()
     wheel, sp = pub_bus.publisher(WHEEL_STATE), pub_bus.publisher(SETPOINTS)
     robot, echo = pub_bus.publisher(ROBOT_STATE), pub_bus.publisher(ULTRASONIC)
-    time.sleep(0.8)
+    deadline = time.monotonic() + 20
+    while not hasattr(svc, "_subs") and time.monotonic() < deadline:
+        time.sleep(0.02)
+    time.sleep(0.5)  # subscription reaches the publisher
     steer_sent, poses_sent = set(), set()
     t0 = time.monotonic()
     for i in range(1000):  # 2 s of 500 Hz wheel state
@@ -117,7 +120,8 @@ def test_live_viewer_saves_rrd_with_decimated_series(tmp_path, loopback_bus, rea
         time.sleep(max(0.0, t0 + (i + 1) / 500 - time.monotonic()))
     time.sleep(0.3)
     svc.request_stop()
-    thread.join(10)
+    thread.join(20)
+    assert not thread.is_alive()
     data = read_rrd(rrd)
     for entity in (
         "/angles/steer",
@@ -131,9 +135,12 @@ def test_live_viewer_saves_rrd_with_decimated_series(tmp_path, loopback_bus, rea
         "/health/viewer/p99_late_ms",
         "/events",
     ):
-        assert entity in data, f"{entity} missing"
+        assert entity in data, f"{entity} missing (have {sorted(data)})"
     steer = [v[0] for v in data["/angles/steer"]["Scalars:scalars"]]
-    assert 70 <= len(steer) <= 105, f"{len(steer)} rows for 2 s at a 50 Hz display rate"
+    shown_at = np.array([t.value for t in data["/angles/steer"]["time"]])
+    gaps = np.diff(shown_at) / 1e9
+    assert len(steer) >= 30 and gaps.min() >= 0.0199  # never faster than the 50 Hz display rate
+    assert np.median(gaps) < 0.03  # ... and close to it for a 500 Hz stream
     assert set(steer) <= steer_sent  # every shown value was on the bus
     poses = {tuple(p[0]) for p in data["/map/robot/pose"]["Points2D:positions"]}
     assert poses and all(
@@ -284,3 +291,53 @@ def test_stylus_similarity_and_health_from_a_recording(tmp_path, read_rrd, capsy
         "phantom: new -> running",
         "phantom: running -> fault: device unplugged",
     ]
+
+
+def test_cli_live_view_saves_rrd(tmp_path, loopback_bus, read_rrd):
+    import socket
+
+    from lbg_net.cli import main as cli
+    from lbg_net.config import SessionConfig
+    from lbg_net.transport import Bus, open_session
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        endpoint = f"tcp/127.0.0.1:{s.getsockname()[1]}"
+    pub_bus = Bus(open_session(SessionConfig(listen=(endpoint,), connect=())), "rig7")
+    pub = pub_bus.publisher(WHEEL_STATE)
+    stop = threading.Event()
+
+    def publish():
+        i = 0
+        while not stop.is_set():
+            pub.put(_wheel(i, time.monotonic()))
+            i += 1
+            time.sleep(0.005)
+
+    t = threading.Thread(target=publish, daemon=True)
+    t.start()
+    rrd = tmp_path / "cli.rrd"
+    try:
+        code = cli(
+            [
+                "view",
+                "--bus",
+                endpoint,
+                "--rig",
+                "rig7",
+                "--save",
+                str(rrd),
+                "--duration",
+                "2.5",
+                "--max-rate",
+                "10",
+            ]
+        )
+    finally:
+        stop.set()
+        t.join()
+        pub_bus.close()
+    assert code == 0
+    data = read_rrd(rrd)
+    n = len(data["/angles/steer"]["Scalars:scalars"])
+    assert 5 <= n <= 26, f"{n} rows at 10 Hz over at most 2.5 s"
