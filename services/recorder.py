@@ -20,6 +20,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import ClassVar, Literal
 
+from lbg_net.errors import ConfigError
 from lbg_net.record.manifest import SessionInfo, build_manifest
 from lbg_net.record.recorder import Recorder
 from lbg_net.record.writer import FileSink, WriterOptions
@@ -92,15 +93,20 @@ class RecorderService(Service):
         )
         manifest = build_manifest(info, rig=self.rig, keys=p.keys, params=dataclasses.asdict(p))
         options = WriterOptions(p.chunk_size, p.compression, p.flush_period_s, p.fsync_period_s)
-        self.recorder = Recorder(
-            self.path,
-            manifest,
-            options=options,
-            max_queue=p.max_queue,
-            keep_rejected=p.keep_rejected,
-            rejects=self.bus.rejects,
-            open_sink=type(self).open_sink,
-        )
+        try:
+            self.recorder = Recorder(
+                self.path,
+                manifest,
+                options=options,
+                max_queue=p.max_queue,
+                keep_rejected=p.keep_rejected,
+                rejects=self.bus.rejects,
+                open_sink=type(self).open_sink,
+            )
+        except OSError as exc:
+            raise ConfigError(
+                f"cannot create {self.path}: {exc.strerror}", key="params.path"
+            ) from None
         self._subs = [
             self.bus.session.declare_subscriber(k, self.recorder.on_sample) for k in p.keys
         ]
@@ -111,6 +117,8 @@ class RecorderService(Service):
             self.set_fault(self.recorder.fault)
 
     def health_detail(self) -> str:
+        if not hasattr(self, "recorder"):
+            return self.fault_detail
         s = self.recorder.stats()
         counts = (
             f"{s.written} written, {s.dropped} dropped, {s.rejected} rejected, {s.queued} queued"

@@ -77,5 +77,9 @@ def main(args) -> int:
         return 2
     service = RecorderService("recorder", bus.rig, params, bus)
     service.install_signal_handlers()
-    service.run(args.duration)
+    try:
+        service.run(args.duration)
+    except LbgError as exc:
+        print(f"lbg-net record: {exc}", file=sys.stderr)
+        return 2
     return 1 if service.fault_detail else 0

@@ -186,3 +186,15 @@ def test_never_overwrites_an_existing_recording(tmp_path):
     first.write_bytes(b"")
     assert expand_path(tmp_path / "{rig}-x.mcap", "rig1") == tmp_path / "rig1-x-2.mcap"
     assert (tmp_path / "rig1-x.mcap").read_bytes() == b"precious"
+
+
+def test_unwritable_path_is_a_clear_error(tmp_path, capsys):
+    from lbg_net.cli import main as cli
+
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    code = cli(
+        ["record", "--connect", "tcp/127.0.0.1:9", "-o", str(blocker / "x.mcap"), "--duration", "1"]
+    )
+    assert code == 2
+    assert "cannot create" in capsys.readouterr().err
