@@ -22,7 +22,8 @@ Which observation drives the forward variable (``weights``):
 
 A stream starts mid-motion, so the forward variable starts from the state
 occupancy by default (``start_prior="occupancy"``, as the streaming scorer),
-or from π (``"model"``).
+or from π (``"model"``). One object serves many streams (``stream_id``);
+it reuses scratch buffers, so it is not thread-safe.
 """
 
 from __future__ import annotations
@@ -150,7 +151,14 @@ class HMMGMR:
         e = np.exp(log_b, out=log_b)
         alpha = self._alpha.get(stream_id)
         a = self._prior * e if alpha is None else (alpha @ self._transmat) * e
-        a /= np.add.reduce(a, axis=1, keepdims=True)
+        total = np.add.reduce(a, axis=1, keepdims=True)
+        if not np.all(total > 0):
+            # the sample is impossible under every state reachable from the last
+            # belief (an operator far from the demonstrations): restart the
+            # forward variable from the prior rather than return NaN
+            a = self._prior * e
+            total = np.add.reduce(a, axis=1, keepdims=True)
+        a /= total
         self._alpha[stream_id] = a
         per_state = (self._gain @ u + self._offset).reshape(self._K, -1)  # (K, dp + dv)
         out = a @ per_state
