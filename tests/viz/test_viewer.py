@@ -341,3 +341,49 @@ def test_cli_live_view_saves_rrd(tmp_path, loopback_bus, read_rrd):
     data = read_rrd(rrd)
     n = len(data["/angles/steer"]["Scalars:scalars"])
     assert 5 <= n <= 26, f"{n} rows at 10 Hz over at most 2.5 s"
+
+
+@pytest.mark.slow
+def test_connect_sends_to_a_remote_viewer(tmp_path, read_rrd, capsys):
+    """``--connect URL``: a Rerun receiver (``rerun --port P --save F``, the same gRPC
+    endpoint an operator station's viewer listens on) gets the telemetry."""
+    import shutil
+    import signal
+    import socket
+    import subprocess
+
+    from lbg_net.cli import main as cli
+
+    exe = shutil.which("rerun")
+    if exe is None:
+        pytest.skip("no rerun executable")
+    mcap = tmp_path / "s.mcap"
+    log = McapLog(mcap, WriterOptions(), {"world": json.dumps(WORLD)})
+    for i in range(50):
+        r = _robot(i, 10.0 + i * 0.05)
+        log.write("lbg/rig1/robot/state", encode(r), 10**12 + i * 50_000_000, envelope(encode(r)))
+    log.finish({})
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    received = tmp_path / "remote.rrd"
+    proc = subprocess.Popen(
+        [exe, "--port", str(port), "--save", str(received)],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    try:
+        deadline = time.monotonic() + 20
+        while time.monotonic() < deadline:
+            with socket.socket() as s:
+                if s.connect_ex(("127.0.0.1", port)) == 0:
+                    break
+            time.sleep(0.1)
+        assert cli(["view", str(mcap), "--connect", f"rerun+http://127.0.0.1:{port}/proxy"]) == 0
+        time.sleep(1.0)
+    finally:
+        proc.send_signal(signal.SIGTERM)
+        proc.wait(10)
+    data = read_rrd(received)
+    assert len(data["/map/robot/pose"]["Points2D:positions"]) == 50
+    assert "/map/world/obstacles" in data
