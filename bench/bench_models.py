@@ -202,6 +202,15 @@ def bench_hcrf() -> None:
         f"fit {elapsed:6.2f} s, {model.n_iter_} L-BFGS iterations, converged={model.converged_}, "
         f"held-out window accuracy {100 * acc:.1f} %   (target < 60 s)"
     )
+    from lbg_net.models.hcrf import HCRFWindowScorer
+
+    scorer = HCRFWindowScorer(model, window=5)
+    times = []
+    for x in np.concatenate(test)[:2000]:
+        t0 = time.perf_counter()
+        scorer.push("rig", x)
+        times.append(time.perf_counter() - t0)
+    print(f"HCRFWindowScorer.push (window 5)       {stats(times)}")
 
 
 def main() -> None:

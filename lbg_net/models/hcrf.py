@@ -306,24 +306,53 @@ class HCRFWindowScorer:
     """log P(y | O_n) over the last ``window`` samples of each stream (eq. 8, 15).
 
     ``push(stream_id, x)`` returns (n_classes,) log-probabilities of the current
-    window (the samples so far during warm-up); ``similarity`` is their max.
+    window (the samples so far during warm-up); their max is the similarity.
+
+    Same scheme as :class:`~lbg_net.models.streaming.StreamingScorer`: per label,
+    one unnormalised forward row per live window start, all extended by one
+    batched product per sample. Potentials are shifted by a per-sample maximum
+    common to all labels (and the transitions by one global maximum), which
+    cancels in P(y | O); if a label's row underflows, the window is rescored
+    exactly with :meth:`HCRF.predict_log_proba`.
     """
 
     def __init__(self, model: HCRF, window: int = 5):
         self.model = model
         self.window = int(window)
-        self._rings: dict = {}
+        tau = model.trans_weights_
+        self._G = np.exp(tau - tau.max())  # (Y, H, H)
+        self._W = model.obs_weights_
+        self._lam = model.label_weights_
+        self._streams: dict = {}
 
     def reset(self, stream_id) -> None:
-        self._rings.pop(stream_id, None)
+        self._streams.pop(stream_id, None)
 
     def push(self, stream_id, x: np.ndarray) -> np.ndarray:
-        ring = self._rings.get(stream_id)
-        if ring is None:
-            ring = self._rings[stream_id] = [np.empty((self.window, self.model.n_features)), 0]
-        buf, count = ring
-        buf[count % self.window] = x
-        ring[1] = count = count + 1
-        n = min(count, self.window)
-        order = [(count - n + i) % self.window for i in range(n)]
-        return self.model.predict_log_proba([buf[order]])[0]
+        st = self._streams.get(stream_id)
+        n = self.window
+        Y, H = self._lam.shape
+        if st is None:
+            st = self._streams[stream_id] = {
+                "rows": np.zeros((Y, n, H)),
+                "samples": np.empty((n, self.model.n_features)),
+                "count": 0,
+            }
+        t = st["count"]
+        p = t % n
+        st["count"] = t + 1
+        st["samples"][p] = x
+        u = self._W @ self.model._phi(np.asarray(x, dtype=float)) + self._lam  # (Y, H)
+        e = np.exp(u - u.max())
+        rows = st["rows"]
+        if t:
+            rows = st["rows"] = (rows @ self._G) * e[:, None, :]
+        rows[:, p] = e
+        length = min(t + 1, n)
+        start = (t + 1 - n) % n if t + 1 >= n else 0
+        z = rows[:, start].sum(axis=1)
+        if z.min() > 1e-280:
+            log_z = np.log(z)
+            return log_z - logsumexp(log_z, axis=0)
+        order = [(start + i) % n for i in range(length)]
+        return self.model.predict_log_proba([st["samples"][order]])[0]

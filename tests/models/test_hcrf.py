@@ -106,3 +106,16 @@ def test_window_scorer_equals_batch_scoring_and_similarity_is_max(gesture_model)
         window = x[max(0, t - 4) : t + 1]
         np.testing.assert_allclose(got, gesture_model.predict_log_proba([window])[0], rtol=1e-12)
         assert gesture_model.similarity(window) == pytest.approx(got.max())
+
+
+def test_window_scorer_falls_back_exactly_when_a_label_underflows():
+    model, seqs, _, _, theta = small_problem(6)
+    W, lam, tau = model._unpack(theta * 200.0)  # labels differ by ~1e3 in log-potential
+    model.obs_weights_, model.label_weights_, model.trans_weights_ = W, lam, tau
+    scorer = HCRFWindowScorer(model, window=4)
+    x = np.concatenate(seqs)
+    for t in range(len(x)):
+        got = scorer.push(0, x[t])
+        want = model.predict_log_proba([x[max(0, t - 3) : t + 1]])[0]
+        assert np.all(np.isfinite(got))
+        np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-9)
