@@ -153,3 +153,28 @@ def test_score_of_an_extreme_outlier_is_finite_and_exact():
     ref = to_hmmlearn(model).score(X)  # hmmlearn works in log space throughout
     assert np.isfinite(ours)
     assert ours == pytest.approx(ref, rel=1e-10)
+
+
+def test_baum_welch_recovers_ergodic_model_up_to_state_order():
+    truth = GMMHMM(3, 1, topology="ergodic")
+    truth.startprob_ = np.array([0.5, 0.3, 0.2])
+    truth.transmat_ = np.array([[0.8, 0.15, 0.05], [0.1, 0.8, 0.1], [0.2, 0.1, 0.7]])
+    truth.weights_ = np.ones((3, 1))
+    truth.means_ = np.array([[[0.0, 0.0]], [[3.0, 0.0]], [[0.0, 3.0]]])
+    truth.covars_ = np.array([[[[0.4, 0.1], [0.1, 0.3]]], [[[0.3, 0.0], [0.0, 0.5]]], [[[0.5, -0.2], [-0.2, 0.4]]]])
+    rng = np.random.default_rng(21)
+    draws = [truth.sample(300, random_state=rng) for _ in range(10)]
+    seqs = [x for x, _ in draws]
+    # the transitions that actually happened: what any estimator can recover from this sample
+    counts = np.zeros((3, 3))
+    for _, states in draws:
+        np.add.at(counts, (states[:-1], states[1:]), 1)
+    empirical = counts / counts.sum(axis=1, keepdims=True)
+    model = GMMHMM(3, 1, topology="ergodic", n_iter=200, tol=1e-6, random_state=0).fit(seqs)
+    cost = np.linalg.norm(model.means_[:, 0][:, None] - truth.means_[:, 0][None], axis=-1)
+    rows, cols = linear_sum_assignment(cost)
+    order = rows[np.argsort(cols)]  # fitted state matching each true state
+    np.testing.assert_allclose(model.means_[order, 0], truth.means_[:, 0], atol=0.08)
+    np.testing.assert_allclose(model.covars_[order, 0], truth.covars_[:, 0], atol=0.06)
+    np.testing.assert_allclose(model.transmat_[np.ix_(order, order)], empirical, atol=0.025)
+    np.testing.assert_allclose(model.transmat_[np.ix_(order, order)], truth.transmat_, atol=0.06)
