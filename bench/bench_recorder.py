@@ -301,42 +301,54 @@ def fmt(a: np.ndarray) -> str:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--duration", type=float, default=10.0)
+    ap.add_argument(
+        "--duration", type=float, default=10.0, help="seconds of traffic per measurement"
+    )
+    ap.add_argument("--repeat", type=int, default=3, help="baseline/recorder pairs and replay runs")
     ap.add_argument("--publisher", default=None, help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.publisher:
         publisher_main(args.publisher, args.duration)
         return
-    with tempfile.TemporaryDirectory() as tmp:
-        path = Path(tmp) / "bench.mcap"
-        print(
-            f"publisher: stylus 1 kHz + wheel 500 Hz + 8 topics at 50 Hz + health, {args.duration:.0f} s, "
-            f"another process; {os.cpu_count()} cores, load {os.getloadavg()[0]:.1f}"
-        )
-        base = measure("baseline", args.duration, path)
-        rec = measure("recorder", args.duration, path)
-        from lbg_net.record.reader import RecordingReader
+    from lbg_net.record.reader import RecordingReader
 
-        reader = RecordingReader(path).scan()
-        in_file = sum(c.count for c in reader.channels.values())
+    print(
+        f"publisher: stylus 1 kHz + wheel 500 Hz + 8 topics at 50 Hz + health, {args.duration:.0f} s, "
+        f"another process; {os.cpu_count()} cores"
+    )
+    with tempfile.TemporaryDirectory() as tmp:
+        cpu_base, cpu_rec = [], []
+        for r in range(args.repeat):  # alternate so machine noise hits both alike
+            path = Path(tmp) / f"bench{r}.mcap"
+            base = measure("baseline", args.duration, path)
+            rec = measure("recorder", args.duration, path)
+            in_file = sum(c.count for c in RecordingReader(path).scan().channels.values())
+            cpu_base.append(base["cpu_pct"])
+            cpu_rec.append(rec["cpu_pct"])
+            print(
+                f"  run {r + 1} (load {os.getloadavg()[0]:.1f}): baseline CPU {base['cpu_pct']:.1f} %, "
+                f"received {base['received']}/{base['sent']}; recorder CPU {rec['cpu_pct']:.1f} %, "
+                f"received {rec['received']}/{rec['sent']}, in file {in_file}, queue drops {rec['dropped']}, "
+                f"rejected {rec['rejected']}, {path.stat().st_size / 1e6:.2f} MB"
+            )
+        mb, mr = float(np.median(cpu_base)), float(np.median(cpu_rec))
         print(
-            f"baseline (count only): CPU {base['cpu_pct']:.1f} % of one core, received {base['received']} "
-            f"of {base['sent']}"
+            f"median CPU of one core: baseline (count only) {mb:.1f} %, recorder {mr:.1f} %, "
+            f"ratio {mr / max(mb, 1e-9):.2f}x, recorder's own share {mr - mb:.1f} %"
         )
+        p99s, base99s = [], []
+        for r in range(args.repeat):
+            late, sleep_base = replay_timing(path, min(args.duration - 2, 8.0))
+            p99s.append(np.percentile(late, 99))
+            base99s.append(np.percentile(sleep_base, 99))
+            print(
+                f"  replay run {r + 1} (load {os.getloadavg()[0]:.1f}): replay {fmt(late)}; "
+                f"sleep loop {fmt(sleep_base)}"
+            )
+        p99, b99 = float(np.median(p99s)) * 1e3, float(np.median(base99s)) * 1e3
         print(
-            f"recorder             : CPU {rec['cpu_pct']:.1f} % of one core, received {rec['received']} "
-            f"of {rec['sent']}, written {rec['written']}, queue drops {rec['dropped']}, "
-            f"rejected {rec['rejected']}, in file {in_file}, {path.stat().st_size / 1e6:.2f} MB"
-        )
-        print(
-            f"recorder CPU / baseline CPU: {rec['cpu_pct'] / max(base['cpu_pct'], 1e-9):.2f}x; "
-            f"recorder overhead {rec['cpu_pct'] - base['cpu_pct']:.1f} % of one core"
-        )
-        late, sleep_base = replay_timing(path, min(args.duration - 2, 8.0))
-        print(f"replay 1x timing error : {fmt(late)}")
-        print(f"plain sleep loop       : {fmt(sleep_base)}")
-        print(
-            f"p99 ratio replay / sleep loop: {np.percentile(late, 99) / max(np.percentile(sleep_base, 99), 1e-9):.2f}"
+            f"median p99 timing error at 1x: replay {p99:.3f} ms, plain sleep loop {b99:.3f} ms, "
+            f"ratio {p99 / max(b99, 1e-9):.2f}"
         )
 
 

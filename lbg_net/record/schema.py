@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import json
 from dataclasses import dataclass, fields
-from typing import get_type_hints
+from typing import NamedTuple, get_type_hints
 
 import msgpack
 
@@ -109,8 +109,9 @@ def parse_schema(name: str, encoding: str, data: bytes) -> ChannelSchema:
         return ChannelSchema(name, None, ())
 
 
-@dataclass(frozen=True)
-class Envelope:
+class Envelope(NamedTuple):
+    """A payload's header (a NamedTuple: built for every recorded message)."""
+
     schema: str
     version: int
     seq: int
@@ -150,10 +151,11 @@ def envelope(payload: bytes) -> Envelope:
         raise DecodeError(
             "version", f"{body[0]} version {body[1]!r}, this build knows {cls.VERSION}"
         )
-    if len(body) != len(fields(cls)) + 2:
-        raise DecodeError(
-            "malformed", f"{body[0]}: {len(body) - 2} fields, expected {len(fields(cls))}"
-        )
+    n_fields = _N_FIELDS.get(cls)
+    if n_fields is None:
+        n_fields = _N_FIELDS[cls] = len(fields(cls))
+    if len(body) != n_fields + 2:
+        raise DecodeError("malformed", f"{body[0]}: {len(body) - 2} fields, expected {n_fields}")
     seq, stamp = body[2], body[3]  # [schema, version, seq, stamp_s, ...]
     return Envelope(
         body[0],
