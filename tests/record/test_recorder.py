@@ -198,3 +198,21 @@ def test_unwritable_path_is_a_clear_error(tmp_path, capsys):
     )
     assert code == 2
     assert "cannot create" in capsys.readouterr().err
+
+
+def test_full_queue_drops_and_counts_without_blocking(tmp_path, messages):
+    from lbg_net.messages import encode
+
+    rec = Recorder(tmp_path / "q.mcap", {}, max_queue=5)
+    payload = encode(messages["wheel_state"](1, 1.0))
+    t = time.perf_counter()
+    for _ in range(20_000):
+        rec.offer("lbg/rig1/wheel/state", payload)
+    offer_s = (time.perf_counter() - t) / 20_000
+    rec.stop()
+    s = rec.stats()
+    assert s.dropped > 0 and s.received == 20_000
+    assert s.written + s.dropped == s.received
+    assert rec.rejects.snapshot()["recorder:dropped"] == s.dropped
+    assert offer_s < 1e-4  # the callback side never waits for the writer
+    assert RecordingReader(tmp_path / "q.mcap").scan().channels[1].count == s.written
