@@ -12,6 +12,7 @@ import threading
 import time
 
 from lbg_net.services.recorder import RecorderParams, RecorderService
+import pytest
 from mcap.writer import Writer
 
 from lbg_net.cli import main as cli
@@ -205,3 +206,73 @@ def test_cli_replay_errors(tmp_path, capsys):
     assert "not an MCAP file" in capsys.readouterr().err
     assert cli(["replay", str(bad), "--remap", "nonsense", "--connect", "tcp/127.0.0.1:1"]) == 2
     assert "OLD=NEW" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_replayed_impedance_commands_drive_a_device(tmp_path, loopback, run_service, wait):
+    """The re-stamping decision, end to end: replayed commands carry stamps seconds
+    in the past, yet the wheel renders them, because validity is the duration
+    valid_until_s - stamp_s counted from arrival; once the replay ends they expire."""
+    from lbg_net.devices.wheel_pedal.sim import SimWheelPedal
+    from lbg_net.messages import IMPEDANCE_STEER, ImpedanceCommand
+    from lbg_net.services.wheel_pedal import WheelPedalParams, WheelPedalService
+
+    path = tmp_path / "guidance.mcap"
+    rec = RecorderService(
+        "recorder",
+        "rig1",
+        RecorderParams(path=path, keys=("lbg/rig1/guidance/**",)),
+        loopback.bus(),
+    )
+    rec_thread = run_service(rec)
+    assert wait(lambda: hasattr(rec, "recorder"))
+    pub = loopback.bus().publisher(IMPEDANCE_STEER)
+    time.sleep(0.5)
+    for i in range(100):  # 2 s of guidance at 50 Hz, each command valid for 0.1 s
+        now = time.monotonic()
+        pub.put(
+            ImpedanceCommand(
+                seq=i,
+                stamp_s=now,
+                axis="steer",
+                stiffness=5.0,
+                damping=0.0,
+                setpoint_rad=0.5,
+                setpoint_rate_rad_s=0.0,
+                force_limit=2.0,
+                valid_until_s=now + 0.1,
+            )
+        )
+        time.sleep(0.02)
+    assert wait(lambda: rec.recorder.stats().written >= 90)
+    rec_thread.stop()
+    time.sleep(1.0)  # every recorded stamp is now > 1 s old
+
+    wheel = WheelPedalService(
+        "wheel", "rig1", WheelPedalParams(rate_hz=500.0), loopback.bus(), SimWheelPedal()
+    )
+    states = []
+    watcher = loopback.bus()
+    watcher.subscriber(WHEEL_STATE, lambda s: states.append((time.monotonic(), s)))
+    run_service(wheel)
+    assert wait(lambda: len(states) > 100, timeout=10)
+    before = [s.steer_torque_nm for _, s in states]
+    assert all(t == 0.0 for t in before), "no guidance yet"
+    replayer = Replayer(path, _replay_session(loopback), ReplayOptions(rate=1.0, reliable=True))
+    t_start = time.monotonic()
+    report = replayer.run()
+    t_end = time.monotonic()
+    replayer.close()
+    time.sleep(0.4)
+
+    def law(s):  # what the wheel renders for the recorded command: -K (angle - set-point), clamped
+        return min(max(-5.0 * (s.steer_rad - 0.5), -2.0), 2.0)
+
+    during = [s for t, s in states if t_start + 0.2 < t < t_end - 0.1]
+    after = [s for t, s in states if t > t_end + 0.2]
+    assert report.messages >= 90
+    rendered = sum(
+        abs(s.steer_torque_nm - law(s)) < 1e-9 and s.steer_torque_nm != 0.0 for s in during
+    )
+    assert during and rendered > 0.9 * len(during), "replayed commands are rendered"
+    assert after and all(s.steer_torque_nm == 0.0 for s in after), "and expire after the replay"
