@@ -11,7 +11,6 @@ import json
 import threading
 import time
 
-from lbg_net.services.recorder import RecorderParams, RecorderService
 import pytest
 from mcap.writer import Writer
 
@@ -21,6 +20,7 @@ from lbg_net.record.reader import RecordingReader
 from lbg_net.record.replay import Replayer, ReplayOptions, is_control_key, remap_key
 from lbg_net.record.schema import schema_bytes
 from lbg_net.record.session import wait_connected
+from lbg_net.services.recorder import RecorderParams, RecorderService
 
 KEYS = ("lbg/rig1/wheel/state", "lbg/rig1/teleop/drive")
 
@@ -214,8 +214,9 @@ def test_replayed_impedance_commands_drive_a_device(tmp_path, loopback, run_serv
     in the past, yet the wheel renders them, because validity is the duration
     valid_until_s - stamp_s counted from arrival; once the replay ends they expire."""
     from lbg_net.devices.wheel_pedal.sim import SimWheelPedal
-    from lbg_net.messages import IMPEDANCE_STEER, ImpedanceCommand
     from lbg_net.services.wheel_pedal import WheelPedalParams, WheelPedalService
+
+    from lbg_net.messages import IMPEDANCE_STEER, ImpedanceCommand
 
     path = tmp_path / "guidance.mcap"
     rec = RecorderService(
