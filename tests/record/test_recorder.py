@@ -100,20 +100,37 @@ def test_records_channels_counts_order_values(
     assert json.loads(end["channel_counts"])["lbg/rig1/wheel/state"] == 600
 
 
-def test_flushes_chunks_on_time(tmp_path, messages):
-    """Without finishing, the file holds every message older than the flush period."""
-    path = tmp_path / "t.mcap"
-    rec = Recorder(path, {}, options=WriterOptions(flush_period_s=0.2, chunk_size=1 << 20))
+def test_flushes_chunks_on_time_and_fsyncs_periodically(tmp_path, messages):
+    """Without finishing, the file holds every message older than the flush period,
+    and it is fsync'd about every fsync_period_s."""
     from lbg_net.messages import encode
 
+    syncs = []
+
+    class CountingSink(FileSink):
+        def sync(self):
+            syncs.append(time.monotonic())
+            super().sync()
+
+    path = tmp_path / "t.mcap"
+    rec = Recorder(
+        path,
+        {},
+        options=WriterOptions(flush_period_s=0.2, chunk_size=1 << 20, fsync_period_s=0.5),
+        open_sink=CountingSink,
+    )
+    t0 = time.monotonic()
     for i in range(50):
         rec.offer("lbg/rig1/wheel/state", encode(messages["wheel_state"](i, time.monotonic())))
     time.sleep(0.6)
     reader = RecordingReader(path)
     n = sum(1 for _ in reader.messages())  # the writer is still open: read what is on disk
+    time.sleep(1.0)
     rec.stop()
     assert not reader.finalised
     assert n == 50
+    periodic = [t for t in syncs if t > t0]
+    assert 2 <= len(periodic) <= 5  # ~1.6 s at a 0.5 s period, plus the one at finish
 
 
 class FullDisk(FileSink):

@@ -127,7 +127,7 @@ def test_rate_zero_is_fast_and_complete(tmp_path, loopback, run_service, wait, m
     assert wait(lambda: rx.of(KEYS) == live.of(KEYS), timeout=5)  # rate 0 publishes reliably
 
 
-def test_unknown_schema_version_is_skipped_per_channel(tmp_path, loopback, wait, messages):
+def test_unknown_schema_version_is_skipped_per_channel(tmp_path, loopback, wait, messages, capsys):
     path = tmp_path / "old.mcap"
     with path.open("wb") as f:
         w = Writer(f)
@@ -161,6 +161,11 @@ def test_unknown_schema_version_is_skipped_per_channel(tmp_path, loopback, wait,
         "lbg/rig1/teleop/drive": "lbg.DriveCommand version 2 recorded, this build knows version 1"
     }
     assert len(notes) == 1 and "teleop/drive" in notes[0]
+    assert cli(["info", str(path)]) == 0
+    out = capsys.readouterr().out
+    assert (
+        "lbg.DriveCommand v2 ?" in out and "version 2 recorded, this build knows version 1" in out
+    )
     assert wait(lambda: len(rx.items) >= 20)
     assert {k for k, _, _ in rx.items} == {"lbg/rig1/wheel/state"}
 
