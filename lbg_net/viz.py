@@ -31,6 +31,8 @@ from typing import Any
 
 import numpy as np
 
+from lbg_net.config import build
+from lbg_net.devices.dani.world import World, WorldSpec
 from lbg_net.errors import LbgError
 from lbg_net.messages import (
     DriveCommand,
@@ -181,51 +183,59 @@ class TelemetryLogger:
         for path, (name, color) in styles.items():
             self.rec.log(path, lines(names=name, colors=[color]), static=True)
 
-    def log_world(self, spec: dict[str, Any] | None) -> None:
-        """Draw an obstacle world (the YAML mapping of a world file) on the map."""
-        if not spec:
+    def log_world(self, world: World | dict[str, Any] | None) -> None:
+        """Draw an obstacle world on the map: a :class:`World`, or the YAML mapping
+        of a world file (as stored in a recording's manifest), validated as one."""
+        if not world:
             return
+        if not isinstance(world, World):
+            world = World(build(WorldSpec, world, key="world"))
         rr = self.rr
-        circles = spec.get("circles") or []
-        if circles:
+        spec = world.spec
+        if spec.circles:
             self.rec.log(
                 "/map/world/obstacles",
-                rr.LineStrips2D([_circle(*c) for c in circles], colors=[[200, 80, 60]], radii=0.01),
+                rr.LineStrips2D(
+                    [_circle(*c) for c in spec.circles], colors=[[200, 80, 60]], radii=0.01
+                ),
                 static=True,
             )
-        segments = spec.get("segments") or []
-        if segments:
+        if spec.segments:
             self.rec.log(
                 "/map/world/walls",
                 rr.LineStrips2D(
-                    [[_flip(a, b), _flip(c, d)] for a, b, c, d in segments],
+                    [[_flip(a, b), _flip(c, d)] for a, b, c, d in spec.segments],
                     colors=[[90, 90, 90]],
                     radii=0.02,
                 ),
                 static=True,
             )
-        route = spec.get("route") or []
-        if route:
+        if spec.route:
             self.rec.log(
                 "/map/world/route",
                 rr.LineStrips2D(
-                    [[_flip(x, y) for x, y in route]], colors=[[120, 170, 220]], radii=0.005
+                    [[_flip(x, y) for x, y in spec.route]], colors=[[120, 170, 220]], radii=0.005
                 ),
                 static=True,
             )
-        if "goal_x_m" in spec:
-            ys = [y for s in segments for y in (s[1], s[3])] or [-1.0, 1.0]
-            gx = spec["goal_x_m"]
-            self.rec.log(
-                "/map/world/goal",
-                rr.LineStrips2D(
-                    [[_flip(gx, min(ys)), _flip(gx, max(ys))]],
-                    colors=[[40, 180, 40]],
-                    radii=0.015,
-                    labels=["goal"],
-                ),
-                static=True,
-            )
+        ys = [y for seg in spec.segments for y in (seg[1], seg[3])] or [-1.0, 1.0]
+        gx = spec.goal_x_m
+        self.rec.log(
+            "/map/world/goal",
+            rr.LineStrips2D(
+                [[_flip(gx, min(ys)), _flip(gx, max(ys))]],
+                colors=[[40, 180, 40]],
+                radii=0.015,
+                labels=["goal"],
+            ),
+            static=True,
+        )
+        sx, sy, _ = spec.start
+        self.rec.log(
+            "/map/world/start",
+            rr.Points2D([_flip(sx, sy)], radii=0.05, colors=[[40, 180, 40]]),
+            static=True,
+        )
 
     # -- messages ------------------------------------------------------------------
     def _scalar(self, path: str, value: float) -> None:

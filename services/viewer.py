@@ -54,9 +54,9 @@ class ViewerService(Service):
         self.logger = TelemetryLogger(self.rec, p.display)
         self.logger.log_setup()
         if p.world is not None:
-            from lbg_net.config import load_yaml
+            from lbg_net.devices.dani.world import World
 
-            self.logger.log_world(load_yaml(p.world))
+            self.logger.log_world(World.load(p.world))
         self._queue: deque[tuple[int, str, bytes]] = deque()
         self.dropped = 0
         self._epoch_ns = time.time_ns() - time.monotonic_ns()

@@ -4,13 +4,16 @@ with the obstacle world from the session manifest."""
 
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass
 from pathlib import Path
 
-from lbg_net.errors import DecodeError
+from lbg_net.errors import ConfigError, DecodeError
 from lbg_net.messages import decode
 from lbg_net.record.reader import RecordingReader
 from lbg_net.viz import DisplayParams, Sink, TelemetryLogger, close_stream, open_stream
+
+log = logging.getLogger("lbg_net.record.view")
 
 
 @dataclass(frozen=True)
@@ -39,8 +42,14 @@ def view_recording(
     try:
         for m in reader.messages():
             if first:
-                logger.log_world(world if world is not None else reader.world_spec())
                 first = False
+                if world is not None:
+                    logger.log_world(world)  # given by the user: a bad one is an error
+                else:
+                    try:
+                        logger.log_world(reader.world_spec())
+                    except ConfigError as exc:  # a recording's stale world must not stop the view
+                        log.warning("%s: world in the manifest not drawn: %s", path, exc)
             ch = m.channel
             if ch.rejected or ch.schema is None or ch.schema.known_class() is None:
                 if ch.topic not in skipped:

@@ -387,3 +387,15 @@ def test_connect_sends_to_a_remote_viewer(tmp_path, read_rrd, capsys):
     data = read_rrd(received)
     assert len(data["/map/robot/pose"]["Points2D:positions"]) == 50
     assert "/map/world/obstacles" in data
+
+
+def test_a_bad_world_in_the_manifest_does_not_stop_the_view(tmp_path, read_rrd):
+    mcap = tmp_path / "s.mcap"
+    log = McapLog(mcap, WriterOptions(), {"world": json.dumps({"circles": [[1.0, 0.0, -0.5]]})})
+    r = _robot(0, 1.0)
+    log.write("lbg/rig1/robot/state", encode(r), 10**12, envelope(encode(r)))
+    log.finish({})
+    rrd = tmp_path / "s.rrd"
+    rep = view_recording(mcap, Sink("save", path=str(rrd)))
+    data = read_rrd(rrd)
+    assert rep.logged == 1 and "/map/robot/pose" in data and "/map/world/obstacles" not in data
