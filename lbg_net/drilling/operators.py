@@ -189,6 +189,7 @@ class DrillTrial:
     planned: np.ndarray
     skill: OperatorSkill
     removed_mass_kg: float
+    drilled_volume: BoneVolume | None = None
 
     @property
     def position(self) -> np.ndarray:
@@ -261,15 +262,17 @@ def run_trial(
     record_hz: float = RECORD_HZ,
     target_tolerance_m: float = 0.5e-3,
     on_step=None,
+    keep_volume: bool = False,
 ) -> DrillTrial:
     """Drill ``path`` in a copy of ``volume`` with one simulated surgeon.
 
     Parameters
     ----------
-    path : (2, 3) or (N, 3) planned path, entry first, target last (m).
+    path : (2, 3) straight planned path, entry first, target last (m).
     guidance : gain source for f_LbG (None: no guidance, NG mode).
     max_time_s : the trial stops here if the target is not reached (``completed`` False).
     on_step : optional ``callback(DrillStepResult)`` at every 1 kHz step (viewers).
+    keep_volume : keep the drilled copy of the volume in ``drilled_volume`` (for X-rays).
     target_tolerance_m : done when the tip's projection is within this of the path end.
     """
     path = np.asarray(path, dtype=float)
@@ -353,4 +356,5 @@ def run_trial(
         temperature=np.array(temps), gain=np.array(gains), guidance_n=np.array(guide),
         completed=completed, completion_time_s=sim.time_s, necrosis_events=tuple(sim.necrosis.events),
         planned=np.asarray(path, dtype=float), skill=skill, removed_mass_kg=sim.removed_mass_total,
+        drilled_volume=sim.volume if keep_volume else None,
     )

@@ -1,0 +1,91 @@
+"""`lbg-net drill-demo [--save FILE.rrd] [--out DIR]`: one simulated expert and one resident
+drill the femur phantom; metrics, skill discrimination, necrosis events, X-rays in Rerun."""
+
+from __future__ import annotations
+
+
+def register(sub) -> None:
+    p = sub.add_parser("drill-demo", help="simulated expert and resident drilling the femur phantom (ch. 3)")
+    p.add_argument("--save", default=None, metavar="FILE.rrd", help="write the Rerun recording here")
+    p.add_argument("--out", default=None, metavar="DIR", help="write front/side/top X-ray PNGs here")
+    p.add_argument("--path", choices=("head", "core"), default="head",
+                   help="planned path: head (14 mm, fast) or core (through every layer)")
+    p.add_argument("--train-trials", type=int, default=2,
+                   help="trials per skill level to train the HCRFs on (default 2)")
+    p.add_argument("--guided", action="store_true", help="guide the resident with LbG (expert HCRF)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--spacing", type=float, default=0.5e-3, help="phantom voxel size (m)")
+    p.add_argument("--cortical", type=float, default=0.003, help="cortical thickness (m)")
+    p.add_argument("--max-time", type=float, default=90.0, help="trial time limit (s)")
+    p.set_defaults(func=main)
+
+
+def main(args) -> int:
+    import sys
+    from dataclasses import replace
+
+    import numpy as np
+
+    from lbg_net.drilling.operators import SKILL_LEVELS, planned_path, run_trial
+    from lbg_net.drilling.phantom import FemurGeometry, make_femur_phantom
+    from lbg_net.drilling.skill import DrillingLbG, SkillModelParams, SkillModels
+    from lbg_net.experiments.ch3 import trial_metrics
+
+    if args.train_trials < 1:
+        print("lbg-net drill-demo: --train-trials must be >= 1", file=sys.stderr)
+        return 2
+    rng = np.random.default_rng(args.seed)
+    geometry = replace(FemurGeometry(), cortical_thickness=args.cortical)
+    volume, geometry = make_femur_phantom(args.spacing, geometry=geometry, noise_std=20.0, random_state=args.seed)
+    path = planned_path(geometry, args.path)
+    skills = {level: SKILL_LEVELS[level].draw(rng) for level in ("expert", "resident")}
+
+    print(f"training skill models on {args.train_trials} trial(s) per level ...", flush=True)
+    training = {level: [run_trial(volume, path, SKILL_LEVELS[level].draw(rng), rng, max_time_s=args.max_time)
+                        for _ in range(args.train_trials)] for level in skills}
+    models = SkillModels(SkillModelParams(max_iter=60, random_state=args.seed)).fit(
+        training["expert"], training["resident"])
+    guidance = DrillingLbG(models.expert_, modulation=_calibrated(models, training["resident"])) \
+        if args.guided else None
+
+    trials = {
+        "expert": run_trial(volume, path, skills["expert"], rng, max_time_s=args.max_time),
+        "resident": run_trial(volume, path, skills["resident"], rng, guidance=guidance,
+                              max_time_s=args.max_time, keep_volume=True),
+    }
+    for name, trial in trials.items():
+        m = trial_metrics(trial)
+        print(f"\n{name}{' (LbG)' if name == 'resident' and args.guided else ''}: "
+              f"{'completed' if trial.completed else 'NOT completed'} in {m['time_s']:.2f} s, "
+              f"RMSE {m['rmse_mm']:.2f} mm, average temperature {m['temperature_c']:.2f} C "
+              f"(peak {m['peak_temperature_c']:.2f} C), removed {m['removed_mg']:.1f} mg")
+        scores = models.trial_scores(trial)
+        print(f"  skill discrimination: {models.classify(trial)} "
+              f"(summed log P(layer | window): expert model {scores[0]:.1f}, resident model {scores[1]:.1f})")
+        if trial.necrosis_events:
+            for e in trial.necrosis_events:
+                print(f"  necrosis: above {e.threshold.temperature_c:g} C for {e.time_above_s:.1f} s "
+                      f"at t = {e.time_s:.2f} s ({e.temperature_c:.1f} C)")
+        else:
+            print("  necrosis: no threshold crossed")
+
+    drilled = trials["resident"].drilled_volume
+    if args.save:
+        from lbg_net.drilling.rerun_view import save_rrd
+
+        entities = save_rrd(args.save, drilled, path, trials)
+        print(f"\nwrote {args.save} ({len(entities)} entities)")
+    if args.out:
+        from lbg_net.drilling.rerun_view import save_xray_pngs
+
+        for p in save_xray_pngs(args.out, drilled, path, trials):
+            print(f"wrote {p}")
+    return 0
+
+
+def _calibrated(models, resident_trials):
+    from lbg_net.control.modulation import LinearModulation
+    from lbg_net.experiments.ch3 import Config, calibrated_ms_min
+
+    return LinearModulation(s_min=calibrated_ms_min(models, resident_trials, Config(path="head")), s_max=0.0,
+                            k_min=0.0, k_max=250.0)
