@@ -18,7 +18,7 @@ from lbg_net.cli import main as cli
 from lbg_net.messages import DRIVE, WHEEL_STATE, decode, encode
 from lbg_net.record.reader import RecordingReader
 from lbg_net.record.replay import Replayer, ReplayOptions, is_control_key, remap_key
-from lbg_net.record.schema import schema_bytes
+from lbg_net.record.schema import envelope, schema_bytes
 from lbg_net.record.session import wait_connected
 from lbg_net.services.recorder import RecorderParams, RecorderService
 
@@ -282,3 +282,23 @@ def test_replayed_impedance_commands_drive_a_device(tmp_path, loopback, run_serv
     )
     assert during and rendered > 0.9 * len(during), "replayed commands are rendered"
     assert after and all(s.steer_torque_nm == 0.0 for s in after), "and expire after the replay"
+
+
+def test_loop_repeats_until_stopped(tmp_path, loopback, messages):
+    from lbg_net.record.writer import McapLog, WriterOptions
+
+    path = tmp_path / "loop.mcap"
+    log = McapLog(path, WriterOptions(), {})
+    for i in range(10):  # 10 messages over 90 ms
+        m = messages["wheel_state"](i, 1.0 + 0.01 * i)
+        log.write("lbg/rig1/wheel/state", encode(m), 10**12 + i * 10_000_000, envelope(encode(m)))
+    log.finish({})
+    stop = threading.Event()
+    replayer = Replayer(path, _replay_session(loopback), ReplayOptions(rate=1.0, loop=True))
+    threading.Timer(0.5, stop.set).start()
+    t = time.monotonic()
+    report = replayer.run(stop)
+    replayer.close()
+    assert time.monotonic() - t < 0.8
+    assert report.passes >= 4  # 0.5 s of a 90 ms recording
+    assert report.messages >= 10 * (report.passes - 1)
