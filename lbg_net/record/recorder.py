@@ -71,6 +71,7 @@ class Recorder:
         self._accepting = True
         # log_time: monotonic (no jumps) anchored to the wall clock once, in ns
         self._epoch_ns = time.time_ns() - time.monotonic_ns()
+        self._last_log_ns = 0
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self.log = McapLog(self.path, options, manifest, open_sink)
         self._started_ns = time.time_ns()
@@ -101,7 +102,11 @@ class Recorder:
             if not self.keep_rejected or exc.kind == "size":
                 return
             env = None
-        self.log.write(key, payload, self._epoch_ns + mono_ns, env)
+        # log times never decrease: Zenoh may run callbacks on several threads, so a
+        # sample can be queued a few µs behind one stamped after it
+        log_ns = max(self._epoch_ns + mono_ns, self._last_log_ns)
+        self._last_log_ns = log_ns
+        self.log.write(key, payload, log_ns, env)
 
     def _run(self) -> None:
         q = self._queue
