@@ -29,13 +29,19 @@ from scipy.optimize import minimize
 
 from lbg_net.models.gaussian import logsumexp
 
+# A new batch starts when a sequence is this much longer than the batch's shortest.
+_BUCKET_RATIO = 1.5
+
 
 @dataclass
 class _Batch:
-    """Sequences of one length: features (N, T, F) and label indices (N,)."""
+    """Sequences padded to one length: features (N, T, F) (0 after the end),
+    label indices (N,), validity mask (N, T) and lengths (N,)."""
 
     phi: np.ndarray
     labels: np.ndarray
+    mask: np.ndarray
+    lengths: np.ndarray
 
 
 class HCRF:
@@ -92,16 +98,28 @@ class HCRF:
     def _batches(
         self, sequences: Sequence[np.ndarray], labels: np.ndarray | None
     ) -> tuple[list[_Batch], list[np.ndarray]]:
-        """Group sequences by length. Returns batches and each batch's original indices."""
+        """Bucket sequences of similar length and pad each bucket (exact, see
+        :meth:`_log_partition`). Returns batches and each batch's original indices."""
         lengths = np.array([len(s) for s in sequences])
         if np.any(lengths == 0):
             raise ValueError("empty sequence")
+        order = np.argsort(lengths, kind="stable")
+        buckets, current = [], [order[0]]
+        for i in order[1:]:
+            if lengths[i] > _BUCKET_RATIO * lengths[current[0]]:
+                buckets.append(current)
+                current = []
+            current.append(i)
+        buckets.append(current)
         batches, index = [], []
-        for length in np.unique(lengths):
-            idx = np.flatnonzero(lengths == length)
-            X = np.stack([np.asarray(sequences[i], dtype=float) for i in idx])
+        for idx in map(np.array, buckets):
+            t_max = int(lengths[idx].max())
+            mask = np.arange(t_max)[None, :] < lengths[idx, None]
+            phi = np.zeros((len(idx), t_max, 2 * self.n_features))
+            for row, i in enumerate(idx):
+                phi[row, : lengths[i]] = self._phi(np.asarray(sequences[i], dtype=float))
             lab = labels[idx] if labels is not None else np.zeros(len(idx), dtype=int)
-            batches.append(_Batch(self._phi(X), lab))
+            batches.append(_Batch(phi, lab, mask, lengths[idx]))
             index.append(idx)
         return batches, index
 
@@ -136,42 +154,51 @@ class HCRF:
         every exponential is <= 1 and the shifts are added back to log Z. If
         that underflows (extreme weights, e.g. an L-BFGS line-search probe),
         the batch is redone in log space.
+
+        Padding is exact: after a sequence's end the forward variable is carried
+        over unchanged (scale 1), the backward variable is 1, and padded steps
+        get zero marginals.
         """
-        phi = batch.phi
+        phi, mask = batch.phi, batch.mask
         N, T, F = phi.shape
         Y, H = lam.shape
         node = (phi.reshape(N * T, F) @ W.T).reshape(N, T, H)
         u = node[None] + lam[:, None, None, :]  # (Y, N, T, H)
+        u = np.where(mask[None, :, :, None], u, 0.0)
         u_shift = u.max(axis=3, keepdims=True)
         e = np.exp(u - u_shift)
         tau_shift = tau.max(axis=(1, 2))  # (Y,)
         G = np.exp(tau - tau_shift[:, None, None])  # (Y, H, H)
         alpha = np.empty_like(e)
-        scale = np.empty((Y, N, T))
+        scale = np.ones((Y, N, T))
         a = e[:, :, 0]
+        padded_any = not mask.all()
         with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
             for t in range(T):
                 if t:
                     a = (alpha[:, :, t - 1] @ G) * e[:, :, t]
+                    if padded_any:
+                        a = np.where(mask[None, :, t, None], a, alpha[:, :, t - 1])
                 s = a.sum(axis=2)
                 scale[:, :, t] = s
                 alpha[:, :, t] = a / s[:, :, None]
             log_z = (
                 np.log(scale).sum(axis=2)
                 + u_shift[..., 0].sum(axis=2)
-                + (T - 1) * tau_shift[:, None]
+                + (batch.lengths - 1)[None, :] * tau_shift[:, None]
             )  # (Y, N)
         if not np.all(np.isfinite(log_z)) or scale.min() < 1e-250:
-            return self._log_partition_log_space(u, tau, need_grad)
+            return self._log_partition_log_space(u, tau, mask, need_grad)
         if not need_grad:
             return log_z.T, None, None
-        beta = np.empty_like(e)
-        beta[:, :, -1] = 1.0
+        beta = np.ones_like(e)
         G_t = np.swapaxes(G, 1, 2)
         for t in range(T - 2, -1, -1):
-            beta[:, :, t] = ((e[:, :, t + 1] * beta[:, :, t + 1]) @ G_t) / scale[:, :, t + 1, None]
-        node_marg = alpha * beta  # (Y, N, T, H)
-        right = (e[:, :, 1:] * beta[:, :, 1:] / scale[:, :, 1:, None]).reshape(Y, N * (T - 1), H)
+            b = ((e[:, :, t + 1] * beta[:, :, t + 1]) @ G_t) / scale[:, :, t + 1, None]
+            beta[:, :, t] = np.where(mask[None, :, t + 1, None], b, 1.0) if padded_any else b
+        node_marg = alpha * beta * mask[None, :, :, None]  # (Y, N, T, H)
+        right = e[:, :, 1:] * beta[:, :, 1:] / scale[:, :, 1:, None] * mask[None, :, 1:, None]
+        right = right.reshape(Y, N * (T - 1), H)
         left = alpha[:, :, :-1]
 
         def edge_expectation(wy: np.ndarray) -> np.ndarray:
@@ -181,22 +208,25 @@ class HCRF:
         return log_z.T, node_marg, edge_expectation
 
     @staticmethod
-    def _log_partition_log_space(u: np.ndarray, tau: np.ndarray, need_grad: bool):
+    def _log_partition_log_space(u: np.ndarray, tau: np.ndarray, mask: np.ndarray, need_grad: bool):
         """Same as the fast path, in log space (slow, never under- or overflows)."""
         Y, _N, T, H = u.shape
+        valid = mask[None, :, :, None]
         la = np.empty_like(u)
         la[:, :, 0] = u[:, :, 0]
         for t in range(1, T):
-            la[:, :, t] = u[:, :, t] + logsumexp(la[:, :, t - 1, :, None] + tau[:, None], axis=2)
+            step = u[:, :, t] + logsumexp(la[:, :, t - 1, :, None] + tau[:, None], axis=2)
+            la[:, :, t] = np.where(valid[:, :, t], step, la[:, :, t - 1])
         log_z = logsumexp(la[:, :, -1], axis=2)  # (Y, N)
         if not need_grad:
             return log_z.T, None, None
         lb = np.zeros_like(u)
         for t in range(T - 2, -1, -1):
-            lb[:, :, t] = logsumexp(
+            step = logsumexp(
                 tau[:, None] + (u[:, :, t + 1] + lb[:, :, t + 1])[:, :, None, :], axis=3
             )
-        node_marg = np.exp(la + lb - log_z[:, :, None, None])
+            lb[:, :, t] = np.where(valid[:, :, t + 1], step, 0.0)
+        node_marg = np.exp(la + lb - log_z[:, :, None, None]) * valid
 
         def edge_expectation(wy: np.ndarray) -> np.ndarray:
             out = np.zeros((Y, H, H))
@@ -206,7 +236,8 @@ class HCRF:
                     + tau[:, None]
                     + (u[:, :, t + 1] + lb[:, :, t + 1])[:, :, None, :]
                 )
-                out += np.einsum("yn,ynhk->yhk", wy, np.exp(log_xi - log_z[:, :, None, None]))
+                xi = np.exp(log_xi - log_z[:, :, None, None]) * valid[:, :, t + 1, :, None]
+                out += np.einsum("yn,ynhk->yhk", wy, xi)
             return out
 
         return log_z.T, node_marg, edge_expectation

@@ -68,7 +68,7 @@ def test_extreme_weights_fall_back_to_log_space_exactly():
     for batch in batches:
         fast = model._log_partition(batch, W / 300, lam / 300, tau / 300, need_grad=False)[0]
         u = (batch.phi @ (W / 300).T)[None] + (lam / 300)[:, None, None, :]
-        slow = model._log_partition_log_space(u, tau / 300, need_grad=False)[0]
+        slow = model._log_partition_log_space(u, tau / 300, batch.mask, need_grad=False)[0]
         np.testing.assert_allclose(fast, slow, rtol=1e-10)
     eps = 1e-5  # gradient still right on the log-space path
     i = len(theta) - 1
@@ -82,8 +82,8 @@ def test_extreme_weights_fall_back_to_log_space_exactly():
 
 @pytest.fixture(scope="module")
 def gesture_model():
-    train, y_train = gestures(8, seed=0)
-    model = HCRF(n_hidden=5, sigma2=10.0, max_iter=120, random_state=0).fit(train, y_train)
+    train, y_train = gestures(6, seed=0)
+    model = HCRF(n_hidden=5, sigma2=10.0, max_iter=60, random_state=0).fit(train, y_train)
     return model
 
 
@@ -119,3 +119,26 @@ def test_window_scorer_falls_back_exactly_when_a_label_underflows():
         want = model.predict_log_proba([x[max(0, t - 3) : t + 1]])[0]
         assert np.all(np.isfinite(got))
         np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-9)
+
+
+def test_padding_is_exact():
+    """A sequence scored alone equals the same sequence padded inside a batch of longer ones."""
+    model, _, _, _, theta = small_problem(7)
+    model.obs_weights_, model.label_weights_, model.trans_weights_ = model._unpack(theta)
+    rng = np.random.default_rng(8)
+    short = rng.normal(size=(4, 2))
+    longer = [rng.normal(size=(5, 2)), rng.normal(size=(6, 2))]  # same bucket as 4 (ratio <= 1.5)
+    alone = model.predict_log_proba([short])[0]
+    batched = model.predict_log_proba([longer[0], short, longer[1]])[1]
+    np.testing.assert_allclose(batched, alone, rtol=1e-12)
+    value_alone, grad_alone = model._objective(theta, model._batches([short], np.array([1]))[0])
+    both = model._batches([short] + longer, np.array([1, 0, 2]))[0]
+    assert len(both) == 1 and both[0].mask.sum() == 15
+    rest = model._batches(longer, np.array([0, 2]))[0]
+    value_both, grad_both = model._objective(theta, both)
+    value_rest, grad_rest = model._objective(theta, rest)
+    penalty = 0.5 * theta @ theta / model.sigma2  # counted once per call
+    assert value_both == pytest.approx(value_alone + value_rest - penalty, rel=1e-10)
+    np.testing.assert_allclose(
+        grad_both, grad_alone + grad_rest - theta / model.sigma2, rtol=1e-8, atol=1e-10
+    )

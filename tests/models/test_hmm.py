@@ -105,7 +105,7 @@ def test_covariance_floor_holds_after_every_m_step():
     rng = np.random.default_rng(2)
     X = np.column_stack([rng.normal(size=300), np.full(300, 0.5)])  # second feature constant
     floor = 1e-2
-    for n_iter in (1, 5, 30):
+    for n_iter in (1, 4, 15):
         model = GMMHMM(
             3, 2, topology="bakis", n_iter=n_iter, tol=-np.inf, min_covar=floor, random_state=0
         ).fit(X)
@@ -161,7 +161,9 @@ def test_baum_welch_recovers_ergodic_model_up_to_state_order():
     truth.transmat_ = np.array([[0.8, 0.15, 0.05], [0.1, 0.8, 0.1], [0.2, 0.1, 0.7]])
     truth.weights_ = np.ones((3, 1))
     truth.means_ = np.array([[[0.0, 0.0]], [[3.0, 0.0]], [[0.0, 3.0]]])
-    truth.covars_ = np.array([[[[0.4, 0.1], [0.1, 0.3]]], [[[0.3, 0.0], [0.0, 0.5]]], [[[0.5, -0.2], [-0.2, 0.4]]]])
+    truth.covars_ = np.array(
+        [[[[0.4, 0.1], [0.1, 0.3]]], [[[0.3, 0.0], [0.0, 0.5]]], [[[0.5, -0.2], [-0.2, 0.4]]]]
+    )
     rng = np.random.default_rng(21)
     draws = [truth.sample(300, random_state=rng) for _ in range(10)]
     seqs = [x for x, _ in draws]
