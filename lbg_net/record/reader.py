@@ -10,12 +10,15 @@ before it has been yielded (chunks are all-or-nothing).
 
 from __future__ import annotations
 
+import io
 import json
 import os
+import struct
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
+from mcap.data_stream import ReadDataStream
 from mcap.opcode import Opcode
 from mcap.records import Attachment, Channel, Chunk, Footer, Header, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader, get_chunk_data_stream
@@ -113,7 +116,7 @@ class RecordingReader:
         """Every record in file order (schemas, channels, messages, metadata...),
         stopping at the first damaged one (see :attr:`damage`)."""
         with self.path.open("rb") as f:
-            reader = StreamReader(
+            reader = _LeanStreamReader(
                 f, validate_crcs=True, emit_chunks=True, record_size_limit=RECORD_SIZE_LIMIT
             )
             it = _unchunked(reader.records)
@@ -203,26 +206,53 @@ class RecordingReader:
         return (min(firsts), max(lasts)) if firsts else None
 
 
+class _LeanStreamReader(StreamReader):
+    """mcap's stream reader minus the per-chunk message indexes, which list every
+    message's offset again and cost more to parse than the messages themselves
+    (we read sequentially and never use them)."""
+
+    def _read_record(self, opcode: int, length: int):
+        if opcode == Opcode.MESSAGE_INDEX:
+            self._stream.read(length)
+            return None
+        return super()._read_record(opcode, length)
+
+
+_RECORD_HEAD = struct.Struct("<BQ")
+_MESSAGE_HEAD = struct.Struct("<HIQQ")  # channel id, sequence, log time, publish time
+
+
 def _unchunked(records: Iterator[object]) -> Iterator[object]:
     """Records with each chunk's content parsed lazily, one record per ``next``:
     a replay then pays for a chunk message by message instead of in one burst
-    at the chunk boundary. The chunk's CRC is checked before its first record."""
+    at the chunk boundary. The chunk's CRC is checked before its first record.
+    Message records (nearly all of them) are unpacked straight from the
+    decompressed bytes; the rare schema and channel records go through mcap."""
     for rec in records:
         if not isinstance(rec, Chunk):
             yield rec
             continue
         stream, length = get_chunk_data_stream(rec, validate_crc=True)
-        while stream.count < length:
-            opcode = stream.read1()
-            size = stream.read8()
+        data = stream.read(length) if length else b""
+        pos = 0
+        while pos < length:
+            opcode, size = _RECORD_HEAD.unpack_from(data, pos)
+            body = pos + _RECORD_HEAD.size
+            pos = body + size
+            if pos > length:
+                raise ValueError(f"record of {size} bytes overruns its chunk")
             if opcode == Opcode.MESSAGE:
-                yield Message.read(stream, size)
-            elif opcode == Opcode.CHANNEL:
-                yield Channel.read(stream)
-            elif opcode == Opcode.SCHEMA:
-                yield Schema.read(stream)
-            else:
-                stream.read(size)
+                cid, seq, log_time, publish_time = _MESSAGE_HEAD.unpack_from(data, body)
+                yield Message(
+                    channel_id=cid,
+                    sequence=seq,
+                    log_time=log_time,
+                    publish_time=publish_time,
+                    data=data[body + _MESSAGE_HEAD.size : pos],
+                )
+            elif opcode in (Opcode.CHANNEL, Opcode.SCHEMA):
+                sub = ReadDataStream(io.BytesIO(data[body:pos]))
+                yield Channel.read(sub) if opcode == Opcode.CHANNEL else Schema.read(sub)
 
 
 def _describe(exc: BaseException) -> str:
