@@ -120,15 +120,14 @@ class RecordingReader:
                 f, validate_crcs=True, emit_chunks=True, record_size_limit=RECORD_SIZE_LIMIT
             )
             it = _unchunked(reader.records)
-            good_end = 0
             while True:
                 try:
                     rec = next(it)
-                    good_end = f.tell()
                 except StopIteration:
                     self.complete = True
                     return
                 except Exception as exc:  # noqa: BLE001 - mcap, struct, zstd, lz4 each raise their own types
+                    good_end = reader.good_end
                     if good_end == self.size and type(exc).__name__ == "EndOfFile":
                         reason = "file ends after a complete record without a footer (writer did not finish)"
                     else:
@@ -209,13 +208,25 @@ class RecordingReader:
 class _LeanStreamReader(StreamReader):
     """mcap's stream reader minus the per-chunk message indexes, which list every
     message's offset again and cost more to parse than the messages themselves
-    (we read sequentially and never use them)."""
+    (we read sequentially and never use them). ``good_end`` is the file offset
+    after the last record read in full."""
+
+    def __init__(self, f, **kwargs):
+        super().__init__(f, **kwargs)
+        self._file = f
+        self.good_end = 0
 
     def _read_record(self, opcode: int, length: int):
+        end = self._file.tell() + length
         if opcode == Opcode.MESSAGE_INDEX:
             self._stream.read(length)
-            return None
-        return super()._read_record(opcode, length)
+            rec = None
+        else:
+            rec = super()._read_record(opcode, length)
+        if self._file.tell() < end:
+            raise EOFError(f"record of {length} bytes cut short (truncated file)")
+        self.good_end = end
+        return rec
 
 
 _RECORD_HEAD = struct.Struct("<BQ")

@@ -158,3 +158,17 @@ def test_channel_schema_is_json_schema_of_the_layout(tmp_path, messages):
             "steer_rad" in titles
             and spec["prefixItems"][titles.index("steer_rad")]["maximum"] == 10.0
         )
+
+
+def test_every_truncation_point_gives_a_prefix_and_a_damage_report(tmp_path, messages):
+    full = tmp_path / "full.mcap"
+    sent = _write(full, messages)
+    data = full.read_bytes()
+    torn = tmp_path / "torn.mcap"
+    for cut in range(9, len(data) - 1, 613):
+        torn.write_bytes(data[:cut])
+        reader = RecordingReader(torn)
+        got = _wheel(reader)
+        assert got == sent[: len(got)], f"cut at {cut}"
+        assert reader.damage is not None and reader.damage.offset <= cut, f"cut at {cut}"
+        assert not reader.finalised
