@@ -29,7 +29,7 @@ from lbg_net.messages import TOPICS
 from lbg_net.record.reader import ChannelInfo, RecordingReader
 
 #: sleeping the last stretch is less precise than this; spin it instead
-_SPIN_S = 0.0003
+_SPIN_S = 0.0001
 
 
 @dataclass(frozen=True)
