@@ -42,6 +42,7 @@ def main(args) -> int:
     from lbg_net.errors import LbgError
     from lbg_net.viz import DisplayParams, Sink
 
+    # the command shows by default (spawn), whatever sink a setup's viewer service uses
     sink = (
         Sink("save", path=args.save)
         if args.save
@@ -81,6 +82,11 @@ def main(args) -> int:
                 params = build(
                     ViewerParams, entry.params, file=args.target, key="services.viewer.params"
                 )
+            if params.world is None:  # draw the world the setup's robot drives in
+                from lbg_net.record.manifest import find_in_setup
+
+                _, world = find_in_setup(load_yaml(args.target), Path(args.target).resolve().parent)
+                params = dataclasses.replace(params, world=world)
         changes = {
             "sink": sink.kind,
             "url": sink.url,
