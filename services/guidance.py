@@ -1,36 +1,53 @@
-"""Guidance service: turns similarity (and the robot's view of obstacles) into
-impedance commands for the devices, at 50 Hz, each valid for ``valid_for_s``.
+"""Guidance service: inference output (+ the robot's view of obstacles, or the
+stylus position) -> impedance commands at 50 Hz, each valid for ``valid_for_s``.
 
-Modes here: ``none`` (zero impedance: the device renders no force) and ``constant``
-(fixed stiffness and damping towards fixed set-points). The learned modes
-(``sg_vic``, ``mg_vic``, ``hmm``, ``hcrf``) build on the same publishing path.
-Commands expire on the device, so a dead guidance service means no force.
+``device: wheel`` runs :class:`lbg_net.guidance.WheelGuidance` (none, constant,
+sg_vic, mg_vic); ``device: stylus`` runs
+:class:`lbg_net.stylus_guidance.StylusGuidance` (none, constant, hmm, hcrf).
+Similarity and set-points older than ``stale_s`` count as absent: the learned
+modes then send zero gains. Commands expire on the device, so a dead guidance
+service means no force.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
-from typing import Literal
+from typing import Any, Literal
 
-from lbg_net.messages import IMPEDANCE_PEDAL, IMPEDANCE_STEER, ImpedanceCommand
+from lbg_net.guidance import WheelGuidance, WheelGuidanceConfig
+from lbg_net.inference import InferenceOutput
+from lbg_net.messages import (IMPEDANCE_PEDAL, IMPEDANCE_STEER, IMPEDANCE_STYLUS, ROBOT_STATE, SETPOINTS, SIMILARITY,
+                              STYLUS_STATE, ULTRASONIC, WHEEL_STATE)
 from lbg_net.service import Service
 
 
-@dataclass(frozen=True)
-class AxisGains:
-    stiffness: float = 0.0        # N·m/rad
-    damping: float = 0.0          # N·m·s/rad
-    setpoint_rad: float = 0.0
-    force_limit: float = 1.0      # N·m
+WHEEL_MODES = ("none", "constant", "sg_vic", "mg_vic")
+STYLUS_MODES = ("none", "constant", "hmm", "hcrf")
 
 
 @dataclass(frozen=True)
 class GuidanceParams:
-    mode: Literal["none", "constant"] = "none"
+    mode: Literal["none", "constant", "sg_vic", "mg_vic", "hmm", "hcrf"] = "none"
+    device: Literal["wheel", "stylus"] = "wheel"
     rate_hz: float = 50.0
-    valid_for_s: float = 0.1
-    steer: AxisGains = AxisGains()
-    pedal: AxisGains = AxisGains()
+    stale_s: float = 0.1
+    wheel: WheelGuidanceConfig = WheelGuidanceConfig()
+    stylus: dict[str, Any] | None = None  # StylusGuidanceConfig, validated in setup (module loaded lazily)
+
+    def __post_init__(self) -> None:
+        modes = WHEEL_MODES if self.device == "wheel" else STYLUS_MODES
+        if self.mode not in modes:
+            raise ValueError(f"mode {self.mode!r} is not a {self.device} mode (known: {', '.join(modes)})")
+
+
+def output_of(sim, sp) -> InferenceOutput | None:
+    if sim is None:
+        return None
+    setpoints = {}
+    if sp is not None:
+        setpoints = {"steer": (sp.steer_rad, sp.steer_rate_rad_s), "pedal": (sp.pedal_rad, sp.pedal_rate_rad_s)}
+    return InferenceOutput(sim.models, sim.scores, sim.stiffness, sim.damping, setpoints)
 
 
 class GuidanceService(Service):
@@ -39,19 +56,46 @@ class GuidanceService(Service):
     SEGMENT = "guidance"
 
     def setup(self) -> None:
-        self.pubs = {"steer": self.bus.publisher(IMPEDANCE_STEER), "pedal": self.bus.publisher(IMPEDANCE_PEDAL)}
-
-    def axis_command(self, axis: str, now: float) -> ImpedanceCommand:
         p = self.params
-        g: AxisGains = getattr(p, axis)
-        on = p.mode == "constant"
-        return ImpedanceCommand(
-            seq=self.next_seq(), stamp_s=now, axis=axis,
-            stiffness=g.stiffness if on else 0.0, damping=g.damping if on else 0.0,
-            setpoint_rad=g.setpoint_rad, setpoint_rate_rad_s=0.0,
-            force_limit=g.force_limit if on else 0.0, valid_until_s=now + p.valid_for_s,
-        )
+        self.sim_sub = self.bus.subscriber(SIMILARITY)
+        if p.device == "wheel":
+            self.law = WheelGuidance(dataclasses.replace(p.wheel, mode=p.mode))
+            self.sp_sub = self.bus.subscriber(SETPOINTS)
+            self.wheel_sub = self.bus.subscriber(WHEEL_STATE)
+            self.echo_sub = self.bus.subscriber(ULTRASONIC)
+            self.robot_sub = self.bus.subscriber(ROBOT_STATE)
+            self.pubs = (self.bus.publisher(IMPEDANCE_STEER), self.bus.publisher(IMPEDANCE_PEDAL))
+        else:
+            from lbg_net.config import build
+            from lbg_net.stylus_guidance import StylusGuidance, StylusGuidanceConfig
+
+            self.law = StylusGuidance(build(StylusGuidanceConfig, {**(p.stylus or {}), "mode": p.mode},
+                                            key="params.stylus"))
+            self.stylus_sub = self.bus.subscriber(STYLUS_STATE)
+            self.stylus_pub = self.bus.publisher(IMPEDANCE_STYLUS)
 
     def step(self, now: float) -> None:
-        for axis, pub in self.pubs.items():
-            pub.put(self.axis_command(axis, now))
+        p = self.params
+        sim = self.sim_sub.latest_if_fresh(p.stale_s, now)
+        if p.device == "stylus":
+            cmd = self.law.command(now, self.next_seq(), output_of(sim, None),
+                                   self.stylus_sub.latest_if_fresh(p.stale_s, now))
+            if cmd is not None:
+                self.stylus_pub.put(cmd)
+            return
+        out = output_of(sim, self.sp_sub.latest_if_fresh(p.stale_s, now))
+        wheel = self.wheel_sub.latest_if_fresh(p.stale_s, now)
+        echo = self.echo_sub.latest_if_fresh(p.stale_s, now)
+        robot = self.robot_sub.latest_if_fresh(p.stale_s, now)
+        if wheel is None:
+            out = None  # no state to guide: zero gains
+            steer = pedal = (0.0, 0.0)
+        else:
+            steer, pedal = (wheel.steer_rad, wheel.steer_rate_rad_s), (wheel.pedal_rad, wheel.pedal_rate_rad_s)
+        valid = echo is not None and echo.valid
+        speed = abs(robot.linear_m_s) if robot is not None else 0.0
+        cs, cp = self.law.commands(now, self.next_seq(), out, steer, pedal,
+                                   echo.distance_m if echo else float("nan"), echo.angle_rad if echo else 0.0,
+                                   valid, speed)
+        self.pubs[0].put(cs)
+        self.pubs[1].put(cp)

@@ -1,0 +1,95 @@
+"""Inference service: skill models -> similarity, gains and set-points, for one or
+several rigs, every 20 ms from past data only.
+
+It subscribes, per rig, to the topics its models' features need, keeps the latest
+message of each, and once per period runs :class:`lbg_net.inference.InferenceEngine`.
+A rig whose inputs are stale (``stale_s``) publishes nothing — guidance then decays
+to none — and its window restarts when the inputs return.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from lbg_net.config import existing_file
+from lbg_net.errors import ConfigError
+from lbg_net.features import SOURCE_TOPICS
+from lbg_net.inference import InferenceEngine
+from lbg_net.messages import SETPOINTS, SIMILARITY, Setpoints, Similarity
+from lbg_net.service import Service
+
+
+@dataclass(frozen=True)
+class InferenceParams:
+    spec: Path                      # inference YAML (see lbg_net.training.drive)
+    rigs: tuple[str, ...] = ()      # default: the setup's rig
+    rate_hz: float = 50.0
+    stale_s: float = 0.1
+    # "timer": one window step per period (the thesis' 20 ms); "<source>" (e.g. wheel):
+    # one step per message of that source, run in its callback — for replays and for
+    # checking the service against the offline scorer sample by sample
+    trigger: str = "timer"
+
+    def __post_init__(self) -> None:
+        existing_file("inference spec", self.spec)
+
+
+class InferenceService(Service):
+    KIND = "inference"
+    Params = InferenceParams
+    SEGMENT = "inference"
+
+    def setup(self) -> None:
+        from lbg_net.training.drive import load_inference_spec
+
+        self.engine = InferenceEngine(load_inference_spec(self.params.spec))
+        self.rigs = self.params.rigs or (self.rig,)
+        self.sim_pub = {rig: self.bus.publisher(SIMILARITY, rig=rig) for rig in self.rigs}
+        self.sp_pub = {rig: self.bus.publisher(SETPOINTS, rig=rig) for rig in self.rigs}
+        self.live = {rig: False for rig in self.rigs}
+        self.step_time_s = 0.0
+        self._lock = threading.Lock()
+        trigger = self.params.trigger
+        if trigger != "timer" and trigger not in self.engine.sources:
+            raise ConfigError(f"trigger {trigger!r} is not a source of the models ({self.engine.sources})",
+                              key="params.trigger")
+        # the trigger's handler runs after that subscriber stored the message as its latest
+        self.subs = {rig: {src: self.bus.subscriber(
+            SOURCE_TOPICS[src],
+            (lambda _m, rig=rig: self._step_rig(rig, time.monotonic())) if src == trigger else None,
+            rig=rig) for src in self.engine.sources} for rig in self.rigs}
+
+    def step(self, now: float) -> None:
+        if self.params.trigger != "timer":
+            return
+        t0 = time.perf_counter()
+        for rig in self.rigs:
+            self._step_rig(rig, now)
+        self.step_time_s = time.perf_counter() - t0
+
+    def _step_rig(self, rig: str, now: float) -> None:
+        with self._lock:
+            latest = {src: sub.latest_if_fresh(self.params.stale_s, now) for src, sub in self.subs[rig].items()}
+            if any(m is None for m in latest.values()):
+                if self.live[rig]:
+                    self.engine.reset(rig)
+                    self.live[rig] = False
+                return
+            self.live[rig] = True
+            out = self.engine.step(rig, latest)
+            if out is None:
+                return
+            seq = self.next_seq()
+            self.sim_pub[rig].put(Similarity(seq=seq, stamp_s=now, models=out.model_names, scores=out.scores,
+                                             stiffness=out.stiffness, damping=out.damping))
+            if {"steer", "pedal"} <= out.setpoints.keys():
+                (s, sd), (p, pd) = out.setpoints["steer"], out.setpoints["pedal"]
+                self.sp_pub[rig].put(Setpoints(seq=seq, stamp_s=now, steer_rad=s, steer_rate_rad_s=sd,
+                                               pedal_rad=p, pedal_rate_rad_s=pd))
+
+    def health_detail(self) -> str:
+        live = sum(self.live.values())
+        return self.fault_detail or f"{live}/{len(self.rigs)} rigs live, last step {self.step_time_s * 1e3:.2f} ms"

@@ -1,0 +1,105 @@
+"""The inference service over real Zenoh publishes what the offline engine computes."""
+
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from lbg_net import messages as m
+from lbg_net.devices.operators.driver import preset
+from lbg_net.inference import InferenceEngine
+from lbg_net.services.inference import InferenceParams, InferenceService
+from lbg_net.sim.drive import DriveSetup, run_drive
+from lbg_net.testing_bus import connector_config, wait_for
+from lbg_net.training.drive import DriveTrainingConfig, load_inference_spec, train_drive_models
+from lbg_net.transport import Bus
+
+ROOT = Path(__file__).resolve().parents[1]
+TINY = DriveTrainingConfig(demonstrations=2, calibration_runs=1, n_states=5, n_mix=1, n_iter=3)
+
+
+@pytest.fixture(scope="module")
+def tiny_models(tmp_path_factory):
+    setup = DriveSetup.from_world_file(ROOT / "configs" / "worlds" / "slalom.yaml", max_time_s=30)
+    spec = train_drive_models(setup, tmp_path_factory.mktemp("models"), TINY)
+    novice = run_drive(setup, preset("novice", 3), seed=3)
+    return spec, novice
+
+
+def messages_at(trial, k):
+    d = {c: float(v[k]) for c, v in trial.data.items()}
+    wheel = m.WheelPedalState(seq=k, stamp_s=d["t"], steer_rad=d["steer"], steer_rate_rad_s=d["steer_rate"],
+                              pedal_rad=d["pedal"], pedal_rate_rad_s=d["pedal_rate"], steer_torque_nm=0.0,
+                              pedal_torque_nm=0.0, fault=0)
+    lin = d["speed"]
+    robot = m.RobotState(seq=k, stamp_s=d["t"], x_m=d["x"], y_m=d["y"], heading_rad=d["heading"], linear_m_s=lin,
+                         angular_rad_s=0.0, wheel_left_rad_s=0.0, wheel_right_rad_s=0.0, collision=False,
+                         collisions=0, finished=False, stop_reason="")
+    echo = m.UltrasonicReading(seq=k, stamp_s=d["t"], distance_m=d["distance"], angle_rad=d["angle"], range_m=3.0,
+                               valid=bool(d["echo_valid"]))
+    return wheel, robot, echo
+
+
+def test_published_similarity_equals_offline_engine(bus_pair, tiny_models):
+    spec_path, trial = tiny_models
+    pub_bus, obs_bus, endpoint = bus_pair
+    got = []
+    obs_bus.subscriber(m.SIMILARITY, got.append)
+    setpoints = []
+    obs_bus.subscriber(m.SETPOINTS, setpoints.append)
+    svc = InferenceService("inference", "test", InferenceParams(spec=spec_path, trigger="wheel", stale_s=5.0),
+                           Bus.open(connector_config(endpoint), "test"))
+    thread = threading.Thread(target=svc.run)
+    thread.start()
+    pubs = {name: pub_bus.publisher(t) for name, t in (("wheel", m.WHEEL_STATE), ("robot", m.ROBOT_STATE),
+                                                        ("echo", m.ULTRASONIC))}
+    offline = InferenceEngine(load_inference_spec(spec_path))
+    expected = []
+    n = 60
+    try:
+        assert wait_for(lambda: svc.state == "running", timeout=10)
+        time.sleep(0.5)
+        for k in range(200, 200 + n):
+            wheel, robot, echo = messages_at(trial, k)
+            pubs["robot"].put(robot)
+            pubs["echo"].put(echo)
+            time.sleep(0.005)  # robot and echo land before the triggering wheel sample
+            before = len(got)
+            pubs["wheel"].put(wheel)
+            assert wait_for(lambda: len(got) > before, timeout=3), f"no similarity for sample {k}"
+            expected.append(offline.step("test", {"wheel": wheel, "robot": robot, "echo": echo}))
+    finally:
+        svc.request_stop()
+        thread.join(5)
+    assert len(got) == n
+    for live, ref in zip(got, expected):
+        assert live.models == ref.model_names
+        np.testing.assert_allclose(live.scores, ref.scores, rtol=1e-9)
+        assert live.stiffness == pytest.approx(ref.stiffness, rel=1e-9, abs=1e-12)
+        assert live.damping == pytest.approx(ref.damping, rel=1e-9, abs=1e-12)
+    assert wait_for(lambda: len(setpoints) == n)
+    assert setpoints[-1].steer_rad == pytest.approx(expected[-1].setpoints["steer"][0], rel=1e-9)
+    # gains are modulated from the scores and stay inside the configured range
+    assert all(0.0 <= s.stiffness <= TINY.stiffness_max + 1e-12 for s in got)
+
+
+def test_missing_model_file_stops_at_start(tmp_path):
+    from lbg_net.config import build
+    from lbg_net.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="inference spec file not found"):
+        build(InferenceParams, {"spec": "nope.yaml"}, file=str(tmp_path / "x.yaml"), key="params")
+
+
+def test_far_out_observation_gives_max_gain_not_nan(tiny_models):
+    spec_path, trial = tiny_models
+    engine = InferenceEngine(load_inference_spec(spec_path))
+    wheel, robot, echo = messages_at(trial, 100)
+    far = m.RobotState(**{**robot.__dict__, "x_m": 900.0, "y_m": -900.0})
+    outs = [engine.step("r", {"wheel": wheel, "robot": far, "echo": echo}) for _ in range(8)]
+    kmax = load_inference_spec(spec_path).stiffness.modulation.k_max
+    assert all(np.isfinite(o.stiffness) for o in outs)
+    assert outs[-1].stiffness == pytest.approx(kmax)
+    assert all(np.isfinite(v) for o in outs for pair in o.setpoints.values() for v in pair)
