@@ -32,7 +32,7 @@ from collections.abc import Hashable, Sequence
 
 import numpy as np
 
-from lbg_net.models.gaussian import quadratic_form_weights
+from lbg_net.models.gaussian import LOG_2PI, logsumexp, quadratic_form_weights
 from lbg_net.models.hmm import GMMHMM
 
 WEIGHTS = ("joint", "input")
@@ -102,8 +102,9 @@ class HMMGMR:
             ],
             axis=1,
         )
-        self._offset = offset.reshape(-1)
-        self._inputs = np.empty(dv + dp)  # [θ̇, θ]
+        # [gain | offset] acting on [θ̇, θ, 1]: the offset rides in the same product.
+        self._gain = np.hstack([self._gain, offset.reshape(-1, 1)])
+        self._inputs = np.ones(dv + dp + 1)  # [θ̇, θ, 1]
         # Emission log-densities as quadratic forms in the centred input
         # u = [θ̇, θ] − centre: one product with [vec(uuᵀ), u, 1] gives every
         # row's log-densities (cross terms between θ and θ̇ get zero weight in
@@ -124,7 +125,9 @@ class HMMGMR:
             quad = self._quad[row, :, : n_in * n_in].reshape(K, n_in, n_in)
             quad[:, idx[:, None], idx[None, :]] = q[:, : d * d].reshape(K, d, d)
             self._quad[row][:, n_in * n_in + idx] = q[:, d * d : d * d + d]
-            self._quad[row, :, -1] = q[:, -1]
+            # log N − c_row, c_row = the row's highest density peak: densities stay <= 1
+            peak = np.max(-0.5 * (d * LOG_2PI + np.linalg.slogdet(cov_in[:, idx][:, :, idx])[1]))
+            self._quad[row, :, -1] = q[:, -1] - peak
         self._quad = self._quad.reshape(len(blocks) * K, -1)
         self._features = np.zeros(n_in * n_in + n_in + 1)
         self._features[-1] = 1.0
@@ -143,26 +146,37 @@ class HMMGMR:
         """Feed one observed (θ, θ̇), each (d,) or scalar; return (θ̂ (d,), θ̂̇ (d,))."""
         u = self._inputs
         u[: self._dv] = theta_dot
-        u[self._dv :] = theta
-        c = np.subtract(u, self._center_in, out=self._linear)
+        u[self._dv : -1] = theta
+        c = np.subtract(u[:-1], self._center_in, out=self._linear)
         np.multiply(c[:, None], c, out=self._outer)
         log_b = (self._quad @ self._features).reshape(self._n_rows, self._K)
-        log_b -= np.maximum.reduce(log_b, axis=1, keepdims=True)
-        e = np.exp(log_b, out=log_b)
         alpha = self._alpha.get(stream_id)
-        a = self._prior * e if alpha is None else (alpha @ self._transmat) * e
+        pred = self._prior if alpha is None else alpha @ self._transmat
+        a = pred * np.exp(log_b)
         total = np.add.reduce(a, axis=1, keepdims=True)
-        if not np.all(total > 0):
-            # the sample is impossible under every state reachable from the last
-            # belief (an operator far from the demonstrations): restart the
-            # forward variable from the prior rather than return NaN
-            a = self._prior * e
-            total = np.add.reduce(a, axis=1, keepdims=True)
-        a /= total
+        if np.minimum.reduce(total[:, 0]) > 1e-280:
+            a /= total
+        else:
+            a = self._filter_log_space(pred, log_b)
         self._alpha[stream_id] = a
-        per_state = (self._gain @ u + self._offset).reshape(self._K, -1)  # (K, dp + dv)
+        per_state = (self._gain @ u).reshape(self._K, -1)  # (K, dp + dv)
         out = a @ per_state
-        return out[0, : self._dp], out[-1, self._dp :]
+        return out[0, : self._dp], out[-1, self._dp : self._dp + self._dv]
+
+    def _filter_log_space(self, pred: np.ndarray, log_b: np.ndarray) -> np.ndarray:
+        """Exact normalised forward variable when every reachable density underflows.
+
+        If the sample is impossible under every state reachable from the last
+        belief (structural zeros of a Bakis matrix: an operator far from the
+        demonstrations), the forward variable restarts from the prior rather
+        than returning NaN set-points.
+        """
+        with np.errstate(divide="ignore"):
+            la = np.log(pred) + log_b
+            impossible = ~np.isfinite(la.max(axis=1))
+            if np.any(impossible):
+                la[impossible] = np.log(self._prior) + log_b[impossible]
+        return np.exp(la - logsumexp(la, axis=1)[:, None])
 
     def predict_sequence(
         self, theta: np.ndarray, theta_dot: np.ndarray, stream_id: Hashable = "_sequence"

@@ -139,3 +139,29 @@ def test_rejects_mixtures_and_overlapping_dims(skill_model):
     mix.weights_ = np.full((2, 2), 0.5)
     with pytest.raises(ValueError, match="n_mix=1"):
         HMMGMR(mix, [0], [1])
+
+
+def test_far_sample_keeps_exact_weights_and_unreachable_sample_restarts(skill_model):
+    """Bakis: after sitting in state 0, a sample next to the last state underflows every
+    reachable density (exact log-space filter); one unreachable in every way restarts."""
+    model, _ = skill_model
+    gmr_model = HMMGMR(model, [0], [1], start_prior="model")
+    mu, cov = model.means_[:, 0], model.covars_[:, 0]
+    first = mu[0]
+    gmr_model.step("s", first[:1], first[1:])
+    far = mu[-1] + np.array([0.0, 40.0])  # many σ from everything, nearest the last states
+    theta_hat, theta_dot_hat = gmr_model.step("s", far[:1], far[1:])
+    assert np.all(np.isfinite(theta_hat)) and np.all(np.isfinite(theta_dot_hat))
+    log_b = np.array(
+        [multivariate_normal(mu[i], cov[i]).logpdf(far) for i in range(model.n_components)]
+    )
+    log_b0 = np.array(
+        [multivariate_normal(mu[i], cov[i]).logpdf(first) for i in range(model.n_components)]
+    )
+    with np.errstate(divide="ignore"):
+        la0 = np.log(model.startprob_) + log_b0
+        h0 = np.exp(la0 - np.logaddexp.reduce(la0))
+        pred = h0 @ model.transmat_
+        la = np.log(pred) + log_b
+    want = np.exp(la - np.logaddexp.reduce(la))
+    np.testing.assert_allclose(gmr_model.weights_of("s")[0], want, rtol=1e-6, atol=1e-12)
