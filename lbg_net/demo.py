@@ -55,11 +55,89 @@ def format_results(obs: RunObservation) -> str:
 
 
 def run_drive_demo(config: str | None, *, timeout_s: float, verbose: bool) -> int:
-    path = Path(config) if config else shipped_config("sim_teleop.yaml")
-    print(f"lbg-net demo: {path.name}: simulated operator, wheel/pedal, teleop, DaNI robot over Zenoh (loopback)")
+    """One run of a given setup file and its results table."""
+    path = Path(config)
+    print(f"lbg-net demo: {path.name} over Zenoh (loopback)")
     obs, launcher = drive_once(path, timeout_s=timeout_s, verbose=verbose)
     print(format_results(obs))
     if launcher.failed:
         print(f"FAILED: service(s) {', '.join(launcher.failed)} died", file=sys.stderr)
         return 1
     return 0 if obs.finished_s is not None else 1
+
+
+GUIDED_SETUP = """# written by lbg-net demo
+rig: demo
+session: {{mode: peer, listen: [tcp/127.0.0.1:0], multicast: false}}
+services:
+  wheel:
+    kind: wheel_pedal
+    driver: sim
+    params: {{rate_hz: 500, operator: {{skill: {skill}, seed: {seed}, world: {world}}}}}
+  teleop: {{kind: teleop}}
+  robot:
+    kind: dani
+    driver: sim
+    params: {{timeout_s: 0.25}}
+    device: {{world: {world}}}
+  inference:
+    kind: inference
+    params: {{spec: {spec}}}
+  guidance:
+    kind: guidance
+    params: {{mode: {mode}, wheel: {{pedal_gain_scale: 10.0}}}}
+"""
+
+
+def guided_setup(work: Path, spec: Path, mode: str, *, skill: str = "novice", seed: int = 3,
+                 world: Path | None = None) -> Path:
+    world = world or shipped_config("worlds/slalom.yaml")
+    path = work / f"setup_{skill}_{mode}.yaml"
+    path.write_text(GUIDED_SETUP.format(skill=skill, seed=seed, world=world, spec=spec, mode=mode))
+    return path
+
+
+def run_full_demo(out: str | None, *, timeout_s: float, verbose: bool, quick: bool, seed: int = 3) -> int:
+    """The whole story: expert demonstrations -> models -> a novice without and with MG-VIC, over the bus."""
+    import tempfile
+
+    from lbg_net.sim.drive import DriveSetup
+    from lbg_net.training.drive import DriveTrainingConfig, train_drive_models
+
+    work = Path(out) if out else Path(tempfile.mkdtemp(prefix="lbg-demo-"))
+    work.mkdir(parents=True, exist_ok=True)
+    print("lbg-net demo: learning-based guidance on a simulated haptic wheel and pedal (thesis ch. 4)")
+    print(f"  working folder: {work}")
+    t0 = time.monotonic()
+    cfg = DriveTrainingConfig(demonstrations=4, n_iter=8) if quick else DriveTrainingConfig()
+    print(f"1. recording {cfg.demonstrations} simulated expert demonstrations and training "
+          f"lambda_K, lambda_B ({cfg.n_states} states, {cfg.n_mix} mixtures, Bakis) and the HMM-GMR set-point model ...",
+          flush=True)
+    spec = train_drive_models(DriveSetup.from_world_file(shipped_config("worlds/slalom.yaml")), work / "models", cfg)
+    print(f"   trained in {time.monotonic() - t0:.0f} s -> {spec}")
+    results = {}
+    for step, (label, mode) in enumerate((("no guidance", "none"), ("MG-VIC", "mg_vic")), start=2):
+        print(f"{step}. a simulated novice drives the slalom with {label}: every service its own process, "
+              "talking over Zenoh ...", flush=True)
+        obs, launcher = drive_once(guided_setup(work, spec, mode, seed=seed), timeout_s=timeout_s, verbose=verbose)
+        if launcher.failed:
+            print(f"FAILED: service(s) {', '.join(launcher.failed)} died", file=sys.stderr)
+            return 1
+        results[label] = obs
+        print(format_results(obs))
+        print()
+    print("Comparison (one simulated novice, same seed)")
+    print(f"{'':<22}{'no guidance':>14}{'MG-VIC':>14}")
+    for name, get, fmt in (
+        ("collisions", lambda o: o.collisions, "{:d}"),
+        ("completion time s", lambda o: o.completion_time_s, "{:.2f}"),
+        ("avg closeness m", lambda o: o.mean_closeness_m, "{:.3f}"),
+    ):
+        cells = []
+        for o in results.values():
+            v = get(o)
+            cells.append("n/a" if v is None else fmt.format(v))
+        print(f"{name:<22}{cells[0]:>14}{cells[1]:>14}")
+    print(f"\ndone in {time.monotonic() - t0:.0f} s. Study over many subjects: "
+          "lbg-net experiment configs/experiments/ch4.yaml")
+    return 0 if all(o.finished_s is not None for o in results.values()) else 1

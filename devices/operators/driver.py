@@ -41,8 +41,8 @@ class DriverParams:
 PRESETS = {
     "expert": DriverParams(),
     "novice": DriverParams(
-        skill="novice", reaction_delay_s=0.4, lookahead_m=0.45, cruise_m_s=0.55,
-        wander_rad=0.5, wander_time_s=1.5, tremor_nm=0.04, hand_stiffness=2.0, hand_damping=0.12,
+        skill="novice", reaction_delay_s=0.5, lookahead_m=0.4, cruise_m_s=0.55,
+        wander_rad=0.3, wander_time_s=1.5, tremor_nm=0.04, hand_stiffness=1.5, hand_damping=0.12,
     ),
 }
 

@@ -6,13 +6,19 @@ from __future__ import annotations
 
 def register(sub) -> None:
     p = sub.add_parser("demo", help="run the simulated loopback demo and print results")
-    p.add_argument("--config", default=None, help="setup YAML (default: the shipped sim_teleop.yaml)")
+    p.add_argument("--config", default=None,
+                   help="run just this setup YAML once (e.g. configs/sim_teleop.yaml) instead of the full story")
+    p.add_argument("--out", default=None, help="working folder for models and generated setups (default: a temp dir)")
+    p.add_argument("--quick", action="store_true", help="fewer demonstrations and EM iterations")
+    p.add_argument("--seed", type=int, default=3, help="seed of the simulated novice")
     p.add_argument("--timeout", type=float, default=90.0, help="give up after S seconds")
     p.add_argument("--verbose", action="store_true", help="show the services' logs")
     p.set_defaults(func=main)
 
 
 def main(args) -> int:
-    from lbg_net.demo import run_drive_demo
+    from lbg_net.demo import run_drive_demo, run_full_demo
 
-    return run_drive_demo(args.config, timeout_s=args.timeout, verbose=args.verbose)
+    if args.config:
+        return run_drive_demo(args.config, timeout_s=args.timeout, verbose=args.verbose)
+    return run_full_demo(args.out, timeout_s=args.timeout, verbose=args.verbose, quick=args.quick, seed=args.seed)

@@ -65,7 +65,7 @@ class DriveTrainingConfig:
     n_iter: int = 15
     min_covar: float = 1e-4
     setpoints: Literal["policy", "context", "thesis"] = "context"
-    stiffness_max: float = 0.5     # K_LbG range top (N·m: eq. 35 divides by a distance)
+    stiffness_max: float = 0.8     # K_LbG range top (N·m: eq. 35 divides by a distance)
     damping_max: float = 0.05      # B_LbG range top (N·m·s)
     filter_window: int = 5
     s_min_percentile: float = 50.0
