@@ -103,7 +103,7 @@ def test_replay_drives_inference_to_the_live_similarities(
         time.sleep(0.005)
         before = len(live)
         pubs[2].put(wheel)
-        assert wait(lambda: len(live) > before, timeout=3), f"no live similarity for sample {k}"
+        assert wait(lambda n=before: len(live) > n, timeout=3), f"no live similarity for sample {k}"
         time.sleep(0.015)
     inf_thread.stop()
     time.sleep(0.2)
