@@ -1,9 +1,8 @@
 """Replay: a recorded session republished at 1x reaches subscribers as the same
 messages in the same order with the same timing; unknown schemas are skipped per
-channel; key selection and remapping from the command line.
-
-(No inference service exists yet, so fidelity is checked against a live
-subscriber of the same session rather than against live similarities.)"""
+channel; key selection and remapping from the command line; replayed impedance
+commands are rendered by a device. (Replay into the inference service:
+test_replay_inference.py.)"""
 
 from __future__ import annotations
 
