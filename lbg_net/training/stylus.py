@@ -339,5 +339,6 @@ def models_current(out_dir: Path, cfg: StylusTrainingConfig) -> bool:
 def demonstrate(out_dir: str | Path, quick: bool) -> Path:
     """`lbg-net demonstrate ch2`: record expert demonstrations, train the gesture HMMs
     and the HCRF, calibrate and write both inference specs into ``out_dir``.
-    ``quick``: a small data set and tiny models (seconds, for a smoke test)."""
-    return train_stylus_models(out_dir, QUICK if quick else StylusTrainingConfig(), quiet=False)
+    ``quick``: a small data set and tiny models (seconds, for a smoke test).
+    Progress goes to the ``lbg_net.training`` logger."""
+    return train_stylus_models(out_dir, QUICK if quick else StylusTrainingConfig())
