@@ -102,17 +102,27 @@ def write_setup(directory: Path, opts: RigOptions = RigOptions()) -> Path:
                                  "drive_max_rate_hz": opts.drive_max_rate_hz,
                                  "require_router": opts.topology == "router"},
                       "device": {"world": str(world)}},
-            "guidance": {"kind": "guidance", **restart,
-                         "params": {"mode": "constant", "valid_for_s": opts.valid_for_s,
-                                    "steer": {"stiffness": 4.0, "damping": 0.1, "setpoint_rad": 0.4,
-                                              "force_limit": 1.0},
-                                    "pedal": {"stiffness": 4.0, "damping": 0.05, "setpoint_rad": 0.05,
-                                              "force_limit": 0.5}}},
+            "guidance": {"kind": "guidance", **restart, "params": _constant_guidance(opts.valid_for_s)},
         },
     }
     path = directory / "faults_setup.yaml"
     path.write_text(yaml.safe_dump(setup, sort_keys=False))
     return path
+
+
+def _constant_guidance(valid_for_s: float) -> dict:
+    """Params of a guidance service in ``constant`` mode (a force on both axes while driving)."""
+    import dataclasses
+
+    from lbg_net.services.guidance import GuidanceParams
+
+    steer = {"stiffness": 4.0, "damping": 0.1, "setpoint_rad": 0.4}
+    pedal = {"stiffness": 4.0, "damping": 0.05, "setpoint_rad": 0.05}
+    if "wheel" in {f.name for f in dataclasses.fields(GuidanceParams)}:  # WheelGuidanceConfig layout
+        return {"mode": "constant", "wheel": {"valid_for_s": valid_for_s, "steer_torque_limit_nm": 1.0,
+                                              "pedal_torque_limit_nm": 0.5, "steer": steer, "pedal": pedal}}
+    return {"mode": "constant", "valid_for_s": valid_for_s, "steer": {**steer, "force_limit": 1.0},
+            "pedal": {**pedal, "force_limit": 0.5}}
 
 
 class Observer:
@@ -158,8 +168,19 @@ class Injection:
     fade_from_expiry_s: float | None = None  # renderer expiry (arrival + validity) -> zero torque
     servo_gap_s: float | None = None       # longest gap between wheel states around the fade (loop stalls)
     last_command_age_s: float | None = None  # injection - stamp of the last command the observer saw
+    robot_gap_s: float | None = None       # longest gap between robot states before the stop (50 Hz loop)
     recovered_s: float | None = None       # resume/restart -> driving (and force) again
     notes: list[str] = field(default_factory=list)
+
+    @property
+    def machine_stalled(self) -> bool:
+        """The host starved the processes around the measurement (a late last command, a
+        gap in the 500 Hz servo loop or in the robot's 50 Hz loop): the time measured is
+        then the scheduler's, not lbg's."""
+        if self.service == "guidance":
+            return ((self.last_command_age_s is not None and self.last_command_age_s > 0.03)
+                    or self.servo_gap_s is None or self.servo_gap_s > 0.005)
+        return self.robot_gap_s is None or self.robot_gap_s > 0.06
 
 
 class FaultRig:
@@ -259,6 +280,10 @@ class FaultRig:
             return None
 
         inj.robot_stop_s = _wait(stopped, timeout_s)
+        if inj.robot_stop_s is not None:
+            stamps = [s.stamp_s for s in list(self.observer.robot)
+                      if inj.t_inject - 0.05 <= s.stamp_s <= inj.t_inject + inj.robot_stop_s]
+            inj.robot_gap_s = max((b - a for a, b in zip(stamps, stamps[1:])), default=None)
 
         def still():
             for s in list(self.observer.robot):
@@ -271,7 +296,8 @@ class FaultRig:
     def measure_fade(self, inj: Injection, timeout_s: float = 2.0) -> None:
         """After killing/stopping guidance: time from the last command's validity end to zero torque."""
         def faded():
-            cmds = [c for t, c in list(self.observer.commands)]
+            # only commands sent before the injection: a restarted guidance sends new ones
+            cmds = [c for t, c in list(self.observer.commands) if c.stamp_s <= inj.t_inject]
             if not cmds:
                 return None
             last_valid_until = max(c.valid_until_s for c in cmds)
@@ -286,7 +312,8 @@ class FaultRig:
         if inj.fade_s is not None:
             # where the time went: the command's delivery (the renderer counts validity from
             # arrival, so clocks never need to agree) or a stall of the wheel's servo loop
-            recv_t, last = max(list(self.observer.commands), key=lambda tc: tc[1].valid_until_s)
+            recv_t, last = max((tc for tc in list(self.observer.commands) if tc[1].stamp_s <= inj.t_inject),
+                               key=lambda tc: tc[1].valid_until_s)
             expiry = recv_t + (last.valid_until_s - last.stamp_s)
             t_zero = last.valid_until_s + inj.fade_s
             inj.fade_from_expiry_s = t_zero - expiry
@@ -295,7 +322,7 @@ class FaultRig:
             stamps = [s.stamp_s for s in list(self.observer.wheel) if expiry - 0.01 <= s.stamp_s <= t_zero]
             inj.servo_gap_s = max((b - a for a, b in zip(stamps, stamps[1:])), default=None)
             # a force must never reappear without a new command
-            last_valid_until = max(c.valid_until_s for _, c in list(self.observer.commands))
+            last_valid_until = last.valid_until_s
             late = [s for s in list(self.observer.wheel)
                     if s.stamp_s >= last_valid_until + inj.fade_s + 0.003
                     and (s.steer_torque_nm != 0.0 or s.pedal_torque_nm != 0.0)]

@@ -12,7 +12,7 @@ import dataclasses
 from dataclasses import dataclass
 
 from lbg_net.devices.dani.physics import body_velocity, wheel_speeds
-from lbg_net.linkwatch import RouterLink
+from lbg_net.linkwatch import AliveWatch, RouterLink
 from lbg_net.messages import DRIVE, ROBOT_STATE, ULTRASONIC, RobotState, UltrasonicReading
 from lbg_net.service import Service
 
@@ -40,16 +40,14 @@ class DaniService(Service):
         self.router_link = RouterLink(self.bus.session) if self.params.require_router else None
         self.state_pub = self.bus.publisher(ROBOT_STATE)
         self.echo_pub = self.bus.publisher(ULTRASONIC)
-        self.alive = {name: False for name in self.params.watch}
-        for name in self.params.watch:
-            self.bus.watch_alive(name, lambda up, name=name: self.alive.__setitem__(name, up))
+        self.liveness = AliveWatch(self.bus, self.params.watch)
         self.stop_reason = "no command yet"
         self.driving_since: float | None = None
 
     def _command(self, now: float) -> tuple[float, float, str]:
         if self.router_link is not None and not self.router_link.connected():
             return 0.0, 0.0, "no router connection"
-        missing = [n for n, up in self.alive.items() if not up]
+        missing = self.liveness.missing(now)
         if missing:
             return 0.0, 0.0, f"operator station not alive: {', '.join(missing)}"
         rec = self.drive_sub.latest()
