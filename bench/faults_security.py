@@ -38,15 +38,24 @@ def scenarios(profile: str, pki: Path, other: Path, ep: str):
         return {
             "operator (baseline)": client_session(profile, pki, ep, "operator"),
             "no client certificate": client_session(profile, pki, ep, None, wait_for_router=False),
-            "certificate from another CA": client_session(profile, other, ep, "operator", wait_for_router=False),
-            "authenticated, no policy": client_session(profile, pki, ep, "outsider", wait_for_router=False),
+            "certificate from another CA": client_session(
+                profile, other, ep, "operator", wait_for_router=False
+            ),
+            "authenticated, no policy": client_session(
+                profile, pki, ep, "outsider", wait_for_router=False
+            ),
         }
     return {
-        "operator (baseline)": client_session(profile, pki, ep, user="operator-rig1", password=DEV_USERS["operator-rig1"]),
+        "operator (baseline)": client_session(
+            profile, pki, ep, user="operator-rig1", password=DEV_USERS["operator-rig1"]
+        ),
         "no credentials": client_session(profile, pki, ep, wait_for_router=False),
-        "wrong password": client_session(profile, pki, ep, user="operator-rig1", password="guess", wait_for_router=False),
-        "authenticated, no policy": client_session(profile, pki, ep, user="guest", password="guest-pw",
-                                                   wait_for_router=False),
+        "wrong password": client_session(
+            profile, pki, ep, user="operator-rig1", password="guess", wait_for_router=False
+        ),
+        "authenticated, no policy": client_session(
+            profile, pki, ep, user="guest", password="guest-pw", wait_for_router=False
+        ),
     }
 
 
@@ -62,8 +71,13 @@ def run(n: int) -> int:
         for profile in ("mtls_acl", "usrpwd_acl"):
             ep = f"tls/127.0.0.1:{free_port()}"
             router = zenoh.open(zenoh_config(router_session(profile, pki, ep, users_file=users)))
-            robot_cfg = (client_session(profile, pki, ep, "robot") if profile == "mtls_acl" else
-                         client_session(profile, pki, ep, user="robot-rig1", password=DEV_USERS["robot-rig1"]))
+            robot_cfg = (
+                client_session(profile, pki, ep, "robot")
+                if profile == "mtls_acl"
+                else client_session(
+                    profile, pki, ep, user="robot-rig1", password=DEV_USERS["robot-rig1"]
+                )
+            )
             robot = DeliveryCounter(robot_cfg)
             time.sleep(0.3)
             try:
@@ -80,6 +94,8 @@ def run(n: int) -> int:
 
 
 if __name__ == "__main__":
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     p.add_argument("--n", type=int, default=1000)
     sys.exit(run(p.parse_args().n))

@@ -21,7 +21,9 @@ from lbg_net.messages import DriveCommand
 
 
 def main() -> int:
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     p.add_argument("--n", type=int, default=100_000, help="bad payloads per service")
     p.add_argument("--seed", type=int, default=0)
     args = p.parse_args()
@@ -32,15 +34,21 @@ def main() -> int:
     gen_us = (time.perf_counter() - t0) / 10_000 * 1e6
     with tempfile.TemporaryDirectory(prefix="lbg-fuzz-") as tmp:
         t0 = time.monotonic()
-        report = run_setup_fuzz(tmp, args.n, seed=args.seed, progress=lambda line: print("  " + line, flush=True))
+        report = run_setup_fuzz(
+            tmp, args.n, seed=args.seed, progress=lambda line: print("  " + line, flush=True)
+        )
         wall = time.monotonic() - t0
     total = sum(k.sent_bad for k in report.keys)
-    print(f"\nbus fuzzing: {args.n} bad payloads per service, {total} in all, {wall:.0f} s "
-          f"({total / wall:.0f} payloads/s; making one bad payload costs {gen_us:.0f} us)")
+    print(
+        f"\nbus fuzzing: {args.n} bad payloads per service, {total} in all, {wall:.0f} s "
+        f"({total / wall:.0f} payloads/s; making one bad payload costs {gen_us:.0f} us)"
+    )
     print(f"{'key':<36}{'service':<10}{'sent bad':>10}{'extreme':>9}{'counted':>10}  kinds")
     for k in report.keys:
         kinds = ", ".join(f"{kind} {n}" for kind, n in sorted(k.by_kind.items()))
-        print(f"{k.key:<36}{k.service:<10}{k.sent_bad:>10}{k.sent_extreme:>9}{k.counted:>10}  {kinds}")
+        print(
+            f"{k.key:<36}{k.service:<10}{k.sent_bad:>10}{k.sent_extreme:>9}{k.counted:>10}  {kinds}"
+        )
     print(f"alive: {report.alive}")
     print(f"states: {report.states}")
     print(f"outputs checked: {report.outputs_seen}; out of limits / NaN: {len(report.bad_outputs)}")
