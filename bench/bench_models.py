@@ -24,9 +24,12 @@ from lbg_net.models.hmm import GMMHMM
 from lbg_net.models.topology import transition_mask
 
 
-def stats(samples_s: list[float]) -> str:
+def stats(samples_s: list[float], rounds: int = 5) -> str:
+    """Median and p99 of all samples, and the best median of ``rounds`` consecutive
+    chunks (the machine is shared: the best round is closest to the uncontended cost)."""
     a = np.asarray(samples_s) * 1e6
-    return f"median {np.median(a):9.2f} µs   p99 {np.percentile(a, 99):9.2f} µs"
+    best = min(np.median(chunk) for chunk in np.array_split(a, rounds))
+    return f"median {np.median(a):9.2f} µs   best-round median {best:9.2f} µs   p99 {np.percentile(a, 99):9.2f} µs"
 
 
 def random_bakis(rng, n_states=25, n_mix=2, n_dims=8, max_jump=2) -> GMMHMM:
