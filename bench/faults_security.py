@@ -85,7 +85,7 @@ def run(n: int) -> int:
                     got, connected = try_drive_commands(robot, cfg, n)
                     baseline = name.endswith("(baseline)")
                     ok &= (got == n) if baseline else (got == 0)
-                    print(f"{profile:<12}{name:<30}{str(connected):>10}{n:>7}{got:>11}", flush=True)
+                    print(f"{profile:<12}{name:<30}{connected!s:>10}{n:>7}{got:>11}", flush=True)
             finally:
                 robot.close()
                 router.close()

@@ -26,6 +26,7 @@ import threading
 import time
 from collections import deque
 from dataclasses import dataclass, field
+from itertools import pairwise
 from pathlib import Path
 
 import yaml
@@ -283,7 +284,7 @@ class FaultRig:
         if inj.robot_stop_s is not None:
             stamps = [s.stamp_s for s in list(self.observer.robot)
                       if inj.t_inject - 0.05 <= s.stamp_s <= inj.t_inject + inj.robot_stop_s]
-            inj.robot_gap_s = max((b - a for a, b in zip(stamps, stamps[1:])), default=None)
+            inj.robot_gap_s = max((b - a for a, b in pairwise(stamps)), default=None)
 
         def still():
             for s in list(self.observer.robot):
@@ -320,7 +321,7 @@ class FaultRig:
             # > one guidance period: the observer (not necessarily the wheel) missed the final command
             inj.last_command_age_s = inj.t_inject - last.stamp_s
             stamps = [s.stamp_s for s in list(self.observer.wheel) if expiry - 0.01 <= s.stamp_s <= t_zero]
-            inj.servo_gap_s = max((b - a for a, b in zip(stamps, stamps[1:])), default=None)
+            inj.servo_gap_s = max((b - a for a, b in pairwise(stamps)), default=None)
             # a force must never reappear without a new command
             last_valid_until = last.valid_until_s
             late = [s for s in list(self.observer.wheel)
@@ -349,7 +350,7 @@ def percentile(values: list[float], q: float) -> float:
     vals = sorted(v for v in values if v is not None and math.isfinite(v))
     if not vals:
         return math.nan
-    k = min(len(vals) - 1, max(0, int(math.ceil(q / 100.0 * len(vals))) - 1))
+    k = min(len(vals) - 1, max(0, math.ceil(q / 100.0 * len(vals)) - 1))
     return vals[k]
 
 

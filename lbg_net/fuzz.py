@@ -264,7 +264,14 @@ class Target:
 
 def teleop_targets() -> list[Target]:
     """Every key the simulated teleop setup's services subscribe to."""
-    from lbg_net.messages import DRIVE, IMPEDANCE_PEDAL, IMPEDANCE_STEER, ROBOT_STATE, WHEEL_STATE, ImpedanceCommand
+    from lbg_net.messages import (
+        DRIVE,
+        IMPEDANCE_PEDAL,
+        IMPEDANCE_STEER,
+        ROBOT_STATE,
+        WHEEL_STATE,
+        ImpedanceCommand,
+    )
 
     def impedance(axis: str):
         return lambda r: example(ImpedanceCommand, r, axis=axis, stamp_s=time.monotonic(),

@@ -53,7 +53,7 @@ class Identity:
 
 
 def _now() -> dt.datetime:
-    return dt.datetime.now(dt.timezone.utc)
+    return dt.datetime.now(dt.UTC)
 
 
 def _write_key(key: ec.EllipticCurvePrivateKey, path: Path) -> None:

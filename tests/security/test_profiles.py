@@ -11,7 +11,7 @@ import pytest
 import yaml
 import zenoh
 
-from lbg_net.config import SessionConfig, load_yaml
+from lbg_net.config import load_yaml
 from lbg_net.errors import ConfigError
 from lbg_net.launch import free_port
 from lbg_net.security.acl import build_acl, dev_spec
@@ -148,7 +148,7 @@ def test_router_with_wrong_key_says_which_file(pki, tmp_path):
     assert err.value.file.endswith("pki/router.key") and "does not match" in str(err.value)
     (tmp_path / "security" / "pki" / "ca.crt").unlink()
     proc = subprocess.run([sys.executable, "-m", "lbg_net.cli", "router", str(path)], capture_output=True,
-                          text=True, timeout=30)
+                          text=True, timeout=30, check=False)
     assert proc.returncode == 2 and "ca.crt" in proc.stderr and "not found" in proc.stderr
 
 
