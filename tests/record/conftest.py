@@ -138,6 +138,10 @@ class ReliablePublisher:
 
         self._pub.put(encode(msg))
 
+    def wait_matched(self, timeout: float = 10.0) -> bool:
+        """Wait until some subscriber matches this key (a put before that reaches no one)."""
+        return wait_until(lambda: self._pub.matching_status.matching, timeout)
+
 
 @pytest.fixture
 def reliable():

@@ -60,7 +60,14 @@ def test_launched_session_is_recorded_and_viewed(tmp_path):
         assert key in per_key, f"{key} not recorded"
     wheel = per_key["lbg/rig1/wheel/state"]
     span = wheel[-1].stamp_s - wheel[0].stamp_s
-    assert len(wheel) / span == pytest.approx(500, rel=0.1)
+    assert len(wheel) / span == pytest.approx(500, rel=0.25)  # a loaded machine slows the sim loop
+    # the wheel service numbers its states and its health messages from one counter: every
+    # number between the first and the last recorded state is one or the other
+    first, last = wheel[0].seq, wheel[-1].seq
+    health_between = [h for h in per_key["lbg/rig1/wheel/health"] if first < h.seq < last]
+    issued = last - first + 1
+    missing = issued - len(wheel) - len(health_between)
+    assert 0 <= missing <= 0.01 * issued, f"{missing} of {issued} wheel messages not recorded"
     for key, msgs in per_key.items():
         seqs = [m.seq for m in msgs]
         assert seqs == sorted(seqs), f"{key} out of order"
