@@ -77,7 +77,11 @@ class ReferencePathConfig:
         else:
             from lbg_net.devices.operators.stylus import peg_task, square_task
 
-            task = square_task(self.side_m, self.center_m) if self.task == "square" else peg_task(self.task_seed)
+            task = (
+                square_task(self.side_m, self.center_m)
+                if self.task == "square"
+                else peg_task(self.task_seed)
+            )
             pts = task.points
         return pts[::-1].copy() if self.reverse else pts
 
@@ -100,16 +104,18 @@ def load_path_file(path: Path) -> np.ndarray:
         raise ConfigError(f"unreadable path file ({exc})", file=str(path)) from None
     pts = np.asarray(pts, dtype=float)
     if pts.ndim != 2 or pts.shape[1] != 3 or pts.shape[0] < 1 or not np.all(np.isfinite(pts)):
-        raise ConfigError(f"expected finite (n, 3) points in m, got shape {pts.shape}", file=str(path))
+        raise ConfigError(
+            f"expected finite (n, 3) points in m, got shape {pts.shape}", file=str(path)
+        )
     return pts
 
 
 @dataclass(frozen=True)
 class StylusGuidanceConfig:
     mode: Mode = "none"
-    constant_stiffness: float = CS_HG_STIFFNESS_N_PER_M   # N/m (CS-HG)
-    damping: float = 0.0                                  # N·s/m, in every guided mode
-    force_limit: float = 3.3                              # N (Phantom Omni peak)
+    constant_stiffness: float = CS_HG_STIFFNESS_N_PER_M  # N/m (CS-HG)
+    damping: float = 0.0  # N·s/m, in every guided mode
+    force_limit: float = 3.3  # N (Phantom Omni peak)
     valid_for_s: float = 0.1
     path: ReferencePathConfig = ReferencePathConfig()
     segments_before: int = 1
@@ -157,8 +163,9 @@ class StylusGuidance:
         c = self.cfg
         return self.path.local_piece(position_m, c.segments_before, c.segments_after)
 
-    def command(self, now: float, seq: int, out: InferenceOutput | None,
-                stylus: StylusState | None) -> StylusImpedanceCommand | None:
+    def command(
+        self, now: float, seq: int, out: InferenceOutput | None, stylus: StylusState | None
+    ) -> StylusImpedanceCommand | None:
         """The command for this cycle; None without a (finite) tool position, since the
         path piece cannot be placed (the device's last command then expires)."""
         if stylus is None:
@@ -169,7 +176,9 @@ class StylusGuidance:
         k = self.stiffness(out)
         guided = k > 0.0
         return StylusImpedanceCommand(
-            seq=seq, stamp_s=now, stiffness=k,
+            seq=seq,
+            stamp_s=now,
+            stiffness=k,
             damping=self._damping if guided else 0.0,
             force_limit=self._force_limit if guided else 0.0,
             valid_until_s=now + self.cfg.valid_for_s,

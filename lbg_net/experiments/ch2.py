@@ -29,19 +29,31 @@ from __future__ import annotations
 
 import json
 import time
-from dataclasses import asdict, dataclass, fields, replace
+from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 from typing import Literal
 
 import numpy as np
 
-from lbg_net.devices.operators.stylus import STYLUS_PRESETS, StylusSkill, TaskPath, peg_task, square_task
+from lbg_net.devices.operators.stylus import (
+    STYLUS_PRESETS,
+    StylusSkill,
+    TaskPath,
+    peg_task,
+    square_task,
+)
 from lbg_net.errors import ConfigError
 from lbg_net.experiments import StudyResult
 from lbg_net.metrics import motion_smoothness_cost
 from lbg_net.sim.stylus import TrialSetup, run_guided_trial
 from lbg_net.stylus_guidance import StylusGuidance, StylusGuidanceConfig
-from lbg_net.training.stylus import HCRF_SPEC, HMM_SPEC, StylusTrainingConfig, models_current, train_stylus_models
+from lbg_net.training.stylus import (
+    HCRF_SPEC,
+    HMM_SPEC,
+    StylusTrainingConfig,
+    models_current,
+    train_stylus_models,
+)
 
 MODES = ("NHG", "CS-HG", "HMM-HG", "HCRF-HG")
 GUIDANCE_MODE = {"NHG": "none", "CS-HG": "constant", "HMM-HG": "hmm", "HCRF-HG": "hcrf"}
@@ -66,7 +78,7 @@ class Config:
     constant_stiffness: float = 118.0
     damping: float = 0.0
     models_dir: Path | None = None
-    training: StylusTrainingConfig = StylusTrainingConfig()
+    training: StylusTrainingConfig = field(default_factory=StylusTrainingConfig)
 
     def __post_init__(self) -> None:
         if self.subjects < 2:
@@ -75,7 +87,9 @@ class Config:
             raise ConfigError("must be >= 1", key="trials")
         unknown = [m for m in self.modes if m not in MODES]
         if unknown or len(self.modes) < 2 or len(set(self.modes)) != len(self.modes):
-            raise ConfigError(f"need >= 2 distinct modes of {list(MODES)} (got {list(self.modes)})", key="modes")
+            raise ConfigError(
+                f"need >= 2 distinct modes of {list(MODES)} (got {list(self.modes)})", key="modes"
+            )
         if not 0.0 <= self.skill_low <= self.skill_high <= 1.0:
             raise ConfigError("need 0 <= skill_low <= skill_high <= 1", key="skill_low")
         if self.pace_error_m < 0:
@@ -90,8 +104,11 @@ def blend_skill(u: float, name: str) -> StylusSkill:
     """The skill a fraction ``u`` of the way from the novice (0) to the expert (1) preset:
     every number interpolated linearly; the velocity profile is the expert's from u >= 0.5."""
     nov, exp = STYLUS_PRESETS["novice"], STYLUS_PRESETS["expert"]
-    values = {f.name: (1 - u) * getattr(nov, f.name) + u * getattr(exp, f.name)
-              for f in fields(StylusSkill) if isinstance(getattr(nov, f.name), float)}
+    values = {
+        f.name: (1 - u) * getattr(nov, f.name) + u * getattr(exp, f.name)
+        for f in fields(StylusSkill)
+        if isinstance(getattr(nov, f.name), float)
+    }
     return replace(nov, name=name, profile=exp.profile if u >= 0.5 else nov.profile, **values)
 
 
@@ -131,7 +148,9 @@ def run(config: Config, out_dir, quiet: bool = False) -> StudyResult:
 
     models = prepare_models(config, out, _silent if quiet else log)
     learned = {"HMM-HG": models / HMM_SPEC, "HCRF-HG": models / HCRF_SPEC}
-    engines = {m: InferenceEngine(load_inference_spec(p)) for m, p in learned.items() if m in config.modes}
+    engines = {
+        m: InferenceEngine(load_inference_spec(p)) for m, p in learned.items() if m in config.modes
+    }
     setup = TrialSetup(pace_error_m=config.pace_error_m, max_time_s=config.max_time_s)
     rng = np.random.default_rng(config.seed)
     records, step_times = [], {m: [] for m in config.modes}
@@ -142,33 +161,62 @@ def run(config: Config, out_dir, quiet: bool = False) -> StudyResult:
         task = _task(config, i)
         for k in range(config.trials):
             for j, mode in enumerate(config.modes):
-                gcfg = StylusGuidanceConfig(mode=GUIDANCE_MODE[mode], constant_stiffness=config.constant_stiffness,
-                                            damping=config.damping)
+                gcfg = StylusGuidanceConfig(
+                    mode=GUIDANCE_MODE[mode],
+                    constant_stiffness=config.constant_stiffness,
+                    damping=config.damping,
+                )
                 seed = config.seed * 100_000 + 1000 * i + 10 * k + j
                 t0 = time.perf_counter()
-                trial = run_guided_trial(task, skill, seed=seed, guidance=StylusGuidance(gcfg, task.points),
-                                         engine=engines.get(mode), setup=setup, timing=True)
+                trial = run_guided_trial(
+                    task,
+                    skill,
+                    seed=seed,
+                    guidance=StylusGuidance(gcfg, task.points),
+                    engine=engines.get(mode),
+                    setup=setup,
+                    timing=True,
+                )
                 step_times[mode].append(trial.step_times_s)
                 m = trial.metrics
                 a, b = trial.start_index, trial.end_index
                 ms = motion_smoothness_cost(trial.data["t"][a:b], trial.positions()[a:b])
-                records.append({"subject": name, "mode": mode, "trial": k + 1, "skill": round(u, 3),
-                                **{key: m[key] for key in ("time_s", "path_length_m", "aae_deg", "rmse_mm")},
-                                "ms_cost": ms, "mean_stiffness_n_m": m["mean_stiffness_n_m"],
-                                "finished": bool(m["finished"])})
-                log(f"{name} (skill {u:.2f}) {mode:8s} trial {k + 1}: T={m['time_s']:.2f} s "
+                records.append(
+                    {
+                        "subject": name,
+                        "mode": mode,
+                        "trial": k + 1,
+                        "skill": round(u, 3),
+                        **{
+                            key: m[key] for key in ("time_s", "path_length_m", "aae_deg", "rmse_mm")
+                        },
+                        "ms_cost": ms,
+                        "mean_stiffness_n_m": m["mean_stiffness_n_m"],
+                        "finished": bool(m["finished"]),
+                    }
+                )
+                log(
+                    f"{name} (skill {u:.2f}) {mode:8s} trial {k + 1}: T={m['time_s']:.2f} s "
                     f"L={m['path_length_m']:.3f} m AAE={m['aae_deg']:.1f} deg RMSE={m['rmse_mm']:.2f} mm "
-                    f"K={m['mean_stiffness_n_m']:.0f} N/m ({time.perf_counter() - t0:.1f} s wall)")
+                    f"K={m['mean_stiffness_n_m']:.0f} N/m ({time.perf_counter() - t0:.1f} s wall)"
+                )
     ms_max = max(r["ms_cost"] for r in records) or 1.0
     for r in records:
         r["n_ms"] = 1.0 - r["ms_cost"] / ms_max
     _write_summary(out, config, models, step_times)
-    task_name = "square (experiment 1)" if config.task == "square" else "peg transfer (experiment 2)"
-    return StudyResult(records=records, metrics=METRICS, modes=tuple(config.modes), design="repeated",
-                       posthoc="bonferroni",
-                       title=f"Chapter 2 (simulated): {task_name}, {config.subjects} subjects, skill "
-                             f"U({config.skill_low:g}, {config.skill_high:g}) novice->expert, "
-                             f"{config.trials} trial(s) per mode")
+    task_name = (
+        "square (experiment 1)" if config.task == "square" else "peg transfer (experiment 2)"
+    )
+    return StudyResult(
+        records=records,
+        metrics=METRICS,
+        modes=tuple(config.modes),
+        design="repeated",
+        posthoc="bonferroni",
+        title=f"Chapter 2 (simulated): {task_name}, {config.subjects} subjects, skill "
+        f"U({config.skill_low:g}, {config.skill_high:g}) novice->expert, "
+        f"{config.trials} trial(s) per mode",
+    )
 
 
 def _write_summary(out: Path, config: Config, models: Path, step_times: dict) -> None:
@@ -180,10 +228,16 @@ def _write_summary(out: Path, config: Config, models: Path, step_times: dict) ->
     for mode, chunks in step_times.items():
         s = np.concatenate(chunks) if chunks else np.zeros(0)
         if s.size:
-            steps[mode] = {"median_us": float(1e6 * np.median(s)), "p99_us": float(1e6 * np.percentile(s, 99))}
-    summary = {"config": json.loads(json.dumps(asdict(config), default=str)),
-               "models": str(models),
-               "accuracy": training.get("accuracy"), "ranges": training.get("ranges"),
-               "score_percentiles": training.get("score_percentiles"),
-               "inference_and_guidance_step": steps}
+            steps[mode] = {
+                "median_us": float(1e6 * np.median(s)),
+                "p99_us": float(1e6 * np.percentile(s, 99)),
+            }
+    summary = {
+        "config": json.loads(json.dumps(asdict(config), default=str)),
+        "models": str(models),
+        "accuracy": training.get("accuracy"),
+        "ranges": training.get("ranges"),
+        "score_percentiles": training.get("score_percentiles"),
+        "inference_and_guidance_step": steps,
+    }
     (out / "summary.json").write_text(json.dumps(summary, indent=2))

@@ -48,7 +48,21 @@ CONTROL_EVERY = 20  # servo cycles per 50 Hz control cycle
 RIG = "sim"
 
 #: 50 Hz columns of a trial
-COLUMNS = ("t", "px", "py", "pz", "vx_s", "vy_s", "vz_s", "fx", "fy", "fz", "label", "stiffness", "plan_rate")
+COLUMNS = (
+    "t",
+    "px",
+    "py",
+    "pz",
+    "vx_s",
+    "vy_s",
+    "vz_s",
+    "fx",
+    "fy",
+    "fz",
+    "label",
+    "stiffness",
+    "plan_rate",
+)
 METRICS = ("time_s", "path_length_m", "n_ms", "aae_deg")
 
 
@@ -57,8 +71,14 @@ class PacedOperator(StylusOperator):
     its reference and gesture are those of the plan time, the integral of the rate
     over the real time its methods are called with."""
 
-    def __init__(self, task: TaskPath, skill: StylusSkill, seed: int = 0, laps: int = 1,
-                 start_delay_s: float = 0.3):
+    def __init__(
+        self,
+        task: TaskPath,
+        skill: StylusSkill,
+        seed: int = 0,
+        laps: int = 1,
+        start_delay_s: float = 0.3,
+    ):
         self.rate = 1.0
         self._plan_t = 0.0
         self._real_t = 0.0
@@ -82,12 +102,12 @@ class PacedOperator(StylusOperator):
 
 @dataclass(frozen=True)
 class TrialSetup:
-    stylus: SimStylusParams = SimStylusParams()
-    pace_error_m: float = 0.0         # 0: open-loop plan (see module doc)
+    stylus: SimStylusParams = field(default_factory=SimStylusParams)
+    pace_error_m: float = 0.0  # 0: open-loop plan (see module doc)
     min_plan_rate: float = 0.2
-    settle_s: float = 0.3             # simulated after the plan ends (not part of the metrics)
+    settle_s: float = 0.3  # simulated after the plan ends (not part of the metrics)
     max_time_s: float = 60.0
-    aae_min_step_m: float = 1e-4      # at 50 Hz: 5 mm/s
+    aae_min_step_m: float = 1e-4  # at 50 Hz: 5 mm/s
 
 
 @dataclass
@@ -106,7 +126,9 @@ class GuidedTrial:
         return np.column_stack([self.data[c] for c in ("px", "py", "pz")])
 
 
-def trial_metrics(t: np.ndarray, x: np.ndarray, path: Polyline, min_step_m: float) -> dict[str, float]:
+def trial_metrics(
+    t: np.ndarray, x: np.ndarray, path: Polyline, min_step_m: float
+) -> dict[str, float]:
     """time_s, path_length_m, n_ms, aae_deg, rmse_mm of one task's 50 Hz samples."""
     desired = desired_directions_from_path(x, path)
     return {
@@ -119,19 +141,33 @@ def trial_metrics(t: np.ndarray, x: np.ndarray, path: Polyline, min_step_m: floa
 
 
 def _state(now: float, x: np.ndarray, v: np.ndarray, f: np.ndarray) -> StylusState:
-    return StylusState(seq=0, stamp_s=now, position_m=(float(x[0]), float(x[1]), float(x[2])),
-                       velocity_m_s=(float(v[0]), float(v[1]), float(v[2])),
-                       force_n=(float(f[0]), float(f[1]), float(f[2])), buttons=0, fault=0)
+    return StylusState(
+        seq=0,
+        stamp_s=now,
+        position_m=(float(x[0]), float(x[1]), float(x[2])),
+        velocity_m_s=(float(v[0]), float(v[1]), float(v[2])),
+        force_n=(float(f[0]), float(f[1]), float(f[2])),
+        buttons=0,
+        fault=0,
+    )
 
 
-def run_guided_trial(task: TaskPath, skill: StylusSkill, *, seed: int = 0,
-                     guidance: StylusGuidance | None = None, engine: InferenceEngine | None = None,
-                     setup: TrialSetup = TrialSetup(), timing: bool = False) -> GuidedTrial:
+def run_guided_trial(
+    task: TaskPath,
+    skill: StylusSkill,
+    *,
+    seed: int = 0,
+    guidance: StylusGuidance | None = None,
+    engine: InferenceEngine | None = None,
+    setup: TrialSetup | None = None,
+    timing: bool = False,
+) -> GuidedTrial:
     """Trace ``task`` once with ``skill``; guidance (and the engine its learned modes need) optional.
 
     ``timing``: record the wall time of each 50 Hz inference + guidance step."""
     import time
 
+    setup = setup or TrialSetup()
     op = PacedOperator(task, skill, seed=seed)
     dev = SimStylus(setup.stylus)
     dev.reset(task.points[0])

@@ -65,15 +65,15 @@ HCRF_FILE = "gestures_hcrf.npz"
 
 @dataclass(frozen=True)
 class StylusTrainingConfig:
-    demonstrations: int = 6          # expert runs per task route
-    peg_routes: int = 2              # random peg routes besides the default one
+    demonstrations: int = 6  # expert runs per task route
+    peg_routes: int = 2  # random peg routes besides the default one
     square_side_m: float = 0.10
-    heldout: int = 2                 # expert runs per route kept for the recognition accuracy
-    calibration_runs: int = 2        # expert and novice runs per route for the S range
+    heldout: int = 2  # expert runs per route kept for the recognition accuracy
+    calibration_runs: int = 2  # expert and novice runs per route for the S range
     n_states: int = 15
     n_mix: int = 2
     n_iter: int = 20
-    min_covar: float = 1e-6          # feature units² (m², (m/s)², (m/s²)²)
+    min_covar: float = 1e-6  # feature units² (m², (m/s)², (m/s²)²)
     hcrf_hidden: int = 15
     hcrf_sigma2: float = 10.0
     hcrf_max_iter: int = 100
@@ -87,11 +87,22 @@ class StylusTrainingConfig:
     s_min_percentile: float = 10.0
     thesis_s_min: float = -400.0
     thesis_s_max: float = 0.0
-    seed: int = 1000                 # demonstration seeds start here (studies use small seeds)
+    seed: int = 1000  # demonstration seeds start here (studies use small seeds)
 
     def __post_init__(self) -> None:
-        for name in ("demonstrations", "heldout", "calibration_runs", "n_states", "n_mix", "n_iter",
-                     "hcrf_hidden", "hcrf_max_iter", "hcrf_window_step", "window", "filter_window"):
+        for name in (
+            "demonstrations",
+            "heldout",
+            "calibration_runs",
+            "n_states",
+            "n_mix",
+            "n_iter",
+            "hcrf_hidden",
+            "hcrf_max_iter",
+            "hcrf_window_step",
+            "window",
+            "filter_window",
+        ):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be >= 1 (got {getattr(self, name)})")
         if self.peg_routes < 0:
@@ -104,8 +115,16 @@ class StylusTrainingConfig:
             raise ValueError("s_min_percentile must be in (0, 100)")
 
 
-QUICK = StylusTrainingConfig(demonstrations=3, peg_routes=1, heldout=1, calibration_runs=1, n_states=5,
-                             n_iter=8, hcrf_hidden=6, hcrf_max_iter=40)
+QUICK = StylusTrainingConfig(
+    demonstrations=3,
+    peg_routes=1,
+    heldout=1,
+    calibration_runs=1,
+    n_states=5,
+    n_iter=8,
+    hcrf_hidden=6,
+    hcrf_max_iter=40,
+)
 
 
 # --------------------------------------------------------------------------- data
@@ -119,23 +138,37 @@ def task_routes(cfg: StylusTrainingConfig) -> list[TaskPath]:
 
 def record(routes: list[TaskPath], skill: str, n: int, seed: int) -> list[StylusTrial]:
     """``n`` unguided runs of each route by ``skill``, seeds from ``seed``."""
-    return [run_trial(StylusOperator(route, stylus_preset(skill), seed=seed + k * len(routes) + r))
-            for k in range(n) for r, route in enumerate(routes)]
+    return [
+        run_trial(StylusOperator(route, stylus_preset(skill), seed=seed + k * len(routes) + r))
+        for k in range(n)
+        for r, route in enumerate(routes)
+    ]
 
 
-def trial_messages(trial: StylusTrial, rate_hz: float = RATE_HZ) -> tuple[list[StylusState], np.ndarray]:
+def trial_messages(
+    trial: StylusTrial, rate_hz: float = RATE_HZ
+) -> tuple[list[StylusState], np.ndarray]:
     """The StylusState messages a ``rate_hz`` consumer would see, and the labels at them."""
     dt = float(np.median(np.diff(trial.t)))
     k = max(1, round(1.0 / (rate_hz * dt)))
-    msgs = [StylusState(seq=i, stamp_s=float(trial.t[i]), position_m=tuple(map(float, trial.x[i])),
-                        velocity_m_s=tuple(map(float, trial.v[i])),
-                        force_n=tuple(map(float, trial.guidance_n[i])), buttons=0, fault=0)
-            for i in range(0, len(trial.t), k)]
+    msgs = [
+        StylusState(
+            seq=i,
+            stamp_s=float(trial.t[i]),
+            position_m=tuple(map(float, trial.x[i])),
+            velocity_m_s=tuple(map(float, trial.v[i])),
+            force_n=tuple(map(float, trial.guidance_n[i])),
+            buttons=0,
+            fault=0,
+        )
+        for i in range(0, len(trial.t), k)
+    ]
     return msgs, trial.labels[::k].copy()
 
 
-def trial_features(trial: StylusTrial, names=CH2_FEATURES, rate_hz: float = RATE_HZ
-                   ) -> tuple[np.ndarray, np.ndarray]:
+def trial_features(
+    trial: StylusTrial, names=CH2_FEATURES, rate_hz: float = RATE_HZ
+) -> tuple[np.ndarray, np.ndarray]:
     """(X (n, len(names)), labels (n,)) at ``rate_hz``, as the inference engine samples them."""
     msgs, labels = trial_messages(trial, rate_hz)
     sampler = FeatureSampler(tuple(names), 1.0 / rate_hz)
@@ -152,15 +185,17 @@ def gesture_segments(X: np.ndarray, labels: np.ndarray) -> list[tuple[str, np.nd
     return out
 
 
-def gesture_windows(X: np.ndarray, labels: np.ndarray, n: int, step: int) -> tuple[list[np.ndarray], list[str]]:
+def gesture_windows(
+    X: np.ndarray, labels: np.ndarray, n: int, step: int
+) -> tuple[list[np.ndarray], list[str]]:
     """``n``-sample windows lying inside one gesture, every ``step`` samples, with its label.
 
     The first sample is skipped: its acceleration is 0 (no previous velocity)."""
     windows, y = [], []
     for a in range(1, len(X) - n + 1, step):
         lab = labels[a + n - 1]
-        if lab >= 0 and np.all(labels[a:a + n] == lab):
-            windows.append(X[a:a + n])
+        if lab >= 0 and np.all(labels[a : a + n] == lab):
+            windows.append(X[a : a + n])
             y.append(GESTURE_LABELS[lab])
     return windows, y
 
@@ -173,16 +208,26 @@ def fit_gesture_hmms(segments: list[tuple[str, np.ndarray]], cfg: StylusTraining
     from lbg_net.models.classify import HMMClassifier
     from lbg_net.models.hmm import GMMHMM
 
-    template = GMMHMM(n_components=cfg.n_states, n_mix=cfg.n_mix, topology="bakis", n_iter=cfg.n_iter,
-                      min_covar=cfg.min_covar, random_state=cfg.seed)
+    template = GMMHMM(
+        n_components=cfg.n_states,
+        n_mix=cfg.n_mix,
+        topology="bakis",
+        n_iter=cfg.n_iter,
+        min_covar=cfg.min_covar,
+        random_state=cfg.seed,
+    )
     return HMMClassifier(template).fit([s for _, s in segments], [lab for lab, _ in segments])
 
 
 def fit_gesture_hcrf(windows: list[np.ndarray], y: list[str], cfg: StylusTrainingConfig):
     from lbg_net.models.hcrf import HCRF
 
-    return HCRF(n_hidden=cfg.hcrf_hidden, sigma2=cfg.hcrf_sigma2, max_iter=cfg.hcrf_max_iter,
-                random_state=cfg.seed).fit(windows, y)
+    return HCRF(
+        n_hidden=cfg.hcrf_hidden,
+        sigma2=cfg.hcrf_sigma2,
+        max_iter=cfg.hcrf_max_iter,
+        random_state=cfg.seed,
+    ).fit(windows, y)
 
 
 def accuracy(predicted, truth) -> float:
@@ -212,7 +257,9 @@ def window_similarities(spec_path: Path, trials: list[StylusTrial]) -> np.ndarra
     return gs[np.isfinite(gs)]
 
 
-def similarity_range(expert: np.ndarray, novice: np.ndarray, cfg: StylusTrainingConfig) -> tuple[float, float]:
+def similarity_range(
+    expert: np.ndarray, novice: np.ndarray, cfg: StylusTrainingConfig
+) -> tuple[float, float]:
     """(S_min, S_max) of eq. 10 (see the module docstring)."""
     from lbg_net.control.modulation import LinearModulation
 
@@ -236,14 +283,32 @@ def similarity_range(expert: np.ndarray, novice: np.ndarray, cfg: StylusTraining
     return 0.5 * (lo + hi), s_max
 
 
-def write_spec(path: Path, models: list[str], s_range: tuple[float, float], cfg: StylusTrainingConfig,
-               note: str) -> Path:
-    spec = {"window": cfg.window, "rate_hz": RATE_HZ, "start_prior": "occupancy",
-            "stiffness": {"models": models, "filter_window": cfg.filter_window,
-                          "modulation": {"s_min": float(s_range[0]), "s_max": float(s_range[1]),
-                                         "k_min": cfg.k_min, "k_max": cfg.k_max}}}
-    path.write_text(f"# written by lbg_net.training.stylus ({note}); paths are relative to this file\n"
-                    + yaml.safe_dump(spec, sort_keys=False))
+def write_spec(
+    path: Path,
+    models: list[str],
+    s_range: tuple[float, float],
+    cfg: StylusTrainingConfig,
+    note: str,
+) -> Path:
+    spec = {
+        "window": cfg.window,
+        "rate_hz": RATE_HZ,
+        "start_prior": "occupancy",
+        "stiffness": {
+            "models": models,
+            "filter_window": cfg.filter_window,
+            "modulation": {
+                "s_min": float(s_range[0]),
+                "s_max": float(s_range[1]),
+                "k_min": cfg.k_min,
+                "k_max": cfg.k_max,
+            },
+        },
+    }
+    path.write_text(
+        f"# written by lbg_net.training.stylus ({note}); paths are relative to this file\n"
+        + yaml.safe_dump(spec, sort_keys=False)
+    )
     return path
 
 
@@ -254,8 +319,9 @@ def _percentiles(a: np.ndarray) -> dict[str, float]:
 # --------------------------------------------------------------------------- pipeline
 
 
-def train_stylus_models(out_dir: str | Path, cfg: StylusTrainingConfig = StylusTrainingConfig(),
-                        quiet: bool = True) -> Path:
+def train_stylus_models(
+    out_dir: str | Path, cfg: StylusTrainingConfig = StylusTrainingConfig(), quiet: bool = True
+) -> Path:
     """Record, train, calibrate; write the model files, both inference specs and
     ``training.json`` into ``out_dir``; return ``out_dir``."""
     from lbg_net.models.modelfile import save_model
@@ -274,39 +340,63 @@ def train_stylus_models(out_dir: str | Path, cfg: StylusTrainingConfig = StylusT
     feats = [trial_features(t) for t in demos]
     held = [trial_features(t) for t in heldout]
     segments = [s for X, L in feats for s in gesture_segments(X, L)]
-    say(f"recorded {len(demos)} expert demonstrations ({len(segments)} gesture segments) on "
-        f"{len(routes)} routes in {time.perf_counter() - t0:.1f} s")
+    say(
+        f"recorded {len(demos)} expert demonstrations ({len(segments)} gesture segments) on "
+        f"{len(routes)} routes in {time.perf_counter() - t0:.1f} s"
+    )
 
     t0 = time.perf_counter()
     hmms = fit_gesture_hmms(segments, cfg)
     held_segments = [s for X, L in held for s in gesture_segments(X, L)]
-    hmm_acc = accuracy(hmms.predict([s for _, s in held_segments]), [lab for lab, _ in held_segments])
-    say(f"trained {len(hmms.classes_)} gesture HMMs ({cfg.n_states} states, {cfg.n_mix} mixtures) in "
-        f"{time.perf_counter() - t0:.1f} s; held-out segment accuracy {100 * hmm_acc:.1f} %")
+    hmm_acc = accuracy(
+        hmms.predict([s for _, s in held_segments]), [lab for lab, _ in held_segments]
+    )
+    say(
+        f"trained {len(hmms.classes_)} gesture HMMs ({cfg.n_states} states, {cfg.n_mix} mixtures) in "
+        f"{time.perf_counter() - t0:.1f} s; held-out segment accuracy {100 * hmm_acc:.1f} %"
+    )
     t0 = time.perf_counter()
-    windows, y = zip(*[w for X, L in feats for w in zip(*gesture_windows(X, L, cfg.window, cfg.hcrf_window_step))])
+    windows, y = zip(
+        *[
+            w
+            for X, L in feats
+            for w in zip(*gesture_windows(X, L, cfg.window, cfg.hcrf_window_step))
+        ]
+    )
     hcrf = fit_gesture_hcrf(list(windows), list(y), cfg)
     hw, hy = zip(*[w for X, L in held for w in zip(*gesture_windows(X, L, cfg.window, 1))])
     hcrf_acc = accuracy(hcrf.predict(list(hw)), hy)
     hmm_window_acc = accuracy(hmms.predict(list(hw)), hy)
-    say(f"trained HCRF ({cfg.hcrf_hidden} hidden states, {len(windows)} windows) in "
+    say(
+        f"trained HCRF ({cfg.hcrf_hidden} hidden states, {len(windows)} windows) in "
         f"{time.perf_counter() - t0:.1f} s; held-out window accuracy HCRF {100 * hcrf_acc:.1f} %, "
-        f"HMMs {100 * hmm_window_acc:.1f} %")
+        f"HMMs {100 * hmm_window_acc:.1f} %"
+    )
 
     units = [FEATURES[n][1] for n in CH2_FEATURES]
-    summary = {"source": "lbg_net.devices.operators.stylus expert, guidance off",
-               "demonstrations": len(demos), "segments": len(segments),
-               "routes": [r.name for r in routes]}
+    summary = {
+        "source": "lbg_net.devices.operators.stylus expert, guidance off",
+        "demonstrations": len(demos),
+        "segments": len(segments),
+        "routes": [r.name for r in routes],
+    }
     hmm_files = []
     for label, model in zip(hmms.classes_, hmms.models_):
-        p = save_model(out / f"hmm_{label}.npz", model, CH2_FEATURES, units, {**summary, "gesture": str(label)})
+        p = save_model(
+            out / f"hmm_{label}.npz", model, CH2_FEATURES, units, {**summary, "gesture": str(label)}
+        )
         hmm_files.append(p.name)
     save_model(out / HCRF_FILE, hcrf, CH2_FEATURES, units, {**summary, "windows": len(windows)})
 
     # provisional specs (thesis range) to score the calibration runs through the engine
-    specs = {"hmm": write_spec(out / HMM_SPEC, hmm_files, (cfg.thesis_s_min, cfg.thesis_s_max), cfg, "provisional"),
-             "hcrf": write_spec(out / HCRF_SPEC, [HCRF_FILE], (cfg.thesis_s_min, cfg.thesis_s_max), cfg,
-                                "provisional")}
+    specs = {
+        "hmm": write_spec(
+            out / HMM_SPEC, hmm_files, (cfg.thesis_s_min, cfg.thesis_s_max), cfg, "provisional"
+        ),
+        "hcrf": write_spec(
+            out / HCRF_SPEC, [HCRF_FILE], (cfg.thesis_s_min, cfg.thesis_s_max), cfg, "provisional"
+        ),
+    }
     experts = record(routes, "expert", cfg.calibration_runs, cfg.seed + 500)
     novices = record(routes, "novice", cfg.calibration_runs, cfg.seed + 700)
     scales, ranges = {}, {}
@@ -316,12 +406,21 @@ def train_stylus_models(out_dir: str | Path, cfg: StylusTrainingConfig = StylusT
         scales[kind] = {"expert": _percentiles(e), "novice": _percentiles(n)}
         files = hmm_files if kind == "hmm" else [HCRF_FILE]
         write_spec(spec, files, ranges[kind], cfg, f"{kind}, calibration {cfg.calibration}")
-        say(f"{kind}: window GS expert median {np.median(e):.3g}, novice median {np.median(n):.3g}; "
-            f"eq. 10 range [{ranges[kind][0]:.4g}, {ranges[kind][1]:.4g}] -> K [{cfg.k_min:g}, {cfg.k_max:g}] N/m")
-    report = {"config": asdict(cfg), "summary": summary,
-              "accuracy": {"hmm_segments": hmm_acc, "hmm_windows": hmm_window_acc, "hcrf_windows": hcrf_acc},
-              "score_percentiles": scales,
-              "ranges": {k: {"s_min": v[0], "s_max": v[1]} for k, v in ranges.items()}}
+        say(
+            f"{kind}: window GS expert median {np.median(e):.3g}, novice median {np.median(n):.3g}; "
+            f"eq. 10 range [{ranges[kind][0]:.4g}, {ranges[kind][1]:.4g}] -> K [{cfg.k_min:g}, {cfg.k_max:g}] N/m"
+        )
+    report = {
+        "config": asdict(cfg),
+        "summary": summary,
+        "accuracy": {
+            "hmm_segments": hmm_acc,
+            "hmm_windows": hmm_window_acc,
+            "hcrf_windows": hcrf_acc,
+        },
+        "score_percentiles": scales,
+        "ranges": {k: {"s_min": v[0], "s_max": v[1]} for k, v in ranges.items()},
+    }
     (out / "training.json").write_text(json.dumps(report, indent=2))
     return out
 

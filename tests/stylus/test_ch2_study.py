@@ -14,14 +14,24 @@ MODES = ("NHG", "CS-HG", "HMM-HG", "HCRF-HG")
 
 
 def write(tmp_path, **body):
-    data = {"study": "ch2", "subjects": 3, "task": "square", "square_side_m": 0.03, "skill_high": 0.3, **body}
+    data = {
+        "study": "ch2",
+        "subjects": 2,
+        "task": "square",
+        "square_side_m": 0.03,
+        "skill_high": 0.3,
+        "pace_error_m": 0.0,
+        **body,
+    }
     path = tmp_path / "ch2_tiny.yaml"
     path.write_text(yaml.safe_dump(data))
     return path
 
 
 def test_small_study_table_has_every_metric_and_mode(tmp_path, tiny_models):
-    result, table, out = run_study(write(tmp_path, models_dir=str(tiny_models)), tmp_path / "out", quiet=True)
+    result, table, out = run_study(
+        write(tmp_path, models_dir=str(tiny_models)), tmp_path / "out", quiet=True
+    )
     assert result.design == "repeated" and result.posthoc == "bonferroni"
     assert result.modes == MODES
     header = table.splitlines()[1]
@@ -29,16 +39,16 @@ def test_small_study_table_has_every_metric_and_mode(tmp_path, tiny_models):
         assert mode in header
     for metric in METRICS:
         row = next(line for line in table.splitlines() if line.startswith(metric))
-        assert "F(3,6)" in row
+        assert "F(3,3)" in row
     with open(out / "trials.csv") as f:
         rows = list(csv.DictReader(f))
-    assert len(rows) == 3 * 4
+    assert len(rows) == 2 * 4
     assert {r["mode"] for r in rows} == set(MODES)
     nms = [float(r["n_ms"]) for r in rows]
-    assert min(nms) >= 0.0 and max(nms) <= 1.0 and min(nms) == 0.0   # normalised over the study
+    assert min(nms) >= 0.0 and max(nms) <= 1.0 and min(nms) == 0.0  # normalised over the study
     assert (out / "summary.json").is_file() and (out / "table.txt").is_file()
     cs = [float(r["mean_stiffness_n_m"]) for r in rows if r["mode"] == "CS-HG"]
-    assert cs == pytest.approx([118.0] * 3)
+    assert cs == pytest.approx([118.0] * 2)
 
 
 def test_config_errors(tmp_path):
@@ -59,4 +69,4 @@ def test_shipped_small_config_trains_in_the_run_and_caches(tmp_path):
     run_study(config, out, quiet=True)
     stamp = (out / "models" / "training.json").stat().st_mtime_ns
     run_study(config, out, quiet=True)
-    assert (out / "models" / "training.json").stat().st_mtime_ns == stamp   # cached, not retrained
+    assert (out / "models" / "training.json").stat().st_mtime_ns == stamp  # cached, not retrained

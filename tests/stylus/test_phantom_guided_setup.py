@@ -32,19 +32,21 @@ def test_guided_phantom_setup_renders_learned_guidance(tmp_path, tiny_models):
         bus.subscriber(IMPEDANCE_STYLUS, commands.append)
         bus.subscriber(SIMILARITY, sims.append)
         bus.subscriber(STYLUS_STATE, states.append)
-        assert wait_for(lambda: sum(c.stiffness > 0 for c in commands) >= 20, timeout=60), \
-            (len(commands), launcher.events)
+        assert wait_for(lambda: sum(c.stiffness > 0 for c in commands) >= 20, timeout=60), (
+            len(commands),
+            launcher.events,
+        )
         time.sleep(1.0)
         learned = [c for c in commands if c.stiffness > 0]
         assert all(0.0 < c.stiffness <= 222.0 for c in learned)
-        assert len({round(c.stiffness, 3) for c in learned}) > 3          # the gain adapts
+        assert len({round(c.stiffness, 3) for c in learned}) > 3  # the gain adapts
         assert len(sims) > 10 and all(len(s.scores) == 6 for s in sims)  # one score per gesture HMM
         for c in learned[-5:]:
             piece = np.array(c.path_m).reshape(-1, 3)
             assert 2 <= len(piece) <= 5
             assert c.valid_until_s - c.stamp_s == pytest.approx(0.1)
         forces = np.array([s.force_n for s in states[-500:]])
-        assert np.linalg.norm(forces, axis=1).max() > 0.0                 # the device renders it
+        assert np.linalg.norm(forces, axis=1).max() > 0.0  # the device renders it
     finally:
         bus.close()
         launcher.stop()

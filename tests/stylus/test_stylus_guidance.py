@@ -12,7 +12,7 @@ from lbg_net.control.paths import Polyline
 from lbg_net.control.stylus_render import StylusRenderer
 from lbg_net.errors import ConfigError
 from lbg_net.inference import InferenceOutput
-from lbg_net.messages import StylusState, decode, encode, StylusImpedanceCommand
+from lbg_net.messages import StylusImpedanceCommand, StylusState, decode, encode
 from lbg_net.stylus_guidance import ReferencePathConfig, StylusGuidance, StylusGuidanceConfig
 
 # a 10-vertex zig-zag: long enough that the piece is a strict part of it
@@ -20,27 +20,39 @@ ZIGZAG = np.array([[0.01 * i, 0.01 * (i % 2), 0.0] for i in range(10)])
 
 
 def state(x, v=(0.0, 0.0, 0.0)):
-    return StylusState(seq=0, stamp_s=0.0, position_m=tuple(x), velocity_m_s=tuple(v), force_n=(0.0, 0.0, 0.0),
-                       buttons=0, fault=0)
+    return StylusState(
+        seq=0,
+        stamp_s=0.0,
+        position_m=tuple(x),
+        velocity_m_s=tuple(v),
+        force_n=(0.0, 0.0, 0.0),
+        buttons=0,
+        fault=0,
+    )
 
 
 def output(k):
-    return InferenceOutput(model_names=("stiffness:hmm_right",), scores=(-12.0,), stiffness=k, damping=0.0)
+    return InferenceOutput(
+        model_names=("stiffness:hmm_right",), scores=(-12.0,), stiffness=k, damping=0.0
+    )
 
 
 def guidance(mode, path=ZIGZAG, **kw):
     return StylusGuidance(StylusGuidanceConfig(mode=mode, **kw), path)
 
 
-@pytest.mark.parametrize("mode, out, expected", [
-    ("none", output(150.0), 0.0),
-    ("constant", None, 118.0),          # CS-HG ignores the models
-    ("constant", output(5.0), 118.0),
-    ("hmm", output(150.0), 150.0),      # the engine's modulated, filtered gain as is
-    ("hcrf", output(37.5), 37.5),
-    ("hmm", None, 0.0),                 # stale/missing inference output: no guidance
-    ("hcrf", None, 0.0),
-])
+@pytest.mark.parametrize(
+    "mode, out, expected",
+    [
+        ("none", output(150.0), 0.0),
+        ("constant", None, 118.0),  # CS-HG ignores the models
+        ("constant", output(5.0), 118.0),
+        ("hmm", output(150.0), 150.0),  # the engine's modulated, filtered gain as is
+        ("hcrf", output(37.5), 37.5),
+        ("hmm", None, 0.0),  # stale/missing inference output: no guidance
+        ("hcrf", None, 0.0),
+    ],
+)
 def test_stiffness_per_mode(mode, out, expected):
     cmd = guidance(mode).command(1.0, 7, out, state((0.02, 0.0, 0.0)))
     assert cmd.stiffness == expected
@@ -57,8 +69,13 @@ def test_learned_gain_is_clamped_to_the_device_and_never_nan():
 
 
 def test_constant_gain_damping_and_force_limit_clamped():
-    g = guidance("constant", constant_stiffness=500.0, damping=9.0, force_limit=50.0,
-                 limits=StylusLimits(k_max=222.0, b_max=2.0, force_peak=3.3))
+    g = guidance(
+        "constant",
+        constant_stiffness=500.0,
+        damping=9.0,
+        force_limit=50.0,
+        limits=StylusLimits(k_max=222.0, b_max=2.0, force_peak=3.3),
+    )
     cmd = g.command(0.0, 0, None, state((0, 0, 0)))
     assert (cmd.stiffness, cmd.damping, cmd.force_limit) == (222.0, 2.0, 3.3)
 
@@ -68,7 +85,9 @@ def test_zero_gain_command_carries_no_damping_or_force():
     assert (cmd.stiffness, cmd.damping, cmd.force_limit) == (0.0, 0.0, 0.0)
 
 
-@pytest.mark.parametrize("x", [(0.0, 0.0, 0.0), (0.043, 0.004, 0.002), (0.085, 0.012, -0.01), (0.2, 0.0, 0.0)])
+@pytest.mark.parametrize(
+    "x", [(0.0, 0.0, 0.0), (0.043, 0.004, 0.002), (0.085, 0.012, -0.01), (0.2, 0.0, 0.0)]
+)
 def test_piece_holds_the_closest_point_and_is_small(x):
     g = guidance("constant")
     cmd = g.command(0.0, 0, None, state(x))
@@ -84,7 +103,7 @@ def test_device_renders_the_hand_computed_force_from_the_command():
     # tool 4 mm above the first (x-axis) segment of a square: f = -K (x - x_d)
     square = np.array([[0, 0, 0], [0.1, 0, 0], [0.1, 0.1, 0], [0, 0.1, 0], [0, 0, 0]], float)
     cmd = guidance("constant", path=square).command(0.0, 0, None, state((0.05, -0.004, 0.0)))
-    cmd = decode(encode(cmd), StylusImpedanceCommand)    # survives the bus codec
+    cmd = decode(encode(cmd), StylusImpedanceCommand)  # survives the bus codec
     r = StylusRenderer()
     r.set_command(cmd, 0.0)
     f = r.force(np.array([0.05, -0.004, 0.0]), np.zeros(3), 0.01)
@@ -103,12 +122,17 @@ def test_reference_path_from_task_and_files(tmp_path):
     np.save(tmp_path / "p.npy", ZIGZAG)
     (tmp_path / "p.csv").write_text("x,y,z\n" + "\n".join(",".join(map(str, r)) for r in ZIGZAG))
     for name in ("p.npy", "p.csv"):
-        cfg = build(StylusGuidanceConfig, {"mode": "hmm", "path": {"task": None, "file": name}},
-                    file=str(tmp_path / "setup.yaml"))
+        cfg = build(
+            StylusGuidanceConfig,
+            {"mode": "hmm", "path": {"task": None, "file": name}},
+            file=str(tmp_path / "setup.yaml"),
+        )
         np.testing.assert_allclose(StylusGuidance(cfg).path.points, ZIGZAG)
     (tmp_path / "bad.csv").write_text("1,2\n3,4\n")
     with pytest.raises(ConfigError, match="bad.csv"):
-        StylusGuidance(StylusGuidanceConfig(path=ReferencePathConfig(task=None, file=tmp_path / "bad.csv")))
+        StylusGuidance(
+            StylusGuidanceConfig(path=ReferencePathConfig(task=None, file=tmp_path / "bad.csv"))
+        )
 
 
 def test_config_errors_name_the_key():

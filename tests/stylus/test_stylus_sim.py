@@ -4,8 +4,8 @@ the metrics window behave as documented."""
 
 import numpy as np
 import pytest
-
 from lbg_net.devices.operators.stylus import StylusOperator, square_task, stylus_preset
+
 from lbg_net.inference import InferenceEngine
 from lbg_net.sim.stylus import PacedOperator, TrialSetup, run_guided_trial
 from lbg_net.stylus_guidance import StylusGuidance, StylusGuidanceConfig
@@ -16,7 +16,7 @@ TASK = square_task(0.05)
 NOVICE = stylus_preset("novice")
 
 
-def trial(mode, engine=None, seed=11, setup=TrialSetup()):
+def trial(mode, engine=None, seed=11, setup=None):
     g = StylusGuidance(StylusGuidanceConfig(mode=mode), TASK.points)
     return run_guided_trial(TASK, NOVICE, seed=seed, guidance=g, engine=engine, setup=setup)
 
@@ -30,7 +30,7 @@ def test_learned_guidance_reduces_novice_rmse(tiny_models, spec):
     assert guided.metrics["mean_stiffness_n_m"] > 10.0
     assert guided.metrics["rmse_mm"] < 0.8 * unguided.metrics["rmse_mm"]
     # the gain follows the engine: it varies along the trial, within [0, 222] N/m
-    k = guided.data["stiffness"][guided.start_index:guided.end_index]
+    k = guided.data["stiffness"][guided.start_index : guided.end_index]
     assert k.min() >= 0.0 and k.max() <= 222.0 and np.ptp(k) > 5.0
 
 
@@ -44,7 +44,9 @@ def test_unpaced_trial_lasts_the_plan_and_paced_one_longer_when_off_path():
     plan = StylusOperator(TASK, NOVICE, seed=11)
     # metrics window: first gesture start to the end of the plan (50 Hz samples)
     assert open_loop.finished
-    assert open_loop.metrics["time_s"] == pytest.approx(plan.end_time_s - plan.start_delay_s, abs=0.03)
+    assert open_loop.metrics["time_s"] == pytest.approx(
+        plan.end_time_s - plan.start_delay_s, abs=0.03
+    )
     paced = trial("none", setup=TrialSetup(pace_error_m=0.005))
     assert paced.metrics["time_s"] > open_loop.metrics["time_s"] + 0.5
     rate = paced.data["plan_rate"]

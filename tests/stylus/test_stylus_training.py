@@ -6,8 +6,8 @@ import json
 
 import numpy as np
 import pytest
-
 from lbg_net.devices.operators.stylus import square_task
+
 from lbg_net.features import FeatureSampler
 from lbg_net.inference import InferenceEngine
 from lbg_net.models.hcrf import HCRF
@@ -57,7 +57,9 @@ def test_trained_models_load_and_recognise_held_out_segments(tiny_models):
     hmm_spec = load_inference_spec(tiny_models / HMM_SPEC)
     files = [load_model(p, expected_features=CH2_FEATURES) for p in hmm_spec.stiffness.models]
     assert {type(f.model) for f in files} == {GMMHMM}
-    assert sorted(f.training["gesture"] for f in files) == sorted(["right", "up", "left", "down", "in", "out"])
+    assert sorted(f.training["gesture"] for f in files) == sorted(
+        ["right", "up", "left", "down", "in", "out"]
+    )
     assert all(f.model.n_components == 4 for f in files)
     hcrf = load_model(load_inference_spec(tiny_models / HCRF_SPEC).stiffness.models[0]).model
     assert isinstance(hcrf, HCRF) and hcrf.n_hidden == 4
@@ -78,11 +80,14 @@ def test_specs_run_in_the_inference_engine(tiny_models):
     for spec in (HMM_SPEC, HCRF_SPEC):
         loaded = load_inference_spec(tiny_models / spec)
         assert loaded.window == 5 and loaded.stiffness.filter_window == 3
-        assert (loaded.stiffness.modulation.k_min, loaded.stiffness.modulation.k_max) == (0.0, 222.0)
+        assert (loaded.stiffness.modulation.k_min, loaded.stiffness.modulation.k_max) == (
+            0.0,
+            222.0,
+        )
         engine = InferenceEngine(loaded)
         ks = [engine.step("r", {"stylus": m}).stiffness for m in msgs]
         assert all(0.0 <= k <= 222.0 for k in ks)
-        assert np.ptp(ks) > 1.0          # the gain adapts along the trial
+        assert np.ptp(ks) > 1.0  # the gain adapts along the trial
 
 
 def test_calibrated_range_matches_the_target_mean_gain():
@@ -91,8 +96,13 @@ def test_calibrated_range_matches_the_target_mean_gain():
     cfg = StylusTrainingConfig(target_gain=118.0)
     s_min, s_max = similarity_range(expert, novice, cfg)
     assert s_max == pytest.approx(np.median(expert))
-    k = 222.0 * np.clip((s_max - novice) / (s_max - s_min), 0, 1)   # eq. 10 by hand
+    k = 222.0 * np.clip((s_max - novice) / (s_max - s_min), 0, 1)  # eq. 10 by hand
     assert k.mean() == pytest.approx(118.0, abs=0.5)
-    assert similarity_range(expert, novice, StylusTrainingConfig(calibration="thesis")) == (-400.0, 0.0)
-    s_min, _ = similarity_range(expert, novice, StylusTrainingConfig(calibration="percentile", s_min_percentile=10))
+    assert similarity_range(expert, novice, StylusTrainingConfig(calibration="thesis")) == (
+        -400.0,
+        0.0,
+    )
+    s_min, _ = similarity_range(
+        expert, novice, StylusTrainingConfig(calibration="percentile", s_min_percentile=10)
+    )
     assert s_min == pytest.approx(np.percentile(novice, 10))
