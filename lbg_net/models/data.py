@@ -280,7 +280,14 @@ def save_npz(path: str | os.PathLike, data: SequenceSet) -> Path:
 
 
 # ------------------------------------------------------------- dispatch
-LOADERS: dict[str, Callable[[Path], SequenceSet]] = {".csv": load_csv, ".npz": load_npz}
+def _load_mcap(path: Path) -> SequenceSet:
+    # recorded bus sessions; imported lazily so the models never need the recorder
+    from lbg_net.record.data import load_mcap
+
+    return load_mcap(path)
+
+
+LOADERS: dict[str, Callable[[Path], SequenceSet]] = {".csv": load_csv, ".npz": load_npz, ".mcap": _load_mcap}
 
 
 def register_loader(suffix: str, loader: Callable[[Path], SequenceSet]) -> None:

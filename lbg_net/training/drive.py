@@ -66,7 +66,7 @@ class DriveTrainingConfig:
     min_covar: float = 1e-4
     setpoints: Literal["policy", "context", "thesis"] = "context"
     stiffness_max: float = 0.8     # K_LbG range top (N·m: eq. 35 divides by a distance)
-    damping_max: float = 0.05      # B_LbG range top (N·m·s)
+    damping_max: float = 0.01      # B_LbG range top (N·m·s)
     filter_window: int = 5
     s_min_percentile: float = 50.0
     demo_wander_rad: float = 0.12  # expert steering wander in the demos: they then show recoveries
