@@ -8,8 +8,8 @@ def register(sub) -> None:
     p = sub.add_parser("drill-demo", help="simulated expert and resident drilling the femur phantom (ch. 3)")
     p.add_argument("--save", default=None, metavar="FILE.rrd", help="write the Rerun recording here")
     p.add_argument("--out", default=None, metavar="DIR", help="write front/side/top X-ray PNGs here")
-    p.add_argument("--path", choices=("head", "core"), default="head",
-                   help="planned path: head (14 mm, fast) or core (through every layer)")
+    p.add_argument("--path", choices=("head", "shallow", "core"), default="head",
+                   help="planned path: head (14 mm), shallow (10 mm, fastest) or core (every layer, 48 mm)")
     p.add_argument("--train-trials", type=int, default=2,
                    help="trials per skill level to train the HCRFs on (default 2)")
     p.add_argument("--guided", action="store_true", help="guide the resident with LbG (expert HCRF)")
@@ -59,9 +59,10 @@ def main(args) -> int:
               f"{'completed' if trial.completed else 'NOT completed'} in {m['time_s']:.2f} s, "
               f"RMSE {m['rmse_mm']:.2f} mm, average temperature {m['temperature_c']:.2f} C "
               f"(peak {m['peak_temperature_c']:.2f} C), removed {m['removed_mg']:.1f} mg")
-        scores = models.trial_scores(trial)
-        print(f"  skill discrimination: {models.classify(trial)} "
-              f"(summed log P(layer | window): expert model {scores[0]:.1f}, resident model {scores[1]:.1f})")
+        rates, scores = models.trial_recognition(trial), models.trial_scores(trial)
+        print(f"  skill discrimination: {models.classify(trial)} (layers recognised: expert HCRF "
+              f"{100 * rates[0]:.0f} %, resident HCRF {100 * rates[1]:.0f} %, gap threshold "
+              f"{100 * models.threshold_:.0f} %; summed log P(layer | window) {scores[0]:.1f} vs {scores[1]:.1f})")
         if trial.necrosis_events:
             for e in trial.necrosis_events:
                 print(f"  necrosis: above {e.threshold.temperature_c:g} C for {e.time_above_s:.1f} s "

@@ -132,6 +132,8 @@ def planned_path(geometry: FemurGeometry, kind: str = "head") -> np.ndarray:
 
     * ``"head"``: from 2.6 mm lateral of the head surface straight to the necrosis
       centre (14 mm): none -> cortical -> cancellous -> necrosis; short, for tests.
+    * ``"shallow"``: from 1 mm lateral of the head surface to 2 mm inside the necrosis
+      (10 mm, same layers as ``"head"``): the quickest, for CI;
     * ``"core"``: a core-decompression-like path from outside the shaft wall up through
       the marrow cavity into the necrosis centre (about 45 mm): every layer.
     """
@@ -140,6 +142,11 @@ def planned_path(geometry: FemurGeometry, kind: str = "head") -> np.ndarray:
         entry = target.copy()
         entry[0] = geometry.head_centre[0] + geometry.head_radius + 0.002  # 2 mm lateral of the head
         return np.array([entry, target])
+    if kind == "shallow":
+        entry, end = target.copy(), target.copy()
+        entry[0] = geometry.head_centre[0] + geometry.head_radius + 0.001
+        end[0] = target[0] + geometry.necrosis_radius - 0.002
+        return np.array([entry, end])
     if kind == "core":
         ax, ay = geometry.shaft_axis_xy
         # through the marrow 1.5 mm below its top, 4.5 mm from the shaft axis
@@ -152,7 +159,7 @@ def planned_path(geometry: FemurGeometry, kind: str = "head") -> np.ndarray:
         a, b, c = d2 @ d2, 2 * rel @ d2, rel @ rel - radius**2
         t = (-b + math.sqrt(b * b - 4 * a * c)) / (2 * a)
         return np.array([target + t * direction, target])
-    raise ValueError(f"unknown path kind {kind!r} (head, core)")
+    raise ValueError(f"unknown path kind {kind!r} (head, shallow, core)")
 
 
 class GainSource(Protocol):

@@ -70,7 +70,7 @@ class Config:
     residents_ng: int = 7
     trials: int = 3
     seed: int = 0
-    path: Literal["core", "head"] = "core"
+    path: Literal["core", "head", "shallow"] = "core"
     spacing_m: float = 0.5e-3
     cortical_thickness_m: float = 0.003
     noise_std: float = 20.0

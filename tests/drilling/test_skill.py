@@ -1,0 +1,155 @@
+"""Simulated drilling operators, skill HCRFs, skill discrimination, Table 5 recognition and LbG.
+
+Fast setting: 1 mm phantom with a 1.5 mm cortical shell, the 10 mm shallow path.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from lbg_net.drilling.operators import SKILL_LEVELS, planned_path, run_trial
+from lbg_net.drilling.phantom import FemurGeometry, make_femur_phantom
+from lbg_net.drilling.skill import (
+    DrillingLbG,
+    SkillModelParams,
+    SkillModels,
+    discrimination_rate,
+    recognition_loo,
+    trial_windows,
+)
+from lbg_net.drilling.volume import Layer
+from lbg_net.metrics import rmse_to_path
+
+# 12 simulated trials at 1 kHz: ~15 s on an idle 2-core machine, minutes on a loaded one
+pytestmark = [pytest.mark.slow, pytest.mark.timeout(1800)]
+PARAMS = SkillModelParams(max_iter=30)
+SUBJECTS, TRIALS = 3, 2
+
+
+@pytest.fixture(scope="module")
+def world():
+    geometry = replace(FemurGeometry(), cortical_thickness=0.0015)
+    volume, geometry = make_femur_phantom(1e-3, geometry=geometry, noise_std=20.0, random_state=0)
+    return volume, planned_path(geometry, "shallow")
+
+
+@pytest.fixture(scope="module")
+def data(world):
+    """{level: [[trial per repetition] per subject]}, each subject's skill drawn once."""
+    volume, path = world
+    rng = np.random.default_rng(11)
+    out = {}
+    for level in ("expert", "resident"):
+        out[level] = []
+        for _ in range(SUBJECTS):
+            skill = SKILL_LEVELS[level].draw(rng)
+            out[level].append([run_trial(volume, path, skill, rng, max_time_s=30.0) for _ in range(TRIALS)])
+    return out
+
+
+@pytest.fixture(scope="module")
+def models(data):
+    """Trained on each subject's first trial; the second trials are held out."""
+    return SkillModels(PARAMS).fit([s[0] for s in data["expert"]], [s[0] for s in data["resident"]])
+
+
+def test_trials_reach_the_target_through_the_layers(data, world):
+    _, path = world
+    for level in data:
+        for subject in data[level]:
+            for trial in subject:
+                assert trial.completed
+                assert trial.features.shape == (len(trial.t), 12)
+                # 50 Hz block means: t steps of 20 ms
+                assert np.allclose(np.diff(trial.t), 0.02)
+                seen = set(np.unique(trial.labels))
+                assert {Layer.NONE, Layer.CORTICAL, Layer.CANCELLOUS, Layer.NECROSIS} <= seen
+                # the tip ends at the planned target (projection within 0.5 mm + lateral error)
+                assert np.linalg.norm(trial.position[-1] - path[1]) < 4e-3
+
+
+def test_residents_deviate_more_than_experts(data):
+    def mean_rmse(level):
+        return np.mean([rmse_to_path(t.position[t.in_bone], t.planned) for s in data[level] for t in s])
+
+    assert mean_rmse("resident") > 1.3 * mean_rmse("expert")
+
+
+def test_skill_discrimination_on_held_out_trials(data, models):
+    held_out = [s[1] for s in data["expert"]] + [s[1] for s in data["resident"]]
+    truth = ["expert"] * SUBJECTS + ["resident"] * SUBJECTS
+    rate = discrimination_rate(models, held_out, truth)
+    print(f"\nskill discrimination on {len(held_out)} held-out trials: {100 * rate:.1f} %")
+    assert rate >= 0.8, f"discrimination rate {rate:.2f}"
+
+
+def test_models_have_the_thesis_sizes(models):
+    assert models.expert_.n_hidden == 9 and models.resident_.n_hidden == 12
+    assert set(models.expert_.classes_) >= {"none", "cortical", "cancellous", "necrosis"}
+
+
+def test_leave_one_out_recognition_rates(data):
+    trials = [t for s in data["expert"] for t in s][:4]
+    n_windows = sum(len(trial_windows(t)[0]) for t in trials)
+    report = recognition_loo(trials, 9, PARAMS)
+    print(f"\nexpert LOO recognition over {len(trials)} trials:\n{report.format()}")
+    assert report.confusion.sum() == n_windows
+    rates = report.recognition_rate
+    assert np.all((rates >= 0) & (rates <= 1))
+    assert report.accuracy > 0.5  # far above chance for 4 layers
+
+
+def test_windows_carry_the_majority_layer(data):
+    trial = data["expert"][0][0]
+    windows, labels = trial_windows(trial, window=5, step=5)
+    assert len(windows) == len(trial.t) // 5
+    for i in range(0, len(labels), 7):
+        block = trial.labels[5 * i:5 * i + 5]
+        assert labels[i] == Layer(np.bincount(block).argmax()).name.lower()
+
+
+def test_gain_follows_eq17_and_the_moving_average(models, data):
+    trial = data["resident"][0][0]
+    lbg = DrillingLbG(models.expert_, similarity="max")
+    ms, gains = [], []
+    for row, label in zip(trial.features, trial.labels):
+        gains.append(lbg.update(row, Layer(int(label))))
+        ms.append(lbg.last_similarity)
+    ms = np.array(ms)
+    # eq. 15 literally is a log posterior: within [-ln |Y|, 0]
+    assert np.all(ms <= 1e-12) and np.all(ms >= -math.log(len(models.expert_.classes_)) - 1e-9)
+    k = 250.0 * np.clip(ms / -2500.0, 0, 1)
+    expected = np.array([k[max(0, i - 2):i + 1].mean() for i in range(len(k))])
+    assert np.allclose(gains, expected)
+
+
+def test_lbg_reduces_resident_rmse_on_a_seeded_pair(world, data, models):
+    from lbg_net.control.modulation import LinearModulation
+    from lbg_net.experiments.ch3 import Config, calibrated_ms_min
+
+    volume, path = world
+    residents = [s[0] for s in data["resident"]]
+    ms_min = calibrated_ms_min(models, residents, Config(path="head"))
+    modulation = LinearModulation(s_min=ms_min, s_max=0.0, k_min=0.0, k_max=250.0)
+    skill = SKILL_LEVELS["resident"].draw(np.random.default_rng(5))
+    free = run_trial(volume, path, skill, np.random.default_rng(6), max_time_s=30.0)
+    guided = run_trial(volume, path, skill, np.random.default_rng(6), max_time_s=30.0,
+                       guidance=DrillingLbG(models.expert_, modulation=modulation))
+    e_free = rmse_to_path(free.position[free.in_bone], path)
+    e_guided = rmse_to_path(guided.position[guided.in_bone], path)
+    print(f"\nresident RMSE without guidance {1e3 * e_free:.2f} mm, with LbG {1e3 * e_guided:.2f} mm "
+          f"(mean K {guided.gain.mean():.0f} N/m, MS_min {ms_min:.3g})")
+    assert guided.gain.max() > 0 and free.gain.max() == 0
+    assert e_guided < e_free
+
+
+@pytest.mark.timeout(60)
+def test_operator_rejects_curved_paths(world):
+    volume, path = world
+    bent = np.array([path[0], (path[0] + path[1]) / 2 + [0, 1e-3, 0], path[1]])
+    with pytest.raises(ValueError, match="straight"):
+        run_trial(volume, bent, SKILL_LEVELS["expert"].mean, np.random.default_rng(0))

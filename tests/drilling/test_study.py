@@ -1,0 +1,69 @@
+"""The simulated chapter 3 study: config validation and the CI-size run (configs/experiments/ch3_small.yaml)."""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import pytest
+
+from lbg_net.errors import ConfigError
+from lbg_net.experiments import load_study, run_study
+
+SMALL = Path(__file__).resolve().parents[2] / "configs" / "experiments" / "ch3_small.yaml"
+FULL = SMALL.with_name("ch3.yaml")
+
+
+def test_both_configs_load():
+    for path in (SMALL, FULL):
+        module, config = load_study(path)
+        assert module.__name__ == "lbg_net.experiments.ch3"
+        assert config.expert_hidden == 9 and config.resident_hidden == 12
+    _, full = load_study(FULL)
+    assert (full.experts, full.residents_lbg, full.residents_ng, full.trials) == (5, 7, 7, 3)
+
+
+def test_bad_config_names_the_key(tmp_path):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("study: ch3\nexperts: 0\n")
+    with pytest.raises(ConfigError) as err:
+        load_study(bad)
+    assert "experts" in str(err.value)
+    bad.write_text("study: ch3\npath: femur\n")
+    with pytest.raises(ConfigError) as err:
+        load_study(bad)
+    assert "path" in str(err.value)
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(1800)
+def test_small_study_writes_every_table_column(tmp_path):
+    result, table, out = run_study(SMALL, tmp_path / "ch3", quiet=True)
+    assert result.design == "between" and result.posthoc == "tukey"
+    header = table.splitlines()[1]
+    for column in ("Metric", "Mean±SE E-NG", "Mean±SE R-LbG", "Mean±SE R-NG", "F(df1,df2)", "p",
+                   "significant pairs"):
+        assert column in header
+    rows = {line.split("|")[0].strip(): line for line in table.splitlines()[3:] if "|" in line}
+    assert set(rows) == {"time_s", "rmse_mm", "temperature_c"}
+    for line in rows.values():
+        assert "F(2," in line  # one-way ANOVA over the three groups ran
+    with open(out / "trials.csv") as fh:
+        trials = list(csv.DictReader(fh))
+    assert len(trials) == 3 * 2 * 2  # 3 groups x 2 subjects x 2 trials
+    assert {r["mode"] for r in trials} == {"E-NG", "R-LbG", "R-NG"}
+    assert all(float(r["mean_gain_n_m"]) > 0 for r in trials if r["mode"] == "R-LbG")
+    assert all(float(r["mean_gain_n_m"]) == 0 for r in trials if r["mode"] != "R-LbG")
+    for name in ("table.txt", "time_s.png", "rmse_mm.png", "temperature_c.png", "recognition.txt",
+                 "discrimination.txt", "expert_hcrf.npz", "resident_hcrf.npz"):
+        assert (out / name).stat().st_size > 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert 0.0 <= summary["discrimination_rate"] <= 1.0
+    for level in ("expert", "resident"):
+        rec = summary["recognition"][level]
+        assert sum(map(sum, rec["confusion"])) > 0
+        assert all(0.0 <= v <= 1.0 for v in rec["rates"].values())
+    print(f"\n{table}\n{(out / 'recognition.txt').read_text().splitlines()[2:5]}\n"
+          f"discrimination {summary['discrimination_rate']:.2f}")
+
