@@ -69,8 +69,8 @@ def test_missing_feature_and_unknown_suffix(tmp_path, data):
     path = save_npz(tmp_path / "d.npz", data)
     with pytest.raises(DataFileError, match="feature 'w' not in the file"):
         load_sequences(path, features=["w"])
-    with pytest.raises(DataFileError, match="unknown data format '.mcap'"):
-        load_sequences(tmp_path / "rec.mcap")
+    with pytest.raises(DataFileError, match="unknown data format '.xyz'"):
+        load_sequences(tmp_path / "rec.xyz")
 
 
 def test_bad_npz_lengths(tmp_path):
