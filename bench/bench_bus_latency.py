@@ -25,7 +25,9 @@ from lbg_net import messages as m
 from lbg_net.testing_bus import connector_config, listener_config
 from lbg_net.transport import Bus
 
-QOS = dict(congestion_control=zenoh.CongestionControl.DROP, priority=zenoh.Priority.REAL_TIME, express=True)
+QOS = dict(
+    congestion_control=zenoh.CongestionControl.DROP, priority=zenoh.Priority.REAL_TIME, express=True
+)
 
 
 def echo_main(endpoint: str) -> None:
@@ -37,6 +39,7 @@ def echo_main(endpoint: str) -> None:
     svc = EchoService("echo", "bench", EchoParams(), bus)
     svc.install_signal_handlers()
     import os
+
     if os.environ.get("ECHO_SETUP_ONLY"):
         svc.setup()
         while not svc.stop_event.wait(1.0):
@@ -47,9 +50,17 @@ def echo_main(endpoint: str) -> None:
 
 
 def state(seq: int) -> m.WheelPedalState:
-    return m.WheelPedalState(seq=seq, stamp_s=time.monotonic(), steer_rad=0.1, steer_rate_rad_s=0.2,
-                             pedal_rad=0.05, pedal_rate_rad_s=0.0, steer_torque_nm=0.0,
-                             pedal_torque_nm=0.0, fault=0)
+    return m.WheelPedalState(
+        seq=seq,
+        stamp_s=time.monotonic(),
+        steer_rad=0.1,
+        steer_rate_rad_s=0.2,
+        pedal_rad=0.05,
+        pedal_rate_rad_s=0.0,
+        steer_torque_nm=0.0,
+        pedal_torque_nm=0.0,
+        fault=0,
+    )
 
 
 class PingPong:
@@ -74,7 +85,6 @@ class PingPong:
         return time.perf_counter() - t0
 
 
-
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--n", type=int, default=3000)
@@ -96,16 +106,24 @@ def main() -> None:
         for i in range(200):  # warm up
             pp.once(False, i), pp.once(True, i)
         # interleave one raw and one ours round trip, so bursts of machine noise hit both alike
-        pairs = np.array([(pp.once(False, i), pp.once(True, i)) for i in range(args.n * args.rounds)])
+        pairs = np.array(
+            [(pp.once(False, i), pp.once(True, i)) for i in range(args.n * args.rounds)]
+        )
         raw, ours = pairs[:, 0], pairs[:, 1]
         lost = int(np.isnan(raw).sum() + np.isnan(ours).sum())
         raw, ours = raw[~np.isnan(raw)] * 1e6, ours[~np.isnan(ours)] * 1e6
-        print(f"round trips: {raw.size} raw, {ours.size} ours, {lost} lost; payload {len(pp.payload)} B")
+        print(
+            f"round trips: {raw.size} raw, {ours.size} ours, {lost} lost; payload {len(pp.payload)} B"
+        )
         print(f"{'':<28}{'p50 us':>10}{'p99 us':>10}")
         print(f"{'raw zenoh ping-pong':<28}{np.median(raw):>10.1f}{np.percentile(raw, 99):>10.1f}")
-        print(f"{'lbg codec + transport':<28}{np.median(ours):>10.1f}{np.percentile(ours, 99):>10.1f}")
+        print(
+            f"{'lbg codec + transport':<28}{np.median(ours):>10.1f}{np.percentile(ours, 99):>10.1f}"
+        )
         ratio = np.median(ours) / np.median(raw)
-        print(f"ratio of p50 (ours / raw): {ratio:.3f}  (target <= 1.30: {'PASS' if ratio <= 1.3 else 'FAIL'})")
+        print(
+            f"ratio of p50 (ours / raw): {ratio:.3f}  (target <= 1.30: {'PASS' if ratio <= 1.3 else 'FAIL'})"
+        )
     finally:
         proc.terminate()
         proc.wait(10)

@@ -58,12 +58,13 @@ def main() -> None:
     parser.add_argument("--xray", action="store_true", help="also time the DRR views")
     args = parser.parse_args()
 
-
     volume, start, end = build_volume()
     config = DrillingConfig(bit_radius_m=args.radius)
     path = np.array([start, end])
-    print(f"volume {volume.shape} float32, spacing {SPACING * 1e3:.2f} mm, "
-          f"bit radius {args.radius * 1e3:.2f} mm")
+    print(
+        f"volume {volume.shape} float32, spacing {SPACING * 1e3:.2f} mm, "
+        f"bit radius {args.radius * 1e3:.2f} mm"
+    )
 
     # The drill moves from outside through cortex, cancellous bone, into the necrosis.
     line = start + np.linspace(0.0, 1.0, args.steps)[:, None] * (end - start)
@@ -99,14 +100,22 @@ def main() -> None:
         max_diff = max(max_diff, float(np.max(np.abs(c.force - c_fast.force))))
     naive_med, naive_p99 = percentiles(naive_ns)
 
-    print(f"fast step (DrillingSim.step, {args.steps} steps, {contacts} in contact): "
-          f"median {fast_med:8.1f} us   p99 {fast_p99:8.1f} us")
-    print(f"  of which contact probe:                            "
-          f"median {probe_med:8.1f} us   p99 {probe_p99:8.1f} us")
-    print(f"naive full-volume probe+erode ({len(picks)} steps):          "
-          f"median {naive_med:8.1f} us   p99 {naive_p99:8.1f} us")
-    print(f"ratio naive/fast (median): {naive_med / fast_med:,.0f}x   "
-          f"max |force difference| {max_diff:.2e} N")
+    print(
+        f"fast step (DrillingSim.step, {args.steps} steps, {contacts} in contact): "
+        f"median {fast_med:8.1f} us   p99 {fast_p99:8.1f} us"
+    )
+    print(
+        f"  of which contact probe:                            "
+        f"median {probe_med:8.1f} us   p99 {probe_p99:8.1f} us"
+    )
+    print(
+        f"naive full-volume probe+erode ({len(picks)} steps):          "
+        f"median {naive_med:8.1f} us   p99 {naive_p99:8.1f} us"
+    )
+    print(
+        f"ratio naive/fast (median): {naive_med / fast_med:,.0f}x   "
+        f"max |force difference| {max_diff:.2e} N"
+    )
     print(f"target median < 200 us: {'PASS' if fast_med < 200 else 'FAIL'}")
 
     if args.xray:
@@ -117,8 +126,10 @@ def main() -> None:
         for pixel in (1e-3, 0.5e-3):
             t0 = time.perf_counter()
             drr = radiograph(volume, euler=(0.3, 0.6, -0.2), pixel_size=pixel)
-            print(f"DRR euler, {pixel * 1e3:.1f} mm pixels {drr.line_integral.shape}: "
-                  f"{(time.perf_counter() - t0) * 1e3:8.1f} ms")
+            print(
+                f"DRR euler, {pixel * 1e3:.1f} mm pixels {drr.line_integral.shape}: "
+                f"{(time.perf_counter() - t0) * 1e3:8.1f} ms"
+            )
 
 
 if __name__ == "__main__":

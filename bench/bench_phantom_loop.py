@@ -75,8 +75,17 @@ def run_guidance(endpoint: str, rig: str) -> None:
         x = np.array(latest.msg.position_m) if latest else path.points[0]
         piece = path.local_piece(x, 1, 3)
         seq += 1
-        pub.put(StylusImpedanceCommand(seq=seq, stamp_s=now, stiffness=118.0, damping=0.5, force_limit=3.3,
-                                       valid_until_s=now + 0.1, path_m=tuple(piece.reshape(-1).tolist())))
+        pub.put(
+            StylusImpedanceCommand(
+                seq=seq,
+                stamp_s=now,
+                stiffness=118.0,
+                damping=0.5,
+                force_limit=3.3,
+                valid_until_s=now + 0.1,
+                path_m=tuple(piece.reshape(-1).tolist()),
+            )
+        )
         time.sleep(0.02)
 
 
@@ -105,15 +114,21 @@ def phantom_loop(duration_s: float, endpoint: str, rig: str, publish_every: int,
             step_s.append(time.perf_counter() - t0)
             guided[0] += self.device.last_force_n.any()
 
-    params = PhantomParams(rate_hz=RATE_HZ, late_threshold_s=LATE_S, publish_every=publish_every,
-                           operator=StylusOperatorConfig(task="square", skill="novice", seed=1, laps=0),
-                           realtime_priority=rt_priority)
+    params = PhantomParams(
+        rate_hz=RATE_HZ,
+        late_threshold_s=LATE_S,
+        publish_every=publish_every,
+        operator=StylusOperatorConfig(task="square", skill="novice", seed=1, laps=0),
+        realtime_priority=rt_priority,
+    )
     bus = Bus.open(SessionConfig(connect=(endpoint,)), rig)
     svc = TimedPhantom("phantom", rig, params, bus, SimStylus())
-    svc.loop.stats = LoopStats(LATE_S, window=int(duration_s * RATE_HZ * 1.1) + 1000)  # keep every cycle
+    svc.loop.stats = LoopStats(
+        LATE_S, window=int(duration_s * RATE_HZ * 1.1) + 1000
+    )  # keep every cycle
     svc.run(duration_s)
     stats = svc.loop.stats
-    late = stats._recent[:min(stats.cycles, stats._recent.size)]
+    late = stats._recent[: min(stats.cycles, stats._recent.size)]
     return late, stats.skipped_cycles, np.array(step_s), guided[0] / max(1, len(step_s))
 
 
@@ -121,14 +136,30 @@ def describe(name: str, late: np.ndarray, skipped: int = 0) -> str:
     n = late.size + skipped
     frac = (np.count_nonzero(late > LATE_S) + skipped) / n
     p50, p99 = np.percentile(late, [50, 99])
-    return (f"{name:<22}{n:>9}{100 * frac:>9.3f}{p50 * 1e3:>10.3f}{p99 * 1e3:>10.3f}"
-            f"{late.max() * 1e3:>10.3f}{skipped:>9}")
+    return (
+        f"{name:<22}{n:>9}{100 * frac:>9.3f}{p50 * 1e3:>10.3f}{p99 * 1e3:>10.3f}"
+        f"{late.max() * 1e3:>10.3f}{skipped:>9}"
+    )
 
 
 def run_child(kind: str, args, endpoint: str, prio: int, out: Path) -> dict:
     """Run one measured loop in its own process (as the launcher runs a service)."""
-    cmd = [sys.executable, __file__, "--role", kind, "--endpoint", endpoint, "--duration", str(args.duration),
-           "--publish-every", str(args.publish_every), "--rt-priority", str(prio), "--out", str(out)]
+    cmd = [
+        sys.executable,
+        __file__,
+        "--role",
+        kind,
+        "--endpoint",
+        endpoint,
+        "--duration",
+        str(args.duration),
+        "--publish-every",
+        str(args.publish_every),
+        "--rt-priority",
+        str(prio),
+        "--out",
+        str(out),
+    ]
     subprocess.run(cmd, check=True, timeout=args.duration * 3 + 60)
     with np.load(out) as z:
         return {k: z[k] for k in z.files}
@@ -141,8 +172,9 @@ def child(args) -> int:
         set_fifo(args.rt_priority)
         np.savez(args.out, late=sleep_loop(args.duration), skipped=0)
     else:
-        late, skipped, step_s, guided = phantom_loop(args.duration, args.endpoint, "bench",
-                                                     args.publish_every, args.rt_priority)
+        late, skipped, step_s, guided = phantom_loop(
+            args.duration, args.endpoint, "bench", args.publish_every, args.rt_priority
+        )
         np.savez(args.out, late=late, skipped=skipped, step_s=step_s, guided=guided)
     return 0
 
@@ -152,7 +184,12 @@ def main() -> int:
     ap.add_argument("--duration", type=float, default=60.0, help="seconds per loop (default 60)")
     ap.add_argument("--load", choices=("teleop", "none"), default="teleop")
     ap.add_argument("--publish-every", type=int, default=1)
-    ap.add_argument("--rt-priority", type=int, default=20, help="SCHED_FIFO priority of the loop thread (0: off)")
+    ap.add_argument(
+        "--rt-priority",
+        type=int,
+        default=20,
+        help="SCHED_FIFO priority of the loop thread (0: off)",
+    )
     ap.add_argument("--role", default="bench", help=argparse.SUPPRESS)
     ap.add_argument("--endpoint", default="", help=argparse.SUPPRESS)
     ap.add_argument("--out", default="", help=argparse.SUPPRESS)
@@ -173,20 +210,31 @@ def main() -> int:
     try:
         if args.load == "teleop":
             lines: list[str] = []
-            launcher = Launcher(REPO / "configs" / "sim_teleop.yaml", on_line=lambda n, l: lines.append(l))
+            launcher = Launcher(
+                REPO / "configs" / "sim_teleop.yaml", on_line=lambda n, l: lines.append(l)
+            )
             launcher.start()
             time.sleep(2.0)  # let it settle into driving
-        print(f"1 kHz loops, {args.duration:.0f} s each, load: {args.load}, {os.cpu_count()} cores, "
-              f"loadavg at start {os.getloadavg()[0]:.2f}", flush=True)
+        print(
+            f"1 kHz loops, {args.duration:.0f} s each, load: {args.load}, {os.cpu_count()} cores, "
+            f"loadavg at start {os.getloadavg()[0]:.2f}",
+            flush=True,
+        )
         with tempfile.TemporaryDirectory() as tmp:
             for prio in modes:
                 r = run_child("baseline", args, endpoint, prio, Path(tmp) / f"base{prio}.npz")
-                rows.append((f"time.sleep baseline{' rt' if prio else ''}", r["late"], int(r["skipped"])))
-            guidance = subprocess.Popen([sys.executable, __file__, "--role", "guidance", "--endpoint", endpoint])
+                rows.append(
+                    (f"time.sleep baseline{' rt' if prio else ''}", r["late"], int(r["skipped"]))
+                )
+            guidance = subprocess.Popen(
+                [sys.executable, __file__, "--role", "guidance", "--endpoint", endpoint]
+            )
             time.sleep(1.0)
             for prio in modes:
                 r = run_child("phantom", args, endpoint, prio, Path(tmp) / f"phantom{prio}.npz")
-                rows.append((f"phantom service{' rt' if prio else ''}", r["late"], int(r["skipped"])))
+                rows.append(
+                    (f"phantom service{' rt' if prio else ''}", r["late"], int(r["skipped"]))
+                )
                 steps.append((prio, r["step_s"], float(r["guided"])))
     finally:
         if guidance is not None:
@@ -196,7 +244,9 @@ def main() -> int:
             launcher.stop()
         hub.close()
     print(f"loadavg at the end {os.getloadavg()[0]:.2f}")
-    print(f"{'loop':<22}{'cycles':>9}{'late %':>9}{'p50 ms':>10}{'p99 ms':>10}{'max ms':>10}{'skipped':>9}")
+    print(
+        f"{'loop':<22}{'cycles':>9}{'late %':>9}{'p50 ms':>10}{'p99 ms':>10}{'max ms':>10}{'skipped':>9}"
+    )
     for name, late, skipped in rows:
         print(describe(name, late, skipped))
     n_modes = len(modes)
@@ -206,11 +256,15 @@ def main() -> int:
         ratio = p99_p / p99_b if p99_b > 0 else math.inf
         print(f"p99 lateness ratio phantom / baseline{' (rt)' if modes[i] else ''}: {ratio:.2f}")
     for prio, step_s, guided in steps:
-        print(f"servo step{' (rt)' if prio else ''}: median {np.median(step_s) * 1e6:.0f} us, "
-              f"p99 {np.percentile(step_s, 99) * 1e6:.0f} us; guidance force on in {100 * guided:.0f} % of cycles")
+        print(
+            f"servo step{' (rt)' if prio else ''}: median {np.median(step_s) * 1e6:.0f} us, "
+            f"p99 {np.percentile(step_s, 99) * 1e6:.0f} us; guidance force on in {100 * guided:.0f} % of cycles"
+        )
     for name, late, skipped in rows[n_modes:]:
         frac = (np.count_nonzero(late > LATE_S) + skipped) / (late.size + skipped)
-        print(f"target < 0.5 % late, {name}: {'met' if frac < 0.005 else 'NOT met'} ({100 * frac:.3f} %)")
+        print(
+            f"target < 0.5 % late, {name}: {'met' if frac < 0.005 else 'NOT met'} ({100 * frac:.3f} %)"
+        )
     return 0
 
 

@@ -40,13 +40,29 @@ def coding(n: int) -> None:
     data = bytes(msg.data)
     rows = [
         ("decode DbcCodec", per_call_us(lambda: host.decode(msg), n)),
-        ("decode struct (baseline)", per_call_us(lambda: [v * s for v, s in zip(layout.unpack(data), (5e-4, 5e-3))], n)),
-        ("encode DbcCodec", per_call_us(lambda: host.encode("HOST_TorqueCmd", {"SteerTorqueCmd": 1.0, "PedalTorqueCmd": 0.5}), n)),
-        ("encode struct (baseline)", per_call_us(lambda: layout.pack(round(1.0 / 1e-3), round(0.5 / 1e-3)), n)),
+        (
+            "decode struct (baseline)",
+            per_call_us(lambda: [v * s for v, s in zip(layout.unpack(data), (5e-4, 5e-3))], n),
+        ),
+        (
+            "encode DbcCodec",
+            per_call_us(
+                lambda: host.encode(
+                    "HOST_TorqueCmd", {"SteerTorqueCmd": 1.0, "PedalTorqueCmd": 0.5}
+                ),
+                n,
+            ),
+        ),
+        (
+            "encode struct (baseline)",
+            per_call_us(lambda: layout.pack(round(1.0 / 1e-3), round(0.5 / 1e-3)), n),
+        ),
     ]
     for name, us in rows:
         print(f"{name:<28}{us:8.2f} us/frame")
-    print(f"decode ratio {rows[0][1] / rows[1][1]:.1f}x, encode ratio {rows[2][1] / rows[3][1]:.1f}x")
+    print(
+        f"decode ratio {rows[0][1] / rows[1][1]:.1f}x, encode ratio {rows[2][1] / rows[3][1]:.1f}x"
+    )
 
 
 def latency(samples: int) -> None:

@@ -202,7 +202,7 @@ class SessionConfig:
     auth: AuthConfig | None = None
     access_control: Path | None = None
     max_message_size: int = 1 << 20
-    lease_ms: int = 500
+    lease_ms: int = 200
     keep_alive: int = 4
     overrides: dict[str, Any] = field(default_factory=dict)
 

@@ -10,6 +10,7 @@ publishers and subscribers in :meth:`Service.setup`, does one cycle of work in
 from __future__ import annotations
 
 import logging
+import os
 import signal
 import threading
 import time
@@ -24,6 +25,33 @@ from lbg_net.transport import Bus
 log = logging.getLogger("lbg_net.service")
 
 HEALTH_PERIOD_S = 0.5
+
+
+def set_realtime(priority: int, logger: logging.Logger = log) -> bool:
+    """Make the calling thread SCHED_FIFO at ``priority``; warns and returns False if not allowed."""
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))  # 0: this thread (Linux)
+    except (AttributeError, OSError) as exc:
+        logger.warning("staying at normal scheduling: SCHED_FIFO priority %d refused (%s)", priority, exc)
+        return False
+    return True
+
+
+class RealtimeBoost:
+    """Raises each bus thread that runs a servo service's command handler to just
+    below the servo loop, once: the handler holds the GIL while it decodes, and if
+    the OS preempted it there the real-time loop would wait behind it (priority
+    inversion)."""
+
+    def __init__(self, priority: int, logger: logging.Logger = log):
+        self.priority = priority
+        self._log = logger
+        self._threads: set[int] = set()
+
+    def __call__(self) -> None:
+        if self.priority > 1 and threading.get_ident() not in self._threads:
+            self._threads.add(threading.get_ident())
+            set_realtime(self.priority - 1, self._log)
 
 
 @dataclass(frozen=True)

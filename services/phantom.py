@@ -16,8 +16,6 @@ performing is kept in :attr:`PhantomService.gesture` (no bus message carries it 
 
 from __future__ import annotations
 
-import os
-import threading
 import time
 from dataclasses import dataclass
 from typing import Literal
@@ -26,7 +24,7 @@ from lbg_net.devices.phantom.base import FAULT_STALE
 
 from lbg_net.errors import ConfigError
 from lbg_net.messages import IMPEDANCE_STYLUS, STYLUS_STATE, StylusImpedanceCommand, StylusState
-from lbg_net.service import Service
+from lbg_net.service import RealtimeBoost, Service, set_realtime
 
 
 @dataclass(frozen=True)
@@ -56,16 +54,6 @@ class PhantomParams:
             raise ValueError(f"realtime_priority must be in [0, 99] (got {self.realtime_priority})")
 
 
-def set_realtime(priority: int, log) -> bool:
-    """Make the calling thread SCHED_FIFO at ``priority``; warns and returns False if not allowed."""
-    try:
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))  # 0: this thread (Linux)
-    except (AttributeError, OSError) as exc:
-        log.warning("servo loop stays at normal scheduling: SCHED_FIFO priority %d refused (%s)", priority, exc)
-        return False
-    return True
-
-
 class PhantomService(Service):
     KIND = "phantom"
     Params = PhantomParams
@@ -87,7 +75,7 @@ class PhantomService(Service):
         self.bus.subscriber(IMPEDANCE_STYLUS, self._on_command)
         self._dt = 1.0 / p.rate_hz
         self._cycle_n = 0
-        self._rt_threads: set[int] = set()
+        self._boost = RealtimeBoost(p.realtime_priority, self.log)
         if p.realtime_priority:
             set_realtime(p.realtime_priority, self.log)
 
@@ -100,13 +88,7 @@ class PhantomService(Service):
         self.device.reset(self.operator.task.points[0])
 
     def _on_command(self, cmd: StylusImpedanceCommand) -> None:
-        prio = self.params.realtime_priority
-        if prio > 1 and threading.get_ident() not in self._rt_threads:
-            # The bus thread that runs this handler holds the GIL while it decodes; if the
-            # OS preempts it meanwhile, the real-time servo loop waits for the GIL behind
-            # it (priority inversion). Run it just below the servo loop instead.
-            self._rt_threads.add(threading.get_ident())
-            set_realtime(prio - 1, self.log)
+        self._boost()
         try:
             self.device.set_command(cmd, time.monotonic())
         except ValueError as exc:

@@ -16,7 +16,7 @@ from lbg_net.control.teleop import TeleopMapping
 from lbg_net.config import existing_file
 from lbg_net.errors import ConfigError
 from lbg_net.messages import IMPEDANCE_PEDAL, IMPEDANCE_STEER, ROBOT_STATE, WHEEL_STATE, WheelPedalState
-from lbg_net.service import Service
+from lbg_net.service import RealtimeBoost, Service, set_realtime
 
 
 @dataclass(frozen=True)
@@ -37,11 +37,16 @@ class WheelPedalParams:
     rate_hz: float = 500.0
     late_threshold_s: float = 1e-3
     publish_every: int = 1
-    fade_s: float = 0.02
+    fade_s: float = 0.01
     operator: OperatorConfig | None = None
     mapping: TeleopMapping = TeleopMapping()
     robot_stale_s: float = 0.5
     command_max_rate_hz: float = 1000.0  # per axis: a device uses at most one command per servo cycle
+    realtime_priority: int = 0      # SCHED_FIFO priority of the servo loop (0: normal scheduling)
+
+    def __post_init__(self) -> None:
+        if not 0 <= self.realtime_priority <= 99:
+            raise ValueError(f"realtime_priority must be in [0, 99] (got {self.realtime_priority})")
 
 
 class WheelPedalService(Service):
@@ -67,11 +72,15 @@ class WheelPedalService(Service):
         self._dt = 1.0 / p.rate_hz
         self._cycle_n = 0
         self._next_plan = 0.0
+        self._boost = RealtimeBoost(p.realtime_priority, self.log)
+        if p.realtime_priority:
+            set_realtime(p.realtime_priority, self.log)
 
     def _command_handler(self, axis: str):
         renderer = self.renderers[axis]
 
         def on_command(cmd) -> None:
+            self._boost()
             if cmd.axis != axis:
                 self.bus.rejects.add(f"impedance/{axis}", "axis", f"command for {cmd.axis!r}")
                 return

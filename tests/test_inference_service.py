@@ -68,7 +68,7 @@ def test_published_similarity_equals_offline_engine(bus_pair, tiny_models):
             time.sleep(0.005)  # robot and echo land before the triggering wheel sample
             before = len(got)
             pubs["wheel"].put(wheel)
-            assert wait_for(lambda: len(got) > before, timeout=3), f"no similarity for sample {k}"
+            assert wait_for(lambda before=before: len(got) > before, timeout=3), f"no similarity for sample {k}"
             expected.append(offline.step("test", {"wheel": wheel, "robot": robot, "echo": echo}))
     finally:
         svc.request_stop()

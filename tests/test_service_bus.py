@@ -4,7 +4,6 @@ import threading
 import time
 
 import msgpack
-import zenoh
 
 from lbg_net import messages as m
 from lbg_net.services.teleop import TeleopParams, TeleopService

@@ -41,7 +41,7 @@ def clamp(x: float, limit: float) -> float:
 class ImpedanceRenderer:
     """Renders the latest :class:`ImpedanceCommand` for one axis."""
 
-    def __init__(self, limits: AxisLimits, fade_s: float = 0.02):
+    def __init__(self, limits: AxisLimits, fade_s: float = 0.01):
         self.limits = limits
         self.fade_s = fade_s
         self._cmd: ImpedanceCommand | None = None

@@ -290,7 +290,7 @@ def run_trial(
     basis = _perpendicular_basis(axis)
     sim = DrillingSim(volume.copy(), planned_path=path, config=config)
     dt = 1.0 / rate_hz
-    block = int(round(rate_hz / record_hz))
+    block = round(rate_hz / record_hz)
     n = int(max_time_s * rate_hz)
     lo, hi = volume.origin, volume.origin + volume.extent
     stylus = SimStylus(SimStylusParams(workspace_lo_m=tuple(lo), workspace_hi_m=tuple(hi),

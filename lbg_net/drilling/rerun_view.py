@@ -98,9 +98,9 @@ def log_drilling(rec, volume: BoneVolume, planned: np.ndarray, trials: Mapping[s
 def save_rrd(path, volume: BoneVolume, planned: np.ndarray, trials: Mapping[str, DrillTrial],
              application_id: str = "lbg_net_drilling") -> list[str]:
     """Write the trials to an .rrd file; returns the entity paths."""
-    import rerun as rr
-
     from pathlib import Path
+
+    import rerun as rr
 
     Path(path).parent.mkdir(parents=True, exist_ok=True)
     rec = rr.RecordingStream(application_id)

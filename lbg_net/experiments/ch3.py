@@ -170,7 +170,7 @@ def _discrimination(experts, residents, params: SkillModelParams, cv: str, log):
     for s in experts + residents:
         held_out = [[k] for k in range(len(s.trials))] if cv == "trial" else [list(range(len(s.trials)))]
         for ks in held_out:
-            def training(group, ks=ks):
+            def training(group, ks=ks, s=s):
                 return [t for o in group for j, t in enumerate(o.trials) if not (o is s and j in ks)]
             models = SkillModels(params).fit(training(experts), training(residents))
             for k in ks:
@@ -216,14 +216,13 @@ def run(config: Config, out_dir, quiet: bool = False) -> StudyResult:
                                guidance_factory=guidance)
 
     # Table 5: per-layer recognition with leave-one-out over trials, each skill model.
-    groups = lambda subjects: [i for i, s in enumerate(subjects) for _ in s.trials]  # noqa: E731
     recognition = {}
     for level, subjects, hidden in (("expert", experts, params.expert_hidden),
                                     ("resident", residents_ng, params.resident_hidden)):
         trials = [t for s in subjects for t in s.trials]
         t0 = time.perf_counter()
         recognition[level] = recognition_loo(trials, hidden, params,
-                                             groups=groups(subjects) if config.cross_validation == "subject" else None)
+                                             groups=_subject_ids(subjects) if config.cross_validation == "subject" else None)
         log(f"{level} recognition ({config.cross_validation} LOO, {time.perf_counter() - t0:.1f} s): "
             f"{100 * recognition[level].accuracy:.1f} %")
     discrimination = _discrimination(experts, residents_ng, params, config.cross_validation, log)
@@ -243,6 +242,11 @@ def run(config: Config, out_dir, quiet: bool = False) -> StudyResult:
                              f"skill discrimination {100 * disc_rate:.1f} %")
 
 
+def _subject_ids(subjects) -> list[int]:
+    """One group id per trial: its subject (for leave-one-subject-out)."""
+    return [i for i, s in enumerate(subjects) for _ in s.trials]
+
+
 def recognition_table(recognition: dict) -> str:
     """Table 5 style: recognition rate (%) per layer and model."""
     labels = [lab for lab in ("cortical", "cancellous", "marrow", "necrosis", "none")
@@ -260,14 +264,15 @@ def recognition_table(recognition: dict) -> str:
 def _write_extras(out, config, models, recognition, discrimination, disc_rate, guided, ms_min, records):
     from lbg_net.models.modelfile import save_model
 
-    text = ["Table 5 (simulated): recognition rates (%) per layer, leave-one-out over "
-            f"{'trials' if config.cross_validation == 'trial' else 'subjects'}", "",
+    over = "trials" if config.cross_validation == "trial" else "subjects"
+    text = [f"Table 5 (simulated): recognition rates (%) per layer, leave-one-out over {over}", "",
             recognition_table(recognition)]
     for level, report in recognition.items():
         text += [f"{level} HCRF", report.format(), ""]
     (out / "recognition.txt").write_text("\n".join(text))
-    lines = [f"skill discrimination (held-out {config.cross_validation}s): {100 * disc_rate:.1f} % "
-             f"({sum(d['true'] == d['predicted'] for d in discrimination)}/{len(discrimination)})"]
+    correct = sum(d["true"] == d["predicted"] for d in discrimination)
+    head = f"skill discrimination (held-out {config.cross_validation}s): {100 * disc_rate:.1f} %"
+    lines = [f"{head} ({correct}/{len(discrimination)})"]
     lines += [f"  {d['subject']} trial {d['trial']}: {d['true']} -> {d['predicted']}" for d in discrimination]
     lines += ["", "R-LbG trials classified by the full models (guided residents):"]
     lines += [f"  {d['subject']} trial {d['trial']}: {d['predicted']}" for d in guided]
@@ -291,5 +296,13 @@ def _write_extras(out, config, models, recognition, discrimination, disc_rate, g
     (out / "summary.json").write_text(json.dumps(summary, indent=2, default=float))
 
 
-__all__ = ["MODES", "METRICS", "Config", "run", "trial_metrics", "recognition_table", "layer_name",
-           "trial_windows"]
+__all__ = [
+    "METRICS",
+    "MODES",
+    "Config",
+    "layer_name",
+    "recognition_table",
+    "run",
+    "trial_metrics",
+    "trial_windows",
+]

@@ -533,7 +533,7 @@ def test_sim_robot_process_rejects_replayed_and_stale_commands():
         fb = None
         for _ in range(100):  # drive at 3 rad/s until the wheels are there
             seq += 1
-            fb = exchange(good_command(seq, session=42, left=3.0, right=3.0), lambda f: f.ack_seq == seq)[-1]
+            fb = exchange(good_command(seq, session=42, left=3.0, right=3.0), lambda f, seq=seq: f.ack_seq == seq)[-1]
             if abs(fb.wheel_left_rad_s - 3.0) < 0.05:
                 break
         assert fb.ack_seq == seq and fb.wheel_left_rad_s == pytest.approx(3.0, abs=0.05)
