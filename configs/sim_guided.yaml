@@ -15,6 +15,7 @@ services:
     params:
       rate_hz: 500
       operator: {skill: novice, seed: 3, world: worlds/slalom.yaml}
+      realtime_priority: 20
   teleop:
     kind: teleop
   robot:

@@ -73,7 +73,7 @@ services:
   wheel:
     kind: wheel_pedal
     driver: sim
-    params: {{rate_hz: 500, operator: {{skill: {skill}, seed: {seed}, world: {world}}}}}
+    params: {{rate_hz: 500, realtime_priority: 20, operator: {{skill: {skill}, seed: {seed}, world: {world}}}}}
   teleop: {{kind: teleop}}
   robot:
     kind: dani
