@@ -1,5 +1,5 @@
 # Chapter 3 study, CI size: 2 simulated experts, 2 guided and 2 unguided residents,
-# 2 trials each, on the 10 mm shallow head path with a 1.5 mm cortical shell (fast trials).
+# 2 trials each, on the 11 mm shallow head path with a 1.5 mm cortical shell (fast trials).
 study: ch3
 experts: 2
 residents_lbg: 2

@@ -132,8 +132,8 @@ def planned_path(geometry: FemurGeometry, kind: str = "head") -> np.ndarray:
 
     * ``"head"``: from 2.6 mm lateral of the head surface straight to the necrosis
       centre (14 mm): none -> cortical -> cancellous -> necrosis; short, for tests.
-    * ``"shallow"``: from 1 mm lateral of the head surface to 2 mm inside the necrosis
-      (10 mm, same layers as ``"head"``): the quickest, for CI;
+    * ``"shallow"``: from 2 mm lateral of the head surface to 2 mm inside the necrosis
+      (11 mm, same layers as ``"head"``): the quickest, for CI;
     * ``"core"``: a core-decompression-like path from outside the shaft wall up through
       the marrow cavity into the necrosis centre (about 45 mm): every layer.
     """
@@ -144,7 +144,7 @@ def planned_path(geometry: FemurGeometry, kind: str = "head") -> np.ndarray:
         return np.array([entry, target])
     if kind == "shallow":
         entry, end = target.copy(), target.copy()
-        entry[0] = geometry.head_centre[0] + geometry.head_radius + 0.001
+        entry[0] = geometry.head_centre[0] + geometry.head_radius + 0.002
         end[0] = target[0] + geometry.necrosis_radius - 0.002
         return np.array([entry, end])
     if kind == "core":

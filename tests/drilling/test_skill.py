@@ -1,6 +1,6 @@
 """Simulated drilling operators, skill HCRFs, skill discrimination, Table 5 recognition and LbG.
 
-Fast setting: 1 mm phantom with a 1.5 mm cortical shell, the 10 mm shallow path.
+Fast setting: 1 mm phantom with a 1.5 mm cortical shell, the 14 mm head path.
 """
 
 from __future__ import annotations
@@ -24,17 +24,17 @@ from lbg_net.drilling.skill import (
 from lbg_net.drilling.volume import Layer
 from lbg_net.metrics import rmse_to_path
 
-# 12 simulated trials at 1 kHz: ~15 s on an idle 2-core machine, minutes on a loaded one
+# 18 simulated trials at 1 kHz: ~40 s on an idle 2-core machine, many minutes on a loaded one
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(1800)]
 PARAMS = SkillModelParams(max_iter=30)
-SUBJECTS, TRIALS = 3, 2
+SUBJECTS, TRIALS = 3, 3
 
 
 @pytest.fixture(scope="module")
 def world():
     geometry = replace(FemurGeometry(), cortical_thickness=0.0015)
     volume, geometry = make_femur_phantom(1e-3, geometry=geometry, noise_std=20.0, random_state=0)
-    return volume, planned_path(geometry, "shallow")
+    return volume, planned_path(geometry, "head")
 
 
 @pytest.fixture(scope="module")
@@ -47,14 +47,15 @@ def data(world):
         out[level] = []
         for _ in range(SUBJECTS):
             skill = SKILL_LEVELS[level].draw(rng)
-            out[level].append([run_trial(volume, path, skill, rng, max_time_s=30.0) for _ in range(TRIALS)])
+            out[level].append([run_trial(volume, path, skill, rng, max_time_s=40.0) for _ in range(TRIALS)])
     return out
 
 
 @pytest.fixture(scope="module")
 def models(data):
-    """Trained on each subject's first trial; the second trials are held out."""
-    return SkillModels(PARAMS).fit([s[0] for s in data["expert"]], [s[0] for s in data["resident"]])
+    """Trained on each subject's first two trials; the third trials are held out."""
+    return SkillModels(PARAMS).fit([t for s in data["expert"] for t in s[:2]],
+                                   [t for s in data["resident"] for t in s[:2]])
 
 
 def test_trials_reach_the_target_through_the_layers(data, world):
@@ -80,7 +81,7 @@ def test_residents_deviate_more_than_experts(data):
 
 
 def test_skill_discrimination_on_held_out_trials(data, models):
-    held_out = [s[1] for s in data["expert"]] + [s[1] for s in data["resident"]]
+    held_out = [s[2] for s in data["expert"]] + [s[2] for s in data["resident"]]
     truth = ["expert"] * SUBJECTS + ["resident"] * SUBJECTS
     rate = discrimination_rate(models, held_out, truth)
     print(f"\nskill discrimination on {len(held_out)} held-out trials: {100 * rate:.1f} %")
@@ -132,12 +133,12 @@ def test_lbg_reduces_resident_rmse_on_a_seeded_pair(world, data, models):
     from lbg_net.experiments.ch3 import Config, calibrated_ms_min
 
     volume, path = world
-    residents = [s[0] for s in data["resident"]]
+    residents = [t for s in data["resident"] for t in s[:2]]
     ms_min = calibrated_ms_min(models, residents, Config(path="head"))
     modulation = LinearModulation(s_min=ms_min, s_max=0.0, k_min=0.0, k_max=250.0)
     skill = SKILL_LEVELS["resident"].draw(np.random.default_rng(5))
-    free = run_trial(volume, path, skill, np.random.default_rng(6), max_time_s=30.0)
-    guided = run_trial(volume, path, skill, np.random.default_rng(6), max_time_s=30.0,
+    free = run_trial(volume, path, skill, np.random.default_rng(6), max_time_s=40.0)
+    guided = run_trial(volume, path, skill, np.random.default_rng(6), max_time_s=40.0,
                        guidance=DrillingLbG(models.expert_, modulation=modulation))
     e_free = rmse_to_path(free.position[free.in_bone], path)
     e_guided = rmse_to_path(guided.position[guided.in_bone], path)
