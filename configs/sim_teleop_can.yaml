@@ -14,6 +14,7 @@ services:
     params:
       rate_hz: 500
       operator: {skill: expert, seed: 1, world: worlds/slalom.yaml}
+      realtime_priority: 20   # SCHED_FIFO servo loop where permitted (a warning otherwise)
   teleop:
     kind: teleop
   robot:

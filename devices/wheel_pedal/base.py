@@ -8,7 +8,7 @@ from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from typing import ClassVar
 
-from lbg_net.control.render import AxisLimits, clamp
+from lbg_net.control.limits import AxisLimits, clamp_scalar_force
 
 
 @dataclass(frozen=True)
@@ -47,8 +47,8 @@ class WheelPedalDevice(ABC):
 
     def write_torque(self, steer_nm: float, pedal_nm: float) -> tuple[float, float]:
         """Command torques (N·m), clamped to the device limits; returns what was sent."""
-        s = clamp(steer_nm, self.steer_limits.torque_max)
-        p = clamp(pedal_nm, self.pedal_limits.torque_max)
+        s = clamp_scalar_force(steer_nm, self.steer_limits.force_max)
+        p = clamp_scalar_force(pedal_nm, self.pedal_limits.force_max)
         self._write_torque(s, p)
         return s, p
 

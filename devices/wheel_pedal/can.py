@@ -40,7 +40,7 @@ from lbg_net.devices.wheel_pedal.can_codec import DbcCodec, FrameReject
 from lbg_net.devices.wheel_pedal.sim import SimWheelPedalParams
 
 from lbg_net.config import positive
-from lbg_net.control.render import AxisLimits
+from lbg_net.control.limits import AxisLimits
 from lbg_net.errors import DeviceError
 
 FAULT_NO_STATE = 1 << 0
@@ -108,8 +108,8 @@ class CanWheelPedal(WheelPedalDevice):
 
     def __init__(self, params: CanWheelPedalParams = CanWheelPedalParams()):
         self.params = p = params
-        self.steer_limits = AxisLimits(p.steer_torque_max_nm, p.stiffness_max, p.damping_max)
-        self.pedal_limits = AxisLimits(p.pedal_torque_max_nm, p.stiffness_max, p.damping_max)
+        self.steer_limits = AxisLimits(k_max=p.stiffness_max, b_max=p.damping_max, force_max=p.steer_torque_max_nm)
+        self.pedal_limits = AxisLimits(k_max=p.stiffness_max, b_max=p.damping_max, force_max=p.pedal_torque_max_nm)
         self.codec = DbcCodec(p.dbc, "HOST")
         self.rejects: dict[str, int] = {}
         self.bus_errors: dict[str, int] = {}

@@ -36,7 +36,7 @@ from typing import Any
 from lbg_net.devices.wheel_pedal.base import WheelPedalDevice, WheelPedalSample
 
 from lbg_net.config import positive
-from lbg_net.control.render import AxisLimits
+from lbg_net.control.limits import AxisLimits
 from lbg_net.errors import ConfigError, DeviceError
 
 FAULT_DISCONNECTED = 1 << 0
@@ -267,8 +267,8 @@ class EvdevWheelPedal(WheelPedalDevice):
 
     def __init__(self, params: EvdevWheelPedalParams = EvdevWheelPedalParams()):
         self.params = p = params
-        self.steer_limits = AxisLimits(p.steer_torque_max_nm, p.stiffness_max, p.damping_max)
-        self.pedal_limits = AxisLimits(0.0, 0.0, 0.0)  # no pedal motor
+        self.steer_limits = AxisLimits(k_max=p.stiffness_max, b_max=p.damping_max, force_max=p.steer_torque_max_nm)
+        self.pedal_limits = AxisLimits(k_max=0.0, b_max=0.0, force_max=0.0)  # no pedal motor
         self._dev: Any = None
         self._path: str | None = None
         self._codes: dict[str, int] = {}

@@ -13,7 +13,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from lbg_net.control.render import AxisLimits
+from lbg_net.control.limits import AxisLimits
 from lbg_net.devices.wheel_pedal.base import WheelPedalDevice, WheelPedalSample, finite_or_zero
 
 
@@ -46,8 +46,8 @@ class SimWheelPedal(WheelPedalDevice):
 
     def __init__(self, params: SimWheelPedalParams = SimWheelPedalParams()):
         p = self.params = params
-        self.steer_limits = AxisLimits(p.steer_torque_max_nm, p.stiffness_max, p.damping_max)
-        self.pedal_limits = AxisLimits(p.pedal_torque_max_nm, p.stiffness_max, p.damping_max)
+        self.steer_limits = AxisLimits(k_max=p.stiffness_max, b_max=p.damping_max, force_max=p.steer_torque_max_nm)
+        self.pedal_limits = AxisLimits(k_max=p.stiffness_max, b_max=p.damping_max, force_max=p.pedal_torque_max_nm)
         self.lever_m = pedal_lever_m(p.pedal_d1_m, p.pedal_d3_m, p.pedal_psi_rad)
         self.steer = self.steer_rate = self.pedal = self.pedal_rate = 0.0
         self._guid = (0.0, 0.0)

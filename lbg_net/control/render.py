@@ -10,32 +10,9 @@ torque ramps linearly to zero over ``fade_s`` and stays zero until a new command
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
+from lbg_net.control.limits import AxisLimits, clamp_scalar_force
 from lbg_net.messages import ImpedanceCommand
-
-
-@dataclass(frozen=True)
-class AxisLimits:
-    """Hard limits of one device axis, enforced whatever the sender asks:
-    ``torque_max`` (N·m or N), ``stiffness_max`` (N·m/rad or N/m), ``damping_max``."""
-
-    torque_max: float
-    stiffness_max: float
-    damping_max: float
-
-    def __post_init__(self) -> None:
-        for name in ("torque_max", "stiffness_max", "damping_max"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value >= 0):
-                raise ValueError(f"{name} must be finite and >= 0 (got {value})")
-
-
-def clamp(x: float, limit: float) -> float:
-    """Clamp to [-limit, limit]; NaN becomes 0 so it can never reach a motor."""
-    if not math.isfinite(x):
-        return 0.0 if math.isnan(x) else math.copysign(limit, x)
-    return -limit if x < -limit else limit if x > limit else x
 
 
 class ImpedanceRenderer:
@@ -53,10 +30,10 @@ class ImpedanceRenderer:
         valid_for = max(0.0, cmd.valid_until_s - cmd.stamp_s)
         self._cmd = ImpedanceCommand(
             seq=cmd.seq, stamp_s=cmd.stamp_s, axis=cmd.axis,
-            stiffness=min(cmd.stiffness, lim.stiffness_max),
-            damping=min(cmd.damping, lim.damping_max),
+            stiffness=min(cmd.stiffness, lim.k_max),
+            damping=min(cmd.damping, lim.b_max),
             setpoint_rad=cmd.setpoint_rad, setpoint_rate_rad_s=cmd.setpoint_rate_rad_s,
-            force_limit=min(cmd.force_limit, lim.torque_max),
+            force_limit=min(cmd.force_limit, lim.force_max),
             valid_until_s=cmd.valid_until_s,
         )
         self._expires_s = received_s + valid_for
@@ -83,5 +60,5 @@ class ImpedanceRenderer:
             self.last_torque = 0.0
             return 0.0
         raw = -cmd.stiffness * (angle - cmd.setpoint_rad) - cmd.damping * (rate - cmd.setpoint_rate_rad_s)
-        self.last_torque = clamp(gain * raw, cmd.force_limit)
+        self.last_torque = clamp_scalar_force(gain * raw, cmd.force_limit)
         return self.last_torque

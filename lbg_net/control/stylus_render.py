@@ -30,10 +30,11 @@ import numpy as np
 
 from lbg_net.control.limits import PHANTOM_OMNI, StylusLimits, clamp_force_vector
 from lbg_net.control.paths import Polyline
-from lbg_net.control.render import AxisLimits, ImpedanceRenderer
+from lbg_net.control.limits import AxisLimits
+from lbg_net.control.render import ImpedanceRenderer
 from lbg_net.messages import ImpedanceCommand, StylusImpedanceCommand
 
-_NO_LIMITS = AxisLimits(0.0, 0.0, 0.0)  # the fade clock renders nothing itself
+_NO_LIMITS = AxisLimits(k_max=0.0, b_max=0.0, force_max=0.0)  # the fade clock renders nothing itself
 
 
 def path_points(cmd: StylusImpedanceCommand) -> np.ndarray:

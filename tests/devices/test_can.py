@@ -217,7 +217,7 @@ class TestBackToBack:
 
     def test_torque_is_clamped_to_the_device_limits(self, dev, ecu):
         sent = drive(dev, 100.0, -100.0, 0.1)
-        lim = (dev.steer_limits.torque_max, -dev.pedal_limits.torque_max)
+        lim = (dev.steer_limits.force_max, -dev.pedal_limits.force_max)
         assert sent == pytest.approx(lim, abs=1e-3)
         assert ecu.commanded == pytest.approx(lim, abs=1e-3)
         assert drive(dev, math.nan, math.nan, 0.05) == (0.0, 0.0)

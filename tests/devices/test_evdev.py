@@ -163,7 +163,7 @@ class TestDeviceSelection:
 
     def test_pedal_torque_is_ignored(self):
         dev = EvdevWheelPedal()
-        assert dev.pedal_limits.torque_max == 0.0
+        assert dev.pedal_limits.force_max == 0.0
 
 
 # ----------------------------------------------------------------------------- driver lifecycle
