@@ -97,7 +97,10 @@ def guided_setup(work: Path, spec: Path, mode: str, *, skill: str = "novice", se
     return path
 
 
-def run_full_demo(out: str | None, *, timeout_s: float, verbose: bool, quick: bool, seed: int = 3) -> int:
+DEMO_WORLD = "worlds/slalom_tight.yaml"
+
+
+def run_full_demo(out: str | None, *, timeout_s: float, verbose: bool, quick: bool, seed: int = 2) -> int:
     """The whole story: expert demonstrations -> models -> a novice without and with MG-VIC, over the bus."""
     import tempfile
 
@@ -113,13 +116,15 @@ def run_full_demo(out: str | None, *, timeout_s: float, verbose: bool, quick: bo
     print(f"1. recording {cfg.demonstrations} simulated expert demonstrations and training "
           f"lambda_K, lambda_B ({cfg.n_states} states, {cfg.n_mix} mixtures, Bakis) and the HMM-GMR set-point model ...",
           flush=True)
-    spec = train_drive_models(DriveSetup.from_world_file(shipped_config("worlds/slalom.yaml")), work / "models", cfg)
+    world = shipped_config(DEMO_WORLD)
+    spec = train_drive_models(DriveSetup.from_world_file(world), work / "models", cfg)
     print(f"   trained in {time.monotonic() - t0:.0f} s -> {spec}")
     results = {}
     for step, (label, mode) in enumerate((("no guidance", "none"), ("MG-VIC", "mg_vic")), start=2):
-        print(f"{step}. a simulated novice drives the slalom with {label}: every service its own process, "
+        print(f"{step}. a simulated novice drives the tight slalom with {label}: every service its own process, "
               "talking over Zenoh ...", flush=True)
-        obs, launcher = drive_once(guided_setup(work, spec, mode, seed=seed), timeout_s=timeout_s, verbose=verbose)
+        obs, launcher = drive_once(guided_setup(work, spec, mode, seed=seed, world=world), timeout_s=timeout_s,
+                                   verbose=verbose)
         if launcher.failed:
             print(f"FAILED: service(s) {', '.join(launcher.failed)} died", file=sys.stderr)
             return 1

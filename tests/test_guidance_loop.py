@@ -6,13 +6,13 @@ from pathlib import Path
 
 import pytest
 
-from lbg_net.demo import drive_once, guided_setup
+from lbg_net.demo import DEMO_WORLD, drive_once, guided_setup
 from lbg_net.sim.drive import DriveSetup
 from lbg_net.training.drive import DriveTrainingConfig, train_drive_models
 
 pytestmark = pytest.mark.slow
 ROOT = Path(__file__).resolve().parents[1]
-WORLD = ROOT / "configs" / "worlds" / "slalom_tight.yaml"
+WORLD = ROOT / "configs" / DEMO_WORLD
 NOVICE_SEED = 2  # collides twice without guidance in the lock-step simulation, never with MG-VIC
 
 
