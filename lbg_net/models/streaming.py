@@ -269,6 +269,13 @@ class StreamingScorer:
         prior = self._prior if self._prior is not None else st.priors[start]
         with np.errstate(divide="ignore"):
             la = np.log(prior) + log_b[0]
-        for i in range(1, length):
-            la = logsumexp(la[:, :, None] + self._log_transmat, axis=1) + log_b[i]
+            for i in range(1, length):
+                # log-sum-exp over the predecessor states as one matrix product: shift
+                # by each model's max, propagate in the linear domain, return to logs
+                # (only terms below e^-745 of the max are lost; a full (S, S)
+                # logsumexp per step cost ~10x more, on every out-of-model window)
+                m = la.max(axis=1, keepdims=True)
+                m[~np.isfinite(m)] = 0.0
+                pred = np.matmul(np.exp(la - m)[:, None, :], self._transmat)[:, 0]
+                la = np.log(pred) + m + log_b[i]
         return logsumexp(la, axis=1) + self._offsets[length]
