@@ -100,7 +100,7 @@ def guided_setup(work: Path, spec: Path, mode: str, *, skill: str = "novice", se
 DEMO_WORLD = "worlds/slalom_tight.yaml"
 
 
-def run_full_demo(out: str | None, *, timeout_s: float, verbose: bool, quick: bool, seed: int = 2) -> int:
+def run_full_demo(out: str | None, *, timeout_s: float, verbose: bool, quick: bool, seed: int = 28) -> int:
     """The whole story: expert demonstrations -> models -> a novice without and with MG-VIC, over the bus."""
     import tempfile
 

@@ -13,19 +13,25 @@ from lbg_net.training.drive import DriveTrainingConfig, train_drive_models
 pytestmark = pytest.mark.slow
 ROOT = Path(__file__).resolve().parents[1]
 WORLD = ROOT / "configs" / DEMO_WORLD
-NOVICE_SEED = 2  # collides twice without guidance in the lock-step simulation, never with MG-VIC
+# Seeded novices that collide 3 and 2 times without guidance in the lock-step simulation and
+# never with MG-VIC. One bus run's collision count is chaotic (timing jitter moves the robot by
+# centimetres, which decides a graze), so the test compares the sum over two novices.
+NOVICE_SEEDS = (28, 2)
 
 
 def test_mg_vic_reduces_novice_collisions_over_zenoh(tmp_path):
     spec = train_drive_models(DriveSetup.from_world_file(WORLD), tmp_path / "models",
                               DriveTrainingConfig(demonstrations=4, n_iter=8))
-    runs = {}
-    for mode in ("none", "mg_vic"):
-        obs, launcher = drive_once(guided_setup(tmp_path, spec, mode, seed=NOVICE_SEED, world=WORLD), timeout_s=120)
-        assert not launcher.failed
-        assert obs.finished_s is not None, f"{mode}: the robot did not finish"
-        assert set(obs.health) >= {"wheel", "teleop", "robot", "inference", "guidance"}
-        runs[mode] = obs
-    assert runs["none"].collisions >= 1
-    assert runs["mg_vic"].collisions < runs["none"].collisions
-    assert runs["mg_vic"].completion_time_s < runs["none"].completion_time_s
+    collisions = {"none": 0, "mg_vic": 0}
+    times = {"none": 0.0, "mg_vic": 0.0}
+    for seed in NOVICE_SEEDS:
+        for mode in ("none", "mg_vic"):
+            obs, launcher = drive_once(guided_setup(tmp_path, spec, mode, seed=seed, world=WORLD), timeout_s=120)
+            assert not launcher.failed
+            assert obs.finished_s is not None, f"{mode}, seed {seed}: the robot did not finish"
+            assert set(obs.health) >= {"wheel", "teleop", "robot", "inference", "guidance"}
+            collisions[mode] += obs.collisions
+            times[mode] += obs.completion_time_s
+    assert collisions["none"] >= 1, collisions
+    assert collisions["mg_vic"] < collisions["none"], collisions
+    assert times["mg_vic"] < times["none"], times

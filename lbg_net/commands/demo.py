@@ -10,7 +10,7 @@ def register(sub) -> None:
                    help="run just this setup YAML once (e.g. configs/sim_teleop.yaml) instead of the full story")
     p.add_argument("--out", default=None, help="working folder for models and generated setups (default: a temp dir)")
     p.add_argument("--quick", action="store_true", help="fewer demonstrations and EM iterations")
-    p.add_argument("--seed", type=int, default=2, help="seed of the simulated novice")
+    p.add_argument("--seed", type=int, default=28, help="seed of the simulated novice")
     p.add_argument("--timeout", type=float, default=90.0, help="give up after S seconds")
     p.add_argument("--verbose", action="store_true", help="show the services' logs")
     p.set_defaults(func=main)
