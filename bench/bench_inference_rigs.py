@@ -24,21 +24,6 @@ from lbg_net.training.drive import DriveTrainingConfig, load_inference_spec, tra
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def _messages(trial, k):
-    from lbg_net import messages as m
-
-    d = {c: float(v[k]) for c, v in trial.data.items()}
-    wheel = m.WheelPedalState(seq=k, stamp_s=d["t"], steer_rad=d["steer"], steer_rate_rad_s=d["steer_rate"],
-                              pedal_rad=d["pedal"], pedal_rate_rad_s=d["pedal_rate"], steer_torque_nm=0.0,
-                              pedal_torque_nm=0.0, fault=0)
-    robot = m.RobotState(seq=k, stamp_s=d["t"], x_m=d["x"], y_m=d["y"], heading_rad=d["heading"],
-                         linear_m_s=d["speed"], angular_rad_s=0.0, wheel_left_rad_s=0.0, wheel_right_rad_s=0.0,
-                         collision=False, collisions=0, finished=False, stop_reason="")
-    echo = m.UltrasonicReading(seq=k, stamp_s=d["t"], distance_m=d["distance"], angle_rad=d["angle"],
-                               range_m=3.0, valid=bool(d["echo_valid"]))
-    return {"wheel": wheel, "robot": robot, "echo": echo}
-
-
 def run(args) -> None:
     setup = DriveSetup.from_world_file(ROOT / "configs" / "worlds" / "slalom.yaml")
     if args.models:
@@ -48,7 +33,7 @@ def run(args) -> None:
     engine = InferenceEngine(load_inference_spec(spec_path))
     n_models = sum(len(c.names) for c in engine.gains.values()) + len(engine.setpoints)
     trial = run_drive(setup, preset("novice", 1), seed=1)
-    frames = [_messages(trial, k) for k in range(len(trial.data["t"]))]
+    frames = [trial.messages_at(k) for k in range(len(trial.data["t"]))]
     rigs = [f"rig{i}" for i in range(args.rigs)]
     base, ours = [], []
     for p in range(args.periods):

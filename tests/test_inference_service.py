@@ -29,17 +29,8 @@ def tiny_models(tmp_path_factory):
 
 
 def messages_at(trial, k):
-    d = {c: float(v[k]) for c, v in trial.data.items()}
-    wheel = m.WheelPedalState(seq=k, stamp_s=d["t"], steer_rad=d["steer"], steer_rate_rad_s=d["steer_rate"],
-                              pedal_rad=d["pedal"], pedal_rate_rad_s=d["pedal_rate"], steer_torque_nm=0.0,
-                              pedal_torque_nm=0.0, fault=0)
-    lin = d["speed"]
-    robot = m.RobotState(seq=k, stamp_s=d["t"], x_m=d["x"], y_m=d["y"], heading_rad=d["heading"], linear_m_s=lin,
-                         angular_rad_s=0.0, wheel_left_rad_s=0.0, wheel_right_rad_s=0.0, collision=False,
-                         collisions=0, finished=False, stop_reason="")
-    echo = m.UltrasonicReading(seq=k, stamp_s=d["t"], distance_m=d["distance"], angle_rad=d["angle"], range_m=3.0,
-                               valid=bool(d["echo_valid"]))
-    return wheel, robot, echo
+    msgs = trial.messages_at(k)
+    return msgs["wheel"], msgs["robot"], msgs["echo"]
 
 
 def test_published_similarity_equals_offline_engine(bus_pair, tiny_models):

@@ -63,6 +63,21 @@ class DriveTrial:
         """(T, len(names)) array of recorded columns (feature names of lbg_net.features)."""
         return np.column_stack([self.data[n] for n in names])
 
+    def messages_at(self, k: int, range_m: float = 3.0) -> dict[str, object]:
+        """The wheel, robot and echo messages of recorded sample ``k``: what the
+        inference engine (or a bus publisher) is fed. Robot angular rate and wheel
+        speeds are not recorded and come back as 0."""
+        d = {c: float(v[k]) for c, v in self.data.items()}
+        wheel = WheelPedalState(seq=k, stamp_s=d["t"], steer_rad=d["steer"], steer_rate_rad_s=d["steer_rate"],
+                                pedal_rad=d["pedal"], pedal_rate_rad_s=d["pedal_rate"],
+                                steer_torque_nm=d["steer_torque"], pedal_torque_nm=d["pedal_torque"], fault=0)
+        robot = RobotState(seq=k, stamp_s=d["t"], x_m=d["x"], y_m=d["y"], heading_rad=d["heading"],
+                           linear_m_s=d["speed"], angular_rad_s=0.0, wheel_left_rad_s=0.0, wheel_right_rad_s=0.0,
+                           collision=bool(d["collision"]), collisions=0, finished=False, stop_reason="")
+        echo = UltrasonicReading(seq=k, stamp_s=d["t"], distance_m=d["distance"], angle_rad=d["angle"],
+                                 range_m=range_m, valid=bool(d["echo_valid"]))
+        return {"wheel": wheel, "robot": robot, "echo": echo}
+
 
 def _messages(now, s, t_s, t_p, body, echo, range_m):
     lin, ang = body_velocity(body.p.kinematics, body.left, body.right)
