@@ -197,6 +197,10 @@ class Launcher:
     def run(self, should_stop: Callable[[], bool] = lambda: False) -> int:
         """Start, supervise until all children end, a required one fails, Ctrl-C, or
         ``should_stop()``; stop; return the exit code (1 if a required service failed)."""
+        previous = None
+        if threading.current_thread() is threading.main_thread():
+            # SIGTERM (systemd, a supervisor, a test) stops the services like Ctrl-C does
+            previous = signal.signal(signal.SIGTERM, _raise_interrupt)
         self.start()
         try:
             while self.poll():
@@ -210,4 +214,10 @@ class Launcher:
             self.event("interrupted; stopping services")
         finally:
             self.stop()
+            if previous is not None:
+                signal.signal(signal.SIGTERM, previous)
         return 1 if self.failed else 0
+
+
+def _raise_interrupt(*_: object) -> None:
+    raise KeyboardInterrupt

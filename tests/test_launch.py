@@ -30,7 +30,9 @@ def test_reports_sigkilled_required_service_and_exits_nonzero(tmp_path):
     result = {}
     t = threading.Thread(target=lambda: result.setdefault("rc", launcher.run()))
     t.start()
-    assert wait_for(lambda: any("running (teleop)" in l for _, l in lines), timeout=20)
+    # both running (their SIGTERM handlers installed) before the fault is injected
+    assert wait_for(lambda: all(any(f"running ({k})" in l for _, l in lines) for k in ("teleop", "guidance")),
+                    timeout=20)
     os.kill(launcher.pid("teleop"), signal.SIGKILL)
     t.join(20)
     assert not t.is_alive()

@@ -348,6 +348,7 @@ def test_connect_sends_to_a_remote_viewer(tmp_path, read_rrd, capsys):
     """``--connect URL``: a Rerun receiver (``rerun --port P --save F``, the same gRPC
     endpoint an operator station's viewer listens on) gets the telemetry."""
     import shutil
+    import os
     import signal
     import socket
     import subprocess
@@ -371,6 +372,7 @@ def test_connect_sends_to_a_remote_viewer(tmp_path, read_rrd, capsys):
         [exe, "--port", str(port), "--save", str(received)],
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
+        start_new_session=True,  # the rerun wrapper starts the viewer binary as a child: stop both
     )
     try:
         deadline = time.monotonic() + 20
@@ -382,7 +384,7 @@ def test_connect_sends_to_a_remote_viewer(tmp_path, read_rrd, capsys):
         assert cli(["view", str(mcap), "--connect", f"rerun+http://127.0.0.1:{port}/proxy"]) == 0
         time.sleep(1.0)
     finally:
-        proc.send_signal(signal.SIGTERM)
+        os.killpg(proc.pid, signal.SIGTERM)
         proc.wait(10)
     data = read_rrd(received)
     assert len(data["/map/robot/pose"]["Points2D:positions"]) == 50
