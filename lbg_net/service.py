@@ -37,6 +37,12 @@ def set_realtime(priority: int, logger: logging.Logger = log) -> bool:
     return True
 
 
+def check_realtime_priority(priority: int) -> None:
+    """Raise ValueError unless ``priority`` is a SCHED_FIFO priority or 0 (off); for ``__post_init__``."""
+    if not 0 <= priority <= 99:
+        raise ValueError(f"realtime_priority must be in [0, 99] (got {priority})")
+
+
 class RealtimeBoost:
     """Raises each bus thread that runs a servo service's command handler to just
     below the servo loop, once: the handler holds the GIL while it decodes, and if

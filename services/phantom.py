@@ -24,7 +24,7 @@ from lbg_net.devices.phantom.base import FAULT_STALE
 
 from lbg_net.errors import ConfigError
 from lbg_net.messages import IMPEDANCE_STYLUS, STYLUS_STATE, StylusImpedanceCommand, StylusState
-from lbg_net.service import RealtimeBoost, Service, set_realtime
+from lbg_net.service import RealtimeBoost, Service, check_realtime_priority, set_realtime
 
 
 @dataclass(frozen=True)
@@ -50,8 +50,7 @@ class PhantomParams:
     def __post_init__(self) -> None:
         if self.publish_every < 1:
             raise ValueError(f"publish_every must be >= 1 (got {self.publish_every})")
-        if not 0 <= self.realtime_priority <= 99:
-            raise ValueError(f"realtime_priority must be in [0, 99] (got {self.realtime_priority})")
+        check_realtime_priority(self.realtime_priority)
 
 
 class PhantomService(Service):

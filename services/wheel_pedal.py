@@ -16,7 +16,7 @@ from lbg_net.control.teleop import TeleopMapping
 from lbg_net.config import existing_file
 from lbg_net.errors import ConfigError
 from lbg_net.messages import IMPEDANCE_PEDAL, IMPEDANCE_STEER, ROBOT_STATE, WHEEL_STATE, WheelPedalState
-from lbg_net.service import RealtimeBoost, Service, set_realtime
+from lbg_net.service import RealtimeBoost, Service, check_realtime_priority, set_realtime
 
 
 @dataclass(frozen=True)
@@ -45,8 +45,7 @@ class WheelPedalParams:
     realtime_priority: int = 0      # SCHED_FIFO priority of the servo loop (0: normal scheduling)
 
     def __post_init__(self) -> None:
-        if not 0 <= self.realtime_priority <= 99:
-            raise ValueError(f"realtime_priority must be in [0, 99] (got {self.realtime_priority})")
+        check_realtime_priority(self.realtime_priority)
 
 
 class WheelPedalService(Service):
