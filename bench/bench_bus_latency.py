@@ -1,11 +1,14 @@
 """Round trip through our codec + transport vs raw Zenoh ping-pong, same run.
 
-Two processes on loopback (peer mode, multicast off). The echo process answers
+Three processes on loopback (peer mode, multicast off). The echo process answers
  * raw: bytes on ``bench/raw/ping`` -> the same bytes on ``bench/raw/pong`` (same QoS), and
- * ours: a WheelPedalState on lbg/bench/wheel/state -> the EchoService publishes an
-   ImpedanceCommand from its Zenoh callback (decode, validate, build, encode).
-Raw and ours alternate ping by ping so machine noise hits both alike. Prints p50/p99 and
-the ratio of the p50s (target: ours <= 1.3 x raw).
+ * echo: a WheelPedalState on lbg/bench/wheel/state -> the EchoService publishes an
+   ImpedanceCommand from its Zenoh callback (decode, validate, build, encode);
+the guidance process runs the real GuidanceService (``mode: mg_vic``, ``trigger: state``)
+on rig ``benchg``, fed fresh similarity, set-points, ultrasonic and robot state at 50 Hz
+by a stand-in inference thread, and answers each wheel state with the steering command.
+The three alternate ping by ping so machine noise hits them alike. Prints p50/p99 and
+the ratios of the p50s (targets: echo <= 1.3 x raw, issue 2; guidance <= 1.5 x raw, issue 4).
 
     python bench/bench_bus_latency.py [--n 3000] [--rounds 5]
 """
@@ -49,6 +52,38 @@ def echo_main(endpoint: str) -> None:
     svc.run()
 
 
+def guidance_main(endpoint: str) -> None:
+    from lbg_net.services.guidance import GuidanceParams, GuidanceService
+
+    bus = Bus.open(connector_config(endpoint), "benchg")
+    params = GuidanceParams(mode="mg_vic", trigger="state", rate_hz=1.0)
+    svc = GuidanceService("guidance", "benchg", params, bus)
+    inputs = threading.Thread(target=inference_stand_in, args=(bus, svc.stop_event), daemon=True)
+    svc.install_signal_handlers()
+    inputs.start()
+    svc.run()
+
+
+def inference_stand_in(bus: Bus, stop: threading.Event) -> None:
+    """What the inference service and the robot proxy would keep fresh, at 50 Hz."""
+    pubs = [bus.publisher(t) for t in (m.SIMILARITY, m.SETPOINTS, m.ULTRASONIC, m.ROBOT_STATE)]
+    seq = 0
+    while not stop.wait(0.02):
+        now, seq = time.monotonic(), seq + 1
+        msgs = (
+            m.Similarity(seq=seq, stamp_s=now, models=("expert", "novice"), scores=(-40.0, -35.0),
+                         stiffness=5.0, damping=0.2),
+            m.Setpoints(seq=seq, stamp_s=now, steer_rad=0.05, steer_rate_rad_s=0.0, pedal_rad=0.1,
+                        pedal_rate_rad_s=0.0),
+            m.UltrasonicReading(seq=seq, stamp_s=now, distance_m=1.0, angle_rad=0.1, range_m=3.0, valid=True),
+            m.RobotState(seq=seq, stamp_s=now, x_m=0.0, y_m=0.0, heading_rad=0.0, linear_m_s=0.3,
+                         angular_rad_s=0.0, wheel_left_rad_s=0.0, wheel_right_rad_s=0.0, collision=False,
+                         collisions=0, finished=False, stop_reason=""),
+        )
+        for pub, msg in zip(pubs, msgs):
+            pub.put(msg)
+
+
 def state(seq: int) -> m.WheelPedalState:
     return m.WheelPedalState(
         seq=seq,
@@ -63,23 +98,27 @@ def state(seq: int) -> m.WheelPedalState:
     )
 
 
+MODES = ("raw", "echo", "guidance")
+
+
 class PingPong:
     def __init__(self, bus: Bus):
         self.got = threading.Event()
         s = bus.session
         self.raw_pub = s.declare_publisher("bench/raw/ping", **QOS)
         s.declare_subscriber("bench/raw/pong", lambda _: self.got.set())
-        self.pub = bus.publisher(m.WHEEL_STATE)
+        self.pubs = {"echo": bus.publisher(m.WHEEL_STATE), "guidance": bus.publisher(m.WHEEL_STATE, rig="benchg")}
         bus.subscriber(m.IMPEDANCE_STEER, lambda _: self.got.set())
+        bus.subscriber(m.IMPEDANCE_STEER, lambda _: self.got.set(), rig="benchg")
         self.payload = m.encode(state(0))
 
-    def once(self, ours: bool, seq: int) -> float:
+    def once(self, mode: str, seq: int) -> float:
         self.got.clear()
         t0 = time.perf_counter()
-        if ours:
-            self.pub.put(state(seq))
-        else:
+        if mode == "raw":
             self.raw_pub.put(self.payload)
+        else:
+            self.pubs[mode].put(state(seq))
         if not self.got.wait(1.0):
             return float("nan")
         return time.perf_counter() - t0
@@ -90,43 +129,47 @@ def main() -> None:
     ap.add_argument("--n", type=int, default=3000)
     ap.add_argument("--rounds", type=int, default=5)
     ap.add_argument("--echo", help=argparse.SUPPRESS)
+    ap.add_argument("--guidance", help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.echo:
         echo_main(args.echo)
         return
+    if args.guidance:
+        guidance_main(args.guidance)
+        return
     cfg, endpoint = listener_config()
     bus = Bus.open(cfg, "bench")
-    proc = subprocess.Popen([sys.executable, __file__, "--echo", endpoint])
+    procs = [subprocess.Popen([sys.executable, __file__, f"--{role}", endpoint]) for role in ("echo", "guidance")]
     try:
         pp = PingPong(bus)
         deadline = time.monotonic() + 20
-        while np.isnan(pp.once(True, 0)) or np.isnan(pp.once(False, 0)):
+        while any(np.isnan(pp.once(mode, 0)) for mode in MODES):
             if time.monotonic() > deadline:
-                raise SystemExit("echo process did not answer")
+                raise SystemExit("echo or guidance process did not answer")
         for i in range(200):  # warm up
-            pp.once(False, i), pp.once(True, i)
-        # interleave one raw and one ours round trip, so bursts of machine noise hit both alike
-        pairs = np.array(
-            [(pp.once(False, i), pp.once(True, i)) for i in range(args.n * args.rounds)]
-        )
-        raw, ours = pairs[:, 0], pairs[:, 1]
-        lost = int(np.isnan(raw).sum() + np.isnan(ours).sum())
-        raw, ours = raw[~np.isnan(raw)] * 1e6, ours[~np.isnan(ours)] * 1e6
-        print(
-            f"round trips: {raw.size} raw, {ours.size} ours, {lost} lost; payload {len(pp.payload)} B"
-        )
-        print(f"{'':<28}{'p50 us':>10}{'p99 us':>10}")
-        print(f"{'raw zenoh ping-pong':<28}{np.median(raw):>10.1f}{np.percentile(raw, 99):>10.1f}")
-        print(
-            f"{'lbg codec + transport':<28}{np.median(ours):>10.1f}{np.percentile(ours, 99):>10.1f}"
-        )
-        ratio = np.median(ours) / np.median(raw)
-        print(
-            f"ratio of p50 (ours / raw): {ratio:.3f}  (target <= 1.30: {'PASS' if ratio <= 1.3 else 'FAIL'})"
-        )
+            for mode in MODES:
+                pp.once(mode, i)
+        # interleave the modes, so bursts of machine noise hit all alike
+        rows = np.array([[pp.once(mode, i) for mode in MODES] for i in range(args.n * args.rounds)])
+        lost = int(np.isnan(rows).sum())
+        us = {mode: rows[:, j][~np.isnan(rows[:, j])] * 1e6 for j, mode in enumerate(MODES)}
+        print(f"round trips: {rows.shape[0]} per mode, {lost} lost; payload {len(pp.payload)} B")
+        print(f"{'':<40}{'p50 us':>10}{'p99 us':>10}{'ratio p50':>11}")
+        raw50 = np.median(us["raw"])
+        labels = {"raw": "raw zenoh ping-pong", "echo": "lbg codec + transport (echo service)",
+                  "guidance": "guidance service (mg_vic, trigger state)"}
+        for mode in MODES:
+            v = us[mode]
+            print(f"{labels[mode]:<40}{np.median(v):>10.1f}{np.percentile(v, 99):>10.1f}"
+                  f"{np.median(v) / raw50:>11.3f}")
+        for mode, target in (("echo", 1.3), ("guidance", 1.5)):
+            ratio = np.median(us[mode]) / raw50
+            print(f"{mode}: ratio {ratio:.3f} (target <= {target}: {'PASS' if ratio <= target else 'FAIL'})")
     finally:
-        proc.terminate()
-        proc.wait(10)
+        for proc in procs:
+            proc.terminate()
+        for proc in procs:
+            proc.wait(10)
         bus.close()
 
 

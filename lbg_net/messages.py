@@ -19,7 +19,9 @@ time (see :func:`lbg_net.control.render.ImpedanceRenderer`).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, fields
+import sys
+from collections.abc import Callable
+from dataclasses import MISSING, dataclass, field, fields
 from typing import Any, ClassVar, get_type_hints
 
 import msgpack
@@ -205,7 +207,7 @@ class Health(Message):
 
     SCHEMA: ClassVar[str] = "lbg.Health"
     service: str = ""
-    state: str = ""
+    state: str = field(default="", metadata={"choices": ("starting", "running", "fault", "stopping")})
     rate_hz: float = _rng(0.0, 1e5)
     cycles: int = _rng(0)
     late_cycles: int = _rng(0)
@@ -218,21 +220,24 @@ class Health(Message):
 # --------------------------------------------------------------------------- codec
 
 
-_HEALTH_STATES = ("starting", "running", "fault", "stopping")
+_FLOAT_MAX = sys.float_info.max
 
 
 class _FieldCheck:
-    __slots__ = ("name", "kind", "lo", "hi", "flo", "fhi", "finite", "n_max")
+    __slots__ = ("name", "kind", "lo", "hi", "flo", "fhi", "finite", "n_max", "choices")
 
     def __init__(self, name: str, kind: str, meta: dict[str, Any]):
         self.name = name
         self.kind = kind
         self.lo = meta.get("lo")
         self.hi = meta.get("hi")
-        self.flo = -math.inf if self.lo is None else self.lo
-        self.fhi = math.inf if self.hi is None else self.hi
         self.finite = meta.get("finite", True)
+        # bounds of the float fast path; a finite field's open end stops short of inf
+        edge = _FLOAT_MAX if self.finite else math.inf
+        self.flo = -edge if self.lo is None else self.lo
+        self.fhi = edge if self.hi is None else self.hi
         self.n_max = meta.get("n_max", 0)
+        self.choices = meta.get("choices")
 
 
 _KIND_OF_TYPE = {
@@ -247,6 +252,12 @@ _KIND_OF_TYPE = {
 
 REGISTRY: dict[str, type[Message]] = {}
 _CHECKS: dict[type[Message], tuple[_FieldCheck, ...]] = {}
+_ENCODERS: dict[type[Message], Any] = {}
+_DECODERS: dict[type[Message], Any] = {}
+_BODY_DECODERS: dict[type[Message], Any] = {}
+# One packer for every encoder: pack() runs in C under the GIL with no Python callbacks,
+# so threads cannot interleave inside it; autoreset hands back a fresh bytes each call.
+_PACKER = msgpack.Packer(use_bin_type=True, autoreset=True)
 
 
 def _register(cls: type[Message]) -> type[Message]:
@@ -256,29 +267,111 @@ def _register(cls: type[Message]) -> type[Message]:
     )
     REGISTRY[cls.SCHEMA] = cls
     _CHECKS[cls] = checks
+    cls.__init__ = _compile_init(cls)
+    _ENCODERS[cls] = _compile_encoder(cls, checks)
+    _DECODERS[cls], _BODY_DECODERS[cls] = _compile_decoder(cls, checks)
     return cls
 
 
-for _cls in (
-    WheelPedalState,
-    ImpedanceCommand,
-    StylusState,
-    StylusImpedanceCommand,
-    DriveCommand,
-    RobotState,
-    UltrasonicReading,
-    Similarity,
-    Setpoints,
-    Health,
-):
-    _register(_cls)
+# The codec runs on every hop of the haptic loop, so each message type gets an encoder and
+# a decoder generated from its field checks: straight-line code with no per-field loop or
+# dict of checks. Python code that runs after the CPU idled (every sample) is several times
+# slower than in a hot loop, so instructions saved here are worth more than they look.
+
+
+_UNPACK_ERRORS = (ValueError, TypeError, msgpack.ExtraData, msgpack.FormatError,
+                  msgpack.StackError, UnicodeDecodeError)
+
+
+def _fast_test(c: _FieldCheck, v: str, i: int) -> str | None:
+    """Source of a cheap test that accepts ``v`` as valid as it is, or None (always check).
+    Bounds are literals, so the test reads constants rather than globals."""
+    if c.kind == "float":  # NaN fails the comparison and takes the checking path
+        lo = repr(c.flo) if math.isfinite(c.flo) else "-_inf"
+        hi = repr(c.fhi) if math.isfinite(c.fhi) else "_inf"
+        return f"type({v}) is float and {lo} <= {v} <= {hi}"
+    if c.kind == "int":
+        lo = f" and {v} >= {c.lo!r}" if c.lo is not None else ""
+        hi = f" and {v} <= {c.hi!r}" if c.hi is not None else ""
+        return f"type({v}) is int{lo}{hi}"
+    if c.kind == "str" and c.choices:
+        return f"type({v}) is str and {v} in {tuple(c.choices)!r}"
+    if c.kind in ("bool", "str"):
+        return f"type({v}) is {c.kind}"
+    return None
+
+
+def _compile_decoder(cls: type[Message], checks: tuple[_FieldCheck, ...]):
+    """``(decode_payload, decode_body)`` for ``cls``: the first parses and validates a whole
+    payload and hands anything unusual in its envelope to :func:`_decode_any`, which names the
+    error; the second validates the fields of an already-checked body."""
+    names = [f"v{i}" for i in range(len(checks))]
+    env: dict[str, Any] = {
+        "_check": _check, "_new": object.__new__, "_cls": cls, "_schema": cls.SCHEMA, "_inf": math.inf,
+        "_unpackb": msgpack.unpackb, "_errors": _UNPACK_ERRORS, "_any": _decode_any,
+    }
+    fields_src = [f"    _s, _v, {', '.join(names)}, = body"]
+    for i, (c, v) in enumerate(zip(checks, names)):
+        env[f"_c{i}"] = c
+        test = _fast_test(c, v, i)
+        slow = f"{v} = _check(_schema, _c{i}, {v})"
+        fields_src.append(f"    if not ({test}): {slow}" if test else f"    {slow}")
+    fields_dict = ", ".join(f"{c.name!r}: {v}" for c, v in zip(checks, names))
+    fields_src += ["    msg = _new(_cls)", f"    msg.__dict__.update({{{fields_dict}}})", "    return msg"]
+    envelope = [
+        "def decode_payload(payload):",
+        "    try:",
+        f"        body = _unpackb(payload, raw=False, strict_map_key=True, use_list=False)"
+        f" if len(payload) <= {MAX_PAYLOAD_BYTES} else None",
+        "    except _errors:",
+        "        body = None",
+        f"    if not (type(body) is tuple and len(body) == {len(checks) + 2} and body[0] == {cls.SCHEMA!r}"
+        f" and body[1] == {cls.VERSION!r}):",
+        "        return _any(payload, _cls)  # raises the DecodeError that says what is wrong",
+    ]
+    src = "\n".join([*envelope, *fields_src, "", "def decode_body(body):", *fields_src])
+    exec(src, env)  # noqa: S102 - source built above from our own field names and bounds
+    return env["decode_payload"], env["decode_body"]
+
+
+def _compile_init(cls: type[Message]):
+    """The dataclass ``__init__`` (same keyword-only signature, defaults and factories) in one
+    dict update instead of one ``object.__setattr__`` per field, which frozen dataclasses use."""
+    env: dict[str, Any] = {"_MISSING": MISSING}
+    params, factories = [], []
+    for i, f in enumerate(fields(cls)):
+        if f.default is not MISSING:
+            env[f"_d{i}"] = f.default
+            params.append(f"{f.name}=_d{i}")
+        elif f.default_factory is not MISSING:
+            env[f"_f{i}"] = f.default_factory
+            params.append(f"{f.name}=_MISSING")
+            factories.append(f"    if {f.name} is _MISSING: {f.name} = _f{i}()")
+        else:
+            params.append(f.name)
+    values = ", ".join(f"{f.name!r}: {f.name}" for f in fields(cls))
+    src = "\n".join(
+        [f"def __init__(self, *, {', '.join(params)}):", *factories, f"    self.__dict__.update({{{values}}})"]
+    )
+    exec(src, env)  # noqa: S102 - source built above from the dataclass's own fields
+    init = env["__init__"]
+    init.__qualname__ = f"{cls.__qualname__}.__init__"
+    return init
+
+
+def _compile_encoder(cls: type[Message], checks: tuple[_FieldCheck, ...]):
+    env: dict[str, Any] = {"_pack": _PACKER.pack, "_schema": cls.SCHEMA, "_version": cls.VERSION}
+    values = ", ".join(f"msg.{c.name}" for c in checks)
+    src = f"def encode_{cls.__name__}(msg):\n    return _pack((_schema, _version, {values}))"
+    exec(src, env)  # noqa: S102 - source built above from our own field names
+    return env[f"encode_{cls.__name__}"]
+
+
 
 
 def encode(msg: Message) -> bytes:
     """Serialise ``msg`` (no validation: senders are validated by their receivers)."""
-    body = [msg.SCHEMA, msg.VERSION]
-    body.extend(getattr(msg, c.name) for c in _CHECKS[type(msg)])
-    return msgpack.packb(body, use_bin_type=True)
+    return _ENCODERS[type(msg)](msg)
 
 
 def decode(payload: bytes, expected: type[Message] | None = None) -> Message:
@@ -286,12 +379,23 @@ def decode(payload: bytes, expected: type[Message] | None = None) -> Message:
 
     Raises :class:`DecodeError` on anything but a valid message of a known schema
     and version (or of ``expected``)."""
+    if expected is not None:
+        return _DECODERS[expected](payload)
+    return _decode_any(payload, None)
+
+
+def decoder_for(cls: type[Message]) -> Callable[[bytes], Message]:
+    """``decode`` with ``expected=cls`` bound: what a subscriber calls per sample."""
+    return _DECODERS[cls]
+
+
+def _decode_any(payload: bytes, expected: type[Message] | None) -> Message:
+    """The general path: any schema, and the one that names what is wrong with a payload."""
     if len(payload) > MAX_PAYLOAD_BYTES:
         raise DecodeError("size", f"{len(payload)} bytes > {MAX_PAYLOAD_BYTES}")
     try:
         body = msgpack.unpackb(payload, raw=False, strict_map_key=True, use_list=False)
-    except (ValueError, TypeError, msgpack.ExtraData, msgpack.FormatError,
-            msgpack.StackError, UnicodeDecodeError) as exc:
+    except _UNPACK_ERRORS as exc:
         raise DecodeError("malformed", f"not msgpack: {exc}") from None
     if not isinstance(body, tuple) or len(body) < 2 or not isinstance(body[0], str):
         raise DecodeError("malformed", "expected [schema, version, fields...]")
@@ -302,22 +406,10 @@ def decode(payload: bytes, expected: type[Message] | None = None) -> Message:
         raise DecodeError("schema", f"got {schema!r}, expected {want}")
     if version != cls.VERSION:
         raise DecodeError("version", f"{schema} version {version!r}, this build knows {cls.VERSION}")
-    checks = _CHECKS[cls]
-    if len(body) != len(checks) + 2:
-        raise DecodeError("malformed", f"{schema}: {len(body) - 2} fields, expected {len(checks)}")
-    values = {}
-    for c, v in zip(checks, body[2:]):
-        # fast path: an in-range float (NaN fails the comparison and takes the slow path)
-        if c.kind == "float" and type(v) is float and c.flo <= v <= c.fhi:
-            values[c.name] = v
-        else:
-            values[c.name] = _check(schema, c, v)
-    if cls is Health and values["state"] not in _HEALTH_STATES:
-        raise DecodeError("range", f"{schema}.state {values['state']!r} not in {_HEALTH_STATES}")
-    # every field was validated above; bypass the frozen __init__ (the hot path of every receiver)
-    msg = object.__new__(cls)
-    msg.__dict__.update(values)
-    return msg
+    n_fields = len(_CHECKS[cls])
+    if len(body) != n_fields + 2:
+        raise DecodeError("malformed", f"{schema}: {len(body) - 2} fields, expected {n_fields}")
+    return _BODY_DECODERS[cls](body)
 
 
 def _check_number(schema: str, c: _FieldCheck, v: float) -> None:
@@ -349,6 +441,8 @@ def _check(schema: str, c: _FieldCheck, v: Any) -> Any:
     if kind == "str":
         if type(v) is not str:
             raise DecodeError("type", f"{schema}.{c.name} must be a string, got {type(v).__name__}")
+        if c.choices and v not in c.choices:
+            raise DecodeError("range", f"{schema}.{c.name} {v!r} not in {tuple(c.choices)}")
         return v
     if kind in ("floats", "strs"):
         if type(v) is not tuple:
@@ -369,6 +463,21 @@ def _check(schema: str, c: _FieldCheck, v: Any) -> Any:
     if not isinstance(v, dict) or not all(type(k) is str and type(n) is int for k, n in v.items()):
         raise DecodeError("type", f"{schema}.{c.name} must map strings to integers")
     return dict(v)
+
+
+for _cls in (
+    WheelPedalState,
+    ImpedanceCommand,
+    StylusState,
+    StylusImpedanceCommand,
+    DriveCommand,
+    RobotState,
+    UltrasonicReading,
+    Similarity,
+    Setpoints,
+    Health,
+):
+    _register(_cls)
 
 
 # --------------------------------------------------------------------------- key expressions

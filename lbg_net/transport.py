@@ -16,16 +16,16 @@ import os
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
-from typing import Generic, TypeVar
+from typing import Generic, NamedTuple, TypeVar
 
 import zenoh
 
 from lbg_net.config import SessionConfig
 from lbg_net.errors import ConfigError, DecodeError
-from lbg_net.messages import Message, Topic, alive_key, decode, encode
+from lbg_net.messages import Message, Topic, alive_key, decoder_for, encode
 
 log = logging.getLogger("lbg_net.transport")
+_monotonic = time.monotonic
 
 M = TypeVar("M", bound=Message)
 
@@ -166,9 +166,8 @@ class Publisher(Generic[M]):
         self._pub.undeclare()
 
 
-@dataclass(frozen=True)
-class Received(Generic[M]):
-    """A decoded message with the local monotonic time it arrived."""
+class Received(NamedTuple, Generic[M]):
+    """A decoded message with the local monotonic time it arrived (a tuple: built per sample)."""
 
     msg: M
     received_s: float
@@ -193,6 +192,7 @@ class Subscriber(Generic[M]):
         self.count = 0
         self._rejects = rejects
         self._handler = handler
+        self._decode = decoder_for(message)
         self._latest: Received[M] | None = None
         self._limiter = None
         if max_rate_hz is not None:
@@ -202,21 +202,23 @@ class Subscriber(Generic[M]):
         self._sub = session.declare_subscriber(key_expr, self._on_sample)
 
     def _on_sample(self, sample: zenoh.Sample) -> None:
+        # the receive hop of every control loop: kept to the few calls it needs
         if self._limiter is not None:
             where = str(sample.key_expr)
             if not self._limiter.allow(where):
                 self._rejects.add(where, "rate", f"faster than {self._limiter.rate_hz:g} Hz")
                 return
         try:
-            msg = decode(sample.payload.to_bytes(), self.message)
+            msg = self._decode(sample.payload.to_bytes())
         except DecodeError as exc:
             self._rejects.add(str(sample.key_expr), exc.kind, exc.detail)
             return
-        self._latest = Received(msg, time.monotonic())
+        self._latest = Received(msg, _monotonic())
         self.count += 1
-        if self._handler is not None:
+        handler = self._handler
+        if handler is not None:
             try:
-                self._handler(msg)
+                handler(msg)
             except Exception as exc:  # noqa: BLE001 - a faulty handler must not kill the bus thread
                 self._rejects.add(str(sample.key_expr), "handler", repr(exc))
 

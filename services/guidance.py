@@ -1,6 +1,10 @@
 """Guidance service: inference output (+ the robot's view of obstacles, or the
 stylus position) -> impedance commands at 50 Hz, each valid for ``valid_for_s``.
 
+``trigger: state`` computes and sends the commands from each device state sample as it
+arrives instead (the device's own rate, lowest latency); the timer then does nothing, and
+when the device stops publishing no commands are sent, so they expire on the device.
+
 ``device: wheel`` runs :class:`lbg_net.guidance.WheelGuidance` (none, constant,
 sg_vic, mg_vic); ``device: stylus`` runs
 :class:`lbg_net.stylus_guidance.StylusGuidance` (none, constant, hmm, hcrf).
@@ -12,6 +16,7 @@ service means no force.
 from __future__ import annotations
 
 import dataclasses
+import time
 from dataclasses import dataclass
 from typing import Any, Literal
 
@@ -32,6 +37,7 @@ class GuidanceParams:
     device: Literal["wheel", "stylus"] = "wheel"
     rate_hz: float = 50.0
     stale_s: float = 0.1
+    trigger: Literal["timer", "state"] = "timer"
     wheel: WheelGuidanceConfig = WheelGuidanceConfig()
     stylus: dict[str, Any] | None = None  # StylusGuidanceConfig, validated in setup (module loaded lazily)
 
@@ -61,7 +67,7 @@ class GuidanceService(Service):
         if p.device == "wheel":
             self.law = WheelGuidance(dataclasses.replace(p.wheel, mode=p.mode))
             self.sp_sub = self.bus.subscriber(SETPOINTS)
-            self.wheel_sub = self.bus.subscriber(WHEEL_STATE)
+            self.wheel_sub = self.bus.subscriber(WHEEL_STATE, self._on_state if p.trigger == "state" else None)
             self.echo_sub = self.bus.subscriber(ULTRASONIC)
             self.robot_sub = self.bus.subscriber(ROBOT_STATE)
             self.pubs = (self.bus.publisher(IMPEDANCE_STEER), self.bus.publisher(IMPEDANCE_PEDAL))
@@ -71,10 +77,18 @@ class GuidanceService(Service):
 
             self.law = StylusGuidance(build(StylusGuidanceConfig, {**(p.stylus or {}), "mode": p.mode},
                                             key="params.stylus"))
-            self.stylus_sub = self.bus.subscriber(STYLUS_STATE)
+            self.stylus_sub = self.bus.subscriber(STYLUS_STATE, self._on_state if p.trigger == "state" else None)
             self.stylus_pub = self.bus.publisher(IMPEDANCE_STYLUS)
 
     def step(self, now: float) -> None:
+        if self.params.trigger == "timer":
+            self._guide(now)
+
+    def _on_state(self, _msg) -> None:
+        # runs on the subscriber's callback thread, after the sample became its latest
+        self._guide(time.monotonic())
+
+    def _guide(self, now: float) -> None:
         p = self.params
         sim = self.sim_sub.latest_if_fresh(p.stale_s, now)
         if p.device == "stylus":

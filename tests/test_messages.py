@@ -44,8 +44,18 @@ def _body(msg):
 
 
 def _kind(payload, expected=None):
+    """The rejection kind; a payload naming a known schema is also decoded through that
+    schema's generated decoder (a subscriber's path), which must reject it the same way."""
     with pytest.raises(DecodeError) as info:
         m.decode(payload, expected)
+    try:
+        cls = m.REGISTRY.get(msgpack.unpackb(payload)[0])
+    except Exception:  # noqa: BLE001 - not even a schema name: only the general path applies
+        cls = None
+    if expected is None and cls is not None:
+        with pytest.raises(DecodeError) as typed:
+            m.decoder_for(cls)(payload)
+        assert typed.value.kind == info.value.kind
     return info.value.kind
 
 
@@ -115,6 +125,41 @@ def test_rejects_oversized_and_bad_health_state():
     body = _body(SAMPLES[9])
     body[-2] = {"k": "x"}
     assert _kind(msgpack.packb(body)) == "type"
+
+
+def test_open_ended_finite_fields_reject_inf():
+    # stamp_s has a lower bound only; inf must still fail as nonfinite, not pass as "in range"
+    for bad in (math.inf, -math.inf, math.nan):
+        body = _body(SAMPLES[0])
+        body[3] = bad
+        assert _kind(msgpack.packb(body)) == "nonfinite"
+
+
+def test_ints_are_accepted_as_floats_and_converted():
+    body = _body(SAMPLES[4])
+    body[4] = 1  # linear_m_s sent as an integer by a non-Python sender
+    out = m.decode(msgpack.packb(body), m.DriveCommand)
+    assert out.linear_m_s == 1.0 and type(out.linear_m_s) is float
+
+
+def test_generated_init_keeps_the_dataclass_contract():
+    import dataclasses
+
+    with pytest.raises(TypeError, match="missing"):
+        m.DriveCommand(seq=1, stamp_s=0.0, linear_m_s=0.1)  # angular_rad_s missing
+    with pytest.raises(TypeError):
+        m.DriveCommand(1, 0.0, 0.1, 0.2)  # keyword-only
+    a = m.Health(seq=1, stamp_s=0.0, service="s", state="running", rate_hz=1.0, cycles=0, late_cycles=0,
+                 max_late_s=0.0, p99_late_s=0.0)
+    b = dataclasses.replace(a, seq=2)
+    assert b.seq == 2 and b.service == "s" and b != a
+    c = dataclasses.replace(a, rejected={})
+    assert c == a
+    fresh = m.Health(seq=1, stamp_s=0.0, service="s", state="running", rate_hz=1.0, cycles=0, late_cycles=0,
+                     max_late_s=0.0, p99_late_s=0.0)
+    assert a.rejected == {} and a.rejected is not fresh.rejected  # default_factory per instance
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        a.seq = 3  # type: ignore[misc]
 
 
 def test_key_expressions():

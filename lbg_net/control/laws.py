@@ -170,8 +170,7 @@ class ObstacleScaling:
         return speed * max(math.cos(phi), 0.0)
 
 
-def _finite(x: float) -> bool:
-    return math.isfinite(x)
+_finite = math.isfinite
 
 
 def _impedance_force(k: float, b: float, theta: float, theta_hat: float, theta_dot: float,
@@ -193,8 +192,11 @@ def _axis(theta: float, theta_hat: float, theta_dot: float, theta_hat_dot: float
     """Apply set-point validity and the axis limits to raw effective gains."""
     theta, theta_hat = float(theta), float(theta_hat)
     theta_dot, theta_hat_dot = float(theta_dot), float(theta_hat_dot)
-    k_raw = float(k_raw) if _finite(float(k_raw)) else 0.0
-    b_raw = float(b_raw) if _finite(float(b_raw)) else 0.0
+    k_raw, b_raw = float(k_raw), float(b_raw)
+    if not _finite(k_raw):
+        k_raw = 0.0
+    if not _finite(b_raw):
+        b_raw = 0.0
     if not _finite(theta_hat):
         k_raw, theta_hat = 0.0, 0.0
     if not _finite(theta_hat_dot):

@@ -18,6 +18,7 @@ only have to be consistent with the gains the law is fed.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -44,7 +45,7 @@ def _check_limit(name: str, value: float) -> None:
 def clamp_gain(value: float, upper: float) -> float:
     """Clip a stiffness or damping gain to ``[0, upper]``; non-finite -> 0."""
     value = float(value)
-    if not np.isfinite(value):
+    if not math.isfinite(value):  # math, not numpy: ~10x cheaper on a float, every servo cycle
         return 0.0
     return min(max(value, 0.0), upper)
 
@@ -52,7 +53,7 @@ def clamp_gain(value: float, upper: float) -> float:
 def clamp_scalar_force(value: float, force_max: float) -> float:
     """Clip a scalar force/torque to ``[-force_max, force_max]``; non-finite -> 0."""
     value = float(value)
-    if not np.isfinite(value):
+    if not math.isfinite(value):
         return 0.0
     return min(max(value, -force_max), force_max)
 

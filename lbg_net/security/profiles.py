@@ -58,10 +58,14 @@ def client_session(profile: str, pki: Path, endpoint: str, identity: str | None 
 
 
 def try_drive_commands(receiver, sender_cfg: SessionConfig, n: int, *, rig: str = "rig1",
-                       settle_s: float = 0.3, drain_s: float = 0.3) -> tuple[int, bool]:
+                       settle_s: float = 3.0, drain_s: float = 0.3) -> tuple[int, bool]:
     """Open a session with ``sender_cfg``, publish ``n`` valid drive commands on the
     rig's drive key, return (how many ``receiver`` got, whether the sender ever had a
-    router). ``receiver`` is a :class:`DeliveryCounter` already subscribed."""
+    router). ``receiver`` is a :class:`DeliveryCounter` already subscribed.
+
+    Publishing starts once the publisher sees a matching subscriber, or after ``settle_s``
+    (a loaded machine can take a second for the TLS handshake and the route); a sender the
+    router refuses never sees one and so waits the whole ``settle_s``."""
     import time
 
     import zenoh
@@ -71,9 +75,12 @@ def try_drive_commands(receiver, sender_cfg: SessionConfig, n: int, *, rig: str 
 
     session = zenoh.open(zenoh_config(sender_cfg))
     try:
-        time.sleep(settle_s)
-        connected = bool(session.info.routers_zid())
         pub = session.declare_publisher(DRIVE.key(rig), congestion_control=zenoh.CongestionControl.BLOCK)
+        deadline = time.monotonic() + settle_s
+        while not pub.matching_status.matching and time.monotonic() < deadline:
+            time.sleep(0.02)
+        time.sleep(0.05)  # the route to every matching subscriber, not just the first
+        connected = bool(session.info.routers_zid())
         before = receiver.count
         for i in range(n):
             pub.put(encode(DriveCommand(seq=i, stamp_s=time.monotonic(), linear_m_s=0.3, angular_rad_s=0.0)))
