@@ -24,6 +24,7 @@ from pathlib import Path
 
 from lbg_net.config import SessionConfig, SetupConfig, load_setup
 from lbg_net.errors import ConfigError
+from lbg_net.service import LAUNCHER_PID_ENV
 from lbg_net.transport import HUB_ENV
 
 log = logging.getLogger("lbg_net.launch")
@@ -97,7 +98,8 @@ class Launcher:
             names = [n for n in names if n in set(only)]
         self.duration_s = duration_s
         self.on_line = on_line or (lambda name, line: print(f"[{name}] {line}", flush=True))
-        self.env = dict(os.environ, PYTHONUNBUFFERED="1", **(extra_env or {}))
+        self.env = dict(os.environ, PYTHONUNBUFFERED="1", **{LAUNCHER_PID_ENV: str(os.getpid())},
+                        **(extra_env or {}))
         self.hub = None
         self.hub_endpoint: str | None = None
         self.events: list[str] = []

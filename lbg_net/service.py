@@ -25,6 +25,8 @@ from lbg_net.transport import Bus
 log = logging.getLogger("lbg_net.service")
 
 HEALTH_PERIOD_S = 0.5
+#: Set by the launcher for its children: its pid, so a service stops when it is orphaned.
+LAUNCHER_PID_ENV = "LBG_LAUNCHER_PID"
 
 
 def set_realtime(priority: int, logger: logging.Logger = log) -> bool:
@@ -236,3 +238,17 @@ class Service:
     def install_signal_handlers(self) -> None:
         signal.signal(signal.SIGINT, self.request_stop)
         signal.signal(signal.SIGTERM, self.request_stop)
+
+    def stop_when_orphaned(self, parent_pid: int, period_s: float = 0.1) -> threading.Thread:
+        """Stop (safely, as on SIGTERM) once ``parent_pid`` is no longer our parent: a
+        launcher killed with SIGKILL cannot stop its services, so they notice themselves."""
+
+        def watch() -> None:
+            while not self.stop_event.wait(period_s):
+                if os.getppid() != parent_pid:
+                    self.log.warning("launcher (pid %d) is gone: stopping", parent_pid)
+                    self.request_stop()
+
+        thread = threading.Thread(target=watch, name=f"{self.name}-orphan-watch", daemon=True)
+        thread.start()
+        return thread

@@ -8,12 +8,14 @@ in this process until SIGINT/SIGTERM or a duration.
 from __future__ import annotations
 
 import logging
+import os
 from dataclasses import dataclass
 from typing import Any
 
 from lbg_net.config import ServiceEntry, SessionConfig, build
 from lbg_net.errors import ConfigError
 from lbg_net.registry import DRIVERS, SERVICES
+from lbg_net.service import LAUNCHER_PID_ENV
 
 
 @dataclass(frozen=True)
@@ -62,6 +64,9 @@ def run_service(name: str, entry: ServiceEntry, rig: str, session: SessionConfig
     service = resolved.cls(name, rig, resolved.params, bus, device)
     if signals:
         service.install_signal_handlers()
+    launcher_pid = os.environ.get(LAUNCHER_PID_ENV)
+    if launcher_pid:
+        service.stop_when_orphaned(int(launcher_pid))
     logging.getLogger(f"lbg_net.{name}").info("running (%s)", entry.kind)
     service.run(duration_s)
     return 1 if service.fault_detail and getattr(service, "exit_on_fault", False) else 0

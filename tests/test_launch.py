@@ -69,3 +69,38 @@ def test_duration_stops_everything_cleanly(tmp_path):
     assert launcher.run() == 0
     assert time.monotonic() - t0 < 15
     assert all(c.exit_codes == [0] for c in launcher.children)
+
+
+def test_services_stop_when_the_launcher_is_sigkilled(tmp_path):
+    """A SIGKILLed launcher cannot stop its children: they notice they are orphaned."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    code = ("import sys; from lbg_net.launch import Launcher; "
+            "sys.exit(Launcher(sys.argv[1], on_line=lambda n, l: print(n, l, flush=True)).run())")
+    proc = subprocess.Popen([sys.executable, "-c", code, str(two_services(tmp_path))], stdout=subprocess.PIPE,
+                            text=True)
+    children: list[int] = []
+    try:
+        seen = []
+        for line in proc.stdout:
+            seen.append(line)
+            if sum("running (" in s for s in seen) == 2:
+                break
+        tasks = Path(f"/proc/{proc.pid}/task")
+        children = [int(c) for t in tasks.iterdir() for c in (t / "children").read_text().split()]
+        assert len(children) == 2
+        proc.kill()
+        proc.wait(5)
+        assert wait_for(lambda: not any(Path(f"/proc/{c}").exists() and
+                                        "zombie" not in Path(f"/proc/{c}/status").read_text()
+                                        for c in children), timeout=10)
+    finally:
+        for c in children:
+            try:
+                os.kill(c, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+        if proc.poll() is None:
+            proc.kill()

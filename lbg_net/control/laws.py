@@ -47,17 +47,19 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from enum import StrEnum
+from typing import NamedTuple
 
 import numpy as np
 
 from lbg_net.control.limits import PHANTOM_OMNI, AxisLimits, StylusLimits
 from lbg_net.control.paths import Polyline
 from lbg_net.errors import ConfigError
+from lbg_net.messages import ImpedanceCommand, StylusImpedanceCommand
 
 
-@dataclass(frozen=True)
-class AxisImpedance:
-    """Impedance command for one rotary/linear axis, after the device limits.
+class AxisImpedance(NamedTuple):
+    """Impedance command for one rotary/linear axis, after the device limits (a named
+    tuple: two are built per guidance step, possibly per device sample).
 
     Attributes
     ----------
@@ -311,8 +313,6 @@ def axis_command(imp: AxisImpedance, axis: str, force_limit: float, *, seq: int,
 
     Gains must be in the message's units (N*m/rad, N*m*s/rad, torque limit in N*m).
     """
-    from lbg_net.messages import ImpedanceCommand
-
     return ImpedanceCommand(seq=seq, stamp_s=stamp_s, axis=axis, stiffness=imp.stiffness,
                             damping=imp.damping, setpoint_rad=imp.setpoint,
                             setpoint_rate_rad_s=imp.setpoint_rate, force_limit=force_limit,
@@ -326,8 +326,6 @@ def stylus_command(res: PathImpedance, path_piece: np.ndarray, limits: StylusLim
     ``path_piece`` is (n, 3), e.g. :meth:`Polyline.local_piece`; an invalid
     result sends zero gains.
     """
-    from lbg_net.messages import StylusImpedanceCommand
-
     piece = np.asarray(path_piece, dtype=float).reshape(-1, 3)
     k, b = (res.stiffness, res.damping) if res.valid else (0.0, 0.0)
     return StylusImpedanceCommand(seq=seq, stamp_s=stamp_s, stiffness=k, damping=b,
