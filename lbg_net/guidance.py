@@ -66,6 +66,8 @@ class WheelGuidance:
         self.scaling = cfg.obstacle.build()
         self.steer_limits = AxisLimits(cfg.steer_stiffness_max, cfg.steer_damping_max, cfg.steer_torque_limit_nm)
         self.pedal_limits = AxisLimits(cfg.pedal_stiffness_max, cfg.pedal_damping_max, cfg.pedal_torque_limit_nm)
+        self._last_key: tuple | None = None
+        self._last_impedances: tuple[AxisImpedance, AxisImpedance] = (AxisImpedance.zero(), AxisImpedance.zero())
 
     def impedances(self, out: InferenceOutput | None, steer: tuple[float, float], pedal: tuple[float, float],
                    distance_m: float, angle_rad: float, echo_valid: bool, speed_m_s: float
@@ -95,7 +97,16 @@ class WheelGuidance:
     def commands(self, now: float, seq: int, out: InferenceOutput | None, steer: tuple[float, float],
                  pedal: tuple[float, float], distance_m: float, angle_rad: float, echo_valid: bool,
                  speed_m_s: float) -> tuple[ImpedanceCommand, ImpedanceCommand]:
-        s, p = self.impedances(out, steer, pedal, distance_m, angle_rad, echo_valid, speed_m_s)
+        # A command's gains and set-points depend on the inference output and the robot's view
+        # of the obstacle, not on the device state (which only the expected-force figure of
+        # AxisImpedance uses; the device renders against its own state), so a guidance
+        # service answering every device sample recomputes the laws only when those change.
+        key = (out, distance_m, angle_rad, echo_valid, speed_m_s)
+        if key != self._last_key:
+            self._last_key = key
+            self._last_impedances = self.impedances(out, steer, pedal, distance_m, angle_rad, echo_valid,
+                                                    speed_m_s)
+        s, p = self._last_impedances
         until = now + self.cfg.valid_for_s
         return (axis_command(s, "steer", self.cfg.steer_torque_limit_nm, seq=seq, stamp_s=now, valid_until_s=until),
                 axis_command(p, "pedal", self.cfg.pedal_torque_limit_nm, seq=seq, stamp_s=now, valid_until_s=until))
