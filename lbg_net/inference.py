@@ -19,7 +19,7 @@ variable — see :mod:`lbg_net.training.drive`).
 
 from __future__ import annotations
 
-from collections.abc import Hashable
+from collections.abc import Hashable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
@@ -133,10 +133,26 @@ class _GainChannel:
         scores = self._hmm.push(rig, x) if self._hmm is not None else self._hcrf.push(rig, x)
         finite = scores[np.isfinite(scores)]
         s = float(finite.max()) if finite.size else -np.inf  # -inf -> least-similar gain
+        return scores, self._filtered_gain(rig, s)
+
+    def step_many(self, rigs: Sequence[Hashable], X: np.ndarray) -> tuple[np.ndarray, list[float]]:
+        """``step`` for several rigs at once: X (B, n_features) -> scores (B, n_models), gains."""
+        if self._hmm is not None:
+            scores = self._hmm.push_many(rigs, X)
+        else:
+            scores = np.array([self._hcrf.push(rig, x) for rig, x in zip(rigs, X)])
+        best = np.where(np.isfinite(scores), scores, -np.inf).max(axis=1)  # -inf -> least similar
+        gains = self.modulation(best).tolist()
+        return scores, [self._smoothed(rig, k) for rig, k in zip(rigs, gains)]
+
+    def _filtered_gain(self, rig: Hashable, s: float) -> float:
+        return self._smoothed(rig, self.modulation(s))
+
+    def _smoothed(self, rig: Hashable, gain: float) -> float:
         f = self._filters.get(rig)
         if f is None:
             f = self._filters[rig] = MovingAverage(self.filter_window)
-        return scores, float(f.push(self.modulation(s)))
+        return float(f.push(gain))
 
     def reset(self, rig: Hashable) -> None:
         (self._hmm or self._hcrf).reset(rig)
@@ -185,6 +201,7 @@ class InferenceEngine:
         channels = list(self.gains.values()) + list(self.setpoints.values())
         self.feature_names = tuple(dict.fromkeys(n for c in channels for n in c.feature_names))
         self._index = {id(c): np.array([self.feature_names.index(n) for n in c.feature_names]) for c in channels}
+        self._score_names = {g: [f"{g}:{n}" for n in ch.names] for g, ch in self.gains.items()}
         self._samplers: dict[Hashable, FeatureSampler] = {}
         self.period_s = 1.0 / spec.rate_hz
 
@@ -199,13 +216,43 @@ class InferenceEngine:
         x = sampler.sample(latest)
         if x is None:
             return None
+        per_gain = {g: ch.step(rig, x[self._index[id(ch)]]) for g, ch in self.gains.items()}
+        return self._output(rig, x, {g: (s.tolist(), k) for g, (s, k) in per_gain.items()})
+
+    def step_many(self, latest: Mapping[Hashable, dict[str, object]]) -> dict[Hashable, InferenceOutput | None]:
+        """``step`` for every rig in ``latest`` (rig -> its latest messages), with the HMM
+        similarity of all rigs computed in one vectorised step per gain. Equal to
+        calling ``step`` for each rig in turn."""
+        out: dict[Hashable, InferenceOutput | None] = {}
+        rigs, xs = [], []
+        for rig, msgs in latest.items():
+            sampler = self._samplers.get(rig)
+            if sampler is None:
+                sampler = self._samplers[rig] = FeatureSampler(self.feature_names, self.period_s)
+            x = sampler.sample(msgs)
+            out[rig] = None
+            if x is not None:
+                rigs.append(rig)
+                xs.append(x)
+        if not rigs:
+            return out
+        X = np.array(xs)
+        per_gain = {}
+        for g, ch in self.gains.items():
+            scores, gains = ch.step_many(rigs, X[:, self._index[id(ch)]])
+            per_gain[g] = (scores.tolist(), gains)
+        for b, (rig, x) in enumerate(zip(rigs, xs)):
+            out[rig] = self._output(rig, x, {g: (s[b], k[b]) for g, (s, k) in per_gain.items()})
+        return out
+
+    def _output(self, rig: Hashable, x: np.ndarray, per_gain: dict[str, tuple[list[float], float]]) -> InferenceOutput:
+        """One rig's output from its gain channels' (scores, gain); runs the set-point models."""
         names: list[str] = []
         scores: list[float] = []
         gains = {"stiffness": 0.0, "damping": 0.0}
-        for gname, ch in self.gains.items():
-            s, g = ch.step(rig, x[self._index[id(ch)]])
-            names += [f"{gname}:{n}" for n in ch.names]
-            scores += [float(v) for v in s]
+        for gname, (s, g) in per_gain.items():
+            names += self._score_names[gname]
+            scores += s
             gains[gname] = g
         sp: dict[str, tuple[float, float]] = {}
         for ch in self.setpoints.values():
