@@ -17,7 +17,7 @@ from pathlib import Path
 from lbg_net.config import existing_file
 from lbg_net.errors import ConfigError
 from lbg_net.features import SOURCE_TOPICS
-from lbg_net.inference import InferenceEngine
+from lbg_net.inference import InferenceEngine, InferenceOutput
 from lbg_net.messages import SETPOINTS, SIMILARITY, Setpoints, Similarity
 from lbg_net.service import Service
 
@@ -66,29 +66,41 @@ class InferenceService(Service):
         if self.params.trigger != "timer":
             return
         t0 = time.perf_counter()
-        for rig in self.rigs:
-            self._step_rig(rig, now)
+        with self._lock:
+            latest = {rig: msgs for rig in self.rigs if (msgs := self._fresh_inputs(rig, now)) is not None}
+            # all live rigs in one vectorised engine step (one similarity product per model)
+            for rig, out in self.engine.step_many(latest).items():
+                self._publish(rig, now, out)
         self.step_time_s = time.perf_counter() - t0
 
     def _step_rig(self, rig: str, now: float) -> None:
         with self._lock:
-            latest = {src: sub.latest_if_fresh(self.params.stale_s, now) for src, sub in self.subs[rig].items()}
-            if any(m is None for m in latest.values()):
-                if self.live[rig]:
-                    self.engine.reset(rig)
-                    self.live[rig] = False
-                return
-            self.live[rig] = True
-            out = self.engine.step(rig, latest)
-            if out is None:
-                return
-            seq = self.next_seq()
-            self.sim_pub[rig].put(Similarity(seq=seq, stamp_s=now, models=out.model_names, scores=out.scores,
-                                             stiffness=out.stiffness, damping=out.damping))
-            if {"steer", "pedal"} <= out.setpoints.keys():
-                (s, sd), (p, pd) = out.setpoints["steer"], out.setpoints["pedal"]
-                self.sp_pub[rig].put(Setpoints(seq=seq, stamp_s=now, steer_rad=s, steer_rate_rad_s=sd,
-                                               pedal_rad=p, pedal_rate_rad_s=pd))
+            latest = self._fresh_inputs(rig, now)
+            if latest is not None:
+                self._publish(rig, now, self.engine.step(rig, latest))
+
+    def _fresh_inputs(self, rig: str, now: float) -> dict[str, object] | None:
+        """The rig's latest message per source, or None if one is stale (the rig's window
+        then restarts when its inputs return)."""
+        latest = {src: sub.latest_if_fresh(self.params.stale_s, now) for src, sub in self.subs[rig].items()}
+        if any(m is None for m in latest.values()):
+            if self.live[rig]:
+                self.engine.reset(rig)
+                self.live[rig] = False
+            return None
+        self.live[rig] = True
+        return latest
+
+    def _publish(self, rig: str, now: float, out: InferenceOutput | None) -> None:
+        if out is None:
+            return
+        seq = self.next_seq()
+        self.sim_pub[rig].put(Similarity(seq=seq, stamp_s=now, models=out.model_names, scores=out.scores,
+                                         stiffness=out.stiffness, damping=out.damping))
+        if {"steer", "pedal"} <= out.setpoints.keys():
+            (s, sd), (p, pd) = out.setpoints["steer"], out.setpoints["pedal"]
+            self.sp_pub[rig].put(Setpoints(seq=seq, stamp_s=now, steer_rad=s, steer_rate_rad_s=sd,
+                                           pedal_rad=p, pedal_rate_rad_s=pd))
 
     def health_detail(self) -> str:
         live = sum(self.live.values())

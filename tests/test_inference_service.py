@@ -94,3 +94,93 @@ def test_far_out_observation_gives_max_gain_not_nan(tiny_models):
     assert all(np.isfinite(o.stiffness) for o in outs)
     assert outs[-1].stiffness == pytest.approx(kmax)
     assert all(np.isfinite(v) for o in outs for pair in o.setpoints.values() for v in pair)
+
+
+def _same_output(a, b, rel=1e-12):
+    assert a.model_names == b.model_names
+    np.testing.assert_allclose(a.scores, b.scores, rtol=rel)
+    assert a.stiffness == pytest.approx(b.stiffness, rel=rel, abs=1e-15)
+    assert a.damping == pytest.approx(b.damping, rel=rel, abs=1e-15)
+    for axis, pair in b.setpoints.items():
+        np.testing.assert_allclose(a.setpoints[axis], pair, rtol=rel, atol=1e-15)
+
+
+def test_step_many_equals_stepping_each_rig(tiny_models):
+    """The batched step (what the timer-driven service runs) gives every rig exactly what
+    stepping it alone gives: rigs at different phases, one far out, one joining late, one
+    missing an input for a while (no output, window continues), one reset."""
+    spec_path, trial = tiny_models
+    spec = load_inference_spec(spec_path)
+    alone, batched = InferenceEngine(spec), InferenceEngine(spec)
+    for p in range(40):
+        latest = {}
+        for i, rig in enumerate(("a", "b", "far", "late", "gap")):
+            if rig == "late" and p < 15:
+                continue
+            wheel, robot, echo = messages_at(trial, 100 + 9 * i + p)
+            if rig == "far":
+                robot = m.RobotState(**{**robot.__dict__, "x_m": 900.0 + p, "y_m": -900.0})
+            msgs = {"wheel": wheel, "robot": robot, "echo": echo}
+            if rig == "gap" and 10 <= p < 14:
+                del msgs["robot"]
+            latest[rig] = msgs
+        if p == 20:
+            alone.reset("a")
+            batched.reset("a")
+        outs = batched.step_many(latest)
+        assert set(outs) == set(latest)
+        for rig, msgs in latest.items():
+            want = alone.step(rig, msgs)
+            if want is None:
+                assert outs[rig] is None
+            else:
+                _same_output(outs[rig], want)
+    assert outs["far"].stiffness == pytest.approx(spec.stiffness.modulation.k_max)
+
+
+def test_timer_mode_serves_several_rigs_with_what_the_engine_computes(tiny_models, tmp_path):
+    """Timer trigger, three rigs over Zenoh: two with held inputs, one without. Each live rig's
+    similarity settles on what the offline engine gives for its own inputs; the rig without
+    inputs publishes nothing."""
+    from lbg_net.testing_bus import listener_config
+
+    spec_path, trial = tiny_models
+    cfg, endpoint = listener_config()
+    pub_bus = Bus.open(cfg, "a")
+    obs_bus = Bus.open(connector_config(endpoint), "a")
+    rigs = ("a", "b", "silent")
+    got = {rig: [] for rig in rigs}
+    for rig in rigs:
+        obs_bus.subscriber(m.SIMILARITY, got[rig].append, rig=rig)
+    svc = InferenceService("inference", "a", InferenceParams(spec=spec_path, rigs=rigs, stale_s=5.0),
+                           Bus.open(connector_config(endpoint), "a"))
+    inputs = {"a": messages_at(trial, 150), "b": messages_at(trial, 320)}
+    pubs = {rig: [pub_bus.publisher(t, rig=rig) for t in (m.WHEEL_STATE, m.ROBOT_STATE, m.ULTRASONIC)]
+            for rig in inputs}
+    thread = threading.Thread(target=svc.run)
+    thread.start()
+    try:
+        assert wait_for(lambda: svc.state == "running", timeout=10)
+
+        def publish_and_count():
+            for rig, msgs in inputs.items():
+                for pub, msg in zip(pubs[rig], msgs):
+                    pub.put(msg)
+            return all(len(got[rig]) >= 15 for rig in inputs)
+
+        assert wait_for(publish_and_count, timeout=20, period=0.05)
+    finally:
+        svc.request_stop()
+        thread.join(5)
+        pub_bus.close()
+        obs_bus.close()
+    assert got["silent"] == []
+    offline = InferenceEngine(load_inference_spec(spec_path))
+    for rig, (wheel, robot, echo) in inputs.items():
+        for _ in range(15):  # held inputs: the window and the gain filter have settled
+            ref = offline.step(rig, {"wheel": wheel, "robot": robot, "echo": echo})
+        live = got[rig][-1]
+        np.testing.assert_allclose(live.scores, ref.scores, rtol=1e-9)
+        assert live.stiffness == pytest.approx(ref.stiffness, rel=1e-9, abs=1e-12)
+        assert live.damping == pytest.approx(ref.damping, rel=1e-9, abs=1e-12)
+    assert got["a"][-1].scores != got["b"][-1].scores  # each rig is scored on its own inputs

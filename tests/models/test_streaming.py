@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from lbg_net.models import forward_backward as fb
-from lbg_net.models.streaming import StreamingScorer
+from lbg_net.models.streaming import START_PRIORS, StreamingScorer
 
 
 def window_reference(model, window, prior):
@@ -143,3 +143,76 @@ def test_far_outlier_sample_is_scored_exactly(two_models, start_prior):
                 want = window_reference(model, window, model.start_occupancy())
             assert np.isfinite(got[j])
             assert got[j] == pytest.approx(want, rel=1e-8), (t, j)
+
+
+def dense_log_space_reference(model, window, prior):
+    """Independent exact reference: the textbook log-space forward pass (dense log-sum-exp)."""
+    with np.errstate(divide="ignore"):
+        return fb.forward_log(np.log(prior), np.log(model.transmat_), model._emission_log_prob(window))
+
+
+def test_far_out_of_distribution_windows_stay_on_the_scaled_path_and_are_exact(two_models):
+    """Windows ~40 σ from every state: P(window) is far below the smallest double, yet the
+    rescaled rows never underflow, so no window needs the log-space recomputation, and every
+    score equals the exact log-space pass (ours, the dense textbook one, and hmmlearn's)."""
+    big, _ = two_models
+    scorer = StreamingScorer([big], window=5)
+    stream, _ = big.sample(30, random_state=12)
+    stream = stream + 40.0
+    for t, x in enumerate(stream):
+        got = scorer.push("rig", x)[0]
+        window = stream[max(0, t - 4) : t + 1]
+        want = dense_log_space_reference(big, window, big.start_occupancy())
+        assert got == pytest.approx(want, rel=1e-10)
+        assert got == pytest.approx(scorer.exact_window_scores("rig")[0], rel=1e-10)
+        assert got == pytest.approx(
+            hmmlearn_window_reference(big, window, big.start_occupancy()), rel=1e-8
+        )
+    assert got < -745.0 * 5  # exp(score) underflows: a plain probability product cannot hold it
+    assert scorer.log_space_steps == 0
+
+
+def test_mass_below_double_range_is_recovered_exactly():
+    """Left-to-right chain 0 -> 1 -> 2 (1-D, unit variances at 0, 100, 200). The first sample
+    (60) makes state 0 e^-1000 less likely than state 1, i.e. it vanishes from a normalised
+    row; the second (0) can only be explained by staying in state 0. The exact answer goes
+    through state 0 (≈ -1800 nats); a pass that dropped it would report ≈ -5800."""
+    from lbg_net.models.hmm import GMMHMM
+
+    model = GMMHMM(3, 1, topology="bakis")
+    model.startprob_ = np.array([1.0, 0.0, 0.0])
+    model.transmat_ = np.array([[0.5, 0.5, 0.0], [0.0, 0.5, 0.5], [0.0, 0.0, 1.0]])
+    model.weights_ = np.ones((3, 1))
+    model.means_ = np.array([[[0.0]], [[100.0]], [[200.0]]])
+    model.covars_ = np.ones((3, 1, 1, 1))
+    prior = np.array([0.4, 0.4, 0.2])
+    model.occupancy_ = prior
+    scorer = StreamingScorer([model], window=5)
+    stream = np.array([[60.0], [0.0], [0.0]])
+    for t, x in enumerate(stream):
+        got = scorer.push(0, x)[0]
+        want = dense_log_space_reference(model, stream[: t + 1], prior)
+        assert got == pytest.approx(want, rel=1e-12)
+    assert -2000 < got < -1700
+    assert scorer.log_space_steps > 0  # the rescue ran
+
+
+@pytest.mark.parametrize("start_prior", START_PRIORS)
+def test_push_many_equals_pushing_each_stream(two_models, start_prior):
+    big, small = two_models
+    one = StreamingScorer([big, small], window=5, start_prior=start_prior)
+    many = StreamingScorer([big, small], window=5, start_prior=start_prior)
+    a, _ = big.sample(40, random_state=13)
+    b, _ = small.sample(40, random_state=14)
+    c = a[::-1] + 30.0  # far out: exercises the rescue inside a batch
+    for t in range(40):
+        ids = ["a", "b"] if t < 10 else (["c", "a", "b"] if t % 2 else ["b", "c", "a"])
+        if t == 25:
+            one.reset("b")
+            many.reset("b")
+        X = np.array([{"a": a, "b": b, "c": c}[s][t] for s in ids])
+        got = many.push_many(ids, X)
+        for row, (s, x) in enumerate(zip(ids, X)):
+            np.testing.assert_allclose(got[row], one.push(s, x), rtol=1e-12)
+    with pytest.raises(ValueError, match="distinct"):
+        many.push_many(["a", "a"], np.zeros((2, 8)))
