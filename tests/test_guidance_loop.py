@@ -1,42 +1,111 @@
-"""Closed loop over real Zenoh: a simulated novice drives the tight slalom, every
-service its own process; MG-VIC guidance (learned models) gives fewer collisions
-than no guidance, on the same seeded novice."""
+"""Closed loop over real Zenoh: simulated novices drive a short tight slalom, every
+service its own process; with MG-VIC guidance (learned models) they hit fewer
+cones than the same seeded novices without guidance.
 
+Why the scenario looks like this (measured; docs/chapter4.md, "closed loop over
+the bus"):
+
+* A seeded novice is the same novice on the bus and in the lock-step simulator
+  (its steering wander advances on a fixed time grid from its own random stream),
+  so a bus run follows the lock-step run of the same seed to within centimetres.
+* Most unguided collisions on the tight slalom are grazes (the robot enters a cone
+  by 0-3 cm): centimetres of timing jitter decide those, and one bus run's count
+  is then a coin toss. The test therefore drives novices that, unguided, enter a
+  cone by at least ``DEEP_M`` in the lock-step simulation: those hits survive the
+  jitter, and whether MG-VIC keeps the same novices clear is what is tested (the
+  guided arm is not pre-selected).
+* Both arms of a novice run at the same time (two launches, one hub each), so
+  they share the machine's load.
+"""
+
+from __future__ import annotations
+
+import threading
 from pathlib import Path
 
+import numpy as np
 import pytest
+import yaml
 
-from lbg_net.demo import DEMO_WORLD, drive_once, guided_setup
-from lbg_net.sim.drive import DriveSetup
+from lbg_net.demo import drive_once, guided_setup
+from lbg_net.devices.operators.driver import preset
+from lbg_net.sim.drive import DriveSetup, DriveTrial, run_drive
 from lbg_net.training.drive import DriveTrainingConfig, train_drive_models
 
 pytestmark = pytest.mark.slow
 ROOT = Path(__file__).resolve().parents[1]
-WORLD = ROOT / "configs" / DEMO_WORLD
-# Seeded novices that collide 3 and 2 times without guidance in the lock-step simulation and
-# never with MG-VIC. One bus run's collision count is chaotic (timing jitter moves the robot by
-# centimetres, which decides a graze), so the test compares the sum over two novices.
-NOVICE_SEEDS = (28, 2)
+WORLD = ROOT / "configs" / "worlds" / "slalom_tight_short.yaml"
+NOVICES = 2          # novices driven over the bus, each without and with MG-VIC
+DEEP_M = 0.05        # an unguided lock-step run must enter a cone by this much (m) to be used
+SEEDS_TRIED = 30     # novice seeds scanned in lock-step to find them
+MODES = ("none", "mg_vic")
 
 
-@pytest.mark.xfail(strict=False, reason="two pairs of bus runs are not a stable collision comparison: timing "
-                   "jitter decides grazes (passed 2 of 4 runs this session); the lock-step study carries the claim")
+def deepest_penetration_m(setup: DriveSetup, trial: DriveTrial) -> float:
+    """How far (m) the robot's disc entered an obstacle at worst; <= 0 if it never touched one."""
+    world = setup.world
+    xy = np.column_stack([trial.data["x"], trial.data["y"]])
+    clearance = min(world.clearance(p) for p in xy)
+    return world.spec.robot_radius_m - clearance
+
+
+def crashing_novices(setup: DriveSetup, n: int) -> list[int]:
+    """The first ``n`` novice seeds whose unguided lock-step run enters a cone by >= DEEP_M."""
+    seeds = []
+    for seed in range(SEEDS_TRIED):
+        trial = run_drive(setup, preset("novice", seed), seed=seed)
+        if trial.collisions and deepest_penetration_m(setup, trial) >= DEEP_M:
+            seeds.append(seed)
+            if len(seeds) == n:
+                return seeds
+    pytest.fail(f"only {len(seeds)} of {SEEDS_TRIED} unguided novices hit a cone by {DEEP_M} m: the scenario "
+                "no longer makes novices err")
+
+
+def setup_file(work: Path, spec: Path, mode: str, seed: int) -> Path:
+    """The demo's guided setup, with a rig of its own so two launches can run side by side."""
+    path = guided_setup(work, spec, mode, seed=seed, world=WORLD)
+    data = yaml.safe_load(path.read_text())
+    data["rig"] = f"novice{seed}_{mode}"
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
+    return path
+
+
+def drive_both_arms(work: Path, spec: Path, seed: int) -> dict:
+    """One bus run per mode for novice ``seed``, the runs concurrent."""
+    results: dict = {}
+
+    def drive(mode: str) -> None:
+        results[mode] = drive_once(setup_file(work / mode, spec, mode, seed), timeout_s=90)
+
+    for mode in MODES:
+        (work / mode).mkdir(parents=True, exist_ok=True)
+    threads = [threading.Thread(target=drive, args=(mode,)) for mode in MODES]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    return results
+
+
 def test_mg_vic_reduces_novice_collisions_over_zenoh(tmp_path):
-    spec = train_drive_models(DriveSetup.from_world_file(WORLD), tmp_path / "models",
-                              DriveTrainingConfig(demonstrations=4, n_iter=8))
-    collisions = {"none": 0, "mg_vic": 0}
-    times = {"none": 0.0, "mg_vic": 0.0}
-    for seed in NOVICE_SEEDS:
-        for mode in ("none", "mg_vic"):
-            obs, launcher = drive_once(guided_setup(tmp_path, spec, mode, seed=seed, world=WORLD), timeout_s=120)
-            assert not launcher.failed
+    setup = DriveSetup.from_world_file(WORLD)
+    spec = train_drive_models(setup, tmp_path / "models", DriveTrainingConfig(demonstrations=4, n_iter=8))
+    seeds = crashing_novices(setup, NOVICES)
+    collisions = {m: 0 for m in MODES}
+    times = {m: 0.0 for m in MODES}
+    per_run = []
+    for seed in seeds:
+        for mode, (obs, launcher) in drive_both_arms(tmp_path / f"novice{seed}", spec, seed).items():
+            assert not launcher.failed, f"{mode}, seed {seed}: {launcher.failed} died"
             assert obs.finished_s is not None, f"{mode}, seed {seed}: the robot did not finish"
             assert set(obs.health) >= {"wheel", "teleop", "robot", "inference", "guidance"}
             collisions[mode] += obs.collisions
             times[mode] += obs.completion_time_s
-    assert times["mg_vic"] < times["none"], times
-    if collisions["none"] == 0:
-        # over the bus the unguided novices sometimes just miss every cone (timing jitter decides a
-        # graze): the comparison is then inconclusive, not passed; the lock-step study carries the claim
-        pytest.xfail(f"unguided novices did not collide in this run: {collisions}")
-    assert collisions["mg_vic"] < collisions["none"], collisions
+            per_run.append((seed, mode, obs.collisions, round(obs.completion_time_s, 2)))
+    print("novice seed, mode, collisions, time s:", per_run)
+    # every selected novice hit a cone unguided (deeply, in lock-step): the bus loop reproduces that ...
+    assert collisions["none"] >= len(seeds), per_run
+    # ... and with MG-VIC the same novices hit fewer cones (at most half as many) and finish sooner
+    assert collisions["mg_vic"] <= collisions["none"] // 2, per_run
+    assert times["mg_vic"] < times["none"], per_run

@@ -7,6 +7,14 @@ dampers (``hand_stiffness`` etc.). Because the limbs are compliant, a guidance
 torque shifts the angle the operator ends up holding: that is how guidance acts.
 A novice reacts later, looks less far ahead, drives faster, and wanders (a slowly
 varying Ornstein-Uhlenbeck bias on the steering).
+
+Seeding: the wander and the hand tremor draw from separate streams of the seed,
+and the wander advances on a fixed 20 ms grid of time since the robot first
+moved. A seeded operator therefore wanders the same way whether it is stepped in
+lock-step (``lbg_net.sim.drive``) or inside the wheel/pedal service, where the
+number of 500 Hz servo cycles between two 50 Hz plans varies with scheduling
+(with one shared stream, a single extra cycle shifted every later draw and the
+"seeded" novice became a different one in each bus run).
 """
 
 from __future__ import annotations
@@ -47,6 +55,11 @@ PRESETS = {
 }
 
 
+#: wander update step (s) and the robot displacement (m) that marks the start of the drive
+WANDER_STEP_S = 0.02
+START_MOVE_M = 0.01
+
+
 def preset(skill: str, seed: int = 0, **changes) -> DriverParams:
     return replace(PRESETS[skill], seed=seed, **changes)
 
@@ -56,15 +69,31 @@ class DriverOperator:
         self.p = params
         self.world = world
         self.map = mapping
-        self.rng = np.random.default_rng(params.seed)
+        self._wander_rng = np.random.default_rng([params.seed, 1])
+        self._tremor_rng = np.random.default_rng([params.seed, 2])
         self._seen: deque[tuple[float, tuple[float, float, float]]] = deque()
         self._bias = 0.0
-        self._last_t: float | None = None
+        self._origin: tuple[float, float] | None = None
+        self._wander_t: float | None = None  # time the wander has been advanced to (None: not moving yet)
         self.steer_target = 0.0
         self.pedal_target = 0.0
 
     def observe(self, t: float, x: float, y: float, heading: float) -> None:
         self._seen.append((t, (x, y, heading)))
+        if self._origin is None:
+            self._origin = (x, y)
+        elif self._wander_t is None and math.hypot(x - self._origin[0], y - self._origin[1]) > START_MOVE_M:
+            self._wander_t = t  # the drive has started: the wander clock starts here
+
+    def _advance_wander(self, t: float) -> None:
+        """Ornstein-Uhlenbeck bias on a fixed time grid, so it depends on time, not on call counts."""
+        if self._wander_t is None or self.p.wander_rad <= 0:
+            return
+        a = math.exp(-WANDER_STEP_S / self.p.wander_time_s)
+        sigma = self.p.wander_rad * math.sqrt(1 - a * a)
+        while self._wander_t + WANDER_STEP_S <= t + 1e-9:
+            self._bias = a * self._bias + sigma * float(self._wander_rng.standard_normal())
+            self._wander_t += WANDER_STEP_S
 
     def _perceived(self, t: float):
         # drop what is older than the delay, keeping the newest old-enough pose
@@ -76,11 +105,7 @@ class DriverOperator:
 
     def plan(self, t: float) -> None:
         """Update the target wheel and pedal angles from the (delayed) robot pose."""
-        dt = 0.0 if self._last_t is None else t - self._last_t
-        self._last_t = t
-        if dt > 0 and self.p.wander_rad > 0:
-            a = math.exp(-dt / self.p.wander_time_s)
-            self._bias = a * self._bias + self.p.wander_rad * math.sqrt(1 - a * a) * float(self.rng.standard_normal())
+        self._advance_wander(t)
         pose = self._perceived(t)
         if pose is None:
             self.steer_target, self.pedal_target = 0.0, self.map.pedal_for(self.p.cruise_m_s)
@@ -111,6 +136,6 @@ class DriverOperator:
         """Hand torque on the wheel (N·m) and foot force on the pedal (N)."""
         p = self.p
         hand = p.hand_stiffness * (self.steer_target - steer) - p.hand_damping * steer_rate
-        hand += p.tremor_nm * float(self.rng.standard_normal())
+        hand += p.tremor_nm * float(self._tremor_rng.standard_normal())
         foot = p.foot_stiffness * (self.pedal_target - pedal) - p.foot_damping * pedal_rate
         return hand, foot
