@@ -1,13 +1,14 @@
 """Round trip through our codec + transport vs raw Zenoh ping-pong, same run.
 
-Three processes on loopback (peer mode, multicast off). The echo process answers
- * raw: bytes on ``bench/raw/ping`` -> the same bytes on ``bench/raw/pong`` (same QoS), and
+Loopback, peer mode, multicast off; one answering process per mode:
+ * raw: a bare Zenoh session returns the bytes of ``bench/raw/ping`` on ``bench/raw/pong``
+   (same QoS as our control topics);
  * echo: a WheelPedalState on lbg/bench/wheel/state -> the EchoService publishes an
    ImpedanceCommand from its Zenoh callback (decode, validate, build, encode);
-the guidance process runs the real GuidanceService (``mode: mg_vic``, ``trigger: state``)
-on rig ``benchg``, fed fresh similarity, set-points, ultrasonic and robot state at 50 Hz
-by a stand-in inference thread, and answers each wheel state with the steering command.
-The three alternate ping by ping so machine noise hits them alike. Prints p50/p99 and
+ * guidance: the real GuidanceService (``mode: mg_vic``, ``trigger: state``) on rig
+   ``benchg``, fed fresh similarity, set-points, ultrasonic and robot state at 50 Hz by a
+   stand-in inference thread, answers each wheel state with the steering command.
+The modes alternate ping by ping so machine noise hits them alike. Prints p50/p99 and
 the ratios of the p50s (targets: echo <= 1.3 x raw, issue 2; guidance <= 1.5 x raw, issue 4).
 
     python bench/bench_bus_latency.py [--n 3000] [--rounds 5]
@@ -26,29 +27,31 @@ import zenoh
 
 from lbg_net import messages as m
 from lbg_net.testing_bus import connector_config, listener_config
-from lbg_net.transport import Bus
+from lbg_net.transport import Bus, open_session
 
 QOS = dict(
     congestion_control=zenoh.CongestionControl.DROP, priority=zenoh.Priority.REAL_TIME, express=True
 )
 
 
+def raw_main(endpoint: str) -> None:
+    """Plain Zenoh: the same bytes back, from a bare callback, on a session with the same config."""
+    import signal
+
+    session = open_session(connector_config(endpoint))
+    pong = session.declare_publisher("bench/raw/pong", **QOS)
+    session.declare_subscriber("bench/raw/ping", lambda s: pong.put(s.payload.to_bytes()))
+    stop = threading.Event()
+    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    stop.wait()
+    session.close()
+
+
 def echo_main(endpoint: str) -> None:
     from lbg_net.services.echo import EchoParams, EchoService
 
-    bus = Bus.open(connector_config(endpoint), "bench")
-    pong = bus.session.declare_publisher("bench/raw/pong", **QOS)
-    bus.session.declare_subscriber("bench/raw/ping", lambda s: pong.put(s.payload.to_bytes()))
-    svc = EchoService("echo", "bench", EchoParams(), bus)
+    svc = EchoService("echo", "bench", EchoParams(), Bus.open(connector_config(endpoint), "bench"))
     svc.install_signal_handlers()
-    import os
-
-    if os.environ.get("ECHO_SETUP_ONLY"):
-        svc.setup()
-        while not svc.stop_event.wait(1.0):
-            pass
-        bus.close()
-        return
     svc.run()
 
 
@@ -128,24 +131,23 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--n", type=int, default=3000)
     ap.add_argument("--rounds", type=int, default=5)
-    ap.add_argument("--echo", help=argparse.SUPPRESS)
-    ap.add_argument("--guidance", help=argparse.SUPPRESS)
+    ap.add_argument("--role", choices=MODES, help=argparse.SUPPRESS)
+    ap.add_argument("--endpoint", help=argparse.SUPPRESS)
     args = ap.parse_args()
-    if args.echo:
-        echo_main(args.echo)
-        return
-    if args.guidance:
-        guidance_main(args.guidance)
+    if args.role:
+        {"raw": raw_main, "echo": echo_main, "guidance": guidance_main}[args.role](args.endpoint)
         return
     cfg, endpoint = listener_config()
     bus = Bus.open(cfg, "bench")
-    procs = [subprocess.Popen([sys.executable, __file__, f"--{role}", endpoint]) for role in ("echo", "guidance")]
+    # one answering process per mode, pinged in turn, so each is equally idle (cold) before its
+    # ping: sharing a process would let one mode's ping warm the caches for the next
+    procs = [subprocess.Popen([sys.executable, __file__, "--role", role, "--endpoint", endpoint]) for role in MODES]
     try:
         pp = PingPong(bus)
         deadline = time.monotonic() + 20
         while any(np.isnan(pp.once(mode, 0)) for mode in MODES):
             if time.monotonic() > deadline:
-                raise SystemExit("echo or guidance process did not answer")
+                raise SystemExit("an answering process did not answer")
         for i in range(200):  # warm up
             for mode in MODES:
                 pp.once(mode, i)
