@@ -230,7 +230,8 @@ def measure(mode: str, duration: float, path: Path) -> dict:
     recorder = None
     if mode == "recorder":
         recorder = Recorder(path, {"bench": "recorder"})
-        sub = session.declare_subscriber("lbg/**", recorder.on_sample)
+        recorder.subscribe(session, ["lbg/**"])
+        sub = None
     else:
 
         def on_sample(sample, count=count):
@@ -257,7 +258,8 @@ def measure(mode: str, duration: float, path: Path) -> dict:
         out.update(received=s.received, written=s.written, dropped=s.dropped, rejected=s.rejected)
     else:
         out.update(received=count[0])
-    sub.undeclare()
+    if sub is not None:
+        sub.undeclare()
     session.close()
     return out
 

@@ -1,13 +1,14 @@
 """Recorder service: every sample on ``lbg/**`` (or the configured keys) into an
 MCAP file, without ever slowing the bus.
 
-The Zenoh callback only enqueues the raw bytes (a raw subscription, not the typed
-:meth:`Bus.subscriber`, so nothing is decoded on Zenoh's thread and every
-message type is kept); a writer thread picks each payload's channel by its
-schema name and writes chunked, compressed MCAP (see :mod:`lbg_net.record`).
-Payloads that are not a known lbg message go to a ``@rejected/<key>`` channel
-and are counted, queue overflows are counted as ``recorder:dropped``; both show
-in health. SIGINT/SIGTERM finalise the file; a disk-full error stops recording,
+Raw Zenoh subscriptions on the bus's session (``bus.session``, not the typed
+:meth:`Bus.subscriber`: nothing is decoded and every message type is kept), each
+with a FIFO channel that one recorder thread drains in batches; it picks each
+payload's channel by its schema name and writes chunked, compressed MCAP, bytes
+as received (see :mod:`lbg_net.record.recorder`). Payloads that are not a known
+lbg message go to a ``@rejected/<key>`` channel and are counted; samples dropped
+because the disk is behind are counted as ``recorder:dropped``; both show in
+health. SIGINT/SIGTERM finalise the file; a disk-full error stops recording,
 closes the file at its last flush and puts the service in ``fault``.
 """
 
@@ -31,7 +32,10 @@ from lbg_net.service import Service
 class RecorderParams:
     """``path`` may contain ``{rig}`` and ``{time}`` (UTC, ``YYYYmmdd-HHMMSS``);
     relative paths are relative to the setup file. ``keys`` are Zenoh key
-    expressions. ``setup_file`` is stored in the manifest, and the model files and
+    expressions. ``max_queue`` is the capacity (samples) of each subscription's
+    Zenoh channel; ``max_backlog_mb`` how much may wait for the disk before
+    samples are dropped (and counted); ``poll_period_s`` how often the channels
+    are drained (the resolution of the log times). ``setup_file`` is stored in the manifest, and the model files and
     world it names are found there too."""
 
     rate_hz: float = 10.0
@@ -42,6 +46,8 @@ class RecorderParams:
     flush_period_s: float = 0.5
     fsync_period_s: float = 1.0
     max_queue: int = 50_000
+    max_backlog_mb: float = 64.0
+    poll_period_s: float = 0.005
     keep_rejected: bool = True
     operator: str = ""
     subject: str = ""
@@ -56,6 +62,10 @@ class RecorderParams:
             raise ValueError("keys must name at least one key expression")
         if self.max_queue < 1:
             raise ValueError(f"max_queue must be >= 1 (got {self.max_queue})")
+        if not self.max_backlog_mb > 0:
+            raise ValueError(f"max_backlog_mb must be > 0 (got {self.max_backlog_mb})")
+        if not 0 < self.poll_period_s <= 0.05:
+            raise ValueError(f"poll_period_s must be in (0, 0.05] s (got {self.poll_period_s})")
         WriterOptions(self.chunk_size, self.compression, self.flush_period_s, self.fsync_period_s)
 
 
@@ -99,6 +109,8 @@ class RecorderService(Service):
                 manifest,
                 options=options,
                 max_queue=p.max_queue,
+                max_backlog_bytes=int(p.max_backlog_mb * (1 << 20)),
+                poll_period_s=p.poll_period_s,
                 keep_rejected=p.keep_rejected,
                 rejects=self.bus.rejects,
                 open_sink=type(self).open_sink,
@@ -107,9 +119,7 @@ class RecorderService(Service):
             raise ConfigError(
                 f"cannot create {self.path}: {exc.strerror}", key="params.path"
             ) from None
-        self._subs = [
-            self.bus.session.declare_subscriber(k, self.recorder.on_sample) for k in p.keys
-        ]
+        self.recorder.subscribe(self.bus.session, p.keys)
         self.log.info("recording %s to %s", ", ".join(p.keys), self.path)
 
     def step(self, now: float) -> None:
@@ -130,8 +140,6 @@ class RecorderService(Service):
         )
 
     def safe_stop(self) -> None:
-        for sub in getattr(self, "_subs", ()):
-            sub.undeclare()
         if hasattr(self, "recorder"):
             self.recorder.stop()
             s = self.recorder.stats()

@@ -1,11 +1,31 @@
-"""Bus recorder core: the Zenoh callback only appends raw bytes to a bounded queue;
-one writer thread attributes each payload to its message schema and writes MCAP.
+"""Bus recorder core: one thread takes samples off Zenoh's channels in batches and
+writes them to MCAP; a background I/O thread (in :class:`FileSink`) writes the file.
 
-The callback never blocks and never decodes: a full queue drops the sample and
-counts it. The writer thread owns the :class:`~lbg_net.record.writer.McapLog`;
-a write error (disk full) stops recording, rolls the file back to its last
-complete flush and closes it (see :meth:`McapLog.abort`), and is reported as
-``fault``.
+Why one thread: with a Python callback per sample, Zenoh runs the callback on a
+thread of its own, and that thread and a writer thread hand the GIL back and
+forth for every sample, which cost more CPU than the recording itself. Here Zenoh
+pushes samples into a bounded :class:`zenoh.handlers.FifoChannel` per
+subscription without touching Python, and the recorder thread drains them every
+``poll_period_s``, attributes each payload to its message type (a cached header
+check, :meth:`~lbg_net.record.writer.McapLog.write_known`) and adds it to the current
+MCAP chunk, bytes as received.
+
+Never blocking the bus, and counting every loss:
+
+* the recorder thread never touches the disk; a slow or stalled disk only makes
+  the I/O backlog grow. Past ``max_backlog_bytes`` the recorder keeps taking
+  samples off Zenoh but **drops** them (counted: ``dropped`` in
+  :class:`RecorderStats`, ``recorder:dropped`` in the rejects, health and the
+  session-end metadata) until the backlog is below the limit again;
+* a Zenoh FIFO only fills if the recorder thread gets no CPU at all for
+  ``max_queue`` samples (26 s at the full simulated setup's 1.9 kHz); Zenoh
+  would then wait for it rather than drop;
+* samples handed to :meth:`Recorder.offer` (tests, non-Zenoh sources) wait in a
+  bounded inbox (``max_queue``); a full inbox drops and counts the same way.
+
+A write error (disk full) stops recording, rolls the file back to its last
+complete flush and closes it (see :meth:`McapLog.abort`), undeclares the
+subscriptions and is reported as ``fault``.
 """
 
 from __future__ import annotations
@@ -15,9 +35,11 @@ import logging
 import threading
 import time
 from collections import deque
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
+
+import zenoh
 
 from lbg_net.errors import DecodeError
 from lbg_net.record.schema import envelope
@@ -26,7 +48,8 @@ from lbg_net.transport import RejectCounter
 
 log = logging.getLogger("lbg_net.record")
 
-_IDLE_SLEEP_S = 0.005
+#: samples taken from one channel before the loop looks at the clock again
+_MAX_BATCH = 5000
 
 
 @dataclass(frozen=True)
@@ -37,14 +60,18 @@ class RecorderStats:
     rejected: int
     queued: int
     fault: str
+    backlog_bytes: int = 0
 
 
 class Recorder:
-    """Queue + writer thread for one MCAP file.
+    """Subscriptions + recorder thread for one MCAP file.
 
     ``open_sink`` makes the file object (default :class:`FileSink`); tests pass a
-    failing one to exercise the disk-full path. ``rejects`` counts payloads that are
-    not a known lbg message (``<key>:<kind>``) and queue drops (``recorder:dropped``).
+    failing or slow one. ``rejects`` counts payloads that are not a known lbg
+    message (``<key>:<kind>``) and dropped samples (``recorder:dropped``).
+    ``poll_period_s`` is how often the channels are drained: the log time of a
+    message is when the recorder took it, at most about this much after it
+    arrived (its publish time is the sender's own stamp).
     """
 
     def __init__(
@@ -54,18 +81,27 @@ class Recorder:
         *,
         options: WriterOptions = WriterOptions(),
         max_queue: int = 50_000,
+        max_backlog_bytes: int = 64 << 20,
+        poll_period_s: float = 0.005,
         keep_rejected: bool = True,
         rejects: RejectCounter | None = None,
         open_sink: Callable[[Path], FileSink] = FileSink,
     ):
         self.path = Path(path)
         self.max_queue = max_queue
+        self.max_backlog_bytes = max_backlog_bytes
+        self.poll_period_s = poll_period_s
         self.keep_rejected = keep_rejected
         self.rejects = rejects or RejectCounter(log)
-        self._queue: deque[tuple[int, str, bytes]] = deque()
+        self._inbox: deque[tuple[int, str, bytes]] = deque()
+        #: replaced, never mutated, so the recorder thread reads it without a lock
+        self._subs: tuple[zenoh.Subscriber, ...] = ()
+        self._subs_lock = threading.Lock()
         self._received = 0
-        self._dropped = 0
+        self._dropped = 0  # taken off Zenoh, not written (disk backlog)
+        self._refused = 0  # offer()ed into a full inbox
         self._rejected = 0
+        self._shedding = False
         self.fault = ""
         self._stop = threading.Event()
         self._accepting = True
@@ -75,25 +111,42 @@ class Recorder:
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self.log = McapLog(self.path, options, manifest, open_sink)
         self._started_ns = time.time_ns()
-        self._thread = threading.Thread(target=self._run, name="mcap-writer", daemon=True)
+        self._thread = threading.Thread(target=self._run, name="mcap-recorder", daemon=True)
         self._thread.start()
 
-    # -- called from Zenoh's threads -------------------------------------------
+    # -- inputs ------------------------------------------------------------------
+    def subscribe(self, session: zenoh.Session, keys: Iterable[str]) -> None:
+        """Record every sample on ``keys`` (Zenoh key expressions) from ``session``."""
+        new = tuple(
+            session.declare_subscriber(key, zenoh.handlers.FifoChannel(self.max_queue))
+            for key in keys
+        )
+        with self._subs_lock:
+            self._subs = self._subs + new
+
     def offer(self, key: str, payload: bytes) -> None:
-        """Enqueue one sample (never blocks)."""
-        self._received += 1
-        if not self._accepting or len(self._queue) >= self.max_queue:
-            self._dropped += 1
-            self.rejects.add("recorder", "dropped", "queue full or recorder stopped")
+        """Enqueue one sample from any thread (never blocks)."""
+        if not self._accepting or len(self._inbox) >= self.max_queue:
+            self._refused += 1  # this thread's own counter: += is not atomic across threads
+            self.rejects.add("recorder", "dropped", "inbox full or recorder stopped")
             return
-        self._queue.append((time.monotonic_ns(), key, payload))
+        self._inbox.append((time.monotonic_ns(), key, payload))
 
-    def on_sample(self, sample) -> None:
-        """A ``zenoh.Sample`` handler."""
-        self.offer(str(sample.key_expr), sample.payload.to_bytes())
-
-    # -- writer thread ---------------------------------------------------------
-    def _write_one(self, mono_ns: int, key: str, payload: bytes) -> None:
+    # -- recorder thread -----------------------------------------------------------
+    def _take(self, mono_ns: int, key: str, payload: bytes) -> None:
+        self._received += 1
+        if self._shedding:
+            self._dropped += 1
+            self.rejects.add("recorder", "dropped", f"disk backlog over {self.max_backlog_bytes} bytes")
+            return
+        # log times never decrease (a sample offered from another thread may be
+        # stamped a few µs before one taken from Zenoh after it)
+        log_ns = self._epoch_ns + mono_ns
+        if log_ns < self._last_log_ns:
+            log_ns = self._last_log_ns
+        self._last_log_ns = log_ns
+        if self.log.write_known(key, payload, log_ns):
+            return
         try:
             env = envelope(payload)
         except DecodeError as exc:
@@ -102,25 +155,39 @@ class Recorder:
             if not self.keep_rejected or exc.kind == "size":
                 return
             env = None
-        # log times never decrease: Zenoh may run callbacks on several threads, so a
-        # sample can be queued a few µs behind one stamped after it
-        log_ns = max(self._epoch_ns + mono_ns, self._last_log_ns)
-        self._last_log_ns = log_ns
         self.log.write(key, payload, log_ns, env)
 
+    def _drain(self, batch: int = _MAX_BATCH) -> int:
+        """What waits in the channels (up to ``batch`` each) and the inbox; returns how many."""
+        self._shedding = self.log.backlog_bytes > self.max_backlog_bytes
+        take, mono, n = self._take, time.monotonic_ns, 0
+        for sub in self._subs:
+            recv = sub.try_recv
+            for _ in range(batch):
+                s = recv()
+                if s is None:
+                    break
+                take(mono(), str(s.key_expr), s.payload.to_bytes())
+                n += 1
+        q = self._inbox
+        while q:
+            take(*q.popleft())
+            n += 1
+        return n
+
     def _run(self) -> None:
-        q = self._queue
         try:
             while True:
-                drained = 0
-                while q:
-                    self._write_one(*q.popleft())
-                    drained += 1
+                stopping = self._stop.is_set()  # read before the drain: it is the last one
+                n = self._drain(self.max_queue if stopping else _MAX_BATCH)
                 self.log.tick(time.monotonic())
-                if self._stop.is_set() and not q:
+                if stopping:
                     break
-                if not drained:
-                    time.sleep(_IDLE_SLEEP_S)
+                if n < _MAX_BATCH:
+                    time.sleep(self.poll_period_s)
+            # only this thread touches the subscriptions (zenoh raises if one is
+            # undeclared while another thread is in its try_recv)
+            self._undeclare()
             self.log.finish(self._summary("stopped"))
         except OSError as exc:
             name = errno.errorcode.get(exc.errno or 0, "error")
@@ -130,35 +197,46 @@ class Recorder:
 
     def _fail(self, what: str) -> None:
         self._accepting = False
+        self._undeclare()  # nothing is taken off Zenoh any more: it must not wait for us
         outcome = self.log.abort()
         self.fault = f"{what}; recording stopped; {outcome}"
         log.error("%s", self.fault)
-        self._queue.clear()
+        self._inbox.clear()
+
+    def _undeclare(self) -> None:
+        with self._subs_lock:
+            subs, self._subs = self._subs, ()
+        for sub in subs:
+            try:
+                sub.undeclare()
+            except zenoh.ZError:
+                pass  # the session is closed already
 
     def _summary(self, reason: str) -> dict[str, str]:
         return summary_metadata(
             reason=reason,
             stopped_ns=time.time_ns(),
             started_ns=self._started_ns,
-            received=self._received,
+            received=self._received + self._refused,
             written=self.log.messages,
-            dropped=self._dropped,
+            dropped=self._dropped + self._refused,
             rejected=self._rejected,
             channel_counts=self.log.channel_counts,
         )
 
     # -- control -----------------------------------------------------------------
     def stop(self, timeout_s: float = 10.0) -> None:
-        """Stop taking samples, write what is queued, finalise the file."""
+        """Stop taking samples, write what has arrived, finalise the file."""
         self._accepting = False
         self._stop.set()
         self._thread.join(timeout_s)
         if self._thread.is_alive():
             log.error(
-                "writer thread did not finish within %.1f s; %s may need `lbg-net recover`",
+                "recorder thread did not finish within %.1f s; %s may need `lbg-net recover`",
                 timeout_s,
                 self.path,
             )
+            self._undeclare()  # the recorder thread is stuck: Zenoh must not wait for it
 
     @property
     def running(self) -> bool:
@@ -166,10 +244,11 @@ class Recorder:
 
     def stats(self) -> RecorderStats:
         return RecorderStats(
-            self._received,
+            self._received + self._refused + len(self._inbox),
             self.log.messages,
-            self._dropped,
+            self._dropped + self._refused,
             self._rejected,
-            len(self._queue),
+            len(self._inbox),
             self.fault,
+            self.log.backlog_bytes if not self.log.closed else 0,
         )

@@ -10,6 +10,7 @@ a reader knows whether this build can still decode a recorded channel.
 from __future__ import annotations
 
 import json
+import struct
 from dataclasses import dataclass, fields
 from typing import NamedTuple, get_type_hints
 
@@ -164,3 +165,42 @@ def envelope(payload: bytes) -> Envelope:
         float(stamp) if type(stamp) in (int, float) else None,
         cls,
     )
+
+
+# -- the recorder's per-sample fast path ------------------------------------------
+
+_F64 = struct.Struct(">d").unpack_from
+_F32 = struct.Struct(">f").unpack_from
+#: msgpack unsigned int type byte -> number of big-endian bytes that follow
+_UINT_BYTES = {0xCC: 1, 0xCD: 2, 0xCE: 4, 0xCF: 8}
+
+
+def envelope_prefix(env: Envelope) -> bytes:
+    """The bytes every payload of ``env``'s type starts with, as our encoder writes
+    them: msgpack array header (2 + number of fields), schema string, version."""
+    n = 2 + len(message_fields(env.cls))
+    head = bytes((0x90 | n,)) if n <= 15 else b"\xdc" + n.to_bytes(2, "big")
+    return head + msgpack.packb(env.schema) + msgpack.packb(env.version)
+
+
+def seq_and_stamp(payload: bytes, at: int) -> tuple[int, float] | None:
+    """``seq`` (a msgpack unsigned int) and ``stamp_s`` (a float) starting at byte
+    ``at``, or None if they are encoded any other way (the caller then parses the
+    whole payload)."""
+    try:
+        b = payload[at]
+        if b < 0x80:
+            seq, at = b, at + 1
+        else:
+            n = _UINT_BYTES.get(b)
+            if n is None:
+                return None
+            seq, at = int.from_bytes(payload[at + 1 : at + 1 + n], "big"), at + 1 + n
+        b = payload[at]
+        if b == 0xCB:
+            return seq, _F64(payload, at + 1)[0]
+        if b == 0xCA:
+            return seq, _F32(payload, at + 1)[0]
+    except (IndexError, struct.error):
+        pass
+    return None

@@ -15,7 +15,9 @@ from __future__ import annotations
 
 import json
 import os
+import threading
 import time
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -23,26 +25,23 @@ from typing import Literal
 
 from mcap.data_stream import RecordBuilder
 from mcap.records import DataEnd, Footer
-from mcap.writer import MCAP0_MAGIC, CompressionType, Writer
+from mcap.writer import MCAP0_MAGIC
 
+from lbg_net.messages import MAX_PAYLOAD_BYTES
+from lbg_net.record.mcap_stream import McapStream
 from lbg_net.record.schema import (
     MESSAGE_ENCODING,
     REJECTED_PREFIX,
     SCHEMA_ENCODING,
     Envelope,
+    envelope_prefix,
     schema_bytes,
+    seq_and_stamp,
 )
 
 PROFILE = "lbg"
 SESSION_METADATA = "lbg.session"
 SESSION_END_METADATA = "lbg.session_end"
-
-_COMPRESSION = {
-    "zstd": CompressionType.ZSTD,
-    "lz4": CompressionType.LZ4,
-    "none": CompressionType.NONE,
-}
-
 
 @dataclass(frozen=True)
 class WriterOptions:
@@ -65,11 +64,19 @@ class WriterOptions:
 
 
 class FileSink:
-    """The file the MCAP writer writes to: its own buffer over a raw descriptor, so
-    that after a failed write nothing half-written stays buffered and the file can
-    be cut back to a record boundary (:meth:`rollback`).
+    """The file the MCAP writer writes to: its own buffer over a raw descriptor,
+    written by a background I/O thread, so that
 
-    Subclass and override :meth:`_os_write` to inject failures (tests)."""
+    * a slow or stalled disk never stalls the thread that takes samples off the
+      bus: it only sees :attr:`backlog_bytes` grow (and the recorder then drops
+      and counts samples instead of blocking Zenoh);
+    * after a failed write nothing half-written stays buffered and the file can be
+      cut back to the end of the last complete flush (:meth:`rollback`).
+
+    ``write``/``flush``/``sync`` only queue work; an error of the I/O thread is
+    raised by the next call of any of them (and by :meth:`close`).
+    Subclass and override :meth:`_os_write` to inject failures or slowness (tests).
+    """
 
     BUFFER_BYTES = 1 << 20
 
@@ -77,50 +84,141 @@ class FileSink:
         self.path = Path(path)
         self.fd = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
         self._buf = bytearray()
-        self._offset = 0  # bytes handed to the OS
+        self._queued = 0  # bytes accepted (buffer included): the logical file position
+        self._offset = 0  # bytes handed to the OS (I/O thread)
+        #: end of the last flush whose bytes all reached the OS: a record boundary
+        self.good_offset = 0
+        self._work: deque[tuple[bytes, bool, bool]] = deque()  # (data, ends a flush, fsync after)
+        self._backlog = 0
+        self._error: OSError | None = None
+        self._closing = False
+        self._wake = threading.Condition()
+        self._io = threading.Thread(target=self._io_loop, name="mcap-io", daemon=True)
+        self._io.start()
 
+    # -- the I/O thread --------------------------------------------------------
     def _os_write(self, data: memoryview) -> int:
         return os.write(self.fd, data)
 
-    def write(self, data: bytes) -> int:
-        self._buf += data
-        if len(self._buf) >= self.BUFFER_BYTES:
-            self._drain()
-        return len(data)
-
-    def _drain(self) -> None:
+    def _write_all(self, data: bytes) -> None:
         done = 0
-        try:
-            with memoryview(self._buf) as view:
-                while done < len(view):
-                    with view[done:] as part:
-                        n = self._os_write(part)
-                    done += n
-                    self._offset += n
-        finally:
-            del self._buf[:done]
+        with memoryview(data) as view:
+            while done < len(view):
+                with view[done:] as part:
+                    n = self._os_write(part)
+                done += n
+                self._offset += n
 
-    def tell(self) -> int:
-        return self._offset + len(self._buf)
+    def _io_loop(self) -> None:
+        while True:
+            with self._wake:
+                while not self._work and not self._closing:
+                    self._wake.wait()
+                if not self._work:
+                    return
+                data, ends_flush, fsync = self._work.popleft()
+            try:
+                if data:
+                    self._write_all(data)
+                if fsync:
+                    self.sync_now()
+            except OSError as exc:
+                with self._wake:
+                    self._error = exc
+                    self._work.clear()
+                    self._backlog = 0
+                return
+            with self._wake:
+                self._backlog -= len(data)
+            if ends_flush:
+                self.good_offset = self._offset
 
-    def flush(self) -> None:
-        self._drain()
-
-    def sync(self) -> None:
+    def sync_now(self) -> None:
+        """fsync, in the calling thread (the I/O thread, or after it stopped)."""
         os.fsync(self.fd)
 
-    def rollback(self, offset: int) -> None:
-        """Forget the buffer and cut the file to ``offset`` bytes."""
+    # -- the writer's side -----------------------------------------------------
+    def _raise_error(self) -> None:
+        if self._error is not None:
+            raise self._error
+
+    def _submit(self, *, ends_flush: bool = False, fsync: bool = False) -> None:
+        self._raise_error()
+        data = bytes(self._buf)
         self._buf.clear()
+        if not data and not fsync:
+            if ends_flush:
+                with self._wake:
+                    self._work.append((b"", True, False))
+                    self._wake.notify()
+            return
+        with self._wake:
+            self._work.append((data, ends_flush, fsync))
+            self._backlog += len(data)
+            self._wake.notify()
+
+    def write(self, data: bytes) -> int:
+        self._raise_error()
+        self._buf += data
+        self._queued += len(data)
+        if len(self._buf) >= self.BUFFER_BYTES:
+            self._submit()
+        return len(data)
+
+    def tell(self) -> int:
+        return self._queued
+
+    @property
+    def backlog_bytes(self) -> int:
+        """Bytes accepted but not yet handed to the OS."""
+        return self._backlog + len(self._buf)
+
+    def flush(self) -> None:
+        """Queue everything so far; when written, its end becomes :attr:`good_offset`."""
+        self._submit(ends_flush=True)
+
+    def sync(self) -> None:
+        """Queue an fsync after everything written so far."""
+        self._submit(fsync=True)
+
+    def wait(self, timeout_s: float | None = None) -> bool:
+        """Wait until the I/O thread has written everything queued (True) or failed."""
+        deadline = None if timeout_s is None else time.monotonic() + timeout_s
+        while True:
+            with self._wake:
+                idle = not self._work and self._backlog == 0
+            if idle or self._error is not None or not self._io.is_alive():
+                self._raise_error()
+                return idle
+            if deadline is not None and time.monotonic() > deadline:
+                return False
+            time.sleep(0.002)
+
+    def _stop_io(self, timeout_s: float = 5.0) -> None:
+        with self._wake:
+            self._closing = True
+            self._wake.notify()
+        self._io.join(timeout_s)
+
+    def rollback(self, offset: int) -> None:
+        """Stop the I/O thread, forget what is queued and cut the file to ``offset`` bytes."""
+        with self._wake:
+            self._work.clear()
+            self._backlog = 0
+        self._buf.clear()
+        self._stop_io()
         os.ftruncate(self.fd, offset)
         os.lseek(self.fd, offset, os.SEEK_SET)
-        self._offset = offset
+        self._offset = self._queued = offset
 
     def close(self) -> None:
+        """Write everything queued, stop the I/O thread, close the descriptor."""
         if self.fd < 0:
             return
         try:
-            self._drain()
+            self._submit(ends_flush=True)
+            self._stop_io(timeout_s=60.0)
+            self._raise_error()
         finally:
             os.close(self.fd)
             self.fd = -1
@@ -144,6 +242,18 @@ def library_id() -> str:
     return f"lbg_net/{ours}; mcap-python/{version('mcap')}"
 
 
+#: publish times past this (ns) do not fit MCAP's u64 field after conversion; such
+#: stamps (and negative or non-finite ones) are replaced by the log time
+_MAX_STAMP_S = 9.2e9
+
+
+def _publish_ns(stamp_s: float | None, log_ns: int) -> int:
+    """The sender's stamp in ns, or the log time if there is no usable one."""
+    if stamp_s is not None and 0 <= stamp_s < _MAX_STAMP_S:  # also False for NaN
+        return int(stamp_s * 1e9)
+    return log_ns
+
+
 class McapLog:
     """An MCAP file being written. Not thread-safe: one writer thread owns it."""
 
@@ -157,15 +267,19 @@ class McapLog:
         self.path = Path(path)
         self.options = options
         self.sink = open_sink(self.path)
-        self._writer = Writer(
-            self.sink, chunk_size=options.chunk_size, compression=_COMPRESSION[options.compression]
+        self._writer = McapStream(
+            self.sink, chunk_size=options.chunk_size, compression=options.compression
         )
         self._schemas: dict[str, int] = {}
+        #: key -> (schema name or "" for rejected, channel id): one lookup per message
+        self._channel_of_key: dict[str, tuple[str, int]] = {}
         self._channels: dict[tuple[str, str], int] = {}
-        self.channel_counts: dict[str, int] = {}
+        self._topics: dict[int, str] = {}
+        #: key -> (header bytes, offset of seq, channel id) of the last valid message
+        #: on it, for :meth:`write_known`
+        self._known: dict[str, tuple[bytes, int, int]] = {}
         self.messages = 0
         self.rejected_written = 0
-        self.good_offset = 0
         self.closed = False
         self._unflushed = 0
         self._last_flush = self._last_sync = time.monotonic()
@@ -178,49 +292,89 @@ class McapLog:
     def _schema_id(self, env: Envelope) -> int:
         sid = self._schemas.get(env.schema)
         if sid is None:
-            sid = self._writer.register_schema(env.schema, SCHEMA_ENCODING, schema_bytes(env.cls))
+            sid = self._writer.add_schema(env.schema, SCHEMA_ENCODING, schema_bytes(env.cls))
             self._schemas[env.schema] = sid
         return sid
 
     def _channel_id(self, key: str, env: Envelope | None) -> int:
         label = env.schema if env is not None else ""
+        known = self._channel_of_key.get(key)
+        if known is not None and known[0] == label:
+            return known[1]
         cid = self._channels.get((key, label))
         if cid is None:
             if env is None:
                 # no schema: bytes kept as they came, so nothing on the bus is lost
-                cid = self._writer.register_channel(
-                    REJECTED_PREFIX + key, "", 0, {"rejected": "true"}
-                )
+                topic = REJECTED_PREFIX + key
+                cid = self._writer.add_channel(topic, "", 0, {"rejected": "true"})
             else:
-                cid = self._writer.register_channel(
+                topic = key
+                cid = self._writer.add_channel(
                     key, MESSAGE_ENCODING, self._schema_id(env), {"version": str(env.version)}
                 )
             self._channels[(key, label)] = cid
+            self._topics[cid] = topic
+        self._channel_of_key[key] = (label, cid)
         return cid
+
+    @property
+    def channel_counts(self) -> dict[str, int]:
+        """Messages written per channel topic (``@rejected/<key>`` for rejected ones)."""
+        out: dict[str, int] = {}
+        for cid, n in self._writer.channel_message_counts.items():
+            out[self._topics[cid]] = out.get(self._topics[cid], 0) + n
+        return out
 
     # -- writing ---------------------------------------------------------------
     def write(self, key: str, payload: bytes, log_ns: int, env: Envelope | None) -> None:
         """Add one message. ``env`` None files it under the key's rejected channel.
         publish_time is the sender's stamp (its monotonic clock, ns) when known."""
         cid = self._channel_id(key, env)
-        if env is not None and env.stamp_s is not None and env.stamp_s >= 0:
-            publish_ns, seq = int(env.stamp_s * 1e9), env.seq & 0xFFFFFFFF
-        else:
-            publish_ns, seq = log_ns, 0
-        self._writer.add_message(
-            cid, log_time=log_ns, data=payload, publish_time=publish_ns, sequence=seq
-        )
+        stamp = env.stamp_s if env is not None else None
+        seq = env.seq & 0xFFFFFFFF if env is not None else 0
+        self._writer.add_message(cid, seq, log_ns, _publish_ns(stamp, log_ns), payload)
         self.messages += 1
         self._unflushed += 1
-        topic = key if env is not None else REJECTED_PREFIX + key
-        self.channel_counts[topic] = self.channel_counts.get(topic, 0) + 1
         if env is None:
             self.rejected_written += 1
+            return
+        prefix = envelope_prefix(env)
+        if payload.startswith(prefix):
+            self._known[key] = (prefix, len(prefix), cid)
+
+    def write_known(self, key: str, payload: bytes, log_ns: int) -> bool:
+        """Add ``payload`` if it has the same header (array length, schema, version)
+        as the last valid message on ``key``, reading only its ``seq`` and
+        ``stamp_s``; False (nothing written) otherwise: the caller then parses it
+        with :func:`~lbg_net.record.schema.envelope` and calls :meth:`write`.
+
+        The body past ``stamp_s`` is not checked here: the recording keeps the bytes
+        as they were on the bus, and whoever reads them (replay receivers, the
+        viewer, the training loaders: :func:`lbg_net.messages.decode`) validates them."""
+        known = self._known.get(key)
+        if known is None or len(payload) > MAX_PAYLOAD_BYTES:
+            return False
+        prefix, at, cid = known
+        if not payload.startswith(prefix):
+            return False
+        parsed = seq_and_stamp(payload, at)
+        if parsed is None:
+            return False
+        seq, stamp = parsed
+        self._writer.add_message(cid, seq & 0xFFFFFFFF, log_ns, _publish_ns(stamp, log_ns), payload)
+        self.messages += 1
+        self._unflushed += 1
+        return True
+
+    @property
+    def backlog_bytes(self) -> int:
+        """Bytes waiting for the disk (see :attr:`FileSink.backlog_bytes`)."""
+        return self.sink.backlog_bytes
 
     def flush(self) -> None:
-        """Close the current chunk and hand everything to the OS."""
-        self._writer.flush()
-        self.good_offset = self.sink.tell()
+        """Close the current chunk and queue everything for the OS."""
+        self._writer.finish_chunk()
+        self.sink.flush()
         self._unflushed = 0
         self._last_flush = time.monotonic()
 
@@ -247,12 +401,13 @@ class McapLog:
     def abort(self) -> str:
         """After a failed write: cut back to the last complete flush, close the file
         with a minimal tail. Returns what happened (for health and logs)."""
+        good = self.sink.good_offset
         try:
-            self.sink.rollback(self.good_offset)
+            self.sink.rollback(good)
             tail = minimal_tail()
             os.write(self.sink.fd, tail)
             os.fsync(self.sink.fd)
-            outcome = f"file closed at byte {self.good_offset + len(tail)} (readable up to the last flush)"
+            outcome = f"file closed at byte {good + len(tail)} (readable up to the last flush)"
         except OSError as exc:
             outcome = (
                 f"could not close the file ({exc.strerror}); "
