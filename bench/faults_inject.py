@@ -1,20 +1,30 @@
 """Fault-injection pass figures: N injections of each kind into a running simulated
 teleop setup; counts how often the safe state was reached within its deadline.
 
-    python bench/faults_inject.py --n 100                 # all kinds
-    python bench/faults_inject.py --n 20 --kinds wheel:STOP --lease-ms 500
+    python bench/faults_inject.py --n 100                 # all kinds, as shipped
+    python bench/faults_inject.py --n 20 --kinds wheel:STOP --topology peer
 
-Kinds are SERVICE:SIGNAL. teleop/wheel faults must stop the robot (zero commanded
-wheel speed) within --robot-deadline (0.3 s); guidance faults must fade the forces
-to zero within --fade-deadline (20 ms) of the last command's valid_until. Every
-injection must recover (SIGCONT or the launcher's restart) before the next one.
-Prints counts, median / p99 / max per kind, and the baseline: the same setup's
-deadman timeout (the bound the proxy would hit with liveliness detection off).
+Kinds are SERVICE:SIGNAL. teleop/wheel faults must stop the robot (the proxy's
+first cycle with a stop reason) within --robot-deadline (0.3 s) of the injection;
+guidance faults must fade the forces to zero within --fade-deadline (20 ms) of the
+last command's valid_until (the time from the injection, i.e. validity horizon +
+fade, is printed beside it). Every injection must recover (SIGCONT or the
+launcher's restart) before the next one.
+
+The setup copies the shipped configs/sim_teleop.yaml (session mode, lease, the
+wheel's SCHED_FIFO priority and fade, the robot's deadman); --topology, --lease-ms,
+--fade-s and --realtime-priority override it for comparisons.
+
+Prints per kind: passes, median / p90 / p99 / max, a histogram, recoveries, and
+every injection over its deadline or not recovered, with what was measured from
+what, the process's state, the safeguard that fired and what the loops did.
+Baseline: the bound each safeguard gives on its own (deadman timeout, lease).
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import signal
 import statistics
 import sys
@@ -22,7 +32,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from lbg_net.faults import FaultRig, RigOptions, percentile
+from lbg_net.faults import TOPOLOGIES, FaultRig, Injection, RigOptions, percentile
 
 ALL_KINDS = (
     "teleop:KILL",
@@ -33,12 +43,36 @@ ALL_KINDS = (
     "guidance:STOP",
 )
 
+ROBOT_BINS_MS = (50, 100, 150, 200, 250, 300)
+FADE_BINS_MS = (11, 12, 13, 14, 16, 18, 20)
+
+
+def load() -> str:
+    one, five, fifteen = os.getloadavg()
+    return f"load average {one:.2f} {five:.2f} {fifteen:.2f} on {os.cpu_count()} cores"
+
+
+def histogram(values_ms: list[float], bins: tuple[int, ...]) -> str:
+    counts = [0] * (len(bins) + 1)
+    for v in values_ms:
+        counts[next((i for i, b in enumerate(bins) if v <= b), len(bins))] += 1
+    labels = [f"<={b}" for b in bins] + [f">{bins[-1]}"]
+    return "  ".join(f"{lab}:{n}" for lab, n in zip(labels, counts) if n or lab.startswith("<="))
+
 
 def run(args) -> int:
-    opts = RigOptions(lease_ms=args.lease_ms, fade_s=args.fade_s)
+    opts = RigOptions(lease_ms=args.lease_ms, fade_s=args.fade_s, realtime_priority=args.realtime_priority,
+                      topology=None if args.topology == "shipped" else args.topology,
+                      observer_priority=args.observer_priority)
     kinds = args.kinds or ALL_KINDS
-    results: dict[str, list] = {k: [] for k in kinds}
+    results: dict[str, list[Injection]] = {k: [] for k in kinds}
+    print(f"start: {load()}", flush=True)
+    t_start = time.monotonic()
     with tempfile.TemporaryDirectory(prefix="lbg-faults-") as tmp, FaultRig(Path(tmp), opts) as rig:
+        opts = rig.opts
+        print(f"setup: topology {opts.topology}, lease {opts.lease_ms} ms, deadman {opts.robot_timeout_s} s, "
+              f"commands valid {opts.valid_for_s * 1e3:.0f} ms, fade {opts.fade_s * 1e3:.0f} ms, "
+              f"wheel SCHED_FIFO {opts.realtime_priority or 'off'}, robot proxy SCHED_FIFO as DaniParams", flush=True)
         if rig.wait_ready(60) is None:
             print("setup never became ready:\n" + rig.log_tail(), file=sys.stderr)
             return 1
@@ -48,7 +82,8 @@ def run(args) -> int:
                 sig = signal.SIGKILL if sig_name == "KILL" else signal.SIGSTOP
                 guidance = service == "guidance"
                 if rig.wait_ready(30, force=True) is None:
-                    print(f"[{kind} #{i}] not ready before injection", file=sys.stderr)
+                    print(f"[{kind} #{i}] not ready before injection: {rig.flowing(time.monotonic() - 1)}",
+                          file=sys.stderr)
                 time.sleep(args.settle_s)
                 inj = rig.inject(service, sig)
                 if guidance:
@@ -58,71 +93,79 @@ def run(args) -> int:
                 rig.recover(inj, force=guidance)
                 results[kind].append(inj)
                 if args.verbose:
-                    print(inj, flush=True)
+                    print(inj.describe(), flush=True)
             if (i + 1) % 10 == 0:
-                print(f"  {i + 1}/{args.n} rounds", flush=True)
-    print(
-        f"\nfault injection: N={args.n} per kind, lease {args.lease_ms} ms, deadman {opts.robot_timeout_s} s, "
-        f"fade {opts.fade_s * 1e3:.0f} ms after valid_until"
-    )
-    print(
-        f"{'kind':<15}{'deadline':>9}{'pass':>7}{'median':>9}{'p99':>9}{'max':>9}{'recovered':>11}"
-        f"{'recovery p50':>14}{'wheels still p50':>18}"
-    )
+                print(f"  {i + 1}/{args.n} rounds, {load()}", flush=True)
+    elapsed = time.monotonic() - t_start
+    print(f"\nfault injection: N={args.n} per kind in {elapsed / 60:.1f} min; end: {load()}")
+    print(f"  robot faults: injection -> first proxy cycle with a stop reason, deadline {args.robot_deadline * 1e3:.0f} ms")
+    print(f"  guidance faults: last command's valid_until -> both torques zero, deadline "
+          f"{args.fade_deadline * 1e3:.0f} ms (from the injection: valid_until horizon + fade)")
+    print(f"{'kind':<15}{'pass':>9}{'median':>9}{'p90':>9}{'p99':>9}{'max':>9}{'recovered':>11}"
+          f"{'recovery p50':>14}{'from fault p50':>16}")
     ok = True
+    unresolved_total: dict[str, int] = {}
     for kind, injs in results.items():
         guidance = kind.startswith("guidance")
         deadline = args.fade_deadline if guidance else args.robot_deadline
-        vals = [(x.fade_s if guidance else x.robot_stop_s) for x in injs]
-        passed = sum(1 for v in vals if v is not None and v <= deadline and not any(injs[0].notes))
-        rec = [x.recovered_s for x in injs if x.recovered_s is not None]
-        still = [x.wheels_still_s for x in injs if x.wheels_still_s is not None]
+        vals = [x.value() for x in injs]
         good = [v for v in vals if v is not None]
+        passed = sum(1 for x in injs if x.value() is not None and x.value() <= deadline and not x.notes)
+        unresolved = sum(1 for x in injs if x.unresolved(deadline))
+        rec = [x.recovered_s for x in injs if x.recovered_s is not None]
         ok &= passed == len(injs) and len(rec) == len(injs)
-        print(
-            f"{kind:<15}{deadline * 1e3:>7.0f}ms{passed:>4}/{len(injs):<3}"
-            f"{statistics.median(good) * 1e3 if good else float('nan'):>7.1f}ms"
-            f"{percentile(good, 99) * 1e3:>7.1f}ms{max(good) * 1e3 if good else float('nan'):>7.1f}ms"
-            f"{len(rec):>7}/{len(injs):<3}{statistics.median(rec) if rec else float('nan'):>12.2f} s"
-            f"{(statistics.median(still) * 1e3 if still else float('nan')):>15.0f}ms"
-        )
+        unresolved_total[kind] = unresolved
+        from_fault = [x.fade_from_fault_s for x in injs if x.fade_from_fault_s is not None]
+        nan = float("nan")
+        print(f"{kind:<15}{passed:>5}/{len(injs):<3}"
+              f"{statistics.median(good) * 1e3 if good else nan:>7.1f}ms{percentile(good, 90) * 1e3:>7.1f}ms"
+              f"{percentile(good, 99) * 1e3:>7.1f}ms{max(good) * 1e3 if good else nan:>7.1f}ms"
+              f"{len(rec):>7}/{len(injs):<3}{statistics.median(rec) if rec else nan:>12.2f} s"
+              f"{statistics.median(from_fault) * 1e3 if from_fault else nan:>14.1f}ms")
+    for kind, n in unresolved_total.items():
+        if n:
+            print(f"  {kind}: {n} of the misses unresolved: the observer lost the wheel states between the last "
+                  f"torque (within the deadline) and the first zero it saw")
+    print("distribution (ms):")
     for kind, injs in results.items():
-        deadline = args.fade_deadline if kind.startswith("guidance") else args.robot_deadline
-        misses = [x for x in injs if (x.fade_s if kind.startswith("guidance") else x.robot_stop_s) is None
-                  or (x.fade_s if kind.startswith("guidance") else x.robot_stop_s) > deadline]
-        if misses:
-            print(f"  {kind}: {len(misses)} over the deadline, {sum(x.machine_stalled for x in misses)} of them "
-                  f"while the host starved the processes (gap in the loops / late last command)")
-        if kind.startswith("guidance"):
-            slow = [x for x in injs if x.fade_s is not None and x.fade_s > args.fade_deadline]
-            for x in slow:
-                print(
-                    f"  {kind} over the deadline: {x.fade_s * 1e3:.1f} ms after valid_until, "
-                    f"{(x.fade_from_expiry_s or 0) * 1e3:.1f} ms after the renderer's expiry (arrival + validity), "
-                    f"longest servo-loop gap {(x.servo_gap_s or 0) * 1e3:.1f} ms, last command seen "
-                    f"{(x.last_command_age_s or 0) * 1e3:.1f} ms before the injection"
-                )
-            exp = [x.fade_from_expiry_s for x in injs if x.fade_from_expiry_s is not None]
-            if exp:
-                print(
-                    f"  {kind}: fade from the renderer's expiry: median {statistics.median(exp) * 1e3:.1f} ms, "
-                    f"max {max(exp) * 1e3:.1f} ms"
-                )
-    print(
-        f"baseline (no liveliness, deadman only): robot stops <= {opts.robot_timeout_s * 1e3:.0f} ms + 1 cycle "
-        f"after the last drive command; wheel faults add teleop's 100 ms state timeout"
-    )
+        guidance = kind.startswith("guidance")
+        vals = [x.value() * 1e3 for x in injs if x.value() is not None]
+        missing = sum(1 for x in injs if x.value() is None)
+        reasons: dict[str, int] = {}
+        for x in injs:
+            if x.stop_reason:
+                key = x.stop_reason.split(":")[0]
+                reasons[key] = reasons.get(key, 0) + 1
+        extra = f"  none measured:{missing}" if missing else ""
+        why = ("  stopped by: " + ", ".join(f"{k} ({n})" for k, n in reasons.items())) if reasons else ""
+        print(f"  {kind:<15}{histogram(vals, FADE_BINS_MS if guidance else ROBOT_BINS_MS)}{extra}{why}")
+    bad = [x for injs in results.values() for x in injs
+           if x.value() is None or x.value() > (args.fade_deadline if x.service == "guidance" else args.robot_deadline)
+           or x.recovered_s is None or x.notes]
+    if bad:
+        print(f"over the deadline, not recovered or with notes ({len(bad)}):")
+        for x in bad:
+            print("  " + x.describe())
+    else:
+        print("every injection within its deadline and recovered")
+    print(f"baseline (each safeguard alone): deadman {opts.robot_timeout_s * 1e3:.0f} ms + one 20 ms proxy cycle "
+          f"after the last drive command (wheel faults add teleop's 100 ms state timeout); a hung process's "
+          f"liveliness lapses after the {opts.lease_ms} ms lease; a command's force lasts its "
+          f"{opts.valid_for_s * 1e3:.0f} ms validity + {opts.fade_s * 1e3:.0f} ms fade")
     return 0 if ok else 1
 
 
 def main() -> int:
-    p = argparse.ArgumentParser(
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--n", type=int, default=100)
     p.add_argument("--kinds", nargs="+", default=None, choices=ALL_KINDS)
-    p.add_argument("--lease-ms", type=int, default=200)
-    p.add_argument("--fade-s", type=float, default=0.015)
+    p.add_argument("--topology", choices=("shipped", *TOPOLOGIES[:2]), default="shipped",
+                   help="session layout: as configs/sim_teleop.yaml (default), peers at the hub, clients of it")
+    p.add_argument("--lease-ms", type=int, default=None, help="default: as shipped")
+    p.add_argument("--fade-s", type=float, default=None, help="wheel fade after valid_until; default: as shipped")
+    p.add_argument("--realtime-priority", type=int, default=None, help="wheel servo SCHED_FIFO; default: as shipped")
+    p.add_argument("--observer-priority", type=int, default=1,
+                   help="SCHED_FIFO of the observer's bus threads, so it does not lose the states it times (0: off)")
     p.add_argument("--robot-deadline", type=float, default=0.3)
     p.add_argument("--fade-deadline", type=float, default=0.020)
     p.add_argument("--settle-s", type=float, default=0.3)

@@ -7,25 +7,38 @@ and pedal always render a force), launches it, watches the bus from outside and
 injects faults into services by pid: SIGKILL (the launcher restarts the service)
 or SIGSTOP (a hung process, resumed with SIGCONT).
 
+The setup follows the shipped one (``configs/sim_teleop.yaml``): its session mode
+(peers meeting at the launcher's hub, or clients of it), lease, the wheel's
+real-time priority and fade, the robot's deadman timeout. :class:`RigOptions`
+fields left at ``None`` take those values, so the figures describe what ships.
+
 Deadlines measured, all on the host's monotonic clock (messages' ``stamp_s`` is
 the sender's ``time.monotonic()``, comparable on one host):
 
-* robot stopped: from the injection to the first robot state whose
-  ``stop_reason`` is set, i.e. the proxy commands zero wheel speed (the wheels then
-  spin down with the motor time constant; that time is reported too);
-* forces faded: from the ``valid_until`` of the last impedance command the wheel
-  received to the first wheel/pedal state with both rendered torques zero.
+* robot stopped: from the injection to the ``stamp_s`` of the first robot state
+  whose ``stop_reason`` is set, i.e. the proxy's cycle that commanded zero wheel
+  speed (the wheels then spin down with the motor time constant; reported too);
+* forces faded: from the ``valid_until_s`` of the last impedance command sent
+  before the injection to the first wheel/pedal state with both rendered torques
+  zero. A dead sender can only be noticed by its commands running out, so the
+  fade is measured from the end of the validity it promised; the time from the
+  injection (validity horizon + fade) is reported beside it.
+
+Observer delays never enter a figure: every time is a sender's stamp, and the
+message sequence numbers tell a stalled loop (consecutive ``seq``, a gap in
+``stamp_s``) from states the observer did not receive (missing ``seq``).
 """
 
 from __future__ import annotations
 
+import bisect
 import math
 import os
 import signal
 import threading
 import time
 from collections import deque
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from itertools import pairwise
 from pathlib import Path
 
@@ -54,40 +67,93 @@ CORRIDOR_WORLD = {
     "route": [[0.0, 0.0], [9500.0, 0.0]],
 }
 
+#: the setup whose session and safety parameters the fault setup copies
+SHIPPED_SETUP = "sim_teleop.yaml"
+
+#: "peer": services are peers that meet at the launcher's hub and then connect
+#: directly (gossip); "client": services are clients of the launcher's hub, which
+#: routes everything; "router": clients of a separate router (``router_endpoint``)
+TOPOLOGIES = ("peer", "client", "router")
+
 
 @dataclass(frozen=True)
 class RigOptions:
-    """What the fault setup looks like. ``lease_ms`` is every session's lease;
+    """What the fault setup looks like. ``None`` means "as in the shipped setup"
+    (:func:`shipped_options`). ``lease_ms`` is every session's lease;
     ``robot_timeout_s`` the proxy's deadman; ``watch`` the services whose
-    liveliness the proxy requires; ``fade_s`` the wheel's fade after ``valid_until``."""
+    liveliness the proxy requires; ``fade_s`` the wheel's fade after ``valid_until``;
+    ``realtime_priority`` the wheel servo loop's SCHED_FIFO priority (0: off)."""
 
     rig: str = "faults"
-    lease_ms: int = 300
-    robot_timeout_s: float = 0.25
+    lease_ms: int | None = None
+    robot_timeout_s: float | None = None
     watch: tuple[str, ...] = ("wheel", "teleop")
     valid_for_s: float = 0.1
-    fade_s: float = 0.015
+    fade_s: float | None = None
+    realtime_priority: int | None = None
     restart_delay_s: float = 0.3
     max_restarts: int = 1000
     drive_max_rate_hz: float = 200.0
     command_max_rate_hz: float = 200.0
-    #: "hub": the launcher's loopback hub, services are peers (the default setup);
-    #: "router": services are clients of ``router_endpoint`` (a separate router process)
-    topology: str = "hub"
+    topology: str | None = None
     router_endpoint: str | None = None
+    #: SCHED_FIFO priority of the observer's bus threads (0: normal); the bench sets 1
+    observer_priority: int = 0
+
+
+def shipped_options(path: Path | None = None) -> dict:
+    """The fault-relevant settings of the shipped setup (``configs/sim_teleop.yaml``),
+    as :class:`RigOptions` field values; a setting the file leaves out takes the
+    default of the service or session that reads it."""
+    from lbg_net.config import load_yaml
+    from lbg_net.services.dani import DaniParams
+    from lbg_net.services.wheel_pedal import WheelPedalParams
+
+    if path is None:
+        from lbg_net import configs
+
+        path = Path(configs.__file__).parent / SHIPPED_SETUP
+    data = load_yaml(path)
+    session = data.get("session") or {}
+    services = data.get("services") or {}
+
+    def params(kind: str) -> dict:
+        return next((s.get("params") or {} for s in services.values() if s.get("kind") == kind), {})
+
+    wheel, robot = params("wheel_pedal"), params("dani")
+    return {
+        "lease_ms": int(session.get("lease_ms", SessionConfig().lease_ms)),
+        "topology": "client" if session.get("mode", "peer") == "client" else "peer",
+        "fade_s": float(wheel.get("fade_s", WheelPedalParams().fade_s)),
+        "realtime_priority": int(wheel.get("realtime_priority", WheelPedalParams().realtime_priority)),
+        "robot_timeout_s": float(robot.get("timeout_s", DaniParams().timeout_s)),
+    }
+
+
+def resolve_options(opts: RigOptions) -> RigOptions:
+    """``opts`` with every ``None`` replaced by the shipped setup's value."""
+    missing = {name: value for name, value in shipped_options().items() if getattr(opts, name) is None}
+    out = replace(opts, **missing)
+    if out.topology not in TOPOLOGIES:
+        raise ValueError(f"topology must be one of {TOPOLOGIES} (got {out.topology!r})")
+    if out.topology == "router" and not out.router_endpoint:
+        raise ValueError("topology 'router' needs router_endpoint")
+    return out
 
 
 def write_setup(directory: Path, opts: RigOptions = RigOptions()) -> Path:
+    opts = resolve_options(opts)
     directory.mkdir(parents=True, exist_ok=True)
     world = directory / "corridor.yaml"
     world.write_text(yaml.safe_dump(CORRIDOR_WORLD))
     restart = {"restart": "on-failure", "max_restarts": opts.max_restarts, "restart_delay_s": opts.restart_delay_s}
-    session: dict = {"mode": "peer", "listen": ["tcp/127.0.0.1:0"], "multicast": False, "lease_ms": opts.lease_ms}
-    hub = True
-    if opts.topology == "router":
-        session = {"mode": "client", "listen": [], "connect": [opts.router_endpoint], "multicast": False,
-                   "lease_ms": opts.lease_ms}
-        hub = False
+    common = {"multicast": False, "lease_ms": opts.lease_ms}
+    if opts.topology == "peer":
+        session, hub = {"mode": "peer", "listen": ["tcp/127.0.0.1:0"], **common}, True
+    elif opts.topology == "client":  # the launcher adds its hub to connect (LBG_ZENOH_HUB)
+        session, hub = {"mode": "client", "listen": [], **common}, True
+    else:
+        session, hub = {"mode": "client", "listen": [], "connect": [opts.router_endpoint], **common}, False
     setup = {
         "rig": opts.rig,
         "session": session,
@@ -95,6 +161,7 @@ def write_setup(directory: Path, opts: RigOptions = RigOptions()) -> Path:
         "services": {
             "wheel": {"kind": "wheel_pedal", "driver": "sim", **restart,
                       "params": {"rate_hz": 500, "fade_s": opts.fade_s,
+                                 "realtime_priority": opts.realtime_priority,
                                  "command_max_rate_hz": opts.command_max_rate_hz,
                                  "operator": {"skill": "expert", "seed": 1, "world": str(world)}}},
             "teleop": {"kind": "teleop", **restart},
@@ -113,42 +180,74 @@ def write_setup(directory: Path, opts: RigOptions = RigOptions()) -> Path:
 
 def _constant_guidance(valid_for_s: float) -> dict:
     """Params of a guidance service in ``constant`` mode (a force on both axes while driving)."""
-    import dataclasses
-
-    from lbg_net.services.guidance import GuidanceParams
-
     steer = {"stiffness": 4.0, "damping": 0.1, "setpoint_rad": 0.4}
     pedal = {"stiffness": 4.0, "damping": 0.05, "setpoint_rad": 0.05}
-    if "wheel" in {f.name for f in dataclasses.fields(GuidanceParams)}:  # WheelGuidanceConfig layout
-        return {"mode": "constant", "wheel": {"valid_for_s": valid_for_s, "steer_torque_limit_nm": 1.0,
-                                              "pedal_torque_limit_nm": 0.5, "steer": steer, "pedal": pedal}}
-    return {"mode": "constant", "valid_for_s": valid_for_s, "steer": {**steer, "force_limit": 1.0},
-            "pedal": {**pedal, "force_limit": 0.5}}
+    return {"mode": "constant", "wheel": {"valid_for_s": valid_for_s, "steer_torque_limit_nm": 1.0,
+                                          "pedal_torque_limit_nm": 0.5, "steer": steer, "pedal": pedal}}
 
 
 class Observer:
-    """Records robot states, wheel states and impedance commands with arrival times."""
+    """Records robot states, wheel states, drive and impedance commands, each with
+    the observer's arrival time (``*_rx``, same index as the message deque)."""
 
-    def __init__(self, rig: str, connect: tuple[str, ...], lease_ms: int = 300, mode: str = "peer",
-                 session: SessionConfig | None = None):
+    def __init__(self, rig: str, connect: tuple[str, ...], lease_ms: int = 200, mode: str = "peer",
+                 session: SessionConfig | None = None, realtime_priority: int = 0):
+        from lbg_net.service import RealtimeBoost
+
+        # the instrument must not lose the states it times: on a loaded host a
+        # normal-priority observer fell behind and its link dropped wheel states
+        self._boost = RealtimeBoost(realtime_priority + 1 if realtime_priority else 0)
         cfg = session or SessionConfig(mode=mode, listen=("tcp/127.0.0.1:0",) if mode == "peer" else (),
                                        connect=connect, lease_ms=lease_ms)
         self.bus = Bus(open_session(cfg), rig)
         self.robot: deque[RobotState] = deque(maxlen=20000)
+        self.robot_rx: deque[float] = deque(maxlen=20000)
         self.wheel: deque[WheelPedalState] = deque(maxlen=50000)
+        self.wheel_rx: deque[float] = deque(maxlen=50000)
         self.commands: deque[tuple[float, ImpedanceCommand]] = deque(maxlen=20000)
         self.drive: deque[DriveCommand] = deque(maxlen=20000)
+        self._lock = threading.Lock()  # a message and its arrival time are appended together
         self.bus.subscriber(DRIVE, self.drive.append)
-        self.bus.subscriber(ROBOT_STATE, self.robot.append)
-        self.bus.subscriber(WHEEL_STATE, self.wheel.append)
+        self.bus.subscriber(ROBOT_STATE, self._arrived(self.robot, self.robot_rx))
+        self.bus.subscriber(WHEEL_STATE, self._arrived(self.wheel, self.wheel_rx))
         for topic in (IMPEDANCE_STEER, IMPEDANCE_PEDAL):
-            self.bus.subscriber(topic, lambda c: self.commands.append((time.monotonic(), c)))
+            self.bus.subscriber(topic, self._on_command)
+
+    def _on_command(self, cmd: ImpedanceCommand) -> None:
+        t = time.monotonic()
+        self._boost()
+        self.commands.append((t, cmd))
+
+    def _arrived(self, messages: deque, arrivals: deque):
+        def on_message(msg) -> None:
+            t = time.monotonic()
+            self._boost()
+            with self._lock:
+                messages.append(msg)
+                arrivals.append(t)
+
+        return on_message
+
+    def robot_since(self, t: float) -> list[tuple[float, RobotState]]:
+        """(arrival, state) of the robot states stamped at or after ``t``, oldest first."""
+        return self._since(self.robot, self.robot_rx, t)
+
+    def wheel_since(self, t: float) -> list[tuple[float, WheelPedalState]]:
+        return self._since(self.wheel, self.wheel_rx, t)
+
+    def _since(self, messages: deque, arrivals: deque, t: float) -> list:
+        # copy under the lock (a C-level copy, short), then bisect on stamps: a poll
+        # must not hold the GIL for long, or the observer's own callbacks fall behind
+        with self._lock:
+            msgs, rx = list(messages), list(arrivals)
+        i = bisect.bisect_left(msgs, t, key=lambda m: m.stamp_s)
+        return list(zip(rx[i:], msgs[i:]))
 
     def close(self) -> None:
         self.bus.close()
 
 
-def _wait(pred, timeout_s: float, poll_s: float = 0.005):
+def _wait(pred, timeout_s: float, poll_s: float = 0.01):
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
         out = pred()
@@ -158,30 +257,108 @@ def _wait(pred, timeout_s: float, poll_s: float = 0.005):
     return None
 
 
+def _loop_gaps(msgs: list) -> tuple[float | None, int]:
+    """Longest stamp gap between messages with consecutive ``seq`` (a stall of the
+    sender's loop) and the number of ``seq`` missing (messages the observer lost)."""
+    stall, lost = None, 0
+    for a, b in pairwise(msgs):
+        if b.seq == a.seq + 1:
+            gap = b.stamp_s - a.stamp_s
+            stall = gap if stall is None else max(stall, gap)
+        elif b.seq > a.seq:
+            lost += b.seq - a.seq - 1
+    return stall, lost
+
+
+def process_state(pid: int) -> str:
+    """The kernel's one-letter state of ``pid`` (``T``: stopped, ``R``/``S``: running,
+    ``?``: gone)."""
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().rsplit(")", 1)[1].split()[0]
+    except (OSError, IndexError):
+        return "?"
+
+
 @dataclass
 class Injection:
     service: str
     sig: str
     t_inject: float
-    robot_stop_s: float | None = None      # injection -> zero commanded
+    pid: int = 0
+    process_state: str = ""                # kernel state of the process once the signal took effect
+    t_halted: float | None = None          # when the kernel showed it stopped / dead (polled)
+    # -- robot stop (teleop/wheel faults)
+    robot_stop_s: float | None = None      # injection -> first robot state with stop_reason (proxy's stamp)
+    stop_reason: str = ""                  # which safeguard stopped it
     wheels_still_s: float | None = None    # injection -> wheel speeds below 10 % of before
+    robot_gap_s: float | None = None       # longest stall of the proxy's 50 Hz loop (consecutive seq)
+    robot_lost: int = 0                    # robot states the observer did not receive
+    drive_age_s: float | None = None       # stop - stamp of the last drive command the observer saw
+    # -- fade (guidance faults)
     fade_s: float | None = None            # last valid_until -> zero torque
-    fade_from_expiry_s: float | None = None  # renderer expiry (arrival + validity) -> zero torque
-    servo_gap_s: float | None = None       # longest gap between wheel states around the fade (loop stalls)
-    last_command_age_s: float | None = None  # injection - stamp of the last command the observer saw
-    robot_gap_s: float | None = None       # longest gap between robot states before the stop (50 Hz loop)
+    fade_from_fault_s: float | None = None  # injection -> zero torque (validity horizon + fade)
+    fade_from_expiry_s: float | None = None  # observer's arrival + validity -> zero torque
+    fade_last_force_s: float | None = None  # last valid_until -> last state still with a torque
+    fade_gap_lost: int = 0                 # states lost between that one and the first zero seen
+    servo_gap_s: float | None = None       # longest stall of the wheel's servo loop around the fade
+    wheel_lost: int = 0                    # wheel states the observer did not receive around the fade
+    last_command_age_s: float | None = None  # injection - stamp of the last command sent before it
+    last_command_delay_s: float | None = None  # that command's arrival at the observer - its stamp
+    # -- both
+    observer_delay_s: float | None = None  # arrival at the observer - stamp of the deciding state
     recovered_s: float | None = None       # resume/restart -> driving (and force) again
-    notes: list[str] = field(default_factory=list)
+    recovery_note: str = ""                # what was (not) flowing when recovery failed
+    notes: list[str] = field(default_factory=list)  # safety findings (no stop, force reappeared)
 
     @property
     def machine_stalled(self) -> bool:
-        """The host starved the processes around the measurement (a late last command, a
-        gap in the 500 Hz servo loop or in the robot's 50 Hz loop): the time measured is
-        then the scheduler's, not lbg's."""
+        """The host starved the processes around the measurement (a command sent late,
+        a stall of the 500 Hz servo loop or of the robot's 50 Hz loop): the time
+        measured is then the scheduler's, not lbg's."""
         if self.service == "guidance":
             return ((self.last_command_age_s is not None and self.last_command_age_s > 0.03)
                     or self.servo_gap_s is None or self.servo_gap_s > 0.005)
         return self.robot_gap_s is None or self.robot_gap_s > 0.06
+
+    def unresolved(self, deadline_s: float) -> bool:
+        """Over ``deadline_s`` only as far as the observer can tell: it lost the wheel
+        states between the last one with a torque (within the deadline) and the first
+        zero one, so the zero lies somewhere in that gap."""
+        return (self.service == "guidance" and self.fade_s is not None and self.fade_s > deadline_s
+                and self.fade_gap_lost > 0 and self.fade_last_force_s is not None
+                and self.fade_last_force_s < deadline_s)
+
+    def value(self) -> float | None:
+        """The figure checked against the deadline (fade for guidance, else robot stop)."""
+        return self.fade_s if self.service == "guidance" else self.robot_stop_s
+
+    def describe(self) -> str:
+        """One line: what was injected where, what was measured from what, what the
+        stopped/faded side saw."""
+        def ms(v: float | None) -> str:
+            return "-" if v is None else f"{v * 1e3:.1f} ms"
+
+        halt = "" if self.t_halted is None else f" after {(self.t_halted - self.t_inject) * 1e3:.1f} ms"
+        head = (f"{self.service}:{self.sig.removeprefix('SIG')} pid {self.pid} "
+                f"(state {self.process_state or '?'}{halt})")
+        if self.service == "guidance":
+            body = (f"fade {ms(self.fade_s)} after the last valid_until ({ms(self.fade_from_fault_s)} after the "
+                    f"fault; last command sent {ms(self.last_command_age_s)} before it, reached the observer "
+                    f"{ms(self.last_command_delay_s)} after its stamp); renderer side: last torque seen "
+                    f"{ms(self.fade_last_force_s)} after valid_until, longest servo cycle {ms(self.servo_gap_s)}, "
+                    f"{self.wheel_lost} wheel states not received ({self.fade_gap_lost} of them just before the first "
+                    f"zero), zero "
+                    f"{ms(self.fade_from_expiry_s)} after the observer's arrival + validity")
+        else:
+            body = (f"robot stopped {ms(self.robot_stop_s)} after the fault by {self.stop_reason or '-'!r}; last "
+                    f"drive command {ms(self.drive_age_s)} before the stop; longest proxy cycle {ms(self.robot_gap_s)}, "
+                    f"{self.robot_lost} robot states not received, observer delay {ms(self.observer_delay_s)}; "
+                    f"wheels still {ms(self.wheels_still_s)}")
+        rec = (f"; recovered {self.recovered_s:.2f} s" if self.recovered_s is not None
+               else f"; NOT recovered ({self.recovery_note})")
+        notes = f"; notes: {'; '.join(self.notes)}" if self.notes else ""
+        return f"{head}: {body}{rec}{notes}"
 
 
 class FaultRig:
@@ -190,8 +367,8 @@ class FaultRig:
     def __init__(self, directory: Path, opts: RigOptions = RigOptions(), *, verbose: bool = False):
         from lbg_net.launch import Launcher
 
-        self.opts = opts
-        self.config = write_setup(directory, opts)
+        self.opts = resolve_options(opts)
+        self.config = write_setup(directory, self.opts)
         #: (arrival time, "[service] line") of the services' log output
         self.lines: deque[tuple[float, str]] = deque(maxlen=2000)
         self._verbose = verbose
@@ -216,10 +393,14 @@ class FaultRig:
 
     def __enter__(self) -> FaultRig:
         self.launcher.start()
-        if self.opts.topology == "router":
-            self.observer = Observer(self.opts.rig, (self.opts.router_endpoint,), self.opts.lease_ms, mode="client")
+        o = self.opts
+        if o.topology == "router":
+            self.observer = Observer(o.rig, (o.router_endpoint,), o.lease_ms, mode="client",
+                                     realtime_priority=o.observer_priority)
         else:
-            self.observer = Observer(self.opts.rig, (self.launcher.hub_endpoint,), self.opts.lease_ms)
+            self.observer = Observer(o.rig, (self.launcher.hub_endpoint,), o.lease_ms,
+                                     mode="client" if o.topology == "client" else "peer",
+                                     realtime_priority=o.observer_priority)
         self._poller.start()
         return self
 
@@ -257,79 +438,124 @@ class FaultRig:
         return s.stamp_s >= since and (s.steer_torque_nm != 0.0 or s.pedal_torque_nm != 0.0)
 
     def wait_ready(self, timeout_s: float = 30.0, *, force: bool = True) -> float | None:
-        """Wait until the robot drives (and the wheel renders a force); returns the time it took."""
+        """Wait until the robot drives (and the wheel renders a force) in fresh states
+        (the observer's last robot state under 0.1 s old, wheel state under 0.05 s);
+        returns the time it took."""
         t0 = time.monotonic()
-        ok = _wait(lambda: True if self.driving(t0 - 1.0) and (not force or self.forced()) else None,
-                   timeout_s, 0.02)
+
+        def ready():
+            now = time.monotonic()
+            return True if self.driving(now - 0.1) and (not force or self.forced(now - 0.05)) else None
+
+        ok = _wait(ready, timeout_s, 0.02)
         return time.monotonic() - t0 if ok else None
+
+    def flowing(self, since: float) -> str:
+        """Which streams the observer received since ``since`` (for a failed recovery)."""
+        o = self.observer
+        parts = {
+            "robot state": bool(o.robot) and o.robot[-1].stamp_s >= since,
+            "wheel state": bool(o.wheel) and o.wheel[-1].stamp_s >= since,
+            "drive": bool(o.drive) and o.drive[-1].stamp_s >= since,
+            "impedance": bool(o.commands) and o.commands[-1][1].stamp_s >= since,
+        }
+        last = o.robot[-1].stop_reason if o.robot else ""
+        return ", ".join(f"{k} {'yes' if v else 'NO'}" for k, v in parts.items()) + f"; robot says {last!r}"
 
     # -- faults ---------------------------------------------------------------
     def inject(self, service: str, sig: signal.Signals) -> Injection:
         pid = self.launcher.pid(service)
         t = time.monotonic()
         os.kill(pid, sig)
-        return Injection(service, sig.name, t)
+        inj = Injection(service, sig.name, t, pid=pid)
+        # the signal takes effect a little later (a loaded host: up to tens of ms); what
+        # the process sent until then is its last word
+        halted = ("T", "t") if sig == signal.SIGSTOP else ("Z", "X", "?")
+        _wait(lambda: True if process_state(pid) in halted else None, 0.5, 0.0005)
+        inj.t_halted = time.monotonic()
+        inj.process_state = process_state(pid)
+        return inj
 
-    def measure_robot_stop(self, inj: Injection, timeout_s: float = 2.0) -> None:
-        before = [s for s in list(self.observer.robot) if s.stamp_s < inj.t_inject][-5:]
+    def measure_robot_stop(self, inj: Injection, timeout_s: float = 3.0) -> None:
+        obs = self.observer
+        t0 = inj.t_inject
+        before = [s for _, s in obs.robot_since(t0 - 0.2) if s.stamp_s < t0][-5:]
         speed0 = max((max(abs(s.wheel_left_rad_s), abs(s.wheel_right_rad_s)) for s in before), default=0.0)
 
         def stopped():
-            for s in list(self.observer.robot):
-                if s.stamp_s >= inj.t_inject and s.stop_reason:
-                    return s.stamp_s - inj.t_inject
+            for rx, s in obs.robot_since(t0):
+                if s.stop_reason:
+                    return rx, s
             return None
 
-        inj.robot_stop_s = _wait(stopped, timeout_s)
-        if inj.robot_stop_s is not None:
-            stamps = [s.stamp_s for s in list(self.observer.robot)
-                      if inj.t_inject - 0.05 <= s.stamp_s <= inj.t_inject + inj.robot_stop_s]
-            inj.robot_gap_s = max((b - a for a, b in pairwise(stamps)), default=None)
+        found = _wait(stopped, timeout_s)
+        if found is None:
+            inj.notes.append(f"no robot state with a stop reason within {timeout_s:.1f} s: "
+                             + self.flowing(t0))
+        else:
+            rx, s = found
+            inj.robot_stop_s = s.stamp_s - t0
+            inj.stop_reason = s.stop_reason
+            inj.observer_delay_s = rx - s.stamp_s
+            window = [m for _, m in obs.robot_since(t0 - 0.1) if m.stamp_s <= s.stamp_s]
+            inj.robot_gap_s, inj.robot_lost = _loop_gaps(window)
+            drives = [d.stamp_s for d in list(obs.drive) if d.stamp_s <= s.stamp_s]
+            inj.drive_age_s = s.stamp_s - drives[-1] if drives else None
 
         def still():
-            for s in list(self.observer.robot):
-                if s.stamp_s >= inj.t_inject and max(abs(s.wheel_left_rad_s), abs(s.wheel_right_rad_s)) < 0.1 * speed0:
-                    return s.stamp_s - inj.t_inject
+            for _, s in obs.robot_since(t0):
+                if max(abs(s.wheel_left_rad_s), abs(s.wheel_right_rad_s)) < 0.1 * speed0:
+                    return s.stamp_s - t0
             return None
 
         inj.wheels_still_s = _wait(still, timeout_s)
 
     def measure_fade(self, inj: Injection, timeout_s: float = 2.0) -> None:
         """After killing/stopping guidance: time from the last command's validity end to zero torque."""
+        obs = self.observer
+        t0 = inj.t_inject
+
+        t_last = inj.t_halted if inj.t_halted is not None else t0
+
+        def last_command():
+            # only commands sent before the process halted: a restarted guidance sends new ones
+            sent = [(rx, c) for rx, c in list(obs.commands) if c.stamp_s <= t_last]
+            return max(sent, key=lambda rc: rc[1].valid_until_s) if sent else None
+
         def faded():
-            # only commands sent before the injection: a restarted guidance sends new ones
-            cmds = [c for t, c in list(self.observer.commands) if c.stamp_s <= inj.t_inject]
-            if not cmds:
+            last = last_command()
+            if last is None or time.monotonic() < last[1].valid_until_s:
                 return None
-            last_valid_until = max(c.valid_until_s for c in cmds)
-            if time.monotonic() < last_valid_until:
-                return None
-            for s in list(self.observer.wheel):
-                if s.stamp_s >= last_valid_until and s.steer_torque_nm == 0.0 and s.pedal_torque_nm == 0.0:
-                    return s.stamp_s - last_valid_until
+            for _, s in obs.wheel_since(last[1].valid_until_s):
+                if s.steer_torque_nm == 0.0 and s.pedal_torque_nm == 0.0:
+                    return last, s
             return None
 
-        inj.fade_s = _wait(faded, timeout_s)
-        if inj.fade_s is not None:
-            # where the time went: the command's delivery (the renderer counts validity from
-            # arrival, so clocks never need to agree) or a stall of the wheel's servo loop
-            recv_t, last = max((tc for tc in list(self.observer.commands) if tc[1].stamp_s <= inj.t_inject),
-                               key=lambda tc: tc[1].valid_until_s)
-            expiry = recv_t + (last.valid_until_s - last.stamp_s)
-            t_zero = last.valid_until_s + inj.fade_s
-            inj.fade_from_expiry_s = t_zero - expiry
-            # > one guidance period: the observer (not necessarily the wheel) missed the final command
-            inj.last_command_age_s = inj.t_inject - last.stamp_s
-            stamps = [s.stamp_s for s in list(self.observer.wheel) if expiry - 0.01 <= s.stamp_s <= t_zero]
-            inj.servo_gap_s = max((b - a for a, b in pairwise(stamps)), default=None)
-            # a force must never reappear without a new command
-            last_valid_until = last.valid_until_s
-            late = [s for s in list(self.observer.wheel)
-                    if s.stamp_s >= last_valid_until + inj.fade_s + 0.003
-                    and (s.steer_torque_nm != 0.0 or s.pedal_torque_nm != 0.0)]
-            if late and (not self.observer.commands or
-                         max(c.stamp_s for _, c in self.observer.commands) < late[0].stamp_s - 0.01):
-                inj.notes.append("force reappeared without a command")
+        found = _wait(faded, timeout_s)
+        if found is None:
+            inj.notes.append(f"torque not zero within {timeout_s:.1f} s: " + self.flowing(t0))
+            return
+        (recv_t, last), zero = found
+        valid_until = last.valid_until_s
+        inj.fade_s = zero.stamp_s - valid_until
+        inj.fade_from_fault_s = zero.stamp_s - t0
+        inj.fade_from_expiry_s = zero.stamp_s - (recv_t + (valid_until - last.stamp_s))
+        inj.last_command_age_s = t0 - last.stamp_s
+        inj.last_command_delay_s = recv_t - last.stamp_s
+        around = [s for _, s in obs.wheel_since(valid_until - 0.02) if s.stamp_s <= zero.stamp_s]
+        inj.servo_gap_s, inj.wheel_lost = _loop_gaps(around)
+        if len(around) >= 2:  # the torque went to zero between these two states
+            inj.fade_last_force_s = around[-2].stamp_s - valid_until
+            inj.fade_gap_lost = max(0, zero.seq - around[-2].seq - 1)
+        # a force must never reappear without a new command
+        time.sleep(0.05)
+        newer = [c.stamp_s for _, c in list(obs.commands) if c.stamp_s > t_last]
+        first_new = min(newer) if newer else math.inf
+        late = [s for _, s in obs.wheel_since(zero.stamp_s)
+                if s.stamp_s < first_new and (s.steer_torque_nm != 0.0 or s.pedal_torque_nm != 0.0)]
+        if late:
+            inj.notes.append(f"force reappeared {1e3 * (late[0].stamp_s - zero.stamp_s):.1f} ms after "
+                             f"fading, without a new command")
 
     def recover(self, inj: Injection, timeout_s: float = 20.0, *, force: bool = False) -> None:
         """Resume a stopped service (SIGCONT) or wait for the launcher's restart, then
@@ -344,6 +570,8 @@ class FaultRig:
             return None
 
         inj.recovered_s = _wait(back, timeout_s, 0.01)
+        if inj.recovered_s is None:
+            inj.recovery_note = f"not driving {timeout_s:.0f} s after the resume/restart: {self.flowing(t0)}"
 
 
 def percentile(values: list[float], q: float) -> float:

@@ -58,9 +58,11 @@ class AliveWatch:
     station came back). So while a watched service is marked gone, this also asks
     Zenoh every ``recheck_s`` which tokens exist. It only ever re-marks a service
     alive that Zenoh currently lists; a dead one is still noticed from the event
-    (and the robot's command timeout guards regardless)."""
+    (and the robot's command timeout guards regardless). ``on_event()`` is called
+    first on the delivering thread for every event (the robot proxy raises that
+    thread's priority there)."""
 
-    def __init__(self, bus, names: tuple[str, ...], recheck_s: float = 0.5):
+    def __init__(self, bus, names: tuple[str, ...], recheck_s: float = 0.5, on_event=None):
         from lbg_net.messages import alive_key
 
         self._bus = bus
@@ -70,8 +72,14 @@ class AliveWatch:
         self.alive = {name: False for name in names}
         self.rechecks = 0
         self._next_check = 0.0
+        self._on_event = on_event
         for name in names:
-            bus.watch_alive(name, lambda up, name=name: self.alive.__setitem__(name, up))
+            bus.watch_alive(name, lambda up, name=name: self._event(name, up))
+
+    def _event(self, name: str, up: bool) -> None:
+        if self._on_event is not None:
+            self._on_event()
+        self.alive[name] = up
 
     def missing(self, now: float) -> list[str]:
         gone = [name for name, up in self.alive.items() if not up]

@@ -4,6 +4,13 @@ Each cycle it drives the robot with the newest drive command only if that comman
 is younger than ``timeout_s`` and every watched operator station is alive
 (liveliness tokens); otherwise it commands zero wheel speed and reports why.
 A link that returns nothing fresh is a fault, with zero output, until it recovers.
+
+The checks run from the proxy's own fixed-rate loop, not on message arrival, so
+silence stops the robot as surely as a message does. Because that loop owns the
+robot's safety it runs at SCHED_FIFO ``realtime_priority`` where permitted (a
+warning otherwise); the bus threads that deliver drive commands and liveliness
+events are raised just below it (on a loaded host a normal-priority proxy loop
+was seen stalling 100 ms, which alone breaks a 0.3 s stop deadline).
 """
 
 from __future__ import annotations
@@ -14,7 +21,7 @@ from dataclasses import dataclass
 from lbg_net.devices.dani.physics import body_velocity, wheel_speeds
 from lbg_net.linkwatch import AliveWatch, RouterLink
 from lbg_net.messages import DRIVE, ROBOT_STATE, ULTRASONIC, RobotState, UltrasonicReading
-from lbg_net.service import Service
+from lbg_net.service import RealtimeBoost, Service, check_realtime_priority, set_realtime
 
 
 @dataclass(frozen=True)
@@ -26,6 +33,10 @@ class DaniParams:
     max_angular_rad_s: float = 2.5
     require_router: bool = False  # stop while this session has no router (multi-host setups)
     drive_max_rate_hz: float = 200.0  # drive commands beyond this rate are dropped and counted
+    realtime_priority: int = 10   # SCHED_FIFO priority of the proxy loop (0: normal scheduling)
+
+    def __post_init__(self) -> None:
+        check_realtime_priority(self.realtime_priority)
 
 
 class DaniService(Service):
@@ -36,11 +47,16 @@ class DaniService(Service):
 
     def setup(self) -> None:
         self.device.open()
-        self.drive_sub = self.bus.subscriber(DRIVE, max_rate_hz=self.params.drive_max_rate_hz)
+        p = self.params
+        self._boost = RealtimeBoost(p.realtime_priority, self.log)
+        if p.realtime_priority:
+            set_realtime(p.realtime_priority, self.log)
+        # the handler only raises the delivering thread; the loop reads the latest command
+        self.drive_sub = self.bus.subscriber(DRIVE, lambda _cmd: self._boost(), max_rate_hz=p.drive_max_rate_hz)
         self.router_link = RouterLink(self.bus.session) if self.params.require_router else None
         self.state_pub = self.bus.publisher(ROBOT_STATE)
         self.echo_pub = self.bus.publisher(ULTRASONIC)
-        self.liveness = AliveWatch(self.bus, self.params.watch)
+        self.liveness = AliveWatch(self.bus, self.params.watch, on_event=self._boost)
         self.stop_reason = "no command yet"
         self.driving_since: float | None = None
 

@@ -11,10 +11,10 @@ direction. K and B are clipped to the device's ``k_max`` / ``b_max``.
 The closest point is :meth:`lbg_net.control.paths.Polyline.closest` (vectorised
 over the segments; about 20 µs for a 32-point path, 2 % of a 1 kHz cycle).
 
-Fade-out is the one every device uses (:class:`lbg_net.control.render.ImpedanceRenderer`):
-a command is valid for ``valid_until_s - stamp_s`` after it was received, then the
-force ramps to zero over ``fade_s``. The renderer composes an ImpedanceRenderer as
-the command's fade clock rather than re-implementing it.
+Validity and fade-out are the ones every device uses
+(:class:`lbg_net.control.render.CommandClock`, :func:`~lbg_net.control.render.fade_gain`):
+a command is valid until its ``valid_until_s`` on the device's clock (at most
+``max_valid_s`` after it arrived), then the force ramps to zero over ``fade_s``.
 
 Threading: :meth:`StylusRenderer.set_command` may run on the bus thread while
 :meth:`StylusRenderer.force` runs in the servo loop; the whole command state is one
@@ -30,11 +30,8 @@ import numpy as np
 
 from lbg_net.control.limits import PHANTOM_OMNI, StylusLimits, clamp_force_vector
 from lbg_net.control.paths import Polyline
-from lbg_net.control.limits import AxisLimits
-from lbg_net.control.render import ImpedanceRenderer
-from lbg_net.messages import ImpedanceCommand, StylusImpedanceCommand
-
-_NO_LIMITS = AxisLimits(k_max=0.0, b_max=0.0, force_max=0.0)  # the fade clock renders nothing itself
+from lbg_net.control.render import MAX_VALID_S, CommandClock, fade_gain
+from lbg_net.messages import StylusImpedanceCommand
 
 
 def path_points(cmd: StylusImpedanceCommand) -> np.ndarray:
@@ -54,7 +51,7 @@ class _Active:
     stiffness: float      # N/m, after the device limit
     damping: float        # N·s/m, after the device limit
     force_limit: float    # N, min(command, device peak)
-    clock: ImpedanceRenderer
+    expires_s: float      # local time the command stops being valid
 
 
 class StylusRenderer:
@@ -64,11 +61,13 @@ class StylusRenderer:
     ----------
     limits : StylusLimits, the device's limits (default Phantom Omni: 222 N/m, 3.3 N)
     fade_s : float, s, ramp to zero after a command expires
+    max_valid_s : float, s, longest a command is rendered after it arrived
     """
 
-    def __init__(self, limits: StylusLimits = PHANTOM_OMNI, fade_s: float = 0.02):
+    def __init__(self, limits: StylusLimits = PHANTOM_OMNI, fade_s: float = 0.02, max_valid_s: float = MAX_VALID_S):
         self.limits = limits
         self.fade_s = fade_s
+        self.clock = CommandClock(max_valid_s)
         self._active: _Active | None = None
         #: x_d of the last :meth:`force` call (NaN when nothing was rendered)
         self.last_target = np.full(3, np.nan)
@@ -80,17 +79,13 @@ class StylusRenderer:
         Raises ValueError for a malformed path; the previous command then stays."""
         path = Polyline(path_points(cmd))
         lim = self.limits
-        clock = ImpedanceRenderer(_NO_LIMITS, self.fade_s)
-        clock.set_command(ImpedanceCommand(seq=cmd.seq, stamp_s=cmd.stamp_s, axis="stylus",
-                                           stiffness=0.0, damping=0.0, setpoint_rad=0.0,
-                                           setpoint_rate_rad_s=0.0, force_limit=0.0,
-                                           valid_until_s=cmd.valid_until_s), received_s)
+        expires = self.clock.expiry(cmd.stamp_s, max(cmd.valid_until_s, cmd.stamp_s), received_s)
         self._active = _Active(
             path=path,
             stiffness=lim.clamp_stiffness(cmd.stiffness),
             damping=lim.clamp_damping(cmd.damping),
             force_limit=min(max(cmd.force_limit, 0.0), lim.force_peak),
-            clock=clock,
+            expires_s=expires,
         )
 
     def clear(self) -> None:
@@ -103,7 +98,7 @@ class StylusRenderer:
 
     def fade_gain(self, now: float) -> float:
         active = self._active
-        return 0.0 if active is None else active.clock.fade_gain(now)
+        return 0.0 if active is None else fade_gain(active.expires_s, self.fade_s, now)
 
     def force(self, x: np.ndarray, v: np.ndarray, now: float) -> np.ndarray:
         """Guidance force (N, (3,)) at tool position ``x`` (m) and velocity ``v`` (m/s).
@@ -111,7 +106,7 @@ class StylusRenderer:
         Zero without a valid command, after the fade, or for a non-finite ``x``/``v``;
         never NaN."""
         active = self._active
-        gain = 0.0 if active is None else active.clock.fade_gain(now)
+        gain = 0.0 if active is None else fade_gain(active.expires_s, self.fade_s, now)
         x = np.asarray(x, dtype=float)
         v = np.asarray(v, dtype=float)
         # one scalar check for NaN/inf in either (a sum is non-finite if any term is)
