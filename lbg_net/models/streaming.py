@@ -29,33 +29,43 @@ No Python loops over states, samples or window positions. Internally every
 (state i, component m) pair is a sub-state with transitions
 A'[(i,m), (j,m')] = a_ij w_jm' and emission N_jm'(x); the forward recursion
 over sub-states gives exactly the mixture HMM's likelihood and saves the
-per-sample sum over components. Per push, for all models at once:
+per-sample sum over components. Per push, for all models (and, in
+``push_many``, all streams) at once:
 
-1. emission: one matrix-vector product gives every component's log-density
-   l = w·[vec(xxᵀ), x, 1] (the Gaussian expanded around a common centre;
-   precision factors and log-determinants are folded into w at construction);
-   then e = exp(l − m_t) with m_t = max l, model j's best sub-state at this
-   sample — so the largest factor is exactly 1, however far the sample lies
-   from the training data (a log-sum-exp shift of the emission probabilities);
+1. emission: one matrix-vector product gives every component's scaled
+   log-density l − c_j = w·[vec(xxᵀ), x, 1] (the Gaussian expanded around a
+   common centre; precision factors, log-determinants and c_j, model j's
+   highest density peak, are folded into w at construction), so every factor
+   e = exp(l − c_j) is <= 1;
 2. forward rows: for each of the n window starts s still alive the scorer
-   keeps the *normalised* forward row f̂_s (sums to one) and its log scale
-   a_s = log Σ of the unnormalised row. A new sample multiplies all n rows by
-   A'·diag(e) in one batched (n × S)·(S × S) product, renormalises each row
-   and adds log(row sum) + m_t to its scale; the expired row is dropped and
-   the new start becomes f̂_t ∝ prior_t ⊙ e_t (rows are kept oldest first);
-3. log P(window) = a of the oldest live row.
+   keeps the forward row f_s and a log correction a_s (a ring: the row of
+   start t is slot t mod n). A new sample multiplies all n rows by A'·diag(e)
+   in one batched (n × S)·(S × S) product and replaces the expired row with
+   prior_t ⊙ e_t (a = 0);
+3. log P(window) = log Σ f_start + a_start + L·c_j (L = window length).
 
-Why this is exact: every row enters a step summing to one and the factors are
-<= 1, so nothing overflows; the only loss is entries that underflow below
-~1e-308 of their row. As long as each row's new sum stays above ``_UNDERFLOW``
-(1e-280) those losses are < 1e-28 relative to the row and the result is exact
-to float rounding. Only a step where a row's sum falls below that — the sample
-is ~e^-645 less likely in every state the row can reach than in the model's
-best state, e.g. a jump across Bakis structural zeros — is redone in log
-space (log of the propagated row plus l, shifted by its own maximum), which
-is the same recursion as the exact log-space pass :meth:`exact_window_scores`.
-That rescue is counted in ``log_space_steps``. A scorer is not thread-safe;
-use one per thread.
+When a row's sum falls below its limit (below; far from the training data
+every e underflows), the step is redone with the emissions shifted by this
+sample's best sub-state instead of the peak
+(e' = exp(l − max l), a log-sum-exp shift: the largest factor is exactly 1),
+and every row is renormalised to sum one, its log sum going into a_s. So
+out-of-model windows stay on the same scaled path, just two products dearer.
+
+Why this is exact: factors are <= 1, so nothing overflows; the only loss is
+entries that underflow below ~1e-308 (absolute). What was lost can later
+outgrow what was kept only by the factor the kept mass has shrunk since
+(relative to the largest factor, 1). So each row carries a limit: its sum must
+stay above ``_UNDERFLOW`` (1e-280) times everything its renormalisations have
+divided it by since it started (renormalising magnifies old losses by the same
+amount). While that holds, what was lost is < 1e-24 of what is kept, far below
+rounding. A row that falls below its limit even with the shifted emissions —
+the window is, along every path the row still holds, ~e^-645 less likely than
+the model's best state sample by sample, e.g. jumps back across Bakis
+structural zeros — is recomputed from the ring of raw samples by the exact
+log-space recursion (log-sum-exp over each sub-state's predecessors; the same
+as :meth:`exact_window_scores`) and its limit starts afresh. Those rows are
+counted in ``log_space_steps``.
+A scorer is not thread-safe; use one per thread.
 """
 
 from __future__ import annotations
@@ -64,7 +74,7 @@ from collections.abc import Hashable, Sequence
 
 import numpy as np
 
-from lbg_net.models.gaussian import logsumexp, quadratic_form_weights
+from lbg_net.models.gaussian import LOG_2PI, logsumexp, precision_cholesky, quadratic_form_weights
 from lbg_net.models.hmm import GMMHMM
 
 START_PRIORS = ("occupancy", "forward", "model")
@@ -80,12 +90,13 @@ class StreamingScorer:
     occupancy_horizon : steps for the π Aᵗ average when a model has no ``occupancy_``.
 
     Per-stream state lives in pooled arrays (one slot per stream) so that
-    ``push_many`` advances many streams with one set of array operations:
-    ``_rows`` (J, slots, n, S) normalised forward rows, oldest window start first,
-    and ``_scale`` (J, slots, n) their log scales (model-major, so the row update
-    is one (slots·n, S)·(S, S) product per model); ``_samples`` (slots, n, D) and
-    ``_priors`` (slots, n, J, S) are rings (sample t in slot t mod n) of the raw
-    samples and start priors, for the exact recomputation and :meth:`window_prior`.
+    ``push_many`` advances many streams with one set of array operations. All
+    are rings over the last n samples (sample t in place t mod n): ``_rows``
+    (J, slots, n, S) forward rows, ``_extra`` (J, slots, n) their log
+    corrections and ``_limit`` their underflow limits (model-major, so the row update is one (slots·n, S)·(S, S)
+    product per model); ``_samples`` (slots, n, D) and ``_priors`` (slots, n, J, S),
+    the raw samples and start priors, for the exact recomputation and
+    :meth:`window_prior`.
     """
 
     def __init__(
@@ -108,6 +119,7 @@ class StreamingScorer:
         self.start_prior = start_prior
         self.n_models = len(models)
         self.n_features = n_features.pop()
+        self.shifted_steps = 0  # pushes whose emissions were re-shifted (see module doc)
         self.log_space_steps = 0  # rows recomputed exactly in log space (see module doc)
         self._build(models, occupancy_horizon)
         self._slots: dict[Hashable, int] = {}
@@ -157,9 +169,18 @@ class StreamingScorer:
         flat_means = means.reshape(-1, D)
         self._center = flat_means[real.reshape(-1)].mean(axis=0)
         log_w = np.where(real, 0.0, -np.inf).reshape(-1)
-        # (F, J·S): [vec(xxᵀ), x, 1] @ quad gives every sub-state's log N(x)
-        quad = quadratic_form_weights(flat_means - self._center, covars.reshape(-1, D, D), log_w)
-        self._quad = np.ascontiguousarray(quad.T)
+        # (F, J·S): [vec(xxᵀ), x, 1] @ quad gives every sub-state's log N(x) − c_j
+        quad = quadratic_form_weights(
+            flat_means - self._center, covars.reshape(-1, D, D), log_w
+        ).reshape(J, S, -1)
+        # c_j: the highest density peak of model j, so every scaled density is <= 1.
+        _, log_det = precision_cholesky(covars.reshape(-1, D, D))
+        peak = np.where(real.reshape(-1), -0.5 * (D * LOG_2PI + log_det), -np.inf).reshape(J, S)
+        self._peak = peak.max(axis=1)  # (J,)
+        quad[:, :, -1] -= self._peak[:, None]
+        self._quad = np.ascontiguousarray(quad.reshape(J * S, -1).T)  # (F, J·S)
+        # log P(window) = log Σ f + a + L·c_j, per window length L: (n + 1, J)
+        self._offsets = np.arange(self.window + 1)[:, None] * self._peak
         self._prior = {"occupancy": self._occupancy, "model": self._startprob, "forward": None}[
             self.start_prior
         ]
@@ -167,10 +188,6 @@ class StreamingScorer:
         self._features[-1] = 1.0
         self._outer = self._features[: D * D].reshape(D, D)
         self._linear = self._features[D * D : D * D + D]
-        # Rows of a fresh stream: any finite normalised rows; they are dropped
-        # before a window reads them (during warm-up only the live rows are read).
-        start_rows = self._startprob if self._prior is None else self._prior
-        self._fresh_row = start_rows / start_rows.sum(axis=1, keepdims=True)
 
     def _allocate(self, capacity: int) -> None:
         """Grow the pooled per-stream arrays to ``capacity`` slots (keeps existing streams)."""
@@ -179,7 +196,8 @@ class StreamingScorer:
         used = 0 if not hasattr(self, "_count") else self._count.shape[0]
         for name, shape, slot_axis in (
             ("_rows", (J, capacity, n, S), 1),
-            ("_scale", (J, capacity, n), 1),
+            ("_extra", (J, capacity, n), 1),
+            ("_limit", (J, capacity, n), 1),
             ("_samples", (capacity, n, D), 0),
             ("_priors", (capacity, n, J, S), 0),
             ("_count", (capacity,), 0),
@@ -197,8 +215,9 @@ class StreamingScorer:
             if not self._free:
                 self._allocate(2 * self._count.shape[0])
             i = self._slots[stream_id] = self._free.pop()
-            self._rows[:, i] = self._fresh_row[:, None, :]
-            self._scale[:, i] = 0.0
+            self._rows[:, i] = 0.0  # slots not yet started are never read
+            self._extra[:, i] = 0.0
+            self._limit[:, i] = _UNDERFLOW
             self._count[i] = 0
         return i
 
@@ -216,7 +235,7 @@ class StreamingScorer:
     def log_emission(self, x: np.ndarray) -> np.ndarray:
         """log b_k(x) of one sample for every model and state, (n_models, n_states)."""
         J, K, M = self._shape
-        return logsumexp(self._log_densities(np.atleast_2d(x))[0].reshape(J, K, M), axis=2)
+        return logsumexp(self._log_densities(np.atleast_2d(x))[0].reshape(J, K, M), axis=2) + self._peak[:, None]
 
     def push(self, stream_id: Hashable, x: np.ndarray) -> np.ndarray:
         """Add one sample (n_features,) to a stream; return log P(window | λ_j), shape (n_models,)."""
@@ -229,20 +248,27 @@ class StreamingScorer:
         t = int(self._count[i])
         self._count[i] = t + 1
         self._samples[i, t % n] = x
-        # log N(x) of every sub-state of every model: one product
+        # log N(x) − c_j of every sub-state of every model: one product
         xc = np.subtract(x, self._center, out=self._linear)
         np.multiply(xc[:, None], xc, out=self._outer)
         log_e = (self._features @ self._quad).reshape(self.n_models, -1)  # (J, S)
         if self._prior is not None:
-            prior = self._prior
-        else:  # "forward": π' first, then the prediction of the newest row (the last filter)
-            prior = self._startprob if t == 0 else None
-        used, bad = self._advance(self._rows[:, i], self._scale[:, i], log_e, prior)
+            prior, fresh = self._prior, None
+        else:  # "forward": π' at the first sample, then the filter of sample t−1 propagated
+            prior, fresh = (self._startprob, None) if t == 0 else (None, None)
+        total, used, bad = self._advance(
+            self._rows[:, i], self._extra[:, i], self._limit[:, i], log_e, prior, fresh,
+            new=(slice(None), t % n), prev=(slice(None), (t - 1) % n),
+            live=slice(None) if t >= n - 1 else (slice(None), slice(0, t + 1)),
+        )
         if self._prior is None:
             self._priors[i, t % n] = used
         if bad is not None:
             self._rescue(np.array([i]), bad[:, None])
-        return self._scale[:, i, max(0, n - 1 - t)].copy()
+        first = (t + 1 - n) % n if t + 1 >= n else 0
+        out = np.log(total[:, first]) + self._extra[:, i, first]
+        out += self._offsets[min(n, t + 1)]
+        return out
 
     def push_many(self, stream_ids: Sequence[Hashable], X: np.ndarray) -> np.ndarray:
         """``push`` for several distinct streams at once: X (B, n_features) -> (B, n_models).
@@ -272,22 +298,28 @@ class StreamingScorer:
         lo = int(idx[0])
         view = int(idx[-1]) == lo + B - 1 and bool(np.all(np.diff(idx) == 1))
         sel = slice(lo, lo + B) if view else idx
-        rows, scale = self._rows[:, sel], self._scale[:, sel]
+        rows, extra, limit = self._rows[:, sel], self._extra[:, sel], self._limit[:, sel]
         if self._prior is not None:
-            prior = self._prior[:, None, :]
-        elif np.all(t > 0):
-            prior = None
-        else:  # "forward", some streams at their first sample: those start from π'
-            last = np.matmul(rows[:, :, -1, :], self._transmat)  # (J, B, S)
-            prior = np.where((t == 0)[None, :, None], self._startprob[:, None, :], last)
-        used, bad = self._advance(rows, scale, log_e, prior)
+            prior, fresh = self._prior[:, None, :], None
+        else:  # "forward": streams at their first sample start from π'
+            prior, fresh = None, (t == 0)
+        everyone = np.arange(B)
+        warm = t < n - 1
+        total, used, bad = self._advance(
+            rows, extra, limit, log_e, prior, fresh,
+            new=(slice(None), everyone, t % n), prev=(slice(None), everyone, (t - 1) % n),
+            live=(slice(None), np.arange(n)[None, :] <= t[:, None]) if np.any(warm) else slice(None),
+        )
         if self._prior is None:
             self._priors[idx, t % n] = used.transpose(1, 0, 2)
         if not view:
-            self._rows[:, idx], self._scale[:, idx] = rows, scale
+            self._rows[:, idx], self._extra[:, idx], self._limit[:, idx] = rows, extra, limit
         if bad is not None:
             self._rescue(idx, bad)
-        return self._scale[:, idx, np.maximum(0, n - 1 - t)].T
+        first = np.where(warm | (t == n - 1), 0, (t + 1 - n) % n)
+        out = np.log(total[:, everyone, first]) + self._extra[:, idx, first]
+        out += self._offsets[np.minimum(n, t + 1)].T
+        return out.T
 
     def window_prior(self, stream_id: Hashable) -> np.ndarray:
         """Start prior over states of the stream's current window, (n_models, n_states) (padded states 0)."""
@@ -310,41 +342,52 @@ class StreamingScorer:
         n, count = self.window, int(self._count[slot])
         return self._priors[slot, (count - n) % n if count >= n else 0]
 
-    def _advance(
-        self, rows: np.ndarray, scale: np.ndarray, log_e: np.ndarray, prior: np.ndarray | None
-    ) -> tuple[np.ndarray, np.ndarray | None]:
-        """One sample for rows (J, ..., n, S) and scales (J, ..., n), in place.
+    def _advance(self, rows, extra, limit, log_e, prior, fresh, *, new, prev, live):
+        """One sample for rows (J, ..., n, S), corrections and limits (J, ..., n), in place.
 
-        log_e (J, ..., S): log N(x) per sub-state. prior: start prior of the new row,
-        broadcastable to (J, ..., S); None = the forward prediction of the newest row
-        (the filter of the previous sample). Returns (the prior used, the mask
-        (J, ..., n) of rows whose sum underflowed — to be recomputed exactly — or None).
+        log_e (J, ..., S): log N(x) − c_j per sub-state (overwritten). prior: start
+        prior of the new row, broadcastable to (J, ..., S); None = the forward
+        prediction of the row at ``prev`` (the filter of the previous sample), with
+        π' where ``fresh`` (...,) is true. ``new``/``prev`` index the (J, ..., S)
+        rows of this and the previous sample; ``live`` selects the rows in use.
+        Returns (row sums (J, ..., n), the prior used, the mask (J, ..., n) of rows
+        to recompute exactly or None).
         """
         J, S = rows.shape[0], rows.shape[-1]
-        shift = log_e.max(axis=-1)  # (J, ...): the best sub-state's log-density
-        e = np.exp(log_e - shift[..., None])  # largest factor exactly 1
         # every row propagated by A': one (rows, S)·(S, S) product per model
         pred = np.matmul(rows.reshape(J, -1, S), self._transmat).reshape(rows.shape)
         if prior is None:
-            prior = pred[..., -1, :].copy()
-        # oldest first: drop row 0 (its window expired), extend rows 1..n-1, start a new row
-        np.multiply(pred[..., 1:, :], e[..., None, :], out=rows[..., :-1, :])
-        np.multiply(prior, e, out=rows[..., -1, :])
-        total = np.add.reduce(rows, axis=-1)  # (J, ..., n) row sums, <= 1
-        bad = None
-        if np.minimum.reduce(total, axis=None) > _UNDERFLOW:  # False on NaN too
+            last = pred[prev]
+            with np.errstate(invalid="ignore"):
+                prior = last / np.add.reduce(last, axis=-1, keepdims=True)
+            if fresh is not None and np.any(fresh):
+                prior = np.where(fresh[None, :, None], self._startprob[:, None, :], prior)
+        e = np.exp(log_e)
+        np.multiply(pred, e[..., None, :], out=rows)
+        rows[new] = prior * e
+        extra[new] = 0.0
+        limit[new] = _UNDERFLOW
+        total = np.add.reduce(rows, axis=-1)
+        if np.all(np.greater(total, limit)[live]):  # False on NaN too
+            return total, prior, None
+        # Far from the model: shift by this sample's best sub-state and renormalise.
+        self.shifted_steps += 1
+        shift = log_e.max(axis=-1)  # (J, ...) <= 0
+        e = np.exp(np.subtract(log_e, shift[..., None], out=log_e), out=log_e)
+        np.multiply(pred, e[..., None, :], out=rows)
+        rows[new] = prior * e
+        total = np.add.reduce(rows, axis=-1)
+        bad = ~(total > limit)
+        with np.errstate(divide="ignore", invalid="ignore"):
             rows /= total[..., None]
-            np.log(total, out=total)
-        else:
-            bad = ~(total > _UNDERFLOW)
-            with np.errstate(divide="ignore", invalid="ignore"):
-                rows /= total[..., None]
-                np.log(total, out=total)
-        total += shift[..., None]
-        scale[..., :-1] = scale[..., 1:]
-        scale[..., -1] = 0.0
-        scale += total
-        return prior, bad
+            extra += np.log(total)
+            limit /= total  # renormalising magnifies what was lost before (see module doc)
+        extra += shift[..., None]
+        total[...] = 1.0
+        in_use = np.zeros(bad.shape, dtype=bool)
+        in_use[live] = True
+        bad &= in_use  # places of windows not yet started are never read
+        return total, prior, (bad if np.any(bad) else None)
 
     def _rescue(self, slots: np.ndarray, bad: np.ndarray) -> None:
         """Recompute exactly, from the raw samples, the rows flagged in ``bad`` (J, B, n)
@@ -352,23 +395,23 @@ class StreamingScorer:
         n = self.window
         for j, b in {(int(j), int(b)) for j, b, _ in np.argwhere(bad)}:
             slot = int(slots[b])
+            t = int(self._count[slot]) - 1  # the latest sample
             ks = np.flatnonzero(bad[j, b])
-            starts = int(self._count[slot]) - n + ks  # sample index each row's window starts at
-            live = starts >= 0  # rows before the stream's first sample are never read
-            self._rows[j, slot, ks[~live]] = self._fresh_row[j]
-            self._scale[j, slot, ks[~live]] = 0.0
-            if not np.any(live):
+            starts = t - (t - ks) % n  # the sample each ring place's window starts at
+            ks, starts = ks[starts >= 0], starts[starts >= 0]
+            if not len(ks):
                 continue
-            ks = ks[live]
             self.log_space_steps += len(ks)
-            la = self._exact_log_forward(slot, j, starts[live])  # (R, S)
+            la = self._exact_log_forward(slot, j, starts)  # (R, S), log α
             with np.errstate(divide="ignore", invalid="ignore"):
                 top = la.max(axis=1)
                 finite = np.isfinite(top)
                 rel = np.exp(la - np.where(finite, top, 0.0)[:, None])
                 total = rel.sum(axis=1)
                 self._rows[j, slot, ks] = np.where(finite[:, None], rel / total[:, None], 0.0)
-                self._scale[j, slot, ks] = np.where(finite, top + np.log(total), top)
+                log_p = np.where(finite, top + np.log(total), top)
+                self._extra[j, slot, ks] = log_p - (t - starts + 1) * self._peak[j]
+                self._limit[j, slot, ks] = _UNDERFLOW
 
     def _exact_log_forward(self, slot: int, j: int, starts: np.ndarray) -> np.ndarray:
         """log α over model j's sub-states at the stream's latest sample, for windows that
@@ -379,7 +422,8 @@ class StreamingScorer:
         """
         n, count = self.window, int(self._count[slot])
         first = int(starts.min())
-        log_b = self._log_densities(self._samples[slot, [u % n for u in range(first, count)]])
+        samples = self._samples[slot, [u % n for u in range(first, count)]]
+        log_b = self._log_densities(samples) + self._peak[:, None]  # log N(x)
         la = np.full((len(starts), log_b.shape[-1]), -np.inf)
         with np.errstate(divide="ignore", invalid="ignore"):
             for step, u in enumerate(range(first, count)):
@@ -396,7 +440,7 @@ class StreamingScorer:
         return la
 
     def _log_densities(self, X: np.ndarray) -> np.ndarray:
-        """log N(x) for every sub-state, (T, J, S)."""
+        """log N(x) − c_j for every sub-state, (T, J, S)."""
         Xc = X - self._center
         T, D = Xc.shape
         feats = np.concatenate(

@@ -216,3 +216,25 @@ def test_push_many_equals_pushing_each_stream(two_models, start_prior):
             np.testing.assert_allclose(got[row], one.push(s, x), rtol=1e-12)
     with pytest.raises(ValueError, match="distinct"):
         many.push_many(["a", "a"], np.zeros((2, 8)))
+
+
+def test_random_far_jumps_match_the_dense_log_space_pass(two_models):
+    """Samples thrown ~20 σ in random directions: the best state jumps around the Bakis
+    chain, rows are renormalised and rescued over and over. Every window of every stream,
+    pushed alone or in a batch, still equals the dense log-space pass."""
+    big, _ = two_models
+    rng = np.random.default_rng(15)
+    X, _ = big.sample(120, random_state=16)
+    X[:100] += 20.0 * rng.normal(size=(100, 8))
+    one, many = StreamingScorer([big], window=5), StreamingScorer([big], window=5)
+    ids = list(range(20))
+    for t in range(12):
+        batch = np.array([X[(t + 7 * i) % 120] for i in ids])
+        got_many = many.push_many(ids, batch)[:, 0]
+        for i, x in zip(ids, batch):
+            got = one.push(i, x)[0]
+            window = np.array([X[(u + 7 * i) % 120] for u in range(max(0, t - 4), t + 1)])
+            want = dense_log_space_reference(big, window, big.start_occupancy())
+            assert got == pytest.approx(want, rel=1e-10), (t, i)
+            assert got_many[i] == pytest.approx(want, rel=1e-10), (t, i)
+    assert one.log_space_steps > 0 and many.log_space_steps > 0
