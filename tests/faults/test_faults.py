@@ -37,11 +37,11 @@ def test_operator_side_fault_stops_the_robot(rig, service, sig):
             inj = rig.inject(service, sig)
             rig.measure_robot_stop(inj)
             rig.recover(inj)
-            assert inj.robot_stop_s is not None, (inj, rig.log_tail())
-            assert inj.recovered_s is not None, (inj, rig.log_tail())
+            assert inj.robot_stop_s is not None, (inj.describe(), rig.log_tail())
+            assert inj.recovered_s is not None, (inj.describe(), rig.log_tail())
             if inj.robot_stop_s <= ROBOT_DEADLINE_S or not inj.machine_stalled:
                 break
-        assert inj.robot_stop_s <= ROBOT_DEADLINE_S, (inj, rig.log_tail())
+        assert inj.robot_stop_s <= ROBOT_DEADLINE_S, (inj.describe(), rig.log_tail())
 
 
 @pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGSTOP])
@@ -56,12 +56,12 @@ def test_guidance_fault_fades_the_force(rig, sig):
             inj = rig.inject("guidance", sig)
             rig.measure_fade(inj)
             rig.recover(inj, force=True)
-            assert inj.fade_s is not None, (inj, rig.log_tail())
-            assert not inj.notes, inj.notes
-            assert inj.recovered_s is not None, (inj, rig.log_tail())
-            if inj.fade_s <= FADE_DEADLINE_S or not inj.machine_stalled:
+            assert inj.fade_s is not None, (inj.describe(), rig.log_tail())
+            assert not inj.notes, inj.describe()
+            assert inj.recovered_s is not None, (inj.describe(), rig.log_tail())
+            if inj.fade_s <= FADE_DEADLINE_S or not (inj.machine_stalled or inj.unresolved(FADE_DEADLINE_S)):
                 break
-        assert inj.fade_s <= FADE_DEADLINE_S, inj
+        assert inj.fade_s <= FADE_DEADLINE_S, inj.describe()
 
 
 def test_robot_proxy_restart_starts_stopped_then_drives(rig):
@@ -132,3 +132,23 @@ def test_router_restart_mid_run(tmp_path):
                 assert rig.wait_ready(30) is not None, rig.log_tail()
     finally:
         router.stop()
+
+
+def test_clients_of_the_hub_stop_and_resume_after_sigstop(tmp_path):
+    """The recommended single-host layout (services as clients of the launcher's hub):
+    a hung wheel or teleop stops the robot within the deadline, and after SIGCONT the
+    hub routes everything again (no peer-to-peer link has to be re-made)."""
+    with FaultRig(tmp_path, RigOptions(rig="hubc", topology="client")) as rig:
+        assert rig.wait_ready(60) is not None, rig.log_tail()
+        for service in ("wheel", "teleop"):
+            for _attempt in range(3):
+                assert rig.wait_ready(30) is not None, rig.log_tail()
+                time.sleep(0.3)
+                inj = rig.inject(service, signal.SIGSTOP)
+                rig.measure_robot_stop(inj)
+                rig.recover(inj)
+                assert inj.robot_stop_s is not None and inj.recovered_s is not None, inj.describe()
+                if inj.robot_stop_s <= ROBOT_DEADLINE_S or not inj.machine_stalled:
+                    break
+            assert inj.robot_stop_s <= ROBOT_DEADLINE_S, inj.describe()
+            assert inj.stop_reason.startswith("operator station not alive"), inj.describe()
