@@ -6,10 +6,15 @@
    set-points, plus health at 2 Hz, with congestion control BLOCK (the bus's
    control topics DROP under congestion, and this machine is shared: BLOCK makes
    "sent == in the file" a test of the recorder, not of the machine's load).
-   - baseline: this process only counts the samples (raw subscriber on lbg/**);
-   - recorder: this process records them (lbg_net.record.Recorder, as the service does).
+   Three subscribers on lbg/**, in turn, in this process:
+   - callback: a Python callback per sample that only counts (what the first
+     recorder's delivery alone cost: Zenoh runs it on a thread of its own);
+   - channel: a Zenoh FIFO channel drained by one thread every poll period, only
+     counting (the delivery the recorder uses, without writing anything);
+   - recorder: lbg_net.record.Recorder, as the service runs it.
    CPU of this process (utime+stime from /proc/self/stat, all threads) per wall
-   second, drops (recorder queue) and messages missing from the file.
+   second, and of the recorder thread alone; counted drops; messages sent but
+   not in the file (lost before the recorder: the bus under load).
 2. Replay of the recording at 1x: how late each message goes out against its
    schedule (p50/p99/max), against a plain ``time.sleep`` loop on the same schedule.
 
@@ -221,24 +226,45 @@ def _run_publisher(endpoint: str, duration: float) -> dict:
     return json.loads(proc.stdout.strip().splitlines()[-1])
 
 
-def measure(mode: str, duration: float, path: Path) -> dict:
+def thread_cpu_seconds(native_id: int) -> float:
+    """utime + stime of one thread of this process."""
+    fields = Path(f"/proc/self/task/{native_id}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / CLK_TCK
+
+
+def measure(mode: str, duration: float, path: Path, poll_period_s: float) -> dict:
+    import zenoh
+
     from lbg_net.record.recorder import Recorder
 
     cfg, endpoint = listener_config()
     session = open_session(cfg)
     count = [0]
     recorder = None
+    sub = None
+    stop = threading.Event()
     if mode == "recorder":
-        recorder = Recorder(path, {"bench": "recorder"})
+        recorder = Recorder(path, {"bench": "recorder"}, poll_period_s=poll_period_s)
         recorder.subscribe(session, ["lbg/**"])
-        sub = None
-    else:
+    elif mode == "callback":
 
         def on_sample(sample, count=count):
-            sample.payload.to_bytes()  # what the recorder's callback does besides queueing
+            sample.payload.to_bytes()
             count[0] += 1
 
         sub = session.declare_subscriber("lbg/**", on_sample)
+    else:
+        sub = session.declare_subscriber("lbg/**", zenoh.handlers.FifoChannel(50_000))
+
+        def drain(recv=sub.try_recv):
+            while not stop.is_set():
+                while (s := recv()) is not None:
+                    str(s.key_expr), s.payload.to_bytes()
+                    count[0] += 1
+                time.sleep(poll_period_s)
+
+        drainer = threading.Thread(target=drain, daemon=True)
+        drainer.start()
     result = {}
     done = threading.Event()
 
@@ -248,19 +274,29 @@ def measure(mode: str, duration: float, path: Path) -> dict:
 
     threading.Thread(target=run, daemon=True).start()
     time.sleep(1.0)  # publisher start-up: not measured
+    tid = recorder._thread.native_id if recorder is not None else None
     c0, w0 = cpu_seconds(), time.monotonic()
+    t0 = thread_cpu_seconds(tid) if tid else 0.0
     done.wait(duration + 60)
     c1, w1 = cpu_seconds(), time.monotonic()
-    out = {"cpu_pct": 100.0 * (c1 - c0) / (w1 - w0), "sent": sum(result["sent"].values())}
+    t1 = thread_cpu_seconds(tid) if tid else 0.0
+    out = {
+        "cpu_pct": 100.0 * (c1 - c0) / (w1 - w0),
+        "thread_pct": 100.0 * (t1 - t0) / (w1 - w0),
+        "sent": sum(result["sent"].values()),
+        "dropped": 0,
+    }
     if recorder is not None:
         recorder.stop()
         s = recorder.stats()
         out.update(received=s.received, written=s.written, dropped=s.dropped, rejected=s.rejected)
     else:
+        time.sleep(0.1)
+        stop.set()
         out.update(received=count[0])
-    if sub is not None:
+    if mode == "callback":
         sub.undeclare()
-    session.close()
+    session.close()  # (a channel subscription goes with its session)
     return out
 
 
@@ -307,6 +343,9 @@ def main() -> None:
         "--duration", type=float, default=10.0, help="seconds of traffic per measurement"
     )
     ap.add_argument("--repeat", type=int, default=3, help="baseline/recorder pairs and replay runs")
+    ap.add_argument(
+        "--poll", type=float, default=0.005, help="recorder / channel poll period, s (default 0.005)"
+    )
     ap.add_argument("--publisher", default=None, help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.publisher:
@@ -319,24 +358,36 @@ def main() -> None:
         f"another process; {os.cpu_count()} cores"
     )
     with tempfile.TemporaryDirectory() as tmp:
-        cpu_base, cpu_rec = [], []
-        for r in range(args.repeat):  # alternate so machine noise hits both alike
+        cpu: dict[str, list[float]] = {"callback": [], "channel": [], "recorder": []}
+        rec_thread, drops, missing = [], [], []
+        for r in range(args.repeat):  # interleaved so machine noise hits all alike
             path = Path(tmp) / f"bench{r}.mcap"
-            base = measure("baseline", args.duration, path)
-            rec = measure("recorder", args.duration, path)
+            line = [f"  run {r + 1}"]
+            for mode in cpu:
+                load = os.getloadavg()[0]
+                res = measure(mode, args.duration, path, args.poll)
+                cpu[mode].append(res["cpu_pct"])
+                line.append(
+                    f"{mode} {res['cpu_pct']:.1f} % (load {load:.1f}, "
+                    f"{res['received']}/{res['sent']} received)"
+                )
             in_file = sum(c.count for c in RecordingReader(path).scan().channels.values())
-            cpu_base.append(base["cpu_pct"])
-            cpu_rec.append(rec["cpu_pct"])
+            rec_thread.append(res["thread_pct"])
+            drops.append(res["dropped"])
+            missing.append(res["sent"] - in_file)
             print(
-                f"  run {r + 1} (load {os.getloadavg()[0]:.1f}): baseline CPU {base['cpu_pct']:.1f} %, "
-                f"received {base['received']}/{base['sent']}; recorder CPU {rec['cpu_pct']:.1f} %, "
-                f"received {rec['received']}/{rec['sent']}, in file {in_file}, queue drops {rec['dropped']}, "
-                f"rejected {rec['rejected']}, {path.stat().st_size / 1e6:.2f} MB"
+                "; ".join(line) + f"; recorder thread {res['thread_pct']:.1f} %, in file {in_file}, "
+                f"counted drops {res['dropped']}, rejected {res['rejected']}, sent but not in file "
+                f"{res['sent'] - in_file}, {path.stat().st_size / 1e6:.2f} MB"
             )
-        mb, mr = float(np.median(cpu_base)), float(np.median(cpu_rec))
+        med = {k: float(np.median(v)) for k, v in cpu.items()}
         print(
-            f"median CPU of one core: baseline (count only) {mb:.1f} %, recorder {mr:.1f} %, "
-            f"ratio {mr / max(mb, 1e-9):.2f}x, recorder's own share {mr - mb:.1f} %"
+            f"median CPU of one core: recorder {med['recorder']:.1f} % "
+            f"(its recorder thread {float(np.median(rec_thread)):.1f} %); baselines: callback counter "
+            f"{med['callback']:.1f} %, channel-draining counter {med['channel']:.1f} %; ratio recorder / "
+            f"callback {med['recorder'] / max(med['callback'], 1e-9):.2f}x, recorder / channel "
+            f"{med['recorder'] / max(med['channel'], 1e-9):.2f}x; counted drops {sum(drops)}, "
+            f"sent but not in file {sum(missing)} (poll {args.poll * 1e3:.0f} ms)"
         )
         p99s, base99s = [], []
         for r in range(args.repeat):

@@ -233,3 +233,150 @@ def test_full_queue_drops_and_counts_without_blocking(tmp_path, messages):
     assert rec.rejects.snapshot()["recorder:dropped"] == s.dropped
     assert offer_s < 1e-4  # the callback side never waits for the writer
     assert RecordingReader(tmp_path / "q.mcap").scan().channels[1].count == s.written
+
+
+class SlowDisk(FileSink):
+    """A disk that takes 0.2 s per write: the backlog grows while samples keep coming."""
+
+    BUFFER_BYTES = 1024
+
+    def _os_write(self, data):
+        time.sleep(0.2)
+        return super()._os_write(data)
+
+
+def test_slow_disk_drops_are_counted_in_health_and_the_bus_never_waits(
+    tmp_path, loopback, run_service, wait, messages, reliable
+):
+    class SlowRecorder(RecorderService):
+        open_sink = SlowDisk
+
+    path = tmp_path / "slow.mcap"
+    svc = SlowRecorder(
+        "recorder",
+        "rig1",
+        RecorderParams(path=path, flush_period_s=0.05, compression="none", max_backlog_mb=0.004),
+        loopback.bus(),
+    )
+    thread = run_service(svc)
+    watcher = loopback.bus()
+    healths: list[Health] = []
+    watcher.subscriber(health_topic("recorder"), healths.append)
+    assert wait(lambda: hasattr(svc, "recorder"))
+    pub_bus = loopback.bus()
+    _until_recorded(pub_bus, svc, wait)
+    wheel = reliable(pub_bus, WHEEL_STATE)
+    n_sent = 1500
+    t0 = time.monotonic()
+    for i in range(n_sent):
+        wheel.put(messages["wheel_state"](i, time.monotonic()))
+        time.sleep(max(0.0, t0 + (i + 1) / 500 - time.monotonic()))
+    publish_s = time.monotonic() - t0
+    assert wait(lambda: svc.recorder.stats().dropped > 0, timeout=5)
+    # health says so: the count in its detail and recorder:dropped in its rejects
+    assert wait(
+        lambda: any(h.rejected.get("recorder:dropped", 0) > 0 for h in healths), timeout=5
+    )
+    last = next(h for h in reversed(healths) if h.rejected.get("recorder:dropped", 0) > 0)
+    n_dropped_in_detail = int(last.detail.split(" dropped")[0].rsplit(", ", 1)[-1])
+    assert n_dropped_in_detail > 0
+    thread.stop(timeout=30)
+    s = svc.recorder.stats()
+    assert s.received == s.written + s.dropped  # every sample taken is written or counted
+    reader = RecordingReader(path)
+    in_file = [decode(m.data).seq for m in reader.messages() if m.channel.topic.endswith("wheel/state")]
+    assert reader.finalised and reader.damage is None
+    assert 0 < len(in_file) < n_sent
+    # (not "sent - in file == dropped": under heavy machine load the bus itself can
+    # lose samples before they reach the recorder; bench_recorder.py reports those)
+    assert in_file == sorted(in_file)
+    assert int(reader.session_end["dropped"]) == s.dropped
+    # the recorder kept taking samples off Zenoh: a BLOCK publisher never waited
+    assert publish_s < n_sent / 500 + 1.5
+
+
+def test_offer_drops_when_the_disk_is_behind(tmp_path, messages):
+    """Without a bus: a slow disk and a small backlog limit; received = written + dropped."""
+    from lbg_net.messages import encode
+
+    rec = Recorder(
+        tmp_path / "b.mcap",
+        {},
+        options=WriterOptions(flush_period_s=0.05, compression="none"),
+        max_backlog_bytes=2048,
+        open_sink=SlowDisk,
+    )
+    for i in range(3000):
+        rec.offer("lbg/rig1/wheel/state", encode(messages["wheel_state"](i, 1.0 + i * 1e-3)))
+        if i % 100 == 0:
+            time.sleep(0.05)
+    rec.stop(timeout_s=30)
+    s = rec.stats()
+    assert s.dropped > 0 and s.received == 3000 == s.written + s.dropped
+    assert rec.rejects.snapshot()["recorder:dropped"] == s.dropped
+    seqs = [decode(m.data).seq for m in RecordingReader(tmp_path / "b.mcap").messages()]
+    assert len(seqs) == s.written and seqs == sorted(seqs)
+
+
+def test_file_reads_back_through_the_mcap_summary(tmp_path, messages):
+    """mcap's own indexed reader (summary, chunk and message indexes) sees the same
+    messages, statistics and metadata as a linear read."""
+    from mcap.reader import make_reader
+
+    from lbg_net.messages import encode
+
+    path = tmp_path / "i.mcap"
+    rec = Recorder(path, {"operator": "x"}, options=WriterOptions(chunk_size=4096))
+    for i in range(400):
+        rec.offer("lbg/rig1/wheel/state", encode(messages["wheel_state"](i, 5.0 + i * 1e-3)))
+        if i % 10 == 0:
+            rec.offer("lbg/rig1/teleop/drive", encode(messages["drive"](i, 5.0 + i * 1e-3)))
+        if i % 100 == 0:
+            rec.offer("lbg/rig1/junk", b"\xc1")
+            time.sleep(0.02)
+    rec.stop()
+    with path.open("rb") as f:
+        r = make_reader(f)
+        summary = r.get_summary()
+        by_topic = {c.id: c.topic for c in summary.channels.values()}
+        counts = {by_topic[c]: n for c, n in summary.statistics.channel_message_counts.items()}
+        assert counts == {
+            "lbg/rig1/wheel/state": 400,
+            "lbg/rig1/teleop/drive": 40,
+            "@rejected/lbg/rig1/junk": 4,
+        }
+        assert len(summary.chunk_indexes) > 3  # 4 KiB chunks
+        wheel = [m for _, _, m in r.iter_messages(topics=["lbg/rig1/wheel/state"])]
+        assert [m.sequence for m in wheel] == list(range(400))
+        assert [m.publish_time for m in wheel] == [int((5.0 + i * 1e-3) * 1e9) for i in range(400)]
+        assert {m.name for m in r.iter_metadata()} == {"lbg.session", "lbg.session_end"}
+    linear = [m.sequence for m in RecordingReader(path).messages() if "wheel" in m.channel.topic]
+    assert linear == list(range(400))
+
+
+def test_header_fast_path_keeps_bytes_and_rejects_other_headers(tmp_path, messages):
+    """After one valid message on a key, payloads with its header are filed under its
+    channel by their header alone (bytes kept exactly; decode validates later);
+    anything else is parsed in full and rejected if it is not a message."""
+    from lbg_net.errors import DecodeError
+    from lbg_net.messages import encode
+
+    path = tmp_path / "f.mcap"
+    rec = Recorder(path, {})
+    good = encode(messages["wheel_state"](1, 2.0))
+    torn = good[:-3]  # right header, body cut short
+    rec.offer("lbg/rig1/wheel/state", good)
+    rec.offer("lbg/rig1/wheel/state", torn)
+    rec.offer("lbg/rig1/wheel/state", b"\x93\xa3abc\x01\x02")  # another header: parsed, rejected
+    rec.offer("lbg/rig1/wheel/state", encode(messages["drive"](7, 3.0)))  # another type, same key
+    rec.stop()
+    got = [(m.channel.topic, m.data) for m in RecordingReader(path).messages()]
+    assert got[:2] == [("lbg/rig1/wheel/state", good), ("lbg/rig1/wheel/state", torn)]
+    assert got[2] == ("@rejected/lbg/rig1/wheel/state", b"\x93\xa3abc\x01\x02")
+    drive_ch = next(
+        c for c in RecordingReader(path).scan().channels.values() if c.schema and "Drive" in c.schema.name
+    )
+    assert drive_ch.topic == "lbg/rig1/wheel/state" and drive_ch.count == 1
+    with pytest.raises(DecodeError):
+        decode(torn)
+    assert rec.stats().rejected == 1
