@@ -122,6 +122,11 @@ def run(args) -> int:
               f"{percentile(good, 99) * 1e3:>7.1f}ms{max(good) * 1e3 if good else nan:>7.1f}ms"
               f"{len(rec):>7}/{len(injs):<3}{statistics.median(rec) if rec else nan:>12.2f} s"
               f"{statistics.median(from_fault) * 1e3 if from_fault else nan:>14.1f}ms")
+    for kind, injs in results.items():
+        n = sum(1 for x in injs if x.not_ready)
+        if n:
+            print(f"  {kind}: {n} injections found the setup not driving/forced already (listed below): "
+                  f"a route broke during the settle time")
     for kind, n in unresolved_total.items():
         if n:
             print(f"  {kind}: {n} of the misses unresolved: the observer lost the wheel states between the last "

@@ -288,6 +288,7 @@ class Injection:
     pid: int = 0
     process_state: str = ""                # kernel state of the process once the signal took effect
     t_halted: float | None = None          # when the kernel showed it stopped / dead (polled)
+    not_ready: str = ""                    # what was already off at the injection (no valid test then)
     # -- robot stop (teleop/wheel faults)
     robot_stop_s: float | None = None      # injection -> first robot state with stop_reason (proxy's stamp)
     stop_reason: str = ""                  # which safeguard stopped it
@@ -355,6 +356,8 @@ class Injection:
                     f"drive command {ms(self.drive_age_s)} before the stop; longest proxy cycle {ms(self.robot_gap_s)}, "
                     f"{self.robot_lost} robot states not received, observer delay {ms(self.observer_delay_s)}; "
                     f"wheels still {ms(self.wheels_still_s)}")
+        if self.not_ready:
+            head += f" [not ready at the injection: {self.not_ready}]"
         rec = (f"; recovered {self.recovered_s:.2f} s" if self.recovered_s is not None
                else f"; NOT recovered ({self.recovery_note})")
         notes = f"; notes: {'; '.join(self.notes)}" if self.notes else ""
@@ -462,12 +465,30 @@ class FaultRig:
         last = o.robot[-1].stop_reason if o.robot else ""
         return ", ".join(f"{k} {'yes' if v else 'NO'}" for k, v in parts.items()) + f"; robot says {last!r}"
 
+    def _not_ready(self, t: float, force: bool) -> str:
+        """Why the setup was not driving (and rendering a fresh force) at ``t``: the
+        settle time after :meth:`wait_ready` is long enough for a route to break."""
+        o = self.observer
+        rs = [s for _, s in o.robot_since(t - 0.1)]
+        if not rs:
+            return "no robot state in the 0.1 s before"
+        if rs[-1].stop_reason:
+            return f"robot already stopped ({rs[-1].stop_reason})"
+        if force:
+            cmds = [c.stamp_s for _, c in list(o.commands)[-4:]]
+            if not cmds or t - max(cmds) > 0.05:
+                return "no impedance command in the 50 ms before"
+            ws = [s for _, s in o.wheel_since(t - 0.05)]
+            if not ws or (ws[-1].steer_torque_nm == 0.0 and ws[-1].pedal_torque_nm == 0.0):
+                return "no wheel state with a torque in the 50 ms before"
+        return ""
+
     # -- faults ---------------------------------------------------------------
     def inject(self, service: str, sig: signal.Signals) -> Injection:
         pid = self.launcher.pid(service)
         t = time.monotonic()
         os.kill(pid, sig)
-        inj = Injection(service, sig.name, t, pid=pid)
+        inj = Injection(service, sig.name, t, pid=pid, not_ready=self._not_ready(t, service == "guidance"))
         # the signal takes effect a little later (a loaded host: up to tens of ms); what
         # the process sent until then is its last word
         halted = ("T", "t") if sig == signal.SIGSTOP else ("Z", "X", "?")
