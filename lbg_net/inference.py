@@ -97,6 +97,49 @@ class InferenceOutput:
     setpoints: dict[str, tuple[float, float]] = field(default_factory=dict)  # axis -> (θ̂, θ̂̇)
 
 
+class _GainSmoother:
+    """The n-point moving average of :class:`lbg_net.control.filters.MovingAverage` (mean of
+    the last ``window`` gains; during warm-up of those seen so far; non-finite gains are
+    skipped) for many rigs at once: one ring row per rig, so a batch of rigs costs a few
+    array operations instead of one filter object call per rig."""
+
+    def __init__(self, window: int):
+        MovingAverage(window)  # same validation of the window
+        self.window = int(window)
+        self._slots: dict[Hashable, int] = {}
+        self._free: list[int] = []
+        self._ring = np.zeros((0, self.window))
+        self._count = np.zeros(0, dtype=np.int64)
+
+    def _slot(self, rig: Hashable) -> int:
+        i = self._slots.get(rig)
+        if i is None:
+            if not self._free:  # grow by doubling
+                used = len(self._count)
+                self._ring = np.vstack([self._ring, np.zeros((max(used, 4), self.window))])
+                self._count = np.concatenate([self._count, np.zeros(max(used, 4), dtype=np.int64)])
+                self._free = list(range(len(self._count) - 1, used - 1, -1))
+            i = self._slots[rig] = self._free.pop()
+            self._ring[i] = 0.0
+            self._count[i] = 0
+        return i
+
+    def push(self, rigs: Sequence[Hashable], gains: np.ndarray) -> np.ndarray:
+        """Add one gain per rig (distinct rigs); return each rig's smoothed gain, (B,)."""
+        idx = np.fromiter((self._slot(r) for r in rigs), dtype=np.intp, count=len(rigs))
+        ok = np.isfinite(gains)
+        upd, new = (idx, gains) if np.all(ok) else (idx[ok], gains[ok])
+        self._ring[upd, self._count[upd] % self.window] = new
+        self._count[upd] += 1
+        seen = np.minimum(self._count[idx], self.window)
+        return self._ring[idx].sum(axis=1) / np.maximum(seen, 1)  # 0.0 before any gain
+
+    def reset(self, rig: Hashable) -> None:
+        i = self._slots.pop(rig, None)
+        if i is not None:
+            self._free.append(i)
+
+
 class _GainChannel:
     def __init__(self, spec: GainSpec, window: int, start_prior: str):
         from lbg_net.models.hcrf import HCRF, HCRFWindowScorer
@@ -126,14 +169,13 @@ class _GainChannel:
             raise ModelFileError(f"{files[0].path}: a gain needs GMM-HMM files or one HCRF file, got "
                                  f"{sorted(k.__name__ for k in kinds)}")
         self.modulation = spec.modulation.build()
-        self.filter_window = spec.filter_window
-        self._filters: dict[Hashable, MovingAverage] = {}
+        self._smoother = _GainSmoother(spec.filter_window)
 
     def step(self, rig: Hashable, x: np.ndarray) -> tuple[np.ndarray, float]:
         scores = self._hmm.push(rig, x) if self._hmm is not None else self._hcrf.push(rig, x)
         finite = scores[np.isfinite(scores)]
         s = float(finite.max()) if finite.size else -np.inf  # -inf -> least-similar gain
-        return scores, self._filtered_gain(rig, s)
+        return scores, float(self._smoother.push((rig,), np.array([self.modulation(s)]))[0])
 
     def step_many(self, rigs: Sequence[Hashable], X: np.ndarray) -> tuple[np.ndarray, list[float]]:
         """``step`` for several rigs at once: X (B, n_features) -> scores (B, n_models), gains."""
@@ -142,21 +184,11 @@ class _GainChannel:
         else:
             scores = np.array([self._hcrf.push(rig, x) for rig, x in zip(rigs, X)])
         best = np.where(np.isfinite(scores), scores, -np.inf).max(axis=1)  # -inf -> least similar
-        gains = self.modulation(best).tolist()
-        return scores, [self._smoothed(rig, k) for rig, k in zip(rigs, gains)]
-
-    def _filtered_gain(self, rig: Hashable, s: float) -> float:
-        return self._smoothed(rig, self.modulation(s))
-
-    def _smoothed(self, rig: Hashable, gain: float) -> float:
-        f = self._filters.get(rig)
-        if f is None:
-            f = self._filters[rig] = MovingAverage(self.filter_window)
-        return float(f.push(gain))
+        return scores, self._smoother.push(rigs, self.modulation(best)).tolist()
 
     def reset(self, rig: Hashable) -> None:
         (self._hmm or self._hcrf).reset(rig)
-        self._filters.pop(rig, None)
+        self._smoother.reset(rig)
 
 
 class _SetpointChannel:

@@ -184,3 +184,25 @@ def test_timer_mode_serves_several_rigs_with_what_the_engine_computes(tiny_model
         assert live.stiffness == pytest.approx(ref.stiffness, rel=1e-9, abs=1e-12)
         assert live.damping == pytest.approx(ref.damping, rel=1e-9, abs=1e-12)
     assert got["a"][-1].scores != got["b"][-1].scores  # each rig is scored on its own inputs
+
+
+def test_gain_smoother_is_the_moving_average_filter():
+    """The engine's batched gain smoothing equals one MovingAverage per rig (warm-up,
+    non-finite gains skipped, reset)."""
+    from lbg_net.control.filters import MovingAverage
+    from lbg_net.inference import _GainSmoother
+
+    rng = np.random.default_rng(0)
+    smoother = _GainSmoother(5)
+    filters = {r: MovingAverage(5) for r in "abc"}
+    for t in range(30):
+        rigs = ["a", "b"] if t < 8 else ["c", "a", "b"]
+        gains = rng.uniform(0, 1, len(rigs))
+        if t == 12:
+            gains[1] = np.nan
+        if t == 20:
+            smoother.reset("b")
+            filters["b"].reset()
+        got = smoother.push(rigs, gains)
+        want = [filters[r].push(g) for r, g in zip(rigs, gains)]
+        np.testing.assert_allclose(got, want, rtol=1e-15)

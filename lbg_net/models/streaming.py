@@ -79,6 +79,24 @@ from lbg_net.models.hmm import GMMHMM
 
 START_PRIORS = ("occupancy", "forward", "model")
 _UNDERFLOW = 1e-280
+# OpenBLAS hands large products to a second thread (here somewhere between 6e5 and
+# 2.5e6 multiply-adds). At these sizes the hand-off costs more than it saves and,
+# on a loaded 2-core machine, waits for the other core: a (1000 × 50)·(50 × 50)
+# product (200 rigs' rows) took 1.7 ms, 26x a (250 × 50) one. Batched products are
+# therefore cut into row blocks that stay on one thread.
+_ONE_BLAS_THREAD = 200_000
+
+
+def _matmul_in_row_blocks(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a (..., R, K) @ b (..., K, N), computed in row blocks small enough for one BLAS thread."""
+    rows, inner = a.shape[-2:]
+    block = max(1, _ONE_BLAS_THREAD // (inner * b.shape[-1]))
+    if rows <= block:
+        return np.matmul(a, b)
+    out = np.empty(np.broadcast_shapes(a.shape[:-2], b.shape[:-2]) + (rows, b.shape[-1]))
+    for r in range(0, rows, block):
+        np.matmul(a[..., r : r + block, :], b, out=out[..., r : r + block, :])
+    return out
 
 
 class StreamingScorer:
@@ -292,7 +310,8 @@ class StreamingScorer:
         feats[:, : D * D] = (Xc[:, :, None] * Xc[:, None, :]).reshape(B, D * D)
         feats[:, D * D : -1] = Xc
         feats[:, -1] = 1.0
-        log_e = (feats @ self._quad).reshape(B, self.n_models, -1).transpose(1, 0, 2)  # (J, B, S)
+        log_e = _matmul_in_row_blocks(feats, self._quad).reshape(B, self.n_models, -1)
+        log_e = log_e.transpose(1, 0, 2)  # (J, B, S)
         # contiguous slots (the usual case: the same rigs in the same order) are
         # advanced in place through a view; otherwise gathered and written back
         lo = int(idx[0])
@@ -355,7 +374,7 @@ class StreamingScorer:
         """
         J, S = rows.shape[0], rows.shape[-1]
         # every row propagated by A': one (rows, S)·(S, S) product per model
-        pred = np.matmul(rows.reshape(J, -1, S), self._transmat).reshape(rows.shape)
+        pred = _matmul_in_row_blocks(rows.reshape(J, -1, S), self._transmat).reshape(rows.shape)
         if prior is None:
             last = pred[prev]
             with np.errstate(invalid="ignore"):
