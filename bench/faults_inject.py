@@ -110,7 +110,8 @@ def run(args) -> int:
         deadline = args.fade_deadline if guidance else args.robot_deadline
         vals = [x.value() for x in injs]
         good = [v for v in vals if v is not None]
-        passed = sum(1 for x in injs if x.value() is not None and x.value() <= deadline and not x.notes)
+        passed = sum(1 for x in injs if x.value() is not None and x.value() <= deadline and not x.notes
+                     and not x.not_ready)
         unresolved = sum(1 for x in injs if x.unresolved(deadline))
         rec = [x.recovered_s for x in injs if x.recovered_s is not None]
         ok &= passed == len(injs) and len(rec) == len(injs)
@@ -146,7 +147,7 @@ def run(args) -> int:
         print(f"  {kind:<15}{histogram(vals, FADE_BINS_MS if guidance else ROBOT_BINS_MS)}{extra}{why}")
     bad = [x for injs in results.values() for x in injs
            if x.value() is None or x.value() > (args.fade_deadline if x.service == "guidance" else args.robot_deadline)
-           or x.recovered_s is None or x.notes]
+           or x.recovered_s is None or x.notes or x.not_ready]
     if bad:
         print(f"over the deadline, not recovered or with notes ({len(bad)}):")
         for x in bad:
