@@ -518,7 +518,9 @@ class FaultRig:
             inj.robot_stop_s = s.stamp_s - t0
             inj.stop_reason = s.stop_reason
             inj.observer_delay_s = rx - s.stamp_s
-            window = [m for _, m in obs.robot_since(t0 - 0.1) if m.stamp_s <= s.stamp_s]
+            window = [m for _, m in obs.robot_since(t0 - 1.0) if m.stamp_s <= s.stamp_s]
+            first = next((i for i, m in enumerate(window) if m.stamp_s >= t0 - 0.1), len(window))
+            window = window[max(0, first - 1):]
             inj.robot_gap_s, inj.robot_lost = _loop_gaps(window)
             drives = [d.stamp_s for d in list(obs.drive) if d.stamp_s <= s.stamp_s]
             inj.drive_age_s = s.stamp_s - drives[-1] if drives else None
@@ -563,7 +565,10 @@ class FaultRig:
         inj.fade_from_expiry_s = zero.stamp_s - (recv_t + (valid_until - last.stamp_s))
         inj.last_command_age_s = t0 - last.stamp_s
         inj.last_command_delay_s = recv_t - last.stamp_s
-        around = [s for _, s in obs.wheel_since(valid_until - 0.02) if s.stamp_s <= zero.stamp_s]
+        # from the last state seen before the fade window, so a blackout shows as lost seq
+        recent = [s for _, s in obs.wheel_since(valid_until - 1.0) if s.stamp_s <= zero.stamp_s]
+        first = next((i for i, s in enumerate(recent) if s.stamp_s >= valid_until - 0.02), len(recent))
+        around = recent[max(0, first - 1):]
         inj.servo_gap_s, inj.wheel_lost = _loop_gaps(around)
         if len(around) >= 2:  # the torque went to zero between these two states
             inj.fade_last_force_s = around[-2].stamp_s - valid_until
