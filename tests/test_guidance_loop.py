@@ -102,8 +102,9 @@ def test_mg_vic_reduces_novice_collisions_over_zenoh(tmp_path):
             assert set(obs.health) >= {"wheel", "teleop", "robot", "inference", "guidance"}
             collisions[mode] += obs.collisions
             times[mode] += obs.completion_time_s
-            per_run.append((seed, mode, obs.collisions, round(obs.completion_time_s, 2)))
-    print("novice seed, mode, collisions, time s:", per_run)
+            late = {n: h.late_cycles for n, h in sorted(obs.health.items())}
+            per_run.append((seed, mode, obs.collisions, round(obs.completion_time_s, 2), late))
+    print("novice seed, mode, collisions, time s, late cycles:", per_run)
     # every selected novice hit a cone unguided (deeply, in lock-step): the bus loop reproduces that ...
     assert collisions["none"] >= len(seeds), per_run
     # ... and with MG-VIC the same novices hit fewer cones (at most half as many) and finish sooner
