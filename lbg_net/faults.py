@@ -475,9 +475,8 @@ class FaultRig:
         if rs[-1].stop_reason:
             return f"robot already stopped ({rs[-1].stop_reason})"
         if force:
-            cmds = [c.stamp_s for _, c in list(o.commands)[-4:]]
-            if not cmds or t - max(cmds) > 0.05:
-                return "no impedance command in the 50 ms before"
+            if not any(c.valid_until_s > t for _, c in list(o.commands)[-4:]):
+                return "no impedance command valid at the injection"
             ws = [s for _, s in o.wheel_since(t - 0.05)]
             if not ws or (ws[-1].steer_torque_nm == 0.0 and ws[-1].pedal_torque_nm == 0.0):
                 return "no wheel state with a torque in the 50 ms before"
