@@ -19,6 +19,7 @@ variable — see :mod:`lbg_net.training.drive`).
 
 from __future__ import annotations
 
+import math
 from collections.abc import Hashable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -134,6 +135,16 @@ class _GainSmoother:
         seen = np.minimum(self._count[idx], self.window)
         return self._ring[idx].sum(axis=1) / np.maximum(seen, 1)  # 0.0 before any gain
 
+    def push_one(self, rig: Hashable, gain: float) -> float:
+        """``push`` for one rig, with scalars (the per-sample path)."""
+        i = self._slot(rig)
+        count = int(self._count[i])
+        if math.isfinite(gain):
+            self._ring[i, count % self.window] = gain
+            count += 1
+            self._count[i] = count
+        return float(self._ring[i].sum()) / min(count, self.window) if count else 0.0
+
     def reset(self, rig: Hashable) -> None:
         i = self._slots.pop(rig, None)
         if i is not None:
@@ -175,7 +186,7 @@ class _GainChannel:
         scores = self._hmm.push(rig, x) if self._hmm is not None else self._hcrf.push(rig, x)
         finite = scores[np.isfinite(scores)]
         s = float(finite.max()) if finite.size else -np.inf  # -inf -> least-similar gain
-        return scores, float(self._smoother.push((rig,), np.array([self.modulation(s)]))[0])
+        return scores, self._smoother.push_one(rig, self.modulation(s))
 
     def step_many(self, rigs: Sequence[Hashable], X: np.ndarray) -> tuple[np.ndarray, list[float]]:
         """``step`` for several rigs at once: X (B, n_features) -> scores (B, n_models), gains."""

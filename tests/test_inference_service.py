@@ -203,6 +203,9 @@ def test_gain_smoother_is_the_moving_average_filter():
         if t == 20:
             smoother.reset("b")
             filters["b"].reset()
-        got = smoother.push(rigs, gains)
+        if t % 4 == 3:  # the per-sample path
+            got = [smoother.push_one(r, float(g)) for r, g in zip(rigs, gains)]
+        else:
+            got = smoother.push(rigs, gains)
         want = [filters[r].push(g) for r, g in zip(rigs, gains)]
         np.testing.assert_allclose(got, want, rtol=1e-15)

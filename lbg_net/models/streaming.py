@@ -219,8 +219,9 @@ class StreamingScorer:
             ("_samples", (capacity, n, D), 0),
             ("_priors", (capacity, n, J, S), 0),
             ("_count", (capacity,), 0),
+            ("_dirty_until", (capacity,), 0),
         ):
-            arr = np.zeros(shape, dtype=np.int64 if name == "_count" else float)
+            arr = np.zeros(shape, dtype=np.int64 if name in ("_count", "_dirty_until") else float)
             if used:
                 keep = (slice(None),) * slot_axis + (slice(0, used),)
                 arr[keep] = getattr(self, name)
@@ -237,6 +238,7 @@ class StreamingScorer:
             self._extra[:, i] = 0.0
             self._limit[:, i] = _UNDERFLOW
             self._count[i] = 0
+            self._dirty_until[i] = -1
         return i
 
     # ------------------------------------------------------------------ API
@@ -274,17 +276,24 @@ class StreamingScorer:
             prior, fresh = self._prior, None
         else:  # "forward": π' at the first sample, then the filter of sample t−1 propagated
             prior, fresh = (self._startprob, None) if t == 0 else (None, None)
+        clean = t > self._dirty_until[i]
         total, used, bad = self._advance(
             self._rows[:, i], self._extra[:, i], self._limit[:, i], log_e, prior, fresh,
             new=(slice(None), t % n), prev=(slice(None), (t - 1) % n),
-            live=slice(None) if t >= n - 1 else (slice(None), slice(0, t + 1)),
+            live=None if t >= n - 1 else (slice(None), slice(0, t + 1)), clean=clean,
         )
         if self._prior is None:
             self._priors[i, t % n] = used
-        if bad is not None:
-            self._rescue(np.array([i]), bad[:, None])
         first = (t + 1 - n) % n if t + 1 >= n else 0
-        out = np.log(total[:, first]) + self._extra[:, i, first]
+        if total is None:  # redone with shifted emissions: rows carry corrections for n samples
+            self._dirty_until[i] = t + n
+            if bad is not None:
+                self._rescue(np.array([i]), bad[:, None])
+            out = self._extra[:, i, first].copy()  # every row sums to one
+        else:
+            out = np.log(total[:, first])
+            if not clean:
+                out += self._extra[:, i, first]
         out += self._offsets[min(n, t + 1)]
         return out
 
@@ -327,16 +336,21 @@ class StreamingScorer:
         total, used, bad = self._advance(
             rows, extra, limit, log_e, prior, fresh,
             new=(slice(None), everyone, t % n), prev=(slice(None), everyone, (t - 1) % n),
-            live=(slice(None), np.arange(n)[None, :] <= t[:, None]) if np.any(warm) else slice(None),
+            live=(slice(None), np.arange(n)[None, :] <= t[:, None]) if np.any(warm) else None,
+            clean=bool(np.all(t > self._dirty_until[idx])),
         )
         if self._prior is None:
             self._priors[idx, t % n] = used.transpose(1, 0, 2)
         if not view:
             self._rows[:, idx], self._extra[:, idx], self._limit[:, idx] = rows, extra, limit
-        if bad is not None:
-            self._rescue(idx, bad)
         first = np.where(warm | (t == n - 1), 0, (t + 1 - n) % n)
-        out = np.log(total[:, everyone, first]) + self._extra[:, idx, first]
+        if total is None:  # redone with shifted emissions (all rows now sum to one)
+            self._dirty_until[idx] = t + n
+            if bad is not None:
+                self._rescue(idx, bad)
+            out = self._extra[:, idx, first]
+        else:
+            out = np.log(total[:, everyone, first]) + self._extra[:, idx, first]
         out += self._offsets[np.minimum(n, t + 1)].T
         return out.T
 
@@ -361,20 +375,26 @@ class StreamingScorer:
         n, count = self.window, int(self._count[slot])
         return self._priors[slot, (count - n) % n if count >= n else 0]
 
-    def _advance(self, rows, extra, limit, log_e, prior, fresh, *, new, prev, live):
+    def _advance(self, rows, extra, limit, log_e, prior, fresh, *, new, prev, live, clean):
         """One sample for rows (J, ..., n, S), corrections and limits (J, ..., n), in place.
 
         log_e (J, ..., S): log N(x) − c_j per sub-state (overwritten). prior: start
         prior of the new row, broadcastable to (J, ..., S); None = the forward
         prediction of the row at ``prev`` (the filter of the previous sample), with
         π' where ``fresh`` (...,) is true. ``new``/``prev`` index the (J, ..., S)
-        rows of this and the previous sample; ``live`` selects the rows in use.
-        Returns (row sums (J, ..., n), the prior used, the mask (J, ..., n) of rows
-        to recompute exactly or None).
+        rows of this and the previous sample; ``live`` selects the rows in use (None: all).
+        ``clean``: no row was renormalised in the last n samples, so every correction
+        is 0 and every limit ``_UNDERFLOW`` (nothing to reset or compare against).
+        Returns (row sums (J, ..., n), or None if the step was redone with shifted
+        emissions and every row now sums to one; the prior used; the mask (J, ..., n)
+        of rows to recompute exactly, or None).
         """
         J, S = rows.shape[0], rows.shape[-1]
         # every row propagated by A': one (rows, S)·(S, S) product per model
-        pred = _matmul_in_row_blocks(rows.reshape(J, -1, S), self._transmat).reshape(rows.shape)
+        if rows.ndim == 3:  # one stream: one small product per model
+            pred = np.matmul(rows, self._transmat)
+        else:
+            pred = _matmul_in_row_blocks(rows.reshape(J, -1, S), self._transmat).reshape(rows.shape)
         if prior is None:
             last = pred[prev]
             with np.errstate(invalid="ignore"):
@@ -384,11 +404,16 @@ class StreamingScorer:
         e = np.exp(log_e)
         np.multiply(pred, e[..., None, :], out=rows)
         rows[new] = prior * e
-        extra[new] = 0.0
-        limit[new] = _UNDERFLOW
         total = np.add.reduce(rows, axis=-1)
-        if np.all(np.greater(total, limit)[live]):  # False on NaN too
-            return total, prior, None
+        if clean:
+            if np.minimum.reduce(total if live is None else total[live], axis=None) > _UNDERFLOW:
+                return total, prior, None  # False on NaN too
+        else:
+            extra[new] = 0.0
+            limit[new] = _UNDERFLOW
+            above = total > limit
+            if (above if live is None else above[live]).all():
+                return total, prior, None
         # Far from the model: shift by this sample's best sub-state and renormalise.
         self.shifted_steps += 1
         shift = log_e.max(axis=-1)  # (J, ...) <= 0
@@ -402,11 +427,11 @@ class StreamingScorer:
             extra += np.log(total)
             limit /= total  # renormalising magnifies what was lost before (see module doc)
         extra += shift[..., None]
-        total[...] = 1.0
-        in_use = np.zeros(bad.shape, dtype=bool)
-        in_use[live] = True
-        bad &= in_use  # places of windows not yet started are never read
-        return total, prior, (bad if np.any(bad) else None)
+        if live is not None:  # places of windows not yet started are never read
+            in_use = np.zeros(bad.shape, dtype=bool)
+            in_use[live] = True
+            bad &= in_use
+        return None, prior, (bad if np.any(bad) else None)
 
     def _rescue(self, slots: np.ndarray, bad: np.ndarray) -> None:
         """Recompute exactly, from the raw samples, the rows flagged in ``bad`` (J, B, n)
