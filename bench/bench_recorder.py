@@ -239,6 +239,12 @@ def measure(mode: str, duration: float, path: Path, poll_period_s: float) -> dic
 
     cfg, endpoint = listener_config()
     session = open_session(cfg)
+    # a transport to the publisher closed mid-run (a lease expired under load) loses
+    # what was in flight before any subscriber sees it: count such events
+    closed = []
+    events = session.info.declare_transport_events_listener(
+        lambda e: closed.append(time.monotonic()) if e.kind == zenoh.SampleKind.DELETE else None
+    )
     count = [0]
     recorder = None
     sub = None
@@ -285,6 +291,7 @@ def measure(mode: str, duration: float, path: Path, poll_period_s: float) -> dic
         "thread_pct": 100.0 * (t1 - t0) / (w1 - w0),
         "sent": sum(result["sent"].values()),
         "dropped": 0,
+        "closed": 0,
     }
     if recorder is not None:
         recorder.stop()
@@ -294,8 +301,11 @@ def measure(mode: str, duration: float, path: Path, poll_period_s: float) -> dic
         time.sleep(0.1)
         stop.set()
         out.update(received=count[0])
+    # the publisher's own exit (0.5 s after its last put) closes it once more
+    out["closed"] = sum(1 for t in closed if t < w1 - 0.4)
     if mode == "callback":
         sub.undeclare()
+    events.undeclare()
     session.close()  # (a channel subscription goes with its session)
     return out
 
@@ -344,7 +354,7 @@ def main() -> None:
     )
     ap.add_argument("--repeat", type=int, default=3, help="baseline/recorder pairs and replay runs")
     ap.add_argument(
-        "--poll", type=float, default=0.005, help="recorder / channel poll period, s (default 0.005)"
+        "--poll", type=float, default=0.005, help="recorder / channel poll period, s (default 0.005, the service default)"
     )
     ap.add_argument("--publisher", default=None, help=argparse.SUPPRESS)
     args = ap.parse_args()
@@ -369,7 +379,9 @@ def main() -> None:
                 cpu[mode].append(res["cpu_pct"])
                 line.append(
                     f"{mode} {res['cpu_pct']:.1f} % (load {load:.1f}, "
-                    f"{res['received']}/{res['sent']} received)"
+                    f"{res['received']}/{res['sent']} received"
+                    + (f", transport to the publisher lost {res['closed']}x" if res["closed"] else "")
+                    + ")"
                 )
             in_file = sum(c.count for c in RecordingReader(path).scan().channels.values())
             rec_thread.append(res["thread_pct"])

@@ -131,7 +131,8 @@ class RecorderService(Service):
             return self.fault_detail
         s = self.recorder.stats()
         counts = (
-            f"{s.written} written, {s.dropped} dropped, {s.rejected} rejected, {s.queued} queued"
+            f"{s.written} written, {s.dropped} dropped, {s.rejected} rejected, "
+            f"{s.backlog_bytes // 1024} KiB waiting for the disk"
         )
         return (
             f"{self.fault_detail} ({counts})"

@@ -7,7 +7,7 @@ forth for every sample, which cost more CPU than the recording itself. Here Zeno
 pushes samples into a bounded :class:`zenoh.handlers.FifoChannel` per
 subscription without touching Python, and the recorder thread drains them every
 ``poll_period_s``, attributes each payload to its message type (a cached header
-check, :meth:`~lbg_net.record.writer.McapLog.write_known`) and adds it to the current
+check, :meth:`~lbg_net.record.writer.McapLog.parse_known`) and adds it to the current
 MCAP chunk, bytes as received.
 
 Never blocking the bus, and counting every loss:
@@ -69,9 +69,9 @@ class Recorder:
     ``open_sink`` makes the file object (default :class:`FileSink`); tests pass a
     failing or slow one. ``rejects`` counts payloads that are not a known lbg
     message (``<key>:<kind>``) and dropped samples (``recorder:dropped``).
-    ``poll_period_s`` is how often the channels are drained: the log time of a
-    message is when the recorder took it, at most about this much after it
-    arrived (its publish time is the sender's own stamp).
+    ``poll_period_s`` is how often the channels are drained: a message is known
+    to have arrived between two drains, and its log time is its sender's stamp
+    clamped to that window (see :meth:`_log_ns`); its publish time is the stamp.
     """
 
     def __init__(
@@ -108,6 +108,7 @@ class Recorder:
         # log_time: monotonic (no jumps) anchored to the wall clock once, in ns
         self._epoch_ns = time.time_ns() - time.monotonic_ns()
         self._last_log_ns = 0
+        self._drained_ns = time.monotonic_ns()
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self.log = McapLog(self.path, options, manifest, open_sink)
         self._started_ns = time.time_ns()
@@ -133,19 +134,34 @@ class Recorder:
         self._inbox.append((time.monotonic_ns(), key, payload))
 
     # -- recorder thread -----------------------------------------------------------
-    def _take(self, mono_ns: int, key: str, payload: bytes) -> None:
+    def _log_ns(self, stamp_s: float | None, since_ns: int, now_ns: int) -> int:
+        """Log time of a message that reached the recorder after ``since_ns`` and
+        was taken at ``now_ns`` (monotonic ns): the sender's stamp clamped to that
+        window. A sender on this host stamps with this host's monotonic clock, so
+        its stamp is within the transport latency of the arrival; any other stamp
+        (another host's clock, a replayed message) lands on an edge of the window,
+        which the arrival is inside anyway. Never decreasing in file order."""
+        t = now_ns
+        if stamp_s is not None and stamp_s == stamp_s:  # (not NaN)
+            stamp_ns = stamp_s * 1e9
+            t = since_ns if stamp_ns < since_ns else (int(stamp_ns) if stamp_ns < now_ns else now_ns)
+        log_ns = self._epoch_ns + t
+        if log_ns < self._last_log_ns:
+            log_ns = self._last_log_ns
+        self._last_log_ns = log_ns
+        return log_ns
+
+    def _take(self, since_ns: int, now_ns: int, key: str, payload: bytes) -> None:
         self._received += 1
         if self._shedding:
             self._dropped += 1
             self.rejects.add("recorder", "dropped", f"disk backlog over {self.max_backlog_bytes} bytes")
             return
-        # log times never decrease (a sample offered from another thread may be
-        # stamped a few µs before one taken from Zenoh after it)
-        log_ns = self._epoch_ns + mono_ns
-        if log_ns < self._last_log_ns:
-            log_ns = self._last_log_ns
-        self._last_log_ns = log_ns
-        if self.log.write_known(key, payload, log_ns):
+        log = self.log
+        known = log.parse_known(key, payload)
+        if known is not None:
+            cid, seq, stamp = known
+            log.add(cid, seq, stamp, self._log_ns(stamp, since_ns, now_ns), payload)
             return
         try:
             env = envelope(payload)
@@ -155,24 +171,29 @@ class Recorder:
             if not self.keep_rejected or exc.kind == "size":
                 return
             env = None
-        self.log.write(key, payload, log_ns, env)
+        stamp = env.stamp_s if env is not None else None
+        log.write(key, payload, self._log_ns(stamp, since_ns, now_ns), env)
 
     def _drain(self, batch: int = _MAX_BATCH) -> int:
         """What waits in the channels (up to ``batch`` each) and the inbox; returns how many."""
         self._shedding = self.log.backlog_bytes > self.max_backlog_bytes
         take, mono, n = self._take, time.monotonic_ns, 0
+        # everything taken now arrived after the previous drain ended
+        since = self._drained_ns
         for sub in self._subs:
             recv = sub.try_recv
             for _ in range(batch):
                 s = recv()
                 if s is None:
                     break
-                take(mono(), str(s.key_expr), s.payload.to_bytes())
+                take(since, mono(), str(s.key_expr), s.payload.to_bytes())
                 n += 1
         q = self._inbox
         while q:
-            take(*q.popleft())
+            t, key, payload = q.popleft()
+            take(t, t, key, payload)
             n += 1
+        self._drained_ns = mono()
         return n
 
     def _run(self) -> None:
@@ -209,8 +230,8 @@ class Recorder:
         for sub in subs:
             try:
                 sub.undeclare()
-            except zenoh.ZError:
-                pass  # the session is closed already
+            except (zenoh.ZError, RuntimeError):
+                pass  # the session is closed already, or a stuck recorder thread holds it
 
     def _summary(self, reason: str) -> dict[str, str]:
         return summary_metadata(

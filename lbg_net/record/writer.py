@@ -181,19 +181,6 @@ class FileSink:
         """Queue an fsync after everything written so far."""
         self._submit(fsync=True)
 
-    def wait(self, timeout_s: float | None = None) -> bool:
-        """Wait until the I/O thread has written everything queued (True) or failed."""
-        deadline = None if timeout_s is None else time.monotonic() + timeout_s
-        while True:
-            with self._wake:
-                idle = not self._work and self._backlog == 0
-            if idle or self._error is not None or not self._io.is_alive():
-                self._raise_error()
-                return idle
-            if deadline is not None and time.monotonic() > deadline:
-                return False
-            time.sleep(0.002)
-
     def _stop_io(self, timeout_s: float = 5.0) -> None:
         with self._wake:
             self._closing = True
@@ -276,7 +263,7 @@ class McapLog:
         self._channels: dict[tuple[str, str], int] = {}
         self._topics: dict[int, str] = {}
         #: key -> (header bytes, offset of seq, channel id) of the last valid message
-        #: on it, for :meth:`write_known`
+        #: on it, for :meth:`parse_known`
         self._known: dict[str, tuple[bytes, int, int]] = {}
         self.messages = 0
         self.rejected_written = 0
@@ -342,29 +329,33 @@ class McapLog:
         if payload.startswith(prefix):
             self._known[key] = (prefix, len(prefix), cid)
 
-    def write_known(self, key: str, payload: bytes, log_ns: int) -> bool:
-        """Add ``payload`` if it has the same header (array length, schema, version)
-        as the last valid message on ``key``, reading only its ``seq`` and
-        ``stamp_s``; False (nothing written) otherwise: the caller then parses it
-        with :func:`~lbg_net.record.schema.envelope` and calls :meth:`write`.
+    def parse_known(self, key: str, payload: bytes) -> tuple[int, int, float] | None:
+        """``(channel id, seq, stamp_s)`` of ``payload`` if it has the same header
+        (array length, schema, version) as the last valid message on ``key``, read
+        without parsing the rest; None otherwise: the caller then parses it with
+        :func:`~lbg_net.record.schema.envelope` and calls :meth:`write`.
 
         The body past ``stamp_s`` is not checked here: the recording keeps the bytes
         as they were on the bus, and whoever reads them (replay receivers, the
         viewer, the training loaders: :func:`lbg_net.messages.decode`) validates them."""
         known = self._known.get(key)
         if known is None or len(payload) > MAX_PAYLOAD_BYTES:
-            return False
+            return None
         prefix, at, cid = known
         if not payload.startswith(prefix):
-            return False
+            return None
         parsed = seq_and_stamp(payload, at)
         if parsed is None:
-            return False
-        seq, stamp = parsed
-        self._writer.add_message(cid, seq & 0xFFFFFFFF, log_ns, _publish_ns(stamp, log_ns), payload)
+            return None
+        return cid, parsed[0], parsed[1]
+
+    def add(self, cid: int, seq: int, stamp_s: float, log_ns: int, payload: bytes) -> None:
+        """Add a message :meth:`parse_known` attributed."""
+        self._writer.add_message(
+            cid, seq & 0xFFFFFFFF, log_ns, _publish_ns(stamp_s, log_ns), payload
+        )
         self.messages += 1
         self._unflushed += 1
-        return True
 
     @property
     def backlog_bytes(self) -> int:

@@ -380,3 +380,40 @@ def test_header_fast_path_keeps_bytes_and_rejects_other_headers(tmp_path, messag
     with pytest.raises(DecodeError):
         decode(torn)
     assert rec.stats().rejected == 1
+
+
+def test_log_times_follow_same_host_stamps_within_the_poll_window(
+    tmp_path, loopback, run_service, wait, messages, reliable
+):
+    """The recorder takes messages off Zenoh every poll period (here a coarse 20 ms),
+    yet a message stamped on this host gets its stamp as log time (it arrived
+    within the transport latency of it); one stamped on another clock gets a log
+    time inside the poll window it arrived in."""
+    path = tmp_path / "t.mcap"
+    svc, thread = _start_recorder(loopback, run_service, wait, path, poll_period_s=0.02)
+    pub_bus = loopback.bus()
+    _until_recorded(pub_bus, svc, wait)
+    wheel, drv = reliable(pub_bus, WHEEL_STATE), reliable(pub_bus, DRIVE)
+    epoch_ns = time.time_ns() - time.monotonic_ns()
+    put_ns, stamps = [], []
+    for i in range(100):  # 200 Hz: several messages per poll
+        t = time.monotonic()
+        wheel.put(messages["wheel_state"](i, t))
+        stamps.append(t)
+        if i % 10 == 0:
+            put_ns.append(time.monotonic_ns())
+            drv.put(messages["drive"](i, 1.0 + i))  # a stamp from another clock
+        time.sleep(0.005)
+    assert wait(lambda: svc.recorder.stats().written >= 110 + 1, timeout=10)
+    thread.stop()
+    recs = list(RecordingReader(path).messages())
+    wheel_log = [m.log_time_ns for m in recs if m.channel.topic == "lbg/rig1/wheel/state"]
+    assert len(wheel_log) == 100
+    # same-host stamps: the spacing is the senders', not bunched by the 20 ms polls
+    err = [abs((lg - wheel_log[0]) * 1e-9 - (s - stamps[0])) for lg, s in zip(wheel_log, stamps)]
+    assert sorted(err)[50] < 0.003  # median: a loaded machine adds latency to some
+    # another clock's stamps: inside the poll window after the put (slack for a loaded machine)
+    drive_log = [m.log_time_ns for m in recs if m.channel.topic == "lbg/rig1/teleop/drive"]
+    late = [(lg - (epoch_ns + p)) * 1e-9 for lg, p in zip(drive_log, put_ns)]
+    assert all(-0.001 < d < 0.02 + 0.1 for d in late), late
+    assert [m.log_time_ns for m in recs] == sorted(m.log_time_ns for m in recs)

@@ -94,7 +94,12 @@ def test_replay_drives_inference_to_the_live_similarities(
     pubs = [reliable(pub_bus, t) for t in (m.ROBOT_STATE, m.ULTRASONIC, m.WHEEL_STATE)]
     assert wait(lambda: inf.state == "running", timeout=20)
     assert all(p.wait_matched() for p in pubs), "the inference service subscribes to its inputs"
-    rec = RecorderService("recorder", "rig1", RecorderParams(path=path), loopback.bus())
+    # 1 ms polls: log times within 1 ms of arrival even though these messages are
+    # stamped 5 ms before they are sent (the default 5 ms polls would place the
+    # wheel sample at the edge of its window, closer to the robot state before it)
+    rec = RecorderService(
+        "recorder", "rig1", RecorderParams(path=path, poll_period_s=0.001), loopback.bus()
+    )
     rec_thread = run_service(rec)
     assert wait(lambda: hasattr(rec, "recorder"), timeout=20)
     probe = pub_bus.session.declare_publisher("lbg/rig1/probe/x")
