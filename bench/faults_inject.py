@@ -130,8 +130,10 @@ def run(args) -> int:
                   f"a route broke during the settle time")
     for kind, n in unresolved_total.items():
         if n:
-            print(f"  {kind}: {n} of the misses unresolved: the observer lost the wheel states between the last "
-                  f"torque (within the deadline) and the first zero it saw")
+            what = "wheel states between the last torque" if kind.startswith("guidance") else \
+                "robot states between the last driving one"
+            print(f"  {kind}: {n} of the misses unresolved: the observer lost the {what} (within the deadline) "
+                  f"and the first safe one it saw")
     print("distribution (ms):")
     for kind, injs in results.items():
         guidance = kind.startswith("guidance")

@@ -296,6 +296,8 @@ class Injection:
     robot_gap_s: float | None = None       # longest stall of the proxy's 50 Hz loop (consecutive seq)
     robot_lost: int = 0                    # robot states the observer did not receive
     drive_age_s: float | None = None       # stop - stamp of the last drive command the observer saw
+    robot_last_driving_s: float | None = None  # injection -> last state seen still without a stop reason
+    stop_gap_lost: int = 0                 # robot states lost between that one and the first stopped one
     # -- fade (guidance faults)
     fade_s: float | None = None            # last valid_until -> zero torque
     fade_from_fault_s: float | None = None  # injection -> zero torque (validity horizon + fade)
@@ -323,12 +325,15 @@ class Injection:
         return self.robot_gap_s is None or self.robot_gap_s > 0.06
 
     def unresolved(self, deadline_s: float) -> bool:
-        """Over ``deadline_s`` only as far as the observer can tell: it lost the wheel
-        states between the last one with a torque (within the deadline) and the first
-        zero one, so the zero lies somewhere in that gap."""
-        return (self.service == "guidance" and self.fade_s is not None and self.fade_s > deadline_s
-                and self.fade_gap_lost > 0 and self.fade_last_force_s is not None
-                and self.fade_last_force_s < deadline_s)
+        """Over ``deadline_s`` only as far as the observer can tell: it lost the states
+        between the last one before the safe state (within the deadline) and the first
+        one in it (wheel states around a fade, robot states around a stop), so the
+        moment lies somewhere in that gap."""
+        if self.service == "guidance":
+            value, lost, before = self.fade_s, self.fade_gap_lost, self.fade_last_force_s
+        else:
+            value, lost, before = self.robot_stop_s, self.stop_gap_lost, self.robot_last_driving_s
+        return value is not None and value > deadline_s and lost > 0 and before is not None and before < deadline_s
 
     def value(self) -> float | None:
         """The figure checked against the deadline (fade for guidance, else robot stop)."""
@@ -353,7 +358,9 @@ class Injection:
                     f"{ms(self.fade_from_expiry_s)} after the observer's arrival + validity")
         else:
             body = (f"robot stopped {ms(self.robot_stop_s)} after the fault by {self.stop_reason or '-'!r}; last "
-                    f"drive command {ms(self.drive_age_s)} before the stop; longest proxy cycle {ms(self.robot_gap_s)}, "
+                    f"drive command {ms(self.drive_age_s)} before the stop; last state still driving "
+                    f"{ms(self.robot_last_driving_s)} after the fault, {self.stop_gap_lost} lost after it; "
+                    f"longest proxy cycle {ms(self.robot_gap_s)}, "
                     f"{self.robot_lost} robot states not received, observer delay {ms(self.observer_delay_s)}; "
                     f"wheels still {ms(self.wheels_still_s)}")
         if self.not_ready:
@@ -521,6 +528,9 @@ class FaultRig:
             first = next((i for i, m in enumerate(window) if m.stamp_s >= t0 - 0.1), len(window))
             window = window[max(0, first - 1):]
             inj.robot_gap_s, inj.robot_lost = _loop_gaps(window)
+            if len(window) >= 2:  # the proxy stopped the robot between these two states
+                inj.robot_last_driving_s = window[-2].stamp_s - t0
+                inj.stop_gap_lost = max(0, s.seq - window[-2].seq - 1)
             drives = [d.stamp_s for d in list(obs.drive) if d.stamp_s <= s.stamp_s]
             inj.drive_age_s = s.stamp_s - drives[-1] if drives else None
 

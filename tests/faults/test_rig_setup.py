@@ -74,3 +74,12 @@ def test_robot_proxy_realtime_priority_validated():
     assert DaniParams().realtime_priority > 0  # the proxy owns the robot's safety: real-time by default
     with pytest.raises(ValueError, match="realtime_priority"):
         DaniParams(realtime_priority=120)
+
+
+def test_a_miss_inside_states_the_observer_lost_is_unresolved_not_timed():
+    # the last driving state seen 0.1 s after the fault, then 40 states lost, first stop seen at 0.9 s
+    lost = Injection("teleop", "SIGKILL", 0.0, robot_stop_s=0.9, stop_gap_lost=40, robot_last_driving_s=0.1)
+    assert lost.unresolved(0.3)
+    assert not Injection("teleop", "SIGKILL", 0.0, robot_stop_s=0.9, robot_last_driving_s=0.88).unresolved(0.3)
+    fade = Injection("guidance", "SIGSTOP", 0.0, fade_s=0.03, fade_gap_lost=11, fade_last_force_s=0.008)
+    assert fade.unresolved(0.02) and not fade.unresolved(0.05)
