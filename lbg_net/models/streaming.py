@@ -362,11 +362,13 @@ class StreamingScorer:
     def exact_window_scores(self, stream_id: Hashable) -> np.ndarray:
         """The current window's log P by the exact log-space forward pass over its raw
         samples, (n_models,): the reference ``push`` agrees with up to rounding (slow)."""
-        i = self._slots[stream_id]
-        start = np.array([max(0, int(self._count[i]) - self.window)])
-        return np.array(
-            [logsumexp(self._exact_log_forward(i, j, start)[0], axis=0) for j in range(self.n_models)]
+        J, count = self.n_models, int(self._count[self._slots[stream_id]])
+        per_model = np.full(J, 1, dtype=np.intp)
+        la = self._exact_log_forward(
+            per_model * self._slots[stream_id], np.arange(J),
+            per_model * max(0, count - self.window), per_model * (count - 1),
         )
+        return logsumexp(la, axis=1)
 
     # ------------------------------------------------------------- internals
     def _window_prior(self, slot: int) -> np.ndarray:
@@ -435,52 +437,57 @@ class StreamingScorer:
 
     def _rescue(self, slots: np.ndarray, bad: np.ndarray) -> None:
         """Recompute exactly, from the raw samples, the rows flagged in ``bad`` (J, B, n)
-        of the streams in pool ``slots`` (B,) after their latest push."""
+        of the streams in pool ``slots`` (B,) after their latest push (all in one pass)."""
         n = self.window
-        for j, b in {(int(j), int(b)) for j, b, _ in np.argwhere(bad)}:
-            slot = int(slots[b])
-            t = int(self._count[slot]) - 1  # the latest sample
-            ks = np.flatnonzero(bad[j, b])
-            starts = t - (t - ks) % n  # the sample each ring place's window starts at
-            ks, starts = ks[starts >= 0], starts[starts >= 0]
-            if not len(ks):
-                continue
-            self.log_space_steps += len(ks)
-            la = self._exact_log_forward(slot, j, starts)  # (R, S), log α
-            with np.errstate(divide="ignore", invalid="ignore"):
-                top = la.max(axis=1)
-                finite = np.isfinite(top)
-                rel = np.exp(la - np.where(finite, top, 0.0)[:, None])
-                total = rel.sum(axis=1)
-                self._rows[j, slot, ks] = np.where(finite[:, None], rel / total[:, None], 0.0)
-                log_p = np.where(finite, top + np.log(total), top)
-                self._extra[j, slot, ks] = log_p - (t - starts + 1) * self._peak[j]
-                self._limit[j, slot, ks] = _UNDERFLOW
+        j, b, k = np.nonzero(bad)
+        slot = slots[b]
+        t = self._count[slot] - 1  # each stream's latest sample
+        start = t - (t - k) % n  # the sample each ring place's window starts at
+        keep = start >= 0
+        j, slot, k, t, start = j[keep], slot[keep], k[keep], t[keep], start[keep]
+        if not len(j):
+            return
+        self.log_space_steps += len(j)
+        la = self._exact_log_forward(slot, j, start, t)  # (R, S), log α
+        with np.errstate(divide="ignore", invalid="ignore"):
+            top = la.max(axis=1)
+            finite = np.isfinite(top)
+            rel = np.exp(la - np.where(finite, top, 0.0)[:, None])
+            total = rel.sum(axis=1)
+            self._rows[j, slot, k] = np.where(finite[:, None], rel / total[:, None], 0.0)
+            log_p = np.where(finite, top + np.log(total), top)
+            self._extra[j, slot, k] = log_p - (t - start + 1) * self._peak[j]
+            self._limit[j, slot, k] = _UNDERFLOW
 
-    def _exact_log_forward(self, slot: int, j: int, starts: np.ndarray) -> np.ndarray:
-        """log α over model j's sub-states at the stream's latest sample, for windows that
-        start at sample indices ``starts`` (R,) (all still in the ring); (R, S).
+    def _exact_log_forward(self, slot, j, start, t) -> np.ndarray:
+        """log α at sample t of window rows that start at sample ``start``, for model ``j``
+        of the stream in pool ``slot`` (all (R,), samples still in the ring); (R, S).
 
         The log-space forward recursion with an exact log-sum-exp over each
         sub-state's predecessors: nothing is lost however far apart the terms are.
+        All rows advance together, aligned on their latest sample.
         """
-        n, count = self.window, int(self._count[slot])
-        first = int(starts.min())
-        samples = self._samples[slot, [u % n for u in range(first, count)]]
-        log_b = self._log_densities(samples) + self._peak[:, None]  # log N(x)
-        la = np.full((len(starts), log_b.shape[-1]), -np.inf)
+        n, R, D = self.window, len(j), self.n_features
+        ages = np.arange(int((t - start).max()), -1, -1)  # oldest first
+        u = t[:, None] - ages  # (R, A) sample index of each step
+        samples = self._samples[slot[:, None], u % n]  # (R, A, D); before a start: unused
+        log_b = self._log_densities(samples.reshape(-1, D)).reshape(R, len(ages), self.n_models, -1)
+        rows = np.arange(R)
+        log_b = log_b[rows, :, j] + self._peak[j][:, None, None]  # (R, A, S) log N(x)
+        prior = self._prior[j] if self._prior is not None else self._priors[slot, start % n, j]
+        pred_index, pred_log_a = self._pred_index[j], self._pred_log_a[j]  # (R, S, P)
+        la = np.full((R, log_b.shape[-1]), -np.inf)
         with np.errstate(divide="ignore", invalid="ignore"):
-            for step, u in enumerate(range(first, count)):
+            for step in range(len(ages)):
                 if step:
-                    terms = la[:, self._pred_index[j]] + self._pred_log_a[j]  # (R, S, P)
+                    terms = la[rows[:, None, None], pred_index] + pred_log_a  # (R, S, P)
                     top = terms.max(axis=2)
                     safe = np.where(np.isfinite(top), top, 0.0)
                     la = np.log(np.exp(terms - safe[..., None]).sum(axis=2)) + safe
-                la += log_b[step, j]
-                begin = starts == u
+                la += log_b[:, step]
+                begin = u[:, step] == start
                 if np.any(begin):
-                    prior = self._prior if self._prior is not None else self._priors[slot, u % n]
-                    la[begin] = np.log(prior[j]) + log_b[step, j]
+                    la[begin] = np.log(prior[begin]) + log_b[begin, step]
         return la
 
     def _log_densities(self, X: np.ndarray) -> np.ndarray:
