@@ -192,6 +192,10 @@ def test_params_validation():
         RecorderParams(flush_period_s=2.0)
     with pytest.raises(ValueError):
         RecorderParams(keys=())
+    with pytest.raises(ValueError):
+        RecorderParams(poll_period_s=0.0)
+    with pytest.raises(ValueError):
+        RecorderParams(max_backlog_mb=0.0)
 
 
 def test_never_overwrites_an_existing_recording(tmp_path):
