@@ -10,8 +10,7 @@ varying Ornstein-Uhlenbeck bias on the steering).
 
 Seeding: the wander and the hand tremor draw from separate streams of the seed,
 and the wander advances on a fixed 20 ms grid of time since the robot first
-left its start pose; the operator does not press the pedal before it has seen the
-robot at all. A seeded operator therefore wanders the same way whether it is stepped in
+moved. A seeded operator therefore wanders the same way whether it is stepped in
 lock-step (``lbg_net.sim.drive``) or inside the wheel/pedal service, where the
 number of 500 Hz servo cycles between two 50 Hz plans varies with scheduling
 (with one shared stream, a single extra cycle shifted every later draw and the
@@ -74,15 +73,17 @@ class DriverOperator:
         self._tremor_rng = np.random.default_rng([params.seed, 2])
         self._seen: deque[tuple[float, tuple[float, float, float]]] = deque()
         self._bias = 0.0
-        self._origin = (float(world.spec.start[0]), float(world.spec.start[1]))
+        self._origin: tuple[float, float] | None = None
         self._wander_t: float | None = None  # time the wander has been advanced to (None: not moving yet)
         self.steer_target = 0.0
         self.pedal_target = 0.0
 
     def observe(self, t: float, x: float, y: float, heading: float) -> None:
         self._seen.append((t, (x, y, heading)))
-        if self._wander_t is None and math.hypot(x - self._origin[0], y - self._origin[1]) > START_MOVE_M:
-            self._wander_t = t  # the drive has started (robot off its start pose): the wander clock starts here
+        if self._origin is None:
+            self._origin = (x, y)
+        elif self._wander_t is None and math.hypot(x - self._origin[0], y - self._origin[1]) > START_MOVE_M:
+            self._wander_t = t  # the drive has started: the wander clock starts here
 
     def _advance_wander(self, t: float) -> None:
         """Ornstein-Uhlenbeck bias on a fixed time grid, so it depends on time, not on call counts."""
@@ -105,11 +106,6 @@ class DriverOperator:
     def plan(self, t: float) -> None:
         """Update the target wheel and pedal angles from the (delayed) robot pose."""
         self._advance_wander(t)
-        if not self._seen:
-            # nothing seen of the robot yet (over the bus its state may reach the wheel later than the
-            # drive path works): do not drive blind; in lock-step the first pose comes before the first plan
-            self.steer_target = self.pedal_target = 0.0
-            return
         pose = self._perceived(t)
         if pose is None:
             self.steer_target, self.pedal_target = 0.0, self.map.pedal_for(self.p.cruise_m_s)
