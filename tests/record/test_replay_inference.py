@@ -1,11 +1,21 @@
 """A recorded session replayed at 1x drives the inference service to the same
-similarities, gains and set-points as the live run (trigger: one step per wheel
-sample, so the comparison is sample by sample)."""
+similarities and gains as the live run (trigger: one step per wheel sample, so the
+comparison is sample by sample).
+
+Each step uses the latest robot state and echo when the wheel sample arrives. Different
+keys are delivered by different callback threads, so on a loaded machine a wheel sample
+can (rarely) overtake the robot state sent 10 ms before it, live or in the replay; the
+step then sees the previous robot state, and the next few similarities differ for a
+reason that is not the recording. The test records which input samples (by ``seq``) each
+step used and demands exact equality wherever both runs used the same inputs over the
+whole window, and that such samples are the large majority."""
 
 from __future__ import annotations
 
 import time
 from pathlib import Path
+
+import yaml
 
 import numpy as np
 import pytest
@@ -73,11 +83,21 @@ def _inputs(trial, k, now):
 
 
 def _inference(spec, rig, bus):
+    """The service, and the list of the input ``seq`` per source that each of its steps used."""
     from lbg_net.services.inference import InferenceParams, InferenceService
 
-    return InferenceService(
-        "inference", rig, InferenceParams(spec=spec, trigger="wheel", stale_s=5.0), bus
-    )
+    svc = InferenceService("inference", rig, InferenceParams(spec=spec, trigger="wheel", stale_s=5.0), bus)
+    used: list[dict[str, int]] = []
+    fresh = svc._fresh_inputs
+
+    def recording(rig_, now):
+        latest = fresh(rig_, now)
+        if latest is not None:
+            used.append({src: msg.seq for src, msg in latest.items()})
+        return latest
+
+    svc._fresh_inputs = recording
+    return svc, used
 
 
 def test_replay_drives_inference_to_the_live_similarities(
@@ -85,7 +105,7 @@ def test_replay_drives_inference_to_the_live_similarities(
 ):
     spec, trial = models_and_trial
     path = tmp_path / "live.mcap"
-    inf = _inference(spec, "rig1", loopback.bus())
+    inf, live_used = _inference(spec, "rig1", loopback.bus())
     inf_thread = run_service(inf)
     obs = loopback.bus()
     live = []
@@ -107,21 +127,22 @@ def test_replay_drives_inference_to_the_live_similarities(
     assert wait(lambda: (probe.put(b"probe"), seen())[1], timeout=20), "the recorder hears us"
     probe.undeclare()
     time.sleep(0.3)
-    for k in range(200, 200 + N):  # 50 Hz, robot and echo 5 ms before the triggering wheel sample
+    first = 200
+    for k in range(first, first + N):  # 50 Hz, robot and echo 10 ms before the triggering wheel sample
         robot, echo, wheel = _inputs(trial, k, time.monotonic())
         pubs[0].put(robot)
         pubs[1].put(echo)
-        time.sleep(0.005)
+        time.sleep(0.010)
         before = len(live)
         pubs[2].put(wheel)
         assert wait(lambda n=before: len(live) > n, timeout=3), f"no live similarity for sample {k}"
-        time.sleep(0.015)
+        time.sleep(0.010)
     inf_thread.stop()
     time.sleep(0.2)
     rec_thread.stop()
 
     # the recording, replayed onto another rig's keys, into a fresh inference service
-    inf2 = _inference(spec, "rig2", loopback.bus("rig2"))
+    inf2, replay_used = _inference(spec, "rig2", loopback.bus("rig2"))
     run_service(inf2)
     replayed = []
     obs.subscriber(m.SIMILARITY, replayed.append, rig="rig2")
@@ -133,11 +154,8 @@ def test_replay_drives_inference_to_the_live_similarities(
         "the replay session sees inference"
     )
     probe.undeclare()
-    # rate 0.25: the 5 ms between robot/echo and the triggering wheel sample becomes 20 ms,
-    # so a scheduling stall on this shared machine does not bunch them (the replayed order
-    # is the recorded one either way; what the trigger sees depends on arrival)
     options = ReplayOptions(
-        rate=0.25,
+        rate=1.0,
         reliable=True,
         remap=(("lbg/rig1", "lbg/rig2"),),
         keys=("lbg/rig1/robot/state", "lbg/rig1/robot/ultrasonic", "lbg/rig1/wheel/state"),
@@ -158,8 +176,15 @@ def test_replay_drives_inference_to_the_live_similarities(
             and b.damping == pytest.approx(a.damping, rel=1e-12, abs=1e-15)
         )
 
-    matches = [same(a, b) for a, b in zip(live, replayed)]
-    # exact on a quiet machine; a rare stall can still deliver a wheel sample before its
-    # robot state and change the next few windows, so allow a few samples of slack
-    assert sum(matches) >= 0.9 * N, f"{N - sum(matches)} of {N} similarities differ"
+    # a step whose inputs were not all sample k taints the similarities of the next
+    # `window` steps, and the gains of `filter_window - 1` more
+    inference = yaml.safe_load(Path(spec).read_text())
+    reach = inference["window"] + inference["stiffness"]["filter_window"] - 1
+    assert len(live_used) == len(replay_used) == N
+    in_order = [all(used[i][src] == first + i for used in (live_used, replay_used) for src in used[i])
+                for i in range(N)]
+    clean = [all(in_order[max(0, i - reach + 1): i + 1]) for i in range(N)]
+    differ = [i for i in range(N) if clean[i] and not same(live[i], replayed[i])]
+    assert not differ, f"samples {differ} differ although both runs used the same inputs"
+    assert sum(clean) >= 0.7 * N, f"only {sum(clean)} of {N} samples had their inputs in order in both runs"
     assert len({s.stiffness for s in live}) > 1, "the gains moved during the run"
