@@ -3,7 +3,7 @@
 Times one 20 ms period for N rigs (lambda_K, lambda_B and the two HMM-GMR
 set-point models of chapter 4, 25 states) two ways — InferenceEngine.step rig by
 rig, and InferenceEngine.step_many for all rigs at once (what the inference service
-runs) — against the same loop that only builds the per-rig input dicts (the
+runs; similarity and set-point models batched) — against the same loop that only builds the per-rig input dicts (the
 baseline), and checks that both ways give the same outputs. The budget is 20 ms
 per period. The inputs are a simulated novice's drive (far from the expert
 models: most windows score in the -100s to -1000s).
@@ -56,17 +56,22 @@ def run(args) -> None:
         many.append(time.perf_counter() - t0)
         for rig in rigs:  # the batched step must give the per-rig answer
             a, b = outs[rig], outs_many[rig]
-            diff = np.subtract(a.scores + (a.stiffness, a.damping), b.scores + (b.stiffness, b.damping))
+            sp_a = tuple(v for axis in sorted(a.setpoints) for v in a.setpoints[axis])
+            sp_b = tuple(v for axis in sorted(b.setpoints) for v in b.setpoints[axis])
+            diff = np.subtract(a.scores + (a.stiffness, a.damping) + sp_a, b.scores + (b.stiffness, b.damping) + sp_b)
             worst = max(worst, float(np.nanmax(np.abs(diff))))
     base, loop, many = (np.array(v) * 1e3 for v in (base, loop, many))
     rescued = sum(c._hmm.log_space_steps for c in batched.gains.values() if c._hmm is not None)
+    gmr_rescued = sum(c.gmr.log_space_rows for c in batched.setpoints.values())
     print(f"{args.rigs} rigs x {n_models} models, {args.periods} periods of 20 ms")
     print(f"{'':<40}{'p50 ms':>9}{'p99 ms':>9}{'p99/20ms':>10}")
     for label, v in (("baseline (build inputs only)", base), ("InferenceEngine.step, rig by rig", loop),
                      ("InferenceEngine.step_many, all rigs", many)):
         print(f"{label:<40}{np.median(v):>9.3f}{np.percentile(v, 99):>9.3f}{np.percentile(v, 99) / 20:>10.2f}")
     print(f"step_many / step (p50): {np.median(many) / np.median(loop):.2f}; largest |difference| between "
-          f"them: {worst:.1e}; windows rescued in log space: {rescued} of {args.periods * args.rigs * 5 * 2} row-steps")
+          f"them (scores, gains, set-points): {worst:.1e}")
+    print(f"rescued in log space: scorer {rescued} of {args.periods * args.rigs * 5 * 2} row-steps; "
+          f"HMM-GMR {gmr_rescued} of {args.periods * args.rigs * len(batched.setpoints)} filter steps")
     print(f"per rig: {np.median(many) / args.rigs * 1e3:.0f} us; share of the 20 ms period: "
           f"{np.median(many) / 20 * 100:.0f} % (p99 {np.percentile(many, 99) / 20 * 100:.0f} %) -> "
           f"{'keeps up' if np.percentile(many, 99) < 20 else 'falls behind'}")

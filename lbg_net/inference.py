@@ -218,10 +218,18 @@ class _SetpointChannel:
     def step(self, rig: Hashable, x: np.ndarray) -> dict[str, tuple[float, float]]:
         g = self.gmr
         theta_hat, theta_dot_hat = g.step(rig, x[g.theta_dims], x[g.theta_dot_dims])
+        return self._named(theta_hat.tolist(), theta_dot_hat.tolist())
+
+    def step_many(self, rigs: Sequence[Hashable], X: np.ndarray) -> list[dict[str, tuple[float, float]]]:
+        """``step`` for several rigs at once: X (B, n_features) -> one set-point dict per rig."""
+        g = self.gmr
+        theta_hat, theta_dot_hat = g.step_many(rigs, X[:, g.theta_dims], X[:, g.theta_dot_dims])
+        return [self._named(a, b) for a, b in zip(theta_hat.tolist(), theta_dot_hat.tolist())]
+
+    def _named(self, theta_hat: list[float], theta_dot_hat: list[float]) -> dict[str, tuple[float, float]]:
         if self.axis == "policy":  # outputs (θ_s, θ̇_s, θ_p, θ̇_p) conditioned on the context
-            return {"steer": (float(theta_hat[0]), float(theta_hat[1])),
-                    "pedal": (float(theta_hat[2]), float(theta_hat[3]))}
-        return {self.axis: (float(theta_hat[0]), float(theta_dot_hat[0]))}
+            return {"steer": (theta_hat[0], theta_hat[1]), "pedal": (theta_hat[2], theta_hat[3])}
+        return {self.axis: (theta_hat[0], theta_dot_hat[0])}
 
     def reset(self, rig: Hashable) -> None:
         self.gmr.reset(rig)
@@ -264,8 +272,8 @@ class InferenceEngine:
 
     def step_many(self, latest: Mapping[Hashable, dict[str, object]]) -> dict[Hashable, InferenceOutput | None]:
         """``step`` for every rig in ``latest`` (rig -> its latest messages), with the HMM
-        similarity of all rigs computed in one vectorised step per gain. Equal to
-        calling ``step`` for each rig in turn."""
+        similarity and the HMM-GMR set-points of all rigs computed in one vectorised step
+        per model. Equal to calling ``step`` for each rig in turn (up to rounding)."""
         out: dict[Hashable, InferenceOutput | None] = {}
         rigs, xs = [], []
         for rig, msgs in latest.items():
@@ -284,12 +292,18 @@ class InferenceEngine:
         for g, ch in self.gains.items():
             scores, gains = ch.step_many(rigs, X[:, self._index[id(ch)]])
             per_gain[g] = (scores.tolist(), gains)
+        per_axis = [ch.step_many(rigs, X[:, self._index[id(ch)]]) for ch in self.setpoints.values()]
         for b, (rig, x) in enumerate(zip(rigs, xs)):
-            out[rig] = self._output(rig, x, {g: (s[b], k[b]) for g, (s, k) in per_gain.items()})
+            sp: dict[str, tuple[float, float]] = {}
+            for axis_sp in per_axis:
+                sp.update(axis_sp[b])
+            out[rig] = self._output(rig, x, {g: (s[b], k[b]) for g, (s, k) in per_gain.items()}, sp)
         return out
 
-    def _output(self, rig: Hashable, x: np.ndarray, per_gain: dict[str, tuple[list[float], float]]) -> InferenceOutput:
-        """One rig's output from its gain channels' (scores, gain); runs the set-point models."""
+    def _output(self, rig: Hashable, x: np.ndarray, per_gain: dict[str, tuple[list[float], float]],
+                setpoints: dict[str, tuple[float, float]] | None = None) -> InferenceOutput:
+        """One rig's output from its gain channels' (scores, gain); runs the set-point models
+        unless their ``setpoints`` are given (the batched path)."""
         names: list[str] = []
         scores: list[float] = []
         gains = {"stiffness": 0.0, "damping": 0.0}
@@ -297,9 +311,11 @@ class InferenceEngine:
             names += self._score_names[gname]
             scores += s
             gains[gname] = g
-        sp: dict[str, tuple[float, float]] = {}
-        for ch in self.setpoints.values():
-            sp.update(ch.step(rig, x[self._index[id(ch)]]))
+        sp = setpoints
+        if sp is None:
+            sp = {}
+            for ch in self.setpoints.values():
+                sp.update(ch.step(rig, x[self._index[id(ch)]]))
         return InferenceOutput(tuple(names), tuple(scores), gains["stiffness"], gains["damping"], sp)
 
     def reset(self, rig: Hashable) -> None:

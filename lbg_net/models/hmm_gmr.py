@@ -24,6 +24,15 @@ A stream starts mid-motion, so the forward variable starts from the state
 occupancy by default (``start_prior="occupancy"``, as the streaming scorer),
 or from π (``"model"``). One object serves many streams (``stream_id``);
 it reuses scratch buffers, so it is not thread-safe.
+
+``step_many`` advances many streams (one sample each) in one set of array
+operations, equal to ``step`` on each stream in turn up to rounding. The
+filter (both paths) shifts each row's log emissions by their maximum before exponentiating
+and renormalises (the ratio h_i is unchanged by the shift), so an operator far
+from the demonstrations — every density below 1e-300 — costs nothing extra;
+only rows whose belief puts (almost) no mass where the sample is likely (sum
+after the shift < 1e-280, e.g. a far jump on a Bakis chain) are redone in log
+space, all such rows of a call in one vectorised pass (``log_space_rows``).
 """
 
 from __future__ import annotations
@@ -74,6 +83,7 @@ class HMMGMR:
         self.start_prior = start_prior
         self._build()
         self._alpha: dict[Hashable, np.ndarray] = {}
+        self.log_space_rows = 0  # filter rows redone in log space (see module doc)
 
     def _build(self) -> None:
         m = self.model
@@ -151,20 +161,76 @@ class HMMGMR:
         np.multiply(c[:, None], c, out=self._outer)
         log_b = (self._quad @ self._features).reshape(self._n_rows, self._K)
         alpha = self._alpha.get(stream_id)
-        pred = self._prior if alpha is None else alpha @ self._transmat
-        a = pred * np.exp(log_b)
-        total = np.add.reduce(a, axis=1, keepdims=True)
-        if np.minimum.reduce(total[:, 0]) > 1e-280:
-            a /= total
-        else:
-            a = self._filter_log_space(pred, log_b)
+        pred = np.broadcast_to(self._prior, log_b.shape) if alpha is None else alpha @ self._transmat
+        a = self._filter(pred, log_b)
         self._alpha[stream_id] = a
         per_state = (self._gain @ u).reshape(self._K, -1)  # (K, dp + dv)
         out = a @ per_state
         return out[0, : self._dp], out[-1, self._dp : self._dp + self._dv]
 
+    def step_many(
+        self, stream_ids: Sequence[Hashable], theta, theta_dot
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """``step`` for several distinct streams at once.
+
+        theta (B, d_θ), theta_dot (B, d_θ̇) -> (θ̂ (B, d_θ), θ̂̇ (B, d_θ̇)); equal to
+        calling ``step`` on each stream in turn (up to rounding).
+        """
+        B, dp, dv = len(stream_ids), self._dp, self._dv
+        theta = np.asarray(theta, dtype=float).reshape(B, dp)
+        theta_dot = np.asarray(theta_dot, dtype=float).reshape(B, dv)
+        if len(set(stream_ids)) != B:
+            raise ValueError("step_many needs distinct streams")
+        n_in = dv + dp
+        u = np.empty((B, n_in + 1))  # [θ̇, θ, 1] per stream
+        u[:, :dv], u[:, dv:-1], u[:, -1] = theta_dot, theta, 1.0
+        c = u[:, :-1] - self._center_in
+        feats = np.empty((B, self._quad.shape[1]))
+        feats[:, : n_in * n_in] = (c[:, :, None] * c[:, None, :]).reshape(B, -1)
+        feats[:, n_in * n_in : -1] = c
+        feats[:, -1] = 1.0
+        log_b = (feats @ self._quad.T).reshape(B, self._n_rows, self._K)
+        # predicted belief: α_{t-1} A for running streams, the prior for new ones
+        pred = np.empty_like(log_b)
+        old = [b for b, s in enumerate(stream_ids) if s in self._alpha]
+        if old:
+            prev = np.stack([self._alpha[stream_ids[b]] for b in old])
+            pred[old] = prev @ self._transmat
+        if len(old) < B:
+            new = np.setdiff1d(np.arange(B), old) if old else slice(None)
+            pred[new] = self._prior
+        a = self._filter(pred, log_b)
+        for b, s in enumerate(stream_ids):
+            self._alpha[s] = a[b]
+        per_state = (u @ self._gain.T).reshape(B, self._K, dp + dv)
+        out = a @ per_state  # (B, n_rows, dp + dv)
+        return out[:, 0, :dp], out[:, -1, dp:]
+
+    def _filter(self, pred: np.ndarray, log_b: np.ndarray) -> np.ndarray:
+        """Normalised forward rows h ∝ pred · b from pred, log_b (..., K).
+
+        The emissions are shifted by each row's largest log density first: the
+        ratio is unchanged, and no term underflows unless it is ~1e-308 below the
+        row's best. (Without the shift a far-out sample, every density ~1e-200,
+        zeroed states still holding 1e-150 of the belief, which then decided
+        later steps: set-points off by up to 18 rad/s on the chapter-4 models.)
+        """
+        a = pred * np.exp(log_b - log_b.max(axis=-1, keepdims=True))
+        total = a.sum(axis=-1, keepdims=True)
+        bad = ~(total[..., 0] > 1e-280)  # belief only where the sample is ~impossible; also NaN
+        if np.any(bad):
+            total[bad] = 1.0
+            a /= total
+            a[bad] = self._filter_log_space(pred[bad], log_b[bad])
+            self.log_space_rows += int(bad.sum())
+        else:
+            a /= total
+        return a
+
     def _filter_log_space(self, pred: np.ndarray, log_b: np.ndarray) -> np.ndarray:
         """Exact normalised forward variable when every reachable density underflows.
+
+        pred, log_b : (..., K) rows (one stream's rows, or the flagged rows of a batch).
 
         If the sample is impossible under every state reachable from the last
         belief (structural zeros of a Bakis matrix: an operator far from the
@@ -173,10 +239,10 @@ class HMMGMR:
         """
         with np.errstate(divide="ignore"):
             la = np.log(pred) + log_b
-            impossible = ~np.isfinite(la.max(axis=1))
+            impossible = ~np.isfinite(la.max(axis=-1))
             if np.any(impossible):
                 la[impossible] = np.log(self._prior) + log_b[impossible]
-        return np.exp(la - logsumexp(la, axis=1)[:, None])
+        return np.exp(la - logsumexp(la, axis=-1)[..., None])
 
     def predict_sequence(
         self, theta: np.ndarray, theta_dot: np.ndarray, stream_id: Hashable = "_sequence"
