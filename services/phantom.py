@@ -69,12 +69,13 @@ class PhantomService(Service):
         if p.operator is not None:
             self._setup_operator(p.operator)
         dev.open()
+        # before the subscriptions: their handlers call it from the first command on
+        self._boost = RealtimeBoost(p.realtime_priority, self.log)
         self.pub = self.bus.publisher(STYLUS_STATE)
         self._cmd_key = IMPEDANCE_STYLUS.key(self.rig)
         self.bus.subscriber(IMPEDANCE_STYLUS, self._on_command)
         self._dt = 1.0 / p.rate_hz
         self._cycle_n = 0
-        self._boost = RealtimeBoost(p.realtime_priority, self.log)
         if p.realtime_priority:
             set_realtime(p.realtime_priority, self.log)
 

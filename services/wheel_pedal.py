@@ -62,6 +62,8 @@ class WheelPedalService(Service):
             "steer": ImpedanceRenderer(dev.steer_limits, p.fade_s),
             "pedal": ImpedanceRenderer(dev.pedal_limits, p.fade_s),
         }
+        # before the subscriptions: their handlers call it from the first command on
+        self._boost = RealtimeBoost(p.realtime_priority, self.log)
         self.pub = self.bus.publisher(WHEEL_STATE)
         for topic, axis in ((IMPEDANCE_STEER, "steer"), (IMPEDANCE_PEDAL, "pedal")):
             self.bus.subscriber(topic, self._command_handler(axis), max_rate_hz=p.command_max_rate_hz)
@@ -71,7 +73,6 @@ class WheelPedalService(Service):
         self._dt = 1.0 / p.rate_hz
         self._cycle_n = 0
         self._next_plan = 0.0
-        self._boost = RealtimeBoost(p.realtime_priority, self.log)
         if p.realtime_priority:
             set_realtime(p.realtime_priority, self.log)
 

@@ -100,6 +100,9 @@ def test_mg_vic_reduces_novice_collisions_over_zenoh(tmp_path):
             assert not launcher.failed, f"{mode}, seed {seed}: {launcher.failed} died"
             assert obs.finished_s is not None, f"{mode}, seed {seed}: the robot did not finish"
             assert set(obs.health) >= {"wheel", "teleop", "robot", "inference", "guidance"}
+            # well-formed traffic only: nothing dropped anywhere (a command that reached the
+            # wheel before its setup finished used to be counted as a handler fault)
+            assert {n: h.rejected for n, h in obs.health.items() if h.rejected} == {}, mode
             collisions[mode] += obs.collisions
             times[mode] += obs.completion_time_s
             late = {n: h.late_cycles for n, h in sorted(obs.health.items())}
