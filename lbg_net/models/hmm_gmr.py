@@ -209,22 +209,35 @@ class HMMGMR:
     def _filter(self, pred: np.ndarray, log_b: np.ndarray) -> np.ndarray:
         """Normalised forward rows h ∝ pred · b from pred, log_b (..., K).
 
-        The emissions are shifted by each row's largest log density first: the
-        ratio is unchanged, and no term underflows unless it is ~1e-308 below the
-        row's best. (Without the shift a far-out sample, every density ~1e-200,
-        zeroed states still holding 1e-150 of the belief, which then decided
-        later steps: set-points off by up to 18 rad/s on the chapter-4 models.)
+        A row whose plain product sums to > 1e-20 loses only terms < 1e-288 of its
+        total (the limit of a normalised double belief anyway). Other rows are redone
+        with the emissions shifted by the row's largest log density: the ratio is
+        unchanged, and no term underflows unless it is ~1e-308 below the row's best.
+        (Before, only rows summing to < 1e-280 were redone: a far-out sample, every
+        density ~1e-200, zeroed states still holding 1e-150 of the belief, which then
+        decided later steps: set-points off by up to 18 on the chapter-4 models.)
         """
-        a = pred * np.exp(log_b - log_b.max(axis=-1, keepdims=True))
-        total = a.sum(axis=-1, keepdims=True)
-        bad = ~(total[..., 0] > 1e-280)  # belief only where the sample is ~impossible; also NaN
+        # ufunc reduces, not methods: this runs once per sample on the per-rig path
+        a = np.exp(log_b)
+        a *= pred
+        total = np.add.reduce(a, axis=-1, keepdims=True)
+        if np.minimum.reduce(total, axis=None) > 1e-20:  # False for NaN too
+            a /= total
+            return a
+        low = ~(total[..., 0] > 1e-20)
+        lb, pr = log_b[low], pred[low]
+        shifted = pr * np.exp(lb - lb.max(axis=-1, keepdims=True))
+        shifted_total = shifted.sum(axis=-1, keepdims=True)
+        bad = ~(shifted_total[:, 0] > 1e-280)  # no mass where the sample is likely; NaN
         if np.any(bad):
-            total[bad] = 1.0
-            a /= total
-            a[bad] = self._filter_log_space(pred[bad], log_b[bad])
+            shifted_total[bad] = 1.0
             self.log_space_rows += int(bad.sum())
-        else:
-            a /= total
+        shifted /= shifted_total
+        if np.any(bad):
+            shifted[bad] = self._filter_log_space(pr[bad], lb[bad])
+        total[low] = 1.0
+        a /= total
+        a[low] = shifted
         return a
 
     def _filter_log_space(self, pred: np.ndarray, log_b: np.ndarray) -> np.ndarray:
