@@ -216,6 +216,7 @@ class HMMGMR:
         (Before, only rows summing to < 1e-280 were redone: a far-out sample, every
         density ~1e-200, zeroed states still holding 1e-150 of the belief, which then
         decided later steps: set-points off by up to 18 on the chapter-4 models.)
+        Mass below ~1e-308 of the total is lost either way (see docs/models.md).
         """
         # ufunc reduces, not methods: this runs once per sample on the per-rig path
         a = np.exp(log_b)
