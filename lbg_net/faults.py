@@ -270,6 +270,20 @@ def _loop_gaps(msgs: list) -> tuple[float | None, int]:
     return stall, lost
 
 
+def _bracket(msgs: list, end, ref_s: float, lead_s: float) -> tuple[float | None, int, float | None, int]:
+    """Messages from the last one before ``ref_s - lead_s`` up to ``end`` (the first one
+    showing the event), starting before the window so a blackout shows as lost ``seq``:
+    their longest loop stall and lost count (:func:`_loop_gaps`), and the message before
+    ``end`` (time after ``ref_s``, and how many were lost between it and ``end``)."""
+    window = [m for m in msgs if m.stamp_s <= end.stamp_s]
+    first = next((i for i, m in enumerate(window) if m.stamp_s >= ref_s - lead_s), len(window))
+    window = window[max(0, first - 1):]
+    stall, lost = _loop_gaps(window)
+    if len(window) < 2:
+        return stall, lost, None, 0
+    return stall, lost, window[-2].stamp_s - ref_s, max(0, end.seq - window[-2].seq - 1)
+
+
 def process_state(pid: int) -> str:
     """The kernel's one-letter state of ``pid`` (``T``: stopped, ``R``/``S``: running,
     ``?``: gone)."""
@@ -524,13 +538,9 @@ class FaultRig:
             inj.robot_stop_s = s.stamp_s - t0
             inj.stop_reason = s.stop_reason
             inj.observer_delay_s = rx - s.stamp_s
-            window = [m for _, m in obs.robot_since(t0 - 1.0) if m.stamp_s <= s.stamp_s]
-            first = next((i for i, m in enumerate(window) if m.stamp_s >= t0 - 0.1), len(window))
-            window = window[max(0, first - 1):]
-            inj.robot_gap_s, inj.robot_lost = _loop_gaps(window)
-            if len(window) >= 2:  # the proxy stopped the robot between these two states
-                inj.robot_last_driving_s = window[-2].stamp_s - t0
-                inj.stop_gap_lost = max(0, s.seq - window[-2].seq - 1)
+            # the proxy stopped the robot between the last driving state and this one
+            (inj.robot_gap_s, inj.robot_lost, inj.robot_last_driving_s,
+             inj.stop_gap_lost) = _bracket([m for _, m in obs.robot_since(t0 - 1.0)], s, t0, 0.1)
             drives = [d.stamp_s for d in list(obs.drive) if d.stamp_s <= s.stamp_s]
             inj.drive_age_s = s.stamp_s - drives[-1] if drives else None
 
@@ -574,14 +584,9 @@ class FaultRig:
         inj.fade_from_expiry_s = zero.stamp_s - (recv_t + (valid_until - last.stamp_s))
         inj.last_command_age_s = t0 - last.stamp_s
         inj.last_command_delay_s = recv_t - last.stamp_s
-        # from the last state seen before the fade window, so a blackout shows as lost seq
-        recent = [s for _, s in obs.wheel_since(valid_until - 1.0) if s.stamp_s <= zero.stamp_s]
-        first = next((i for i, s in enumerate(recent) if s.stamp_s >= valid_until - 0.02), len(recent))
-        around = recent[max(0, first - 1):]
-        inj.servo_gap_s, inj.wheel_lost = _loop_gaps(around)
-        if len(around) >= 2:  # the torque went to zero between these two states
-            inj.fade_last_force_s = around[-2].stamp_s - valid_until
-            inj.fade_gap_lost = max(0, zero.seq - around[-2].seq - 1)
+        # the torque went to zero between the last state with a force and this one
+        (inj.servo_gap_s, inj.wheel_lost, inj.fade_last_force_s,
+         inj.fade_gap_lost) = _bracket([m for _, m in obs.wheel_since(valid_until - 1.0)], zero, valid_until, 0.02)
         # a force must never reappear without a new command
         time.sleep(0.05)
         newer = [c.stamp_s for _, c in list(obs.commands) if c.stamp_s > t_last]

@@ -33,6 +33,17 @@ def _until_recorded(pub_bus, svc, wait):
     time.sleep(0.3)  # let gossip finish connecting the peers directly
 
 
+def _run_watched(loopback, run_service, wait, svc):
+    """Run ``svc`` with its health collected; returns (thread, healths, a publishing bus it hears)."""
+    thread = run_service(svc)
+    healths: list[Health] = []
+    loopback.bus().subscriber(health_topic("recorder"), healths.append)
+    assert wait(lambda: hasattr(svc, "recorder"))
+    pub_bus = loopback.bus()
+    _until_recorded(pub_bus, svc, wait)
+    return thread, healths, pub_bus
+
+
 def test_records_channels_counts_order_values(
     tmp_path, loopback, run_service, wait, messages, reliable
 ):
@@ -159,13 +170,7 @@ def test_full_disk_stops_with_fault_and_readable_file(
         RecorderParams(path=path, flush_period_s=0.05, compression="none"),
         rec_bus,
     )
-    thread = run_service(svc)
-    watcher = loopback.bus()
-    healths: list[Health] = []
-    watcher.subscriber(health_topic("recorder"), healths.append)
-    assert wait(lambda: hasattr(svc, "recorder"))
-    pub_bus = loopback.bus()
-    _until_recorded(pub_bus, svc, wait)
+    thread, healths, pub_bus = _run_watched(loopback, run_service, wait, svc)
     wheel = reliable(pub_bus, WHEEL_STATE)
     for i in range(3000):
         wheel.put(messages["wheel_state"](i, time.monotonic()))
@@ -262,13 +267,7 @@ def test_slow_disk_drops_are_counted_in_health_and_the_bus_never_waits(
         RecorderParams(path=path, flush_period_s=0.05, compression="none", max_backlog_mb=0.004),
         loopback.bus(),
     )
-    thread = run_service(svc)
-    watcher = loopback.bus()
-    healths: list[Health] = []
-    watcher.subscriber(health_topic("recorder"), healths.append)
-    assert wait(lambda: hasattr(svc, "recorder"))
-    pub_bus = loopback.bus()
-    _until_recorded(pub_bus, svc, wait)
+    thread, healths, pub_bus = _run_watched(loopback, run_service, wait, svc)
     wheel = reliable(pub_bus, WHEEL_STATE)
     n_sent = 1500
     t0 = time.monotonic()
