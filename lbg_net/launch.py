@@ -98,8 +98,8 @@ class Launcher:
             names = [n for n in names if n in set(only)]
         self.duration_s = duration_s
         self.on_line = on_line or (lambda name, line: print(f"[{name}] {line}", flush=True))
-        self.env = dict(os.environ, PYTHONUNBUFFERED="1", **{LAUNCHER_PID_ENV: str(os.getpid())},
-                        **(extra_env or {}))
+        self.env = dict(os.environ, PYTHONUNBUFFERED="1", **(extra_env or {}))
+        self.env[LAUNCHER_PID_ENV] = str(os.getpid())
         self.hub = None
         self.hub_endpoint: str | None = None
         self.events: list[str] = []

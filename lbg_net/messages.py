@@ -283,7 +283,7 @@ _UNPACK_ERRORS = (ValueError, TypeError, msgpack.ExtraData, msgpack.FormatError,
                   msgpack.StackError, UnicodeDecodeError)
 
 
-def _fast_test(c: _FieldCheck, v: str, i: int) -> str | None:
+def _fast_test(c: _FieldCheck, v: str) -> str | None:
     """Source of a cheap test that accepts ``v`` as valid as it is, or None (always check).
     Bounds are literals, so the test reads constants rather than globals."""
     if c.kind == "float":  # NaN fails the comparison and takes the checking path
@@ -313,7 +313,7 @@ def _compile_decoder(cls: type[Message], checks: tuple[_FieldCheck, ...]):
     fields_src = [f"    _s, _v, {', '.join(names)}, = body"]
     for i, (c, v) in enumerate(zip(checks, names)):
         env[f"_c{i}"] = c
-        test = _fast_test(c, v, i)
+        test = _fast_test(c, v)
         slow = f"{v} = _check(_schema, _c{i}, {v})"
         fields_src.append(f"    if not ({test}): {slow}" if test else f"    {slow}")
     fields_dict = ", ".join(f"{c.name!r}: {v}" for c, v in zip(checks, names))
@@ -365,8 +365,6 @@ def _compile_encoder(cls: type[Message], checks: tuple[_FieldCheck, ...]):
     src = f"def encode_{cls.__name__}(msg):\n    return _pack((_schema, _version, {values}))"
     exec(src, env)  # noqa: S102 - source built above from our own field names
     return env[f"encode_{cls.__name__}"]
-
-
 
 
 def encode(msg: Message) -> bytes:

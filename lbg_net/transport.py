@@ -25,7 +25,6 @@ from lbg_net.errors import ConfigError, DecodeError
 from lbg_net.messages import Message, Topic, alive_key, decoder_for, encode
 
 log = logging.getLogger("lbg_net.transport")
-_monotonic = time.monotonic
 
 M = TypeVar("M", bound=Message)
 
@@ -202,7 +201,6 @@ class Subscriber(Generic[M]):
         self._sub = session.declare_subscriber(key_expr, self._on_sample)
 
     def _on_sample(self, sample: zenoh.Sample) -> None:
-        # the receive hop of every control loop: kept to the few calls it needs
         if self._limiter is not None:
             where = str(sample.key_expr)
             if not self._limiter.allow(where):
@@ -213,12 +211,11 @@ class Subscriber(Generic[M]):
         except DecodeError as exc:
             self._rejects.add(str(sample.key_expr), exc.kind, exc.detail)
             return
-        self._latest = Received(msg, _monotonic())
+        self._latest = Received(msg, time.monotonic())
         self.count += 1
-        handler = self._handler
-        if handler is not None:
+        if self._handler is not None:
             try:
-                handler(msg)
+                self._handler(msg)
             except Exception as exc:  # noqa: BLE001 - a faulty handler must not kill the bus thread
                 self._rejects.add(str(sample.key_expr), "handler", repr(exc))
 

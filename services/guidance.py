@@ -63,7 +63,6 @@ class GuidanceService(Service):
 
     def setup(self) -> None:
         p = self.params
-        self._last_inputs, self._last_out = (None, None), None
         self.sim_sub = self.bus.subscriber(SIMILARITY)
         if p.device == "wheel":
             self.law = WheelGuidance(dataclasses.replace(p.wheel, mode=p.mode))
@@ -98,11 +97,7 @@ class GuidanceService(Service):
             if cmd is not None:
                 self.stylus_pub.put(cmd)
             return
-        sp = self.sp_sub.latest_if_fresh(p.stale_s, now)
-        if sim is not self._last_inputs[0] or sp is not self._last_inputs[1]:
-            # inference output changes at its own rate (50 Hz), the device state per sample
-            self._last_inputs, self._last_out = (sim, sp), output_of(sim, sp)
-        out = self._last_out
+        out = output_of(sim, self.sp_sub.latest_if_fresh(p.stale_s, now))
         wheel = self.wheel_sub.latest_if_fresh(p.stale_s, now)
         echo = self.echo_sub.latest_if_fresh(p.stale_s, now)
         robot = self.robot_sub.latest_if_fresh(p.stale_s, now)
