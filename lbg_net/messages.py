@@ -360,11 +360,20 @@ def _compile_init(cls: type[Message]):
 
 
 def _compile_encoder(cls: type[Message], checks: tuple[_FieldCheck, ...]):
-    env: dict[str, Any] = {"_pack": _PACKER.pack, "_schema": cls.SCHEMA, "_version": cls.VERSION}
+    env: dict[str, Any] = {"_pack": _PACKER.pack, "_schema": cls.SCHEMA, "_version": cls.VERSION, "_cls": cls}
     values = ", ".join(f"msg.{c.name}" for c in checks)
-    src = f"def encode_{cls.__name__}(msg):\n    return _pack((_schema, _version, {values}))"
+    # the type test keeps a publisher bound to one type from labelling another type's fields
+    src = (f"def encode_{cls.__name__}(msg):\n"
+           f"    if type(msg) is not _cls: raise TypeError(f'expected {cls.__name__}, got {{type(msg).__name__}}')\n"
+           f"    return _pack((_schema, _version, {values}))")
     exec(src, env)  # noqa: S102 - source built above from our own field names
     return env[f"encode_{cls.__name__}"]
+
+
+def encoder_for(cls: type[Message]) -> Callable[[Message], bytes]:
+    """``encode`` for one type, bound: what a publisher calls per message (raises TypeError
+    for a message of another type)."""
+    return _ENCODERS[cls]
 
 
 def encode(msg: Message) -> bytes:

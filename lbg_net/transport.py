@@ -22,7 +22,7 @@ import zenoh
 
 from lbg_net.config import SessionConfig
 from lbg_net.errors import ConfigError, DecodeError
-from lbg_net.messages import Message, Topic, alive_key, decoder_for, encode
+from lbg_net.messages import Message, Topic, alive_key, decoder_for, encoder_for
 
 log = logging.getLogger("lbg_net.transport")
 
@@ -137,11 +137,17 @@ class RejectCounter:
             return dict(self.counts)
 
 
+def _no_encoder(msg: Message) -> bytes:
+    raise TypeError("this publisher sends raw bytes only (put_bytes)")
+
+
 class Publisher(Generic[M]):
     """Typed publisher on one topic; ``put`` encodes the message."""
 
-    def __init__(self, session: zenoh.Session, key_expr: str, control: bool):
+    def __init__(self, session: zenoh.Session, key_expr: str, control: bool, message: type[M] | None = None):
+        """``message``: the type ``put`` accepts (None: raw bytes only, ``put_bytes``)."""
         self.key_expr = key_expr
+        self._encode = encoder_for(message) if message is not None else _no_encoder
         if control:
             self._pub = session.declare_publisher(
                 key_expr,
@@ -155,7 +161,7 @@ class Publisher(Generic[M]):
             )
 
     def put(self, msg: M) -> None:
-        self._pub.put(encode(msg))
+        self._pub.put(self._encode(msg))
 
     def put_bytes(self, payload: bytes) -> None:
         """Publish raw bytes (replay, fuzzing): receivers still validate them."""
@@ -192,7 +198,9 @@ class Subscriber(Generic[M]):
         self._rejects = rejects
         self._handler = handler
         self._decode = decoder_for(message)
-        self._latest: Received[M] | None = None
+        # a plain (msg, received_s) tuple: built per sample, and a NamedTuple's Python-level
+        # __new__ costs twice as much; latest() wraps it
+        self._latest: tuple[M, float] | None = None
         self._limiter = None
         if max_rate_hz is not None:
             from lbg_net.ratelimit import RateLimiter
@@ -211,7 +219,7 @@ class Subscriber(Generic[M]):
         except DecodeError as exc:
             self._rejects.add(str(sample.key_expr), exc.kind, exc.detail)
             return
-        self._latest = Received(msg, time.monotonic())
+        self._latest = (msg, time.monotonic())
         self.count += 1
         if self._handler is not None:
             try:
@@ -220,16 +228,18 @@ class Subscriber(Generic[M]):
                 self._rejects.add(str(sample.key_expr), "handler", repr(exc))
 
     def latest(self) -> Received[M] | None:
-        return self._latest
+        rec = self._latest
+        return None if rec is None else Received._make(rec)
 
     def latest_if_fresh(self, max_age_s: float, now: float | None = None) -> M | None:
         """The latest message if it arrived within ``max_age_s``, else None."""
         rec = self._latest
         if rec is None:
             return None
-        if (now if now is not None else time.monotonic()) - rec.received_s > max_age_s:
+        msg, received_s = rec
+        if (now if now is not None else time.monotonic()) - received_s > max_age_s:
             return None
-        return rec.msg
+        return msg
 
     def undeclare(self) -> None:
         self._sub.undeclare()
@@ -250,7 +260,7 @@ class Bus:
         return cls(open_session(cfg), rig)
 
     def publisher(self, topic: Topic, *, rig: str | None = None) -> Publisher:
-        pub = Publisher(self.session, topic.key(rig or self.rig), topic.control)
+        pub = Publisher(self.session, topic.key(rig or self.rig), topic.control, topic.message)
         self._entities.append(pub)
         return pub
 

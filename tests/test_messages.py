@@ -162,6 +162,13 @@ def test_generated_init_keeps_the_dataclass_contract():
         a.seq = 3  # type: ignore[misc]
 
 
+def test_bound_encoder_refuses_another_type():
+    drive = m.DriveCommand(seq=1, stamp_s=0.0, linear_m_s=0.1, angular_rad_s=0.0)
+    assert m.encoder_for(m.DriveCommand)(drive) == m.encode(drive)
+    with pytest.raises(TypeError, match="expected WheelPedalState, got DriveCommand"):
+        m.encoder_for(m.WheelPedalState)(drive)
+
+
 def test_key_expressions():
     assert m.WHEEL_STATE.key("rig1") == "lbg/rig1/wheel/state"
     assert m.ULTRASONIC.key("rig1") == "lbg/rig1/robot/ultrasonic"

@@ -4,6 +4,7 @@ import threading
 import time
 
 import msgpack
+import pytest
 
 from lbg_net import messages as m
 from lbg_net.services.teleop import TeleopParams, TeleopService
@@ -22,7 +23,8 @@ def wheel_state(seq, steer=0.3, pedal=0.2):
 def test_typed_pub_sub_and_reject_counting(bus_pair):
     a, b, _ = bus_pair
     got = []
-    b.subscriber(m.DRIVE, got.append)
+    sub = b.subscriber(m.DRIVE, got.append)
+    assert sub.latest() is None and sub.latest_if_fresh(1.0) is None
     pub = a.publisher(m.DRIVE)
     time.sleep(0.3)
     raw = a.session.declare_publisher(m.DRIVE.key("test"))
@@ -35,6 +37,11 @@ def test_typed_pub_sub_and_reject_counting(bus_pair):
         pub.put(m.DriveCommand(seq=i, stamp_s=1.0, linear_m_s=0.1 * i, angular_rad_s=0.0))
     assert wait_for(lambda: len(got) == 3 and b.rejects.total() == 3)
     assert [c.seq for c in got] == [0, 1, 2]
+    latest = sub.latest()
+    assert latest.msg == got[-1] and 0 <= time.monotonic() - latest.received_s < 5
+    assert sub.latest_if_fresh(5.0) == got[-1] and sub.latest_if_fresh(0.0, now=time.monotonic() + 1) is None
+    with pytest.raises(TypeError, match="expected DriveCommand"):
+        pub.put(wheel_state(9))  # a publisher sends its topic's type only
     counts = b.rejects.snapshot()
     key = m.DRIVE.key("test")
     assert counts == {f"{key}:malformed": 1, f"{key}:schema": 1, f"{key}:nonfinite": 1}
