@@ -26,7 +26,7 @@ import numpy as np
 import zenoh
 
 from lbg_net import messages as m
-from lbg_net.testing_bus import connector_config, listener_config
+from lbg_net.testing import connector_config, listener_config
 from lbg_net.transport import Bus, open_session
 
 QOS = dict(

@@ -36,7 +36,7 @@ from pathlib import Path
 import numpy as np
 
 from lbg_net import messages as m
-from lbg_net.testing_bus import connector_config, listener_config
+from lbg_net.testing import connector_config, listener_config
 from lbg_net.transport import open_session
 
 CLK_TCK = os.sysconf("SC_CLK_TCK")

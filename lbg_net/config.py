@@ -254,3 +254,13 @@ def load_setup(path: str | Path, *, check_services: bool = True) -> SetupConfig:
         for name, entry in setup.services.items():
             resolve_service(entry, file=str(path), key=f"services.{name}").validate()
     return setup
+
+
+def service_params(path: str | Path, kind: str, params_cls: type) -> Any:
+    """The params of the first service of ``kind`` in the setup at ``path`` (the defaults,
+    ``params_cls()``, if it has none), checked like ``launch`` checks them."""
+    setup = load_setup(path, check_services=False)
+    for name, entry in setup.services.items():
+        if entry.kind == kind:
+            return build(params_cls, entry.params, file=str(path), key=f"services.{name}.params")
+    return params_cls()

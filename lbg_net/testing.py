@@ -1,4 +1,9 @@
-"""Test doubles that production code may also use (demos, dry runs).
+"""Test doubles that production code may also use (demos, dry runs), and loopback
+Zenoh sessions for tests and benchmarks.
+
+:func:`listener_config` / :func:`connector_config`: peer mode, multicast off, a
+listener on a free 127.0.0.1 port and sessions that connect to it; :func:`wait_for`
+polls a condition.
 
 :class:`FakeHD` is an in-memory OpenHaptics HD layer (the
 :class:`lbg_net.devices.phantom.openhaptics.HDLayer` interface): a tool you place,
@@ -17,6 +22,8 @@ import time
 from collections.abc import Callable
 
 import numpy as np
+
+from lbg_net.config import SessionConfig
 
 HD_INVALID_HANDLE = 0xFFFFFFFF
 HD_INVALID_OPERATION = 0x0103
@@ -170,3 +177,27 @@ class FakeHD:
 
     def pop_error(self) -> tuple[int, int] | None:
         return self._errors.pop(0) if self._errors else None
+
+
+# --------------------------------------------------------------------------- loopback sessions
+
+
+def listener_config() -> tuple[SessionConfig, str]:
+    from lbg_net.launch import free_port
+
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    return SessionConfig(mode="peer", listen=(endpoint,)), endpoint
+
+
+def connector_config(endpoint: str) -> SessionConfig:
+    return SessionConfig(mode="peer", listen=("tcp/127.0.0.1:0",), connect=(endpoint,))
+
+
+def wait_for(pred, timeout: float = 5.0, period: float = 0.01) -> bool:
+    """Poll ``pred`` until it is true or ``timeout`` passes; returns its last value."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if pred():
+            return True
+        time.sleep(period)
+    return bool(pred())

@@ -2,7 +2,7 @@ import time
 
 import pytest
 
-from lbg_net.testing_bus import connector_config, listener_config, wait_for  # noqa: F401
+from lbg_net.testing import connector_config, listener_config, wait_for  # noqa: F401
 from lbg_net.transport import Bus
 
 

@@ -2,7 +2,7 @@ from pathlib import Path
 
 import pytest
 
-from lbg_net.config import SessionConfig, build, load_setup
+from lbg_net.config import SessionConfig, build, load_setup, service_params
 from lbg_net.errors import ConfigError
 from lbg_net.launch import Launcher
 
@@ -55,6 +55,18 @@ def test_bad_param_type_and_unknown_key(tmp_path):
     p = write(tmp_path, "rig: a\nservices:\n  r: {kind: teleop, params: {rate: 5}}\n")
     with pytest.raises(ConfigError, match=r"services\.r\.params\.rate: unknown key"):
         load_setup(p)
+
+
+def test_service_params_of_a_kind_name_the_service_key(tmp_path):
+    from lbg_net.services.recorder import RecorderParams
+
+    p = write(tmp_path, "rig: a\nservices:\n  rec: {kind: recorder, params: {keys: [lbg/a/**], max_queue: 77}}\n")
+    params = service_params(p, "recorder", RecorderParams)
+    assert params.keys == ("lbg/a/**",) and params.max_queue == 77
+    assert service_params(p, "viewer", RecorderParams) == RecorderParams()  # none of that kind: defaults
+    p = write(tmp_path, "rig: a\nservices:\n  rec: {kind: recorder, params: {max_queue: lots}}\n")
+    with pytest.raises(ConfigError, match=r"services\.rec\.params\.max_queue: expected"):
+        service_params(p, "recorder", RecorderParams)
 
 
 def test_missing_world_file_stops_launch(tmp_path):

@@ -11,7 +11,7 @@ from lbg_net.demo import drive_once
 from lbg_net.launch import Launcher
 from lbg_net.watch import SetupWatcher
 
-from lbg_net.testing_bus import wait_for
+from lbg_net.testing import wait_for
 
 pytestmark = pytest.mark.slow
 ROOT = Path(__file__).resolve().parents[1]

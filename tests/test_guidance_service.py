@@ -6,7 +6,7 @@ import time
 from lbg_net import messages as m
 from lbg_net.guidance import ConstantAxis, WheelGuidanceConfig
 from lbg_net.services.guidance import GuidanceParams, GuidanceService
-from lbg_net.testing_bus import connector_config, wait_for
+from lbg_net.testing import connector_config, wait_for
 from lbg_net.transport import Bus
 
 

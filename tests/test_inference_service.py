@@ -12,7 +12,7 @@ from lbg_net.devices.operators.driver import preset
 from lbg_net.inference import InferenceEngine
 from lbg_net.services.inference import InferenceParams, InferenceService
 from lbg_net.sim.drive import DriveSetup, run_drive
-from lbg_net.testing_bus import connector_config, wait_for
+from lbg_net.testing import connector_config, wait_for
 from lbg_net.training.drive import DriveTrainingConfig, load_inference_spec, train_drive_models
 from lbg_net.transport import Bus
 
@@ -142,7 +142,7 @@ def test_timer_mode_serves_several_rigs_with_what_the_engine_computes(tiny_model
     """Timer trigger, three rigs over Zenoh: two with held inputs, one without. Each live rig's
     similarity settles on what the offline engine gives for its own inputs; the rig without
     inputs publishes nothing."""
-    from lbg_net.testing_bus import listener_config
+    from lbg_net.testing import listener_config
 
     spec_path, trial = tiny_models
     cfg, endpoint = listener_config()

@@ -9,7 +9,7 @@ import pytest
 
 from lbg_net.launch import Launcher
 
-from lbg_net.testing_bus import wait_for
+from lbg_net.testing import wait_for
 
 pytestmark = pytest.mark.slow
 

@@ -9,9 +9,7 @@ import pytest
 from lbg_net import messages as m
 from lbg_net.services.teleop import TeleopParams, TeleopService
 from lbg_net.transport import Bus
-from lbg_net.testing_bus import connector_config
-
-from lbg_net.testing_bus import wait_for
+from lbg_net.testing import connector_config, wait_for
 
 
 def wheel_state(seq, steer=0.3, pedal=0.2):

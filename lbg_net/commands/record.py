@@ -41,7 +41,7 @@ def main(args) -> int:
     import sys
     from pathlib import Path
 
-    from lbg_net.config import build, load_setup
+    from lbg_net.config import service_params
     from lbg_net.errors import LbgError
     from lbg_net.logsetup import setup_logging
     from lbg_net.record.session import session_config
@@ -53,12 +53,7 @@ def main(args) -> int:
         cfg, rig = session_config(args.config, args.connect)
         params = RecorderParams()
         if args.config:
-            setup = load_setup(args.config, check_services=False)
-            entry = next((e for e in setup.services.values() if e.kind == "recorder"), None)
-            if entry is not None:
-                params = build(
-                    RecorderParams, entry.params, file=args.config, key="services.recorder.params"
-                )
+            params = service_params(args.config, "recorder", RecorderParams)
             params = dataclasses.replace(params, setup_file=params.setup_file or Path(args.config))
         overrides = {
             "path": Path(args.output) if args.output else None,

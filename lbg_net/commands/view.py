@@ -38,7 +38,7 @@ def main(args) -> int:
     import sys
     from pathlib import Path
 
-    from lbg_net.config import build, load_setup, load_yaml
+    from lbg_net.config import load_yaml, service_params
     from lbg_net.errors import LbgError
     from lbg_net.viz import DisplayParams, Sink
 
@@ -76,12 +76,7 @@ def main(args) -> int:
         cfg, rig = session_config(args.target, args.bus)
         params = ViewerParams()
         if args.target:
-            setup = load_setup(args.target, check_services=False)
-            entry = next((e for e in setup.services.values() if e.kind == "viewer"), None)
-            if entry is not None:
-                params = build(
-                    ViewerParams, entry.params, file=args.target, key="services.viewer.params"
-                )
+            params = service_params(args.target, "viewer", ViewerParams)
             if params.world is None:  # draw the world the setup's robot drives in
                 from lbg_net.record.manifest import find_in_setup
 

@@ -10,7 +10,7 @@ from lbg_net.devices.phantom.sim import SimStylus, SimStylusParams
 from lbg_net.services.phantom import PhantomParams, PhantomService, StylusOperatorConfig
 
 from lbg_net import messages as m
-from lbg_net.testing_bus import connector_config, listener_config
+from lbg_net.testing import connector_config, listener_config
 from lbg_net.transport import Bus
 
 

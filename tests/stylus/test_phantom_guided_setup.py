@@ -11,7 +11,7 @@ import pytest
 
 from lbg_net.launch import Launcher
 from lbg_net.messages import IMPEDANCE_STYLUS, SIMILARITY, STYLUS_STATE
-from lbg_net.testing_bus import connector_config, wait_for
+from lbg_net.testing import connector_config, wait_for
 from lbg_net.transport import Bus
 
 pytestmark = pytest.mark.slow
