@@ -5,8 +5,8 @@
 # then `lbg-net launch configs/sim_guided.yaml`.
 rig: rig1
 session:
-  mode: peer
-  listen: [tcp/127.0.0.1:0]
+  mode: client      # of the launcher's hub, a router on loopback (lbg_net/launch.py)
+  listen: []
   multicast: false
 services:
   wheel:

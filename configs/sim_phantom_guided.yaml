@@ -9,8 +9,8 @@
 # HCRF-HG: spec ../models/ch2/inference_hcrf.yaml and mode hcrf.
 rig: rig1
 session:
-  mode: peer
-  listen: [tcp/127.0.0.1:0]
+  mode: client      # of the launcher's hub, a router on loopback (lbg_net/launch.py)
+  listen: []
   multicast: false
 services:
   phantom:

@@ -1,10 +1,10 @@
-# Whole simulated teleoperation setup on one machine (loopback, peer mode):
+# Whole simulated teleoperation setup on one machine (loopback, clients of the launcher's hub):
 # a simulated expert drives the simulated DaNI through the slalom with the
 # simulated haptic wheel and pedal. `lbg-net launch configs/sim_teleop.yaml`.
 rig: rig1
 session:
-  mode: peer
-  listen: [tcp/127.0.0.1:0]
+  mode: client      # of the launcher's hub, a router on loopback (lbg_net/launch.py)
+  listen: []
   multicast: false
 services:
   wheel:

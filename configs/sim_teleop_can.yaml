@@ -4,8 +4,8 @@
 # exactly as `driver: can` talks to a real ECU. `lbg-net demo --config configs/sim_teleop_can.yaml`.
 rig: rig1
 session:
-  mode: peer
-  listen: [tcp/127.0.0.1:0]
+  mode: client      # of the launcher's hub, a router on loopback (lbg_net/launch.py)
+  listen: []
   multicast: false
 services:
   wheel:

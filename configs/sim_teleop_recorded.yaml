@@ -3,8 +3,8 @@
 # `lbg-net view FILE.mcap` or `lbg-net replay FILE --connect ENDPOINT`.
 rig: rig1
 session:
-  mode: peer
-  listen: [tcp/127.0.0.1:0]
+  mode: client      # of the launcher's hub, a router on loopback (lbg_net/launch.py)
+  listen: []
   multicast: false
 services:
   wheel:

@@ -7,8 +7,8 @@
 # zero output) and recovers by itself.
 rig: rig1
 session:
-  mode: peer
-  listen: [tcp/127.0.0.1:0]
+  mode: client      # of the launcher's hub, a router on loopback (lbg_net/launch.py)
+  listen: []
   multicast: false
 services:
   wheel:

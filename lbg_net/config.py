@@ -188,8 +188,10 @@ class AuthConfig:
 class SessionConfig:
     """How a service opens its Zenoh session.
 
-    The default is a peer on loopback with multicast scouting off, connecting to the
-    launcher's local hub (see :mod:`lbg_net.launch`) so peers find each other by gossip.
+    The default is a peer on loopback with multicast scouting off. The launcher adds its
+    local hub (a router, see :mod:`lbg_net.launch`) to ``connect``: the shipped
+    single-host setups are ``mode: client`` of that hub, peers would meet there and
+    then connect directly by gossip.
     ``lease_ms`` bounds how fast a dead *or hung* peer is noticed; ``overrides`` sets
     any other Zenoh config key (JSON values) for what this object does not name."""
 
@@ -231,13 +233,23 @@ class ServiceEntry:
 @dataclass(frozen=True)
 class SetupConfig:
     """A whole setup file: rig name, session, services. ``hub`` makes the launcher
-    run a Zenoh router on a free loopback port for the services to meet at."""
+    run a Zenoh router on a free loopback port (``hub_port``: 0) for the services to
+    connect to; its routing threads run at SCHED_FIFO ``hub_realtime_priority`` where
+    permitted (0: normal scheduling), as every message of a client setup crosses them."""
 
     rig: str
     services: dict[str, ServiceEntry]
     session: SessionConfig = SessionConfig()
     hub: bool = True
+    hub_port: int = 0
+    hub_realtime_priority: int = 15
     source: Path | None = None
+
+    def __post_init__(self) -> None:
+        if not 0 <= self.hub_port <= 65535:
+            raise ValueError(f"hub_port must be in [0, 65535] (got {self.hub_port})")
+        if not 0 <= self.hub_realtime_priority <= 99:
+            raise ValueError(f"hub_realtime_priority must be in [0, 99] (got {self.hub_realtime_priority})")
 
 
 def load_setup(path: str | Path, *, check_services: bool = True) -> SetupConfig:

@@ -68,7 +68,7 @@ def run_drive_demo(config: str | None, *, timeout_s: float, verbose: bool) -> in
 
 GUIDED_SETUP = """# written by lbg-net demo
 rig: demo
-session: {{mode: peer, listen: [tcp/127.0.0.1:0], multicast: false}}
+session: {{mode: client, listen: [], multicast: false}}
 services:
   wheel:
     kind: wheel_pedal

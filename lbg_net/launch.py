@@ -2,10 +2,14 @@
 restart policy, stop them all cleanly.
 
 Each service runs as ``python -m lbg_net.cli run CONFIG NAME``. With ``hub: true``
-(the default) the launcher opens a Zenoh router on a free loopback port and tells
-the children where it is (``LBG_ZENOH_HUB``); they are peers that meet there and
-then talk directly (gossip), so the hub is not on the data path. Multi-host
-setups name a real router in ``session.connect`` and set ``hub: false``.
+(the default) the launcher opens a Zenoh router on a loopback port and tells the
+children where it is (``LBG_ZENOH_HUB``, added to their ``connect``). The shipped
+single-host setups are ``mode: client`` of it, so the hub routes every message and
+its threads run at SCHED_FIFO ``hub_realtime_priority``: peers (``mode: peer``)
+would meet there and then talk directly by gossip, but a peer mesh did not always
+heal after a hung peer resumed (docs/reliability.md), while a client always
+reconnects to its router. Multi-host setups name a real router in
+``session.connect`` and set ``hub: false``.
 """
 
 from __future__ import annotations
@@ -38,16 +42,70 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-def open_hub(session: SessionConfig):
-    """A Zenoh router on a free loopback port; returns (session, endpoint)."""
+def open_hub(session: SessionConfig, port: int = 0):
+    """A Zenoh router on loopback ``port`` (0: a free one); returns (session, endpoint)."""
     import dataclasses
 
     from lbg_net.transport import zenoh_config
     import zenoh
 
-    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    endpoint = f"tcp/127.0.0.1:{port or free_port()}"
     cfg = dataclasses.replace(session, mode="router", listen=(endpoint,), connect=())
     return zenoh.open(zenoh_config(cfg)), endpoint
+
+
+#: names (before the ``-N``) of the threads of Zenoh's runtimes: receive, transmit,
+#: network tasks, link acceptor, application
+ZENOH_THREADS = ("rx", "tx", "net", "acc", "app")
+
+
+class ZenohThreadBoost:
+    """Raises this process's Zenoh runtime threads to SCHED_FIFO ``priority``. Zenoh
+    starts them lazily (rx/tx with the first link), so :meth:`scan` is called again
+    while the process runs; each thread is raised once. Warns once if not permitted."""
+
+    def __init__(self, priority: int, logger: logging.Logger = log):
+        self.priority = priority
+        self.raised: set[int] = set()
+        self._log = logger
+        self._seen: set[int] = set()
+        self._refused = False
+
+    def scan(self) -> int:
+        """Raise the Zenoh threads not seen before; returns how many were raised now."""
+        if not self.priority or self._refused:
+            return 0
+        n = 0
+        for entry in os.listdir("/proc/self/task"):
+            tid = int(entry)
+            if tid in self._seen:
+                continue
+            try:
+                name = Path(f"/proc/self/task/{entry}/comm").read_text().strip()
+            except OSError:
+                continue  # the thread ended
+            self._seen.add(tid)
+            if name.rsplit("-", 1)[0] not in ZENOH_THREADS:
+                continue
+            try:
+                os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(self.priority))
+            except OSError as exc:
+                self._refused = True
+                self._log.warning("hub stays at normal scheduling: SCHED_FIFO %d refused (%s)", self.priority, exc)
+                return n
+            self.raised.add(tid)
+            n += 1
+        return n
+
+    def restore(self) -> None:
+        """Normal scheduling again for the threads raised (Zenoh's runtime outlives a
+        session: it serves every later session of this process)."""
+        for tid in self.raised:
+            try:
+                os.sched_setscheduler(tid, os.SCHED_OTHER, os.sched_param(0))
+            except OSError:
+                pass  # the thread ended
+        self.raised.clear()
 
 
 def describe_exit(code: int) -> str:
@@ -102,6 +160,7 @@ class Launcher:
         self.env[LAUNCHER_PID_ENV] = str(os.getpid())
         self.hub = None
         self.hub_endpoint: str | None = None
+        self.hub_boost: ZenohThreadBoost | None = None
         self.events: list[str] = []
         self.failed: list[str] = []
         self.children = []
@@ -117,8 +176,11 @@ class Launcher:
     # -- lifecycle -----------------------------------------------------------
     def start(self) -> None:
         if self.setup.hub:
-            self.hub, self.hub_endpoint = open_hub(self.setup.session)
+            self.hub, self.hub_endpoint = open_hub(self.setup.session, self.setup.hub_port)
             self.env[HUB_ENV] = self.hub_endpoint
+            self.hub_boost = ZenohThreadBoost(self.setup.hub_realtime_priority)
+            self.hub_boost.scan()
+            self.event(f"hub (Zenoh router) at {self.hub_endpoint}")
         for child in self.children:
             self._spawn(child)
 
@@ -140,6 +202,8 @@ class Launcher:
     def poll(self) -> bool:
         """Check children once: report deaths, restart per policy. False when all are done."""
         now = time.monotonic()
+        if self.hub_boost is not None:
+            self.hub_boost.scan()  # threads the hub started for new links
         for child in self.children:
             if child.done:
                 continue
@@ -195,6 +259,9 @@ class Launcher:
         if self.hub is not None:
             self.hub.close()
             self.hub = None
+        if self.hub_boost is not None:
+            self.hub_boost.restore()
+            self.hub_boost = None
 
     def run(self, should_stop: Callable[[], bool] = lambda: False) -> int:
         """Start, supervise until all children end, a required one fails, Ctrl-C, or

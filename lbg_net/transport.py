@@ -54,6 +54,9 @@ def zenoh_config(cfg: SessionConfig, *, extra_connect: tuple[str, ...] = ()) -> 
     put("scouting/gossip/enabled", cfg.gossip)
     put("listen/endpoints", list(cfg.listen))
     connect = list(cfg.connect) + [e for e in extra_connect if e not in cfg.connect]
+    if cfg.mode == "client" and not connect and not cfg.multicast:
+        raise ConfigError("a client needs a router to connect to: list it here, or run the setup "
+                          "with `lbg-net launch`, whose hub is that router", key="session.connect")
     put("connect/endpoints", connect)
     if cfg.mode != "router" and connect:
         # keep retrying a hub or router that is not up yet instead of failing at open

@@ -40,7 +40,7 @@ class SetupWatcher:
     """Subscribes to a rig's robot state, ultrasonic and ``lbg/<rig>/*/health``."""
 
     def __init__(self, rig: str, endpoint: str):
-        cfg = SessionConfig(mode="peer", listen=("tcp/127.0.0.1:0",), connect=(endpoint,))
+        cfg = SessionConfig(mode="client", listen=(), connect=(endpoint,))  # of the launcher's hub
         self.bus = Bus(open_session(cfg), rig)
         self.obs = RunObservation()
         self.finished = threading.Event()

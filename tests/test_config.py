@@ -69,6 +69,17 @@ def test_service_params_of_a_kind_name_the_service_key(tmp_path):
         service_params(p, "recorder", RecorderParams)
 
 
+def test_a_client_without_a_router_is_a_config_error(monkeypatch):
+    from lbg_net.transport import HUB_ENV, zenoh_config
+
+    monkeypatch.delenv(HUB_ENV, raising=False)
+    with pytest.raises(ConfigError, match=r"session\.connect: a client needs a router"):
+        zenoh_config(SessionConfig(mode="client", listen=(), connect=()))
+    zenoh_config(SessionConfig(mode="client", listen=(), connect=()), extra_connect=("tcp/127.0.0.1:9",))
+    p = Path(__file__).resolve().parents[1] / "configs" / "sim_teleop.yaml"
+    assert load_setup(p).session.mode == "client"  # the shipped single-host setups: clients of the hub
+
+
 def test_missing_world_file_stops_launch(tmp_path):
     p = write(tmp_path, "rig: a\nservices:\n  r: {kind: dani, driver: sim, device: {world: nope.yaml}}\n")
     with pytest.raises(ConfigError) as info:

@@ -104,3 +104,39 @@ def test_services_stop_when_the_launcher_is_sigkilled(tmp_path):
                 pass
         if proc.poll() is None:
             proc.kill()
+
+
+def test_client_setup_routes_through_the_hub_at_realtime_priority(tmp_path):
+    """Clients cannot reach each other but through the hub: health from both services
+    arriving at a third client proves the routing; the hub's threads run at the
+    setup's SCHED_FIFO priority while it runs and at normal scheduling after."""
+    from lbg_net.config import SessionConfig
+    from lbg_net.transport import open_session
+
+    p = tmp_path / "clients.yaml"
+    p.write_text(
+        "rig: t\nsession: {mode: client, listen: [], multicast: false}\nhub_realtime_priority: 12\n"
+        "services:\n  teleop: {kind: teleop}\n  guidance: {kind: guidance}\n"
+    )
+    launcher = Launcher(p, on_line=lambda n, l: None)
+    launcher.start()
+    seen = set()
+    session = None
+    try:
+        assert any(e.startswith("hub (Zenoh router) at tcp/127.0.0.1:") for e in launcher.events)
+        session = open_session(SessionConfig(mode="client", listen=(), connect=(launcher.hub_endpoint,)))
+        session.declare_subscriber("lbg/t/*/health", lambda s: seen.add(str(s.key_expr).split("/")[2]))
+        assert wait_for(lambda: launcher.poll() and seen >= {"teleop", "guidance"}, timeout=20), seen
+        boost = launcher.hub_boost
+        if boost._refused:
+            pytest.skip("SCHED_FIFO not permitted here")
+        raised = set(boost.raised)
+        assert raised, "no Zenoh thread raised"
+        for tid in raised:
+            assert os.sched_getscheduler(tid) == os.SCHED_FIFO
+            assert os.sched_getparam(tid).sched_priority == 12
+    finally:
+        if session is not None:
+            session.close()
+        launcher.stop()
+    assert all(os.sched_getscheduler(tid) == os.SCHED_OTHER for tid in raised if os.path.exists(f"/proc/self/task/{tid}"))
