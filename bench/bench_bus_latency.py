@@ -11,7 +11,11 @@ Loopback, peer mode, multicast off; one answering process per mode:
 The modes alternate ping by ping so machine noise hits them alike. Prints p50/p99 and
 the ratios of the p50s (targets: echo <= 1.3 x raw, issue 2; guidance <= 1.5 x raw, issue 4).
 
-    python bench/bench_bus_latency.py [--n 3000] [--rounds 5]
+``--topology hub`` runs every session (raw ones too) as a client of a Zenoh router in a
+process of its own, with its threads at SCHED_FIFO 15 where permitted: the shipped
+single-host setups' path through the launcher's hub (one more hop each way).
+
+    python bench/bench_bus_latency.py [--n 3000] [--rounds 5] [--topology peer|hub]
 """
 
 from __future__ import annotations
@@ -26,6 +30,7 @@ import numpy as np
 import zenoh
 
 from lbg_net import messages as m
+from lbg_net.config import SessionConfig
 from lbg_net.testing import connector_config, listener_config
 from lbg_net.transport import Bus, open_session
 
@@ -34,11 +39,33 @@ QOS = dict(
 )
 
 
-def raw_main(endpoint: str) -> None:
+def session_for(endpoint: str, topology: str) -> SessionConfig:
+    """A peer connecting to the pinging process, or a client of the router."""
+    if topology == "hub":
+        return SessionConfig(mode="client", listen=(), connect=(endpoint,))
+    return connector_config(endpoint)
+
+
+def router_main(endpoint: str, topology: str) -> None:
+    """The launcher's hub as it ships: a router, its threads raised."""
+    import signal
+
+    from lbg_net.launch import ZenohThreadBoost, open_hub
+
+    hub, _ = open_hub(SessionConfig(), int(endpoint.rsplit(":", 1)[1]))
+    boost = ZenohThreadBoost(15)
+    stop = threading.Event()
+    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    while not stop.wait(0.5):
+        boost.scan()
+    hub.close()
+
+
+def raw_main(endpoint: str, topology: str) -> None:
     """Plain Zenoh: the same bytes back, from a bare callback, on a session with the same config."""
     import signal
 
-    session = open_session(connector_config(endpoint))
+    session = open_session(session_for(endpoint, topology))
     pong = session.declare_publisher("bench/raw/pong", **QOS)
     session.declare_subscriber("bench/raw/ping", lambda s: pong.put(s.payload.to_bytes()))
     stop = threading.Event()
@@ -47,18 +74,18 @@ def raw_main(endpoint: str) -> None:
     session.close()
 
 
-def echo_main(endpoint: str) -> None:
+def echo_main(endpoint: str, topology: str) -> None:
     from lbg_net.services.echo import EchoParams, EchoService
 
-    svc = EchoService("echo", "bench", EchoParams(), Bus.open(connector_config(endpoint), "bench"))
+    svc = EchoService("echo", "bench", EchoParams(), Bus.open(session_for(endpoint, topology), "bench"))
     svc.install_signal_handlers()
     svc.run()
 
 
-def guidance_main(endpoint: str) -> None:
+def guidance_main(endpoint: str, topology: str) -> None:
     from lbg_net.services.guidance import GuidanceParams, GuidanceService
 
-    bus = Bus.open(connector_config(endpoint), "benchg")
+    bus = Bus.open(session_for(endpoint, topology), "benchg")
     params = GuidanceParams(mode="mg_vic", trigger="state", rate_hz=1.0)
     svc = GuidanceService("guidance", "benchg", params, bus)
     inputs = threading.Thread(target=inference_stand_in, args=(bus, svc.stop_event), daemon=True)
@@ -131,17 +158,29 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--n", type=int, default=3000)
     ap.add_argument("--rounds", type=int, default=5)
-    ap.add_argument("--role", choices=MODES, help=argparse.SUPPRESS)
+    ap.add_argument("--topology", choices=("peer", "hub"), default="peer")
+    ap.add_argument("--role", choices=(*MODES, "router"), help=argparse.SUPPRESS)
     ap.add_argument("--endpoint", help=argparse.SUPPRESS)
     args = ap.parse_args()
+    roles = {"raw": raw_main, "echo": echo_main, "guidance": guidance_main, "router": router_main}
     if args.role:
-        {"raw": raw_main, "echo": echo_main, "guidance": guidance_main}[args.role](args.endpoint)
+        roles[args.role](args.endpoint, args.topology)
         return
+
+    def spawn(role: str, endpoint: str) -> subprocess.Popen:
+        return subprocess.Popen([sys.executable, __file__, "--role", role, "--endpoint", endpoint,
+                                 "--topology", args.topology])
+
     cfg, endpoint = listener_config()
+    procs = []
+    if args.topology == "hub":
+        procs.append(spawn("router", endpoint))
+        cfg = session_for(endpoint, "hub")
+    print(f"topology: {'clients of a router process' if args.topology == 'hub' else 'peers'}")
     bus = Bus.open(cfg, "bench")
     # one answering process per mode, pinged in turn, so each is equally idle (cold) before its
     # ping: sharing a process would let one mode's ping warm the caches for the next
-    procs = [subprocess.Popen([sys.executable, __file__, "--role", role, "--endpoint", endpoint]) for role in MODES]
+    procs += [spawn(role, endpoint) for role in MODES]
     try:
         pp = PingPong(bus)
         deadline = time.monotonic() + 20

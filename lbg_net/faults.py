@@ -611,7 +611,11 @@ class FaultRig:
 
         inj.recovered_s = _wait(back, timeout_s, 0.01)
         if inj.recovered_s is None:
-            inj.recovery_note = f"not driving {timeout_s:.0f} s after the resume/restart: {self.flowing(t0)}"
+            # what the launcher and the services said since: the way to tell a service that
+            # never came up from one that came up without routes
+            said = [text for when, text in list(self.lines) if when >= inj.t_inject][-12:]
+            inj.recovery_note = (f"not driving {timeout_s:.0f} s after the resume/restart: {self.flowing(t0)}; "
+                                 f"log since the fault: {' | '.join(said) or 'nothing'}")
 
 
 def percentile(values: list[float], q: float) -> float:
