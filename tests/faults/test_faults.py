@@ -134,11 +134,11 @@ def test_router_restart_mid_run(tmp_path):
         router.stop()
 
 
-def test_clients_of_the_hub_stop_and_resume_after_sigstop(tmp_path):
-    """The recommended single-host layout (services as clients of the launcher's hub):
-    a hung wheel or teleop stops the robot within the deadline, and after SIGCONT the
-    hub routes everything again (no peer-to-peer link has to be re-made)."""
-    with FaultRig(tmp_path, RigOptions(rig="hubc", topology="client")) as rig:
+def test_peers_stop_and_resume_after_sigstop(tmp_path):
+    """The peer layout (``mode: peer``, still supported; the shipped setups are clients
+    of the hub, which the other tests here use): a hung wheel or teleop stops the robot
+    within the deadline, and after SIGCONT the mesh re-forms and driving resumes."""
+    with FaultRig(tmp_path, RigOptions(rig="peers", topology="peer")) as rig:
         assert rig.wait_ready(60) is not None, rig.log_tail()
         for service in ("wheel", "teleop"):
             for _attempt in range(3):
