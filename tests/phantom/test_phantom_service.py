@@ -10,17 +10,10 @@ from lbg_net.devices.phantom.sim import SimStylus, SimStylusParams
 from lbg_net.services.phantom import PhantomParams, PhantomService, StylusOperatorConfig
 
 from lbg_net import messages as m
-from lbg_net.testing import connector_config, listener_config
+from lbg_net.testing import connector_config, listener_config, wait_for
 from lbg_net.transport import Bus
 
 
-def wait_until(pred, timeout=5.0):
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if pred():
-            return True
-        time.sleep(0.01)
-    return pred()
 
 
 @pytest.fixture
@@ -59,11 +52,11 @@ def test_stylus_state_published_at_the_expected_rate(rig, publish_every, expecte
     states = observer.subscriber(m.STYLUS_STATE)
     # SCHED_FIFO where permitted (else a warning): the test host may be heavily loaded
     svc = start(PhantomParams(publish_every=publish_every, realtime_priority=10))
-    assert wait_until(lambda: states.count > 50)
+    assert wait_for(lambda: states.count > 50)
     c0, n0, t0 = svc.loop.stats.cycles, states.count, time.monotonic()
     time.sleep(1.0)
     c1, t1 = svc.loop.stats.cycles, time.monotonic()
-    assert wait_until(lambda: states.count - n0 >= (c1 - c0) // publish_every - 5, timeout=1.0)
+    assert wait_for(lambda: states.count - n0 >= (c1 - c0) // publish_every - 5, timeout=1.0)
     received = states.count - n0
     # one state every publish_every cycles, all of them delivered ...
     assert abs(received - (c1 - c0) / publish_every) <= 0.03 * received + 5
@@ -78,7 +71,7 @@ def test_impedance_command_changes_the_force_and_expires(rig):
     states = observer.subscriber(m.STYLUS_STATE)
     pub = observer.publisher(m.IMPEDANCE_STYLUS)
     svc = start(PhantomParams(publish_every=1))
-    assert wait_until(lambda: states.count > 20)
+    assert wait_for(lambda: states.count > 20)
     assert states.latest().msg.force_n == (0.0, 0.0, 0.0)
     path = (-0.05, 0.01, 0.0, 0.05, 0.01, 0.0)  # a line 1 cm above the tool at rest at the origin
     t_end = time.monotonic() + 0.5
@@ -103,14 +96,14 @@ def test_malformed_path_is_rejected_and_counted(rig):
     states = observer.subscriber(m.STYLUS_STATE)
     pub = observer.publisher(m.IMPEDANCE_STYLUS)
     svc = start(PhantomParams())
-    assert wait_until(lambda: states.count > 20)
+    assert wait_for(lambda: states.count > 20)
     now = time.monotonic()
     for _ in range(3):
         pub.put(m.StylusImpedanceCommand(seq=1, stamp_s=now, stiffness=100.0, damping=0.0, force_limit=3.3,
                                          valid_until_s=now + 1.0, path_m=(0.0, 0.01, 0.0, 1.0)))
         time.sleep(0.02)
     key = m.IMPEDANCE_STYLUS.key("test")
-    assert wait_until(lambda: svc.bus.rejects.snapshot().get(f"{key}:path", 0) >= 1)
+    assert wait_for(lambda: svc.bus.rejects.snapshot().get(f"{key}:path", 0) >= 1)
     assert states.latest().msg.force_n == (0.0, 0.0, 0.0)
 
 
@@ -119,7 +112,7 @@ def test_simulated_operator_moves_the_stylus_and_reports_gestures(rig):
     states = observer.subscriber(m.STYLUS_STATE)
     svc = start(PhantomParams(publish_every=2, operator=StylusOperatorConfig(task="square", skill="expert", seed=1)),
                 SimStylus(SimStylusParams()))
-    assert wait_until(lambda: states.count > 10)
+    assert wait_for(lambda: states.count > 10)
     seen, ys = set(), []
     deadline = time.monotonic() + 2.0
     while time.monotonic() < deadline:
@@ -152,7 +145,7 @@ def test_self_servoing_openhaptics_driver_over_the_bus(rig):
     hd = FakeHD(threaded=True, max_force_n=2.0)
     hd.place((10.0, 20.0, 0.0))  # mm
     start(PhantomParams(rate_hz=500.0), OpenHapticsStylus(OpenHapticsParams(ramp_s=0.0), hd=hd))
-    assert wait_until(lambda: states.count > 20)
+    assert wait_for(lambda: states.count > 20)
     assert np.allclose(states.latest().msg.position_m, (0.01, 0.02, 0.0))
     deadline = time.monotonic() + 1.0
     while time.monotonic() < deadline and states.latest().msg.force_n == (0.0, 0.0, 0.0):

@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import socket
 import threading
-import time
 
 import pytest
 
 from lbg_net.config import SessionConfig
+from lbg_net.testing import wait_for
 from lbg_net.transport import Bus, open_session
 
 
@@ -78,18 +78,9 @@ def run_service():
             t.stop()
 
 
-def wait_until(pred, timeout: float = 5.0, period: float = 0.01) -> bool:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if pred():
-            return True
-        time.sleep(period)
-    return pred()
-
-
 @pytest.fixture
 def wait():
-    return wait_until
+    return wait_for
 
 
 def wheel_state(seq: int, t: float):
@@ -140,7 +131,7 @@ class ReliablePublisher:
 
     def wait_matched(self, timeout: float = 10.0) -> bool:
         """Wait until some subscriber matches this key (a put before that reaches no one)."""
-        return wait_until(lambda: self._pub.matching_status.matching, timeout)
+        return wait_for(lambda: self._pub.matching_status.matching, timeout)
 
 
 @pytest.fixture
