@@ -106,6 +106,30 @@ class LoopStats:
         return LoopReport(self.cycles, self.late_cycles, self.skipped_cycles, self.max_late_s, float(p50), float(p99))
 
 
+class SubstepClock:
+    """How many ``dt`` steps a device simulation owes at time ``now``: one per servo
+    cycle, and after a stall (cycles skipped by the loop) the time that passed, so
+    simulated time keeps up with the wall clock as a real device's would. At most
+    ``max_steps`` at once: after a longer stall the rest is dropped (the loop counts
+    that stall as late cycles anyway)."""
+
+    def __init__(self, dt: float, max_steps: int = 25):
+        self.dt = dt
+        self.max_steps = max_steps
+        self._sim_t: float | None = None
+
+    def due(self, now: float) -> int:
+        if self._sim_t is None:
+            self._sim_t = now - self.dt
+        n = round((now - self._sim_t) / self.dt)
+        if n > self.max_steps:
+            self._sim_t = now
+            return self.max_steps
+        n = max(1, n)
+        self._sim_t += n * self.dt
+        return n
+
+
 class RateLoop:
     """Calls ``body(now)`` at ``rate_hz`` on absolute deadlines until ``stop`` is set."""
 

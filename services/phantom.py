@@ -24,7 +24,7 @@ from lbg_net.devices.phantom.base import FAULT_STALE
 
 from lbg_net.errors import ConfigError
 from lbg_net.messages import IMPEDANCE_STYLUS, STYLUS_STATE, StylusImpedanceCommand, StylusState
-from lbg_net.service import RealtimeBoost, Service, check_realtime_priority, set_realtime
+from lbg_net.service import RealtimeBoost, Service, SubstepClock, check_realtime_priority, set_realtime
 
 
 @dataclass(frozen=True)
@@ -75,6 +75,7 @@ class PhantomService(Service):
         self._cmd_key = IMPEDANCE_STYLUS.key(self.rig)
         self.bus.subscriber(IMPEDANCE_STYLUS, self._on_command)
         self._dt = 1.0 / p.rate_hz
+        self._substeps = SubstepClock(self._dt)
         self._cycle_n = 0
         if p.realtime_priority:
             set_realtime(p.realtime_priority, self.log)
@@ -103,7 +104,8 @@ class PhantomService(Service):
         if self.operator is not None:
             dev.apply_human(self.operator.hand_force(now, s.position_m, s.velocity_m_s))
             self.gesture = self.operator.gesture_at(self.operator.elapsed(now))
-        dev.step(self._dt)
+        for _ in range(self._substeps.due(now)):
+            dev.step(self._dt)
         self._watch_fault(s.fault)
         self._cycle_n += 1
         if self._cycle_n % self.params.publish_every == 0 and not s.fault & FAULT_STALE:

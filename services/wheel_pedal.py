@@ -16,7 +16,7 @@ from lbg_net.control.teleop import TeleopMapping
 from lbg_net.config import existing_file
 from lbg_net.errors import ConfigError
 from lbg_net.messages import IMPEDANCE_PEDAL, IMPEDANCE_STEER, ROBOT_STATE, WHEEL_STATE, WheelPedalState
-from lbg_net.service import RealtimeBoost, Service, check_realtime_priority, set_realtime
+from lbg_net.service import RealtimeBoost, Service, SubstepClock, check_realtime_priority, set_realtime
 
 
 @dataclass(frozen=True)
@@ -71,6 +71,7 @@ class WheelPedalService(Service):
         if p.operator is not None:
             self._setup_operator(p.operator)
         self._dt = 1.0 / p.rate_hz
+        self._substeps = SubstepClock(self._dt)
         self._cycle_n = 0
         self._next_plan = 0.0
         if p.realtime_priority:
@@ -121,7 +122,8 @@ class WheelPedalService(Service):
         t_s, t_p = dev.write_torque(t_s, t_p)
         if self.operator is not None:
             self._drive_operator(now, s)
-        dev.step(self._dt)
+        for _ in range(self._substeps.due(now)):
+            dev.step(self._dt)
         self._cycle_n += 1
         if self._cycle_n % self.params.publish_every == 0:
             self.pub.put(WheelPedalState(
