@@ -225,7 +225,13 @@ class StylusOperator:
         self.skill = skill
         self.laps = laps
         self.start_delay_s = start_delay_s
-        self.rng = np.random.default_rng(seed)
+        # one stream per use: laps are planned as the run reaches them, so with one shared
+        # stream the plan of lap 2 would depend on how many servo cycles drew wander and
+        # tremor before it (timing-dependent over the bus), i.e. the same seed would be a
+        # different subject in every run
+        self.rng = np.random.default_rng(seed)  # the plan's duration jitter
+        self._wander_rng = np.random.default_rng([seed, 1])
+        self._tremor_rng = np.random.default_rng([seed, 2])
         self._moves: list[_Move] = []
         self._lap = 0
         self._cursor = 0
@@ -305,11 +311,12 @@ class StylusOperator:
     def elapsed(self, now: float) -> float:
         return 0.0 if self._t0 is None else now - self._t0
 
-    def _ou(self, state: np.ndarray, sigma: float, tau: float, dt: float) -> np.ndarray:
+    @staticmethod
+    def _ou(state: np.ndarray, sigma: float, tau: float, dt: float, rng: np.random.Generator) -> np.ndarray:
         if sigma <= 0.0:
             return state
         a = math.exp(-dt / tau)
-        return a * state + sigma * math.sqrt(1.0 - a * a) * self.rng.standard_normal(3)
+        return a * state + sigma * math.sqrt(1.0 - a * a) * rng.standard_normal(3)
 
     def hand_force(self, now: float, x: np.ndarray, v: np.ndarray) -> np.ndarray:
         """Force of the hand on the tool (N, (3,)) at monotonic ``now``, tool at ``x``, ``v``."""
@@ -320,8 +327,8 @@ class StylusOperator:
         self._t_last = now
         t = now - self._t0
         if dt > 0.0:
-            self.wander = self._ou(self.wander, s.wander_m, s.wander_time_s, dt)
-            self.tremor = self._ou(self.tremor, s.tremor_n, s.tremor_time_s, dt)
+            self.wander = self._ou(self.wander, s.wander_m, s.wander_time_s, dt, self._wander_rng)
+            self.tremor = self._ou(self.tremor, s.tremor_n, s.tremor_time_s, dt, self._tremor_rng)
             target = self.reference(t) + self.wander
             w = s.hand_omega
             # the hand follows its (drifting) plan as a 2nd-order system (semi-implicit Euler)

@@ -103,6 +103,21 @@ def test_lapping_operator_traces_an_open_task_back_and_forth():
     assert op.gesture_at(1e4) != IDLE  # still going
 
 
+def test_later_laps_do_not_depend_on_the_servo_rate():
+    """The same seed is the same subject whatever the loop rate: laps planned during the
+    run draw from their own stream, not from the one the per-cycle wander/tremor use."""
+    plans = []
+    for dt in (0.001, 0.002):
+        op = StylusOperator(peg_task(), stylus_preset("novice"), seed=4, laps=0)
+        x, v = np.zeros(3), np.zeros(3)
+        t_lap = op._moves[-1].t_end
+        for k in range(int(1.2 * t_lap / dt)):
+            op.hand_force(100.0 + k * dt, x, v)  # crosses into lap 2, which is planned then
+        plans.append([(m.t0, m.t_end) for m in op._moves])
+    assert len(plans[0]) == len(plans[1]) > len(peg_task().labels)
+    assert plans[0] == plans[1]
+
+
 def test_observations_are_ch2_features_at_50_hz():
     trial = run_trial(make_operator("square", "expert", seed=0))
     obs, labels = trial.observations(50.0)
