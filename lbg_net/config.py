@@ -248,8 +248,9 @@ class SetupConfig:
     def __post_init__(self) -> None:
         if not 0 <= self.hub_port <= 65535:
             raise ValueError(f"hub_port must be in [0, 65535] (got {self.hub_port})")
-        if not 0 <= self.hub_realtime_priority <= 99:
-            raise ValueError(f"hub_realtime_priority must be in [0, 99] (got {self.hub_realtime_priority})")
+        from lbg_net.service import check_realtime_priority  # (service imports config)
+
+        check_realtime_priority(self.hub_realtime_priority, "hub_realtime_priority")
 
 
 def load_setup(path: str | Path, *, check_services: bool = True) -> SetupConfig:

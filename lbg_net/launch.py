@@ -28,7 +28,7 @@ from pathlib import Path
 
 from lbg_net.config import SessionConfig, SetupConfig, load_setup
 from lbg_net.errors import ConfigError
-from lbg_net.service import LAUNCHER_PID_ENV
+from lbg_net.service import LAUNCHER_PID_ENV, set_realtime
 from lbg_net.transport import HUB_ENV
 
 log = logging.getLogger("lbg_net.launch")
@@ -87,11 +87,8 @@ class ZenohThreadBoost:
             self._seen.add(tid)
             if name.rsplit("-", 1)[0] not in ZENOH_THREADS:
                 continue
-            try:
-                os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(self.priority))
-            except OSError as exc:
+            if not set_realtime(self.priority, self._log, tid):
                 self._refused = True
-                self._log.warning("hub stays at normal scheduling: SCHED_FIFO %d refused (%s)", self.priority, exc)
                 return n
             self.raised.add(tid)
             n += 1

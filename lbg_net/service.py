@@ -29,20 +29,21 @@ HEALTH_PERIOD_S = 0.5
 LAUNCHER_PID_ENV = "LBG_LAUNCHER_PID"
 
 
-def set_realtime(priority: int, logger: logging.Logger = log) -> bool:
-    """Make the calling thread SCHED_FIFO at ``priority``; warns and returns False if not allowed."""
+def set_realtime(priority: int, logger: logging.Logger = log, tid: int = 0) -> bool:
+    """Make thread ``tid`` (0: the calling one; Linux) SCHED_FIFO at ``priority``; warns
+    and returns False if not allowed."""
     try:
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))  # 0: this thread (Linux)
+        os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(priority))
     except (AttributeError, OSError) as exc:
         logger.warning("staying at normal scheduling: SCHED_FIFO priority %d refused (%s)", priority, exc)
         return False
     return True
 
 
-def check_realtime_priority(priority: int) -> None:
+def check_realtime_priority(priority: int, name: str = "realtime_priority") -> None:
     """Raise ValueError unless ``priority`` is a SCHED_FIFO priority or 0 (off); for ``__post_init__``."""
     if not 0 <= priority <= 99:
-        raise ValueError(f"realtime_priority must be in [0, 99] (got {priority})")
+        raise ValueError(f"{name} must be in [0, 99] (got {priority})")
 
 
 class RealtimeBoost:
