@@ -29,10 +29,10 @@ import time
 import numpy as np
 import zenoh
 
-from lbg_net import messages as m
-from lbg_net.config import SessionConfig
+from lbg_net.bus import messages as m
+from lbg_net.bus.config import SessionConfig
 from lbg_net.testing import connector_config, listener_config
-from lbg_net.transport import Bus, open_session
+from lbg_net.bus.transport import Bus, open_session
 
 QOS = dict(
     congestion_control=zenoh.CongestionControl.DROP, priority=zenoh.Priority.REAL_TIME, express=True
@@ -50,7 +50,7 @@ def router_main(endpoint: str, topology: str) -> None:
     """The launcher's hub as it ships: a router, its threads raised."""
     import signal
 
-    from lbg_net.launch import ZenohThreadBoost, open_hub
+    from lbg_net.ops.launch import ZenohThreadBoost, open_hub
 
     hub, _ = open_hub(SessionConfig(), int(endpoint.rsplit(":", 1)[1]))
     boost = ZenohThreadBoost(15)

@@ -14,9 +14,9 @@ import threading
 import time
 from pathlib import Path
 
-from lbg_net.launch import Launcher
-from lbg_net.service import RateLoop, set_realtime
-from lbg_net.watch import SetupWatcher
+from lbg_net.ops.launch import Launcher
+from lbg_net.bus.runtime import RateLoop, set_realtime
+from lbg_net.ops.watch import SetupWatcher
 
 ROOT = Path(__file__).resolve().parents[1]
 

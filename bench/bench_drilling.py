@@ -17,7 +17,7 @@ import time
 
 import numpy as np
 
-from lbg_net.drilling import (
+from lbg_net.sim.drilling import (
     BoneVolume,
     DrillingConfig,
     DrillingSim,

@@ -20,9 +20,9 @@ from pathlib import Path
 
 import numpy as np
 
-from lbg_net.devices.operators.driver import preset
-from lbg_net.inference import InferenceEngine
-from lbg_net.sim.drive import DriveSetup, run_drive
+from lbg_net.sim.operators.driver import preset
+from lbg_net.guidance.inference import InferenceEngine
+from lbg_net.trials.drive import DriveSetup, run_drive
 from lbg_net.training.drive import DriveTrainingConfig, load_inference_spec, train_drive_models
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -58,11 +58,11 @@ def sleep_loop(duration_s: float) -> np.ndarray:
 
 def run_guidance(endpoint: str, rig: str) -> None:
     """(child process) Stream CS-HG path guidance for the square task at 50 Hz."""
-    from lbg_net.devices.operators.stylus import square_task
+    from lbg_net.sim.operators.stylus import square_task
 
-    from lbg_net.config import SessionConfig
-    from lbg_net.messages import IMPEDANCE_STYLUS, STYLUS_STATE, StylusImpedanceCommand
-    from lbg_net.transport import Bus
+    from lbg_net.bus.config import SessionConfig
+    from lbg_net.bus.messages import IMPEDANCE_STYLUS, STYLUS_STATE, StylusImpedanceCommand
+    from lbg_net.bus.transport import Bus
 
     bus = Bus.open(SessionConfig(connect=(endpoint,)), rig)
     pub = bus.publisher(IMPEDANCE_STYLUS)
@@ -100,9 +100,9 @@ def phantom_loop(duration_s: float, endpoint: str, rig: str, publish_every: int,
     from lbg_net.devices.phantom.sim import SimStylus
     from lbg_net.services.phantom import PhantomParams, PhantomService, StylusOperatorConfig
 
-    from lbg_net.config import SessionConfig
-    from lbg_net.service import LoopStats
-    from lbg_net.transport import Bus
+    from lbg_net.bus.config import SessionConfig
+    from lbg_net.bus.runtime import LoopStats
+    from lbg_net.bus.transport import Bus
 
     step_s: list[float] = []
     guided = [0]
@@ -199,8 +199,8 @@ def main() -> int:
 
     import tempfile
 
-    from lbg_net.config import SessionConfig
-    from lbg_net.launch import Launcher, open_hub
+    from lbg_net.bus.config import SessionConfig
+    from lbg_net.ops.launch import Launcher, open_hub
 
     launcher = None
     hub, endpoint = open_hub(SessionConfig())

@@ -35,9 +35,9 @@ from pathlib import Path
 
 import numpy as np
 
-from lbg_net import messages as m
+from lbg_net.bus import messages as m
 from lbg_net.testing import connector_config, listener_config
-from lbg_net.transport import open_session
+from lbg_net.bus.transport import open_session
 
 CLK_TCK = os.sysconf("SC_CLK_TCK")
 

@@ -17,9 +17,9 @@ import threading
 import time
 
 import numpy as np
-from lbg_net.devices.wheel_pedal.can import CanWheelPedal, CanWheelPedalParams
-from lbg_net.devices.wheel_pedal.can_bus import CanBusConfig
-from lbg_net.devices.wheel_pedal.can_codec import DbcCodec
+from lbg_net.devices.wheel.can import CanWheelPedal, CanWheelPedalParams
+from lbg_net.devices.wheel.can_bus import CanBusConfig
+from lbg_net.devices.wheel.can_codec import DbcCodec
 
 #: both latency loops poll with a short sleep: a busy loop would hold the GIL for
 #: Python's 5 ms switch interval and measure that instead

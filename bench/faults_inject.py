@@ -32,7 +32,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from lbg_net.faults import TOPOLOGIES, FaultRig, Injection, RigOptions, percentile
+from lbg_net.ops.faults import TOPOLOGIES, FaultRig, Injection, RigOptions, percentile
 
 ALL_KINDS = (
     "teleop:KILL",

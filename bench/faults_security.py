@@ -20,7 +20,7 @@ from pathlib import Path
 
 import zenoh
 
-from lbg_net.launch import free_port
+from lbg_net.ops.launch import free_port
 from lbg_net.security.certs import init_dev_pki
 from lbg_net.security.profiles import (
     DEV_USERS,
@@ -30,7 +30,7 @@ from lbg_net.security.profiles import (
     try_drive_commands,
     write_users,
 )
-from lbg_net.transport import zenoh_config
+from lbg_net.bus.transport import zenoh_config
 
 
 def scenarios(profile: str, pki: Path, other: Path, ep: str):

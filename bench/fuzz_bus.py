@@ -16,8 +16,8 @@ import sys
 import tempfile
 import time
 
-from lbg_net.fuzz import BadPayloads, run_setup_fuzz
-from lbg_net.messages import DriveCommand
+from lbg_net.ops.fuzz import BadPayloads, run_setup_fuzz
+from lbg_net.bus.messages import DriveCommand
 
 
 def main() -> int:

@@ -4,7 +4,7 @@
 # `lbg-net launch configs/sim_phantom.yaml`
 rig: rig1
 session:
-  mode: client      # of the launcher's hub, a router on loopback (lbg_net/launch.py)
+  mode: client      # of the launcher's hub, a router on loopback (lbg_net/ops/launch.py)
   listen: []
   multicast: false
 services:

@@ -9,7 +9,7 @@
 # HCRF-HG: spec ../models/ch2/inference_hcrf.yaml and mode hcrf.
 rig: rig1
 session:
-  mode: client      # of the launcher's hub, a router on loopback (lbg_net/launch.py)
+  mode: client      # of the launcher's hub, a router on loopback (lbg_net/ops/launch.py)
   listen: []
   multicast: false
 services:

@@ -3,7 +3,7 @@
 # simulated haptic wheel and pedal. `lbg-net launch configs/sim_teleop.yaml`.
 rig: rig1
 session:
-  mode: client      # of the launcher's hub, a router on loopback (lbg_net/launch.py)
+  mode: client      # of the launcher's hub, a router on loopback (lbg_net/ops/launch.py)
   listen: []
   multicast: false
 services:

@@ -4,7 +4,7 @@
 # exactly as `driver: can` talks to a real ECU. `lbg-net demo --config configs/sim_teleop_can.yaml`.
 rig: rig1
 session:
-  mode: client      # of the launcher's hub, a router on loopback (lbg_net/launch.py)
+  mode: client      # of the launcher's hub, a router on loopback (lbg_net/ops/launch.py)
   listen: []
   multicast: false
 services:

@@ -3,7 +3,7 @@
 # `lbg-net view FILE.mcap` or `lbg-net replay FILE --connect ENDPOINT`.
 rig: rig1
 session:
-  mode: client      # of the launcher's hub, a router on loopback (lbg_net/launch.py)
+  mode: client      # of the launcher's hub, a router on loopback (lbg_net/ops/launch.py)
   listen: []
   multicast: false
 services:

@@ -7,7 +7,7 @@
 # zero output) and recovers by itself.
 rig: rig1
 session:
-  mode: client      # of the launcher's hub, a router on loopback (lbg_net/launch.py)
+  mode: client      # of the launcher's hub, a router on loopback (lbg_net/ops/launch.py)
   listen: []
   multicast: false
 services:

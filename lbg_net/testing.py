@@ -23,7 +23,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from lbg_net.config import SessionConfig
+from lbg_net.bus.config import SessionConfig
 
 HD_INVALID_HANDLE = 0xFFFFFFFF
 HD_INVALID_OPERATION = 0x0103
@@ -183,7 +183,7 @@ class FakeHD:
 
 
 def listener_config() -> tuple[SessionConfig, str]:
-    from lbg_net.launch import free_port
+    from lbg_net.ops.launch import free_port
 
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     return SessionConfig(mode="peer", listen=(endpoint,)), endpoint

@@ -9,13 +9,14 @@ from __future__ import annotations
 
 import logging
 import os
+from pathlib import Path
 from dataclasses import dataclass
 from typing import Any
 
-from lbg_net.config import ServiceEntry, SessionConfig, build
+from lbg_net.bus.config import ServiceEntry, SessionConfig, SetupConfig, build, read_setup
 from lbg_net.errors import ConfigError
-from lbg_net.registry import DRIVERS, SERVICES
-from lbg_net.service import LAUNCHER_PID_ENV
+from lbg_net.bus.registry import DRIVERS, SERVICES
+from lbg_net.bus.runtime import LAUNCHER_PID_ENV
 
 
 @dataclass(frozen=True)
@@ -24,9 +25,6 @@ class ResolvedService:
     params: Any
     driver_cls: type | None
     device_params: Any
-
-    def validate(self) -> ResolvedService:
-        return self
 
     def open_device(self):
         if self.driver_cls is None:
@@ -49,10 +47,19 @@ def resolve_service(entry: ServiceEntry, *, file: str | None = None, key: str = 
     return ResolvedService(cls, params, driver_cls, device_params)
 
 
+def load_setup(path: str | Path) -> SetupConfig:
+    """Load and validate a setup YAML: every service kind, driver, params and device
+    mapping is checked now, so a typo stops ``launch`` before any process starts."""
+    setup = read_setup(path)
+    for name, entry in setup.services.items():
+        resolve_service(entry, file=str(path), key=f"services.{name}")
+    return setup
+
+
 def run_service(name: str, entry: ServiceEntry, rig: str, session: SessionConfig, *,
                 duration_s: float | None = None, file: str | None = None, signals: bool = True) -> int:
     """Run one service in this process; returns its exit code (0 clean, 1 fault)."""
-    from lbg_net.transport import Bus
+    from lbg_net.bus.transport import Bus
 
     resolved = resolve_service(entry, file=file, key=f"services.{name}")
     bus = Bus.open(session, rig)

@@ -5,8 +5,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from lbg_net.messages import IMPEDANCE_STEER, WHEEL_STATE, ImpedanceCommand
-from lbg_net.service import Service
+from lbg_net.bus.messages import IMPEDANCE_STEER, WHEEL_STATE, ImpedanceCommand
+from lbg_net.bus.runtime import Service
 
 
 @dataclass(frozen=True)

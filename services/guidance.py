@@ -5,9 +5,9 @@ stylus position) -> impedance commands at 50 Hz, each valid for ``valid_for_s``.
 arrives instead (the device's own rate, lowest latency); the timer then does nothing, and
 when the device stops publishing no commands are sent, so they expire on the device.
 
-``device: wheel`` runs :class:`lbg_net.guidance.WheelGuidance` (none, constant,
+``device: wheel`` runs :class:`lbg_net.guidance.wheel.WheelGuidance` (none, constant,
 sg_vic, mg_vic); ``device: stylus`` runs
-:class:`lbg_net.stylus_guidance.StylusGuidance` (none, constant, hmm, hcrf).
+:class:`lbg_net.guidance.stylus.StylusGuidance` (none, constant, hmm, hcrf).
 Similarity and set-points older than ``stale_s`` count as absent: the learned
 modes then send zero gains. Commands expire on the device, so a dead guidance
 service means no force.
@@ -20,11 +20,11 @@ import time
 from dataclasses import dataclass
 from typing import Any, Literal
 
-from lbg_net.guidance import WheelGuidance, WheelGuidanceConfig
-from lbg_net.inference import InferenceOutput
-from lbg_net.messages import (IMPEDANCE_PEDAL, IMPEDANCE_STEER, IMPEDANCE_STYLUS, ROBOT_STATE, SETPOINTS, SIMILARITY,
+from lbg_net.guidance.wheel import WheelGuidance, WheelGuidanceConfig
+from lbg_net.guidance.inference import InferenceOutput
+from lbg_net.bus.messages import (IMPEDANCE_PEDAL, IMPEDANCE_STEER, IMPEDANCE_STYLUS, ROBOT_STATE, SETPOINTS, SIMILARITY,
                               STYLUS_STATE, ULTRASONIC, WHEEL_STATE)
-from lbg_net.service import Service
+from lbg_net.bus.runtime import Service
 
 
 WHEEL_MODES = ("none", "constant", "sg_vic", "mg_vic")
@@ -72,8 +72,8 @@ class GuidanceService(Service):
             self.robot_sub = self.bus.subscriber(ROBOT_STATE)
             self.pubs = (self.bus.publisher(IMPEDANCE_STEER), self.bus.publisher(IMPEDANCE_PEDAL))
         else:
-            from lbg_net.config import build
-            from lbg_net.stylus_guidance import StylusGuidance, StylusGuidanceConfig
+            from lbg_net.bus.config import build
+            from lbg_net.guidance.stylus import StylusGuidance, StylusGuidanceConfig
 
             self.law = StylusGuidance(build(StylusGuidanceConfig, {**(p.stylus or {}), "mode": p.mode},
                                             key="params.stylus"))

@@ -2,7 +2,7 @@
 several rigs, every 20 ms from past data only.
 
 It subscribes, per rig, to the topics its models' features need, keeps the latest
-message of each, and once per period runs :class:`lbg_net.inference.InferenceEngine`.
+message of each, and once per period runs :class:`lbg_net.guidance.inference.InferenceEngine`.
 A rig whose inputs are stale (``stale_s``) publishes nothing — guidance then decays
 to none — and its window restarts when the inputs return.
 """
@@ -14,12 +14,12 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from lbg_net.config import existing_file
+from lbg_net.bus.config import existing_file
 from lbg_net.errors import ConfigError
-from lbg_net.features import SOURCE_TOPICS
-from lbg_net.inference import InferenceEngine, InferenceOutput
-from lbg_net.messages import SETPOINTS, SIMILARITY, Setpoints, Similarity
-from lbg_net.service import Service
+from lbg_net.guidance.features import SOURCE_TOPICS
+from lbg_net.guidance.inference import InferenceEngine, InferenceOutput
+from lbg_net.bus.messages import SETPOINTS, SIMILARITY, Setpoints, Similarity
+from lbg_net.bus.runtime import Service
 
 
 @dataclass(frozen=True)

@@ -1,7 +1,7 @@
 """Haptic stylus (Phantom Omni / Touch) device I/O service.
 
 Runs the device's 1 kHz servo loop: read the tool, render the latest
-:class:`~lbg_net.messages.StylusImpedanceCommand` (path guidance, eq. 9/16) locally,
+:class:`~lbg_net.bus.messages.StylusImpedanceCommand` (path guidance, eq. 9/16) locally,
 write the clamped force, step the device; publishes :class:`StylusState` every
 ``publish_every`` cycles. Commands arrive on the bus thread and are only swapped in;
 they expire on the device, so no guidance means no force.
@@ -10,7 +10,7 @@ A self-servoing driver (OpenHaptics) renders in its own scheduler; this loop the
 only reads its latest state and publishes it.
 
 With the simulated stylus and an ``operator``, a simulated human traces the
-square or peg task (see :mod:`lbg_net.devices.operators.stylus`); the gesture it is
+square or peg task (see :mod:`lbg_net.sim.operators.stylus`); the gesture it is
 performing is kept in :attr:`PhantomService.gesture` (no bus message carries it yet).
 """
 
@@ -23,8 +23,9 @@ from typing import Literal
 from lbg_net.devices.phantom.base import FAULT_STALE
 
 from lbg_net.errors import ConfigError
-from lbg_net.messages import IMPEDANCE_STYLUS, STYLUS_STATE, StylusImpedanceCommand, StylusState
-from lbg_net.service import RealtimeBoost, Service, SubstepClock, check_realtime_priority, set_realtime
+from lbg_net.bus.messages import IMPEDANCE_STYLUS, STYLUS_STATE, StylusImpedanceCommand, StylusState
+from lbg_net.bus.config import check_realtime_priority
+from lbg_net.bus.runtime import RealtimeBoost, Service, SubstepClock, set_realtime
 
 
 @dataclass(frozen=True)
@@ -81,7 +82,7 @@ class PhantomService(Service):
             set_realtime(p.realtime_priority, self.log)
 
     def _setup_operator(self, op: StylusOperatorConfig) -> None:
-        from lbg_net.devices.operators.stylus import make_operator
+        from lbg_net.sim.operators.stylus import make_operator
 
         if not hasattr(self.device, "apply_human"):
             raise ConfigError("a simulated operator needs a simulated stylus (driver: sim)", key="params.operator")

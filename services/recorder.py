@@ -25,7 +25,7 @@ from lbg_net.errors import ConfigError
 from lbg_net.record.manifest import SessionInfo, build_manifest
 from lbg_net.record.recorder import Recorder
 from lbg_net.record.writer import FileSink, WriterOptions
-from lbg_net.service import Service
+from lbg_net.bus.runtime import Service
 
 
 @dataclass(frozen=True)

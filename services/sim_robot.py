@@ -5,9 +5,9 @@ bus it only has a liveliness token and a health message."""
 
 from __future__ import annotations
 
-from lbg_net.devices.dani.robot_sim import RobotSimParams, RobotSimulator
+from lbg_net.devices.robot.robot_sim import RobotSimParams, RobotSimulator
 
-from lbg_net.service import Service
+from lbg_net.bus.runtime import Service
 
 
 class SimRobotService(Service):

@@ -8,8 +8,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from lbg_net.control.teleop import TeleopMapping
-from lbg_net.messages import DRIVE, WHEEL_STATE, DriveCommand
-from lbg_net.service import Service
+from lbg_net.bus.messages import DRIVE, WHEEL_STATE, DriveCommand
+from lbg_net.bus.runtime import Service
 
 
 @dataclass(frozen=True)

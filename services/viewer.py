@@ -5,7 +5,7 @@ decimator first (so a 1 kHz stream costs a dictionary lookup per sample, not a
 decode); samples that are due go into a bounded queue, and the service loop
 decodes and logs them to Rerun from one thread. Where it shows is the ``sink``:
 ``spawn`` a local viewer, ``connect`` to a viewer at ``url`` (a remote operator
-station), or ``save`` an .rrd file. See :mod:`lbg_net.viz` for the entities.
+station), or ``save`` an .rrd file. See :mod:`lbg_net.viz.telemetry` for the entities.
 """
 
 from __future__ import annotations
@@ -17,9 +17,9 @@ from pathlib import Path
 from typing import Literal
 
 from lbg_net.errors import DecodeError
-from lbg_net.messages import decode
-from lbg_net.service import Service
-from lbg_net.viz import DisplayParams, Sink, TelemetryLogger, close_stream, open_stream
+from lbg_net.bus.messages import decode
+from lbg_net.bus.runtime import Service
+from lbg_net.viz.telemetry import DisplayParams, Sink, TelemetryLogger, close_stream, open_stream
 
 
 @dataclass(frozen=True)
@@ -54,7 +54,7 @@ class ViewerService(Service):
         self.logger = TelemetryLogger(self.rec, p.display)
         self.logger.log_setup()
         if p.world is not None:
-            from lbg_net.devices.dani.world import World
+            from lbg_net.sim.world.obstacles import World
 
             self.logger.log_world(World.load(p.world))
         self._queue: deque[tuple[int, str, bytes]] = deque()

@@ -3,7 +3,7 @@ import time
 import pytest
 
 from lbg_net.testing import connector_config, listener_config, wait_for  # noqa: F401
-from lbg_net.transport import Bus
+from lbg_net.bus.transport import Bus
 
 
 @pytest.fixture

@@ -5,8 +5,8 @@ from pathlib import Path
 
 import pytest
 
-from lbg_net.experiments import run_study
-from lbg_net.experiments.ch4 import METRICS, MODES
+from lbg_net.study.runner import run_study
+from lbg_net.study.ch4 import METRICS, MODES
 
 pytestmark = pytest.mark.slow
 ROOT = Path(__file__).resolve().parents[1]

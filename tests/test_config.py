@@ -2,9 +2,10 @@ from pathlib import Path
 
 import pytest
 
-from lbg_net.config import SessionConfig, build, load_setup, service_params
+from lbg_net.bus.config import SessionConfig, build, service_params
+from lbg_net.services import load_setup
 from lbg_net.errors import ConfigError
-from lbg_net.launch import Launcher
+from lbg_net.ops.launch import Launcher
 
 CONFIGS = Path(__file__).resolve().parents[1] / "configs"
 
@@ -70,7 +71,7 @@ def test_service_params_of_a_kind_name_the_service_key(tmp_path):
 
 
 def test_a_client_without_a_router_is_a_config_error(monkeypatch):
-    from lbg_net.transport import HUB_ENV, zenoh_config
+    from lbg_net.bus.transport import HUB_ENV, zenoh_config
 
     monkeypatch.delenv(HUB_ENV, raising=False)
     with pytest.raises(ConfigError, match=r"session\.connect: a client needs a router"):

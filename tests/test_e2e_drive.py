@@ -7,9 +7,9 @@ from pathlib import Path
 
 import pytest
 
-from lbg_net.demo import drive_once
-from lbg_net.launch import Launcher
-from lbg_net.watch import SetupWatcher
+from lbg_net.ops.demo import drive_once
+from lbg_net.ops.launch import Launcher
+from lbg_net.ops.watch import SetupWatcher
 
 from lbg_net.testing import wait_for
 

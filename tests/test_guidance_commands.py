@@ -4,8 +4,8 @@ the same; the commands must equal a fresh evaluation for any device state."""
 import numpy as np
 import pytest
 
-from lbg_net.guidance import WheelGuidance, WheelGuidanceConfig
-from lbg_net.inference import InferenceOutput
+from lbg_net.guidance.wheel import WheelGuidance, WheelGuidanceConfig
+from lbg_net.guidance.inference import InferenceOutput
 
 
 @pytest.mark.parametrize("mode", ["none", "constant", "sg_vic", "mg_vic"])

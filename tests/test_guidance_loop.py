@@ -27,9 +27,9 @@ import numpy as np
 import pytest
 import yaml
 
-from lbg_net.demo import drive_once, guided_setup
-from lbg_net.devices.operators.driver import preset
-from lbg_net.sim.drive import DriveSetup, DriveTrial, run_drive
+from lbg_net.ops.demo import drive_once, guided_setup
+from lbg_net.sim.operators.driver import preset
+from lbg_net.trials.drive import DriveSetup, DriveTrial, run_drive
 from lbg_net.training.drive import DriveTrainingConfig, train_drive_models
 
 pytestmark = pytest.mark.slow

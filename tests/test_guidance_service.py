@@ -3,11 +3,11 @@
 import threading
 import time
 
-from lbg_net import messages as m
-from lbg_net.guidance import ConstantAxis, WheelGuidanceConfig
+from lbg_net.bus import messages as m
+from lbg_net.guidance.wheel import ConstantAxis, WheelGuidanceConfig
 from lbg_net.services.guidance import GuidanceParams, GuidanceService
 from lbg_net.testing import connector_config, wait_for
-from lbg_net.transport import Bus
+from lbg_net.bus.transport import Bus
 
 
 def _state(seq):

@@ -7,14 +7,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from lbg_net import messages as m
-from lbg_net.devices.operators.driver import preset
-from lbg_net.inference import InferenceEngine
+from lbg_net.bus import messages as m
+from lbg_net.sim.operators.driver import preset
+from lbg_net.guidance.inference import InferenceEngine
 from lbg_net.services.inference import InferenceParams, InferenceService
-from lbg_net.sim.drive import DriveSetup, run_drive
+from lbg_net.trials.drive import DriveSetup, run_drive
 from lbg_net.testing import connector_config, wait_for
 from lbg_net.training.drive import DriveTrainingConfig, load_inference_spec, train_drive_models
-from lbg_net.transport import Bus
+from lbg_net.bus.transport import Bus
 
 ROOT = Path(__file__).resolve().parents[1]
 TINY = DriveTrainingConfig(demonstrations=2, calibration_runs=1, n_states=5, n_mix=1, n_iter=3)
@@ -77,7 +77,7 @@ def test_published_similarity_equals_offline_engine(bus_pair, tiny_models):
 
 
 def test_missing_model_file_stops_at_start(tmp_path):
-    from lbg_net.config import build
+    from lbg_net.bus.config import build
     from lbg_net.errors import ConfigError
 
     with pytest.raises(ConfigError, match="inference spec file not found"):
@@ -190,7 +190,7 @@ def test_gain_smoother_is_the_moving_average_filter():
     """The engine's batched gain smoothing equals one MovingAverage per rig (warm-up,
     non-finite gains skipped, reset)."""
     from lbg_net.control.filters import MovingAverage
-    from lbg_net.inference import _GainSmoother
+    from lbg_net.guidance.inference import _GainSmoother
 
     rng = np.random.default_rng(0)
     smoother = _GainSmoother(5)

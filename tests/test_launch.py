@@ -7,7 +7,7 @@ import time
 
 import pytest
 
-from lbg_net.launch import Launcher
+from lbg_net.ops.launch import Launcher
 
 from lbg_net.testing import wait_for
 
@@ -77,7 +77,7 @@ def test_services_stop_when_the_launcher_is_sigkilled(tmp_path):
     import sys
     from pathlib import Path
 
-    code = ("import sys; from lbg_net.launch import Launcher; "
+    code = ("import sys; from lbg_net.ops.launch import Launcher; "
             "sys.exit(Launcher(sys.argv[1], on_line=lambda n, l: print(n, l, flush=True)).run())")
     proc = subprocess.Popen([sys.executable, "-c", code, str(two_services(tmp_path))], stdout=subprocess.PIPE,
                             text=True)
@@ -110,8 +110,8 @@ def test_client_setup_routes_through_the_hub_at_realtime_priority(tmp_path):
     """Clients cannot reach each other but through the hub: health from both services
     arriving at a third client proves the routing; the hub's threads run at the
     setup's SCHED_FIFO priority while it runs and at normal scheduling after."""
-    from lbg_net.config import SessionConfig
-    from lbg_net.transport import open_session
+    from lbg_net.bus.config import SessionConfig
+    from lbg_net.bus.transport import open_session
 
     p = tmp_path / "clients.yaml"
     p.write_text(

@@ -3,7 +3,7 @@ import math
 import msgpack
 import pytest
 
-from lbg_net import messages as m
+from lbg_net.bus import messages as m
 from lbg_net.errors import DecodeError
 
 SAMPLES = [

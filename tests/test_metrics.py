@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from lbg_net.control.paths import Polyline
-from lbg_net.metrics import (
+from lbg_net.study.metrics import (
     angular_errors,
     average_angular_error,
     average_closeness,

@@ -6,9 +6,9 @@ import time
 import msgpack
 import pytest
 
-from lbg_net import messages as m
+from lbg_net.bus import messages as m
 from lbg_net.services.teleop import TeleopParams, TeleopService
-from lbg_net.transport import Bus
+from lbg_net.bus.transport import Bus
 from lbg_net.testing import connector_config, wait_for
 
 

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from scipy import stats as sps
 
-from lbg_net.report import (
+from lbg_net.study.report import (
     bar_chart,
     format_table,
     summarize,
@@ -13,7 +13,7 @@ from lbg_net.report import (
     write_csv,
     write_report,
 )
-from lbg_net.stats import (
+from lbg_net.study.stats import (
     greenhouse_geisser_epsilon,
     mean_se,
     one_way_anova,

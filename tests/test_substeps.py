@@ -2,7 +2,7 @@
 
 import pytest
 
-from lbg_net.service import SubstepClock
+from lbg_net.bus.runtime import SubstepClock
 
 
 def test_one_step_per_cycle_and_the_missed_ones_after_a_stall():
@@ -17,8 +17,8 @@ def test_one_step_per_cycle_and_the_missed_ones_after_a_stall():
 
 
 def test_wheel_sim_after_a_stall_is_where_an_unstalled_one_is(bus_pair):
-    from lbg_net.devices.wheel_pedal.sim import SimWheelPedal
-    from lbg_net.services.wheel_pedal import WheelPedalParams, WheelPedalService
+    from lbg_net.devices.wheel.sim import SimWheelPedal
+    from lbg_net.services.wheel import WheelPedalParams, WheelPedalService
 
     a, b, _ = bus_pair
     steady = WheelPedalService("w1", "test", WheelPedalParams(rate_hz=500.0), a, SimWheelPedal())

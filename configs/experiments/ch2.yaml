@@ -13,7 +13,7 @@ peg_route: default
 modes: [NHG, CS-HG, HMM-HG, HCRF-HG]
 skill_low: 0.0          # 0 = novice preset, 1 = expert preset (uniform draw per subject)
 skill_high: 0.4
-pace_error_m: 0.005     # operator slows down when off the path (see lbg_net/sim/stylus.py)
+pace_error_m: 0.005     # operator slows down when off the path (see lbg_net/trials/stylus.py)
 constant_stiffness: 118.0
 training:
   demonstrations: 6

@@ -26,7 +26,7 @@ import numpy as np
 
 from lbg_net.control.limits import PHANTOM_OMNI, StylusLimits
 from lbg_net.control.stylus_render import StylusRenderer
-from lbg_net.messages import StylusImpedanceCommand
+from lbg_net.bus.messages import StylusImpedanceCommand
 
 #: ``fault`` bits of a :class:`StylusSample`
 FAULT_DEVICE = 1 << 0        # the driver reported a device error (see the driver's detail)

@@ -17,7 +17,7 @@ def register(sub) -> None:
 
 
 def main(args) -> int:
-    from lbg_net.demo import run_drive_demo, run_full_demo
+    from lbg_net.ops.demo import run_drive_demo, run_full_demo
 
     if args.config:
         return run_drive_demo(args.config, timeout_s=args.timeout, verbose=args.verbose)

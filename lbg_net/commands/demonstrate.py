@@ -23,8 +23,8 @@ def main(args) -> int:
 
         print(demonstrate(args.out, args.quick))
         return 0
-    from lbg_net.demo import shipped_config
-    from lbg_net.sim.drive import DriveSetup
+    from lbg_net.ops.demo import shipped_config
+    from lbg_net.trials.drive import DriveSetup
     from lbg_net.training.drive import DriveTrainingConfig, train_drive_models
 
     world = args.world or shipped_config("worlds/slalom.yaml")

@@ -26,10 +26,10 @@ def main(args) -> int:
 
     import numpy as np
 
-    from lbg_net.drilling.operators import SKILL_LEVELS, planned_path, run_trial
-    from lbg_net.drilling.phantom import FemurGeometry, make_femur_phantom
-    from lbg_net.drilling.skill import DrillingLbG, SkillModelParams, SkillModels
-    from lbg_net.experiments.ch3 import trial_metrics
+    from lbg_net.sim.operators.drilling import SKILL_LEVELS, planned_path, run_trial
+    from lbg_net.sim.drilling.phantom import FemurGeometry, make_femur_phantom
+    from lbg_net.guidance.drilling import DrillingLbG, SkillModelParams, SkillModels
+    from lbg_net.study.ch3 import trial_metrics
 
     if args.train_trials < 1:
         print("lbg-net drill-demo: --train-trials must be >= 1", file=sys.stderr)
@@ -72,12 +72,12 @@ def main(args) -> int:
 
     drilled = trials["resident"].drilled_volume
     if args.save:
-        from lbg_net.drilling.rerun_view import save_rrd
+        from lbg_net.viz.drilling import save_rrd
 
         entities = save_rrd(args.save, drilled, path, trials)
         print(f"\nwrote {args.save} ({len(entities)} entities)")
     if args.out:
-        from lbg_net.drilling.rerun_view import save_xray_pngs
+        from lbg_net.viz.drilling import save_xray_pngs
 
         for p in save_xray_pngs(args.out, drilled, path, trials):
             print(f"wrote {p}")
@@ -86,7 +86,7 @@ def main(args) -> int:
 
 def _calibrated(models, resident_trials):
     from lbg_net.control.modulation import LinearModulation
-    from lbg_net.experiments.ch3 import Config, calibrated_ms_min
+    from lbg_net.study.ch3 import Config, calibrated_ms_min
 
     return LinearModulation(s_min=calibrated_ms_min(models, resident_trials, Config(path="head")), s_max=0.0,
                             k_min=0.0, k_max=250.0)

@@ -39,6 +39,7 @@ def run(args: argparse.Namespace) -> int:
 def _eval(model_path: str, data_paths: list[str], window: int | None) -> int:
     import numpy as np
 
+    import lbg_net.record.data  # noqa: F401  (registers the .mcap loader)
     from lbg_net.models import data as data_io
     from lbg_net.models.crossval import evaluate
     from lbg_net.models.modelfile import load_model

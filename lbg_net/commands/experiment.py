@@ -15,7 +15,7 @@ def main(args) -> int:
     import sys
 
     from lbg_net.errors import LbgError
-    from lbg_net.experiments import run_study
+    from lbg_net.study.runner import run_study
 
     try:
         _, table, out = run_study(args.config, args.out, quiet=args.quiet)

@@ -15,7 +15,7 @@ def main(args) -> int:
     import sys
 
     from lbg_net.errors import LbgError
-    from lbg_net.launch import Launcher
+    from lbg_net.ops.launch import Launcher
 
     try:
         launcher = Launcher(args.config, only=args.only, duration_s=args.duration)

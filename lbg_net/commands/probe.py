@@ -65,15 +65,15 @@ def main(args) -> int:
 
 def resolve(driver: str, config: str | None, service: str | None):
     """(role, driver name, driver class, validated device params) for the command line."""
-    from lbg_net.config import build, load_setup
+    from lbg_net.bus.config import build, read_setup
     from lbg_net.errors import ConfigError
-    from lbg_net.registry import DRIVERS, SERVICES
+    from lbg_net.bus.registry import DRIVERS, SERVICES
 
     role, _, name = driver.rpartition("/")
     device: dict = {}
     file = key = None
     if config is not None:
-        setup = load_setup(config, check_services=False)
+        setup = read_setup(config)
         candidates = [service] if service else [
             n for n, e in setup.services.items() if e.driver == name]
         if not candidates or len(candidates) > 1 or candidates[0] not in setup.services:

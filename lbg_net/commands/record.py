@@ -41,12 +41,12 @@ def main(args) -> int:
     import sys
     from pathlib import Path
 
-    from lbg_net.config import service_params
+    from lbg_net.bus.config import service_params
     from lbg_net.errors import LbgError
     from lbg_net.logsetup import setup_logging
     from lbg_net.record.session import session_config
     from lbg_net.services.recorder import RecorderParams, RecorderService
-    from lbg_net.transport import Bus
+    from lbg_net.bus.transport import Bus
 
     setup_logging()
     try:

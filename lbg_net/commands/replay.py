@@ -50,7 +50,7 @@ def main(args) -> int:
     from lbg_net.record.reader import RecordingReader
     from lbg_net.record.replay import Replayer, ReplayOptions, parse_remap
     from lbg_net.record.session import session_config, wait_connected
-    from lbg_net.transport import open_session
+    from lbg_net.bus.transport import open_session
 
     def note(text: str) -> None:
         print(f"lbg-net replay: {text}", file=sys.stderr)

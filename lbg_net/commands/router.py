@@ -1,6 +1,6 @@
 """`lbg-net router CONFIG`: a Zenoh router in this process (no separate binary).
 
-CONFIG is a YAML file whose ``session`` mapping is a :class:`lbg_net.config.SessionConfig`
+CONFIG is a YAML file whose ``session`` mapping is a :class:`lbg_net.bus.config.SessionConfig`
 (TLS, auth, access control, listen endpoints); ``mode`` is forced to ``router``.
 Blocks until SIGINT/SIGTERM.
 """

@@ -14,14 +14,14 @@ def register(sub) -> None:
 def main(args) -> int:
     import sys
 
-    from lbg_net.config import load_setup
+    from lbg_net.bus.config import read_setup
     from lbg_net.errors import LbgError
     from lbg_net.logsetup import setup_logging
     from lbg_net.services import run_service
 
     setup_logging()
     try:
-        setup = load_setup(args.config, check_services=False)
+        setup = read_setup(args.config)
         if args.service not in setup.services:
             print(f"lbg-net run: {args.config}: no service {args.service!r}", file=sys.stderr)
             return 2

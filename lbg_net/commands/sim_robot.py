@@ -22,8 +22,8 @@ def main(args) -> int:
     import threading
     from pathlib import Path
 
-    from lbg_net.devices.dani import protocol
-    from lbg_net.devices.dani.robot_sim import RobotSimParams, RobotSimulator
+    from lbg_net.devices.robot import protocol
+    from lbg_net.devices.robot.robot_sim import RobotSimParams, RobotSimulator
     from lbg_net.errors import LbgError
     from lbg_net.logsetup import setup_logging
 

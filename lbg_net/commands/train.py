@@ -32,6 +32,7 @@ def run(args: argparse.Namespace) -> int:
 def _train(config_path: str, quiet: bool) -> int:
     import time
 
+    import lbg_net.record.data  # noqa: F401  (registers the .mcap loader)
     from lbg_net.models import data as data_io
     from lbg_net.models.modelfile import save_model
     from lbg_net.models.train_config import load_train_config

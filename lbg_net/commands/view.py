@@ -38,9 +38,9 @@ def main(args) -> int:
     import sys
     from pathlib import Path
 
-    from lbg_net.config import load_yaml, service_params
+    from lbg_net.bus.config import load_yaml, service_params
     from lbg_net.errors import LbgError
-    from lbg_net.viz import DisplayParams, Sink
+    from lbg_net.viz.telemetry import DisplayParams, Sink
 
     # the command shows by default (spawn), whatever sink a setup's viewer service uses
     sink = (
@@ -52,7 +52,7 @@ def main(args) -> int:
     )
     try:
         if args.target and Path(args.target).suffix == ".mcap":
-            from lbg_net.record.view import view_recording
+            from lbg_net.viz.recording import view_recording
 
             display = DisplayParams(max_rate_hz=args.max_rate) if args.max_rate else DisplayParams()
             world = load_yaml(args.world) if args.world else None
@@ -70,7 +70,7 @@ def main(args) -> int:
         from lbg_net.logsetup import setup_logging
         from lbg_net.record.session import session_config
         from lbg_net.services.viewer import ViewerParams, ViewerService
-        from lbg_net.transport import Bus
+        from lbg_net.bus.transport import Bus
 
         setup_logging()
         cfg, rig = session_config(args.target, args.bus)

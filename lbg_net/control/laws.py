@@ -54,7 +54,7 @@ import numpy as np
 from lbg_net.control.limits import PHANTOM_OMNI, AxisLimits, StylusLimits
 from lbg_net.control.paths import Polyline
 from lbg_net.errors import ConfigError
-from lbg_net.messages import ImpedanceCommand, StylusImpedanceCommand
+from lbg_net.bus.messages import ImpedanceCommand, StylusImpedanceCommand
 
 
 class AxisImpedance(NamedTuple):
@@ -276,7 +276,7 @@ def path_guidance(x: np.ndarray, path: Polyline, k: float,
     """Path guidance, eq. 9 / 16: f = -K (x - x_d), x_d the closest point of ``path``.
 
     The thesis law has no damping; ``b`` > 0 with ``velocity`` adds -B x_dot
-    (the form :class:`lbg_net.messages.StylusImpedanceCommand` renders).
+    (the form :class:`lbg_net.bus.messages.StylusImpedanceCommand` renders).
 
     Parameters
     ----------
@@ -309,7 +309,7 @@ def path_guidance(x: np.ndarray, path: Polyline, k: float,
 
 def axis_command(imp: AxisImpedance, axis: str, force_limit: float, *, seq: int,
                  stamp_s: float, valid_until_s: float):
-    """The :class:`lbg_net.messages.ImpedanceCommand` for ``imp`` (``axis``: steer / pedal).
+    """The :class:`lbg_net.bus.messages.ImpedanceCommand` for ``imp`` (``axis``: steer / pedal).
 
     Gains must be in the message's units (N*m/rad, N*m*s/rad, torque limit in N*m).
     """
@@ -321,7 +321,7 @@ def axis_command(imp: AxisImpedance, axis: str, force_limit: float, *, seq: int,
 
 def stylus_command(res: PathImpedance, path_piece: np.ndarray, limits: StylusLimits, *,
                    seq: int, stamp_s: float, valid_until_s: float):
-    """The :class:`lbg_net.messages.StylusImpedanceCommand` for a path-guidance result.
+    """The :class:`lbg_net.bus.messages.StylusImpedanceCommand` for a path-guidance result.
 
     ``path_piece`` is (n, 3), e.g. :meth:`Polyline.local_piece`; an invalid
     result sends zero gains.
@@ -368,7 +368,7 @@ def wheel_pedal_guidance(mode: VicMode | str, steering: AxisReading, steering_re
     :class:`~lbg_net.control.modulation.GainSchedule`); ``b_lbg`` is ignored by
     SG-VIC.  ``VIC`` applies eq. 24 with the same gains on both axes, no
     obstacle scaling.  Pass ``obstacle_valid=False`` for a reading that saw
-    nothing (an :class:`~lbg_net.messages.UltrasonicReading` then carries the
+    nothing (an :class:`~lbg_net.bus.messages.UltrasonicReading` then carries the
     range as its distance, which must not be taken as an obstacle).
     """
     mode = VicMode(mode)

@@ -22,7 +22,7 @@ from __future__ import annotations
 import math
 
 from lbg_net.control.limits import AxisLimits, clamp_scalar_force
-from lbg_net.messages import ImpedanceCommand
+from lbg_net.bus.messages import ImpedanceCommand
 
 #: no command is rendered longer than this after it arrived, whatever it claims (s)
 MAX_VALID_S = 1.0

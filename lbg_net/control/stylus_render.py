@@ -1,6 +1,6 @@
 """Local path-guidance rendering for a haptic stylus, at the device's servo rate.
 
-Renders the latest :class:`~lbg_net.messages.StylusImpedanceCommand` (eq. 9/16 plus
+Renders the latest :class:`~lbg_net.bus.messages.StylusImpedanceCommand` (eq. 9/16 plus
 a damping term):
 
     f = -K (x - x_d) - B ẋ,    x_d = closest point of the command's polyline to x,
@@ -31,7 +31,7 @@ import numpy as np
 from lbg_net.control.limits import PHANTOM_OMNI, StylusLimits, clamp_force_vector
 from lbg_net.control.paths import Polyline
 from lbg_net.control.render import MAX_VALID_S, CommandClock, fade_gain
-from lbg_net.messages import StylusImpedanceCommand
+from lbg_net.bus.messages import StylusImpedanceCommand
 
 
 def path_points(cmd: StylusImpedanceCommand) -> np.ndarray:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from lbg_net.config import positive
+from lbg_net.bus.config import positive
 
 
 @dataclass(frozen=True)

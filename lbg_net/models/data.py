@@ -280,14 +280,8 @@ def save_npz(path: str | os.PathLike, data: SequenceSet) -> Path:
 
 
 # ------------------------------------------------------------- dispatch
-def _load_mcap(path: Path) -> SequenceSet:
-    # recorded bus sessions; imported lazily so the models never need the recorder
-    from lbg_net.record.data import load_mcap
-
-    return load_mcap(path)
-
-
-LOADERS: dict[str, Callable[[Path], SequenceSet]] = {".csv": load_csv, ".npz": load_npz, ".mcap": _load_mcap}
+#: suffix -> loader; higher layers add theirs (``lbg_net.record.data`` adds ``.mcap`` on import)
+LOADERS: dict[str, Callable[[Path], SequenceSet]] = {".csv": load_csv, ".npz": load_npz}
 
 
 def register_loader(suffix: str, loader: Callable[[Path], SequenceSet]) -> None:
@@ -301,7 +295,8 @@ def load_sequences(path: str | os.PathLike, features: Sequence[str] | None = Non
     loader = LOADERS.get(path.suffix.lower())
     if loader is None:
         raise DataFileError(
-            path, f"unknown data format {path.suffix!r} (known: {', '.join(sorted(LOADERS))})"
+            path, f"unknown data format {path.suffix!r} (known: {', '.join(sorted(LOADERS))}; "
+            "MCAP recordings load once lbg_net.record.data is imported)"
         )
     data = loader(path)
     return data.select(features) if features is not None else data

@@ -7,7 +7,7 @@ whole segments), samples them at every message of the *first* field's key
 value are dropped), and cuts the rows into sequences by time ranges (s from
 the first message of the file) and/or by a label field (runs of equal
 value). Times are the recorder's log times; messages are validated with
-:func:`lbg_net.messages.decode` and invalid ones skipped.
+:func:`lbg_net.bus.messages.decode` and invalid ones skipped.
 
 :func:`load_mcap` is the no-argument form for ``load_sequences``' suffix
 dispatch: one sequence per recording, labelled with the manifest's ``label``,
@@ -27,7 +27,8 @@ from typing import Any
 import numpy as np
 
 from lbg_net.errors import DecodeError
-from lbg_net.messages import Message, decode
+from lbg_net.bus.messages import Message, decode
+from lbg_net.models.data import SequenceSet, register_loader
 from lbg_net.record.reader import RecordingError, RecordingReader
 
 _SPEC = re.compile(r"^(?P<key>[^:\[\]]+):(?P<field>[A-Za-z_][A-Za-z0-9_]*)(\[(?P<index>\d+)\])?$")
@@ -125,8 +126,6 @@ def load_mcap_sequences(
     value is falsy (``""``, ``False``, 0) are dropped unless ``label_values`` lists
     which to keep. Sequences shorter than ``min_length`` rows are dropped.
     A damaged file is read up to the damage; the set's ``source`` says so."""
-    from lbg_net.models.data import SequenceSet
-
     path = Path(path)
     specs = [FieldSpec.parse(f) for f in fields]
     if not specs:
@@ -293,3 +292,6 @@ def _with_acceleration(path: Path, data):
     data.sequences = out
     data.feature_names = data.feature_names + ["ax", "ay", "az"]
     return data
+
+
+register_loader(".mcap", load_mcap)

@@ -18,7 +18,7 @@ from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 from typing import Any
 
-from lbg_net.config import load_yaml
+from lbg_net.bus.config import load_yaml
 from lbg_net.errors import ConfigError
 
 MODEL_SUFFIXES = (".npz", ".json")

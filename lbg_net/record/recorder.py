@@ -44,7 +44,7 @@ import zenoh
 from lbg_net.errors import DecodeError
 from lbg_net.record.schema import envelope
 from lbg_net.record.writer import FileSink, McapLog, WriterOptions, summary_metadata
-from lbg_net.transport import RejectCounter
+from lbg_net.bus.transport import RejectCounter
 
 log = logging.getLogger("lbg_net.record")
 

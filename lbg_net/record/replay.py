@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from lbg_net.messages import TOPICS
+from lbg_net.bus.messages import TOPICS
 from lbg_net.record.reader import ChannelInfo, RecordingReader
 
 #: sleeping the last stretch is less precise than this; spin it instead
@@ -156,7 +156,7 @@ class Replayer:
     def _publisher(self, key: str):
         pub = self._publishers.get(key)
         if pub is None:
-            from lbg_net.transport import Publisher
+            from lbg_net.bus.transport import Publisher
 
             pub = Publisher(self.session, key, is_control_key(key) and not self.options.block)
             self._publishers[key] = pub

@@ -17,7 +17,7 @@ from typing import NamedTuple, get_type_hints
 import msgpack
 
 from lbg_net.errors import DecodeError
-from lbg_net.messages import MAX_PAYLOAD_BYTES, REGISTRY, Message
+from lbg_net.bus.messages import MAX_PAYLOAD_BYTES, REGISTRY, Message
 
 SCHEMA_ENCODING = "jsonschema"
 MESSAGE_ENCODING = "msgpack"

@@ -5,9 +5,9 @@ from __future__ import annotations
 
 import dataclasses
 
-from lbg_net.config import SessionConfig, load_setup
+from lbg_net.bus.config import SessionConfig, read_setup
 from lbg_net.errors import ConfigError
-from lbg_net.transport import hub_endpoints
+from lbg_net.bus.transport import hub_endpoints
 
 
 def session_config(
@@ -17,7 +17,7 @@ def session_config(
     own; with neither a setup nor an endpoint nor a hub there is no bus to join."""
     rig = None
     if config:
-        setup = load_setup(config, check_services=False)
+        setup = read_setup(config)
         cfg, rig = setup.session, setup.rig
     else:
         cfg = SessionConfig(mode="peer", listen=("tcp/127.0.0.1:0",), multicast=False)

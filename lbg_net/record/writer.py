@@ -27,7 +27,7 @@ from mcap.data_stream import RecordBuilder
 from mcap.records import DataEnd, Footer
 from mcap.writer import MCAP0_MAGIC
 
-from lbg_net.messages import MAX_PAYLOAD_BYTES
+from lbg_net.bus.messages import MAX_PAYLOAD_BYTES
 from lbg_net.record.mcap_stream import McapStream
 from lbg_net.record.schema import (
     MESSAGE_ENCODING,
@@ -337,7 +337,7 @@ class McapLog:
 
         The body past ``stamp_s`` is not checked here: the recording keeps the bytes
         as they were on the bus, and whoever reads them (replay receivers, the
-        viewer, the training loaders: :func:`lbg_net.messages.decode`) validates them."""
+        viewer, the training loaders: :func:`lbg_net.bus.messages.decode`) validates them."""
         known = self._known.get(key)
         if known is None or len(payload) > MAX_PAYLOAD_BYTES:
             return None

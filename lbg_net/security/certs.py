@@ -245,7 +245,7 @@ def check_leaf(cert_path: Path, key_path: Path, ca_path: Path | None = None, *,
 
 
 def check_tls_files(tls) -> None:
-    """Pre-flight check of a :class:`lbg_net.config.TlsConfig` before Zenoh sees it."""
+    """Pre-flight check of a :class:`lbg_net.bus.config.TlsConfig` before Zenoh sees it."""
     check_ca(tls.root_ca, "session.tls.root_ca")
     if tls.cert is not None and tls.key is not None:
         check_leaf(tls.cert, tls.key, tls.root_ca)

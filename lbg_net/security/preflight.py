@@ -34,7 +34,7 @@ def check_dictionary(path: Path, key: str = "session.auth.dictionary_file") -> d
 
 def check_session_security(cfg) -> None:
     """TLS files (parse, key matches cert, leaf is CA:FALSE, signed by root_ca) and
-    auth settings of a :class:`lbg_net.config.SessionConfig`."""
+    auth settings of a :class:`lbg_net.bus.config.SessionConfig`."""
     from lbg_net.security.certs import check_tls_files
 
     if cfg.tls is not None:

@@ -1,0 +1,1 @@
+"""Simulated people and worlds (operators, obstacle worlds, device plants, the drilling world); imports control and bus only, never devices."""

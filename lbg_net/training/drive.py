@@ -34,9 +34,9 @@ from typing import Literal
 import numpy as np
 import yaml
 
-from lbg_net.devices.operators.driver import preset
-from lbg_net.features import FEATURES
-from lbg_net.sim.drive import DriveSetup, DriveTrial, run_drive
+from lbg_net.sim.operators.driver import preset
+from lbg_net.guidance.features import FEATURES
+from lbg_net.trials.drive import DriveSetup, DriveTrial, run_drive
 
 log = logging.getLogger("lbg_net.training")
 
@@ -123,7 +123,7 @@ def train_drive_models(setup: DriveSetup, out_dir: str | Path, cfg: DriveTrainin
     demos = record_demonstrations(setup, cfg.demonstrations, cfg.seed, wander_rad=cfg.demo_wander_rad)
     log.info("recorded %d clean expert demonstrations", len(demos))
     summary = {"demonstrations": len(demos), "samples": int(sum(len(d.data["t"]) for d in demos)),
-               "source": "lbg_net.sim.drive expert operator", "world": setup.world.spec.name}
+               "source": "lbg_net.trials.drive expert operator", "world": setup.world.spec.name}
     units = lambda names: [FEATURES[n][1] for n in names]  # noqa: E731
     paths = {}
     for label, names in (("lambda_K", LAMBDA_K), ("lambda_B", LAMBDA_B)):
@@ -161,8 +161,8 @@ def train_drive_models(setup: DriveSetup, out_dir: str | Path, cfg: DriveTrainin
 
 
 def load_inference_spec(path: str | Path):
-    """The :class:`~lbg_net.inference.InferenceSpec` of an ``inference.yaml``."""
-    from lbg_net.config import build, load_yaml
-    from lbg_net.inference import InferenceSpec
+    """The :class:`~lbg_net.guidance.inference.InferenceSpec` of an ``inference.yaml``."""
+    from lbg_net.bus.config import build, load_yaml
+    from lbg_net.guidance.inference import InferenceSpec
 
     return build(InferenceSpec, load_yaml(path), file=str(path))

@@ -1,10 +1,10 @@
 """Chapter 2 gesture models from simulated expert demonstrations.
 
-1. Demonstrations: the expert operator of :mod:`lbg_net.devices.operators.stylus`
+1. Demonstrations: the expert operator of :mod:`lbg_net.sim.operators.stylus`
    traces the square and the peg task (the default route and ``peg_routes`` random
    ones) with guidance off (:func:`run_trial`).
 2. Features: (x, ẋ, ẍ) = ``CH2_FEATURES`` at 50 Hz, built by the same
-   :class:`~lbg_net.features.FeatureSampler` the inference engine runs (ẍ is the
+   :class:`~lbg_net.guidance.features.FeatureSampler` the inference engine runs (ẍ is the
    difference of consecutive 50 Hz velocities), so models see at run time exactly
    what they were trained on. The operator's ground-truth gesture labels segment
    the demonstrations (rest before the first gesture is dropped).
@@ -24,7 +24,7 @@
    novice windows (as :mod:`lbg_net.training.drive`); ``"thesis"`` keeps [-400, 0].
    The measured score percentiles are written to ``training.json``.
 5. Output: model files (npz + JSON), ``inference_hmm.yaml`` and
-   ``inference_hcrf.yaml`` (the :class:`~lbg_net.inference.InferenceSpec` the
+   ``inference_hcrf.yaml`` (the :class:`~lbg_net.guidance.inference.InferenceSpec` the
    inference service and the study load) and ``training.json`` (data summary,
    recognition accuracies, score scales, the ranges chosen).
 """
@@ -41,7 +41,7 @@ from typing import Literal
 import numpy as np
 import yaml
 
-from lbg_net.devices.operators.stylus import (
+from lbg_net.sim.operators.stylus import (
     GESTURE_LABELS,
     StylusOperator,
     StylusTrial,
@@ -51,8 +51,8 @@ from lbg_net.devices.operators.stylus import (
     square_task,
     stylus_preset,
 )
-from lbg_net.features import FEATURES, FeatureSampler
-from lbg_net.messages import StylusState
+from lbg_net.guidance.features import FEATURES, FeatureSampler
+from lbg_net.bus.messages import StylusState
 
 log = logging.getLogger("lbg_net.training")
 
@@ -241,7 +241,7 @@ def accuracy(predicted, truth) -> float:
 def window_similarities(spec_path: Path, trials: list[StylusTrial]) -> np.ndarray:
     """GS of every in-gesture 50 Hz window of ``trials`` through the inference engine
     itself (GS = the max of its finite scores)."""
-    from lbg_net.inference import InferenceEngine
+    from lbg_net.guidance.inference import InferenceEngine
     from lbg_net.training.drive import load_inference_spec
 
     engine = InferenceEngine(load_inference_spec(spec_path))
@@ -375,7 +375,7 @@ def train_stylus_models(
 
     units = [FEATURES[n][1] for n in CH2_FEATURES]
     summary = {
-        "source": "lbg_net.devices.operators.stylus expert, guidance off",
+        "source": "lbg_net.sim.operators.stylus expert, guidance off",
         "demonstrations": len(demos),
         "segments": len(segments),
         "routes": [r.name for r in routes],

@@ -224,7 +224,7 @@ def test_path_guidance_optional_damping():
 
 def test_commands_survive_the_wire_codec():
     from lbg_net.control.laws import axis_command, stylus_command
-    from lbg_net.messages import decode, encode
+    from lbg_net.bus.messages import decode, encode
 
     imp = mg_vic_steering(0.2, 0.0, 0.4, 0.1, 0.1, 0.05, 1.0, PI / 6, WIDE, SCALING)
     cmd = decode(encode(axis_command(imp, "steer", 2.0, seq=3, stamp_s=1.0, valid_until_s=1.1)))

@@ -10,7 +10,7 @@ import pytest
 from lbg_net.control.limits import AxisLimits
 from lbg_net.control.render import CommandClock, ImpedanceRenderer, fade_gain
 from lbg_net.errors import DecodeError
-from lbg_net.messages import ImpedanceCommand, decode, encode
+from lbg_net.bus.messages import ImpedanceCommand, decode, encode
 
 LIMITS = AxisLimits(k_max=10.0, b_max=1.0, force_max=2.0)
 

@@ -18,7 +18,7 @@ import can
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from lbg_net.devices.wheel_pedal.can import (
+from lbg_net.devices.wheel.can import (
     ECU_WORD_SHIFT,
     FAULT_BUS,
     FAULT_CLOSED,
@@ -31,9 +31,9 @@ from lbg_net.devices.wheel_pedal.can import (
     SimEcuWheelPedalParams,
     fault_word_names,
 )
-from lbg_net.devices.wheel_pedal.can_bus import CAN_ERR_BUSOFF, CAN_ERR_RESTARTED, CanBusConfig
-from lbg_net.devices.wheel_pedal.can_codec import DbcCodec, FrameReject, default_dbc
-from lbg_net.devices.wheel_pedal.can_ecu import ECU_READY, ECU_SAFE_STOP, SimEcu, SimEcuParams
+from lbg_net.devices.wheel.can_bus import CAN_ERR_BUSOFF, CAN_ERR_RESTARTED, CanBusConfig
+from lbg_net.devices.wheel.can_codec import DbcCodec, FrameReject, default_dbc
+from lbg_net.devices.wheel.can_ecu import ECU_READY, ECU_SAFE_STOP, SimEcu, SimEcuParams
 
 from lbg_net.errors import ConfigError, DeviceError
 
@@ -151,7 +151,7 @@ class TestDbc:
 
 
 def test_unknown_interface_is_a_config_error_naming_the_interface():
-    from lbg_net.config import build
+    from lbg_net.bus.config import build
 
     with pytest.raises(ConfigError, match="socketkan"):
         build(CanWheelPedalParams, {"bus": {"interface": "socketkan"}}, file="x.yaml", key="services.wheel.device")
@@ -343,12 +343,12 @@ def test_wheel_pedal_service_with_can_sim_over_zenoh(monkeypatch):
     command pulls the wheel to its setpoint, and the published state shows it."""
     import threading
 
-    from lbg_net.services.wheel_pedal import WheelPedalParams, WheelPedalService
+    from lbg_net.services.wheel import WheelPedalParams, WheelPedalService
 
-    from lbg_net.config import SessionConfig
-    from lbg_net.launch import free_port
-    from lbg_net.messages import IMPEDANCE_STEER, WHEEL_STATE, ImpedanceCommand
-    from lbg_net.transport import HUB_ENV, Bus
+    from lbg_net.bus.config import SessionConfig
+    from lbg_net.ops.launch import free_port
+    from lbg_net.bus.messages import IMPEDANCE_STEER, WHEEL_STATE, ImpedanceCommand
+    from lbg_net.bus.transport import HUB_ENV, Bus
 
     monkeypatch.delenv(HUB_ENV, raising=False)
     endpoint = f"tcp/127.0.0.1:{free_port()}"
@@ -390,7 +390,7 @@ CONFIGS = Path(__file__).resolve().parents[2] / "configs"
 
 
 def test_shipped_can_setups_validate():
-    from lbg_net.config import load_setup
+    from lbg_net.services import load_setup
 
     station = load_setup(CONFIGS / "operator_station_can.yaml")  # resolves driver + device params
     wheel = station.services["wheel"]
@@ -406,7 +406,7 @@ def test_shipped_can_setups_validate():
 
 @pytest.mark.slow
 def test_demo_with_can_sim_finishes_the_track():
-    from lbg_net.demo import drive_once
+    from lbg_net.ops.demo import drive_once
 
     obs, launcher = drive_once(CONFIGS / "sim_teleop_can.yaml", timeout_s=90.0)
     assert not launcher.failed

@@ -15,15 +15,15 @@ import time
 from pathlib import Path
 
 import pytest
-from lbg_net.devices.dani import protocol as proto
-from lbg_net.devices.dani.protocol import CommandFlag, Flag, ProtocolError
-from lbg_net.devices.dani.robot_sim import RobotSimParams, RobotSimulator
-from lbg_net.devices.dani.udp import UdpRobotLink, UdpRobotLinkParams
+from lbg_net.devices.robot import protocol as proto
+from lbg_net.devices.robot.protocol import CommandFlag, Flag, ProtocolError
+from lbg_net.devices.robot.robot_sim import RobotSimParams, RobotSimulator
+from lbg_net.devices.robot.udp import UdpRobotLink, UdpRobotLinkParams
 
-from lbg_net.config import SessionConfig
+from lbg_net.bus.config import SessionConfig
 from lbg_net.errors import DeviceError
-from lbg_net.messages import DRIVE, ROBOT_STATE, DriveCommand, health_topic
-from lbg_net.transport import Bus, open_session
+from lbg_net.bus.messages import DRIVE, ROBOT_STATE, DriveCommand, health_topic
+from lbg_net.bus.transport import Bus, open_session
 
 REPO = Path(__file__).resolve().parents[2]
 WORLD = REPO / "configs" / "worlds" / "slalom.yaml"
@@ -400,7 +400,7 @@ def open_test_bus(listen: str | None = None, connect: str | None = None) -> Bus:
 
 
 def test_proxy_service_over_zenoh_faults_with_zero_output_and_recovers():
-    from lbg_net.services.dani import DaniParams, DaniService
+    from lbg_net.services.robot import DaniParams, DaniService
 
     endpoint = f"tcp/127.0.0.1:{free_port(socket.SOCK_STREAM)}"
     test_bus = open_test_bus(listen=endpoint)
@@ -623,8 +623,8 @@ def test_proxy_service_process_drives_sim_robot_and_both_deadmen_work(tmp_path):
 def test_sim_teleop_udp_setup_launches_and_the_robot_drives(tmp_path):
     """The shipped setup: launcher, the sim_robot service and the proxy over UDP (on a
     free port instead of 9750, so parallel runs do not collide)."""
-    from lbg_net.launch import Launcher
-    from lbg_net.watch import SetupWatcher
+    from lbg_net.ops.launch import Launcher
+    from lbg_net.ops.watch import SetupWatcher
 
     shipped = (REPO / "configs" / "sim_teleop_udp.yaml").read_text()
     assert shipped.count("port: 9750") == 2  # the proxy and the simulated robot agree

@@ -13,7 +13,7 @@ import pytest
 
 evdev = pytest.importorskip("evdev")
 from evdev import ecodes, ff
-from lbg_net.devices.wheel_pedal.evdev import (
+from lbg_net.devices.wheel.evdev import (
     DIRECTION_WHEEL,
     FAULT_CLOSED,
     LEVEL_MAX,
@@ -29,7 +29,7 @@ from lbg_net.devices.wheel_pedal.evdev import (
     torque_to_level,
 )
 
-from lbg_net.config import build
+from lbg_net.bus.config import build
 from lbg_net.errors import ConfigError, DeviceError
 
 G29_STEER = AxisCalibration("ABS_X", invert=True, angle_range_rad=math.radians(900.0))

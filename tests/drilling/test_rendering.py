@@ -10,7 +10,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from lbg_net.drilling import (
+from lbg_net.sim.drilling import (
     BoneVolume,
     DrillingConfig,
     DrillingInputError,
@@ -298,7 +298,7 @@ def test_probe_touches_only_the_bit_neighbourhood():
 
 
 def test_demo_drills_through_the_layers():
-    from lbg_net.drilling.demo import run
+    from lbg_net.ops.drill_demo import run
 
     summary = run(None, feed_mm_s=4.0, rpm=1000.0, similarity=-1000.0)
     layers = [name for _, name in summary["timeline"]]

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from lbg_net.drilling.phantom import make_femur_phantom
-from lbg_net.drilling.rerun_view import _display, rrd_entities, to_display_pixels
-from lbg_net.drilling.xray import standard_views
+from lbg_net.sim.drilling.phantom import make_femur_phantom
+from lbg_net.viz.drilling import _display, rrd_entities, to_display_pixels
+from lbg_net.sim.drilling.xray import standard_views
 
 
 @pytest.fixture(scope="module")
@@ -66,8 +66,8 @@ def test_drill_demo_saves_an_rrd_that_reads_back(tmp_path, capsys):
 
 def test_log_drilling_needs_no_viewer(tmp_path, phantom):
     """save_rrd on a hand-made trial: entity paths and the tip row count."""
-    from lbg_net.drilling.operators import EXPERT_SKILL, DrillTrial
-    from lbg_net.drilling.rerun_view import save_rrd
+    from lbg_net.sim.operators.drilling import EXPERT_SKILL, DrillTrial
+    from lbg_net.viz.drilling import save_rrd
 
     volume, geometry = phantom
     path = np.array([[0.039, 0.02, 0.066], list(geometry.necrosis_centre)])

@@ -11,9 +11,9 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from lbg_net.drilling.operators import SKILL_LEVELS, planned_path, run_trial
-from lbg_net.drilling.phantom import FemurGeometry, make_femur_phantom
-from lbg_net.drilling.skill import (
+from lbg_net.sim.operators.drilling import SKILL_LEVELS, planned_path, run_trial
+from lbg_net.sim.drilling.phantom import FemurGeometry, make_femur_phantom
+from lbg_net.guidance.drilling import (
     DrillingLbG,
     SkillModelParams,
     SkillModels,
@@ -21,8 +21,8 @@ from lbg_net.drilling.skill import (
     recognition_loo,
     trial_windows,
 )
-from lbg_net.drilling.volume import Layer
-from lbg_net.metrics import rmse_to_path
+from lbg_net.sim.drilling.volume import Layer
+from lbg_net.study.metrics import rmse_to_path
 
 # 18 simulated trials at 1 kHz: ~40 s on an idle 2-core machine, many minutes on a loaded one
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(1800)]
@@ -130,7 +130,7 @@ def test_gain_follows_eq17_and_the_moving_average(models, data):
 
 def test_lbg_reduces_resident_rmse_on_a_seeded_pair(world, data, models):
     from lbg_net.control.modulation import LinearModulation
-    from lbg_net.experiments.ch3 import Config, calibrated_ms_min
+    from lbg_net.study.ch3 import Config, calibrated_ms_min
 
     volume, path = world
     residents = [t for s in data["resident"] for t in s[:2]]

@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from lbg_net.errors import ConfigError
-from lbg_net.experiments import load_study, run_study
+from lbg_net.study.runner import load_study, run_study
 
 SMALL = Path(__file__).resolve().parents[2] / "configs" / "experiments" / "ch3_small.yaml"
 FULL = SMALL.with_name("ch3.yaml")
@@ -18,7 +18,7 @@ FULL = SMALL.with_name("ch3.yaml")
 def test_both_configs_load():
     for path in (SMALL, FULL):
         module, config = load_study(path)
-        assert module.__name__ == "lbg_net.experiments.ch3"
+        assert module.__name__ == "lbg_net.study.ch3"
         assert config.expert_hidden == 9 and config.resident_hidden == 12
     _, full = load_study(FULL)
     assert (full.experts, full.residents_lbg, full.residents_ng, full.trials) == (5, 7, 7, 3)

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from lbg_net.drilling import (
+from lbg_net.sim.drilling import (
     BoneThermalModel,
     DrillingInputError,
     NecrosisMonitor,

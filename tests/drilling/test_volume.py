@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from lbg_net.drilling import (
+from lbg_net.sim.drilling import (
     BoneVolume,
     DrillingInputError,
     Layer,

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy import ndimage
 
-from lbg_net.drilling import (
+from lbg_net.sim.drilling import (
     BoneVolume,
     DrillingInputError,
     Layer,
@@ -14,7 +14,7 @@ from lbg_net.drilling import (
     radiograph,
     standard_views,
 )
-from lbg_net.drilling.phantom import sphere_chord
+from lbg_net.sim.drilling.phantom import sphere_chord
 
 S = 0.5e-3
 

@@ -7,9 +7,9 @@ import time
 
 import pytest
 
-from lbg_net.faults import FaultRig, RigOptions, RouterProcess
-from lbg_net.launch import free_port
-from lbg_net.messages import DRIVE, DriveCommand
+from lbg_net.ops.faults import FaultRig, RigOptions, RouterProcess
+from lbg_net.ops.launch import free_port
+from lbg_net.bus.messages import DRIVE, DriveCommand
 
 pytestmark = pytest.mark.slow
 
@@ -101,7 +101,7 @@ def test_drive_flood_is_rate_limited_and_harmless(rig):
 
 
 def _robot_health(rig):
-    from lbg_net.fuzz import BusFuzzer
+    from lbg_net.ops.fuzz import BusFuzzer
 
     fz = BusFuzzer(rig.observer.bus.session, rig.opts.rig)
     try:

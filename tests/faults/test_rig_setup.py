@@ -6,10 +6,10 @@ from pathlib import Path
 import pytest
 import yaml
 
-from lbg_net.config import load_setup
-from lbg_net.faults import Injection, RigOptions, _loop_gaps, resolve_options, shipped_options, write_setup
-from lbg_net.messages import WheelPedalState
-from lbg_net.services.dani import DaniParams
+from lbg_net.services import load_setup
+from lbg_net.ops.faults import Injection, RigOptions, _loop_gaps, resolve_options, shipped_options, write_setup
+from lbg_net.bus.messages import WheelPedalState
+from lbg_net.services.robot import DaniParams
 
 SHIPPED = Path(__file__).resolve().parents[2] / "configs" / "sim_teleop.yaml"
 

@@ -2,7 +2,7 @@
 
 import pytest
 
-from lbg_net.fuzz import run_setup_fuzz
+from lbg_net.ops.fuzz import run_setup_fuzz
 
 
 @pytest.mark.slow

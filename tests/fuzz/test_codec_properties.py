@@ -9,7 +9,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from lbg_net.errors import DecodeError
-from lbg_net.messages import _CHECKS, REGISTRY, Health, decode, encode
+from lbg_net.bus.messages import _CHECKS, REGISTRY, Health, decode, encode
 
 SLOW_OK = [HealthCheck.too_slow, HealthCheck.function_scoped_fixture]  # the CI machine is busy
 

@@ -7,7 +7,7 @@ import dataclasses
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from lbg_net.config import ServiceEntry, SessionConfig, SetupConfig, build, load_yaml
+from lbg_net.bus.config import ServiceEntry, SessionConfig, SetupConfig, build, load_yaml
 from lbg_net.errors import ConfigError
 
 SLOW_OK = [HealthCheck.too_slow, HealthCheck.function_scoped_fixture]  # the CI machine is busy

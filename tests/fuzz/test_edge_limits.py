@@ -5,11 +5,11 @@ import time
 
 import zenoh
 
-from lbg_net.config import SessionConfig
-from lbg_net.launch import free_port
-from lbg_net.messages import DRIVE, DriveCommand
-from lbg_net.ratelimit import RateLimiter
-from lbg_net.transport import Bus, open_session, zenoh_config
+from lbg_net.bus.config import SessionConfig
+from lbg_net.ops.launch import free_port
+from lbg_net.bus.messages import DRIVE, DriveCommand
+from lbg_net.bus.ratelimit import RateLimiter
+from lbg_net.bus.transport import Bus, open_session, zenoh_config
 
 
 def test_rate_limiter_passes_nominal_rate_with_jitter_and_cuts_a_flood():
@@ -34,7 +34,7 @@ def test_subscriber_counts_rate_drops():
         a.subscriber(DRIVE, got.append, max_rate_hz=50.0)
         time.sleep(0.3)
         pub = b.session.declare_publisher(DRIVE.key("r"), congestion_control=zenoh.CongestionControl.BLOCK)
-        from lbg_net.messages import encode
+        from lbg_net.bus.messages import encode
 
         for i in range(400):
             pub.put(encode(DriveCommand(seq=i, stamp_s=1.0, linear_m_s=0.0, angular_rad_s=0.0)))

@@ -16,7 +16,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from lbg_net import netns
+from lbg_net.ops import netns
 from lbg_net.security.certs import init_dev_pki
 
 REPO = Path(__file__).resolve().parents[2]
@@ -117,7 +117,7 @@ def test_operator_link_cut_stops_robot_and_restore_resumes(tree):
             spawn("compute", py + ["lbg_net.cli", "launch", str(mh / "compute.yaml"), "--only", "guidance"])
             operator = spawn("operator", py + ["lbg_net.cli", "launch", str(mh / "operator.yaml"),
                                                "--only", "wheel", "teleop"])
-            observer = spawn("robot", py + ["lbg_net.faults", "observe", str(mh / "monitor.yaml")])
+            observer = spawn("robot", py + ["lbg_net.ops.faults", "observe", str(mh / "monitor.yaml")])
             assert _driving_after(observer, 0.0, 60), (observer.items[-5:], operator.items[-20:])
             time.sleep(1.0)
 

@@ -11,8 +11,8 @@ from lbg_net.devices.phantom.base import FAULT_FORCE, FAULT_STALE
 from lbg_net.devices.phantom.openhaptics import OpenHapticsParams, OpenHapticsStylus
 
 from lbg_net.errors import DeviceError
-from lbg_net.messages import StylusImpedanceCommand
-from lbg_net.registry import DRIVERS
+from lbg_net.bus.messages import StylusImpedanceCommand
+from lbg_net.bus.registry import DRIVERS
 from lbg_net.testing import FakeHD
 
 HD_COMM_ERROR = 0x0302

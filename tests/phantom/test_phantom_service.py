@@ -5,13 +5,13 @@ import time
 
 import numpy as np
 import pytest
-from lbg_net.devices.operators.stylus import GESTURE_LABELS
+from lbg_net.sim.operators.stylus import GESTURE_LABELS
 from lbg_net.devices.phantom.sim import SimStylus, SimStylusParams
 from lbg_net.services.phantom import PhantomParams, PhantomService, StylusOperatorConfig
 
-from lbg_net import messages as m
+from lbg_net.bus import messages as m
 from lbg_net.testing import connector_config, listener_config, wait_for
-from lbg_net.transport import Bus
+from lbg_net.bus.transport import Bus
 
 
 
@@ -85,7 +85,7 @@ def test_impedance_command_changes_the_force_and_expires(rig):
     f = np.array(forces)
     assert f[:, 1].max() > 0.5  # pulled up towards the line (1 N at the start)
     assert np.allclose(f[:, 0], 0.0, atol=0.05)
-    assert svc.device.x[1] > 0.002  # and the simulated tool moved there
+    assert svc.device.plant.x[1] > 0.002  # and the simulated tool moved there
     # commands stop: after validity + fade the force is zero again
     time.sleep(0.3)
     assert states.latest().msg.force_n == (0.0, 0.0, 0.0)
@@ -125,7 +125,7 @@ def test_simulated_operator_moves_the_stylus_and_reports_gestures(rig):
 
 
 def test_params_from_config_are_validated():
-    from lbg_net.config import build
+    from lbg_net.bus.config import build
     from lbg_net.errors import ConfigError
 
     p = build(PhantomParams, {"publish_every": 2, "operator": {"task": "peg", "skill": "novice"}}, key="params")

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 from lbg_net.devices.phantom.sim import SimStylus, SimStylusParams
 
-from lbg_net.config import build
+from lbg_net.bus.config import build
 from lbg_net.errors import ConfigError
-from lbg_net.messages import StylusImpedanceCommand
+from lbg_net.bus.messages import StylusImpedanceCommand
 
 M, D = 0.08, 1.0
 
@@ -16,12 +16,12 @@ M, D = 0.08, 1.0
 def test_free_motion_decays_with_d_over_m():
     dev = SimStylus(SimStylusParams(mass_kg=(M, M, M), damping_ns_m=(D, D, D)))
     v0 = np.array([0.1, -0.05, 0.02])
-    dev.v = v0.copy()
+    dev.plant.v = v0.copy()
     for _ in range(100):
         dev.step(1e-3)
     t = 0.1
-    assert np.allclose(dev.v, v0 * math.exp(-D * t / M), rtol=1e-9, atol=1e-15)
-    assert np.allclose(dev.x, v0 * (M / D) * (1 - math.exp(-D * t / M)), rtol=1e-9, atol=1e-15)
+    assert np.allclose(dev.plant.v, v0 * math.exp(-D * t / M), rtol=1e-9, atol=1e-15)
+    assert np.allclose(dev.plant.x, v0 * (M / D) * (1 - math.exp(-D * t / M)), rtol=1e-9, atol=1e-15)
 
 
 def test_steady_force_gives_velocity_f_over_d():
@@ -33,10 +33,10 @@ def test_steady_force_gives_velocity_f_over_d():
     d = np.array([D, 2.0, 4.0])
     m = np.array([M, M, 0.2])
     t = 1.0
-    assert np.allclose(dev.v, f / d * (1 - np.exp(-d * t / m)), rtol=1e-9)
-    assert np.allclose(dev.v, f / d, rtol=1e-4)  # terminal velocity reached
+    assert np.allclose(dev.plant.v, f / d * (1 - np.exp(-d * t / m)), rtol=1e-9)
+    assert np.allclose(dev.plant.v, f / d, rtol=1e-4)  # terminal velocity reached
     expect_x = f / d * t - (f / d) * (m / d) * (1 - np.exp(-d * t / m))
-    assert np.allclose(dev.x, expect_x, rtol=1e-9)
+    assert np.allclose(dev.plant.x, expect_x, rtol=1e-9)
 
 
 def test_result_does_not_depend_on_the_step_for_a_held_force():
@@ -47,7 +47,7 @@ def test_result_does_not_depend_on_the_step_for_a_held_force():
         a.step(1e-3)
     for _ in range(400):
         b.step(0.5e-3)
-    assert np.allclose(a.x, b.x, rtol=1e-9) and np.allclose(a.v, b.v, rtol=1e-9)
+    assert np.allclose(a.plant.x, b.plant.x, rtol=1e-9) and np.allclose(a.plant.v, b.plant.v, rtol=1e-9)
 
 
 def test_guidance_force_is_clamped_and_acts_with_the_hand():
@@ -59,7 +59,7 @@ def test_guidance_force_is_clamped_and_acts_with_the_hand():
     dev.apply_human(np.array([0.02, 0.0, 0.0]))
     for _ in range(1000):
         dev.step(1e-3)
-    assert math.isclose(dev.v[0], 0.05 / D * (1 - math.exp(-D * 1.0 / M)), rel_tol=1e-9)
+    assert math.isclose(dev.plant.v[0], 0.05 / D * (1 - math.exp(-D * 1.0 / M)), rel_tol=1e-9)
 
 
 def test_servo_renders_the_command_through_the_device():
@@ -78,15 +78,15 @@ def test_workspace_walls_stop_the_tool():
     for _ in range(2000):
         dev.step(1e-3)
     lo, hi = SimStylusParams().workspace_lo_m, SimStylusParams().workspace_hi_m
-    assert dev.x[0] == hi[0] and dev.x[1] == lo[1] and dev.x[2] == 0.0
-    assert dev.v[0] == 0.0 and dev.v[1] == 0.0
+    assert dev.plant.x[0] == hi[0] and dev.plant.x[1] == lo[1] and dev.plant.x[2] == 0.0
+    assert dev.plant.v[0] == 0.0 and dev.plant.v[1] == 0.0
 
 
 def test_nan_human_force_is_ignored():
     dev = SimStylus()
     dev.apply_human(np.array([math.nan, 0.1, 0.0]))
     dev.step(1e-3)
-    assert np.array_equal(dev.x, np.zeros(3)) and np.array_equal(dev.v, np.zeros(3))
+    assert np.array_equal(dev.plant.x, np.zeros(3)) and np.array_equal(dev.plant.v, np.zeros(3))
 
 
 def test_params_are_validated_from_config():

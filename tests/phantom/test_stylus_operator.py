@@ -2,7 +2,7 @@
 
 import numpy as np
 import pytest
-from lbg_net.devices.operators.stylus import (
+from lbg_net.sim.operators.stylus import (
     GESTURE_LABELS,
     IDLE,
     StylusOperator,

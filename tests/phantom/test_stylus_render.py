@@ -8,7 +8,7 @@ import pytest
 
 from lbg_net.control.limits import StylusLimits
 from lbg_net.control.stylus_render import StylusRenderer
-from lbg_net.messages import StylusImpedanceCommand
+from lbg_net.bus.messages import StylusImpedanceCommand
 
 X_AXIS_PATH = ((0.0, 0.0, 0.0), (0.1, 0.0, 0.0))
 

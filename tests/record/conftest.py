@@ -7,9 +7,9 @@ import threading
 
 import pytest
 
-from lbg_net.config import SessionConfig
+from lbg_net.bus.config import SessionConfig
 from lbg_net.testing import wait_for
-from lbg_net.transport import Bus, open_session
+from lbg_net.bus.transport import Bus, open_session
 
 
 def _free_port() -> int:
@@ -84,7 +84,7 @@ def wait():
 
 
 def wheel_state(seq: int, t: float):
-    from lbg_net.messages import WheelPedalState
+    from lbg_net.bus.messages import WheelPedalState
 
     return WheelPedalState(
         seq=seq,
@@ -100,7 +100,7 @@ def wheel_state(seq: int, t: float):
 
 
 def drive(seq: int, t: float):
-    from lbg_net.messages import DriveCommand
+    from lbg_net.bus.messages import DriveCommand
 
     return DriveCommand(seq=seq, stamp_s=t, linear_m_s=0.3, angular_rad_s=0.01 * seq)
 
@@ -125,7 +125,7 @@ class ReliablePublisher:
         )
 
     def put(self, msg) -> None:
-        from lbg_net.messages import encode
+        from lbg_net.bus.messages import encode
 
         self._pub.put(encode(msg))
 

@@ -11,7 +11,7 @@ import time
 
 import pytest
 
-from lbg_net.messages import WHEEL_STATE, decode, health_topic
+from lbg_net.bus.messages import WHEEL_STATE, decode, health_topic
 from lbg_net.record.reader import RecordingReader
 from lbg_net.record.recover import recover
 

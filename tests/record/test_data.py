@@ -8,7 +8,7 @@ import json
 import numpy as np
 import pytest
 
-from lbg_net.messages import RobotState, StylusState, encode
+from lbg_net.bus.messages import RobotState, StylusState, encode
 from lbg_net.record.data import load_mcap, load_mcap_sequences
 from lbg_net.record.reader import RecordingError
 from lbg_net.record.schema import envelope

@@ -8,7 +8,7 @@ import json
 import pytest
 
 from lbg_net.cli import main as cli
-from lbg_net.messages import decode, encode
+from lbg_net.bus.messages import decode, encode
 from lbg_net.record.reader import RecordingError, RecordingReader
 from lbg_net.record.recover import recover
 from lbg_net.record.schema import envelope

@@ -10,7 +10,7 @@ import time
 import pytest
 from lbg_net.services.recorder import RecorderParams, RecorderService
 
-from lbg_net.messages import DRIVE, WHEEL_STATE, Health, WheelPedalState, decode, health_topic
+from lbg_net.bus.messages import DRIVE, WHEEL_STATE, Health, WheelPedalState, decode, health_topic
 from lbg_net.record.reader import RecordingReader
 from lbg_net.record.recorder import Recorder
 from lbg_net.record.writer import FileSink, WriterOptions
@@ -114,7 +114,7 @@ def test_records_channels_counts_order_values(
 def test_flushes_chunks_on_time_and_fsyncs_periodically(tmp_path, messages):
     """Without finishing, the file holds every message older than the flush period,
     and it is fsync'd about every fsync_period_s."""
-    from lbg_net.messages import encode
+    from lbg_net.bus.messages import encode
 
     syncs = []
 
@@ -227,7 +227,7 @@ def test_unwritable_path_is_a_clear_error(tmp_path, capsys):
 
 
 def test_full_queue_drops_and_counts_without_blocking(tmp_path, messages):
-    from lbg_net.messages import encode
+    from lbg_net.bus.messages import encode
 
     rec = Recorder(tmp_path / "q.mcap", {}, max_queue=5)
     payload = encode(messages["wheel_state"](1, 1.0))
@@ -300,7 +300,7 @@ def test_slow_disk_drops_are_counted_in_health_and_the_bus_never_waits(
 
 def test_offer_drops_when_the_disk_is_behind(tmp_path, messages):
     """Without a bus: a slow disk and a small backlog limit; received = written + dropped."""
-    from lbg_net.messages import encode
+    from lbg_net.bus.messages import encode
 
     rec = Recorder(
         tmp_path / "b.mcap",
@@ -326,7 +326,7 @@ def test_file_reads_back_through_the_mcap_summary(tmp_path, messages):
     messages, statistics and metadata as a linear read."""
     from mcap.reader import make_reader
 
-    from lbg_net.messages import encode
+    from lbg_net.bus.messages import encode
 
     path = tmp_path / "i.mcap"
     rec = Recorder(path, {"operator": "x"}, options=WriterOptions(chunk_size=4096))
@@ -362,7 +362,7 @@ def test_header_fast_path_keeps_bytes_and_rejects_other_headers(tmp_path, messag
     channel by their header alone (bytes kept exactly; decode validates later);
     anything else is parsed in full and rejected if it is not a message."""
     from lbg_net.errors import DecodeError
-    from lbg_net.messages import encode
+    from lbg_net.bus.messages import encode
 
     path = tmp_path / "f.mcap"
     rec = Recorder(path, {})

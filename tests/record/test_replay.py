@@ -14,7 +14,7 @@ import pytest
 from mcap.writer import Writer
 
 from lbg_net.cli import main as cli
-from lbg_net.messages import DRIVE, WHEEL_STATE, decode, encode
+from lbg_net.bus.messages import DRIVE, WHEEL_STATE, decode, encode
 from lbg_net.record.reader import RecordingReader
 from lbg_net.record.replay import Replayer, ReplayOptions, is_control_key, remap_key
 from lbg_net.record.schema import envelope, schema_bytes
@@ -218,10 +218,10 @@ def test_replayed_impedance_commands_drive_a_device(tmp_path, loopback, run_serv
     """The re-stamping decision, end to end: replayed commands carry stamps seconds
     in the past, yet the wheel renders them, because validity is the duration
     valid_until_s - stamp_s counted from arrival; once the replay ends they expire."""
-    from lbg_net.devices.wheel_pedal.sim import SimWheelPedal
-    from lbg_net.services.wheel_pedal import WheelPedalParams, WheelPedalService
+    from lbg_net.devices.wheel.sim import SimWheelPedal
+    from lbg_net.services.wheel import WheelPedalParams, WheelPedalService
 
-    from lbg_net.messages import IMPEDANCE_STEER, ImpedanceCommand
+    from lbg_net.bus.messages import IMPEDANCE_STEER, ImpedanceCommand
 
     path = tmp_path / "guidance.mcap"
     rec = RecorderService(

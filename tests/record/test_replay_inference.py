@@ -20,7 +20,7 @@ import yaml
 import numpy as np
 import pytest
 
-from lbg_net import messages as m
+from lbg_net.bus import messages as m
 from lbg_net.record.replay import Replayer, ReplayOptions
 from lbg_net.record.session import wait_connected
 from lbg_net.services.recorder import RecorderParams, RecorderService
@@ -33,8 +33,8 @@ N = 60
 
 @pytest.fixture(scope="module")
 def models_and_trial(tmp_path_factory):
-    from lbg_net.devices.operators.driver import preset
-    from lbg_net.sim.drive import DriveSetup, run_drive
+    from lbg_net.sim.operators.driver import preset
+    from lbg_net.trials.drive import DriveSetup, run_drive
     from lbg_net.training.drive import DriveTrainingConfig, train_drive_models
 
     tiny = DriveTrainingConfig(demonstrations=2, calibration_runs=1, n_states=5, n_mix=1, n_iter=3)

@@ -5,7 +5,7 @@ from __future__ import annotations
 from hypothesis import given
 from hypothesis import strategies as st
 
-from lbg_net.messages import DriveCommand, encode
+from lbg_net.bus.messages import DriveCommand, encode
 from lbg_net.record.schema import envelope, envelope_prefix, seq_and_stamp
 
 

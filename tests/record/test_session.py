@@ -10,8 +10,8 @@ from pathlib import Path
 import pytest
 import yaml
 
-from lbg_net.launch import Launcher
-from lbg_net.messages import decode
+from lbg_net.ops.launch import Launcher
+from lbg_net.bus.messages import decode
 from lbg_net.record.reader import RecordingReader
 
 pytestmark = pytest.mark.slow

@@ -7,10 +7,10 @@ import pytest
 from cryptography import x509
 
 from lbg_net.cli import main as cli
-from lbg_net.config import SessionConfig, TlsConfig
+from lbg_net.bus.config import SessionConfig, TlsConfig
 from lbg_net.errors import ConfigError
 from lbg_net.security.certs import check_ca, check_leaf, common_name, load_cert
-from lbg_net.transport import zenoh_config
+from lbg_net.bus.transport import zenoh_config
 
 
 def _ext(cert, cls):

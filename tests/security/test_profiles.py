@@ -11,9 +11,9 @@ import pytest
 import yaml
 import zenoh
 
-from lbg_net.config import load_yaml
+from lbg_net.bus.config import load_yaml
 from lbg_net.errors import ConfigError
-from lbg_net.launch import free_port
+from lbg_net.ops.launch import free_port
 from lbg_net.security.acl import build_acl, dev_spec
 from lbg_net.security.profiles import (
     DEV_USERS,
@@ -24,7 +24,7 @@ from lbg_net.security.profiles import (
     write_users,
 )
 from lbg_net.security.router import load_router_config, open_router
-from lbg_net.transport import zenoh_config
+from lbg_net.bus.transport import zenoh_config
 
 REPO = Path(__file__).resolve().parents[2]
 N = 50

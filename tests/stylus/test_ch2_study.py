@@ -7,7 +7,7 @@ import pytest
 import yaml
 
 from lbg_net.errors import ConfigError
-from lbg_net.experiments import load_study, run_study
+from lbg_net.study.runner import load_study, run_study
 
 METRICS = ("time_s", "path_length_m", "n_ms", "aae_deg")
 MODES = ("NHG", "CS-HG", "HMM-HG", "HCRF-HG")

@@ -9,10 +9,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from lbg_net.launch import Launcher
-from lbg_net.messages import IMPEDANCE_STYLUS, SIMILARITY, STYLUS_STATE
+from lbg_net.ops.launch import Launcher
+from lbg_net.bus.messages import IMPEDANCE_STYLUS, SIMILARITY, STYLUS_STATE
 from lbg_net.testing import connector_config, wait_for
-from lbg_net.transport import Bus
+from lbg_net.bus.transport import Bus
 
 pytestmark = pytest.mark.slow
 ROOT = Path(__file__).resolve().parents[2]

@@ -6,14 +6,14 @@ import math
 import numpy as np
 import pytest
 
-from lbg_net.config import build
+from lbg_net.bus.config import build
 from lbg_net.control.limits import StylusLimits
 from lbg_net.control.paths import Polyline
 from lbg_net.control.stylus_render import StylusRenderer
 from lbg_net.errors import ConfigError
-from lbg_net.inference import InferenceOutput
-from lbg_net.messages import StylusImpedanceCommand, StylusState, decode, encode
-from lbg_net.stylus_guidance import ReferencePathConfig, StylusGuidance, StylusGuidanceConfig
+from lbg_net.guidance.inference import InferenceOutput
+from lbg_net.bus.messages import StylusImpedanceCommand, StylusState, decode, encode
+from lbg_net.guidance.stylus import ReferencePathConfig, StylusGuidance, StylusGuidanceConfig
 
 # a 10-vertex zig-zag: long enough that the piece is a strict part of it
 ZIGZAG = np.array([[0.01 * i, 0.01 * (i % 2), 0.0] for i in range(10)])

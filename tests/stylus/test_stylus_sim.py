@@ -4,11 +4,11 @@ the metrics window behave as documented."""
 
 import numpy as np
 import pytest
-from lbg_net.devices.operators.stylus import StylusOperator, square_task, stylus_preset
+from lbg_net.sim.operators.stylus import StylusOperator, square_task, stylus_preset
 
-from lbg_net.inference import InferenceEngine
-from lbg_net.sim.stylus import PacedOperator, TrialSetup, run_guided_trial
-from lbg_net.stylus_guidance import StylusGuidance, StylusGuidanceConfig
+from lbg_net.guidance.inference import InferenceEngine
+from lbg_net.trials.stylus import PacedOperator, TrialSetup, run_guided_trial
+from lbg_net.guidance.stylus import StylusGuidance, StylusGuidanceConfig
 from lbg_net.training.drive import load_inference_spec
 from lbg_net.training.stylus import HCRF_SPEC, HMM_SPEC
 

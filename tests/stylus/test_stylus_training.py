@@ -6,10 +6,10 @@ import json
 
 import numpy as np
 import pytest
-from lbg_net.devices.operators.stylus import square_task
+from lbg_net.sim.operators.stylus import square_task
 
-from lbg_net.features import FeatureSampler
-from lbg_net.inference import InferenceEngine
+from lbg_net.guidance.features import FeatureSampler
+from lbg_net.guidance.inference import InferenceEngine
 from lbg_net.models.hcrf import HCRF
 from lbg_net.models.hmm import GMMHMM
 from lbg_net.models.modelfile import load_model

@@ -6,8 +6,8 @@ import socket
 
 import pytest
 
-from lbg_net.config import SessionConfig
-from lbg_net.transport import Bus, open_session
+from lbg_net.bus.config import SessionConfig
+from lbg_net.bus.transport import Bus, open_session
 
 
 @pytest.fixture

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 from lbg_net.services.viewer import ViewerParams, ViewerService
 
-from lbg_net.messages import (
+from lbg_net.bus.messages import (
     ROBOT_STATE,
     SETPOINTS,
     ULTRASONIC,
@@ -26,9 +26,9 @@ from lbg_net.messages import (
     encode,
 )
 from lbg_net.record.schema import envelope
-from lbg_net.record.view import view_recording
+from lbg_net.viz.recording import view_recording
 from lbg_net.record.writer import McapLog, WriterOptions
-from lbg_net.viz import DisplayParams, RerunMissing, Sink, require_rerun
+from lbg_net.viz.telemetry import DisplayParams, RerunMissing, Sink, require_rerun
 
 WORLD = {
     "circles": [[2.0, 0.35, 0.25]],
@@ -193,7 +193,7 @@ def test_missing_rerun_is_a_clear_error(monkeypatch):
 
 def test_stylus_similarity_and_health_from_a_recording(tmp_path, read_rrd, capsys):
     from lbg_net.cli import main as cli
-    from lbg_net.messages import Health, Similarity, StylusImpedanceCommand, StylusState
+    from lbg_net.bus.messages import Health, Similarity, StylusImpedanceCommand, StylusState
 
     mcap = tmp_path / "stylus.mcap"
     log = McapLog(mcap, WriterOptions(), {})
@@ -297,8 +297,8 @@ def test_cli_live_view_saves_rrd(tmp_path, loopback_bus, read_rrd):
     import socket
 
     from lbg_net.cli import main as cli
-    from lbg_net.config import SessionConfig
-    from lbg_net.transport import Bus, open_session
+    from lbg_net.bus.config import SessionConfig
+    from lbg_net.bus.transport import Bus, open_session
 
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))

@@ -1,0 +1,58 @@
+"""The robot device role: a link from the robot proxy to a skid-steer robot
+(simulated in-process, or the DaNI over UDP)."""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+from typing import ClassVar
+
+from lbg_net.control.skid_steer import SkidSteerParams
+
+
+@dataclass(frozen=True)
+class RobotFeedback:
+    """What the robot reports: pose (m, m, rad; NaN-free, zeros when unknown),
+    wheel speeds (rad/s), the ultrasonic echo (distance m, bearing rad, valid),
+    collision flag/count and goal flag where the robot knows them."""
+
+    x_m: float
+    y_m: float
+    heading_rad: float
+    wheel_left_rad_s: float
+    wheel_right_rad_s: float
+    distance_m: float
+    angle_rad: float
+    echo_valid: bool
+    range_m: float
+    collision: bool = False
+    collisions: int = 0
+    finished: bool = False
+
+
+class RobotLink(ABC):
+    """Base class of robot drivers. :meth:`send_wheel_speeds` clamps at the device."""
+
+    Params: ClassVar[type]
+    kinematics: SkidSteerParams
+
+    def open(self) -> None:
+        """Connect to the robot."""
+
+    def close(self) -> None:
+        """Stop the motors and disconnect. Safe to call twice."""
+        self.send_wheel_speeds(0.0, 0.0)
+
+    def send_wheel_speeds(self, left_rad_s: float, right_rad_s: float) -> None:
+        lim = self.kinematics.max_wheel_rad_s
+        left = min(max(left_rad_s, -lim), lim) if left_rad_s == left_rad_s else 0.0
+        right = min(max(right_rad_s, -lim), lim) if right_rad_s == right_rad_s else 0.0
+        self._send(left, right)
+
+    @abstractmethod
+    def _send(self, left_rad_s: float, right_rad_s: float) -> None:
+        """Transmit clamped wheel speeds."""
+
+    @abstractmethod
+    def poll(self, now: float) -> RobotFeedback | None:
+        """Newest feedback, or None while the link has nothing fresh (link lost)."""

@@ -1,0 +1,102 @@
+"""The wheel/pedal device role: one interface for the haptic steering wheel and gas
+pedal, whatever the backend (simulation, CAN, evdev)."""
+
+from __future__ import annotations
+
+import math
+import time
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+from typing import ClassVar
+
+from lbg_net.control.limits import AxisLimits, clamp_scalar_force
+
+
+@dataclass(frozen=True)
+class WheelPedalSample:
+    """One reading: angles in rad (steer + left, pedal + pressed), rates in rad/s;
+    ``fault`` is 0 when healthy (bit field, see the driver)."""
+
+    steer_rad: float
+    steer_rate_rad_s: float
+    pedal_rad: float
+    pedal_rate_rad_s: float
+    fault: int = 0
+
+
+class WheelPedalDevice(ABC):
+    """Base class of wheel/pedal drivers. ``Params`` is the driver's typed config.
+
+    Torques sent through :meth:`write_torque` are clamped here, at the device, to
+    ``steer_limits``/``pedal_limits``; NaN becomes zero."""
+
+    Params: ClassVar[type]
+    servo_rate_hz: float = 500.0
+    steer_limits: AxisLimits
+    pedal_limits: AxisLimits
+
+    def open(self) -> None:
+        """Acquire the hardware (no-op for simulations)."""
+
+    def close(self) -> None:
+        """Zero the torques and release the hardware. Must be safe to call twice."""
+        self.write_torque(0.0, 0.0)
+
+    @abstractmethod
+    def read(self) -> WheelPedalSample:
+        """Latest angles and rates."""
+
+    def write_torque(self, steer_nm: float, pedal_nm: float) -> tuple[float, float]:
+        """Command torques (N·m), clamped to the device limits; returns what was sent."""
+        s = clamp_scalar_force(steer_nm, self.steer_limits.force_max)
+        p = clamp_scalar_force(pedal_nm, self.pedal_limits.force_max)
+        self._write_torque(s, p)
+        return s, p
+
+    @abstractmethod
+    def _write_torque(self, steer_nm: float, pedal_nm: float) -> None:
+        """Send already-clamped torques to the hardware."""
+
+    def step(self, dt: float) -> None:
+        """Advance by ``dt`` seconds: simulations integrate here; hardware does nothing."""
+
+    @classmethod
+    def probe(cls, params) -> str:
+        """Open, read a few samples with zero torque, close; report (``lbg-net probe``)."""
+        return probe_device(cls(params))
+
+
+def finite_or_zero(x: float) -> float:
+    return x if math.isfinite(x) else 0.0
+
+
+def probe_device(dev: WheelPedalDevice, samples: int = 50, period_s: float = 0.002) -> str:
+    """Read ``samples`` samples ``period_s`` apart (stepping simulations, torque zero).
+
+    Drivers may define ``describe() -> list[str]`` for extra lines (bus, device name,
+    counters); it may raise :class:`~lbg_net.errors.DeviceError` when what it sees is
+    not a working device."""
+    dev.open()
+    try:
+        seen: list[WheelPedalSample] = []
+        for _ in range(samples):
+            dev.write_torque(0.0, 0.0)
+            dev.step(period_s)
+            seen.append(dev.read())
+            time.sleep(period_s)
+        describe = getattr(dev, "describe", None)
+        extra = describe() if describe is not None else []
+    finally:
+        dev.close()
+    return "\n".join([f"{type(dev).__name__}: {len(seen)} samples"] + extra + [summarize(seen)])
+
+
+def summarize(seen: list[WheelPedalSample]) -> str:
+    last = seen[-1]
+    faults = sorted({s.fault for s in seen})
+    steer = [s.steer_rad for s in seen]
+    pedal = [s.pedal_rad for s in seen]
+    return (f"steer {last.steer_rad:+.4f} rad ({min(steer):+.4f}..{max(steer):+.4f}), "
+            f"rate {last.steer_rate_rad_s:+.3f} rad/s; pedal {last.pedal_rad:+.4f} rad "
+            f"({min(pedal):+.4f}..{max(pedal):+.4f}), rate {last.pedal_rate_rad_s:+.3f} rad/s; "
+            f"fault {' '.join(f'0x{f:x}' for f in faults)}" + ("" if faults == [0] else " (see the driver's fault bits)"))

@@ -1,0 +1,117 @@
+"""Named features of a rig's state, sampled from the latest bus messages.
+
+Skill models name their features in their model files; the inference service
+builds each model's observation vector from these names, so a model trained on
+``[steer, steer_rate, pedal, pedal_rate, distance, angle, x, y]`` is fed exactly
+that, and a mismatch is an error at start, not a silent misuse.
+
+Sources (SI units):
+
+=========================  ============================================  ==========
+wheel  (WheelPedalState)   steer, steer_rate, pedal, pedal_rate           rad, rad/s
+robot  (RobotState)        x, y, heading, speed, vx, vy, angular          m, m/s, rad/s
+echo   (UltrasonicReading) distance (range when invalid), angle (0 then)  m, rad
+stylus (StylusState)       px, py, pz, vx_s, vy_s, vz_s, ax_s, ay_s, az_s m, m/s, m/s²
+=========================  ============================================  ==========
+
+Stylus acceleration is the difference of consecutive velocity samples over the
+sampling period (past data only, as every feature here).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from lbg_net.errors import ConfigError
+from lbg_net.bus.messages import ROBOT_STATE, STYLUS_STATE, ULTRASONIC, WHEEL_STATE, Topic
+
+SOURCE_TOPICS: dict[str, Topic] = {"wheel": WHEEL_STATE, "robot": ROBOT_STATE, "echo": ULTRASONIC, "stylus": STYLUS_STATE}
+
+FEATURES: dict[str, tuple[str, str]] = {
+    # name: (source, unit)
+    "steer": ("wheel", "rad"), "steer_rate": ("wheel", "rad/s"),
+    "pedal": ("wheel", "rad"), "pedal_rate": ("wheel", "rad/s"),
+    "x": ("robot", "m"), "y": ("robot", "m"), "heading": ("robot", "rad"),
+    "speed": ("robot", "m/s"), "vx": ("robot", "m/s"), "vy": ("robot", "m/s"),
+    "angular": ("robot", "rad/s"),
+    "distance": ("echo", "m"), "angle": ("echo", "rad"),
+    "px": ("stylus", "m"), "py": ("stylus", "m"), "pz": ("stylus", "m"),
+    "vx_s": ("stylus", "m/s"), "vy_s": ("stylus", "m/s"), "vz_s": ("stylus", "m/s"),
+    "ax_s": ("stylus", "m/s^2"), "ay_s": ("stylus", "m/s^2"), "az_s": ("stylus", "m/s^2"),
+}
+
+
+def _wheel(msg) -> dict[str, float]:
+    return {"steer": msg.steer_rad, "steer_rate": msg.steer_rate_rad_s,
+            "pedal": msg.pedal_rad, "pedal_rate": msg.pedal_rate_rad_s}
+
+
+def _robot(msg) -> dict[str, float]:
+    c, s = math.cos(msg.heading_rad), math.sin(msg.heading_rad)
+    return {"x": msg.x_m, "y": msg.y_m, "heading": msg.heading_rad, "speed": abs(msg.linear_m_s),
+            "vx": msg.linear_m_s * c, "vy": msg.linear_m_s * s, "angular": msg.angular_rad_s}
+
+
+def _echo(msg) -> dict[str, float]:
+    return {"distance": msg.distance_m if msg.valid else msg.range_m, "angle": msg.angle_rad if msg.valid else 0.0}
+
+
+def _stylus(msg) -> dict[str, float]:
+    (px, py, pz), (vx, vy, vz) = msg.position_m, msg.velocity_m_s
+    return {"px": px, "py": py, "pz": pz, "vx_s": vx, "vy_s": vy, "vz_s": vz}
+
+
+_READERS = {"wheel": _wheel, "robot": _robot, "echo": _echo, "stylus": _stylus}
+_ACCEL = {"ax_s": "vx_s", "ay_s": "vy_s", "az_s": "vz_s"}
+
+
+def check_features(names: Sequence[str], where: str = "") -> None:
+    unknown = [n for n in names if n not in FEATURES]
+    if unknown:
+        raise ConfigError(f"unknown feature {unknown[0]!r} (known: {', '.join(FEATURES)})", key=where or None)
+
+
+def sources_of(names: Sequence[str]) -> list[str]:
+    check_features(names)
+    return sorted({FEATURES[n][0] for n in names})
+
+
+@dataclass
+class FeatureSampler:
+    """Builds the vector ``names`` from the latest message of each source.
+
+    One sampler per rig (it keeps the last stylus velocity for the acceleration)."""
+
+    names: tuple[str, ...]
+    period_s: float = 0.02
+
+    def __post_init__(self) -> None:
+        check_features(self.names)
+        self.sources = sources_of(self.names)
+        self._last_v: dict[str, float] | None = None
+        self._out = np.zeros(len(self.names))
+
+    def sample(self, latest: dict[str, object]) -> np.ndarray | None:
+        """``latest``: source name -> message. None if a needed source is missing."""
+        values: dict[str, float] = {}
+        for src in self.sources:
+            msg = latest.get(src)
+            if msg is None:
+                return None
+            values.update(_READERS[src](msg))
+        if "stylus" in self.sources:
+            last = self._last_v
+            for a, v in _ACCEL.items():
+                values[a] = 0.0 if last is None else (values[v] - last[v]) / self.period_s
+            self._last_v = {v: values[v] for v in _ACCEL.values()}
+        out = self._out
+        for i, n in enumerate(self.names):
+            out[i] = values[n]
+        return out.copy()
+
+    def reset(self) -> None:
+        self._last_v = None

@@ -1,0 +1,112 @@
+"""Wheel and pedal guidance (chapter 4): inference output + obstacle -> impedance
+commands, shared by the guidance service and the lock-step simulations.
+
+Modes: ``none`` (zero impedance), ``constant`` (fixed gains to fixed set-points),
+``sg_vic`` (eq. 35-36: stiffness only) and ``mg_vic`` (eq. 37-38: stiffness and
+damping), with the learned gains K_LbG, B_LbG and the HMM-GMR set-points from the
+inference engine. Stale or missing inference output means no guidance: the
+commands then carry zero gains (and expire on the device anyway).
+
+The learned gain is one number (eq. 25/26); steering and pedal scale it by
+``steer_gain_scale`` / ``pedal_gain_scale`` because eq. 35 divides it by a distance
+(m) while eq. 36 multiplies it by a speed (m/s).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+from lbg_net.control.laws import AxisImpedance, ObstacleScaling, axis_command, mg_vic_pedal, mg_vic_steering, \
+    sg_vic_pedal, sg_vic_steering
+from lbg_net.control.limits import AxisLimits
+from lbg_net.guidance.inference import InferenceOutput
+from lbg_net.bus.messages import ImpedanceCommand
+
+Mode = Literal["none", "constant", "sg_vic", "mg_vic"]
+
+
+@dataclass(frozen=True)
+class ConstantAxis:
+    stiffness: float = 0.0        # N·m/rad
+    damping: float = 0.0          # N·m·s/rad
+    setpoint_rad: float = 0.0
+
+
+@dataclass(frozen=True)
+class ObstacleScalingConfig:
+    lateral_floor_m: float = 0.1
+    range_max_m: float = 3.0
+    pedal_without_obstacle: float = 0.0
+
+    def build(self) -> ObstacleScaling:
+        return ObstacleScaling(self.lateral_floor_m, self.range_max_m, self.pedal_without_obstacle)
+
+
+@dataclass(frozen=True)
+class WheelGuidanceConfig:
+    mode: Mode = "none"
+    valid_for_s: float = 0.1
+    steer_gain_scale: float = 1.0
+    pedal_gain_scale: float = 1.0
+    steer_torque_limit_nm: float = 2.0
+    pedal_torque_limit_nm: float = 1.5
+    steer_stiffness_max: float = 20.0
+    pedal_stiffness_max: float = 20.0
+    steer_damping_max: float = 2.0
+    pedal_damping_max: float = 2.0
+    obstacle: ObstacleScalingConfig = ObstacleScalingConfig()
+    steer: ConstantAxis = ConstantAxis()
+    pedal: ConstantAxis = ConstantAxis()
+
+
+class WheelGuidance:
+    def __init__(self, cfg: WheelGuidanceConfig):
+        self.cfg = cfg
+        self.scaling = cfg.obstacle.build()
+        self.steer_limits = AxisLimits(cfg.steer_stiffness_max, cfg.steer_damping_max, cfg.steer_torque_limit_nm)
+        self.pedal_limits = AxisLimits(cfg.pedal_stiffness_max, cfg.pedal_damping_max, cfg.pedal_torque_limit_nm)
+        self._last_key: tuple | None = None
+        self._last_impedances: tuple[AxisImpedance, AxisImpedance] = (AxisImpedance.zero(), AxisImpedance.zero())
+
+    def impedances(self, out: InferenceOutput | None, steer: tuple[float, float], pedal: tuple[float, float],
+                   distance_m: float, angle_rad: float, echo_valid: bool, speed_m_s: float
+                   ) -> tuple[AxisImpedance, AxisImpedance]:
+        """(steer, pedal) impedances. ``steer``/``pedal``: current (angle, rate)."""
+        c = self.cfg
+        if c.mode == "none":
+            return AxisImpedance.zero(), AxisImpedance.zero()
+        if c.mode == "constant":
+            return (AxisImpedance(c.steer.stiffness, c.steer.damping, c.steer.setpoint_rad, 0.0, 0.0, False),
+                    AxisImpedance(c.pedal.stiffness, c.pedal.damping, c.pedal.setpoint_rad, 0.0, 0.0, False))
+        if out is None or "steer" not in out.setpoints or "pedal" not in out.setpoints:
+            return AxisImpedance.zero(), AxisImpedance.zero()
+        d = distance_m if echo_valid else float("nan")  # no echo: the laws' "no obstacle" case
+        (s_hat, s_hat_dot), (p_hat, p_hat_dot) = out.setpoints["steer"], out.setpoints["pedal"]
+        ks, kp = out.stiffness * c.steer_gain_scale, out.stiffness * c.pedal_gain_scale
+        if c.mode == "sg_vic":
+            return (sg_vic_steering(steer[0], s_hat, ks, d, angle_rad, self.steer_limits, self.scaling, s_hat_dot),
+                    sg_vic_pedal(pedal[0], p_hat, kp, speed_m_s, d, angle_rad, self.pedal_limits, self.scaling,
+                                 p_hat_dot))
+        bs, bp = out.damping * c.steer_gain_scale, out.damping * c.pedal_gain_scale
+        return (mg_vic_steering(steer[0], s_hat, steer[1], s_hat_dot, ks, bs, d, angle_rad,
+                                self.steer_limits, self.scaling),
+                mg_vic_pedal(pedal[0], p_hat, pedal[1], p_hat_dot, kp, bp, speed_m_s, d, angle_rad,
+                             self.pedal_limits, self.scaling))
+
+    def commands(self, now: float, seq: int, out: InferenceOutput | None, steer: tuple[float, float],
+                 pedal: tuple[float, float], distance_m: float, angle_rad: float, echo_valid: bool,
+                 speed_m_s: float) -> tuple[ImpedanceCommand, ImpedanceCommand]:
+        # A command's gains and set-points depend on the inference output and the robot's view
+        # of the obstacle, not on the device state (which only the expected-force figure of
+        # AxisImpedance uses; the device renders against its own state), so a guidance
+        # service answering every device sample recomputes the laws only when those change.
+        key = (out, distance_m, angle_rad, echo_valid, speed_m_s)
+        if key != self._last_key:
+            self._last_key = key
+            self._last_impedances = self.impedances(out, steer, pedal, distance_m, angle_rad, echo_valid,
+                                                    speed_m_s)
+        s, p = self._last_impedances
+        until = now + self.cfg.valid_for_s
+        return (axis_command(s, "steer", self.cfg.steer_torque_limit_nm, seq=seq, stamp_s=now, valid_until_s=until),
+                axis_command(p, "pedal", self.cfg.pedal_torque_limit_nm, seq=seq, stamp_s=now, valid_until_s=until))

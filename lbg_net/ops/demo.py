@@ -1,0 +1,148 @@
+"""The main job: launch a simulated setup, watch one run to the finish line, report."""
+
+from __future__ import annotations
+
+import sys
+import time
+from importlib import resources
+from pathlib import Path
+
+from lbg_net.ops.launch import Launcher
+from lbg_net.ops.watch import RunObservation, SetupWatcher
+
+
+def shipped_config(name: str) -> Path:
+    return Path(str(resources.files("lbg_net.configs") / name))
+
+
+def drive_once(config: str | Path, *, timeout_s: float = 90.0, verbose: bool = False,
+               settle_s: float = 0.6) -> tuple[RunObservation, Launcher]:
+    """Launch ``config``, wait for the robot to finish (or ``timeout_s``), stop, return what was seen."""
+    lines: list[str] = []
+    launcher = Launcher(config, on_line=(None if verbose else lambda n, l: lines.append(f"[{n}] {l}")))
+    launcher.start()
+    watcher = SetupWatcher(launcher.setup.rig, launcher.hub_endpoint)
+    try:
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline and not watcher.finished.is_set():
+            if not launcher.poll() or launcher.failed:
+                break
+            time.sleep(0.05)
+        time.sleep(settle_s)  # one more round of health messages
+    finally:
+        obs = watcher.obs
+        watcher.close()
+        launcher.stop()
+    if launcher.failed and not verbose:
+        sys.stderr.write("\n".join(lines[-40:]) + "\n")
+    return obs, launcher
+
+
+def format_results(obs: RunObservation) -> str:
+    rows = [
+        ("completion time", f"{obs.completion_time_s:.2f} s" if obs.completion_time_s else "did not finish"),
+        ("collisions", str(obs.collisions)),
+        ("average closeness", f"{obs.mean_closeness_m:.3f} m" if obs.mean_closeness_m else "n/a"),
+    ]
+    out = ["Results", "-------"] + [f"{k:<22}{v}" for k, v in rows]
+    out += ["", f"{'service':<12}{'state':<10}{'rate Hz':>8}{'cycles':>9}{'late':>7}{'late %':>8}"
+            f"{'p99 late ms':>13}{'max late ms':>13}{'rejected':>10}"]
+    for name, h in sorted(obs.health.items()):
+        late_pct = 100.0 * h.late_cycles / h.cycles if h.cycles else 0.0
+        out.append(f"{name:<12}{h.state:<10}{h.rate_hz:>8.0f}{h.cycles:>9}{h.late_cycles:>7}{late_pct:>8.2f}"
+                   f"{h.p99_late_s * 1e3:>13.3f}{h.max_late_s * 1e3:>13.3f}{sum(h.rejected.values()):>10}")
+    return "\n".join(out)
+
+
+def run_drive_demo(config: str | None, *, timeout_s: float, verbose: bool) -> int:
+    """One run of a given setup file and its results table."""
+    path = Path(config)
+    print(f"lbg-net demo: {path.name} over Zenoh (loopback)")
+    obs, launcher = drive_once(path, timeout_s=timeout_s, verbose=verbose)
+    print(format_results(obs))
+    if launcher.failed:
+        print(f"FAILED: service(s) {', '.join(launcher.failed)} died", file=sys.stderr)
+        return 1
+    return 0 if obs.finished_s is not None else 1
+
+
+GUIDED_SETUP = """# written by lbg-net demo
+rig: demo
+session: {{mode: client, listen: [], multicast: false}}
+services:
+  wheel:
+    kind: wheel_pedal
+    driver: sim
+    params: {{rate_hz: 500, realtime_priority: 20, operator: {{skill: {skill}, seed: {seed}, world: {world}}}}}
+  teleop: {{kind: teleop}}
+  robot:
+    kind: dani
+    driver: sim
+    params: {{timeout_s: 0.25}}
+    device: {{world: {world}}}
+  inference:
+    kind: inference
+    params: {{spec: {spec}}}
+  guidance:
+    kind: guidance
+    params: {{mode: {mode}, wheel: {{pedal_gain_scale: 10.0}}}}
+"""
+
+
+def guided_setup(work: Path, spec: Path, mode: str, *, skill: str = "novice", seed: int = 3,
+                 world: Path | None = None) -> Path:
+    world = world or shipped_config("worlds/slalom.yaml")
+    path = work / f"setup_{skill}_{mode}.yaml"
+    path.write_text(GUIDED_SETUP.format(skill=skill, seed=seed, world=world, spec=spec, mode=mode))
+    return path
+
+
+DEMO_WORLD = "worlds/slalom_tight.yaml"
+
+
+def run_full_demo(out: str | None, *, timeout_s: float, verbose: bool, quick: bool, seed: int = 28) -> int:
+    """The whole story: expert demonstrations -> models -> a novice without and with MG-VIC, over the bus."""
+    import tempfile
+
+    from lbg_net.trials.drive import DriveSetup
+    from lbg_net.training.drive import DriveTrainingConfig, train_drive_models
+
+    work = Path(out) if out else Path(tempfile.mkdtemp(prefix="lbg-demo-"))
+    work.mkdir(parents=True, exist_ok=True)
+    print("lbg-net demo: learning-based guidance on a simulated haptic wheel and pedal (thesis ch. 4)")
+    print(f"  working folder: {work}")
+    t0 = time.monotonic()
+    cfg = DriveTrainingConfig(demonstrations=4, n_iter=8) if quick else DriveTrainingConfig()
+    print(f"1. recording {cfg.demonstrations} simulated expert demonstrations and training "
+          f"lambda_K, lambda_B ({cfg.n_states} states, {cfg.n_mix} mixtures, Bakis) and the HMM-GMR set-point model ...",
+          flush=True)
+    world = shipped_config(DEMO_WORLD)
+    spec = train_drive_models(DriveSetup.from_world_file(world), work / "models", cfg)
+    print(f"   trained in {time.monotonic() - t0:.0f} s -> {spec}")
+    results = {}
+    for step, (label, mode) in enumerate((("no guidance", "none"), ("MG-VIC", "mg_vic")), start=2):
+        print(f"{step}. a simulated novice drives the tight slalom with {label}: every service its own process, "
+              "talking over Zenoh ...", flush=True)
+        obs, launcher = drive_once(guided_setup(work, spec, mode, seed=seed, world=world), timeout_s=timeout_s,
+                                   verbose=verbose)
+        if launcher.failed:
+            print(f"FAILED: service(s) {', '.join(launcher.failed)} died", file=sys.stderr)
+            return 1
+        results[label] = obs
+        print(format_results(obs))
+        print()
+    print("Comparison (one simulated novice, same seed)")
+    print(f"{'':<22}{'no guidance':>14}{'MG-VIC':>14}")
+    for name, get, fmt in (
+        ("collisions", lambda o: o.collisions, "{:d}"),
+        ("completion time s", lambda o: o.completion_time_s, "{:.2f}"),
+        ("avg closeness m", lambda o: o.mean_closeness_m, "{:.3f}"),
+    ):
+        cells = []
+        for o in results.values():
+            v = get(o)
+            cells.append("n/a" if v is None else fmt.format(v))
+        print(f"{name:<22}{cells[0]:>14}{cells[1]:>14}")
+    print(f"\ndone in {time.monotonic() - t0:.0f} s. Study over many subjects: "
+          "lbg-net experiment configs/experiments/ch4.yaml")
+    return 0 if all(o.finished_s is not None for o in results.values()) else 1

@@ -1,0 +1,1 @@
+"""Simulated people: expert and novice operators with intent, reaction delay and arm impedance."""

@@ -1,0 +1,161 @@
+"""Lock-step simulation of one teleoperated drive: the same device, operator,
+teleop, robot, inference and guidance code the services run, stepped in one loop
+without the bus, faster than real time. Used to record demonstrations, train the
+chapter 4 models and run the simulated study; the closed loop over real Zenoh is
+exercised by the services (tests/test_guidance_loop.py).
+
+Rates as in the services: wheel/pedal servo 500 Hz; teleop, robot proxy,
+inference and guidance 50 Hz.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from lbg_net.control.render import ImpedanceRenderer
+from lbg_net.control.teleop import TeleopMapping
+from lbg_net.sim.world.robot import SimRobotBody, SimRobotParams
+from lbg_net.control.skid_steer import SkidSteerParams, body_velocity, wheel_speeds
+from lbg_net.sim.world.obstacles import UltrasonicParams, World
+from lbg_net.sim.operators.driver import DriverOperator, DriverParams
+from lbg_net.sim.world.wheel_pedal import SimWheelPedalParams, WheelPedalPlant
+from lbg_net.guidance.wheel import WheelGuidance
+from lbg_net.guidance.inference import InferenceEngine
+from lbg_net.bus.messages import RobotState, UltrasonicReading, WheelPedalState
+
+SERVO_HZ = 500
+CONTROL_EVERY = 10  # servo cycles per 50 Hz control cycle
+
+#: columns recorded at 50 Hz
+COLUMNS = ("t", "steer", "steer_rate", "pedal", "pedal_rate", "x", "y", "heading", "speed", "vx", "vy",
+           "distance", "angle", "echo_valid", "collision", "steer_torque", "pedal_torque", "stiffness",
+           "damping", "steer_ref", "pedal_ref")
+
+
+@dataclass(frozen=True)
+class DriveSetup:
+    world: World
+    mapping: TeleopMapping = TeleopMapping()
+    wheel: SimWheelPedalParams = SimWheelPedalParams()
+    kinematics: SkidSteerParams = SkidSteerParams()
+    ultrasonic: UltrasonicParams = UltrasonicParams()
+    max_time_s: float = 90.0
+
+    @classmethod
+    def from_world_file(cls, path: str | Path, **kw) -> DriveSetup:
+        return cls(World.load(path), **kw)
+
+
+@dataclass
+class DriveTrial:
+    """One run: 50 Hz columns (see COLUMNS) and the chapter 4 metrics."""
+
+    data: dict[str, np.ndarray]
+    finished: bool
+    completion_time_s: float
+    collisions: int
+    mean_closeness_m: float
+    meta: dict = field(default_factory=dict)
+
+    def features(self, names) -> np.ndarray:
+        """(T, len(names)) array of recorded columns (feature names of lbg_net.guidance.features)."""
+        return np.column_stack([self.data[n] for n in names])
+
+    def messages_at(self, k: int, range_m: float = 3.0) -> dict[str, object]:
+        """The wheel, robot and echo messages of recorded sample ``k``: what the
+        inference engine (or a bus publisher) is fed. Robot angular rate and wheel
+        speeds are not recorded and come back as 0."""
+        d = {c: float(v[k]) for c, v in self.data.items()}
+        wheel = WheelPedalState(seq=k, stamp_s=d["t"], steer_rad=d["steer"], steer_rate_rad_s=d["steer_rate"],
+                                pedal_rad=d["pedal"], pedal_rate_rad_s=d["pedal_rate"],
+                                steer_torque_nm=d["steer_torque"], pedal_torque_nm=d["pedal_torque"], fault=0)
+        robot = RobotState(seq=k, stamp_s=d["t"], x_m=d["x"], y_m=d["y"], heading_rad=d["heading"],
+                           linear_m_s=d["speed"], angular_rad_s=0.0, wheel_left_rad_s=0.0, wheel_right_rad_s=0.0,
+                           collision=bool(d["collision"]), collisions=0, finished=False, stop_reason="")
+        echo = UltrasonicReading(seq=k, stamp_s=d["t"], distance_m=d["distance"], angle_rad=d["angle"],
+                                 range_m=range_m, valid=bool(d["echo_valid"]))
+        return {"wheel": wheel, "robot": robot, "echo": echo}
+
+
+def _messages(now, s, t_s, t_p, body, echo, range_m):
+    lin, ang = body_velocity(body.p.kinematics, body.left, body.right)
+    wheel = WheelPedalState(seq=0, stamp_s=now, steer_rad=s.steer_rad, steer_rate_rad_s=s.steer_rate_rad_s,
+                            pedal_rad=s.pedal_rad, pedal_rate_rad_s=s.pedal_rate_rad_s,
+                            steer_torque_nm=t_s, pedal_torque_nm=t_p, fault=0)
+    robot = RobotState(seq=0, stamp_s=now, x_m=body.x, y_m=body.y, heading_rad=body.heading, linear_m_s=lin,
+                       angular_rad_s=ang, wheel_left_rad_s=body.left, wheel_right_rad_s=body.right,
+                       collision=body.collision, collisions=body.collisions, finished=body.finished, stop_reason="")
+    us = UltrasonicReading(seq=0, stamp_s=now, distance_m=echo.distance_m, angle_rad=echo.angle_rad,
+                           range_m=range_m, valid=echo.valid)
+    return wheel, robot, us
+
+
+def run_drive(setup: DriveSetup, operator: DriverParams, *, engine: InferenceEngine | None = None,
+              guidance: WheelGuidance | None = None, seed: int = 0) -> DriveTrial:
+    """Drive the track once with ``operator``; guidance (and the engine it needs) optional."""
+    dev = WheelPedalPlant(setup.wheel)
+    renderers = {"steer": ImpedanceRenderer(dev.steer_limits), "pedal": ImpedanceRenderer(dev.pedal_limits)}
+    op = DriverOperator(operator, setup.world, setup.mapping)
+    body = SimRobotBody(setup.world, SimRobotParams("", setup.kinematics, setup.ultrasonic, 0.05, seed))
+    rows: list[tuple] = []
+    dt = 1.0 / SERVO_HZ
+    n_steps = int(setup.max_time_s * SERVO_HZ)
+    started = finished_at = None
+    out = None
+    closeness = []
+    t_s = t_p = 0.0
+    for i in range(n_steps):
+        now = i * dt
+        s = dev.reading()
+        if i % CONTROL_EVERY == 0:
+            # 50 Hz: robot proxy (the previous cycle's command, as over the bus), sensing, operator,
+            # teleop, inference, guidance
+            body.step(CONTROL_EVERY * dt)
+            echo = body.sense()
+            wheel_msg, robot_msg, echo_msg = _messages(now, s, t_s, t_p, body, echo, setup.ultrasonic.range_m)
+            op.observe(now, body.x, body.y, body.heading)
+            op.plan(now)
+            v, w = setup.mapping.drive(s.steer_rad, s.pedal_rad)
+            body.command(*wheel_speeds(setup.kinematics, v, w))
+            if started is None and abs(robot_msg.linear_m_s) > 0.02:
+                started = now
+            if body.finished and finished_at is None:
+                finished_at = now
+            if started is not None and finished_at is None and echo.valid:
+                closeness.append(echo.distance_m)
+            if engine is not None:
+                out = engine.step("sim", {"wheel": wheel_msg, "robot": robot_msg, "echo": echo_msg})
+            if guidance is not None:
+                cs, cp = guidance.commands(now, i, out, (s.steer_rad, s.steer_rate_rad_s),
+                                           (s.pedal_rad, s.pedal_rate_rad_s), echo.distance_m, echo.angle_rad,
+                                           echo.valid, abs(robot_msg.linear_m_s))
+                renderers["steer"].set_command(cs, now)
+                renderers["pedal"].set_command(cp, now)
+            sp = out.setpoints if out is not None else {}
+            rows.append((now, s.steer_rad, s.steer_rate_rad_s, s.pedal_rad, s.pedal_rate_rad_s, body.x, body.y,
+                         body.heading, abs(robot_msg.linear_m_s),
+                         robot_msg.linear_m_s * np.cos(body.heading), robot_msg.linear_m_s * np.sin(body.heading),
+                         echo.distance_m if echo.valid else setup.ultrasonic.range_m,
+                         echo.angle_rad if echo.valid else 0.0, float(echo.valid), float(body.collision),
+                         t_s, t_p, out.stiffness if out else 0.0, out.damping if out else 0.0,
+                         sp.get("steer", (np.nan,))[0], sp.get("pedal", (np.nan,))[0]))
+            if finished_at is not None and now - finished_at > 0.5:
+                break
+        t_s = renderers["steer"].torque(s.steer_rad, s.steer_rate_rad_s, now)
+        t_p = renderers["pedal"].torque(s.pedal_rad, s.pedal_rate_rad_s, now)
+        t_s, t_p = dev.write_torque(t_s, t_p)
+        hand, foot = op.limb_torques(s.steer_rad, s.steer_rate_rad_s, s.pedal_rad, s.pedal_rate_rad_s)
+        dev.apply_human(hand, foot)
+        dev.step(dt)
+    data = {c: np.array([r[k] for r in rows]) for k, c in enumerate(COLUMNS)}
+    done = finished_at is not None and started is not None
+    return DriveTrial(
+        data=data, finished=done,
+        completion_time_s=(finished_at - started) if done else float("nan"),
+        collisions=body.collisions,
+        mean_closeness_m=float(np.mean(closeness)) if closeness else float("nan"),
+        meta={"skill": operator.skill, "seed": operator.seed},
+    )

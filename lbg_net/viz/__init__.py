@@ -1,0 +1,1 @@
+"""Rerun logging of telemetry and drilling trials (rerun imported lazily, extra viz)."""

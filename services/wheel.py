@@ -1,0 +1,138 @@
+"""Wheel/pedal device I/O service: runs the device's servo loop (500 Hz), renders the
+latest impedance command per axis locally, publishes the device state.
+
+With a simulated device and an ``operator`` preset, a simulated human drives it,
+watching the robot over the bus.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from lbg_net.control.render import ImpedanceRenderer
+from lbg_net.control.teleop import TeleopMapping
+from lbg_net.bus.config import check_realtime_priority, existing_file
+from lbg_net.errors import ConfigError
+from lbg_net.bus.messages import IMPEDANCE_PEDAL, IMPEDANCE_STEER, ROBOT_STATE, WHEEL_STATE, WheelPedalState
+from lbg_net.bus.runtime import RealtimeBoost, Service, SubstepClock, set_realtime
+
+
+@dataclass(frozen=True)
+class OperatorConfig:
+    skill: str = "expert"
+    seed: int = 0
+    world: Path | None = None
+    plan_rate_hz: float = 50.0
+
+    def __post_init__(self) -> None:
+        existing_file("world", self.world)
+        if self.world is None:
+            raise ValueError("a simulated operator needs a world file")
+
+
+@dataclass(frozen=True)
+class WheelPedalParams:
+    rate_hz: float = 500.0
+    late_threshold_s: float = 1e-3
+    publish_every: int = 1
+    fade_s: float = 0.01
+    operator: OperatorConfig | None = None
+    mapping: TeleopMapping = TeleopMapping()
+    robot_stale_s: float = 0.5
+    command_max_rate_hz: float = 1000.0  # per axis: a device uses at most one command per servo cycle
+    realtime_priority: int = 0      # SCHED_FIFO priority of the servo loop (0: normal scheduling)
+
+    def __post_init__(self) -> None:
+        check_realtime_priority(self.realtime_priority)
+
+
+class WheelPedalService(Service):
+    KIND = "wheel_pedal"
+    Params = WheelPedalParams
+    ROLE = "wheel_pedal"
+    SEGMENT = "wheel"
+
+    def setup(self) -> None:
+        p = self.params
+        dev = self.device
+        dev.open()
+        self.renderers = {
+            "steer": ImpedanceRenderer(dev.steer_limits, p.fade_s),
+            "pedal": ImpedanceRenderer(dev.pedal_limits, p.fade_s),
+        }
+        # before the subscriptions: their handlers call it from the first command on
+        self._boost = RealtimeBoost(p.realtime_priority, self.log)
+        self.pub = self.bus.publisher(WHEEL_STATE)
+        for topic, axis in ((IMPEDANCE_STEER, "steer"), (IMPEDANCE_PEDAL, "pedal")):
+            self.bus.subscriber(topic, self._command_handler(axis), max_rate_hz=p.command_max_rate_hz)
+        self.operator = None
+        if p.operator is not None:
+            self._setup_operator(p.operator)
+        self._dt = 1.0 / p.rate_hz
+        self._substeps = SubstepClock(self._dt)
+        self._cycle_n = 0
+        self._next_plan = 0.0
+        if p.realtime_priority:
+            set_realtime(p.realtime_priority, self.log)
+
+    def _command_handler(self, axis: str):
+        renderer = self.renderers[axis]
+
+        def on_command(cmd) -> None:
+            self._boost()
+            if cmd.axis != axis:
+                self.bus.rejects.add(f"impedance/{axis}", "axis", f"command for {cmd.axis!r}")
+                return
+            renderer.set_command(cmd, time.monotonic())
+
+        return on_command
+
+    def _setup_operator(self, op: OperatorConfig) -> None:
+        from lbg_net.sim.world.obstacles import World
+        from lbg_net.sim.operators.driver import PRESETS, DriverOperator, preset
+
+        if not hasattr(self.device, "apply_human"):
+            raise ConfigError("a simulated operator needs a simulated device", key="params.operator")
+        if op.skill not in PRESETS:
+            raise ConfigError(f"unknown skill {op.skill!r} (known: {', '.join(PRESETS)})", key="params.operator.skill")
+        self.operator = DriverOperator(preset(op.skill, op.seed), World.load(op.world), self.params.mapping)
+        self.robot_sub = self.bus.subscriber(ROBOT_STATE)
+
+    def _drive_operator(self, now: float, s) -> None:
+        if now >= self._next_plan:
+            self._next_plan = now + 1.0 / self.params.operator.plan_rate_hz
+            rs = self.robot_sub.latest_if_fresh(self.params.robot_stale_s, now)
+            if rs is not None:
+                self.operator.observe(now, rs.x_m, rs.y_m, rs.heading_rad)
+            self.operator.plan(now)
+        hand, foot = self.operator.limb_torques(s.steer_rad, s.steer_rate_rad_s, s.pedal_rad, s.pedal_rate_rad_s)
+        self.device.apply_human(hand, foot)
+
+    def step(self, now: float) -> None:
+        dev = self.device
+        s = dev.read()
+        if s.fault:
+            self.set_fault(f"device fault 0x{s.fault:x}")
+        elif self.state == "fault":
+            self.clear_fault()
+        t_s = self.renderers["steer"].torque(s.steer_rad, s.steer_rate_rad_s, now)
+        t_p = self.renderers["pedal"].torque(s.pedal_rad, s.pedal_rate_rad_s, now)
+        t_s, t_p = dev.write_torque(t_s, t_p)
+        if self.operator is not None:
+            self._drive_operator(now, s)
+        for _ in range(self._substeps.due(now)):
+            dev.step(self._dt)
+        self._cycle_n += 1
+        if self._cycle_n % self.params.publish_every == 0:
+            self.pub.put(WheelPedalState(
+                seq=self.next_seq(), stamp_s=now, steer_rad=s.steer_rad, steer_rate_rad_s=s.steer_rate_rad_s,
+                pedal_rad=s.pedal_rad, pedal_rate_rad_s=s.pedal_rate_rad_s,
+                steer_torque_nm=t_s, pedal_torque_nm=t_p, fault=s.fault,
+            ))
+
+    def safe_stop(self) -> None:
+        for r in self.renderers.values():
+            r.clear()
+        self.device.close()
