@@ -10,13 +10,21 @@
 3. baum-welch: 30 sequences x 500 samples, 25 states (2 components, 8-D), same
    initial parameters, 10 EM iterations each. Target: no slower than hmmlearn.
 4. hcrf: training on 600 windows (5 samples) of 9 features, 15 hidden states, 6 labels. Target < 60 s.
+5. batched: HMMGMR.step_many and StreamingScorer.push / push_many for 50 streams
+   (25-state Bakis models) on expert-like, novice-like and far-out inputs.
+   ``--baseline REV`` also times the modules ``hmm_gmr.py`` and ``streaming.py`` of git
+   revision REV, alternating call by call with the current ones in the same run.
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib.util
+import subprocess
+import sys
 import time
 import warnings
+from pathlib import Path
 
 import numpy as np
 
@@ -216,13 +224,95 @@ def bench_hcrf() -> None:
     print(f"HCRFWindowScorer.push (window 5)       {stats(times)}")
 
 
+def baseline_module(rev: str, name: str):
+    """``lbg_net/models/<name>.py`` as it was at git revision ``rev``, loaded as a module."""
+    root = Path(__file__).resolve().parents[1]
+    source = subprocess.run(
+        ["git", "show", f"{rev}:lbg_net/models/{name}.py"], cwd=root, check=True,
+        capture_output=True, text=True,
+    ).stdout
+    spec = importlib.util.spec_from_loader(f"_baseline_{name}", loader=None)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module
+    exec(compile(source, f"{rev}:lbg_net/models/{name}.py", "exec"), module.__dict__)
+    return module
+
+
+def drives(model, n_streams, n_steps, scale, seed):
+    """(n_steps, n_streams, D): samples of ``model`` plus ``scale`` x N(0, I) (expert: 0)."""
+    rng = np.random.default_rng(seed)
+    xs = np.stack([model.sample(n_steps, random_state=seed + i)[0] for i in range(n_streams)], axis=1)
+    return xs + scale * rng.standard_normal(xs.shape)
+
+
+DRIVES = {"expert": 0.0, "novice": 3.0, "far (100 sd)": 100.0}
+
+
+def alternate(calls: dict, n_steps: int) -> dict:
+    """Time each callable of ``calls`` (name -> f(step)) once per step, in turn."""
+    times = {name: [] for name in calls}
+    for t in range(n_steps):
+        for name, f in calls.items():
+            t0 = time.perf_counter()
+            f(t)
+            times[name].append(time.perf_counter() - t0)
+    return times
+
+
+def bench_batched(rng, baseline: str | None, n_streams: int = 50, n_steps: int = 400) -> None:
+    from lbg_net.models import hmm_gmr, streaming
+
+    versions = {"now": (hmm_gmr, streaming)}
+    if baseline:
+        versions[baseline] = (baseline_module(baseline, "hmm_gmr"), baseline_module(baseline, "streaming"))
+    ids = [f"rig{i}" for i in range(n_streams)]
+    for dim in (1, 3):
+        model = random_bakis(rng, n_states=25, n_mix=1, n_dims=2 * dim, max_jump=1)
+        modes = sorted(set(hmm_gmr.WEIGHTS) | {"joint", "input"})
+        for drive, scale in DRIVES.items():
+            xs = drives(model, n_streams, n_steps, scale, seed=7)
+            print(f"\n== HMMGMR.step_many: {n_streams} streams, 25 states, theta {dim}-D, {drive} ==")
+            calls = {}
+            for label, (mod, _) in versions.items():
+                for w in modes:
+                    if w not in mod.WEIGHTS:
+                        continue
+                    g = mod.HMMGMR(model, list(range(dim)), list(range(dim, 2 * dim)), weights=w)
+                    calls[f"{label:>8s} {w:6s}"] = (
+                        lambda t, g=g: g.step_many(ids, xs[t, :, :dim], xs[t, :, dim:])
+                    )
+            for name, times in alternate(calls, n_steps).items():
+                print(f"{name} step_many  {stats(times)}")
+            calls = {}
+            for label, (mod, _) in versions.items():
+                w = "joint"
+                g = mod.HMMGMR(model, list(range(dim)), list(range(dim, 2 * dim)), weights=w)
+                calls[f"{label:>8s} {w:6s}"] = lambda t, g=g: g.step("rig0", xs[t, 0, :dim], xs[t, 0, dim:])
+            for name, times in alternate(calls, n_steps).items():
+                print(f"{name} step (1 stream)  {stats(times)}")
+    model = random_bakis(rng)  # 25 states x 2 components, 8-D
+    for drive, scale in DRIVES.items():
+        xs = drives(model, n_streams, n_steps, scale, seed=8)
+        print(f"\n== StreamingScorer: {n_streams} streams, 25 states x 2 comp., 8-D, window 5, {drive} ==")
+        calls = {}
+        for label, (_, mod) in versions.items():
+            many, one = mod.StreamingScorer([model], window=5), mod.StreamingScorer([model], window=5)
+            calls[f"{label:>8s} push_many"] = lambda t, s=many: s.push_many(ids, xs[t])
+            calls[f"{label:>8s} push (1 stream)"] = lambda t, s=one: s.push("rig0", xs[t, 0])
+        for name, times in alternate(calls, n_steps).items():
+            print(f"{name:26s} {stats(times)}")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
-    parser.add_argument("--only", nargs="*", choices=["similarity", "gmr", "baum-welch", "hcrf"])
+    parser.add_argument(
+        "--only", nargs="*", choices=["similarity", "gmr", "baum-welch", "hcrf", "batched"]
+    )
+    parser.add_argument("--baseline", help="git revision whose hmm_gmr/streaming to time alongside (batched)")
     args = parser.parse_args()
-    chosen = set(args.only or ["similarity", "gmr", "baum-welch", "hcrf"])
+    chosen = set(args.only or ["similarity", "gmr", "baum-welch", "hcrf", "batched"])
     rng = np.random.default_rng(0)
     if "similarity" in chosen:
         bench_similarity(rng)
@@ -232,6 +322,8 @@ def main() -> None:
         bench_baum_welch(rng)
     if "hcrf" in chosen:
         bench_hcrf()
+    if "batched" in chosen:
+        bench_batched(rng, args.baseline)
 
 
 if __name__ == "__main__":

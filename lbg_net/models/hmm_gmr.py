@@ -10,29 +10,32 @@ symbols of eq. 21-22 corrected (EQUATIONS.md):
 
 Which observation drives the forward variable (``weights``):
 
-- ``"joint"`` (default): one forward variable on the joint density
-  N(θ, θ̇) — the HMM's own forward variable for o_t = (θ, θ̇), as eq. 20
-  writes h_i(o_t) — shared by both outputs. On time-warped demonstrations
-  this tracks the phase far better than ``"input"``.
-- ``"input"``: each output has its own forward variable whose
-  emissions are the marginal density of that output's *input* — N(θ̇) for θ̂,
-  N(θ) for θ̂̇. This is GMR's own weighting with the HMM's temporal
-  information added; with an uninformative transition matrix (A_ij = π_j) it
-  reduces exactly to plain GMR (the ``gmr`` package's ``GMM.predict``).
+- ``"thesis"`` (default): eq. 20 as printed, α_{i,t} = (Σ_k α_{k,t−1} a_ki)
+  N(θ_t; μ_i^θ, Σ_i^θ) — one forward variable on the marginal density of θ,
+  shared by both outputs (Calinon's HMM-GMR [98], which the thesis cites: the
+  forward variable runs on the regression's input, the position).
+- ``"joint"``: one forward variable on the joint density N(θ, θ̇), shared by
+  both outputs (the HMM's own forward variable for o_t = (θ, θ̇)).
+- ``"input"``: each output has its own forward variable whose emissions are
+  the marginal density of that output's *input* — N(θ̇) for θ̂, N(θ) for θ̂̇
+  (so its θ̂̇ equals ``"thesis"``'s). This is GMR's own weighting with the HMM's
+  temporal information added; with an uninformative transition matrix
+  (A_ij = π_j) it reduces exactly to plain GMR (the ``gmr`` package's ``GMM.predict``).
 
 A stream starts mid-motion, so the forward variable starts from the state
 occupancy by default (``start_prior="occupancy"``, as the streaming scorer),
-or from π (``"model"``). One object serves many streams (``stream_id``);
-it reuses scratch buffers, so it is not thread-safe.
+or from π (``"model"``). One object serves many streams (``stream_id``); it is
+not thread-safe.
 
-``step_many`` advances many streams (one sample each) in one set of array
-operations, equal to ``step`` on each stream in turn up to rounding. The
-filter (both paths) shifts each row's log emissions by their maximum before exponentiating
-and renormalises (the ratio h_i is unchanged by the shift), so an operator far
-from the demonstrations — every density below 1e-300 — costs nothing extra;
-only rows whose belief puts (almost) no mass where the sample is likely (sum
-after the shift < 1e-280, e.g. a far jump on a Bakis chain) are redone in log
-space, all such rows of a call in one vectorised pass (``log_space_rows``).
+The filter is exact: each stream's belief is held as normalised log h, and the
+prediction log Σ_k h_k a_ki is a log-sum-exp over each state's predecessors,
+one ``np.logaddexp`` per diagonal of A that holds a transition (Bakis with
+max_jump = 1: two; ergodic: 2K − 1, i.e. the dense (B, K, K) log-sum-exp).
+So no belief mass is lost however small — an operator far from the
+demonstrations (every density below 1e-300, beliefs with tails of e^-10000)
+gets the same set-points as an exact log-space filter, and a state the
+operator is approaching keeps its weight until the samples reach it. ``step``
+is ``step_many`` for one stream: there is one code path.
 """
 
 from __future__ import annotations
@@ -41,17 +44,19 @@ from collections.abc import Hashable, Sequence
 
 import numpy as np
 
-from lbg_net.models.gaussian import LOG_2PI, logsumexp, quadratic_form_weights
+from lbg_net.models.gaussian import logsumexp, quadratic_form_weights
 from lbg_net.models.hmm import GMMHMM
 
-WEIGHTS = ("joint", "input")
+WEIGHTS = ("thesis", "joint", "input")
 
 
 class HMMGMR:
     """Per-stream HMM-GMR on top of a fitted single-Gaussian GMMHMM.
 
     model : GMMHMM with n_mix == 1 over features that include θ and θ̇.
-    theta_dims, theta_dot_dims : feature indices of θ and θ̇ (same length).
+    theta_dims, theta_dot_dims : feature indices of θ and θ̇.
+    weights : ``"thesis"``, ``"joint"`` or ``"input"`` (module doc).
+    start_prior : ``"occupancy"`` or ``"model"``.
     """
 
     def __init__(
@@ -59,7 +64,7 @@ class HMMGMR:
         model: GMMHMM,
         theta_dims: Sequence[int],
         theta_dot_dims: Sequence[int],
-        weights: str = "joint",
+        weights: str = "thesis",
         start_prior: str = "occupancy",
     ):
         if model.weights_.shape[1] != 1:
@@ -82,16 +87,28 @@ class HMMGMR:
         self.weights = weights
         self.start_prior = start_prior
         self._build()
-        self._alpha: dict[Hashable, np.ndarray] = {}
-        self.log_space_rows = 0  # filter rows redone in log space (see module doc)
+        # per-stream state in a pool: normalised log h of stream slot i is _log_h[i]
+        self._slots: dict[Hashable, int] = {}
+        self._free: list[int] = []
+        self._log_h = np.zeros((0, self._n_rows, self._K))
 
     def _build(self) -> None:
         m = self.model
         mu, cov = m.means_[:, 0], m.covars_[:, 0]
         p, v = np.array(self.theta_dims), np.array(self.theta_dot_dims)
-        self._transmat = m.transmat_
         self._prior = m.start_occupancy() if self.start_prior == "occupancy" else m.startprob_
+        with np.errstate(divide="ignore"):
+            self._log_prior = np.log(self._prior)
+            log_a = np.log(m.transmat_)
         K, dp, dv = mu.shape[0], len(p), len(v)
+        # The diagonals of A that hold transitions, as (to, from, log a_ij along it):
+        # log Σ_i h_i a_ij is then one logaddexp per diagonal over shifted slices.
+        self._bands = []
+        offsets = np.unique(np.subtract(*np.nonzero(m.transmat_.T)))  # j − i
+        for offset in sorted(offsets, key=abs):  # the main diagonal first
+            to = np.arange(max(0, offset), K + min(0, offset))
+            self._bands.append((slice(to[0], to[-1] + 1), slice(to[0] - offset, to[-1] + 1 - offset),
+                                log_a[to - offset, to]))
         self._K, self._dp, self._dv = K, dp, dv
         # Per-state regressions of each output on its input, stacked so one
         # matrix-vector product on [θ̇, θ] gives every state's (θ̂_i, θ̂̇_i).
@@ -114,149 +131,126 @@ class HMMGMR:
         )
         # [gain | offset] acting on [θ̇, θ, 1]: the offset rides in the same product.
         self._gain = np.hstack([self._gain, offset.reshape(-1, 1)])
-        self._inputs = np.ones(dv + dp + 1)  # [θ̇, θ, 1]
-        # Emission log-densities as quadratic forms in the centred input
-        # u = [θ̇, θ] − centre: one product with [vec(uuᵀ), u, 1] gives every
-        # row's log-densities (cross terms between θ and θ̇ get zero weight in
-        # "input" mode).
+        # Emission log-densities as quadratic forms in the centred, augmented input
+        # w = [u − centre, 1], u = [θ̇, θ]: one product of vec(w wᵀ) (which holds the
+        # quadratic, the linear and the constant terms) gives every row's log-densities
+        # (in "input" mode a row gives zero weight to the other block's features).
         n_in = dv + dp
-        self._center_in = np.concatenate([mu[:, v].mean(axis=0), mu[:, p].mean(axis=0)])
-        mu_in = np.concatenate([mu[:, v], mu[:, p]], axis=1) - self._center_in
+        self._center_in = np.concatenate([mu[:, v].mean(axis=0), mu[:, p].mean(axis=0), [0.0]])
+        mu_in = np.concatenate([mu[:, v], mu[:, p]], axis=1) - self._center_in[:-1]
         order = np.concatenate([v, p])
         cov_in = cov[:, order][:, :, order]
-        blocks = (
-            [np.arange(dv), np.arange(dv, n_in)] if self.weights == "input" else [np.arange(n_in)]
-        )
+        # rows of the filter and the inputs of their emissions: row 0 weights θ̂, row −1 θ̂̇
+        blocks = {
+            "thesis": [np.arange(dv, n_in)],  # N(θ)
+            "joint": [np.arange(n_in)],  # N(θ, θ̇)
+            "input": [np.arange(dv), np.arange(dv, n_in)],  # N(θ̇) for θ̂, N(θ) for θ̂̇
+        }[self.weights]
         self._n_rows = len(blocks)
-        self._quad = np.zeros((len(blocks), K, n_in * n_in + n_in + 1))
+        quad = np.zeros((len(blocks), K, n_in + 1, n_in + 1))
         for row, idx in enumerate(blocks):
             q = quadratic_form_weights(mu_in[:, idx], cov_in[:, idx][:, :, idx], np.zeros(K))
             d = len(idx)
-            quad = self._quad[row, :, : n_in * n_in].reshape(K, n_in, n_in)
-            quad[:, idx[:, None], idx[None, :]] = q[:, : d * d].reshape(K, d, d)
-            self._quad[row][:, n_in * n_in + idx] = q[:, d * d : d * d + d]
-            # log N − c_row, c_row = the row's highest density peak: densities stay <= 1
-            peak = np.max(-0.5 * (d * LOG_2PI + np.linalg.slogdet(cov_in[:, idx][:, :, idx])[1]))
-            self._quad[row, :, -1] = q[:, -1] - peak
-        self._quad = self._quad.reshape(len(blocks) * K, -1)
-        self._features = np.zeros(n_in * n_in + n_in + 1)
-        self._features[-1] = 1.0
-        self._outer = self._features[: n_in * n_in].reshape(n_in, n_in)
-        self._linear = self._features[n_in * n_in : -1]
+            quad[row, :, idx[:, None], idx[None, :]] = q[:, : d * d].reshape(K, d, d).transpose(1, 2, 0)
+            quad[row, :, idx, n_in] = q[:, d * d : d * d + d].T
+            quad[row, :, n_in, n_in] = q[:, -1]
+        self._quad = np.ascontiguousarray(quad.reshape(len(blocks) * K, -1).T)  # ((n_in+1)², rows·K)
 
     # ------------------------------------------------------------------ API
+    @property
+    def streams(self) -> list[Hashable]:
+        return list(self._slots)
+
     def reset(self, stream_id: Hashable) -> None:
-        self._alpha.pop(stream_id, None)
+        i = self._slots.pop(stream_id, None)
+        if i is not None:
+            self._free.append(i)
 
     def weights_of(self, stream_id: Hashable) -> np.ndarray:
-        """Current GMR weights h (n_rows, K): row 0 for θ̂, row 1 for θ̂̇ (one row in joint mode)."""
-        return self._alpha[stream_id].copy()
+        """Current GMR weights h (n_rows, K): row 0 for θ̂, row 1 for θ̂̇ (one row unless "input")."""
+        return np.exp(self.log_weights_of(stream_id))
+
+    def log_weights_of(self, stream_id: Hashable) -> np.ndarray:
+        """log h (n_rows, K), exact also where h underflows (−inf: impossible states)."""
+        la = self._log_h[self._slots[stream_id]]
+        return la - logsumexp(la, axis=-1)[:, None]
 
     def step(self, stream_id: Hashable, theta, theta_dot) -> tuple[np.ndarray, np.ndarray]:
         """Feed one observed (θ, θ̇), each (d,) or scalar; return (θ̂ (d,), θ̂̇ (d,))."""
-        u = self._inputs
-        u[: self._dv] = theta_dot
-        u[self._dv : -1] = theta
-        c = np.subtract(u[:-1], self._center_in, out=self._linear)
-        np.multiply(c[:, None], c, out=self._outer)
-        log_b = (self._quad @ self._features).reshape(self._n_rows, self._K)
-        alpha = self._alpha.get(stream_id)
-        pred = np.broadcast_to(self._prior, log_b.shape) if alpha is None else alpha @ self._transmat
-        a = self._filter(pred, log_b)
-        self._alpha[stream_id] = a
-        per_state = (self._gain @ u).reshape(self._K, -1)  # (K, dp + dv)
-        out = a @ per_state
-        return out[0, : self._dp], out[-1, self._dp : self._dp + self._dv]
+        theta_hat, theta_dot_hat = self.step_many((stream_id,), theta, theta_dot)
+        return theta_hat[0], theta_dot_hat[0]
 
     def step_many(
         self, stream_ids: Sequence[Hashable], theta, theta_dot
     ) -> tuple[np.ndarray, np.ndarray]:
-        """``step`` for several distinct streams at once.
+        """``step`` for several distinct streams at once (one sample each).
 
-        theta (B, d_θ), theta_dot (B, d_θ̇) -> (θ̂ (B, d_θ), θ̂̇ (B, d_θ̇)); equal to
-        calling ``step`` on each stream in turn (up to rounding).
+        theta (B, d_θ), theta_dot (B, d_θ̇) -> (θ̂ (B, d_θ), θ̂̇ (B, d_θ̇)), in one set of
+        array operations: one (B × F)·(F × rows·K) product for the emission
+        log-densities, one logaddexp per band of A, one batched product for the outputs.
         """
         B, dp, dv = len(stream_ids), self._dp, self._dv
-        theta = np.asarray(theta, dtype=float).reshape(B, dp)
-        theta_dot = np.asarray(theta_dot, dtype=float).reshape(B, dv)
-        if len(set(stream_ids)) != B:
+        if B > 1 and len(set(stream_ids)) != B:
             raise ValueError("step_many needs distinct streams")
-        n_in = dv + dp
-        u = np.empty((B, n_in + 1))  # [θ̇, θ, 1] per stream
-        u[:, :dv], u[:, dv:-1], u[:, -1] = theta_dot, theta, 1.0
-        c = u[:, :-1] - self._center_in
-        feats = np.empty((B, self._quad.shape[1]))
-        feats[:, : n_in * n_in] = (c[:, :, None] * c[:, None, :]).reshape(B, -1)
-        feats[:, n_in * n_in : -1] = c
-        feats[:, -1] = 1.0
-        log_b = (feats @ self._quad.T).reshape(B, self._n_rows, self._K)
-        # predicted belief: α_{t-1} A for running streams, the prior for new ones
-        pred = np.empty_like(log_b)
-        old = [b for b, s in enumerate(stream_ids) if s in self._alpha]
-        if old:
-            prev = np.stack([self._alpha[stream_ids[b]] for b in old])
-            pred[old] = prev @ self._transmat
-        if len(old) < B:
-            new = np.setdiff1d(np.arange(B), old) if old else slice(None)
-            pred[new] = self._prior
-        a = self._filter(pred, log_b)
-        for b, s in enumerate(stream_ids):
-            self._alpha[s] = a[b]
+        u = np.ones((B, dv + dp + 1))  # [θ̇, θ, 1] per stream
+        try:
+            u[:, :dv], u[:, dv:-1] = theta_dot, theta
+        except ValueError:  # e.g. (B,) for d = 1
+            u[:, :dv], u[:, dv:-1] = np.reshape(theta_dot, (B, dv)), np.reshape(theta, (B, dp))
+        w = u - self._center_in  # [u − centre, 1]
+        log_b = ((w[:, :, None] * w[:, None, :]).reshape(B, -1) @ self._quad).reshape(B, self._n_rows, self._K)
+        idx, fresh = self._slots_of(stream_ids)
+        la = self._predict(self._log_h[idx], fresh)
+        la += log_b
+        top = np.maximum.reduce(la, axis=-1, keepdims=True)
+        if not np.minimum.reduce(top, axis=None) > -np.inf:  # NaN rows stay NaN
+            dead = (top == -np.inf)[..., 0]  # impossible from the belief: restart from the prior
+            la[dead] = self._log_prior + log_b[dead]
+            top[dead] = np.max(la[dead], axis=-1, keepdims=True)
+        la -= top
+        self._log_h[idx] = la  # log h up to a constant (its maximum is 0)
+        h = np.exp(la)
+        h /= np.add.reduce(h, axis=-1, keepdims=True)
         per_state = (u @ self._gain.T).reshape(B, self._K, dp + dv)
-        out = a @ per_state  # (B, n_rows, dp + dv)
+        out = h @ per_state  # (B, n_rows, dp + dv)
         return out[:, 0, :dp], out[:, -1, dp:]
 
-    def _filter(self, pred: np.ndarray, log_b: np.ndarray) -> np.ndarray:
-        """Normalised forward rows h ∝ pred · b from pred, log_b (..., K).
+    # ------------------------------------------------------------- internals
+    def _slots_of(self, stream_ids: Sequence[Hashable]) -> tuple[np.ndarray, np.ndarray | None]:
+        """Pool slots of the streams (allocated for new ones) and which are new (None: none)."""
+        idx = np.empty(len(stream_ids), dtype=np.intp)
+        fresh = None
+        for b, s in enumerate(stream_ids):
+            i = self._slots.get(s)
+            if i is None:
+                if not self._free:
+                    used = self._log_h.shape[0]
+                    self._log_h = np.concatenate([self._log_h, np.zeros((max(4, used),) + self._log_h.shape[1:])])
+                    self._free.extend(range(self._log_h.shape[0] - 1, used - 1, -1))
+                i = self._slots[s] = self._free.pop()
+                if fresh is None:
+                    fresh = np.zeros(len(stream_ids), dtype=bool)
+                fresh[b] = True
+            idx[b] = i
+        return idx, fresh
 
-        A row whose plain product sums to > 1e-20 loses only terms < 1e-288 of its
-        total (the limit of a normalised double belief anyway). Other rows are redone
-        with the emissions shifted by the row's largest log density: the ratio is
-        unchanged, and no term underflows unless it is ~1e-308 below the row's best.
-        (Before, only rows summing to < 1e-280 were redone: a far-out sample, every
-        density ~1e-200, zeroed states still holding 1e-150 of the belief, which then
-        decided later steps: set-points off by up to 18 on the chapter-4 models.)
-        Mass below ~1e-308 of the total is lost either way (see docs/models.md).
+    def _predict(self, log_h: np.ndarray, fresh: np.ndarray | None) -> np.ndarray:
+        """log Σ_i h_i a_ij for rows log_h (B, rows, K); the log prior for ``fresh`` streams.
+
+        Exact: a log-sum-exp over each state's predecessors, one ``logaddexp`` per
+        diagonal of A (nothing is exponentiated, so nothing underflows).
         """
-        # ufunc reduces, not methods: this runs once per sample on the per-rig path
-        a = np.exp(log_b)
-        a *= pred
-        total = np.add.reduce(a, axis=-1, keepdims=True)
-        if np.minimum.reduce(total, axis=None) > 1e-20:  # False for NaN too
-            a /= total
-            return a
-        low = ~(total[..., 0] > 1e-20)
-        lb, pr = log_b[low], pred[low]
-        shifted = pr * np.exp(lb - lb.max(axis=-1, keepdims=True))
-        shifted_total = shifted.sum(axis=-1, keepdims=True)
-        bad = ~(shifted_total[:, 0] > 1e-280)  # no mass where the sample is likely; NaN
-        if np.any(bad):
-            shifted_total[bad] = 1.0
-            self.log_space_rows += int(bad.sum())
-        shifted /= shifted_total
-        if np.any(bad):
-            shifted[bad] = self._filter_log_space(pr[bad], lb[bad])
-        total[low] = 1.0
-        a /= total
-        a[low] = shifted
-        return a
-
-    def _filter_log_space(self, pred: np.ndarray, log_b: np.ndarray) -> np.ndarray:
-        """Exact normalised forward variable when every reachable density underflows.
-
-        pred, log_b : (..., K) rows (one stream's rows, or the flagged rows of a batch).
-
-        If the sample is impossible under every state reachable from the last
-        belief (structural zeros of a Bakis matrix: an operator far from the
-        demonstrations), the forward variable restarts from the prior rather
-        than returning NaN set-points.
-        """
-        with np.errstate(divide="ignore"):
-            la = np.log(pred) + log_b
-            impossible = ~np.isfinite(la.max(axis=-1))
-            if np.any(impossible):
-                la[impossible] = np.log(self._prior) + log_b[impossible]
-        return np.exp(la - logsumexp(la, axis=-1)[..., None])
+        (to, frm, log_a), *rest = self._bands
+        if to == slice(0, self._K):  # the main diagonal (sorted first)
+            out = log_h + log_a
+        else:
+            out = np.full(log_h.shape, -np.inf)
+            rest = self._bands
+        for to, frm, log_a in rest:
+            np.logaddexp(out[..., to], log_h[..., frm] + log_a, out=out[..., to])
+        if fresh is not None:
+            out[fresh] = self._log_prior
+        return out
 
     def predict_sequence(
         self, theta: np.ndarray, theta_dot: np.ndarray, stream_id: Hashable = "_sequence"

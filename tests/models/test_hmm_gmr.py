@@ -79,8 +79,8 @@ def skill_model():
 
 
 # "input" weights see only θ̇ when estimating θ̂, so on time-warped demonstrations
-# (slower than any training one) its filter lags; "joint" sees the whole observation.
-@pytest.mark.parametrize("weights,pos_tol", [("input", 0.20), ("joint", 0.05)])
+# (slower than any training one) its filter lags; "thesis" (N(θ)) and "joint" see θ.
+@pytest.mark.parametrize("weights,pos_tol", [("input", 0.20), ("joint", 0.05), ("thesis", 0.05)])
 def test_reproduces_demonstrated_trajectory(skill_model, weights, pos_tol):
     model, tests = skill_model
     ours = HMMGMR(model, [0], [1], weights=weights, start_prior="model")
@@ -109,12 +109,15 @@ def test_reproduces_demonstrated_trajectory(skill_model, weights, pos_tol):
         assert rmse_vel < 0.10 * np.ptp(demo[:, 1])
 
 
-def test_weights_are_the_normalised_forward_variable(skill_model):
+# (column of the density's input, row of the weights): "input" weights θ̂ by N(θ̇) and
+# θ̂̇ by N(θ); "thesis" (eq. 20 as printed) both by one forward variable on N(θ).
+@pytest.mark.parametrize("weights,rows", [("input", ((1, 0), (0, 1))), ("thesis", ((0, 0),))])
+def test_weights_are_the_normalised_forward_variable(skill_model, weights, rows):
     model, tests = skill_model
     demo = tests[0]
-    ours = HMMGMR(model, [0], [1], weights="input", start_prior="model")
+    ours = HMMGMR(model, [0], [1], weights=weights, start_prior="model")
     mu, cov = model.means_[:, 0], model.covars_[:, 0]
-    for col, row in ((1, 0), (0, 1)):  # θ̂ is weighted by N(θ̇), θ̂̇ by N(θ)
+    for col, row in rows:
         log_b = np.column_stack(
             [
                 multivariate_normal(mu[i, col], cov[i, col, col]).logpdf(demo[:, col])
@@ -145,7 +148,7 @@ def test_far_sample_keeps_exact_weights_and_unreachable_sample_restarts(skill_mo
     """Bakis: after sitting in state 0, a sample next to the last state underflows every
     reachable density (exact log-space filter); one unreachable in every way restarts."""
     model, _ = skill_model
-    gmr_model = HMMGMR(model, [0], [1], start_prior="model")
+    gmr_model = HMMGMR(model, [0], [1], weights="joint", start_prior="model")
     mu, cov = model.means_[:, 0], model.covars_[:, 0]
     first = mu[0]
     gmr_model.step("s", first[:1], first[1:])
