@@ -5,7 +5,7 @@ Loopback, peer mode, multicast off; one answering process per mode:
    (same QoS as our control topics);
  * echo: a WheelPedalState on lbg/bench/wheel/state -> the EchoService publishes an
    ImpedanceCommand from its Zenoh callback (decode, validate, build, encode);
- * guidance: the real GuidanceService (``mode: mg_vic``, ``trigger: state``) on rig
+ * guidance: the real WheelGuidanceService (``mode: mg_vic``, ``trigger: state``) on rig
    ``benchg``, fed fresh similarity, set-points, ultrasonic and robot state at 50 Hz by a
    stand-in inference thread, answers each wheel state with the steering command.
 The modes alternate ping by ping so machine noise hits them alike. Prints p50/p99 and
@@ -83,11 +83,11 @@ def echo_main(endpoint: str, topology: str) -> None:
 
 
 def guidance_main(endpoint: str, topology: str) -> None:
-    from lbg_net.services.guidance import GuidanceParams, GuidanceService
+    from lbg_net.services.wheel_guidance import WheelGuidanceParams, WheelGuidanceService
 
     bus = Bus.open(session_for(endpoint, topology), "benchg")
-    params = GuidanceParams(mode="mg_vic", trigger="state", rate_hz=1.0)
-    svc = GuidanceService("guidance", "benchg", params, bus)
+    params = WheelGuidanceParams(mode="mg_vic", trigger="state", rate_hz=1.0)
+    svc = WheelGuidanceService("guidance", "benchg", params, bus)
     inputs = threading.Thread(target=inference_stand_in, args=(bus, svc.stop_event), daemon=True)
     svc.install_signal_handlers()
     inputs.start()

@@ -19,7 +19,7 @@ session:
   multicast: false
 services:
   wheel:
-    kind: wheel_pedal
+    kind: wheel
     driver: can
     restart: on-failure
     params:

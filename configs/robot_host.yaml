@@ -14,7 +14,7 @@ session:
   multicast: false
 services:
   robot:
-    kind: dani
+    kind: robot
     driver: udp
     restart: on-failure
     params:

@@ -10,7 +10,7 @@ session:
   multicast: false
 services:
   wheel:
-    kind: wheel_pedal
+    kind: wheel
     driver: sim
     params:
       rate_hz: 500
@@ -19,7 +19,7 @@ services:
   teleop:
     kind: teleop
   robot:
-    kind: dani
+    kind: robot
     driver: sim
     params: {timeout_s: 0.25}
     device: {world: worlds/slalom.yaml}
@@ -27,7 +27,7 @@ services:
     kind: inference
     params: {spec: ../models/inference.yaml}
   guidance:
-    kind: guidance
+    kind: wheel_guidance
     params:
       mode: mg_vic
       wheel: {pedal_gain_scale: 10.0}

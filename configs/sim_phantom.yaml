@@ -21,6 +21,6 @@ services:
       mass_kg: [0.08, 0.08, 0.08]
       damping_ns_m: [1.0, 1.0, 1.0]
   guidance:
-    kind: guidance
+    kind: stylus_guidance
     params:
       mode: none

@@ -27,10 +27,9 @@ services:
       spec: ../models/ch2/inference_hmm.yaml
       rigs: [rig1]
   guidance:
-    kind: guidance
+    kind: stylus_guidance
     params:
       mode: hmm
-      device: stylus
       stylus:
         path: {task: square, side_m: 0.10}   # the operator's square (centre 0, 10 cm)
         segments_before: 1

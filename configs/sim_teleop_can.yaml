@@ -9,7 +9,7 @@ session:
   multicast: false
 services:
   wheel:
-    kind: wheel_pedal
+    kind: wheel
     driver: can_sim
     params:
       rate_hz: 500
@@ -18,7 +18,7 @@ services:
   teleop:
     kind: teleop
   robot:
-    kind: dani
+    kind: robot
     driver: sim
     params:
       timeout_s: 0.25
@@ -26,6 +26,6 @@ services:
       world: worlds/slalom.yaml
       ultrasonic: {range_m: 3.0, beam_width_rad: 1.0, noise_m: 0.005, dropout: 0.0}
   guidance:
-    kind: guidance
+    kind: wheel_guidance
     params:
       mode: none

@@ -12,7 +12,7 @@ session:
   multicast: false
 services:
   wheel:
-    kind: wheel_pedal
+    kind: wheel
     driver: sim
     params:
       rate_hz: 500
@@ -21,7 +21,7 @@ services:
   teleop:
     kind: teleop
   robot:
-    kind: dani
+    kind: robot
     driver: udp
     params:
       timeout_s: 0.25
@@ -40,6 +40,6 @@ services:
       rate_hz: 100
       ultrasonic: {range_m: 3.0, beam_width_rad: 1.0, noise_m: 0.005, dropout: 0.0}
   guidance:
-    kind: guidance
+    kind: wheel_guidance
     params:
       mode: none

@@ -15,6 +15,7 @@ from typing import Any
 
 from lbg_net.bus.config import ServiceEntry, SessionConfig, SetupConfig, build, read_setup
 from lbg_net.errors import ConfigError
+from lbg_net.bus import catalog
 from lbg_net.bus.registry import DRIVERS, SERVICES
 from lbg_net.bus.runtime import LAUNCHER_PID_ENV
 
@@ -36,11 +37,12 @@ def resolve_service(entry: ServiceEntry, *, file: str | None = None, key: str = 
     cls = SERVICES.load(entry.kind, file=file, key=f"{key}.kind")
     params = build(cls.Params, entry.params, file=file, key=f"{key}.params")
     driver_cls = device_params = None
-    if cls.ROLE is not None:
+    role = catalog.spec(entry.kind).role
+    if role is not None:
         if entry.driver is None:
-            raise ConfigError(f"a {entry.kind} service needs a driver (known: {', '.join(DRIVERS[cls.ROLE].names())})",
+            raise ConfigError(f"a {entry.kind} service needs a driver (known: {', '.join(DRIVERS[role].names())})",
                               file=file, key=f"{key}.driver")
-        driver_cls = DRIVERS[cls.ROLE].load(entry.driver, file=file, key=f"{key}.driver")
+        driver_cls = DRIVERS[role].load(entry.driver, file=file, key=f"{key}.driver")
         device_params = build(driver_cls.Params, entry.device, file=file, key=f"{key}.device")
     elif entry.driver is not None or entry.device:
         raise ConfigError(f"a {entry.kind} service has no device", file=file, key=f"{key}.driver")

@@ -17,7 +17,6 @@ class EchoParams:
 class EchoService(Service):
     KIND = "echo"
     Params = EchoParams
-    SEGMENT = "echo"
 
     def setup(self) -> None:
         self.pub = self.bus.publisher(IMPEDANCE_STEER)

@@ -40,7 +40,6 @@ class InferenceParams:
 class InferenceService(Service):
     KIND = "inference"
     Params = InferenceParams
-    SEGMENT = "inference"
 
     def setup(self) -> None:
         from lbg_net.training.drive import load_inference_spec

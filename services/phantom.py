@@ -57,8 +57,6 @@ class PhantomParams:
 class PhantomService(Service):
     KIND = "phantom"
     Params = PhantomParams
-    ROLE = "phantom"
-    SEGMENT = "phantom"
 
     def setup(self) -> None:
         p = self.params

@@ -85,7 +85,6 @@ def expand_path(template: Path, rig: str) -> Path:
 class RecorderService(Service):
     KIND = "recorder"
     Params = RecorderParams
-    SEGMENT = "recorder"
     #: makes the MCAP file object; a subclass may swap it (tests inject a full disk)
     open_sink: ClassVar[Callable[[Path], FileSink]] = FileSink
 

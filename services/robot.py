@@ -26,7 +26,7 @@ from lbg_net.bus.runtime import RealtimeBoost, Service, set_realtime
 
 
 @dataclass(frozen=True)
-class DaniParams:
+class RobotProxyParams:
     rate_hz: float = 50.0
     timeout_s: float = 0.25
     watch: tuple[str, ...] = ()   # services whose liveliness token must be present
@@ -40,11 +40,9 @@ class DaniParams:
         check_realtime_priority(self.realtime_priority)
 
 
-class DaniService(Service):
-    KIND = "dani"
-    Params = DaniParams
-    ROLE = "dani"
-    SEGMENT = "robot"
+class RobotProxyService(Service):
+    KIND = "robot"
+    Params = RobotProxyParams
 
     def setup(self) -> None:
         self.device.open()

@@ -13,7 +13,6 @@ from lbg_net.bus.runtime import Service
 class SimRobotService(Service):
     KIND = "sim_robot"
     Params = RobotSimParams
-    SEGMENT = "sim_robot"
 
     def setup(self) -> None:
         sim = RobotSimulator(self.params)

@@ -22,7 +22,6 @@ class TeleopParams:
 class TeleopService(Service):
     KIND = "teleop"
     Params = TeleopParams
-    SEGMENT = "teleop"
 
     def setup(self) -> None:
         self.state_sub = self.bus.subscriber(WHEEL_STATE)

@@ -46,7 +46,6 @@ class ViewerParams:
 class ViewerService(Service):
     KIND = "viewer"
     Params = ViewerParams
-    SEGMENT = "viewer"
 
     def setup(self) -> None:
         p: ViewerParams = self.params

@@ -49,10 +49,8 @@ class WheelPedalParams:
 
 
 class WheelPedalService(Service):
-    KIND = "wheel_pedal"
+    KIND = "wheel"
     Params = WheelPedalParams
-    ROLE = "wheel_pedal"
-    SEGMENT = "wheel"
 
     def setup(self) -> None:
         p = self.params

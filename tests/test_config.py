@@ -44,7 +44,7 @@ def test_unknown_service_kind_names_key(tmp_path):
 
 
 def test_unknown_driver_names_key(tmp_path):
-    p = write(tmp_path, "rig: a\nservices:\n  w: {kind: wheel_pedal, driver: magic}\n")
+    p = write(tmp_path, "rig: a\nservices:\n  w: {kind: wheel, driver: magic}\n")
     with pytest.raises(ConfigError, match=r"services\.w\.driver.*magic"):
         load_setup(p)
 
@@ -82,7 +82,7 @@ def test_a_client_without_a_router_is_a_config_error(monkeypatch):
 
 
 def test_missing_world_file_stops_launch(tmp_path):
-    p = write(tmp_path, "rig: a\nservices:\n  r: {kind: dani, driver: sim, device: {world: nope.yaml}}\n")
+    p = write(tmp_path, "rig: a\nservices:\n  r: {kind: robot, driver: sim, device: {world: nope.yaml}}\n")
     with pytest.raises(ConfigError) as info:
         Launcher(p)
     assert "world file not found" in str(info.value) and "nope.yaml" in str(info.value)
@@ -90,7 +90,7 @@ def test_missing_world_file_stops_launch(tmp_path):
 
 def test_relative_paths_resolve_against_config(tmp_path):
     (tmp_path / "w.yaml").write_text("goal_x_m: 3.0\n")
-    p = write(tmp_path, "rig: a\nservices:\n  r: {kind: dani, driver: sim, device: {world: w.yaml}}\n")
+    p = write(tmp_path, "rig: a\nservices:\n  r: {kind: robot, driver: sim, device: {world: w.yaml}}\n")
     load_setup(p)  # would raise if the world were resolved against the cwd
 
 

@@ -4,6 +4,7 @@ the same; the commands must equal a fresh evaluation for any device state."""
 import numpy as np
 import pytest
 
+from lbg_net.control.laws import AxisReading, ObstacleView, WheelPedalObservation
 from lbg_net.guidance.wheel import WheelGuidance, WheelGuidanceConfig
 from lbg_net.guidance.inference import InferenceOutput
 
@@ -21,11 +22,13 @@ def test_commands_equal_a_fresh_evaluation(mode):
         out = outs[(i // 7) % 3]
         d, phi, valid, speed = obstacles[(i // 5) % 3]
         steer, pedal = tuple(rng.normal(size=2)), tuple(rng.normal(size=2))
-        got = cached.commands(1.0 + i, i, out, steer, pedal, d, phi, valid, speed)
-        want = WheelGuidance(cfg).commands(1.0 + i, i, out, steer, pedal, d, phi, valid, speed)
+        obs = WheelPedalObservation(AxisReading(*steer), AxisReading(*pedal), ObstacleView(d, phi, valid), speed)
+        got = cached.commands(1.0 + i, i, out, obs)
+        want = WheelGuidance(cfg).commands(1.0 + i, i, out, obs)
         assert got == want  # frozen dataclasses: every field equal
     if mode in ("sg_vic", "mg_vic"):
         # the laws really depend on the inputs that are cached on (else this test proves nothing)
-        a = WheelGuidance(cfg).commands(0.0, 0, outs[0], (0, 0), (0, 0), *obstacles[0])
-        b = WheelGuidance(cfg).commands(0.0, 0, outs[0], (0, 0), (0, 0), *obstacles[1])
+        still = AxisReading(0.0)
+        a, b = (WheelGuidance(cfg).commands(0.0, 0, outs[0], WheelPedalObservation(still, still, ObstacleView(d, phi, v), sp))
+                for d, phi, v, sp in obstacles[:2])
         assert a[0].stiffness != b[0].stiffness

@@ -5,7 +5,7 @@ import time
 
 from lbg_net.bus import messages as m
 from lbg_net.guidance.wheel import ConstantAxis, WheelGuidanceConfig
-from lbg_net.services.guidance import GuidanceParams, GuidanceService
+from lbg_net.services.wheel_guidance import WheelGuidanceParams, WheelGuidanceService
 from lbg_net.testing import connector_config, wait_for
 from lbg_net.bus.transport import Bus
 
@@ -22,8 +22,8 @@ def _run(bus_pair, trigger):
     observer.subscriber(m.IMPEDANCE_STEER, steer.append)
     wheel = WheelGuidanceConfig(mode="constant", steer=ConstantAxis(stiffness=3.0, damping=0.1))
     # the timer runs at 1 Hz: any burst of commands comes from the state trigger
-    params = GuidanceParams(mode="constant", rate_hz=1.0, trigger=trigger, wheel=wheel)
-    svc = GuidanceService("guidance", "test", params, Bus.open(connector_config(endpoint), "test"))
+    params = WheelGuidanceParams(mode="constant", rate_hz=1.0, trigger=trigger, wheel=wheel)
+    svc = WheelGuidanceService("guidance", "test", params, Bus.open(connector_config(endpoint), "test"))
     thread = threading.Thread(target=svc.run)
     thread.start()
     pub = a.publisher(m.WHEEL_STATE)

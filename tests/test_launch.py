@@ -19,7 +19,7 @@ def two_services(tmp_path, restart="never"):
     p.write_text(
         "rig: t\nservices:\n"
         f"  teleop: {{kind: teleop, restart: {restart}, max_restarts: 1, restart_delay_s: 0.1}}\n"
-        "  guidance: {kind: guidance}\n"
+        "  guidance: {kind: wheel_guidance}\n"
     )
     return p
 
@@ -116,7 +116,7 @@ def test_client_setup_routes_through_the_hub_at_realtime_priority(tmp_path):
     p = tmp_path / "clients.yaml"
     p.write_text(
         "rig: t\nsession: {mode: client, listen: [], multicast: false}\nhub_realtime_priority: 12\n"
-        "services:\n  teleop: {kind: teleop}\n  guidance: {kind: guidance}\n"
+        "services:\n  teleop: {kind: teleop}\n  guidance: {kind: wheel_guidance}\n"
     )
     launcher = Launcher(p, on_line=lambda n, l: None)
     launcher.start()

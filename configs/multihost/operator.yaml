@@ -17,7 +17,7 @@ session:
         mutual: true}
 services:
   wheel:
-    kind: wheel_pedal
+    kind: wheel
     driver: sim
     params:
       rate_hz: 500
@@ -25,7 +25,7 @@ services:
   teleop:
     kind: teleop
   robot:
-    kind: dani
+    kind: robot
     driver: sim
     params:
       timeout_s: 0.25
@@ -35,6 +35,6 @@ services:
       world: ../worlds/slalom.yaml
       ultrasonic: {range_m: 3.0, beam_width_rad: 1.0, noise_m: 0.005, dropout: 0.0}
   guidance:
-    kind: guidance
+    kind: wheel_guidance
     params:
       mode: none

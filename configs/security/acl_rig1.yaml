@@ -39,9 +39,9 @@ rules:
   flows:
   - ingress
   key_exprs:
-  - lbg/rig1/wheel/**
   - lbg/rig1/phantom/**
   - lbg/rig1/teleop/**
+  - lbg/rig1/wheel/**
 - id: rig1:operator:0:alive
   permission: allow
   messages:
@@ -49,9 +49,9 @@ rules:
   flows:
   - ingress
   key_exprs:
-  - lbg/rig1/@alive/wheel
-  - lbg/rig1/@alive/teleop
   - lbg/rig1/@alive/phantom
+  - lbg/rig1/@alive/teleop
+  - lbg/rig1/@alive/wheel
 - id: rig1:compute:1:publish
   permission: allow
   messages:

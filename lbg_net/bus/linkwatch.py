@@ -3,7 +3,7 @@
 A lost router link is noticed when the transport closes: at once for a reset or a
 closed socket, within the session lease (``SessionConfig.lease_ms``) for a cut
 cable or a hung router. The robot proxy stops the robot while no router is
-connected (``DaniParams.require_router``)."""
+connected (``RobotProxyParams.require_router``)."""
 
 from __future__ import annotations
 

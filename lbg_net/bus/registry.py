@@ -9,13 +9,15 @@ from __future__ import annotations
 import importlib
 from collections.abc import Mapping
 
+from lbg_net.bus.catalog import RENAMED, SPECS
 from lbg_net.errors import ConfigError
 
 
 class LazyRegistry:
-    def __init__(self, what: str, entries: Mapping[str, str]):
+    def __init__(self, what: str, entries: Mapping[str, str], renamed: Mapping[str, str] | None = None):
         self.what = what
         self._entries = dict(entries)
+        self._renamed = dict(renamed or {})
 
     def names(self) -> list[str]:
         return sorted(self._entries)
@@ -26,7 +28,9 @@ class LazyRegistry:
     def load(self, name: str, *, file: str | None = None, key: str | None = None) -> type:
         target = self._entries.get(name)
         if target is None:
-            raise ConfigError(f"unknown {self.what} {name!r} (known: {', '.join(self.names())})", file=file, key=key)
+            hint = f"renamed to {self._renamed[name]}; " if name in self._renamed else ""
+            raise ConfigError(f"unknown {self.what} {name!r} ({hint}known: {', '.join(self.names())})",
+                              file=file, key=key)
         module_name, _, attr = target.partition(":")
         module = importlib.import_module(module_name)
         return getattr(module, attr)
@@ -34,43 +38,7 @@ class LazyRegistry:
 
 #: device role -> registry of its drivers
 DRIVERS: dict[str, LazyRegistry] = {
-    "wheel_pedal": LazyRegistry(
-        "wheel/pedal driver",
-        {
-            "sim": "lbg_net.devices.wheel.sim:SimWheelPedal",
-            "can": "lbg_net.devices.wheel.can:CanWheelPedal",
-            "can_sim": "lbg_net.devices.wheel.can:SimEcuWheelPedal",
-            "evdev": "lbg_net.devices.wheel.evdev:EvdevWheelPedal",
-        },
-    ),
-    "phantom": LazyRegistry(
-        "stylus driver",
-        {
-            "sim": "lbg_net.devices.phantom.sim:SimStylus",
-            "openhaptics": "lbg_net.devices.phantom.openhaptics:OpenHapticsStylus",
-        },
-    ),
-    "dani": LazyRegistry(
-        "robot driver",
-        {
-            "sim": "lbg_net.devices.robot.sim:SimRobotLink",
-            "udp": "lbg_net.devices.robot.udp:UdpRobotLink",
-        },
-    ),
+    s.kind: LazyRegistry(f"{s.kind} driver", s.drivers) for s in SPECS if s.drivers
 }
 
-SERVICES = LazyRegistry(
-    "service kind",
-    {
-        "wheel_pedal": "lbg_net.services.wheel:WheelPedalService",
-        "teleop": "lbg_net.services.teleop:TeleopService",
-        "dani": "lbg_net.services.robot:DaniService",
-        "guidance": "lbg_net.services.guidance:GuidanceService",
-        "inference": "lbg_net.services.inference:InferenceService",
-        "phantom": "lbg_net.services.phantom:PhantomService",
-        "recorder": "lbg_net.services.recorder:RecorderService",
-        "viewer": "lbg_net.services.viewer:ViewerService",
-        "echo": "lbg_net.services.echo:EchoService",
-        "sim_robot": "lbg_net.services.sim_robot:SimRobotService",
-    },
-)
+SERVICES = LazyRegistry("service kind", {s.kind: s.target for s in SPECS}, renamed=RENAMED)

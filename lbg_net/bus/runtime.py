@@ -19,6 +19,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from lbg_net.bus import catalog
 from lbg_net.bus.messages import Health, health_topic
 from lbg_net.bus.transport import Bus
 
@@ -154,14 +155,11 @@ class RateLoop:
 
 
 class Service:
-    """Base class of every lbg service. Subclasses set ``KIND`` and ``Params``."""
+    """Base class of every lbg service. Subclasses set ``KIND`` (a kind of
+    :mod:`lbg_net.bus.catalog`, which declares its segment, role and topics) and ``Params``."""
 
     KIND: ClassVar[str] = ""
     Params: ClassVar[type] = object
-    #: device role whose driver this service opens (None: no device)
-    ROLE: ClassVar[str | None] = None
-    #: bus segment used for this service's health key (``lbg/<rig>/<segment>/health``)
-    SEGMENT: ClassVar[str] = ""
 
     def __init__(self, name: str, rig: str, params: Any, bus: Bus, device: Any = None):
         self.name = name
@@ -236,7 +234,7 @@ class Service:
     def run(self, duration_s: float | None = None) -> None:
         """Set up, loop until stopped (or ``duration_s``), then stop safely and clean up."""
         self.bus.declare_alive(self.name)
-        self._health_pub = self.bus.publisher(health_topic(self.SEGMENT or self.name))
+        self._health_pub = self.bus.publisher(health_topic(catalog.spec(self.KIND).segment if self.KIND else self.name))
         try:
             self.setup()
             if self.state == "starting":

@@ -2,7 +2,7 @@
 few samples, say what was seen; exit 1 with what the error means when it fails.
 
 DRIVER is a registered driver name (``can``, ``can_sim``, ``evdev``...) or
-``ROLE/DRIVER`` when the name exists for several roles (``wheel_pedal/sim``). Device
+``ROLE/DRIVER`` when the name exists for several roles (``wheel/sim``). Device
 settings come from a service of a setup file (``--config``/``--service``), else the
 driver's defaults. A driver class may define ``probe(params) -> str``; otherwise the
 device is opened, read once and closed.
@@ -19,7 +19,7 @@ import time
 
 def register(sub) -> None:
     p = sub.add_parser("probe", help="open a device driver, read a few samples, report what it saw")
-    p.add_argument("driver", help="driver name (can, can_sim, evdev, ...) or ROLE/DRIVER (wheel_pedal/sim)")
+    p.add_argument("driver", help="driver name (can, can_sim, evdev, ...) or ROLE/DRIVER (wheel/sim)")
     p.add_argument("--config", help="setup YAML to take the device settings from")
     p.add_argument("--service", help="the service in --config whose device to probe")
     p.set_defaults(func=main)
@@ -67,6 +67,7 @@ def resolve(driver: str, config: str | None, service: str | None):
     """(role, driver name, driver class, validated device params) for the command line."""
     from lbg_net.bus.config import build, read_setup
     from lbg_net.errors import ConfigError
+    from lbg_net.bus import catalog
     from lbg_net.bus.registry import DRIVERS, SERVICES
 
     role, _, name = driver.rpartition("/")
@@ -83,7 +84,8 @@ def resolve(driver: str, config: str | None, service: str | None):
             raise ConfigError(what, file=config)
         service = candidates[0]
         entry = setup.services[service]
-        service_role = SERVICES.load(entry.kind, file=config, key=f"services.{service}.kind").ROLE
+        SERVICES.load(entry.kind, file=config, key=f"services.{service}.kind")
+        service_role = catalog.spec(entry.kind).role
         if service_role is None:
             raise ConfigError(f"a {entry.kind} service has no device", file=config, key=f"services.{service}")
         if entry.driver != name or (role and role != service_role):

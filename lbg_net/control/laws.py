@@ -351,46 +351,73 @@ class AxisReading:
 
 
 @dataclass(frozen=True)
+class ObstacleView:
+    """What the robot's ultrasonic sensor sees: distance d (m) and angle φ (rad) to the
+    nearest obstacle; ``valid`` False when it saw nothing (``distance_m`` is then not an
+    obstacle, whatever it holds)."""
+
+    distance_m: float = math.nan
+    angle_rad: float = 0.0
+    valid: bool = False
+
+
+@dataclass(frozen=True)
+class WheelPedalObservation:
+    """What the ch. 4 laws observe at one step: both axes, the obstacle, the robot's
+    speed |v| (m/s)."""
+
+    steering: AxisReading
+    pedal: AxisReading
+    obstacle: ObstacleView = ObstacleView()
+    speed_m_s: float = 0.0
+
+
+@dataclass(frozen=True)
+class WheelPedalReference:
+    """The set-points the laws pull towards (θ̂, θ̂̇ of each axis, e.g. from HMM-GMR)."""
+
+    steering: AxisReading = AxisReading(0.0)
+    pedal: AxisReading = AxisReading(0.0)
+
+
+@dataclass(frozen=True)
+class AxisGains:
+    """Learned gains of one axis: K_LbG and B_LbG in the axis's units (B ignored by SG-VIC)."""
+
+    stiffness: float
+    damping: float = 0.0
+
+
+@dataclass(frozen=True)
 class WheelPedalImpedance:
     steering: AxisImpedance
     pedal: AxisImpedance
 
 
-def wheel_pedal_guidance(mode: VicMode | str, steering: AxisReading, steering_ref: AxisReading,
-                         pedal: AxisReading, pedal_ref: AxisReading, k_lbg: float, b_lbg: float,
-                         obstacle_distance: float, obstacle_angle: float, speed: float,
+def wheel_pedal_guidance(mode: VicMode | str, obs: WheelPedalObservation, ref: WheelPedalReference,
+                         steer_gains: AxisGains, pedal_gains: AxisGains,
                          steering_limits: AxisLimits, pedal_limits: AxisLimits,
-                         scaling: ObstacleScaling = ObstacleScaling(),
-                         obstacle_valid: bool = True) -> WheelPedalImpedance:
+                         scaling: ObstacleScaling = ObstacleScaling()) -> WheelPedalImpedance:
     """Both ch. 4 axes for one mode.
 
-    ``k_lbg`` / ``b_lbg`` come from the similarity (eq. 25/26, usually through a
-    :class:`~lbg_net.control.modulation.GainSchedule`); ``b_lbg`` is ignored by
-    SG-VIC.  ``VIC`` applies eq. 24 with the same gains on both axes, no
-    obstacle scaling.  Pass ``obstacle_valid=False`` for a reading that saw
-    nothing (an :class:`~lbg_net.bus.messages.UltrasonicReading` then carries the
-    range as its distance, which must not be taken as an obstacle).
+    The gains come from the similarity (eq. 25/26), scaled per axis by the caller.
+    ``VIC`` applies eq. 24 without obstacle scaling. An obstacle view that saw nothing
+    (``valid`` False) is the laws' "no obstacle" case (d = NaN).
     """
     mode = VicMode(mode)
-    if not obstacle_valid:
-        obstacle_distance = math.nan
+    s, p, rs, rp = obs.steering, obs.pedal, ref.steering, ref.pedal
+    d = obs.obstacle.distance_m if obs.obstacle.valid else math.nan
+    phi, v = obs.obstacle.angle_rad, obs.speed_m_s
+    ks, bs, kp, bp = steer_gains.stiffness, steer_gains.damping, pedal_gains.stiffness, pedal_gains.damping
     if mode is VicMode.NONE:
-        return WheelPedalImpedance(AxisImpedance.zero(steering_ref.angle),
-                                   AxisImpedance.zero(pedal_ref.angle))
+        return WheelPedalImpedance(AxisImpedance.zero(rs.angle), AxisImpedance.zero(rp.angle))
     if mode is VicMode.VIC:
-        return WheelPedalImpedance(
-            vic(steering.angle, steering_ref.angle, steering.rate, steering_ref.rate,
-                k_lbg, b_lbg, steering_limits),
-            vic(pedal.angle, pedal_ref.angle, pedal.rate, pedal_ref.rate,
-                k_lbg, b_lbg, pedal_limits))
+        return WheelPedalImpedance(vic(s.angle, rs.angle, s.rate, rs.rate, ks, bs, steering_limits),
+                                   vic(p.angle, rp.angle, p.rate, rp.rate, kp, bp, pedal_limits))
     if mode is VicMode.SG_VIC:
         return WheelPedalImpedance(
-            sg_vic_steering(steering.angle, steering_ref.angle, k_lbg, obstacle_distance,
-                            obstacle_angle, steering_limits, scaling, steering_ref.rate),
-            sg_vic_pedal(pedal.angle, pedal_ref.angle, k_lbg, speed, obstacle_distance,
-                         obstacle_angle, pedal_limits, scaling, pedal_ref.rate))
+            sg_vic_steering(s.angle, rs.angle, ks, d, phi, steering_limits, scaling, rs.rate),
+            sg_vic_pedal(p.angle, rp.angle, kp, v, d, phi, pedal_limits, scaling, rp.rate))
     return WheelPedalImpedance(
-        mg_vic_steering(steering.angle, steering_ref.angle, steering.rate, steering_ref.rate,
-                        k_lbg, b_lbg, obstacle_distance, obstacle_angle, steering_limits, scaling),
-        mg_vic_pedal(pedal.angle, pedal_ref.angle, pedal.rate, pedal_ref.rate, k_lbg, b_lbg,
-                     speed, obstacle_distance, obstacle_angle, pedal_limits, scaling))
+        mg_vic_steering(s.angle, rs.angle, s.rate, rs.rate, ks, bs, d, phi, steering_limits, scaling),
+        mg_vic_pedal(p.angle, rp.angle, p.rate, rp.rate, kp, bp, v, d, phi, pedal_limits, scaling))

@@ -17,8 +17,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Literal
 
-from lbg_net.control.laws import AxisImpedance, ObstacleScaling, axis_command, mg_vic_pedal, mg_vic_steering, \
-    sg_vic_pedal, sg_vic_steering
+from lbg_net.control.laws import (AxisGains, AxisImpedance, AxisReading, ObstacleScaling, WheelPedalObservation,
+                                  WheelPedalReference, axis_command, wheel_pedal_guidance)
 from lbg_net.control.limits import AxisLimits
 from lbg_net.guidance.inference import InferenceOutput
 from lbg_net.bus.messages import ImpedanceCommand
@@ -69,10 +69,9 @@ class WheelGuidance:
         self._last_key: tuple | None = None
         self._last_impedances: tuple[AxisImpedance, AxisImpedance] = (AxisImpedance.zero(), AxisImpedance.zero())
 
-    def impedances(self, out: InferenceOutput | None, steer: tuple[float, float], pedal: tuple[float, float],
-                   distance_m: float, angle_rad: float, echo_valid: bool, speed_m_s: float
+    def impedances(self, out: InferenceOutput | None, obs: WheelPedalObservation
                    ) -> tuple[AxisImpedance, AxisImpedance]:
-        """(steer, pedal) impedances. ``steer``/``pedal``: current (angle, rate)."""
+        """(steer, pedal) impedances for the current observation."""
         c = self.cfg
         if c.mode == "none":
             return AxisImpedance.zero(), AxisImpedance.zero()
@@ -81,31 +80,23 @@ class WheelGuidance:
                     AxisImpedance(c.pedal.stiffness, c.pedal.damping, c.pedal.setpoint_rad, 0.0, 0.0, False))
         if out is None or "steer" not in out.setpoints or "pedal" not in out.setpoints:
             return AxisImpedance.zero(), AxisImpedance.zero()
-        d = distance_m if echo_valid else float("nan")  # no echo: the laws' "no obstacle" case
-        (s_hat, s_hat_dot), (p_hat, p_hat_dot) = out.setpoints["steer"], out.setpoints["pedal"]
-        ks, kp = out.stiffness * c.steer_gain_scale, out.stiffness * c.pedal_gain_scale
-        if c.mode == "sg_vic":
-            return (sg_vic_steering(steer[0], s_hat, ks, d, angle_rad, self.steer_limits, self.scaling, s_hat_dot),
-                    sg_vic_pedal(pedal[0], p_hat, kp, speed_m_s, d, angle_rad, self.pedal_limits, self.scaling,
-                                 p_hat_dot))
-        bs, bp = out.damping * c.steer_gain_scale, out.damping * c.pedal_gain_scale
-        return (mg_vic_steering(steer[0], s_hat, steer[1], s_hat_dot, ks, bs, d, angle_rad,
-                                self.steer_limits, self.scaling),
-                mg_vic_pedal(pedal[0], p_hat, pedal[1], p_hat_dot, kp, bp, speed_m_s, d, angle_rad,
-                             self.pedal_limits, self.scaling))
+        ref = WheelPedalReference(AxisReading(*out.setpoints["steer"]), AxisReading(*out.setpoints["pedal"]))
+        steer = AxisGains(out.stiffness * c.steer_gain_scale, out.damping * c.steer_gain_scale)
+        pedal = AxisGains(out.stiffness * c.pedal_gain_scale, out.damping * c.pedal_gain_scale)
+        imp = wheel_pedal_guidance(c.mode, obs, ref, steer, pedal, self.steer_limits, self.pedal_limits,
+                                   self.scaling)
+        return imp.steering, imp.pedal
 
-    def commands(self, now: float, seq: int, out: InferenceOutput | None, steer: tuple[float, float],
-                 pedal: tuple[float, float], distance_m: float, angle_rad: float, echo_valid: bool,
-                 speed_m_s: float) -> tuple[ImpedanceCommand, ImpedanceCommand]:
+    def commands(self, now: float, seq: int, out: InferenceOutput | None, obs: WheelPedalObservation
+                 ) -> tuple[ImpedanceCommand, ImpedanceCommand]:
         # A command's gains and set-points depend on the inference output and the robot's view
         # of the obstacle, not on the device state (which only the expected-force figure of
         # AxisImpedance uses; the device renders against its own state), so a guidance
         # service answering every device sample recomputes the laws only when those change.
-        key = (out, distance_m, angle_rad, echo_valid, speed_m_s)
+        key = (out, obs.obstacle, obs.speed_m_s)
         if key != self._last_key:
             self._last_key = key
-            self._last_impedances = self.impedances(out, steer, pedal, distance_m, angle_rad, echo_valid,
-                                                    speed_m_s)
+            self._last_impedances = self.impedances(out, obs)
         s, p = self._last_impedances
         until = now + self.cfg.valid_for_s
         return (axis_command(s, "steer", self.cfg.steer_torque_limit_nm, seq=seq, stamp_s=now, valid_until_s=until),

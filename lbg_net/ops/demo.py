@@ -71,12 +71,12 @@ rig: demo
 session: {{mode: client, listen: [], multicast: false}}
 services:
   wheel:
-    kind: wheel_pedal
+    kind: wheel
     driver: sim
     params: {{rate_hz: 500, realtime_priority: 20, operator: {{skill: {skill}, seed: {seed}, world: {world}}}}}
   teleop: {{kind: teleop}}
   robot:
-    kind: dani
+    kind: robot
     driver: sim
     params: {{timeout_s: 0.25}}
     device: {{world: {world}}}
@@ -84,7 +84,7 @@ services:
     kind: inference
     params: {{spec: {spec}}}
   guidance:
-    kind: guidance
+    kind: wheel_guidance
     params: {{mode: {mode}, wheel: {{pedal_gain_scale: 10.0}}}}
 """
 

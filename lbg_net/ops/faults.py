@@ -106,7 +106,7 @@ def shipped_options(path: Path | None = None) -> dict:
     as :class:`RigOptions` field values; a setting the file leaves out takes the
     default of the service or session that reads it."""
     from lbg_net.bus.config import load_yaml
-    from lbg_net.services.robot import DaniParams
+    from lbg_net.services.robot import RobotProxyParams
     from lbg_net.services.wheel import WheelPedalParams
 
     if path is None:
@@ -120,13 +120,13 @@ def shipped_options(path: Path | None = None) -> dict:
     def params(kind: str) -> dict:
         return next((s.get("params") or {} for s in services.values() if s.get("kind") == kind), {})
 
-    wheel, robot = params("wheel_pedal"), params("dani")
+    wheel, robot = params("wheel"), params("robot")
     return {
         "lease_ms": int(session.get("lease_ms", SessionConfig().lease_ms)),
         "topology": "client" if session.get("mode", "peer") == "client" else "peer",
         "fade_s": float(wheel.get("fade_s", WheelPedalParams().fade_s)),
         "realtime_priority": int(wheel.get("realtime_priority", WheelPedalParams().realtime_priority)),
-        "robot_timeout_s": float(robot.get("timeout_s", DaniParams().timeout_s)),
+        "robot_timeout_s": float(robot.get("timeout_s", RobotProxyParams().timeout_s)),
     }
 
 
@@ -159,18 +159,18 @@ def write_setup(directory: Path, opts: RigOptions = RigOptions()) -> Path:
         "session": session,
         "hub": hub,
         "services": {
-            "wheel": {"kind": "wheel_pedal", "driver": "sim", **restart,
+            "wheel": {"kind": "wheel", "driver": "sim", **restart,
                       "params": {"rate_hz": 500, "fade_s": opts.fade_s,
                                  "realtime_priority": opts.realtime_priority,
                                  "command_max_rate_hz": opts.command_max_rate_hz,
                                  "operator": {"skill": "expert", "seed": 1, "world": str(world)}}},
             "teleop": {"kind": "teleop", **restart},
-            "robot": {"kind": "dani", "driver": "sim", **restart,
+            "robot": {"kind": "robot", "driver": "sim", **restart,
                       "params": {"timeout_s": opts.robot_timeout_s, "watch": list(opts.watch),
                                  "drive_max_rate_hz": opts.drive_max_rate_hz,
                                  "require_router": opts.topology == "router"},
                       "device": {"world": str(world)}},
-            "guidance": {"kind": "guidance", **restart, "params": _constant_guidance(opts.valid_for_s)},
+            "guidance": {"kind": "wheel_guidance", **restart, "params": _constant_guidance(opts.valid_for_s)},
         },
     }
     path = directory / "faults_setup.yaml"

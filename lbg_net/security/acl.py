@@ -21,13 +21,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-#: what each role may publish, as bus segments (``lbg/<rig>/<segment>/**``)
-ROLE_SEGMENTS: dict[str, tuple[str, ...]] = {
-    "operator": ("wheel", "phantom", "teleop"),
-    "compute": ("guidance", "inference"),
-    "robot": ("robot",),
-    "monitor": (),
-}
+from lbg_net.bus import catalog
+
+#: what each role may publish, as bus segments (``lbg/<rig>/<segment>/**``), from the catalog
+ROLE_SEGMENTS: dict[str, tuple[str, ...]] = {host: catalog.publish_segments(host) for host in catalog.HOSTS}
 
 _PUBLISH = ["put", "delete"]
 _SUBSCRIBE = ["declare_subscriber"]
@@ -126,8 +123,8 @@ def build_acl(spec: AclSpec) -> dict:
 def dev_spec(rig: str = "rig1", *, certificates: bool = True, users: bool = True) -> AclSpec:
     """The policy of the shipped security profiles: the identities ``lbg-net certs
     init`` makes (``operator.<rig>`` ...) and the users of ``configs/security/users.txt``."""
-    services = {"operator": ("wheel", "teleop", "phantom"), "compute": ("guidance", "inference"),
-                "robot": ("robot",), "monitor": ("monitor", "recorder", "viewer")}
+    services = {host: catalog.host_services(host) for host in catalog.HOSTS}
+    services["monitor"] = ("monitor", *services["monitor"])  # lbg-net tools join as "monitor"
     members = tuple(
         Member(role, cert_common_names=(f"{role}.{rig}",) if certificates else (),
                usernames=(f"{role}-{rig}",) if users else (), services=services[role])

@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from lbg_net.control.laws import AxisReading, ObstacleView, WheelPedalObservation
 from lbg_net.control.render import ImpedanceRenderer
 from lbg_net.control.teleop import TeleopMapping
 from lbg_net.sim.world.robot import SimRobotBody, SimRobotParams
@@ -129,9 +130,11 @@ def run_drive(setup: DriveSetup, operator: DriverParams, *, engine: InferenceEng
             if engine is not None:
                 out = engine.step("sim", {"wheel": wheel_msg, "robot": robot_msg, "echo": echo_msg})
             if guidance is not None:
-                cs, cp = guidance.commands(now, i, out, (s.steer_rad, s.steer_rate_rad_s),
-                                           (s.pedal_rad, s.pedal_rate_rad_s), echo.distance_m, echo.angle_rad,
-                                           echo.valid, abs(robot_msg.linear_m_s))
+                obs = WheelPedalObservation(AxisReading(s.steer_rad, s.steer_rate_rad_s),
+                                            AxisReading(s.pedal_rad, s.pedal_rate_rad_s),
+                                            ObstacleView(echo.distance_m, echo.angle_rad, echo.valid),
+                                            abs(robot_msg.linear_m_s))
+                cs, cp = guidance.commands(now, i, out, obs)
                 renderers["steer"].set_command(cs, now)
                 renderers["pedal"].set_command(cp, now)
             sp = out.setpoints if out is not None else {}

@@ -6,7 +6,11 @@ import pytest
 
 from lbg_net.control.laws import (
     AxisImpedance,
+    AxisGains,
     AxisReading,
+    ObstacleView,
+    WheelPedalObservation,
+    WheelPedalReference,
     ObstacleScaling,
     VicMode,
     mg_vic_pedal,
@@ -195,21 +199,23 @@ def test_path_guidance_nan():
 
 
 def test_wheel_pedal_dispatch():
-    s, s_ref = AxisReading(0.2, 0.4), AxisReading(0.0, 0.1)
-    p, p_ref = AxisReading(0.3, -0.2), AxisReading(0.1, 0.0)
-    args = {"steering": s, "steering_ref": s_ref, "pedal": p, "pedal_ref": p_ref,
-            "k_lbg": 0.1, "b_lbg": 0.05, "obstacle_distance": 1.0, "obstacle_angle": PI / 6,
-            "speed": 1.5, "steering_limits": WIDE, "pedal_limits": WIDE, "scaling": SCALING}
-    none = wheel_pedal_guidance(VicMode.NONE, **args)
+    obs = WheelPedalObservation(AxisReading(0.2, 0.4), AxisReading(0.3, -0.2), ObstacleView(1.0, PI / 6, True), 1.5)
+    ref = WheelPedalReference(AxisReading(0.0, 0.1), AxisReading(0.1, 0.0))
+    gains = AxisGains(0.1, 0.05)
+    args = (obs, ref, gains, gains, WIDE, WIDE, SCALING)
+    none = wheel_pedal_guidance(VicMode.NONE, *args)
     assert none.steering.force == 0.0 and none.pedal.stiffness == 0.0
-    sg = wheel_pedal_guidance("sg_vic", **args)
+    sg = wheel_pedal_guidance("sg_vic", *args)
     assert sg.steering == sg_vic_steering(0.2, 0.0, 0.1, 1.0, PI / 6, WIDE, SCALING, 0.1)
     assert sg.pedal.damping == 0.0
-    mg = wheel_pedal_guidance("mg_vic", **args)
+    mg = wheel_pedal_guidance("mg_vic", *args)
     assert mg.pedal == mg_vic_pedal(0.3, 0.1, -0.2, 0.0, 0.1, 0.05, 1.5, 1.0, PI / 6,
                                     WIDE, SCALING)
-    plain = wheel_pedal_guidance("vic", **args)
+    plain = wheel_pedal_guidance("vic", *args)
     assert plain.steering.force == pytest.approx(-0.1 * 0.2 - 0.05 * 0.3)
+    # per-axis gains reach their own axis only
+    split = wheel_pedal_guidance("vic", obs, ref, AxisGains(0.1, 0.05), AxisGains(0.0), WIDE, WIDE, SCALING)
+    assert split.pedal.stiffness == 0.0 and split.steering.stiffness == pytest.approx(0.1)
 
 
 def test_path_guidance_optional_damping():
@@ -239,12 +245,13 @@ def test_commands_survive_the_wire_codec():
 
 
 def test_invalid_reading_is_not_an_obstacle_at_range():
-    s, ref = AxisReading(0.2), AxisReading(0.0)
+    s, ref = AxisReading(0.2), WheelPedalReference()
+    k = AxisGains(0.3)
     # an invalid reading carries distance = range and angle 0: must not floor the denominator
-    out = wheel_pedal_guidance("sg_vic", s, ref, s, ref, 0.3, 0.0, 3.0, 0.0, 1.0, WIDE, WIDE,
-                               SCALING, obstacle_valid=False)
+    blind = WheelPedalObservation(s, s, ObstacleView(3.0, 0.0, valid=False), 1.0)
+    out = wheel_pedal_guidance("sg_vic", blind, ref, k, k, WIDE, WIDE, SCALING)
     assert out.steering.stiffness == pytest.approx(0.3 / 3.0)
     assert out.pedal.stiffness == 0.0
-    head_on = wheel_pedal_guidance("sg_vic", s, ref, s, ref, 0.3, 0.0, 3.0, 0.0, 1.0, WIDE,
-                                   WIDE, SCALING)
+    seen = WheelPedalObservation(s, s, ObstacleView(3.0, 0.0, valid=True), 1.0)
+    head_on = wheel_pedal_guidance("sg_vic", seen, ref, k, k, WIDE, WIDE, SCALING)
     assert head_on.steering.stiffness == pytest.approx(0.3 / 0.05)

@@ -400,14 +400,14 @@ def open_test_bus(listen: str | None = None, connect: str | None = None) -> Bus:
 
 
 def test_proxy_service_over_zenoh_faults_with_zero_output_and_recovers():
-    from lbg_net.services.robot import DaniParams, DaniService
+    from lbg_net.services.robot import RobotProxyParams, RobotProxyService
 
     endpoint = f"tcp/127.0.0.1:{free_port(socket.SOCK_STREAM)}"
     test_bus = open_test_bus(listen=endpoint)
     robot = EchoRobot()
     robot.start()
     link = UdpRobotLink(UdpRobotLinkParams(host="127.0.0.1", port=robot.robot.port, bind_host="127.0.0.1"))
-    service = DaniService("robot", "t", DaniParams(timeout_s=0.25), open_test_bus(connect=endpoint), link)
+    service = RobotProxyService("robot", "t", RobotProxyParams(timeout_s=0.25), open_test_bus(connect=endpoint), link)
     health = test_bus.subscriber(health_topic("robot"))
     driver = DrivePublisher(test_bus, 0.3)
     thread = threading.Thread(target=service.run)
@@ -554,7 +554,7 @@ def test_sim_robot_process_rejects_replayed_and_stale_commands():
 
 @pytest.mark.slow
 def test_proxy_service_process_drives_sim_robot_and_both_deadmen_work(tmp_path):
-    """DaniService (``lbg-net run``) over Zenoh -> UDP -> sim-robot process: drive, robot
+    """RobotProxyService (``lbg-net run``) over Zenoh -> UDP -> sim-robot process: drive, robot
     lost (fault) and back (recovery), then the proxy killed: the robot stops by itself."""
     sim = SimRobotProcess()
     endpoint = f"tcp/127.0.0.1:{free_port(socket.SOCK_STREAM)}"
@@ -562,7 +562,7 @@ def test_proxy_service_process_drives_sim_robot_and_both_deadmen_work(tmp_path):
     config.write_text(
         "rig: t\nhub: false\n"
         f"session: {{mode: peer, listen: [{endpoint}], multicast: false}}\n"
-        "services:\n  robot:\n    kind: dani\n    driver: udp\n    params: {timeout_s: 0.25}\n"
+        "services:\n  robot:\n    kind: robot\n    driver: udp\n    params: {timeout_s: 0.25}\n"
         f"    device: {{host: 127.0.0.1, port: {sim.port}, bind_host: 127.0.0.1}}\n"
     )
     proxy = subprocess.Popen([sys.executable, "-m", "lbg_net.cli", "run", str(config), "robot"],

@@ -25,7 +25,7 @@ def write_setup(tmp_path, driver: str, device: str) -> str:
         rig: probe
         services:
           wheel:
-            kind: wheel_pedal
+            kind: wheel
             driver: {driver}
             device: {device}
         """))
@@ -33,9 +33,9 @@ def write_setup(tmp_path, driver: str, device: str) -> str:
 
 
 def test_sim_wheel_pedal_answers(capsys):
-    code, out, _ = probe(capsys, "wheel_pedal/sim")
+    code, out, _ = probe(capsys, "wheel/sim")
     assert code == 0
-    assert "wheel_pedal/sim: OK" in out and "SimWheelPedal: 50 samples" in out
+    assert "wheel/sim: OK" in out and "SimWheelPedal: 50 samples" in out
     assert "fault 0x0" in out
 
 
@@ -66,12 +66,12 @@ def test_evdev_with_no_device_fails_with_the_meaning(capsys, tmp_path):
 
 def test_bad_arguments_exit_2(capsys, tmp_path):
     code, _, err = probe(capsys, "sim")
-    assert code == 2 and "ambiguous" in err and "wheel_pedal/sim" in err
+    assert code == 2 and "ambiguous" in err and "wheel/sim" in err
     code, _, err = probe(capsys, "nosuch")
     assert code == 2 and "not a driver" in err
     cfg = write_setup(tmp_path, "can_sim", "{}")
     code, _, err = probe(capsys, "can", "--config", cfg, "--service", "wheel")
-    assert code == 2 and "uses driver wheel_pedal/can_sim" in err
+    assert code == 2 and "uses driver wheel/can_sim" in err
     code, _, err = probe(capsys, "can", "--config", cfg, "--service", "nope")
     assert code == 2 and "no service 'nope'" in err
     code, _, err = probe(capsys, "can", "--config", cfg)
@@ -86,4 +86,4 @@ def test_exit_status_of_the_command_line(tmp_path):
     run = subprocess.run([sys.executable, "-m", "lbg_net.cli", "probe", "evdev", "--config", cfg],
                          check=False, capture_output=True, text=True, timeout=60)
     assert run.returncode == 1
-    assert run.stderr.startswith("lbg-net probe: wheel_pedal/evdev: no input device")
+    assert run.stderr.startswith("lbg-net probe: wheel/evdev: no input device")

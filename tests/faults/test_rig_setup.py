@@ -9,7 +9,7 @@ import yaml
 from lbg_net.services import load_setup
 from lbg_net.ops.faults import Injection, RigOptions, _loop_gaps, resolve_options, shipped_options, write_setup
 from lbg_net.bus.messages import WheelPedalState
-from lbg_net.services.robot import DaniParams
+from lbg_net.services.robot import RobotProxyParams
 
 SHIPPED = Path(__file__).resolve().parents[2] / "configs" / "sim_teleop.yaml"
 
@@ -37,10 +37,10 @@ def test_overrides_win_over_the_shipped_values(tmp_path):
 def test_shipped_options_read_a_client_setup(tmp_path):
     path = tmp_path / "setup.yaml"
     path.write_text(yaml.safe_dump({"rig": "r", "session": {"mode": "client", "lease_ms": 150},
-                                    "services": {"w": {"kind": "wheel_pedal", "params": {"fade_s": 0.005}}}}))
+                                    "services": {"w": {"kind": "wheel", "params": {"fade_s": 0.005}}}}))
     got = shipped_options(path)
     assert got["topology"] == "client" and got["lease_ms"] == 150 and got["fade_s"] == 0.005
-    assert got["robot_timeout_s"] == DaniParams().timeout_s
+    assert got["robot_timeout_s"] == RobotProxyParams().timeout_s
 
 
 def test_unknown_topology_and_router_without_endpoint_rejected():
@@ -71,9 +71,9 @@ def test_machine_stalled_reads_the_loop_figures():
 
 
 def test_robot_proxy_realtime_priority_validated():
-    assert DaniParams().realtime_priority > 0  # the proxy owns the robot's safety: real-time by default
+    assert RobotProxyParams().realtime_priority > 0  # the proxy owns the robot's safety: real-time by default
     with pytest.raises(ValueError, match="realtime_priority"):
-        DaniParams(realtime_priority=120)
+        RobotProxyParams(realtime_priority=120)
 
 
 def test_a_miss_inside_states_the_observer_lost_is_unresolved_not_timed():

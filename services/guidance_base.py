@@ -1,0 +1,50 @@
+"""What the wheel and stylus guidance services share: the 50 Hz timer or per-sample
+trigger, staleness of the inference output, and its conversion for the engines.
+
+``trigger: state`` computes and sends the commands from each device state sample as it
+arrives instead of on the timer (the device's own rate, lowest latency); when the device
+stops publishing no commands are sent, so they expire on the device. Similarity and
+set-points older than ``stale_s`` count as absent: the learned modes then send zero
+gains. Commands expire on the device, so a dead guidance service means no force.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Literal
+
+from lbg_net.bus.messages import Setpoints, Similarity
+from lbg_net.bus.runtime import Service
+from lbg_net.guidance.inference import InferenceOutput
+
+Trigger = Literal["timer", "state"]
+
+
+def output_of(sim: Similarity | None, sp: Setpoints | None) -> InferenceOutput | None:
+    """The engines' view of the latest (fresh) similarity and set-point messages."""
+    if sim is None:
+        return None
+    setpoints = {}
+    if sp is not None:
+        setpoints = {"steer": (sp.steer_rad, sp.steer_rate_rad_s), "pedal": (sp.pedal_rad, sp.pedal_rate_rad_s)}
+    return InferenceOutput(sim.models, sim.scores, sim.stiffness, sim.damping, setpoints)
+
+
+class GuidanceService(Service):
+    """Base of the guidance services: subclasses implement :meth:`guide`; params carry
+    ``rate_hz``, ``stale_s`` and ``trigger``."""
+
+    def state_callback(self):
+        """The subscriber callback for the device state topic (None on the timer trigger)."""
+        return self._on_state if self.params.trigger == "state" else None
+
+    def step(self, now: float) -> None:
+        if self.params.trigger == "timer":
+            self.guide(now)
+
+    def _on_state(self, _msg) -> None:
+        # runs on the subscriber's callback thread, after the sample became its latest
+        self.guide(time.monotonic())
+
+    def guide(self, now: float) -> None:
+        raise NotImplementedError

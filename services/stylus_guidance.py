@@ -1,0 +1,43 @@
+"""Stylus path guidance service (chapter 2): inference output + tool position -> stylus
+impedance commands, through :class:`lbg_net.guidance.stylus.StylusGuidance` (modes
+none, constant, hmm, hcrf). Timer/trigger and staleness:
+:mod:`lbg_net.services.guidance_base`."""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+from lbg_net.bus.messages import IMPEDANCE_STYLUS, SIMILARITY, STYLUS_STATE
+from lbg_net.guidance.stylus import Mode, StylusGuidance, StylusGuidanceConfig
+from lbg_net.services.guidance_base import GuidanceService, Trigger, output_of
+
+
+@dataclass(frozen=True)
+class StylusGuidanceParams:
+    """``mode`` overrides ``stylus.mode``; ``stylus`` holds the path, gains and limits."""
+
+    mode: Mode = "none"
+    rate_hz: float = 50.0
+    stale_s: float = 0.1
+    trigger: Trigger = "timer"
+    stylus: StylusGuidanceConfig = StylusGuidanceConfig()
+
+
+class StylusGuidanceService(GuidanceService):
+    KIND = "stylus_guidance"
+    Params = StylusGuidanceParams
+
+    def setup(self) -> None:
+        p = self.params
+        self.law = StylusGuidance(dataclasses.replace(p.stylus, mode=p.mode))
+        self.sim_sub = self.bus.subscriber(SIMILARITY)
+        self.stylus_sub = self.bus.subscriber(STYLUS_STATE, self.state_callback())
+        self.stylus_pub = self.bus.publisher(IMPEDANCE_STYLUS)
+
+    def guide(self, now: float) -> None:
+        stale = self.params.stale_s
+        cmd = self.law.command(now, self.next_seq(), output_of(self.sim_sub.latest_if_fresh(stale, now), None),
+                               self.stylus_sub.latest_if_fresh(stale, now))
+        if cmd is not None:
+            self.stylus_pub.put(cmd)
