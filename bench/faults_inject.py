@@ -72,7 +72,7 @@ def run(args) -> int:
         opts = rig.opts
         print(f"setup: topology {opts.topology}, lease {opts.lease_ms} ms, deadman {opts.robot_timeout_s} s, "
               f"commands valid {opts.valid_for_s * 1e3:.0f} ms, fade {opts.fade_s * 1e3:.0f} ms, "
-              f"wheel SCHED_FIFO {opts.realtime_priority or 'off'}, robot proxy SCHED_FIFO as DaniParams", flush=True)
+              f"wheel SCHED_FIFO {opts.realtime_priority or 'off'}, robot proxy SCHED_FIFO as RobotProxyParams", flush=True)
         if rig.wait_ready(60) is None:
             print("setup never became ready:\n" + rig.log_tail(), file=sys.stderr)
             return 1
