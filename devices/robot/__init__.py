@@ -1,0 +1,1 @@
+"""Robot drivers (role 'robot'): base.py is the robot link, sim.py the simulated twin, udp.py/protocol.py the DaNI over UDP, robot_sim.py the robot side of that protocol, simulated; imports the library, never services."""

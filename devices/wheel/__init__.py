@@ -1,0 +1,1 @@
+"""Wheel/pedal drivers (role 'wheel'): base.py is the role, sim.py the simulated twin over lbg_net.sim.world.wheel_pedal, can.py/can_ecu.py CAN with a DBC, evdev.py Logitech force-feedback wheels; imports the library, never services."""

@@ -1,2 +1,3 @@
-"""Guidance control: modulation, filters, impedance laws, reference paths, limits,
-and the local impedance renderer every device runs at its servo rate."""
+"""Guidance control (imports bus messages and config only): modulation, filters, impedance laws,
+reference paths, limits, skid-steer kinematics, and the local impedance renderers every device
+runs at its servo rate."""

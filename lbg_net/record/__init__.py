@@ -1,4 +1,4 @@
-"""Recording bus traffic to MCAP, reading it back, recovering damaged files,
+"""Recording (imports bus and models only): bus traffic to MCAP, reading it back, recovering damaged files,
 replaying sessions onto the bus, and loading recordings as training data.
 
 See docs/recording.md. Modules: :mod:`.schema` (channel schemas, payload
