@@ -26,6 +26,8 @@ from lbg_net.errors import ConfigError
 from lbg_net.bus.messages import IMPEDANCE_STYLUS, STYLUS_STATE, StylusImpedanceCommand, StylusState
 from lbg_net.bus.config import check_realtime_priority
 from lbg_net.bus.runtime import RealtimeBoost, Service, SubstepClock, set_realtime
+from lbg_net.control.servo import ServoKind
+from lbg_net.control.servo.loop import ServoConfig, enable_compiled_servo, servo_health
 
 
 @dataclass(frozen=True)
@@ -47,8 +49,15 @@ class PhantomParams:
     #: > 0: run the servo loop thread SCHED_FIFO at this priority (1-99; needs CAP_SYS_NICE
     #: or an rtprio limit). On a loaded 2-core host this is what keeps 1 kHz cycles on time.
     realtime_priority: int = 0
+    #: compiled: the driver renders (and a simulation steps) in compiled code on its own
+    #: thread, without the GIL (lbg_net.control.servo; the compiled thread runs at
+    #: realtime_priority + 1); python: this service's loop renders. Drivers without a
+    #: compiled loop keep the Python one.
+    servo: ServoKind = "compiled"
 
     def __post_init__(self) -> None:
+        if self.servo not in ("compiled", "python"):
+            raise ValueError(f"servo must be 'compiled' or 'python' (got {self.servo!r})")
         if self.publish_every < 1:
             raise ValueError(f"publish_every must be >= 1 (got {self.publish_every})")
         check_realtime_priority(self.realtime_priority)
@@ -67,6 +76,10 @@ class PhantomService(Service):
         self.gesture = -1
         if p.operator is not None:
             self._setup_operator(p.operator)
+        if p.servo == "compiled":
+            enable_compiled_servo(dev, ServoConfig(
+                rate_hz=p.rate_hz, late_threshold_s=p.late_threshold_s, fade_s=p.fade_s,
+                realtime_priority=min(99, p.realtime_priority + 1) if p.realtime_priority else 0), self.log)
         dev.open()
         # before the subscriptions: their handlers call it from the first command on
         self._boost = RealtimeBoost(p.realtime_priority, self.log)
@@ -85,6 +98,7 @@ class PhantomService(Service):
         if not hasattr(self.device, "apply_human"):
             raise ConfigError("a simulated operator needs a simulated stylus (driver: sim)", key="params.operator")
         self.operator = make_operator(op.task, op.skill, seed=op.seed, laps=op.laps, task_seed=op.task_seed)
+        self._arm = (self.operator.skill.arm_stiffness, self.operator.skill.arm_damping)
         self.device.reset(self.operator.task.points[0])
 
     def _on_command(self, cmd: StylusImpedanceCommand) -> None:
@@ -101,7 +115,7 @@ class PhantomService(Service):
         else:
             s, force = dev.servo(now)
         if self.operator is not None:
-            dev.apply_human(self.operator.hand_force(now, s.position_m, s.velocity_m_s))
+            dev.apply_human(self.operator.hand_force(now, s.position_m, s.velocity_m_s), *self._arm)
             self.gesture = self.operator.gesture_at(self.operator.elapsed(now))
         for _ in range(self._substeps.due(now)):
             dev.step(self._dt)
@@ -113,6 +127,9 @@ class PhantomService(Service):
                 velocity_m_s=tuple(s.velocity_m_s.tolist()), force_n=tuple(force.tolist()),
                 buttons=s.buttons, fault=s.fault,
             ))
+
+    def health(self):
+        return servo_health(super().health(), self.device)
 
     def _watch_fault(self, fault: int) -> None:
         if fault:

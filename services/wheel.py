@@ -17,6 +17,8 @@ from lbg_net.bus.config import check_realtime_priority, existing_file
 from lbg_net.errors import ConfigError
 from lbg_net.bus.messages import IMPEDANCE_PEDAL, IMPEDANCE_STEER, ROBOT_STATE, WHEEL_STATE, WheelPedalState
 from lbg_net.bus.runtime import RealtimeBoost, Service, SubstepClock, set_realtime
+from lbg_net.control.servo import ServoKind
+from lbg_net.control.servo.loop import ServoConfig, enable_compiled_servo, servo_health
 
 
 @dataclass(frozen=True)
@@ -43,8 +45,14 @@ class WheelPedalParams:
     robot_stale_s: float = 0.5
     command_max_rate_hz: float = 1000.0  # per axis: a device uses at most one command per servo cycle
     realtime_priority: int = 0      # SCHED_FIFO priority of the servo loop (0: normal scheduling)
+    #: compiled: the driver renders and steps in compiled code on its own thread, without
+    #: the GIL (lbg_net.control.servo; at realtime_priority + 1); python: this loop renders.
+    #: Drivers without a compiled loop keep the Python one.
+    servo: ServoKind = "compiled"
 
     def __post_init__(self) -> None:
+        if self.servo not in ("compiled", "python"):
+            raise ValueError(f"servo must be 'compiled' or 'python' (got {self.servo!r})")
         check_realtime_priority(self.realtime_priority)
 
 
@@ -55,8 +63,11 @@ class WheelPedalService(Service):
     def setup(self) -> None:
         p = self.params
         dev = self.device
+        self._compiled = p.servo == "compiled" and enable_compiled_servo(dev, ServoConfig(
+            rate_hz=p.rate_hz, late_threshold_s=p.late_threshold_s, fade_s=p.fade_s,
+            realtime_priority=min(99, p.realtime_priority + 1) if p.realtime_priority else 0), self.log)
         dev.open()
-        self.renderers = {
+        self.renderers = dev.command_slots if self._compiled else {
             "steer": ImpedanceRenderer(dev.steer_limits, p.fade_s),
             "pedal": ImpedanceRenderer(dev.pedal_limits, p.fade_s),
         }
@@ -96,6 +107,8 @@ class WheelPedalService(Service):
         if op.skill not in PRESETS:
             raise ConfigError(f"unknown skill {op.skill!r} (known: {', '.join(PRESETS)})", key="params.operator.skill")
         self.operator = DriverOperator(preset(op.skill, op.seed), World.load(op.world), self.params.mapping)
+        limb = self.operator.p
+        self._limb_gains = ((limb.hand_stiffness, limb.hand_damping), (limb.foot_stiffness, limb.foot_damping))
         self.robot_sub = self.bus.subscriber(ROBOT_STATE)
 
     def _drive_operator(self, now: float, s) -> None:
@@ -106,7 +119,7 @@ class WheelPedalService(Service):
                 self.operator.observe(now, rs.x_m, rs.y_m, rs.heading_rad)
             self.operator.plan(now)
         hand, foot = self.operator.limb_torques(s.steer_rad, s.steer_rate_rad_s, s.pedal_rad, s.pedal_rate_rad_s)
-        self.device.apply_human(hand, foot)
+        self.device.apply_human(hand, foot, *self._limb_gains)
 
     def step(self, now: float) -> None:
         dev = self.device
@@ -115,9 +128,12 @@ class WheelPedalService(Service):
             self.set_fault(f"device fault 0x{s.fault:x}")
         elif self.state == "fault":
             self.clear_fault()
-        t_s = self.renderers["steer"].torque(s.steer_rad, s.steer_rate_rad_s, now)
-        t_p = self.renderers["pedal"].torque(s.pedal_rad, s.pedal_rate_rad_s, now)
-        t_s, t_p = dev.write_torque(t_s, t_p)
+        if self._compiled:
+            t_s, t_p = dev.last_torques   # what the device's compiled loop rendered at s
+        else:
+            t_s = self.renderers["steer"].torque(s.steer_rad, s.steer_rate_rad_s, now)
+            t_p = self.renderers["pedal"].torque(s.pedal_rad, s.pedal_rate_rad_s, now)
+            t_s, t_p = dev.write_torque(t_s, t_p)
         if self.operator is not None:
             self._drive_operator(now, s)
         for _ in range(self._substeps.due(now)):
@@ -129,6 +145,9 @@ class WheelPedalService(Service):
                 pedal_rad=s.pedal_rad, pedal_rate_rad_s=s.pedal_rate_rad_s,
                 steer_torque_nm=t_s, pedal_torque_nm=t_p, fault=s.fault,
             ))
+
+    def health(self):
+        return servo_health(super().health(), self.device)
 
     def safe_stop(self) -> None:
         for r in self.renderers.values():

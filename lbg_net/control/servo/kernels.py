@@ -313,3 +313,28 @@ def stylus_force(active, lim, x, v, now, out):
     out[2] = gain * (-k * (x[2] - t2) - b * v[2])
     clamp_vector3(out, active[S_FORCE_LIMIT])
     clamp_vector3(out, lim[SL_FORCE_PEAK])
+
+
+# -- the stylus sample a servo loop publishes (simulated or OpenHaptics) ---------
+(SS_STAMP, SS_X, SS_V, SS_FORCE) = (0, 1, 4, 7)
+SS_BUTTONS, SS_FAULT, SS_REASON = 10, 11, 12
+STYLUS_SAMPLE = 13
+
+
+def new_stylus_sample_block() -> np.ndarray:
+    return new_block(STYLUS_SAMPLE)
+
+
+@njit(nogil=True, cache=True)
+def fill_stylus_sample(sample, now, x, v, force, buttons, fault, active):
+    """The sample record: ``fault`` plus :data:`FAULT_COMMAND` while the latest
+    command stands rejected."""
+    sample[SS_STAMP] = now
+    for d in range(3):
+        sample[SS_X + d] = x[d]
+        sample[SS_V + d] = v[d]
+        sample[SS_FORCE + d] = force[d]
+    sample[SS_BUTTONS] = buttons
+    reason = active[S_REASON]
+    sample[SS_FAULT] = fault | (FAULT_COMMAND if reason != 0.0 else 0)
+    sample[SS_REASON] = reason

@@ -1,0 +1,220 @@
+"""The compiled servo loop's timing, and the Python thread that runs it.
+
+A device's compiled loop (e.g. :func:`lbg_net.devices.phantom.sim_servo.run_sim_stylus`)
+is one ``nogil`` njit function that calls :func:`begin_cycle` and :func:`end_cycle`
+around its body until :func:`should_stop`. Timing mirrors
+:class:`lbg_net.bus.runtime.RateLoop`: absolute deadlines; a cycle starting more than
+``late_threshold_s`` after its deadline is late; after a stall the missed cycles are
+skipped (and counted late) and the body is told how many periods passed (``steps``,
+at most ``max_substeps``), so a simulated plant keeps up with the wall clock.
+
+Between cycles the loop sleeps with ``clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME)``
+to the next deadline (or to ``spin_s`` before it, then busy-waits on the clock);
+the thread's timer slack is set to 1 ns. Nothing in it takes the GIL, so a Python
+thread spinning, a full garbage collection or a busy bus thread cannot delay it —
+only the OS scheduler can (hence ``realtime_priority``: SCHED_FIFO for this thread).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import threading
+import time
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+from lbg_net.bus.config import check_realtime_priority
+from lbg_net.bus.messages import Health
+from lbg_net.bus.runtime import LoopReport, set_realtime
+from lbg_net.control.render import MAX_VALID_S
+from lbg_net.control.servo.machine import monotonic_ns, set_timer_slack_ns, sleep_until_ns
+from lbg_net.errors import DeviceError
+
+log = logging.getLogger("lbg_net.control.servo")
+
+# timing record (int64, ns); the loop alone writes the counters, Python reads them
+(T_STOP, T_PERIOD_NS, T_LATE_NS, T_SPIN_NS, T_MAX_STEPS, T_DEADLINE_NS, T_CYCLES, T_LATE_CYCLES,
+ T_SKIPPED, T_MAX_LATE_NS, T_UNTIL_NS) = range(11)
+TIMING_FIELDS = 11
+
+
+@dataclass(frozen=True)
+class ServoConfig:
+    """How a device runs its compiled servo loop.
+
+    rate_hz : servo rate (Hz)
+    late_threshold_s : a cycle starting later than this after its deadline is late (s)
+    fade_s : ramp to zero after a command expires (s)
+    realtime_priority : SCHED_FIFO priority of the loop thread (0: normal scheduling)
+    spin_s : sleep to this long before the deadline, then busy-wait on the clock (s;
+        0: sleep all the way; a spin costs CPU but hides the kernel's wake-up latency)
+    max_valid_s : longest a command is rendered after it arrived (s)
+    window : cycles whose lateness is kept for the percentiles
+    max_substeps : periods a simulated plant may catch up after a stall
+    """
+
+    rate_hz: float = 1000.0
+    late_threshold_s: float = 0.5e-3
+    fade_s: float = 0.02
+    realtime_priority: int = 0
+    spin_s: float = 0.0
+    max_valid_s: float = MAX_VALID_S
+    window: int = 8192
+    max_substeps: int = 25
+
+    def __post_init__(self) -> None:
+        if not self.rate_hz > 0:
+            raise ValueError(f"rate_hz must be > 0 (got {self.rate_hz})")
+        if not (self.late_threshold_s > 0 and self.fade_s >= 0 and self.max_valid_s > 0):
+            raise ValueError("late_threshold_s and max_valid_s must be > 0, fade_s >= 0")
+        if not 0 <= self.spin_s < 1.0 / self.rate_hz:
+            raise ValueError(f"spin_s must be in [0, one period) (got {self.spin_s})")
+        if self.window < 1 or self.max_substeps < 1:
+            raise ValueError("window and max_substeps must be >= 1")
+        check_realtime_priority(self.realtime_priority)
+
+
+@njit(nogil=True, cache=True)
+def should_stop(timing):
+    if timing[T_STOP] != 0:
+        return True
+    return timing[T_UNTIL_NS] > 0 and monotonic_ns() >= timing[T_UNTIL_NS]
+
+
+@njit(nogil=True, cache=True)
+def begin_cycle(timing, lateness_s):
+    """Start a cycle: returns (now in ns, periods elapsed since the last cycle)."""
+    now = monotonic_ns()
+    period = timing[T_PERIOD_NS]
+    late = now - timing[T_DEADLINE_NS]
+    skipped = 0
+    if late > period:
+        skipped = late // period
+        timing[T_DEADLINE_NS] += skipped * period
+    c = timing[T_CYCLES]
+    lateness_s[c % lateness_s.size] = max(late, 0) * 1e-9
+    timing[T_CYCLES] = c + 1
+    timing[T_SKIPPED] += skipped
+    if late > timing[T_LATE_NS]:
+        timing[T_LATE_CYCLES] += 1
+    timing[T_LATE_CYCLES] += skipped
+    if late > timing[T_MAX_LATE_NS]:
+        timing[T_MAX_LATE_NS] = late
+    return now, min(1 + skipped, timing[T_MAX_STEPS])
+
+
+@njit(nogil=True, cache=True)
+def end_cycle(timing):
+    """Wait for the next deadline."""
+    timing[T_DEADLINE_NS] += timing[T_PERIOD_NS]
+    deadline = timing[T_DEADLINE_NS]
+    wake = deadline - timing[T_SPIN_NS]
+    while monotonic_ns() < wake:
+        sleep_until_ns(wake)  # returns early only on a signal: loop
+    while monotonic_ns() < deadline:
+        pass
+
+
+def new_timing(config: ServoConfig) -> np.ndarray:
+    t = np.zeros(TIMING_FIELDS, dtype=np.int64)
+    t[T_PERIOD_NS] = round(1e9 / config.rate_hz)
+    t[T_LATE_NS] = round(config.late_threshold_s * 1e9)
+    t[T_SPIN_NS] = round(config.spin_s * 1e9)
+    t[T_MAX_STEPS] = config.max_substeps
+    return t
+
+
+class ServoThread:
+    """Runs one compiled loop ``loop(timing, lateness_s, *args)`` on its own thread.
+
+    :meth:`start` compiles (or loads from the cache) the loop in the caller's thread
+    — a call with the stop flag already set runs no cycle — then starts the thread
+    (timer slack 1 ns, SCHED_FIFO if configured) and waits for its first cycle.
+    """
+
+    def __init__(self, name: str, config: ServoConfig, logger: logging.Logger = log):
+        self.name = name
+        self.config = config
+        self.log = logger
+        self.timing = new_timing(config)
+        self.lateness_s = np.zeros(config.window)
+        self.realtime = False
+        self._thread: threading.Thread | None = None
+        self._error: BaseException | None = None
+
+    @property
+    def running(self) -> bool:
+        return self._thread is not None and self._thread.is_alive()
+
+    def start(self, loop, *args, first_cycle_timeout_s: float = 2.0) -> None:
+        if self.running:
+            raise RuntimeError(f"servo loop {self.name!r} is already running")
+        warm = new_timing(self.config)
+        warm[T_STOP] = 1
+        loop(warm, np.zeros(1), *args)  # compile / load the cache here, not on the servo thread
+        t = self.timing
+        t[T_STOP] = 0
+        t[T_CYCLES] = t[T_LATE_CYCLES] = t[T_SKIPPED] = t[T_MAX_LATE_NS] = 0
+
+        def run() -> None:
+            set_timer_slack_ns(1)
+            prio = self.config.realtime_priority
+            self.realtime = bool(prio) and set_realtime(prio, self.log)
+            t[T_DEADLINE_NS] = time.monotonic_ns()
+            try:
+                loop(t, self.lateness_s, *args)
+            except BaseException as exc:  # noqa: BLE001 - reported by stop()/start()
+                self._error = exc
+
+        self._error = None
+        self._thread = threading.Thread(target=run, name=f"{self.name}-servo", daemon=True)
+        self._thread.start()
+        deadline = time.monotonic() + first_cycle_timeout_s
+        while t[T_CYCLES] == 0 and self._thread.is_alive() and time.monotonic() < deadline:
+            time.sleep(0.001)
+        if t[T_CYCLES] == 0:
+            self.stop()
+            raise DeviceError(f"compiled servo loop {self.name!r} ran no cycle within {first_cycle_timeout_s} s"
+                              + (f": {self._error!r}" if self._error else ""))
+
+    def stop(self, timeout_s: float = 2.0) -> None:
+        """Ask the loop to stop and wait for it (safe to call twice)."""
+        self.timing[T_STOP] = 1
+        if self._thread is not None:
+            self._thread.join(timeout_s)
+            if self._thread.is_alive():
+                raise DeviceError(f"compiled servo loop {self.name!r} did not stop within {timeout_s} s")
+            self._thread = None
+
+    def report(self) -> LoopReport:
+        """Lateness so far, as :meth:`lbg_net.bus.runtime.LoopStats.report`."""
+        t = self.timing.copy()
+        n = int(min(t[T_CYCLES], self.lateness_s.size))
+        recent = self.lateness_s[:n] if n else np.zeros(1)
+        p50, p99 = np.percentile(recent, [50, 99])
+        return LoopReport(int(t[T_CYCLES]), int(t[T_LATE_CYCLES]), int(t[T_SKIPPED]),
+                          t[T_MAX_LATE_NS] * 1e-9, float(p50), float(p99))
+
+
+def enable_compiled_servo(device, config: ServoConfig, logger: logging.Logger = log) -> bool:
+    """Have ``device`` run its servo loop compiled (before it is opened); False (and a
+    log line) for a driver that has no compiled loop, which then keeps the Python one."""
+    use = getattr(device, "use_compiled_servo", None)
+    if use is None:
+        logger.info("driver %s has no compiled servo loop: the service runs the Python one", type(device).__name__)
+        return False
+    use(config)
+    return True
+
+
+def servo_health(health: Health, device) -> Health:
+    """``health`` with the loop figures of ``device``'s compiled servo loop, when it runs one."""
+    report = getattr(device, "servo_report", None)
+    rep = report() if report is not None else None
+    if rep is None:
+        return health
+    return dataclasses.replace(health, cycles=rep.cycles, late_cycles=rep.late_cycles,
+                               max_late_s=rep.max_late_s, p99_late_s=rep.p99_late_s)
