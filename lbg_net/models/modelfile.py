@@ -3,7 +3,7 @@
 Layout (``np.load(path)`` reads the arrays; any zip tool shows the JSON)::
 
     metadata.json          {"format": "lbg_net.model", "format_version": 1,
-                            "kind": "gmmhmm" | "hmm_classifier" | "hcrf" | "hmm_gmr",
+                            "kind": "gmmhmm" | "hmm_classifier" | "hcrf" | "hmm_gmr" | "seds",
                             "feature_names": [...], "units": [...],
                             "hyperparameters": {...}, "training": {...}, "extra": {...}}
     <name>.npy             learned arrays, e.g. transmat_.npy; a classifier's
@@ -33,6 +33,7 @@ from lbg_net.models.classify import HMMClassifier
 from lbg_net.models.hcrf import HCRF
 from lbg_net.models.hmm import GMMHMM
 from lbg_net.models.hmm_gmr import HMMGMR
+from lbg_net.models.seds import SEDS
 from lbg_net.models.topology import TOPOLOGIES, transition_mask
 
 FORMAT = "lbg_net.model"
@@ -310,6 +311,38 @@ def _decode_hmm_classifier(
     return clf
 
 
+# ------------------------------------------------------------------ SEDS codec
+# Features: the d positions then the d velocities (the joint GMM's order).
+_SEDS_ARRAYS = ("attractor_", "priors_", "means_", "covariances_")
+
+
+def _encode_seds(model: SEDS) -> tuple[dict, dict, dict]:
+    arrays = {name: np.asarray(getattr(model, name), dtype=float) for name in _SEDS_ARRAYS}
+    return arrays, model.get_params(), {}
+
+
+def _decode_seds(reader: _Reader, hyper: dict, n_features: int, extra: dict) -> SEDS:
+    if n_features % 2:
+        raise reader.error("feature_names", f"SEDS needs d positions then d velocities, got {n_features}")
+    d = n_features // 2
+    attractor = reader.array("attractor_", 1)
+    reader.shape("attractor_", attractor, (d,))
+    priors = reader.array("priors_", 1)
+    K = priors.shape[0]
+    reader.stochastic("priors_", priors)
+    means = reader.array("means_", 2)
+    reader.shape("means_", means, (K, 2 * d))
+    covs = reader.array("covariances_", 3)
+    reader.shape("covariances_", covs, (K, 2 * d, 2 * d))
+    reader.positive_definite("covariances_", covs)
+    try:
+        model = SEDS(**{k: v for k, v in hyper.items() if k in SEDS().get_params()})
+        model._set_learned(attractor, priors, means, covs)  # the stability constraints
+    except (TypeError, ValueError) as exc:
+        raise reader.error("covariances_", str(exc)) from None
+    return model
+
+
 @dataclass(frozen=True)
 class _Codec:
     cls: type
@@ -323,6 +356,7 @@ def _codecs() -> dict[str, _Codec]:
         "hmm_gmr": _Codec(HMMGMR, _encode_hmm_gmr, _decode_hmm_gmr),
         "hcrf": _Codec(HCRF, _encode_hcrf, _decode_hcrf),
         "hmm_classifier": _Codec(HMMClassifier, _encode_hmm_classifier, _decode_hmm_classifier),
+        "seds": _Codec(SEDS, _encode_seds, _decode_seds),
     }
 
 

@@ -90,7 +90,7 @@ class SEDS:
         n_components: int = 5,
         objective: str = "likelihood",
         max_iter: int = 1000,
-        tol: float = 1e-9,
+        tol: float = 1e-6,
         stability_margin: float = 1e-3,
         min_covar: float = 1e-4,
         em_iter: int = 100,
