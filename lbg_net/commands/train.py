@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 
 
 def register(subparsers) -> None:
@@ -60,14 +61,45 @@ def _train(config_path: str, quiet: bool) -> int:
         f"{cfg.model}: {len(data)} sequences, {sum(map(len, data.sequences))} samples, features {', '.join(cfg.features)}"
     )
     started = time.perf_counter()
-    model = _fit(cfg, data, quiet)
+    bic_tables: dict[str, list] = {}
+    model = _fit(cfg, data, quiet, bic_tables)
     summary = data.summary() | {
         "config": str(cfg.path),
         "fit_seconds": round(time.perf_counter() - started, 3),
     }
+    if bic_tables:
+        summary["bic"] = {name: {"n_states": [row[0] for row in table], "log_likelihood": [row[1] for row in table],
+                                 "free_parameters": [row[2] for row in table], "bic": [row[3] for row in table],
+                                 "chosen": min(table, key=lambda row: row[3])[0]}
+                          for name, table in bic_tables.items()}
     save_model(cfg.output, model, list(cfg.features), units, training=summary)
     print(f"wrote {cfg.output} ({summary['fit_seconds']} s)")
+    if bic_tables:
+        png = _plot_bic(bic_tables, Path(cfg.output).with_suffix(".bic.png"))
+        print(f"wrote {png} (BIC curve)")
     return 0
+
+
+def _plot_bic(tables: dict[str, list], path: Path) -> Path:
+    """BIC against the number of states, one line per fitted model, the choice marked."""
+    import matplotlib
+
+    matplotlib.use("Agg")  # no display needed
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for name, table in tables.items():
+        ks, bics = [row[0] for row in table], [row[3] for row in table]
+        best = min(table, key=lambda row: row[3])
+        (line,) = ax.plot(ks, bics, marker="o", label=name or "model")
+        ax.plot([best[0]], [best[3]], marker="*", markersize=14, color=line.get_color())
+    ax.set_xlabel("number of states K")
+    ax.set_ylabel("BIC = -2 log L + p log N")
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=100, metadata={"Software": None})
+    plt.close(fig)
+    return path
 
 
 def _progress(prefix: str, quiet: bool):
@@ -98,7 +130,7 @@ def _hmm_template(cfg, callback):
     )
 
 
-def _fit_hmm(cfg, sequences, quiet, prefix=""):
+def _fit_hmm(cfg, sequences, quiet, bic_tables, prefix=""):
     from lbg_net.models.bic import select_n_states
 
     template = _hmm_template(cfg, _progress(prefix, quiet))
@@ -113,16 +145,17 @@ def _fit_hmm(cfg, sequences, quiet, prefix=""):
         sequences, n_states=range(lo, hi + 1), template=template, on_candidate=candidate
     )
     print(f"  {prefix}BIC chose K = {result.best.n_components}")
+    bic_tables[prefix.strip("[] ")] = result.table
     return result.best
 
 
-def _fit(cfg, data, quiet):
+def _fit(cfg, data, quiet, bic_tables):
     if cfg.model == "gmmhmm":
-        return _fit_hmm(cfg, data.sequences, quiet)
+        return _fit_hmm(cfg, data.sequences, quiet, bic_tables)
     if cfg.model == "hmm_gmr":
         from lbg_net.models.hmm_gmr import HMMGMR
 
-        hmm = _fit_hmm(cfg, data.sequences, quiet)
+        hmm = _fit_hmm(cfg, data.sequences, quiet, bic_tables)
         index = list(cfg.features).index
         return HMMGMR(
             hmm,
@@ -141,7 +174,7 @@ def _fit(cfg, data, quiet):
         for label in clf.classes_:
             seqs = [s for s, lab in zip(data.sequences, labels) if lab == label]
             print(f" class {label!r}: {len(seqs)} sequences")
-            clf.models_.append(_fit_hmm(cfg, seqs, quiet, prefix=f"[{label}] "))
+            clf.models_.append(_fit_hmm(cfg, seqs, quiet, bic_tables, prefix=f"[{label}] "))
         return clf
     from lbg_net.models.hcrf import HCRF
 

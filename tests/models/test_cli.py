@@ -43,6 +43,12 @@ hmm: {{n_states: {{bic: [2, 3]}}, n_iter: 10, min_covar: 1.0e-6}}
     assert "[right] iter    0  log L =" in out and "BIC chose K" in out
     loaded = load_model(tmp_path / "out/gestures.npz", expected_features=GESTURE_FEATURES)
     assert loaded.kind == "hmm_classifier" and loaded.training["n_sequences"] == 72
+    # the BIC curve is in the model file (one per class) and its choice is the model kept
+    bic = loaded.training["bic"]["right"]
+    assert bic["n_states"] == [2, 3] and bic["chosen"] == bic["n_states"][bic["bic"].index(min(bic["bic"]))]
+    right = list(loaded.model.classes_).index("right")
+    assert loaded.model.models_[right].n_components == bic["chosen"]
+    assert (tmp_path / "out/gestures.bic.png").stat().st_size > 1000
     assert main(["eval", str(tmp_path / "out/gestures.npz"), str(gesture_files[1])]) == 0
     out = capsys.readouterr().out
     accuracy = float(out.split("accuracy: ")[1].split(" %")[0])
