@@ -18,7 +18,7 @@ LAYERS: list[list[str]] = [
     ["lbg_net.errors", "lbg_net.logsetup"],
     ["lbg_net.security.certs", "lbg_net.security.preflight"],
     ["lbg_net.bus", "lbg_net.configs"],
-    ["lbg_net.models", "lbg_net.control"],
+    ["lbg_net.models", "lbg_net.control", "lbg_net.ros2"],
     ["lbg_net.study.metrics", "lbg_net.study.stats"],
     ["lbg_net.sim"],
     ["lbg_net.guidance"],

@@ -66,7 +66,8 @@ SPECS: tuple[ServiceSpec, ...] = (
     ServiceSpec("robot", f"{_SVC}.robot:RobotProxyService",
                 "robot proxy: owns robot safety (deadman, limits, liveliness), robot state and ultrasonic",
                 "robot", "robot", publishes=(ROBOT_STATE, ULTRASONIC), subscribes=(DRIVE,),
-                drivers={"sim": f"{_DEV}.robot.sim:SimRobotLink", "udp": f"{_DEV}.robot.udp:UdpRobotLink"}),
+                drivers={"sim": f"{_DEV}.robot.sim:SimRobotLink", "udp": f"{_DEV}.robot.udp:UdpRobotLink",
+                         "ros2": f"{_DEV}.robot.ros2:Ros2RobotLink"}),
     ServiceSpec("inference", f"{_SVC}.inference:InferenceService",
                 "skill models -> similarity, gains and set-points per rig (50 Hz)",
                 "compute", "inference", publishes=(SIMILARITY, SETPOINTS),
@@ -86,6 +87,9 @@ SPECS: tuple[ServiceSpec, ...] = (
                 None, "echo", publishes=(IMPEDANCE_STEER,), subscribes=(WHEEL_STATE,)),
     ServiceSpec("sim_robot", f"{_SVC}.sim_robot:SimRobotService",
                 "the robot side of the DaNI UDP protocol, simulated", None, "sim_robot"),
+    ServiceSpec("sim_ros2_robot", f"{_SVC}.sim_ros2_robot:SimRos2RobotService",
+                "a stand-in ROS 2 robot over rmw_zenoh (cmd_vel in; odom, scan out), simulated", None,
+                "sim_ros2_robot"),
 )
 BY_KIND: dict[str, ServiceSpec] = {s.kind: s for s in SPECS}
 #: kinds renamed for one name per device role; configs naming the old ones get a hint

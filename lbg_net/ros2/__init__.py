@@ -1,0 +1,1 @@
+"""ROS 2 over rmw_zenoh without a ROS installation: the wire conventions (keys, liveliness graph tokens, attachments, QoS strings) and a minimal node with CDR from rosbags (extra ros2); imports bus only."""
