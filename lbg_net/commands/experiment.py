@@ -1,4 +1,10 @@
-"""`lbg-net experiment CONFIG [--out DIR]`: run a simulated user study."""
+"""`lbg-net experiment CONFIG [--out DIR] [--compare DIR] [--export DIR]`: run a simulated user study.
+
+Writes the results folder (tables as text, Markdown and CSV, charts, trials.csv,
+manifest.json; see :mod:`lbg_net.study.runner`).  ``--compare`` checks the fresh
+tables byte for byte against a committed results folder (exit 1 on a
+difference); ``--export`` copies the comparable files to a folder to commit.
+"""
 
 from __future__ import annotations
 
@@ -8,6 +14,10 @@ def register(sub) -> None:
     p.add_argument("config", help="study YAML (see configs/experiments/)")
     p.add_argument("--out", default=None, help="results folder (default: results/<config name>)")
     p.add_argument("--quiet", action="store_true", help="no per-trial progress")
+    p.add_argument("--compare", default=None, metavar="DIR",
+                   help="committed results folder to compare the fresh tables with (exit 1 if they differ)")
+    p.add_argument("--export", default=None, metavar="DIR",
+                   help="copy manifest, tables, CSVs and charts (not models) to DIR, e.g. docs/results/<name>")
     p.set_defaults(func=main)
 
 
@@ -15,13 +25,25 @@ def main(args) -> int:
     import sys
 
     from lbg_net.errors import LbgError
-    from lbg_net.study.runner import run_study
+    from lbg_net.study.runner import compare_results, export_results, run_study
 
     try:
         _, table, out = run_study(args.config, args.out, quiet=args.quiet)
+        print(table)
+        print(f"\nresults in {out}/ (table.md, table.txt, *.csv, trials.csv, *.png, manifest.json)")
+        if args.export:
+            copied = export_results(out, args.export)
+            print(f"exported {len(copied)} files to {args.export}/")
+        if args.compare:
+            diffs = compare_results(out, args.compare)
+            if diffs:
+                print(f"lbg-net experiment: {len(diffs)} difference(s) from {args.compare}:",
+                      file=sys.stderr)
+                for d in diffs:
+                    print(f"  {d}", file=sys.stderr)
+                return 1
+            print(f"tables identical to {args.compare}/")
     except LbgError as exc:
         print(f"lbg-net experiment: {exc}", file=sys.stderr)
         return 2
-    print(table)
-    print(f"\nresults in {out}/ (trials.csv, table.txt, config.yaml, *.png)")
     return 0
