@@ -76,10 +76,9 @@ class PhantomService(Service):
         self.gesture = -1
         if p.operator is not None:
             self._setup_operator(p.operator)
-        if p.servo == "compiled":
-            enable_compiled_servo(dev, ServoConfig(
+        self._compiled = p.servo == "compiled" and enable_compiled_servo(dev, ServoConfig(
                 rate_hz=p.rate_hz, late_threshold_s=p.late_threshold_s, fade_s=p.fade_s,
-                realtime_priority=min(99, p.realtime_priority + 1) if p.realtime_priority else 0), self.log)
+            realtime_priority=min(99, p.realtime_priority + 1) if p.realtime_priority else 0), self.log)
         dev.open()
         # before the subscriptions: their handlers call it from the first command on
         self._boost = RealtimeBoost(p.realtime_priority, self.log)
@@ -115,7 +114,9 @@ class PhantomService(Service):
         else:
             s, force = dev.servo(now)
         if self.operator is not None:
-            dev.apply_human(self.operator.hand_force(now, s.position_m, s.velocity_m_s), *self._arm)
+            hand = self.operator.hand_force(now, s.position_m, s.velocity_m_s)
+            # the compiled loop also needs the arm's impedance to follow the tool between calls
+            dev.apply_human(hand, *(self._arm if self._compiled else ()))
             self.gesture = self.operator.gesture_at(self.operator.elapsed(now))
         for _ in range(self._substeps.due(now)):
             dev.step(self._dt)

@@ -119,7 +119,8 @@ class WheelPedalService(Service):
                 self.operator.observe(now, rs.x_m, rs.y_m, rs.heading_rad)
             self.operator.plan(now)
         hand, foot = self.operator.limb_torques(s.steer_rad, s.steer_rate_rad_s, s.pedal_rad, s.pedal_rate_rad_s)
-        self.device.apply_human(hand, foot, *self._limb_gains)
+        # the compiled loop also needs the limbs' impedance to follow the device between calls
+        self.device.apply_human(hand, foot, *(self._limb_gains if self._compiled else ()))
 
     def step(self, now: float) -> None:
         dev = self.device

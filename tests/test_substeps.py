@@ -21,8 +21,8 @@ def test_wheel_sim_after_a_stall_is_where_an_unstalled_one_is(bus_pair):
     from lbg_net.services.wheel import WheelPedalParams, WheelPedalService
 
     a, b, _ = bus_pair
-    steady = WheelPedalService("w1", "test", WheelPedalParams(rate_hz=500.0), a, SimWheelPedal())
-    stalled = WheelPedalService("w2", "test", WheelPedalParams(rate_hz=500.0), b, SimWheelPedal())
+    steady = WheelPedalService("w1", "test", WheelPedalParams(rate_hz=500.0, servo="python"), a, SimWheelPedal())
+    stalled = WheelPedalService("w2", "test", WheelPedalParams(rate_hz=500.0, servo="python"), b, SimWheelPedal())
     for svc in (steady, stalled):
         svc.setup()
         svc.device.apply_human(0.5, 10.0)  # a constant hand torque and foot force

@@ -55,6 +55,9 @@ class SimWheelPedal(WheelPedalDevice):
     def read(self) -> WheelPedalSample:
         if self.servo_loop is not None and self.servo_loop.thread.running:
             self._last, self.last_torques = self.servo_loop.read()
+            # the plant object mirrors the last sample (the loop owns the live state)
+            pl, r = self.plant, self._last
+            pl.steer, pl.steer_rate, pl.pedal, pl.pedal_rate = r.steer_rad, r.steer_rate_rad_s, r.pedal_rad, r.pedal_rate_rad_s
         else:
             self._last = WheelPedalSample(*self.plant.reading())
         return self._last
