@@ -24,6 +24,8 @@ from collections.abc import Callable
 import numpy as np
 
 from lbg_net.bus.config import SessionConfig
+from lbg_net.bus.messages import DRIVE, DriveCommand
+from lbg_net.bus.transport import Bus
 
 HD_INVALID_HANDLE = 0xFFFFFFFF
 HD_INVALID_OPERATION = 0x0103
@@ -201,3 +203,23 @@ def wait_for(pred, timeout: float = 5.0, period: float = 0.01) -> bool:
             return True
         time.sleep(period)
     return bool(pred())
+
+
+class DrivePublisher(threading.Thread):
+    """Publishes a drive command at 50 Hz, like the teleop service (``linear_m_s`` may be changed
+    while it runs); ``alive`` also declares the teleop liveliness token, which closing the bus drops."""
+
+    def __init__(self, bus: Bus, linear_m_s: float, angular_rad_s: float = 0.0, alive: bool = False):
+        super().__init__(daemon=True)
+        self.pub = bus.publisher(DRIVE)
+        self.token = bus.declare_alive("teleop") if alive else None
+        self.angular_rad_s = angular_rad_s
+        self.linear_m_s = linear_m_s
+        self.stop = threading.Event()
+
+    def run(self) -> None:
+        seq = 0
+        while not self.stop.wait(0.02):
+            seq += 1
+            self.pub.put(DriveCommand(seq=seq, stamp_s=time.monotonic(), linear_m_s=self.linear_m_s,
+                                      angular_rad_s=self.angular_rad_s))

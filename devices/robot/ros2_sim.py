@@ -60,6 +60,8 @@ class Ros2SimRobot:
         self._lock = threading.Lock()
         self._last_cmd = -math.inf
         self._last_step: float | None = None
+        #: False plays a robot whose odometry stopped (a dead localisation node)
+        self.publish_odometry = True
         self.session = self.node = None
 
     def open(self) -> None:
@@ -97,7 +99,8 @@ class Ros2SimRobot:
             b = self.body
             x, y, yaw = b.x, b.y, b.heading
             v, w = b.velocity
-        self.odom_pub.put(self._odometry(now, x, y, yaw, v, w))
+        if self.publish_odometry:
+            self.odom_pub.put(self._odometry(now, x, y, yaw, v, w))
         self.scan_pub.put(self._scan(now, x, y, yaw))
 
     def _header(self, now: float, frame: str):

@@ -15,6 +15,8 @@ import time
 from pathlib import Path
 
 import pytest
+
+from lbg_net.testing import DrivePublisher
 from lbg_net.devices.robot import protocol as proto
 from lbg_net.devices.robot.protocol import CommandFlag, Flag, ProtocolError
 from lbg_net.devices.robot.robot_sim import RobotSimParams, RobotSimulator
@@ -374,23 +376,6 @@ def wait_for(predicate, timeout: float, step: float = 0.02) -> bool:
             return True
         time.sleep(step)
     return predicate()
-
-
-class DrivePublisher(threading.Thread):
-    """Publishes a drive command at 50 Hz, like the teleop service."""
-
-    def __init__(self, bus: Bus, linear_m_s: float):
-        super().__init__(daemon=True)
-        self.pub = bus.publisher(DRIVE)
-        self.linear_m_s = linear_m_s
-        self.stop = threading.Event()
-
-    def run(self) -> None:
-        seq = 0
-        while not self.stop.wait(0.02):
-            seq += 1
-            self.pub.put(DriveCommand(seq=seq, stamp_s=time.monotonic(), linear_m_s=self.linear_m_s,
-                                      angular_rad_s=0.0))
 
 
 def open_test_bus(listen: str | None = None, connect: str | None = None) -> Bus:
