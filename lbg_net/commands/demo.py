@@ -10,6 +10,8 @@ def register(sub) -> None:
                    help="run just this setup YAML once (e.g. configs/sim_teleop.yaml) instead of the full story")
     p.add_argument("--out", default=None, help="working folder for models and generated setups (default: a temp dir)")
     p.add_argument("--quick", action="store_true", help="fewer demonstrations and EM iterations")
+    p.add_argument("--robot", choices=("sim", "ros2"), default="sim",
+                   help="the simulated DaNI, or a stand-in ROS 2 robot over rmw_zenoh (docs/ros2.md)")
     p.add_argument("--seed", type=int, default=28, help="seed of the simulated novice")
     p.add_argument("--timeout", type=float, default=90.0, help="give up after S seconds")
     p.add_argument("--verbose", action="store_true", help="show the services' logs")
@@ -21,4 +23,5 @@ def main(args) -> int:
 
     if args.config:
         return run_drive_demo(args.config, timeout_s=args.timeout, verbose=args.verbose)
-    return run_full_demo(args.out, timeout_s=args.timeout, verbose=args.verbose, quick=args.quick, seed=args.seed)
+    return run_full_demo(args.out, timeout_s=args.timeout, verbose=args.verbose, quick=args.quick, seed=args.seed,
+                         robot=args.robot)

@@ -75,12 +75,7 @@ services:
     driver: sim
     params: {{rate_hz: 500, realtime_priority: 20, operator: {{skill: {skill}, seed: {seed}, world: {world}}}}}
   teleop: {{kind: teleop}}
-  robot:
-    kind: robot
-    driver: sim
-    params: {{timeout_s: 0.25}}
-    device: {{world: {world}}}
-  inference:
+{robot}  inference:
     kind: inference
     params: {{spec: {spec}}}
   guidance:
@@ -89,18 +84,41 @@ services:
 """
 
 
+#: the robot services of a guided setup: the in-process simulated DaNI, or a stand-in ROS 2
+#: robot over rmw_zenoh driven through the proxy's ros2 driver (docs/ros2.md)
+ROBOTS = {
+    "sim": """  robot:
+    kind: robot
+    driver: sim
+    params: {{timeout_s: 0.25}}
+    device: {{world: {world}}}
+""",
+    "ros2": """  robot:
+    kind: robot
+    driver: ros2
+    params: {{timeout_s: 0.25, watch: [teleop]}}
+    device: {{course: {world}}}
+  ros2_robot:
+    kind: sim_ros2_robot
+    params: {{world: {world}}}
+""",
+}
+
+
 def guided_setup(work: Path, spec: Path, mode: str, *, skill: str = "novice", seed: int = 3,
-                 world: Path | None = None) -> Path:
+                 world: Path | None = None, robot: str = "sim") -> Path:
     world = world or shipped_config("worlds/slalom.yaml")
-    path = work / f"setup_{skill}_{mode}.yaml"
-    path.write_text(GUIDED_SETUP.format(skill=skill, seed=seed, world=world, spec=spec, mode=mode))
+    path = work / f"setup_{skill}_{mode}_{robot}.yaml"
+    path.write_text(GUIDED_SETUP.format(skill=skill, seed=seed, world=world, spec=spec, mode=mode,
+                                        robot=ROBOTS[robot].format(world=world)))
     return path
 
 
 DEMO_WORLD = "worlds/slalom_tight.yaml"
 
 
-def run_full_demo(out: str | None, *, timeout_s: float, verbose: bool, quick: bool, seed: int = 28) -> int:
+def run_full_demo(out: str | None, *, timeout_s: float, verbose: bool, quick: bool, seed: int = 28,
+                  robot: str = "sim") -> int:
     """The whole story: expert demonstrations -> models -> a novice without and with MG-VIC, over the bus."""
     import tempfile
 
@@ -123,8 +141,8 @@ def run_full_demo(out: str | None, *, timeout_s: float, verbose: bool, quick: bo
     for step, (label, mode) in enumerate((("no guidance", "none"), ("MG-VIC", "mg_vic")), start=2):
         print(f"{step}. a simulated novice drives the tight slalom with {label}: every service its own process, "
               "talking over Zenoh ...", flush=True)
-        obs, launcher = drive_once(guided_setup(work, spec, mode, seed=seed, world=world), timeout_s=timeout_s,
-                                   verbose=verbose)
+        obs, launcher = drive_once(guided_setup(work, spec, mode, seed=seed, world=world, robot=robot),
+                                   timeout_s=timeout_s, verbose=verbose)
         if launcher.failed:
             print(f"FAILED: service(s) {', '.join(launcher.failed)} died", file=sys.stderr)
             return 1
