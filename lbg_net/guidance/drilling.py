@@ -4,47 +4,43 @@ skill discrimination, per-layer recognition (Table 5) and the guidance gain (eq.
 Observations are the 50 Hz samples of :class:`~lbg_net.sim.operators.drilling.DrillTrial`:
 position, velocity, acceleration and the haptic rendering force (12 features).
 A trial is cut into windows of ``window`` samples (5 = 0.1 s, the length of the
-guidance window); each window's label is the layer in contact in most of its
-samples (none, cortical, cancellous, marrow, necrosis).
+guidance window).
 
-* :class:`SkillModels` trains the expert HCRF (9 hidden states) and the resident
-  HCRF (12) on windows of expert and resident trials, and classifies a trial as
-  expert or resident from how well each model recognises the trial's layers
-  (see :class:`SkillModels`; the summed log P(label | window) of
-  :class:`~lbg_net.models.classify.SkillDiscriminator` is reported too).
-* :func:`recognition_loo` is Table 5: leave one trial out, train on the others,
-  predict the layer of every held-out window; pooled confusion matrix.
-* :class:`DrillingLbG` is the guidance gain schedule: every 50 Hz sample, the
-  motion similarity MS of the last 5 samples under the expert HCRF, eq. 17 with
-  the chapter 3 ranges, a 3-point moving average.
+What uses the recorded layers and what does not:
 
-Motion similarity: eq. 15 writes MS = max_y log P(y | O_n).  That is a log
-*posterior*, bounded in [-ln |Y|, 0] = [-1.61, 0] for five labels, so mapped
-through the thesis's range MS in [-2500, 0] it gives K <= 0.16 N/m: no guidance
-at all.  ``similarity="label"`` (the default here) scores the window against
-the layer the drill is actually in (known from the segmentation under the tip):
-MS = log P(y_layer | O_n), which is unbounded below -- a window the expert model
-attributes confidently to another layer scores -10 to -10^4 -- and so spans
-the thesis's range.  ``similarity="max"`` is the literal eq. 15.
+* **Training and evaluation** use them, as the thesis did ("the data sets were
+  segmented into the five class labels"): :func:`fit_hcrf` labels each window
+  with the layer in contact in most of its samples, :func:`recognition_loo`
+  (Table 5) scores the held-out windows against them.
+* **Run time never does.**  :class:`DrillingLbG` (the guidance gain) and
+  :meth:`SkillModels.classify` (skill discrimination) see only the 12 features.
+  The one exception is :class:`TrueLayerLbG`, an ablation that is handed the
+  simulator's layer under the tip and says so (``reads_true_layer``).
+
+Motion similarity, eq. 15: MS = max_y log P(y | O_n, θ*) over the last n = 5
+samples under the expert HCRF (eq. 13, a normalised posterior).  Eq. 15 prints
+``arg max``; the value it feeds to eq. 17 is the maximum itself.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 
 from lbg_net.control.filters import WINDOW_CH3, MovingAverage
 from lbg_net.control.modulation import CH3_DRILLING, LinearModulation
-from lbg_net.sim.operators.drilling import DrillTrial
-from lbg_net.sim.drilling.volume import Layer
-from lbg_net.models.classify import SkillDiscriminator
 from lbg_net.models.crossval import ClassificationReport, evaluate, leave_one_out
-from lbg_net.models.hcrf import HCRF
+from lbg_net.models.hcrf import HCRF, HCRFWindowScorer
+from lbg_net.sim.drilling.volume import Layer
+from lbg_net.sim.operators.drilling import DrillTrial
 
 LEVELS = ("expert", "resident")
 LABELS = tuple(layer.name.lower() for layer in Layer)  # none, cortical, cancellous, marrow, necrosis
+Discrimination = Literal["label_vote", "sum", "threshold"]
+DISCRIMINATION_METHODS: tuple[str, ...] = ("label_vote", "sum", "threshold")
 
 
 def layer_name(layer: int | Layer) -> str:
@@ -71,14 +67,16 @@ class SkillModelParams:
             raise ValueError("sigma2 must be > 0")
 
 
+def feature_windows(features: np.ndarray, window: int = 5, step: int = 5) -> list[np.ndarray]:
+    """Consecutive windows (window, 12) of a trial's features; no labels involved."""
+    return [features[s:s + window] for s in range(0, len(features) - window + 1, step)]
+
+
 def trial_windows(trial: DrillTrial, window: int = 5, step: int = 5) -> tuple[list[np.ndarray], np.ndarray]:
-    """Windows (window, 12) of one trial and their majority layer names (n,)."""
-    n = len(trial.labels)
-    windows, labels = [], []
-    for start in range(0, n - window + 1, step):
-        lab = trial.labels[start:start + window]
-        windows.append(trial.features[start:start + window])
-        labels.append(layer_name(np.bincount(lab, minlength=len(Layer)).argmax()))
+    """Training view: the windows of one trial and their majority layer names (n,)."""
+    windows = feature_windows(trial.features, window, step)
+    labels = [layer_name(np.bincount(trial.labels[s:s + window], minlength=len(Layer)).argmax())
+              for s in range(0, len(trial.labels) - window + 1, step)]
     return windows, np.array(labels, dtype=object).astype(str)
 
 
@@ -92,7 +90,7 @@ def _pooled(trials: Sequence[DrillTrial], params: SkillModelParams) -> tuple[lis
 
 
 def fit_hcrf(trials: Sequence[DrillTrial], n_hidden: int, params: SkillModelParams) -> HCRF:
-    """One skill level's HCRF on the windows of its trials."""
+    """One skill level's HCRF on the labelled windows of its trials."""
     windows, labels = _pooled(trials, params)
     if not windows:
         raise ValueError("no training windows (trials too short)")
@@ -100,20 +98,68 @@ def fit_hcrf(trials: Sequence[DrillTrial], n_hidden: int, params: SkillModelPara
                 random_state=params.random_state).fit(windows, labels)
 
 
-class SkillModels:
-    """Expert and resident HCRFs and the skill discriminator built on them.
+def window_similarity(model: HCRF, windows: Sequence[np.ndarray]) -> np.ndarray:
+    """Eq. 15 per window: max_y log P(y | O_n) under ``model``, shape (n,)."""
+    if not windows:
+        return np.zeros(0)
+    return model.predict_log_proba(list(windows)).max(axis=1)
 
-    A trial's skill comes from how well each model recognises its layers: the
-    recognition rates ``a_e`` (expert HCRF) and ``a_r`` (resident HCRF) over the
-    trial's windows.  The resident model, trained on the more varied motions,
-    recognises expert motion about as well as the expert model does; the expert
-    model misreads resident motion.  So ``d = a_r - a_e`` is near 0 for experts
-    and large for residents; ``fit`` sets the threshold ``threshold_`` at the
-    midpoint of the two levels' mean ``d`` over the training trials.
-    Measured on the test setting (3 + 3 training trials, 18 others): comparing
-    the summed window scores instead classified 75 % correctly, a window-by-window
-    vote 50 % -- both are dominated by the resident model's confidence on
-    everything; the recognition-rate difference separated 23 of 24.
+
+# --------------------------------------------------------------------------- skill discrimination
+
+
+@dataclass(frozen=True)
+class TrialScores:
+    """Both skill models on one trial's windows (features only).
+
+    Attributes
+    ----------
+    expert_ms, resident_ms : (n,) eq. 15 similarity of every window under each model.
+    segments : (n,) the layer the expert HCRF recognises in each window (its segmentation).
+    """
+
+    expert_ms: np.ndarray
+    resident_ms: np.ndarray
+    segments: np.ndarray
+
+    @property
+    def gap(self) -> float:
+        """Mean resident-model minus mean expert-model similarity."""
+        return float(self.resident_ms.mean() - self.expert_ms.mean())
+
+    def label_votes(self) -> dict[str, str]:
+        """Per recognised motion label: the level whose model is more similar on its windows."""
+        votes = {}
+        for label in dict.fromkeys(self.segments.tolist()):
+            sel = self.segments == label
+            votes[str(label)] = "expert" if self.expert_ms[sel].mean() >= self.resident_ms[sel].mean() \
+                else "resident"
+        return votes
+
+    def by_sum(self) -> str:
+        return "expert" if self.expert_ms.sum() >= self.resident_ms.sum() else "resident"
+
+    def by_label_vote(self) -> str:
+        votes = list(self.label_votes().values())
+        n_expert, n_resident = votes.count("expert"), votes.count("resident")
+        if n_expert == n_resident:
+            return self.by_sum()
+        return "expert" if n_expert > n_resident else "resident"
+
+
+class SkillModels:
+    """Expert and resident HCRFs and the skill discrimination built on them (thesis 3.5.3).
+
+    A trial is classified from its motion alone.  Each window gets the eq. 15
+    similarity under both models; the expert HCRF segments the trial into the
+    motion labels it recognises.  ``classify(trial, method)``:
+
+    * ``"label_vote"`` (thesis, default): each recognised motion label goes to
+      the model more similar on that label's windows; the trial goes to the level
+      with more labels (a tie: the larger summed similarity).
+    * ``"sum"``: the level whose model has the larger summed similarity over the trial.
+    * ``"threshold"``: a trained cut on :attr:`TrialScores.gap`, the midpoint of
+      the two levels' mean gap over the training trials (set by :meth:`fit`).
     """
 
     def __init__(self, params: SkillModelParams = SkillModelParams()):
@@ -121,88 +167,100 @@ class SkillModels:
 
     def fit(self, expert_trials: Sequence[DrillTrial], resident_trials: Sequence[DrillTrial]) -> SkillModels:
         p = self.params
-        self.expert_ = fit_hcrf(expert_trials, p.expert_hidden, p)
-        self.resident_ = fit_hcrf(resident_trials, p.resident_hidden, p)
-        self.discriminator_ = SkillDiscriminator({"expert": self.expert_, "resident": self.resident_})
-        d_e = [self.recognition_gap(t) for t in expert_trials]
-        d_r = [self.recognition_gap(t) for t in resident_trials]
+        return self.with_models(fit_hcrf(expert_trials, p.expert_hidden, p),
+                                fit_hcrf(resident_trials, p.resident_hidden, p),
+                                expert_trials, resident_trials)
+
+    def with_models(self, expert: HCRF, resident: HCRF, expert_trials: Sequence[DrillTrial],
+                    resident_trials: Sequence[DrillTrial]) -> SkillModels:
+        """Use already trained models; the threshold comes from the given training trials."""
+        self.expert_, self.resident_ = expert, resident
+        d_e = [self.trial_scores(t).gap for t in expert_trials]
+        d_r = [self.trial_scores(t).gap for t in resident_trials]
         self.threshold_ = 0.5 * (float(np.mean(d_e)) + float(np.mean(d_r)))
         return self
 
-    def _windows(self, trial: DrillTrial) -> tuple[list[np.ndarray], np.ndarray]:
-        """The trial's windows of layers both models know, and their labels."""
-        windows, labels = trial_windows(trial, self.params.window, self.params.window_step)
-        known = set(self.expert_.classes_.astype(str)) & set(self.resident_.classes_.astype(str))
-        keep = [i for i, lab in enumerate(labels) if lab in known]
-        if not keep:
-            raise ValueError("the trial has no window of a layer both models know")
-        return [windows[i] for i in keep], labels[keep]
+    def trial_scores(self, trial: DrillTrial) -> TrialScores:
+        windows = feature_windows(trial.features, self.params.window, self.params.window_step)
+        if not windows:
+            raise ValueError(f"the trial is shorter than one window ({self.params.window} samples)")
+        log_e = self.expert_.predict_log_proba(windows)
+        return TrialScores(expert_ms=log_e.max(axis=1),
+                           resident_ms=window_similarity(self.resident_, windows),
+                           segments=np.asarray(self.expert_.classes_)[log_e.argmax(axis=1)].astype(str))
 
-    def trial_recognition(self, trial: DrillTrial) -> np.ndarray:
-        """Fraction (2,) of the trial's windows whose layer the expert / resident HCRF recognises."""
-        windows, labels = self._windows(trial)
-        return np.array([np.mean(np.asarray(m.predict(windows)).astype(str) == labels)
-                         for m in (self.expert_, self.resident_)])
-
-    def recognition_gap(self, trial: DrillTrial) -> float:
-        a_e, a_r = self.trial_recognition(trial)
-        return float(a_r - a_e)
-
-    def trial_scores(self, trial: DrillTrial) -> np.ndarray:
-        """Summed window scores log P(layer | window) (2,) under the expert and the resident model."""
-        windows, labels = self._windows(trial)
-        return self.discriminator_.scores(windows, list(labels)).sum(axis=0)
-
-    def classify(self, trial: DrillTrial) -> str:
+    def classify(self, trial: DrillTrial, method: Discrimination = "label_vote") -> str:
         """'expert' or 'resident'."""
-        return "resident" if self.recognition_gap(trial) > self.threshold_ else "expert"
+        return decide(self.trial_scores(trial), method, self.threshold_)
 
 
-def discrimination_rate(models: SkillModels, trials: Sequence[DrillTrial], levels: Sequence[str]) -> float:
+def decide(scores: TrialScores, method: Discrimination, threshold: float) -> str:
+    """The level one discrimination ``method`` gives a trial's scores."""
+    if method == "label_vote":
+        return scores.by_label_vote()
+    if method == "sum":
+        return scores.by_sum()
+    if method == "threshold":
+        return "resident" if scores.gap > threshold else "expert"
+    raise ValueError(f"unknown discrimination method {method!r} (one of {DISCRIMINATION_METHODS})")
+
+
+def discrimination_rate(models: SkillModels, trials: Sequence[DrillTrial], levels: Sequence[str],
+                        method: Discrimination = "label_vote") -> float:
     """Fraction of trials classified as their true level."""
-    predicted = [models.classify(t) for t in trials]
+    predicted = [models.classify(t, method) for t in trials]
     return float(np.mean([p == lv for p, lv in zip(predicted, levels)])) if trials else float("nan")
 
 
-def recognition_loo(trials: Sequence[DrillTrial], n_hidden: int, params: SkillModelParams,
-                    groups: Sequence | None = None, on_fold=None) -> ClassificationReport:
-    """Table 5: leave one trial out, train an HCRF on the rest, recognise the held-out windows' layers.
+# --------------------------------------------------------------------------- Table 5
 
-    ``groups`` (one id per trial, e.g. the subject) leaves a whole group out instead.
-    The confusion matrix counts windows (rows: true layer, columns: predicted)."""
-    per_trial = [trial_windows(t, params.window, params.window_step) for t in trials]
-    truth, predicted = [], []
-    folds = leave_one_out(len(trials), groups)
-    for i, (train, test) in enumerate(folds):
+
+@dataclass(frozen=True)
+class Fold:
+    """One leave-one-out fold: the held-out trial indices and the model trained without them."""
+
+    test: tuple[int, ...]
+    model: HCRF
+
+
+def loo_folds(trials: Sequence[DrillTrial], n_hidden: int, params: SkillModelParams,
+              groups: Sequence | None = None, on_fold=None) -> list[Fold]:
+    """Leave one trial out (or one group, e.g. a subject): a model per fold, trained on the rest."""
+    folds = []
+    splits = leave_one_out(len(trials), groups)
+    for i, (train, test) in enumerate(splits):
         model = fit_hcrf([trials[j] for j in train], n_hidden, params)
-        for j in test:
-            windows, labels = per_trial[j]
+        folds.append(Fold(tuple(int(j) for j in test), model))
+        if on_fold is not None:
+            on_fold(i, len(splits))
+    return folds
+
+
+def recognition_report(trials: Sequence[DrillTrial], folds: Sequence[Fold],
+                       params: SkillModelParams) -> ClassificationReport:
+    """Table 5: the layer of every held-out window predicted by its fold's model.
+
+    The confusion matrix counts windows (rows: true layer, columns: predicted)."""
+    truth, predicted = [], []
+    for fold in folds:
+        for j in fold.test:
+            windows, labels = trial_windows(trials[j], params.window, params.window_step)
             if windows:
                 truth.append(labels)
-                predicted.append(np.asarray(model.predict(windows)).astype(str))
-        if on_fold is not None:
-            on_fold(i, len(folds))
+                predicted.append(np.asarray(fold.model.predict(windows)).astype(str))
     y_true = np.concatenate(truth) if truth else np.array([], dtype=str)
     y_pred = np.concatenate(predicted) if predicted else np.array([], dtype=str)
     present = [lab for lab in LABELS if lab in set(y_true) | set(y_pred)]
     return evaluate(y_true, y_pred, labels=present)
 
 
-def loo_discrimination(expert_trials: Sequence[DrillTrial], resident_trials: Sequence[DrillTrial],
-                       params: SkillModelParams, on_fold=None) -> tuple[float, list[tuple[str, str]]]:
-    """Skill discrimination with leave-one-trial-out: each trial is classified by models trained
-    without it. Returns (rate, [(true level, predicted level)])."""
-    trials = [(t, "expert") for t in expert_trials] + [(t, "resident") for t in resident_trials]
-    out = []
-    for i, (trial, level) in enumerate(trials):
-        experts = [t for j, (t, lv) in enumerate(trials) if lv == "expert" and j != i]
-        residents = [t for j, (t, lv) in enumerate(trials) if lv == "resident" and j != i]
-        models = SkillModels(params).fit(experts, residents)
-        out.append((level, models.classify(trial)))
-        if on_fold is not None:
-            on_fold(i, len(trials))
-    rate = float(np.mean([a == b for a, b in out])) if out else float("nan")
-    return rate, out
+def recognition_loo(trials: Sequence[DrillTrial], n_hidden: int, params: SkillModelParams,
+                    groups: Sequence | None = None, on_fold=None) -> ClassificationReport:
+    """Table 5 in one call: :func:`loo_folds` then :func:`recognition_report`."""
+    return recognition_report(trials, loo_folds(trials, n_hidden, params, groups, on_fold), params)
+
+
+# --------------------------------------------------------------------------- guidance gain
 
 
 class DrillingLbG:
@@ -214,45 +272,103 @@ class DrillingLbG:
     window : n of eq. 15 (5 samples at 50 Hz).
     modulation : eq. 17 map (default: chapter 3, MS in [-2500, 0] -> K in [0, 250] N/m).
     smoothing : moving-average length of the gain (3 in chapter 3).
-    similarity : ``"label"`` (log P(layer under the tip | O_n)) or ``"max"`` (eq. 15 literally).
 
-    Attributes after updates: ``last_similarity``, ``last_gain``.
+    ``update(features)`` sees the 12 features only.  Attributes after updates:
+    ``last_similarity``, ``last_gain``.
     """
 
+    reads_true_layer = False
+
     def __init__(self, expert: HCRF, window: int = 5, modulation: LinearModulation = CH3_DRILLING,
-                 smoothing: int = WINDOW_CH3, similarity: str = "label"):
-        if similarity not in ("label", "max"):
-            raise ValueError(f"similarity must be 'label' or 'max' (got {similarity!r})")
+                 smoothing: int = WINDOW_CH3):
         self.expert = expert
         self.window = int(window)
         self.modulation = modulation
-        self.similarity = similarity
+        self._scorer = HCRFWindowScorer(expert, self.window)
         self._filter = MovingAverage(smoothing)
-        self._classes = [str(c) for c in expert.classes_]
-        self._ring = np.empty((self.window, expert.n_features))
         self.reset()
 
     def reset(self) -> None:
-        self._count = 0
+        self._scorer.reset(0)
         self._filter.reset()
         self.last_similarity = 0.0
         self.last_gain = 0.0
 
-    def motion_similarity(self, features: np.ndarray, layer: Layer) -> float:
-        """Push one sample (12,) and return MS of the last ``window`` samples."""
-        self._ring[self._count % self.window] = features
-        self._count += 1
-        n = min(self._count, self.window)
-        order = [(self._count - n + i) % self.window for i in range(n)]
-        log_p = self.expert.predict_log_proba([self._ring[order]])[0]
-        if self.similarity == "max":
-            return float(log_p.max())
-        name = layer_name(layer)
-        # a layer the expert never drilled: no evidence the motion is expert-like
-        return float(log_p[self._classes.index(name)]) if name in self._classes else float("-inf")
+    def window_log_proba(self, features: np.ndarray) -> np.ndarray:
+        """Push one sample (12,); log P(y | O_n) of the last ``window`` samples, (n_classes,)."""
+        return self._scorer.push(0, features)
 
-    def update(self, features: np.ndarray, layer: Layer) -> float:
-        ms = self.motion_similarity(features, layer)
+    def motion_similarity(self, features: np.ndarray) -> float:
+        """Push one sample (12,) and return eq. 15, max_y log P(y | O_n)."""
+        return float(self.window_log_proba(features).max())
+
+    def _gain(self, ms: float) -> float:
         self.last_similarity = ms
         self.last_gain = float(self._filter.push(self.modulation(ms)))
         return self.last_gain
+
+    def update(self, features: np.ndarray) -> float:
+        return self._gain(self.motion_similarity(features))
+
+
+class TrueLayerLbG(DrillingLbG):
+    """Ablation, simulation only: MS = log P(y_true | O_n) with y_true the simulator's layer.
+
+    A real system does not know the layer under the tip; this variant measures
+    what that knowledge would change.  A layer the expert never drilled scores
+    -inf (eq. 17 then gives K_max).
+    """
+
+    reads_true_layer = True
+
+    def __init__(self, expert: HCRF, window: int = 5, modulation: LinearModulation = CH3_DRILLING,
+                 smoothing: int = WINDOW_CH3):
+        super().__init__(expert, window, modulation, smoothing)
+        self._classes = [str(c) for c in expert.classes_]
+
+    def similarity_to_layer(self, features: np.ndarray, layer: Layer) -> float:
+        log_p = self.window_log_proba(features)
+        name = layer_name(layer)
+        return float(log_p[self._classes.index(name)]) if name in self._classes else float("-inf")
+
+    def update(self, features: np.ndarray) -> float:
+        raise TypeError("TrueLayerLbG needs the true layer: call update_with_true_layer")
+
+    def update_with_true_layer(self, features: np.ndarray, layer: Layer) -> float:
+        return self._gain(self.similarity_to_layer(features, layer))
+
+
+Similarity = Literal["max", "true_layer"]
+
+
+def make_lbg(expert: HCRF, similarity: Similarity, window: int, modulation: LinearModulation,
+             smoothing: int) -> DrillingLbG:
+    """The guidance gain source for a similarity setting (``"max"``: eq. 15, the default)."""
+    if similarity == "max":
+        return DrillingLbG(expert, window, modulation, smoothing)
+    if similarity == "true_layer":
+        return TrueLayerLbG(expert, window, modulation, smoothing)
+    raise ValueError(f"similarity must be 'max' or 'true_layer' (got {similarity!r})")
+
+
+def pretest_ms_min(expert: HCRF, trials: Sequence[DrillTrial], similarity: Similarity = "max",
+                   percentile: float = 5.0, window: int = 5) -> float:
+    """MS_min from a 'pretest': a low percentile of the expert model's MS over ``trials``.
+
+    The thesis chose [MS_min, MS_max] "based on the results of a pretest user
+    study"; this replaces its -2500 with the ``percentile`` of what the expert
+    HCRF actually gives resident motion, so eq. 17 spans K_min..K_max over the
+    motions it will meet.  With ``similarity="true_layer"`` the pretest reads the
+    recorded layers (that variant reads them at run time too).
+    """
+    lbg = make_lbg(expert, similarity, window, CH3_DRILLING, 1)
+    values = []
+    for trial in trials:
+        lbg.reset()
+        for row, label in zip(trial.features, trial.labels):
+            values.append(lbg.similarity_to_layer(row, Layer(int(label))) if similarity == "true_layer"
+                          else lbg.motion_similarity(row))
+    finite = np.asarray(values)[np.isfinite(values)]
+    if not finite.size:
+        raise ValueError("the pretest trials gave no finite motion similarity")
+    return float(np.percentile(finite, percentile))

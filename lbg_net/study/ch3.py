@@ -8,27 +8,33 @@ Three between-subject groups drill the planned path in the phantom:
 
 Metrics per trial: completion time (s), RMSE between the drilled and the planned
 path (mm, from the first bone contact on) and average bone temperature (deg C);
-one-way ANOVA and Tukey-Kramer across groups (thesis Table 6).
+one-way ANOVA and Tukey-Kramer across groups (thesis Table 6), through
+:mod:`lbg_net.study.report`.
+
+The thesis's method is the default (see docs/chapter3.md for every option and its
+measured effect): MS = max_y log P(y | O_n) (eq. 15, ``similarity: max``), the
+range MS in [-2500, 0] -> K in [0, 250] N/m (eq. 17, ``ms_range: thesis``),
+leave-one-trial-out recognition (``cross_validation: trial``) and skill
+discrimination by comparing the two models on the trial's motion labels
+(``discrimination: label_vote``).
+
+``compare_options`` re-runs the R-LbG subjects -- the same simulated people with
+the same random streams -- under other settings (``none``: no guidance;
+``zero_gain``: the guidance pipeline with K_max = 0; ``<similarity>/<ms_range>``)
+and writes their paired comparison to ``options/``.
 
 Besides the report files of :mod:`lbg_net.study.runner`, the run writes
-``recognition.txt`` (Table 5: per-layer recognition rates of the expert and
-resident HCRFs, leave-one-out cross-validation), ``discrimination.txt`` (skill
-discrimination of every E-NG and R-NG trial by models trained without it, and of
-the R-LbG trials by the full models), ``summary.json`` and the two HCRF model
-files (``expert_hcrf.npz``, ``resident_hcrf.npz``).
-
-Guidance range: eq. 17 maps MS in [ms_min, ms_max] to K in [k_min, k_max].  The
-thesis's MS in [-2500, 0] is far outside what an HCRF log posterior reaches here
-(see :mod:`lbg_net.guidance.drilling`), so ``ms_min: null`` (the default) calibrates
-it like the thesis's pretest: the ``ms_calibration_percentile`` percentile of the
-expert model's MS over the resident training windows.  Set ``ms_min: -2500`` for
-the literal range.
+``recognition.txt`` (Table 5), ``discrimination.txt``, ``thesis_comparison.md``
+(every Table 5/6 effect beside the thesis's: reproduced / not reproduced /
+reversed), ``options/`` (the option table), ``summary.json`` and the two HCRF
+model files.
 """
 
 from __future__ import annotations
 
 import json
 import time
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Literal
@@ -36,29 +42,46 @@ from typing import Literal
 import numpy as np
 
 from lbg_net.control.modulation import LinearModulation
+from lbg_net.errors import ConfigError
+from lbg_net.guidance.drilling import (
+    DISCRIMINATION_METHODS,
+    Discrimination,
+    Fold,
+    Similarity,
+    SkillModelParams,
+    SkillModels,
+    decide,
+    loo_folds,
+    make_lbg,
+    pretest_ms_min,
+    recognition_report,
+)
+from lbg_net.sim.drilling.phantom import FemurGeometry, make_femur_phantom
 from lbg_net.sim.operators.drilling import (
     FEATURE_NAMES,
     FEATURE_UNITS,
     SKILL_LEVELS,
     DrillTrial,
+    DrillTrialSetup,
     planned_path,
     run_trial,
 )
-from lbg_net.sim.drilling.phantom import FemurGeometry, make_femur_phantom
-from lbg_net.guidance.drilling import (
-    DrillingLbG,
-    SkillModelParams,
-    SkillModels,
-    layer_name,
-    recognition_loo,
-    trial_windows,
-)
-from lbg_net.errors import ConfigError
-from lbg_net.study.runner import StudyResult
+from lbg_net.study.ch3_compare import discrimination_text, recognition_table, thesis_comparison
 from lbg_net.study.metrics import average_temperature, rmse_to_path
+from lbg_net.study.report import summarize, write_outputs
+from lbg_net.study.runner import StudyResult
 
 MODES = ("E-NG", "R-LbG", "R-NG")
 METRICS = ("time_s", "rmse_mm", "temperature_c")
+GROUP_CODE = {"E-NG": 0, "R-LbG": 1, "R-NG": 2}  # seeds: (seed, group, subject, trial)
+MsRange = Literal["thesis", "calibrated"]
+SIMILARITIES = ("max", "true_layer")
+MS_RANGES = ("thesis", "calibrated")
+
+
+def option_names() -> tuple[str, ...]:
+    """Every name ``compare_options`` accepts."""
+    return ("none", "zero_gain") + tuple(f"{s}/{r}" for s in SIMILARITIES for r in MS_RANGES)
 
 
 @dataclass(frozen=True)
@@ -80,14 +103,18 @@ class Config:
     sigma2: float = 10.0
     max_iter: int = 100
     window: int = 5
-    similarity: Literal["label", "max"] = "label"
-    ms_min: float | None = None
+    similarity: Similarity = "max"
+    ms_range: MsRange = "thesis"
+    ms_min: float = -2500.0
     ms_max: float = 0.0
     ms_calibration_percentile: float = 5.0
     k_min: float = 0.0
     k_max: float = 250.0
     smoothing: int = 3
+    discrimination: Discrimination = "label_vote"
     cross_validation: Literal["trial", "subject"] = "trial"
+    compare_options: tuple[str, ...] = ("none", "zero_gain", "max/calibrated", "true_layer/thesis",
+                                        "true_layer/calibrated")
 
     def __post_init__(self) -> None:
         for name in ("experts", "residents_ng", "trials"):
@@ -97,10 +124,23 @@ class Config:
             raise ConfigError("must be >= 0", key="residents_lbg")
         if self.experts * self.trials < 2 or self.residents_ng * self.trials < 2:
             raise ConfigError("cross-validation needs >= 2 trials per skill level", key="trials")
+        if self.cross_validation == "subject" and min(self.experts, self.residents_ng) < 2:
+            raise ConfigError("leave-one-subject-out needs >= 2 subjects per level", key="cross_validation")
         if not 0 < self.ms_calibration_percentile < 100:
             raise ConfigError("must be in (0, 100)", key="ms_calibration_percentile")
-        if self.ms_min is not None and not self.ms_min < self.ms_max:
+        if not self.ms_min < self.ms_max:
             raise ConfigError(f"ms_min={self.ms_min} must be < ms_max={self.ms_max}", key="ms_min")
+        if not 0 <= self.k_min <= self.k_max:
+            raise ConfigError(f"need 0 <= k_min <= k_max (got {self.k_min}, {self.k_max})", key="k_min")
+        if not self.max_time_s > 0:
+            raise ConfigError("must be > 0", key="max_time_s")
+        known = option_names()
+        for option in self.compare_options:
+            if option not in known:
+                raise ConfigError(f"unknown option {option!r} (known: {', '.join(known)})",
+                                  key="compare_options")
+        if len(set(self.compare_options)) != len(self.compare_options):
+            raise ConfigError("an option is listed twice", key="compare_options")
 
     @property
     def model_params(self) -> SkillModelParams:
@@ -108,12 +148,17 @@ class Config:
                                 sigma2=self.sigma2, max_iter=self.max_iter, window=self.window,
                                 window_step=self.window, random_state=self.seed)
 
+    @property
+    def default_option(self) -> str:
+        return f"{self.similarity}/{self.ms_range}"
+
 
 @dataclass
 class _Subject:
     name: str
     level: str
     mode: str
+    index: int
     trials: list[DrillTrial]
 
 
@@ -128,55 +173,97 @@ def trial_metrics(trial: DrillTrial) -> dict:
         "completed": trial.completed,
         "necrosis_events": len(trial.necrosis_events),
         "mean_gain_n_m": float(trial.gain.mean()) if trial.gain.size else 0.0,
+        "mean_guidance_mn": 1e3 * float(trial.guidance_n.mean()) if trial.guidance_n.size else 0.0,
         "removed_mg": 1e6 * trial.removed_mass_kg,
     }
 
 
-def calibrated_ms_min(models: SkillModels, resident_trials, config: Config) -> float:
-    """MS_min from the 'pretest': a low percentile of the expert model's MS on resident windows."""
-    lbg = DrillingLbG(models.expert_, window=config.window, similarity=config.similarity)
-    values = []
-    for trial in resident_trials:
-        lbg.reset()
-        for row, label in zip(trial.features, trial.labels):
-            values.append(lbg.motion_similarity(row, label))
-    finite = np.asarray(values)[np.isfinite(values)]
-    ms_min = float(np.percentile(finite, config.ms_calibration_percentile)) if finite.size else -1.0
-    return min(ms_min, config.ms_max - 1e-6)
+def _rng(config: Config, mode: str, subject: int, trial: int) -> np.random.Generator:
+    """One stream per (group, subject, trial): trial 0 draws the subject, trial k its k-th noise."""
+    return np.random.default_rng(np.random.SeedSequence(config.seed, spawn_key=(GROUP_CODE[mode], subject, trial)))
 
 
-def _run_group(volume, path, level, mode, n_subjects, config, rng, log, guidance_factory=None):
-    subjects = []
-    for i in range(n_subjects):
-        skill = SKILL_LEVELS[level].draw(rng)
+def _run_group(volume, path, level: str, mode: str, config: Config, log,
+               guidance_factory: Callable[[], object] | None = None, subjects=None) -> list[_Subject]:
+    """Run a group; with ``subjects`` given, replay those people (same skill, same noise)."""
+    setup = DrillTrialSetup(max_time_s=config.max_time_s)
+    n = {"E-NG": config.experts, "R-LbG": config.residents_lbg, "R-NG": config.residents_ng}[mode]
+    out = []
+    for i in range(n):
+        skill = subjects[i].trials[0].skill if subjects else SKILL_LEVELS[level].draw(_rng(config, mode, i, 0))
         name = f"{mode}-{i + 1:02d}"
         trials = []
         for k in range(config.trials):
-            guidance = guidance_factory() if guidance_factory else None
             t0 = time.perf_counter()
-            trial = run_trial(volume, path, skill, rng, guidance=guidance, max_time_s=config.max_time_s)
+            trial = run_trial(volume, path, skill, _rng(config, mode, i, k + 1),
+                              guidance=guidance_factory() if guidance_factory else None, setup=setup)
             trials.append(trial)
             m = trial_metrics(trial)
             log(f"{name} trial {k + 1}: T={m['time_s']:.2f} s RMSE={m['rmse_mm']:.2f} mm "
-                f"temp={m['temperature_c']:.2f} C gain={m['mean_gain_n_m']:.1f} N/m "
+                f"temp={m['temperature_c']:.2f} C gain={m['mean_gain_n_m']:.3g} N/m "
                 f"({time.perf_counter() - t0:.1f} s wall)")
-        subjects.append(_Subject(name, level, mode, trials))
-    return subjects
+        out.append(_Subject(name, level, mode, i, trials))
+    return out
 
 
-def _discrimination(experts, residents, params: SkillModelParams, cv: str, log):
-    """Each trial classified by models trained without it (cv 'trial') or without its subject."""
+def _groups(subjects: list[_Subject], cv: str) -> list[int] | None:
+    """Fold ids per trial: None (leave one trial out) or the subject (leave one subject out)."""
+    return None if cv == "trial" else [s.index for s in subjects for _ in s.trials]
+
+
+def _discrimination(experts: list[_Subject], residents: list[_Subject], folds: dict[str, list[Fold]],
+                    full: SkillModels, params: SkillModelParams, log) -> list[dict]:
+    """Each E-NG / R-NG trial classified by models trained without it.
+
+    The held-out trial's own level uses its Table 5 fold model, the other level
+    the model trained on all of that level's trials (which never saw the trial)."""
+    trials = {"expert": [t for s in experts for t in s.trials], "resident": [t for s in residents for t in s.trials]}
+    owners = {"expert": [(s.name, k) for s in experts for k in range(len(s.trials))],
+              "resident": [(s.name, k) for s in residents for k in range(len(s.trials))]}
     out = []
-    for s in experts + residents:
-        held_out = [[k] for k in range(len(s.trials))] if cv == "trial" else [list(range(len(s.trials)))]
-        for ks in held_out:
-            def training(group, ks=ks, s=s):
-                return [t for o in group for j, t in enumerate(o.trials) if not (o is s and j in ks)]
-            models = SkillModels(params).fit(training(experts), training(residents))
-            for k in ks:
-                predicted = models.classify(s.trials[k])
-                out.append({"subject": s.name, "trial": k + 1, "true": s.level, "predicted": predicted})
-                log(f"discrimination {s.name} trial {k + 1}: {s.level} -> {predicted}")
+    for level in ("expert", "resident"):
+        for fold in folds[level]:
+            rest = [t for j, t in enumerate(trials[level]) if j not in set(fold.test)]
+            if level == "expert":
+                models = SkillModels(params).with_models(fold.model, full.resident_, rest, trials["resident"])
+            else:
+                models = SkillModels(params).with_models(full.expert_, fold.model, trials["expert"], rest)
+            for j in fold.test:
+                scores = models.trial_scores(trials[level][j])
+                predicted = {m: decide(scores, m, models.threshold_) for m in DISCRIMINATION_METHODS}
+                name, k = owners[level][j]
+                out.append({"subject": name, "trial": k + 1, "true": level, "predicted": predicted,
+                            "expert_ms": float(scores.expert_ms.mean()),
+                            "resident_ms": float(scores.resident_ms.mean()),
+                            "votes": scores.label_votes()})
+                log(f"discrimination {name} trial {k + 1}: {level} -> {predicted}")
+    return out
+
+
+def _guidance_factory(models: SkillModels, option: str, config: Config, ms_min_calibrated: dict[str, float]):
+    """A factory of fresh gain sources for an option name (None: no guidance)."""
+    if option == "none":
+        return None
+    if option == "zero_gain":
+        similarity, ms_range, k_max = config.similarity, config.ms_range, 0.0
+    else:
+        similarity, ms_range = option.split("/")
+        k_max = config.k_max
+    k_min = min(config.k_min, k_max)
+    ms_min = ms_min_calibrated[similarity] if ms_range == "calibrated" else config.ms_min
+    modulation = LinearModulation(s_min=ms_min, s_max=config.ms_max, k_min=k_min, k_max=k_max)
+    return lambda: make_lbg(models.expert_, similarity, config.window, modulation, config.smoothing)
+
+
+def _calibrations(models: SkillModels, resident_trials, config: Config) -> dict[str, float]:
+    """MS_min of the 'calibrated' range for each similarity an option needs (the pretest)."""
+    needed = {config.similarity} if config.ms_range == "calibrated" else set()
+    needed |= {o.split("/")[0] for o in config.compare_options if o.endswith("/calibrated")}
+    out = {}
+    for similarity in sorted(needed):
+        value = pretest_ms_min(models.expert_, resident_trials, similarity, config.ms_calibration_percentile,
+                               config.window)
+        out[similarity] = min(value, config.ms_max - 1e-6)
     return out
 
 
@@ -188,15 +275,14 @@ def run(config: Config, out_dir, quiet: bool = False) -> StudyResult:
         if not quiet:
             print(msg, flush=True)
 
-    rng = np.random.default_rng(config.seed)
     geometry = replace(FemurGeometry(), cortical_thickness=config.cortical_thickness_m)
     volume, geometry = make_femur_phantom(config.spacing_m, geometry=geometry, noise_std=config.noise_std,
                                           random_state=config.seed)
     path = planned_path(geometry, config.path)
     params = config.model_params
 
-    experts = _run_group(volume, path, "expert", "E-NG", config.experts, config, rng, log)
-    residents_ng = _run_group(volume, path, "resident", "R-NG", config.residents_ng, config, rng, log)
+    experts = _run_group(volume, path, "expert", "E-NG", config, log)
+    residents_ng = _run_group(volume, path, "resident", "R-NG", config, log)
     expert_trials = [t for s in experts for t in s.trials]
     resident_trials = [t for s in residents_ng for t in s.trials]
 
@@ -204,105 +290,81 @@ def run(config: Config, out_dir, quiet: bool = False) -> StudyResult:
     models = SkillModels(params).fit(expert_trials, resident_trials)
     log(f"trained expert HCRF ({params.expert_hidden} states) and resident HCRF "
         f"({params.resident_hidden}) in {time.perf_counter() - t0:.1f} s")
-    ms_min = config.ms_min if config.ms_min is not None else calibrated_ms_min(models, resident_trials, config)
-    modulation = LinearModulation(s_min=ms_min, s_max=config.ms_max, k_min=config.k_min, k_max=config.k_max)
-    log(f"eq. 17: MS in [{ms_min:.3g}, {config.ms_max:g}] -> K in [{config.k_min:g}, {config.k_max:g}] N/m")
+    calibrated = _calibrations(models, resident_trials, config)
+    factories = {o: _guidance_factory(models, o, config, calibrated)
+                 for o in (config.default_option, *config.compare_options)}
+    residents_lbg = _run_group(volume, path, "resident", "R-LbG", config, log,
+                               guidance_factory=factories[config.default_option])
+    options = {config.default_option: residents_lbg}
+    for option in config.compare_options:
+        if option not in options:
+            log(f"option {option}: replaying the R-LbG subjects")
+            options[option] = _run_group(volume, path, "resident", "R-LbG", config, log,
+                                         guidance_factory=factories[option], subjects=residents_lbg)
 
-    def guidance():
-        return DrillingLbG(models.expert_, window=config.window, modulation=modulation,
-                           smoothing=config.smoothing, similarity=config.similarity)
-
-    residents_lbg = _run_group(volume, path, "resident", "R-LbG", config.residents_lbg, config, rng, log,
-                               guidance_factory=guidance)
-
-    # Table 5: per-layer recognition with leave-one-out over trials, each skill model.
-    recognition = {}
+    # Table 5 (leave one trial out, or one subject) and the discrimination, from the same folds.
+    folds, recognition = {}, {}
     for level, subjects, hidden in (("expert", experts, params.expert_hidden),
                                     ("resident", residents_ng, params.resident_hidden)):
         trials = [t for s in subjects for t in s.trials]
         t0 = time.perf_counter()
-        recognition[level] = recognition_loo(trials, hidden, params,
-                                             groups=_subject_ids(subjects) if config.cross_validation == "subject" else None)
+        folds[level] = loo_folds(trials, hidden, params, _groups(subjects, config.cross_validation))
+        recognition[level] = recognition_report(trials, folds[level], params)
         log(f"{level} recognition ({config.cross_validation} LOO, {time.perf_counter() - t0:.1f} s): "
             f"{100 * recognition[level].accuracy:.1f} %")
-    discrimination = _discrimination(experts, residents_ng, params, config.cross_validation, log)
-    disc_rate = float(np.mean([d["true"] == d["predicted"] for d in discrimination]))
-    guided = [{"subject": s.name, "trial": k + 1, "true": "resident", "predicted": models.classify(t)}
+    discrimination = _discrimination(experts, residents_ng, folds, models, params, log)
+    guided = [{"subject": s.name, "trial": k + 1, "true": "resident",
+               "predicted": {m: decide(models.trial_scores(t), m, models.threshold_) for m in DISCRIMINATION_METHODS}}
               for s in residents_lbg for k, t in enumerate(s.trials)]
 
-    records = []
-    for s in experts + residents_lbg + residents_ng:
-        for k, trial in enumerate(s.trials):
-            records.append({"subject": s.name, "mode": s.mode, "trial": k + 1, **trial_metrics(trial)})
-
-    _write_extras(out, config, models, recognition, discrimination, disc_rate, guided, ms_min, records)
-    return StudyResult(records=records, metrics=METRICS, modes=MODES, design="between", posthoc="tukey",
-                       title=f"Chapter 3 (simulated): E-NG n={config.experts}, R-LbG n={config.residents_lbg}, "
-                             f"R-NG n={config.residents_ng}; {config.trials} trials each; "
-                             f"skill discrimination {100 * disc_rate:.1f} %")
-
-
-def _subject_ids(subjects) -> list[int]:
-    """One group id per trial: its subject (for leave-one-subject-out)."""
-    return [i for i, s in enumerate(subjects) for _ in s.trials]
-
-
-def recognition_table(recognition: dict) -> str:
-    """Table 5 style: recognition rate (%) per layer and model."""
-    labels = [lab for lab in ("cortical", "cancellous", "marrow", "necrosis", "none")
-              if any(lab in r.labels for r in recognition.values())]
-    lines = ["model".ljust(16) + "".join(lab.rjust(12) for lab in labels) + "mean".rjust(10)]
-    for level, report in recognition.items():
-        rates = dict(zip(report.labels, report.recognition_rate))
-        cells = [f"{100 * rates[lab]:12.1f}" if lab in rates and np.isfinite(rates[lab]) else "n/a".rjust(12)
-                 for lab in labels]
-        mean = np.nanmean([rates[lab] for lab in labels if lab in rates])
-        lines.append(f"{level} model".ljust(16) + "".join(cells) + f"{100 * mean:10.1f}")
-    return "\n".join(lines) + "\n"
-
-
-def _write_extras(out, config, models, recognition, discrimination, disc_rate, guided, ms_min, records):
-    from lbg_net.models.modelfile import save_model
-
-    over = "trials" if config.cross_validation == "trial" else "subjects"
-    text = [f"Table 5 (simulated): recognition rates (%) per layer, leave-one-out over {over}", "",
-            recognition_table(recognition)]
-    for level, report in recognition.items():
-        text += [f"{level} HCRF", report.format(), ""]
-    (out / "recognition.txt").write_text("\n".join(text))
-    correct = sum(d["true"] == d["predicted"] for d in discrimination)
-    head = f"skill discrimination (held-out {config.cross_validation}s): {100 * disc_rate:.1f} %"
-    lines = [f"{head} ({correct}/{len(discrimination)})"]
-    lines += [f"  {d['subject']} trial {d['trial']}: {d['true']} -> {d['predicted']}" for d in discrimination]
-    lines += ["", "R-LbG trials classified by the full models (guided residents):"]
-    lines += [f"  {d['subject']} trial {d['trial']}: {d['predicted']}" for d in guided]
-    (out / "discrimination.txt").write_text("\n".join(lines) + "\n")
-    for level, model in (("expert", models.expert_), ("resident", models.resident_)):
-        save_model(out / f"{level}_hcrf.npz", model, feature_names=list(FEATURE_NAMES), units=list(FEATURE_UNITS),
-                   training={"study": "ch3", "level": level, "window": config.window})
+    records = [{"subject": s.name, "mode": s.mode, "trial": k + 1, **trial_metrics(trial)}
+               for s in experts + residents_lbg + residents_ng for k, trial in enumerate(s.trials)]
+    option_records = [{"subject": s.name, "mode": option, "trial": k + 1, **trial_metrics(trial)}
+                      for option, subjects in options.items() for s in subjects for k, trial in enumerate(s.trials)]
+    if config.residents_lbg and len(options) > 1:
+        write_outputs(option_records, list(METRICS), out / "options", modes=list(options), design="repeated",
+                      posthoc="holm", title=f"Chapter 3 options on the {config.residents_lbg} R-LbG subjects "
+                                            f"(same people, same noise); default {config.default_option}")
+    table6 = summarize(records, list(METRICS), list(MODES), design="between", posthoc="tukey")
+    (out / "thesis_comparison.md").write_text(
+        thesis_comparison(table6, recognition, discrimination, config.discrimination))
+    (out / "recognition.txt").write_text(recognition_table(recognition, config.cross_validation))
+    (out / "discrimination.txt").write_text(discrimination_text(discrimination, guided, config.discrimination))
+    _save_models(out, models, config)
+    rates = {m: float(np.mean([d["true"] == d["predicted"][m] for d in discrimination]))
+             for m in DISCRIMINATION_METHODS}
     summary = {
         "config": asdict(config),
-        "ms_min": ms_min,
-        "discrimination_rate": disc_rate,
+        "ms_range": {"thesis": [config.ms_min, config.ms_max], "calibrated_ms_min": calibrated},
+        "discrimination_rate": rates[config.discrimination],
+        "discrimination_rates": rates,
         "recognition": {lv: {"accuracy": r.accuracy,
                              "rates": {lab: float(v) for lab, v in zip(r.labels, r.recognition_rate)},
                              "confusion": r.confusion.tolist(), "labels": r.labels}
                         for lv, r in recognition.items()},
-        "guided_classified_expert": sum(d["predicted"] == "expert" for d in guided),
+        "guided_classified_expert": {m: sum(d["predicted"][m] == "expert" for d in guided)
+                                     for m in DISCRIMINATION_METHODS},
         "guided_trials": len(guided),
+        "options": {o: {metric: float(np.mean([r[metric] for r in option_records if r["mode"] == o]))
+                        for metric in (*METRICS, "mean_gain_n_m", "mean_guidance_mn")}
+                    for o in options} if config.residents_lbg else {},
         "completed_trials": sum(bool(r["completed"]) for r in records),
         "trials": len(records),
     }
     (out / "summary.json").write_text(json.dumps(summary, indent=2, default=float))
+    return StudyResult(records=records, metrics=METRICS, modes=MODES, design="between", posthoc="tukey",
+                       title=f"Chapter 3 (simulated): E-NG n={config.experts}, R-LbG n={config.residents_lbg} "
+                             f"({config.default_option}), R-NG n={config.residents_ng}; {config.trials} trials "
+                             f"each; skill discrimination ({config.discrimination}) "
+                             f"{100 * rates[config.discrimination]:.1f} %")
 
 
-__all__ = [
-    "METRICS",
-    "MODES",
-    "Config",
-    "layer_name",
-    "recognition_table",
-    "run",
-    "trial_metrics",
-    "trial_windows",
-]
+def _save_models(out: Path, models: SkillModels, config: Config) -> None:
+    from lbg_net.models.modelfile import save_model
+
+    for level, model in (("expert", models.expert_), ("resident", models.resident_)):
+        save_model(out / f"{level}_hcrf.npz", model, feature_names=list(FEATURE_NAMES), units=list(FEATURE_UNITS),
+                   training={"study": "ch3", "level": level, "window": config.window})
+
+
+__all__ = ["METRICS", "MODES", "Config", "option_names", "run", "trial_metrics"]

@@ -34,6 +34,22 @@ def test_bad_config_names_the_key(tmp_path):
     with pytest.raises(ConfigError) as err:
         load_study(bad)
     assert "path" in str(err.value)
+    bad.write_text("study: ch3\ncompare_options: [max/whatever]\n")
+    with pytest.raises(ConfigError) as err:
+        load_study(bad)
+    assert "compare_options" in str(err.value) and "max/whatever" in str(err.value)
+    bad.write_text("study: ch3\nsimilarity: label\n")
+    with pytest.raises(ConfigError) as err:
+        load_study(bad)
+    assert "similarity" in str(err.value)
+
+
+def test_the_shipped_configs_are_the_thesis_method():
+    for path in (SMALL, FULL):
+        _, config = load_study(path)
+        assert (config.similarity, config.ms_range, config.ms_min, config.ms_max) == ("max", "thesis", -2500.0, 0.0)
+        assert (config.k_min, config.k_max, config.smoothing, config.window) == (0.0, 250.0, 3, 5)
+        assert (config.discrimination, config.cross_validation) == ("label_vote", "trial")
 
 
 @pytest.mark.slow
@@ -53,13 +69,24 @@ def test_small_study_writes_every_table_column(tmp_path):
         trials = list(csv.DictReader(fh))
     assert len(trials) == 3 * 2 * 2  # 3 groups x 2 subjects x 2 trials
     assert {r["mode"] for r in trials} == {"E-NG", "R-LbG", "R-NG"}
-    assert all(float(r["mean_gain_n_m"]) > 0 for r in trials if r["mode"] == "R-LbG")
+    # thesis range: eq. 15 is a log posterior >= -ln 5, so K <= 250 ln 5 / 2500 N/m
+    assert all(0 < float(r["mean_gain_n_m"]) <= 0.161 for r in trials if r["mode"] == "R-LbG")
     assert all(float(r["mean_gain_n_m"]) == 0 for r in trials if r["mode"] != "R-LbG")
     for name in ("table.txt", "time_s.png", "rmse_mm.png", "temperature_c.png", "recognition.txt",
-                 "discrimination.txt", "expert_hcrf.npz", "resident_hcrf.npz"):
+                 "discrimination.txt", "thesis_comparison.md", "expert_hcrf.npz", "resident_hcrf.npz",
+                 "options/table.txt", "options/trials.csv"):
         assert (out / name).stat().st_size > 0
     summary = json.loads((out / "summary.json").read_text())
     assert 0.0 <= summary["discrimination_rate"] <= 1.0
+    options = summary["options"]
+    assert set(options) == {"max/thesis", "none", "zero_gain", "max/calibrated", "true_layer/thesis",
+                            "true_layer/calibrated"}
+    # the negative control: the guidance pipeline with K_max = 0 is exactly no guidance
+    for metric in ("time_s", "rmse_mm", "temperature_c"):
+        assert options["zero_gain"][metric] == options["none"][metric]
+    assert options["max/calibrated"]["mean_gain_n_m"] > 1.0  # the calibrated range does guide
+    comparison = (out / "thesis_comparison.md").read_text()
+    assert comparison.count("| time_s |") == 4 and "R-LbG vs R-NG" in comparison
     for level in ("expert", "resident"):
         rec = summary["recognition"][level]
         assert sum(map(sum, rec["confusion"])) > 0

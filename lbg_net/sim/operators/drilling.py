@@ -19,7 +19,19 @@ The hand target ``h`` is where the surgeon *means* the tip to be:
 * it never runs more than ``push_n / K_a`` ahead of the tip along the path, so
   the axial force a surgeon applies against hard bone is at most ``push_n``;
 * it is offset sideways by an entry misalignment that grows with depth and by a
-  slow lateral wander (OU), both perpendicular to the path.
+  slow lateral wander (OU), both perpendicular to the path;
+* the surgeon watches the tip against the reference trajectory on the X-ray
+  views and steers the hand back by ``steer_gain`` times the tip's lateral
+  deviation -- as it was ``reaction_delay_s`` ago: perception and reaction are
+  late, and the lead limit above works on that late tip position too.
+
+The surgeon knows the planned path (the reference trajectory and the X-ray views
+are on screen) and its own hand; nothing else.  The operator reads neither the
+guidance mode, nor the study condition, nor the layer under the tip: the guidance
+force acts on the tool only, and the hand feels it -- and yields to it -- through
+the arm impedance ``K_a``, ``B_a``.  The layer in contact is recorded per sample
+for training and scoring the skill models (the thesis segmented its recordings
+afterwards); it never feeds back into the trial.
 
 Experts feed faster and steadier, push gently, tremble less and stay on the
 path; residents are slower and hesitant, push harder (more heat), tremble more,
@@ -55,6 +67,7 @@ FEATURE_NAMES = ("x", "y", "z", "vx", "vy", "vz", "ax", "ay", "az", "fx", "fy", 
 FEATURE_UNITS = ("m",) * 3 + ("m/s",) * 3 + ("m/s^2",) * 3 + ("N",) * 3
 TREMOR_HZ = 9.0          # physiological tremor band centre
 TREMOR_DAMPING = 0.25    # damping ratio of the tremor resonator (bandwidth ~ 4 Hz)
+STEER_GAIN_MAX = 0.9     # drawn steering gains stay below 1 (a stable delayed correction)
 
 
 @dataclass(frozen=True)
@@ -72,6 +85,8 @@ class OperatorSkill:
     misalign_deg : entry direction error (deg); the lateral offset grows with depth.
     hesitation_per_s : rate of pauses (1/s, Poisson); each lasts ``hesitation_s`` on average.
     arm_stiffness_n_m, arm_damping_ns_m : compliant hand-arm coupling K_a, B_a.
+    reaction_delay_s : how late the surgeon perceives where the tip is (s).
+    steer_gain : fraction of the perceived lateral deviation the hand steers back, in [0, 1).
     """
 
     feed_mm_s: float
@@ -86,12 +101,16 @@ class OperatorSkill:
     hesitation_s: float
     arm_stiffness_n_m: float
     arm_damping_ns_m: float
+    reaction_delay_s: float = 0.15
+    steer_gain: float = 0.0
 
     def __post_init__(self) -> None:
         for f in fields(self):
             v = getattr(self, f.name)
             if not (math.isfinite(v) and v >= 0):
                 raise ValueError(f"{f.name} must be finite and >= 0 (got {v!r})")
+        if not self.steer_gain < 1.0:  # a delayed correction of gain >= 1 would not converge
+            raise ValueError(f"steer_gain must be < 1 (got {self.steer_gain!r})")
         for name in ("feed_mm_s", "feed_tau_s", "drift_tau_s", "arm_stiffness_n_m",
                      "arm_damping_ns_m", "hesitation_s"):
             if getattr(self, name) <= 0:
@@ -101,11 +120,11 @@ class OperatorSkill:
 EXPERT_SKILL = OperatorSkill(
     feed_mm_s=2.2, feed_variability=0.10, feed_tau_s=1.5, push_n=0.45, tremor_n=0.015,
     drift_mm=0.25, drift_tau_s=2.0, misalign_deg=1.0, hesitation_per_s=0.02, hesitation_s=0.6,
-    arm_stiffness_n_m=300.0, arm_damping_ns_m=8.0)
+    arm_stiffness_n_m=300.0, arm_damping_ns_m=8.0, reaction_delay_s=0.15, steer_gain=0.5)
 RESIDENT_SKILL = OperatorSkill(
     feed_mm_s=1.6, feed_variability=0.45, feed_tau_s=1.0, push_n=0.9, tremor_n=0.05,
     drift_mm=0.9, drift_tau_s=2.0, misalign_deg=4.0, hesitation_per_s=0.12, hesitation_s=1.0,
-    arm_stiffness_n_m=200.0, arm_damping_ns_m=5.0)
+    arm_stiffness_n_m=200.0, arm_damping_ns_m=5.0, reaction_delay_s=0.2, steer_gain=0.25)
 
 
 @dataclass(frozen=True)
@@ -118,6 +137,7 @@ class SkillDistribution:
     def draw(self, rng: np.random.Generator) -> OperatorSkill:
         values = {f.name: getattr(self.mean, f.name) * math.exp(rng.normal(0.0, self.spread))
                   for f in fields(self.mean)}
+        values["steer_gain"] = min(values["steer_gain"], STEER_GAIN_MAX)
         return replace(self.mean, **values)
 
 
@@ -163,13 +183,67 @@ def planned_path(geometry: FemurGeometry, kind: str = "head") -> np.ndarray:
 
 
 class GainSource(Protocol):
-    """Guidance gain schedule, updated at the skill models' rate (50 Hz)."""
+    """Guidance gain schedule, updated at the skill models' rate (50 Hz).
+
+    It sees what a real system sees -- the tool's motion and the rendered force
+    (the 12 features) -- and nothing of the simulator's ground truth.
+    """
 
     def reset(self) -> None: ...
 
-    def update(self, features: np.ndarray, layer: Layer) -> float:
-        """Gain K (N/m) for the next 20 ms from the newest 50 Hz sample (12,) and its layer."""
+    def update(self, features: np.ndarray) -> float:
+        """Gain K (N/m) for the next 20 ms from the newest 50 Hz sample (12,)."""
         ...
+
+
+class TrueLayerGainSource(Protocol):
+    """A gain schedule told the true layer under the tip: a simulation-only ablation.
+
+    A real system has no such signal; :func:`run_trial` hands the layer over only
+    to an object that declares ``reads_true_layer = True``.
+    """
+
+    reads_true_layer: bool
+
+    def reset(self) -> None: ...
+
+    def update_with_true_layer(self, features: np.ndarray, layer: Layer) -> float: ...
+
+
+@dataclass(frozen=True)
+class DrillTrialSetup:
+    """How one trial is run (the same for every subject and condition).
+
+    Attributes
+    ----------
+    max_time_s : the trial stops here if the target is not reached (``completed`` False).
+    drill_rpm : drill speed (rev/min).
+    config : simulator parameters (None: :class:`DrillingConfig` defaults).
+    rate_hz : haptic loop rate (thesis: 1000 Hz).
+    record_hz : recording and skill-model rate (50 Hz).
+    target_tolerance_m : done when the tip's projection on the path is within this of its end.
+    """
+
+    max_time_s: float = 120.0
+    drill_rpm: float = DRILL_RPM
+    config: DrillingConfig | None = None
+    rate_hz: float = RATE_HZ
+    record_hz: float = RECORD_HZ
+    target_tolerance_m: float = 0.5e-3
+
+    def __post_init__(self) -> None:
+        for name in ("max_time_s", "rate_hz", "record_hz"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise ValueError(f"DrillTrialSetup.{name} must be finite and > 0 (got {v!r})")
+        for name in ("drill_rpm", "target_tolerance_m"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0):
+                raise ValueError(f"DrillTrialSetup.{name} must be finite and >= 0 (got {v!r})")
+        ratio = self.rate_hz / self.record_hz
+        if ratio < 1 or abs(ratio - round(ratio)) > 1e-9:
+            raise ValueError(f"DrillTrialSetup.rate_hz ({self.rate_hz}) must be a whole multiple of "
+                             f"record_hz ({self.record_hz})")
 
 
 @dataclass
@@ -261,13 +335,8 @@ def run_trial(
     skill: OperatorSkill,
     rng: np.random.Generator,
     *,
-    guidance: GainSource | None = None,
-    max_time_s: float = 120.0,
-    drill_rpm: float = DRILL_RPM,
-    config: DrillingConfig | None = None,
-    rate_hz: float = RATE_HZ,
-    record_hz: float = RECORD_HZ,
-    target_tolerance_m: float = 0.5e-3,
+    guidance: GainSource | TrueLayerGainSource | None = None,
+    setup: DrillTrialSetup = DrillTrialSetup(),
     on_step=None,
     keep_volume: bool = False,
 ) -> DrillTrial:
@@ -276,11 +345,12 @@ def run_trial(
     Parameters
     ----------
     path : (2, 3) straight planned path, entry first, target last (m).
+    rng : every random draw of the trial (its noise) comes from here, in a fixed order,
+        so the same generator state replays the same surgeon's same trial.
     guidance : gain source for f_LbG (None: no guidance, NG mode).
-    max_time_s : the trial stops here if the target is not reached (``completed`` False).
+    setup : time limit, drill speed, rates, simulator parameters.
     on_step : optional ``callback(DrillStepResult)`` at every 1 kHz step (viewers).
     keep_volume : keep the drilled copy of the volume in ``drilled_volume`` (for X-rays).
-    target_tolerance_m : done when the tip's projection is within this of the path end.
     """
     path = np.asarray(path, dtype=float)
     if path.shape != (2, 3):
@@ -288,15 +358,15 @@ def run_trial(
     entry, length = path[0], float(np.linalg.norm(path[1] - path[0]))
     axis = (path[1] - path[0]) / length
     basis = _perpendicular_basis(axis)
-    sim = DrillingSim(volume.copy(), planned_path=path, config=config)
-    dt = 1.0 / rate_hz
-    block = round(rate_hz / record_hz)
-    n = int(max_time_s * rate_hz)
+    sim = DrillingSim(volume.copy(), planned_path=path, config=setup.config)
+    dt = 1.0 / setup.rate_hz
+    block = round(setup.rate_hz / setup.record_hz)
+    n = int(setup.max_time_s * setup.rate_hz)
     lo, hi = volume.origin, volume.origin + volume.extent
     stylus = StylusPlant(SimStylusParams(workspace_lo_m=tuple(lo), workspace_hi_m=tuple(hi),
                                        start_m=tuple(entry)))
     k_a, b_a = skill.arm_stiffness_n_m, skill.arm_damping_ns_m
-    speed = drill_rpm * math.pi / 30.0
+    speed = setup.drill_rpm * math.pi / 30.0
     lead_max = skill.push_n / k_a
     feed = skill.feed_mm_s * 1e-3 * np.clip(
         1.0 + _ou(rng, n, dt, skill.feed_tau_s, skill.feed_variability, 1)[:, 0], 0.0, None)
@@ -307,6 +377,10 @@ def run_trial(
     wander = _ou(rng, n, dt, skill.drift_tau_s, skill.drift_mm * 1e-3, 2) @ basis
     misalign = misalign @ basis
     tremor = _tremor(rng, n, dt, skill.tremor_n)
+    # where the surgeon perceives the tip: reaction_delay_s late (a ring of past positions)
+    delay = int(round(skill.reaction_delay_s * setup.rate_hz))
+    seen = np.tile(entry, (delay + 1, 1))
+    reads_layer = bool(getattr(guidance, "reads_true_layer", False))
 
     rows, labels, temps, gains, guide = [], [], [], [], []
     acc = np.zeros(12)
@@ -325,9 +399,14 @@ def run_trial(
         if on_step is not None:
             on_step(r)
         s_tip = float((x - entry) @ axis)
-        # the hand's intention: advance, but lead the tip by at most push_n / K_a
-        s_hand = min(s_hand + feed[k] * dt, s_tip + lead_max, length + lead_max)
-        h = entry + s_hand * axis + min(s_hand, length) * misalign + wander[k]
+        seen[k % (delay + 1)] = x
+        x_seen = seen[(k + 1) % (delay + 1)] - entry
+        s_seen = float(x_seen @ axis)
+        off_path_seen = x_seen - s_seen * axis
+        # the hand's intention: advance, but lead the (perceived) tip by at most push_n / K_a
+        s_hand = min(s_hand + feed[k] * dt, s_seen + lead_max, length + lead_max)
+        h = (entry + s_hand * axis + min(s_hand, length) * misalign + wander[k]
+             - skill.steer_gain * off_path_seen)
         h_dot = (h - h_prev) / dt
         h_prev = h
         f_hand = k_a * (h - x) + b_a * (h_dot - stylus.v) + tremor[k]
@@ -348,16 +427,18 @@ def run_trial(
             temps.append(temp_acc / block)
             gains.append(gain)
             guide.append(guide_acc / block)
-            if guidance is not None:
-                gain = float(guidance.update(row, label))
+            if reads_layer:  # simulation-only ablation: the simulator's segmentation under the tip
+                gain = float(guidance.update_with_true_layer(row, label))
+            elif guidance is not None:
+                gain = float(guidance.update(row))
             acc[:] = 0.0
             layer_counts[:] = 0
             temp_acc = guide_acc = 0.0
             steps = 0
-        if s_tip >= length - target_tolerance_m:
+        if s_tip >= length - setup.target_tolerance_m:
             completed = True
             break
-    t = (np.arange(len(rows)) + 1) * (block / rate_hz)
+    t = (np.arange(len(rows)) + 1) * (block / setup.rate_hz)
     return DrillTrial(
         t=t, features=np.array(rows).reshape(-1, 12), labels=np.array(labels, dtype=int),
         temperature=np.array(temps), gain=np.array(gains), guidance_n=np.array(guide),
