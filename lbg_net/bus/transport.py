@@ -23,6 +23,7 @@ import zenoh
 from lbg_net.bus.config import SessionConfig
 from lbg_net.errors import ConfigError, DecodeError
 from lbg_net.bus.messages import Message, Topic, alive_key, decoder_for, encoder_for
+from lbg_net.bus.wire import encoding, schema_key, wire_schema
 
 log = logging.getLogger("lbg_net.bus.transport")
 
@@ -63,6 +64,9 @@ def zenoh_config(cfg: SessionConfig, *, extra_connect: tuple[str, ...] = ()) -> 
         put("connect/timeout_ms", {"peer": -1, "client": -1})
         put("connect/exit_on_failure", {"peer": False, "client": False})
     put("transport/link/rx/max_message_size", cfg.max_message_size)
+    # every sample carries its publisher's HLC timestamp: recordings order messages from
+    # several hosts by it (docs/wire.md); routers stamp by default, sessions do not
+    put("timestamping/enabled", {"router": True, "peer": True, "client": True})
     # Zenoh's same-host shared-memory optimisation carries payloads over 3 KiB around the
     # link, and so around max_message_size; lbg messages are small (overrides can re-enable it)
     put("transport/shared_memory/enabled", False)
@@ -144,23 +148,38 @@ def _no_encoder(msg: Message) -> bytes:
     raise TypeError("this publisher sends raw bytes only (put_bytes)")
 
 
+_ENCODINGS: dict[type[Message], zenoh.Encoding] = {}
+
+
+def zenoh_encoding(message: type[Message]) -> zenoh.Encoding:
+    """``application/msgpack;<SCHEMA>`` as a zenoh Encoding (built once per type)."""
+    enc = _ENCODINGS.get(message)
+    if enc is None:
+        enc = _ENCODINGS[message] = zenoh.Encoding(encoding(message))
+    return enc
+
+
 class Publisher(Generic[M]):
-    """Typed publisher on one topic; ``put`` encodes the message."""
+    """Typed publisher on one topic; ``put`` encodes the message. The publisher declares
+    the payload's zenoh Encoding (set once here, so ``put`` pays nothing for it)."""
 
     def __init__(self, session: zenoh.Session, key_expr: str, control: bool, message: type[M] | None = None):
         """``message``: the type ``put`` accepts (None: raw bytes only, ``put_bytes``)."""
         self.key_expr = key_expr
         self._encode = encoder_for(message) if message is not None else _no_encoder
+        enc = zenoh_encoding(message) if message is not None else None
         if control:
             self._pub = session.declare_publisher(
                 key_expr,
+                encoding=enc,
                 congestion_control=zenoh.CongestionControl.DROP,
                 priority=zenoh.Priority.REAL_TIME,
                 express=True,
             )
         else:
             self._pub = session.declare_publisher(
-                key_expr, congestion_control=zenoh.CongestionControl.BLOCK, priority=zenoh.Priority.DATA
+                key_expr, encoding=enc, congestion_control=zenoh.CongestionControl.BLOCK,
+                priority=zenoh.Priority.DATA,
             )
 
     def put(self, msg: M) -> None:
@@ -257,6 +276,9 @@ class Bus:
         self.rig = rig
         self.rejects = rejects or RejectCounter()
         self._entities: list = []
+        #: message types this bus publishes, whose JSON Schemas its queryable answers
+        self._published: dict[str, type[Message]] = {}
+        self._schema_queryable = None
 
     @classmethod
     def open(cls, cfg: SessionConfig, rig: str) -> Bus:
@@ -265,7 +287,25 @@ class Bus:
     def publisher(self, topic: Topic, *, rig: str | None = None) -> Publisher:
         pub = Publisher(self.session, topic.key(rig or self.rig), topic.control, topic.message)
         self._entities.append(pub)
+        self._describe(topic.message)
         return pub
+
+    def _describe(self, message: type[Message]) -> None:
+        """Answer ``lbg/<rig>/@schema/<SCHEMA>`` for every type this bus publishes: the
+        publisher's own build is the one that knows what its bytes mean."""
+        self._published[message.SCHEMA] = message
+        if self._schema_queryable is None:
+            self._schema_queryable = self.session.declare_queryable(
+                f"lbg/{self.rig}/@schema/**", self._answer_schema)
+            self._entities.append(self._schema_queryable)
+
+    def _answer_schema(self, query: zenoh.Query) -> None:
+        wanted = zenoh.KeyExpr(query.key_expr)
+        for cls in list(self._published.values()):
+            key = schema_key(self.rig, cls)
+            if wanted.intersects(zenoh.KeyExpr(key)):
+                query.reply(key, json.dumps(wire_schema(cls), sort_keys=True),
+                            encoding=zenoh.Encoding.APPLICATION_JSON)
 
     def subscriber(
         self, topic: Topic, handler: Callable[[Message], None] | None = None, *, rig: str | None = None,

@@ -10,11 +10,12 @@ before it has been yielded (chunks are all-or-nothing).
 
 from __future__ import annotations
 
+import heapq
 import io
 import json
 import os
 import struct
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -173,6 +174,11 @@ class RecordingReader:
                     rec.data,
                 )
 
+    def messages_by_publish_time(self, window_s: float = 1.0) -> Iterator[RecordedMessage]:
+        """Messages in publish-time order (see :func:`by_publish_time`): the order they
+        were sent in, across hosts, where file order is the order they arrived in."""
+        return by_publish_time(self.messages(), window_s)
+
     def scan(self) -> RecordingReader:
         """Read everything once (counts, metadata, damage) without keeping messages."""
         for _ in self.records(emit_messages=False):
@@ -203,6 +209,24 @@ class RecordingReader:
         firsts = [c.first_ns for c in self.channels.values() if c.first_ns is not None]
         lasts = [c.last_ns for c in self.channels.values() if c.last_ns is not None]
         return (min(firsts), max(lasts)) if firsts else None
+
+
+def by_publish_time(messages: Iterable[RecordedMessage], window_s: float = 1.0) -> Iterator[RecordedMessage]:
+    """``messages`` (in file order) sorted by publish time, the publisher's HLC
+    timestamp, ties in file order. File order is arrival order, and log times never
+    decrease in it; a message is held until one logged ``window_s`` after its publish
+    time has been read, so the result is exact for messages that reached the recorder
+    within ``window_s`` of being published (transport delay plus clock offset between
+    hosts; HLCs are NTP-synchronised wall clocks), with at most that much buffered."""
+    window_ns = int(window_s * 1e9)
+    held: list[tuple[int, int, RecordedMessage]] = []
+    for n, m in enumerate(messages):
+        heapq.heappush(held, (m.publish_time_ns, n, m))
+        horizon = m.log_time_ns - window_ns
+        while held[0][0] <= horizon:
+            yield heapq.heappop(held)[2]
+    while held:
+        yield heapq.heappop(held)[2]
 
 
 class _LeanStreamReader(StreamReader):

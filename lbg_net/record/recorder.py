@@ -71,7 +71,10 @@ class Recorder:
     message (``<key>:<kind>``) and dropped samples (``recorder:dropped``).
     ``poll_period_s`` is how often the channels are drained: a message is known
     to have arrived between two drains, and its log time is its sender's stamp
-    clamped to that window (see :meth:`_log_ns`); its publish time is the stamp.
+    clamped to that window (see :meth:`_log_ns`). Its publish time is the sample's
+    zenoh HLC timestamp (the publisher's wall clock, Unix ns; comparable across hosts
+    and causally ordered), or the log time for a sample without one (``offer``, a
+    session with timestamping off). Both are on the wall-clock epoch.
     """
 
     def __init__(
@@ -151,7 +154,7 @@ class Recorder:
         self._last_log_ns = log_ns
         return log_ns
 
-    def _take(self, since_ns: int, now_ns: int, key: str, payload: bytes) -> None:
+    def _take(self, since_ns: int, now_ns: int, key: str, payload: bytes, hlc_ns: int | None = None) -> None:
         self._received += 1
         if self._shedding:
             self._dropped += 1
@@ -161,7 +164,8 @@ class Recorder:
         known = log.parse_known(key, payload)
         if known is not None:
             cid, seq, stamp = known
-            log.add(cid, seq, stamp, self._log_ns(stamp, since_ns, now_ns), payload)
+            log_ns = self._log_ns(stamp, since_ns, now_ns)
+            log.add(cid, seq, log_ns, log_ns if hlc_ns is None else hlc_ns, payload)
             return
         try:
             env = envelope(payload)
@@ -172,7 +176,7 @@ class Recorder:
                 return
             env = None
         stamp = env.stamp_s if env is not None else None
-        log.write(key, payload, self._log_ns(stamp, since_ns, now_ns), env)
+        log.write(key, payload, self._log_ns(stamp, since_ns, now_ns), env, hlc_ns)
 
     def _drain(self, batch: int = _MAX_BATCH) -> int:
         """What waits in the channels (up to ``batch`` each) and the inbox; returns how many."""
@@ -186,7 +190,9 @@ class Recorder:
                 s = recv()
                 if s is None:
                     break
-                take(since, mono(), str(s.key_expr), s.payload.to_bytes())
+                ts = s.timestamp
+                take(since, mono(), str(s.key_expr), s.payload.to_bytes(),
+                     None if ts is None else ts.get_time_as_ntp64().as_nanos())
                 n += 1
         q = self._inbox
         while q:

@@ -12,27 +12,18 @@ from __future__ import annotations
 import json
 import struct
 from dataclasses import dataclass, fields
-from typing import NamedTuple, get_type_hints
+from typing import NamedTuple
 
 import msgpack
 
 from lbg_net.errors import DecodeError
 from lbg_net.bus.messages import MAX_PAYLOAD_BYTES, REGISTRY, Message
+from lbg_net.bus.wire import wire_schema
 
 SCHEMA_ENCODING = "jsonschema"
 MESSAGE_ENCODING = "msgpack"
 #: channels of payloads the recorder could not attribute to a known message type
 REJECTED_PREFIX = "@rejected/"
-
-_JSON_TYPES = {
-    float: {"type": "number"},
-    int: {"type": "integer"},
-    bool: {"type": "boolean"},
-    str: {"type": "string"},
-    tuple[float, ...]: {"type": "array", "items": {"type": "number"}},
-    tuple[str, ...]: {"type": "array", "items": {"type": "string"}},
-    dict[str, int]: {"type": "object", "additionalProperties": {"type": "integer"}},
-}
 
 
 def message_fields(cls: type[Message]) -> list[str]:
@@ -41,31 +32,8 @@ def message_fields(cls: type[Message]) -> list[str]:
 
 
 def json_schema(cls: type[Message]) -> dict:
-    """JSON Schema of ``cls``'s msgpack array layout."""
-    hints = get_type_hints(cls)
-    items = [
-        {"title": "schema", "const": cls.SCHEMA},
-        {"title": "version", "const": cls.VERSION},
-    ]
-    for f in fields(cls):
-        spec = dict(_JSON_TYPES[hints[f.name]], title=f.name)
-        meta = f.metadata
-        if meta.get("lo") is not None:
-            spec["minimum"] = meta["lo"]
-        if meta.get("hi") is not None:
-            spec["maximum"] = meta["hi"]
-        if meta.get("n_max"):
-            spec["maxItems"] = meta["n_max"]
-        items.append(spec)
-    return {
-        "$schema": "https://json-schema.org/draft/2020-12/schema",
-        "title": cls.SCHEMA,
-        "description": " ".join((cls.__doc__ or "").split()),
-        "version": cls.VERSION,
-        "type": "array",
-        "prefixItems": items,
-        "items": False,
-    }
+    """JSON Schema of ``cls``'s msgpack array layout (see :func:`lbg_net.bus.wire.wire_schema`)."""
+    return wire_schema(cls)
 
 
 def schema_bytes(cls: type[Message]) -> bytes:

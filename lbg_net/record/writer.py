@@ -229,18 +229,6 @@ def library_id() -> str:
     return f"lbg_net/{ours}; mcap-python/{version('mcap')}"
 
 
-#: publish times past this (ns) do not fit MCAP's u64 field after conversion; such
-#: stamps (and negative or non-finite ones) are replaced by the log time
-_MAX_STAMP_S = 9.2e9
-
-
-def _publish_ns(stamp_s: float | None, log_ns: int) -> int:
-    """The sender's stamp in ns, or the log time if there is no usable one."""
-    if stamp_s is not None and 0 <= stamp_s < _MAX_STAMP_S:  # also False for NaN
-        return int(stamp_s * 1e9)
-    return log_ns
-
-
 class McapLog:
     """An MCAP file being written. Not thread-safe: one writer thread owns it."""
 
@@ -313,13 +301,14 @@ class McapLog:
         return out
 
     # -- writing ---------------------------------------------------------------
-    def write(self, key: str, payload: bytes, log_ns: int, env: Envelope | None) -> None:
+    def write(self, key: str, payload: bytes, log_ns: int, env: Envelope | None,
+              publish_ns: int | None = None) -> None:
         """Add one message. ``env`` None files it under the key's rejected channel.
-        publish_time is the sender's stamp (its monotonic clock, ns) when known."""
+        ``publish_ns``: when it was published, on the wall clock (Unix ns: the sample's
+        HLC timestamp); None: the log time."""
         cid = self._channel_id(key, env)
-        stamp = env.stamp_s if env is not None else None
         seq = env.seq & 0xFFFFFFFF if env is not None else 0
-        self._writer.add_message(cid, seq, log_ns, _publish_ns(stamp, log_ns), payload)
+        self._writer.add_message(cid, seq, log_ns, log_ns if publish_ns is None else publish_ns, payload)
         self.messages += 1
         self._unflushed += 1
         if env is None:
@@ -349,11 +338,9 @@ class McapLog:
             return None
         return cid, parsed[0], parsed[1]
 
-    def add(self, cid: int, seq: int, stamp_s: float, log_ns: int, payload: bytes) -> None:
-        """Add a message :meth:`parse_known` attributed."""
-        self._writer.add_message(
-            cid, seq & 0xFFFFFFFF, log_ns, _publish_ns(stamp_s, log_ns), payload
-        )
+    def add(self, cid: int, seq: int, log_ns: int, publish_ns: int, payload: bytes) -> None:
+        """Add a message :meth:`parse_known` attributed (times as in :meth:`write`)."""
+        self._writer.add_message(cid, seq & 0xFFFFFFFF, log_ns, publish_ns, payload)
         self.messages += 1
         self._unflushed += 1
 

@@ -86,9 +86,14 @@ def test_records_channels_counts_order_values(
     assert [decode(m.data) for m in got["lbg/rig1/wheel/state"]] == sent_wheel
     assert [decode(m.data) for m in got["lbg/rig1/teleop/drive"]] == sent_drive
     assert log_times == sorted(log_times)
-    # publish_time is the sender's stamp
+    # publish_time is the publisher's HLC timestamp: wall clock (the recorder's host
+    # here), increasing per publisher; the log time is the sender's stamp clamped to the
+    # arrival window, taken just before the put that the HLC stamps
     first = got["lbg/rig1/wheel/state"][0]
-    assert first.publish_time_ns == int(sent_wheel[0].stamp_s * 1e9)
+    wheel_pub = [m.publish_time_ns for m in got["lbg/rig1/wheel/state"]]
+    assert wheel_pub == sorted(set(wheel_pub))
+    assert all(-5e6 < m.log_time_ns - m.publish_time_ns < 2e9 for m in got["lbg/rig1/wheel/state"])
+    assert abs(first.publish_time_ns - (time.time_ns() - (time.monotonic() - sent_wheel[0].stamp_s) * 1e9)) < 1e9
     assert first.sequence == 0 and got["lbg/rig1/wheel/state"][-1].sequence == 599
     # undecodable payloads are kept apart and counted
     assert len(got["@rejected/lbg/rig1/junk/x"]) == 3
@@ -351,7 +356,8 @@ def test_file_reads_back_through_the_mcap_summary(tmp_path, messages):
         assert len(summary.chunk_indexes) > 3  # 4 KiB chunks
         wheel = [m for _, _, m in r.iter_messages(topics=["lbg/rig1/wheel/state"])]
         assert [m.sequence for m in wheel] == list(range(400))
-        assert [m.publish_time for m in wheel] == [int((5.0 + i * 1e-3) * 1e9) for i in range(400)]
+        # offered samples carry no HLC timestamp: publish time = log time
+        assert [m.publish_time for m in wheel] == [m.log_time for m in wheel]
         assert {m.name for m in r.iter_metadata()} == {"lbg.session", "lbg.session_end"}
     linear = [m.sequence for m in RecordingReader(path).messages() if "wheel" in m.channel.topic]
     assert linear == list(range(400))
