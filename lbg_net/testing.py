@@ -26,6 +26,7 @@ import numpy as np
 from lbg_net.bus.config import SessionConfig
 from lbg_net.bus.messages import DRIVE, DriveCommand
 from lbg_net.bus.transport import Bus
+from lbg_net.ops.launch import free_port
 
 HD_INVALID_HANDLE = 0xFFFFFFFF
 HD_INVALID_OPERATION = 0x0103
@@ -185,8 +186,6 @@ class FakeHD:
 
 
 def listener_config() -> tuple[SessionConfig, str]:
-    from lbg_net.ops.launch import free_port
-
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     return SessionConfig(mode="peer", listen=(endpoint,)), endpoint
 

@@ -18,6 +18,7 @@ from lbg_net.errors import ConfigError
 from lbg_net.bus import catalog
 from lbg_net.bus.registry import DRIVERS, SERVICES
 from lbg_net.bus.runtime import LAUNCHER_PID_ENV
+from lbg_net.bus.transport import Bus
 
 
 @dataclass(frozen=True)
@@ -61,8 +62,6 @@ def load_setup(path: str | Path) -> SetupConfig:
 def run_service(name: str, entry: ServiceEntry, rig: str, session: SessionConfig, *,
                 duration_s: float | None = None, file: str | None = None, signals: bool = True) -> int:
     """Run one service in this process; returns its exit code (0 clean, 1 fault)."""
-    from lbg_net.bus.transport import Bus
-
     resolved = resolve_service(entry, file=file, key=f"services.{name}")
     bus = Bus.open(session, rig)
     try:

@@ -20,6 +20,7 @@ from lbg_net.errors import DecodeError
 from lbg_net.bus.messages import decode
 from lbg_net.bus.runtime import Service
 from lbg_net.viz.telemetry import DisplayParams, Sink, TelemetryLogger, close_stream, open_stream
+from lbg_net.sim.world.obstacles import World
 
 
 @dataclass(frozen=True)
@@ -53,8 +54,6 @@ class ViewerService(Service):
         self.logger = TelemetryLogger(self.rec, p.display)
         self.logger.log_setup()
         if p.world is not None:
-            from lbg_net.sim.world.obstacles import World
-
             self.logger.log_world(World.load(p.world))
         self._queue: deque[tuple[int, str, bytes]] = deque()
         self.dropped = 0

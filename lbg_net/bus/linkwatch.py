@@ -11,6 +11,7 @@ import threading
 import time
 
 import zenoh
+from lbg_net.bus.messages import alive_key
 
 
 class RouterLink:
@@ -63,8 +64,6 @@ class AliveWatch:
     thread's priority there)."""
 
     def __init__(self, bus, names: tuple[str, ...], recheck_s: float = 0.5, on_event=None):
-        from lbg_net.bus.messages import alive_key
-
         self._bus = bus
         self.recheck_s = recheck_s
         self._keys = {name: alive_key(bus.rig, name) for name in names}

@@ -32,6 +32,11 @@ from lbg_net.control.filters import MovingAverage
 from lbg_net.control.modulation import LinearModulation
 from lbg_net.errors import ConfigError, ModelFileError
 from lbg_net.guidance.features import FeatureSampler, check_features
+from lbg_net.models.hcrf import HCRF, HCRFWindowScorer
+from lbg_net.models.hmm import GMMHMM
+from lbg_net.models.modelfile import load_model
+from lbg_net.models.streaming import StreamingScorer
+from lbg_net.models.hmm_gmr import HMMGMR
 
 
 @dataclass(frozen=True)
@@ -153,11 +158,6 @@ class _GainSmoother:
 
 class _GainChannel:
     def __init__(self, spec: GainSpec, window: int, start_prior: str):
-        from lbg_net.models.hcrf import HCRF, HCRFWindowScorer
-        from lbg_net.models.hmm import GMMHMM
-        from lbg_net.models.modelfile import load_model
-        from lbg_net.models.streaming import StreamingScorer
-
         files = [load_model(p) for p in spec.models]
         names = files[0].feature_names
         for f in files[1:]:
@@ -205,8 +205,6 @@ class _GainChannel:
 class _SetpointChannel:
     def __init__(self, path: Path, axis: str):
         self.axis = axis
-        from lbg_net.models.hmm_gmr import HMMGMR
-        from lbg_net.models.modelfile import load_model
 
         mf = load_model(path)
         if not isinstance(mf.model, HMMGMR):

@@ -57,6 +57,13 @@ from lbg_net.bus.messages import (
     WheelPedalState,
 )
 from lbg_net.bus.transport import Bus, open_session
+from lbg_net.bus.config import load_yaml
+from lbg_net.services.robot import RobotProxyParams
+from lbg_net.services.wheel import WheelPedalParams
+from lbg_net import configs
+from lbg_net.bus.runtime import RealtimeBoost
+from lbg_net.ops.launch import Launcher
+from lbg_net.bus.config import read_setup
 
 CORRIDOR_WORLD = {
     "name": "corridor",
@@ -105,13 +112,7 @@ def shipped_options(path: Path | None = None) -> dict:
     """The fault-relevant settings of the shipped setup (``configs/sim_teleop.yaml``),
     as :class:`RigOptions` field values; a setting the file leaves out takes the
     default of the service or session that reads it."""
-    from lbg_net.bus.config import load_yaml
-    from lbg_net.services.robot import RobotProxyParams
-    from lbg_net.services.wheel import WheelPedalParams
-
     if path is None:
-        from lbg_net import configs
-
         path = Path(configs.__file__).parent / SHIPPED_SETUP
     data = load_yaml(path)
     session = data.get("session") or {}
@@ -192,8 +193,6 @@ class Observer:
 
     def __init__(self, rig: str, connect: tuple[str, ...], lease_ms: int = 200, mode: str = "peer",
                  session: SessionConfig | None = None, realtime_priority: int = 0):
-        from lbg_net.bus.runtime import RealtimeBoost
-
         # the instrument must not lose the states it times: on a loaded host a
         # normal-priority observer fell behind and its link dropped wheel states
         self._boost = RealtimeBoost(realtime_priority + 1 if realtime_priority else 0)
@@ -389,8 +388,6 @@ class FaultRig:
     """A launched fault setup plus an observer. Use as a context manager."""
 
     def __init__(self, directory: Path, opts: RigOptions = RigOptions(), *, verbose: bool = False):
-        from lbg_net.ops.launch import Launcher
-
         self.opts = resolve_options(opts)
         self.config = write_setup(directory, self.opts)
         #: (arrival time, "[service] line") of the services' log output
@@ -695,7 +692,6 @@ def _observe_main(argv: list[str] | None = None) -> int:
     import json
     import sys
 
-    from lbg_net.bus.config import read_setup
 
     p = argparse.ArgumentParser(prog="python -m lbg_net.ops.faults")
     p.add_argument("action", choices=["observe"])

@@ -35,6 +35,15 @@ from lbg_net.bus.messages import (
     decode,
     encode,
 )
+from lbg_net.bus.messages import (
+        DRIVE,
+        IMPEDANCE_PEDAL,
+        IMPEDANCE_STEER,
+        ROBOT_STATE,
+        WHEEL_STATE,
+        ImpedanceCommand,
+    )
+from lbg_net.ops.faults import FaultRig, RigOptions
 
 BAD_KINDS = ("random", "truncated", "oversized", "schema", "version", "fields", "type",
              "nonfinite", "range", "garbage_tail")
@@ -264,15 +273,6 @@ class Target:
 
 def teleop_targets() -> list[Target]:
     """Every key the simulated teleop setup's services subscribe to."""
-    from lbg_net.bus.messages import (
-        DRIVE,
-        IMPEDANCE_PEDAL,
-        IMPEDANCE_STEER,
-        ROBOT_STATE,
-        WHEEL_STATE,
-        ImpedanceCommand,
-    )
-
     def impedance(axis: str):
         return lambda r: example(ImpedanceCommand, r, axis=axis, stamp_s=time.monotonic(),
                                  valid_until_s=time.monotonic() + 0.05)
@@ -368,7 +368,6 @@ def run_setup_fuzz(directory, n_per_service: int, *, seed: int = 0, rate_hz: flo
     and check liveness, outputs and reject counts."""
     from pathlib import Path
 
-    from lbg_net.ops.faults import FaultRig, RigOptions
 
     opts = RigOptions(rig="fuzz", drive_max_rate_hz=1e9, command_max_rate_hz=1e9, max_restarts=0)
     targets = teleop_targets()

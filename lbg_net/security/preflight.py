@@ -7,6 +7,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from lbg_net.errors import ConfigError
+from lbg_net.security.certs import check_tls_files
 
 
 def check_dictionary(path: Path, key: str = "session.auth.dictionary_file") -> dict[str, str]:
@@ -35,8 +36,6 @@ def check_dictionary(path: Path, key: str = "session.auth.dictionary_file") -> d
 def check_session_security(cfg) -> None:
     """TLS files (parse, key matches cert, leaf is CA:FALSE, signed by root_ca) and
     auth settings of a :class:`lbg_net.bus.config.SessionConfig`."""
-    from lbg_net.security.certs import check_tls_files
-
     if cfg.tls is not None:
         check_tls_files(cfg.tls)
         if cfg.mode == "router" and (cfg.tls.cert is None or cfg.tls.key is None):

@@ -11,6 +11,8 @@ from pathlib import Path
 
 from lbg_net.bus.config import AuthConfig, SessionConfig, TlsConfig
 from lbg_net.security.acl import build_acl, dev_spec
+from lbg_net.bus.messages import DRIVE, DriveCommand, encode
+from lbg_net.bus.transport import zenoh_config
 
 PROFILES = ("tls", "mtls", "usrpwd", "mtls_acl", "usrpwd_acl")
 
@@ -70,8 +72,6 @@ def try_drive_commands(receiver, sender_cfg: SessionConfig, n: int, *, rig: str 
 
     import zenoh
 
-    from lbg_net.bus.messages import DRIVE, DriveCommand, encode
-    from lbg_net.bus.transport import zenoh_config
 
     session = zenoh.open(zenoh_config(sender_cfg))
     try:
@@ -97,8 +97,6 @@ class DeliveryCounter:
     def __init__(self, session_cfg: SessionConfig, rig: str = "rig1"):
         import zenoh
 
-        from lbg_net.bus.messages import DRIVE
-        from lbg_net.bus.transport import zenoh_config
 
         self.count = 0
         self.session = zenoh.open(zenoh_config(session_cfg))

@@ -12,6 +12,7 @@ from pathlib import Path
 
 from lbg_net.bus.config import SessionConfig, build, load_yaml
 from lbg_net.errors import ConfigError
+from lbg_net.bus.transport import zenoh_config
 
 log = logging.getLogger("lbg_net.router")
 
@@ -35,7 +36,6 @@ def open_router(cfg: SessionConfig, *, source: str | None = None):
     """Open a router session; security files are checked first (errors name them)."""
     import zenoh
 
-    from lbg_net.bus.transport import zenoh_config
 
     try:
         zc = zenoh_config(cfg)
