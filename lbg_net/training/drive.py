@@ -1,51 +1,66 @@
-"""Chapter 4 skill models from simulated expert demonstrations.
+"""Chapter 4 skill models from simulated expert demonstrations (thesis 4.3.1).
 
-1. Demonstrations: the expert operator drives the track in the lock-step
-   simulation with guidance off; only finished, collision-free runs are kept
-   (the thesis trains on successful runs).
-2. Models (Bakis GMM-HMMs, thesis ch. 4: 25 states, 2 mixtures):
+1. Demonstrations: ``experts`` simulated expert subjects (each its own
+   parameters, :func:`lbg_net.sim.operators.driver.subject`) drive with guidance
+   off; only finished, collision-free runs are kept (the thesis trains on
+   successful runs). By default they drive generated random tracks
+   (``track: random``, seeds from ``track_seed``; the studies test on other
+   seeds, :func:`lbg_net.sim.world.tracks.check_disjoint`); ``track: fixed``
+   uses the setup's world.
+2. Models (Bakis GMM-HMMs, thesis: 25 states chosen by BIC, 2 mixtures):
    λ_K over (θ_s, θ̇_s, θ_p, θ̇_p, d, φ, x, y) -> stiffness K_LbG (eq. 25),
    λ_B over the same with the robot velocity (vx, vy) for the position -> damping B_LbG (eq. 26),
-   set-points by HMM-GMR (eq. 19-22) on single-Gaussian Bakis HMMs, in one of
-   three forms (``setpoints``):
-   ``thesis``: λ_θs, λ_θp over (θ, θ̇) of each axis, as printed;
-   ``context`` (default): the same with θ extended by the robot position and θ̇
-   by its velocity, so the forward variable knows where on the track the
-   operator is (θ̂ is then the expert's steering at this place, not at this
-   time); ``policy``: one HMM over (θ_s, θ̇_s, θ_p, θ̇_p, x, y, heading, d) and the
-   GMR conditional of the controls on the pose. ``policy`` extrapolates badly for
-   a novice far from the demonstrations and made guidance worse in our runs;
-   ``context`` did best (docs/chapter4.md). The demonstrations wander a little
-   (``demo_wander_rad``) so they cover more than one line through the track.
-3. Modulation ranges: S_max = median expert window similarity, S_min = the
-   ``s_min_percentile`` of unguided novice windows (both on runs not used for
-   training): windows less expert-like than a typical novice's get the full gain.
-4. Output: model files (npz + JSON) and ``inference.yaml``, the inference
-   spec the service and the studies load.
+   set-points by HMM-GMR (eq. 19-22, single-Gaussian Bakis HMMs), ``setpoints``:
+   ``thesis`` (default): λ_θs over (θ_s, θ̇_s) and λ_θp over (θ_p, θ̇_p), as printed;
+   ``context``: θ extended by the robot position and θ̇ by its velocity (the
+   forward variable then knows where on the track the operator is);
+   ``policy``: one HMM over (θ_s, θ̇_s, θ_p, θ̇_p, x, y, heading, d) and the GMR
+   conditional of the controls on the pose.
+   K: by BIC over ``bic_states`` for every model (default), or ``n_states`` for all.
+   A K the demonstrations cannot support (fewer than 2 samples per free
+   parameter of a Gaussian, or a demonstration shorter than K) is an error
+   naming the keys to change (or, under BIC, that candidate is skipped).
+3. Modulation ranges: S_max = median expert window similarity (held-out runs of
+   the same experts), S_min = the ``s_min_percentile`` of the windows of
+   ``calibration_runs`` pretest novices (other people than any study's
+   subjects), all on training tracks: the thesis chose MS_min/MS_max from a
+   pretest user study.
+4. Output: model files (npz + JSON, with the BIC table in their ``training``
+   metadata), ``bic.png`` and ``bic.txt``, ``training.json`` (tracks, people and
+   K of every model) and ``inference.yaml``, the spec the service and the studies load.
 """
 
 from __future__ import annotations
 
+import contextlib
+import dataclasses
+import json
 import logging
-from dataclasses import dataclass
+import time
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
 
 import numpy as np
 import yaml
 
-from lbg_net.sim.operators.driver import preset
+from lbg_net.errors import ConfigError
 from lbg_net.guidance.features import FEATURES
+from lbg_net.sim.operators.driver import DriverParams, subject
+from lbg_net.sim.world.tracks import TrackConfig, generate_track, track_seeds
 from lbg_net.trials.drive import DriveSetup, DriveTrial, run_drive
+from lbg_net.viz.bic import bic_summary, format_bic, plot_bic
 
 log = logging.getLogger("lbg_net.training")
 
 LAMBDA_K = ("steer", "steer_rate", "pedal", "pedal_rate", "distance", "angle", "x", "y")
 LAMBDA_B = ("steer", "steer_rate", "pedal", "pedal_rate", "distance", "angle", "vx", "vy")
-
-
 POLICY_OUTPUTS = ("steer", "steer_rate", "pedal", "pedal_rate")
 POLICY_CONTEXT = ("x", "y", "heading", "distance")
+
+#: seed offsets of the people and runs (identity seeds; trial seeds add their own block)
+EXPERT_IDS, NOVICE_IDS = 0, 700
+DEMO_TRIALS, HELDOUT_TRIALS, PRETEST_TRIALS = 100_000, 200_000, 300_000
 
 
 def gmr_features(axis: str, context: bool) -> tuple[tuple[str, ...], list[int], list[int]]:
@@ -58,106 +73,246 @@ def gmr_features(axis: str, context: bool) -> tuple[tuple[str, ...], list[int], 
 
 @dataclass(frozen=True)
 class DriveTrainingConfig:
-    demonstrations: int = 6
-    calibration_runs: int = 4
-    n_states: int = 25
+    demonstrations: int = 8            # clean expert drives trained on (thesis: 11 users x 3)
+    experts: int = 4                   # simulated expert subjects giving them (round robin)
+    subject_spread: float = 0.15       # log-normal σ of each person's parameters around the preset
+    calibration_runs: int = 4          # held-out expert runs and pretest novices (one run each)
+    track: Literal["random", "fixed"] = "random"
+    tracks: TrackConfig = TrackConfig()
+    training_tracks: int = 4           # distinct random tracks the demonstrations cycle over
+    track_seed: int = 10_000           # first training track seed (studies test below it)
+    n_states: int | None = None        # one K for every model; None: by BIC over bic_states
+    bic_states: tuple[int, ...] = (10, 15, 20, 25, 30)
     n_mix: int = 2
     n_iter: int = 15
+    init_refine: int = 1               # Viterbi re-segmentation rounds before EM (GMMHMM)
     min_covar: float = 1e-4
-    setpoints: Literal["policy", "context", "thesis"] = "context"
-    stiffness_max: float = 0.8     # K_LbG range top (N·m: eq. 35 divides by a distance)
-    damping_max: float = 0.01      # B_LbG range top (N·m·s)
+    setpoints: Literal["thesis", "context", "policy"] = "thesis"
+    gmr_weights: Literal["thesis", "joint", "input"] = "thesis"
+    stiffness_max: float = 0.8         # K_LbG range top (N·m: eq. 35 divides by a distance)
+    damping_max: float = 0.01          # B_LbG range top (N·m·s)
     filter_window: int = 5
     s_min_percentile: float = 50.0
-    demo_wander_rad: float = 0.12  # expert steering wander in the demos: they then show recoveries
-    seed: int = 1000               # demonstration seeds start here (studies use small seeds)
+    seed: int = 1000                   # identity and trial seeds of the people start here
+
+    def __post_init__(self) -> None:
+        for name in ("demonstrations", "experts", "calibration_runs", "training_tracks", "n_mix", "n_iter"):
+            if getattr(self, name) < 1:
+                raise ConfigError(f"must be >= 1 (got {getattr(self, name)})", key=name)
+        if self.n_states is not None and self.n_states < 1:
+            raise ConfigError(f"must be >= 1 (got {self.n_states})", key="n_states")
+        if self.n_states is None and (not self.bic_states or min(self.bic_states) < 1):
+            raise ConfigError("give at least one candidate K >= 1 (or n_states)", key="bic_states")
+        if not 0.0 <= self.s_min_percentile <= 100.0:
+            raise ConfigError(f"must be in [0, 100] (got {self.s_min_percentile})", key="s_min_percentile")
+
+    @property
+    def state_candidates(self) -> tuple[int, ...]:
+        return (self.n_states,) if self.n_states is not None else tuple(sorted(set(self.bic_states)))
+
+    def track_seeds(self) -> list[int]:
+        """Seeds of the training tracks ([] on a fixed world)."""
+        return track_seeds(self.track_seed, self.training_tracks) if self.track == "random" else []
 
 
-def record_demonstrations(setup: DriveSetup, n: int, seed: int, skill: str = "expert",
-                          clean_only: bool = True, wander_rad: float | None = None) -> list[DriveTrial]:
-    trials, s = [], seed
-    changes = {} if wander_rad is None else {"wander_rad": wander_rad}
-    while len(trials) < n and s < seed + 10 * n:
-        tr = run_drive(setup, preset(skill, s, **changes), seed=s)
-        s += 1
-        if not clean_only or (tr.finished and tr.collisions == 0):
-            trials.append(tr)
-    if len(trials) < n:
-        raise RuntimeError(f"only {len(trials)} of {n} clean {skill} runs in {s - seed} tries")
-    return trials
+@dataclass
+class TrainingDrives:
+    """Every drive the training uses, with who drove it and on which track."""
+
+    demos: list[DriveTrial]
+    heldout: list[DriveTrial]            # expert runs not trained on (S_max, recognition)
+    pretest: list[DriveTrial]            # novice runs (S_min, recognition)
+    track_seeds: list[int]
+    people: dict[str, list[int]] = field(default_factory=dict)  # identity seeds per role
+
+    def by_subject(self) -> dict[str, list[DriveTrial]]:
+        """Drives grouped by person ("expert<id>", "novice<id>"): demos, held-out and pretest."""
+        out: dict[str, list[DriveTrial]] = {}
+        for t in self.demos + self.heldout + self.pretest:
+            out.setdefault(f"{t.meta['skill']}{t.meta['person']}", []).append(t)
+        return out
 
 
-def _fit_hmm(trials, names, cfg: DriveTrainingConfig, n_mix: int, label: str):
+def _drive(setup: DriveSetup, cfg: DriveTrainingConfig, person: DriverParams, person_id: int, trial_seed: int,
+           track: int | None) -> DriveTrial:
+    on = setup.on(generate_track(cfg.tracks, track, key="training.tracks")) if track is not None else setup
+    tr = run_drive(on, dataclasses.replace(person, seed=trial_seed), seed=trial_seed)
+    tr.meta.update(person=person_id, track_seed=track)
+    return tr
+
+
+def collect_drives(setup: DriveSetup, cfg: DriveTrainingConfig = DriveTrainingConfig()) -> TrainingDrives:
+    """Record the demonstrations, the held-out expert runs and the pretest novice runs."""
+    tracks = cfg.track_seeds() or [None]
+    expert_ids = [cfg.seed + EXPERT_IDS + e for e in range(cfg.experts)]
+    experts = [subject("expert", i, cfg.subject_spread) for i in expert_ids]
+    demos, tries = [], 0
+    while len(demos) < cfg.demonstrations and tries < 10 * cfg.demonstrations:
+        e = tries % cfg.experts
+        tr = _drive(setup, cfg, experts[e], expert_ids[e], cfg.seed + DEMO_TRIALS + tries, tracks[tries % len(tracks)])
+        tries += 1
+        if tr.finished and tr.collisions == 0:
+            demos.append(tr)
+    if len(demos) < cfg.demonstrations:
+        raise ConfigError(f"only {len(demos)} of {cfg.demonstrations} expert drives were clean in {tries} tries: "
+                          "the tracks are too hard for the experts (training.tracks)", key="training.demonstrations")
+    heldout = [_drive(setup, cfg, experts[k % cfg.experts], expert_ids[k % cfg.experts],
+                      cfg.seed + HELDOUT_TRIALS + k, tracks[(k + 1) % len(tracks)]) for k in range(cfg.calibration_runs)]
+    novice_ids = [cfg.seed + NOVICE_IDS + j for j in range(cfg.calibration_runs)]
+    pretest = [_drive(setup, cfg, subject("novice", i, cfg.subject_spread), i, cfg.seed + PRETEST_TRIALS + j,
+                      tracks[j % len(tracks)]) for j, i in enumerate(novice_ids)]
+    return TrainingDrives(demos, heldout, pretest, cfg.track_seeds(), {"expert": expert_ids, "novice": novice_ids})
+
+
+# ---------------------------------------------------------------------------- fitting
+@contextlib.contextmanager
+def one_blas_thread():
+    """EM's products are small: on a shared 2-core machine a second BLAS thread made a
+    25-state fit 5.5x slower (measured), so fits run on one."""
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:  # optional; without it BLAS keeps its own threading
+        yield
+        return
+    with threadpool_limits(1, user_api="blas"):
+        yield
+
+
+def samples_needed(n_states: int, n_mix: int, n_features: int) -> int:
+    """Samples a fit needs: 2 per free parameter of every full-covariance Gaussian."""
+    return 2 * n_states * n_mix * (n_features + n_features * (n_features + 1) // 2)
+
+
+def supports(X: list[np.ndarray], n_states: int, n_mix: int) -> str | None:
+    """Why the data cannot support K states (None if it can)."""
+    n, shortest, d = sum(len(x) for x in X), min(len(x) for x in X), X[0].shape[1]
+    if n < samples_needed(n_states, n_mix, d):
+        return (f"{n} samples, {samples_needed(n_states, n_mix, d)} needed for {n_states} states x {n_mix} "
+                f"mixtures over {d} features (2 per free parameter of each Gaussian)")
+    if shortest < n_states:
+        return f"the shortest demonstration has {shortest} samples, fewer than {n_states} Bakis states"
+    return None
+
+
+def fit_skill_hmm(X: list[np.ndarray], cfg: DriveTrainingConfig, n_mix: int, label: str):
+    """A Bakis GMM-HMM with K by BIC over ``cfg.state_candidates`` (or the one fixed K).
+    Returns (model, BIC table or None)."""
+    from lbg_net.models.bic import select_n_states
     from lbg_net.models.hmm import GMMHMM
 
-    X = [t.features(names) for t in trials]
-    model = GMMHMM(n_components=cfg.n_states, n_mix=n_mix, topology="bakis", n_iter=cfg.n_iter,
-                   min_covar=cfg.min_covar, random_state=cfg.seed,
-                   callback=lambda it, ll: log.info("%s: iteration %d log-likelihood %.1f", label, it, ll))
-    model.fit(np.vstack(X), [len(x) for x in X])
-    return model
+    ks = [k for k in cfg.state_candidates if supports(X, k, n_mix) is None]
+    if not ks:
+        why = supports(X, min(cfg.state_candidates), n_mix)
+        raise ConfigError(f"{label}: {len(X)} demonstrations are too few for K = {min(cfg.state_candidates)}: {why}; "
+                          "record more (training.demonstrations) or lower training.n_states / training.bic_states",
+                          key="training.demonstrations")
+    skipped = sorted(set(cfg.state_candidates) - set(ks))
+    if skipped:
+        log.warning("%s: K = %s skipped: %s", label, skipped, supports(X, skipped[0], n_mix))
+    template = GMMHMM(n_components=ks[0], n_mix=n_mix, topology="bakis", n_iter=cfg.n_iter, min_covar=cfg.min_covar,
+                      init_refine=cfg.init_refine, random_state=cfg.seed)
+    with one_blas_thread():
+        if len(cfg.state_candidates) == 1:
+            return template.fit(X), None
+        result = select_n_states(X, n_states=ks, template=template,
+                                 on_candidate=lambda k, b: log.info("%s: K = %d BIC %.1f", label, k, b))
+    return result.best, result.table
 
 
-def _window_scores(model_path: Path, trials: list[DriveTrial], window: int) -> np.ndarray:
+def _window_scores(model_path: Path, trials: list[DriveTrial], window: int, start_prior: str) -> np.ndarray:
     from lbg_net.models.modelfile import load_model
     from lbg_net.models.streaming import StreamingScorer
 
     mf = load_model(model_path)
-    scorer = StreamingScorer([mf.model], window=window)
+    scorer = StreamingScorer([mf.model], window=window, start_prior=start_prior)
     out = []
     for k, t in enumerate(trials):
         X = t.features(mf.feature_names)
-        out += [scorer.push(k, x)[0] for x in X[window:]]
+        out += [scorer.push(k, x)[0] for x in X][window - 1:]
     out = np.array(out)
     return out[np.isfinite(out)]
 
 
-def train_drive_models(setup: DriveSetup, out_dir: str | Path, cfg: DriveTrainingConfig = DriveTrainingConfig(),
-                       window: int = 5) -> Path:
-    """Record, train, calibrate; write model files and ``inference.yaml`` into ``out_dir``."""
+def _model_plan(cfg: DriveTrainingConfig) -> list[tuple[str, tuple[str, ...], int, tuple[list[int], list[int]] | None]]:
+    """(label, features, n_mix, (θ dims, θ̇ dims) for HMM-GMR models) of every model to fit."""
+    plan = [("lambda_K", LAMBDA_K, cfg.n_mix, None), ("lambda_B", LAMBDA_B, cfg.n_mix, None)]
+    if cfg.setpoints == "policy":
+        return plan + [("lambda_theta", POLICY_OUTPUTS + POLICY_CONTEXT, 1, (list(range(4)), list(range(4, 8))))]
+    for axis in ("steer", "pedal"):
+        names, pd, vd = gmr_features(axis, cfg.setpoints == "context")
+        plan.append((f"lambda_theta_{axis}", names, 1, (pd, vd)))
+    return plan
+
+
+def train_from_drives(drives: TrainingDrives, out_dir: str | Path, cfg: DriveTrainingConfig = DriveTrainingConfig(),
+                      *, window: int = 5, start_prior: str = "occupancy", world: str = "") -> Path:
+    """Fit every model on ``drives``, calibrate, write the files; returns ``inference.yaml``."""
     from lbg_net.models.hmm_gmr import HMMGMR
     from lbg_net.models.modelfile import save_model
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    demos = record_demonstrations(setup, cfg.demonstrations, cfg.seed, wander_rad=cfg.demo_wander_rad)
-    log.info("recorded %d clean expert demonstrations", len(demos))
+    demos = drives.demos
     summary = {"demonstrations": len(demos), "samples": int(sum(len(d.data["t"]) for d in demos)),
-               "source": "lbg_net.trials.drive expert operator", "world": setup.world.spec.name}
-    units = lambda names: [FEATURES[n][1] for n in names]  # noqa: E731
-    paths = {}
-    for label, names in (("lambda_K", LAMBDA_K), ("lambda_B", LAMBDA_B)):
-        model = _fit_hmm(demos, names, cfg, cfg.n_mix, label)
-        paths[label] = save_model(out / f"{label}.npz", model, names, units(names), summary)
-    if cfg.setpoints == "policy":
-        names = POLICY_OUTPUTS + POLICY_CONTEXT
-        hmm = _fit_hmm(demos, names, cfg, 1, "lambda_theta")
-        gmr = HMMGMR(hmm, list(range(4)), list(range(4, 8)))
-        paths["policy"] = save_model(out / "lambda_theta.npz", gmr, names, units(names), summary)
-        setpoints = {"policy": paths["policy"].name}
-    else:
-        for axis in ("steer", "pedal"):
-            names, pd, vd = gmr_features(axis, cfg.setpoints == "context")
-            hmm = _fit_hmm(demos, names, cfg, 1, f"lambda_theta_{axis}")
-            paths[axis] = save_model(out / f"lambda_theta_{axis}.npz", HMMGMR(hmm, pd, vd), names, units(names),
-                                     summary)
-        setpoints = {"steer": paths["steer"].name, "pedal": paths["pedal"].name}
-    experts = record_demonstrations(setup, cfg.calibration_runs, cfg.seed + 500)
-    novices = record_demonstrations(setup, cfg.calibration_runs, cfg.seed + 700, skill="novice", clean_only=False)
-    spec = {"window": window, "rate_hz": 50.0}
+               "source": "lbg_net.trials.drive simulated expert subjects", "track": cfg.track,
+               "world": world if cfg.track == "fixed" else "random tracks", "track_seeds": drives.track_seeds,
+               "setpoints": cfg.setpoints}
+    paths, tables, chosen, fit_s = {}, {}, {}, {}
+    for label, names, n_mix, dims in _model_plan(cfg):
+        started = time.perf_counter()
+        hmm, table = fit_skill_hmm([d.features(names) for d in demos], cfg, n_mix, label)
+        fit_s[label] = round(time.perf_counter() - started, 2)
+        chosen[label] = int(hmm.n_components)
+        info = summary | ({"bic": bic_summary(table)} if table else {})
+        if table:
+            tables[label] = table
+        model = HMMGMR(hmm, *dims, weights=cfg.gmr_weights) if dims else hmm
+        paths[label] = save_model(out / f"{label}.npz", model, names, [FEATURES[n][1] for n in names], info)
+        log.info("%s: K = %d (%s) in %.1f s", label, chosen[label], "BIC" if table else "fixed", fit_s[label])
+    if tables:
+        plot_bic(tables, out / "bic.png", title=f"ch. 4 skill models, {len(demos)} demonstrations")
+        (out / "bic.txt").write_text("\n\n".join(format_bic(k, t) for k, t in tables.items()) + "\n")
+    spec = {"window": window, "rate_hz": 50.0, "start_prior": start_prior}
+    calibration = {}
     for gain, label, top in (("stiffness", "lambda_K", cfg.stiffness_max), ("damping", "lambda_B", cfg.damping_max)):
-        s_max = float(np.median(_window_scores(paths[label], experts, window)))
-        s_min = float(np.percentile(_window_scores(paths[label], novices, window), cfg.s_min_percentile))
+        s_max = float(np.median(_window_scores(paths[label], drives.heldout, window, start_prior)))
+        s_min = float(np.percentile(_window_scores(paths[label], drives.pretest, window, start_prior),
+                                    cfg.s_min_percentile))
         if not s_min < s_max:
             s_min = s_max - 1.0
+        calibration[gain] = [s_min, s_max]
         log.info("%s: similarity range [%.1f, %.1f] -> gain [0, %g]", label, s_min, s_max, top)
         spec[gain] = {"models": [paths[label].name], "filter_window": cfg.filter_window,
                       "modulation": {"s_min": s_min, "s_max": s_max, "k_min": 0.0, "k_max": top}}
-    spec["setpoints"] = setpoints
+    if cfg.setpoints == "policy":
+        spec["setpoints"] = {"policy": paths["lambda_theta"].name}
+    else:
+        spec["setpoints"] = {"steer": paths["lambda_theta_steer"].name, "pedal": paths["lambda_theta_pedal"].name}
+    record = summary | {"people": drives.people, "n_states": chosen, "fit_seconds": fit_s,
+                        "similarity_range": calibration, "config": dataclasses.asdict(cfg)}
+    (out / "training.json").write_text(json.dumps(record, indent=2, default=list))
     target = out / "inference.yaml"
     target.write_text("# written by lbg_net.training.drive; paths are relative to this file\n"
                       + yaml.safe_dump(spec, sort_keys=False))
     return target
+
+
+def train_drive_models(setup: DriveSetup, out_dir: str | Path, cfg: DriveTrainingConfig = DriveTrainingConfig(),
+                       window: int = 5) -> Path:
+    """Record, train, calibrate; write model files and ``inference.yaml`` into ``out_dir``."""
+    drives = collect_drives(setup, cfg)
+    log.info("recorded %d clean expert demonstrations", len(drives.demos))
+    return train_from_drives(drives, out_dir, cfg, window=window, world=setup.world.spec.name)
+
+
+def training_record(spec_path: str | Path) -> dict:
+    """``training.json`` beside an ``inference.yaml`` (which tracks and people trained it)."""
+    path = Path(spec_path).with_name("training.json")
+    try:
+        return json.loads(path.read_text())
+    except FileNotFoundError:
+        raise ConfigError(f"{path} not found: cannot check that the test tracks were not trained on "
+                          "(train with lbg_net.training.drive)", key="models") from None
 
 
 def load_inference_spec(path: str | Path):

@@ -10,7 +10,7 @@ inference and guidance 50 Hz.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -20,7 +20,7 @@ from lbg_net.control.render import ImpedanceRenderer
 from lbg_net.control.teleop import TeleopMapping
 from lbg_net.sim.world.robot import SimRobotBody, SimRobotParams
 from lbg_net.control.skid_steer import SkidSteerParams, body_velocity, wheel_speeds
-from lbg_net.sim.world.obstacles import UltrasonicParams, World
+from lbg_net.sim.world.obstacles import UltrasonicParams, World, WorldSpec
 from lbg_net.sim.operators.driver import DriverOperator, DriverParams
 from lbg_net.sim.world.wheel_pedal import SimWheelPedalParams, WheelPedalPlant
 from lbg_net.guidance.wheel import WheelGuidance
@@ -49,6 +49,10 @@ class DriveSetup:
     def from_world_file(cls, path: str | Path, **kw) -> DriveSetup:
         return cls(World.load(path), **kw)
 
+    def on(self, spec: WorldSpec) -> DriveSetup:
+        """The same setup on another track (e.g. a generated one)."""
+        return replace(self, world=World(spec))
+
 
 @dataclass
 class DriveTrial:
@@ -59,7 +63,19 @@ class DriveTrial:
     completion_time_s: float
     collisions: int
     mean_closeness_m: float
+    obstacles_hit: int = 0       # distinct round obstacles (cones) the robot touched
+    obstacles: int = 0           # round obstacles on the track
     meta: dict = field(default_factory=dict)
+
+    @property
+    def obstacles_hit_pct(self) -> float:
+        """Share of the track's cones hit, % (one reading of the thesis's "NC (%)")."""
+        return 100.0 * self.obstacles_hit / self.obstacles if self.obstacles else float("nan")
+
+    def guidance_torque_rms_nm(self) -> float:
+        """RMS of the rendered wheel torque: how much guidance the operator felt."""
+        t = self.data["steer_torque"]
+        return float(np.sqrt(np.mean(t**2))) if t.size else float("nan")
 
     def features(self, names) -> np.ndarray:
         """(T, len(names)) array of recorded columns (feature names of lbg_net.guidance.features)."""
@@ -99,7 +115,7 @@ def run_drive(setup: DriveSetup, operator: DriverParams, *, engine: InferenceEng
     """Drive the track once with ``operator``; guidance (and the engine it needs) optional."""
     dev = WheelPedalPlant(setup.wheel)
     renderers = {"steer": ImpedanceRenderer(dev.steer_limits), "pedal": ImpedanceRenderer(dev.pedal_limits)}
-    op = DriverOperator(operator, setup.world, setup.mapping)
+    op = DriverOperator(operator, setup.world, setup.mapping, setup.wheel)
     body = SimRobotBody(setup.world, SimRobotParams("", setup.kinematics, setup.ultrasonic, 0.05, seed))
     rows: list[tuple] = []
     dt = 1.0 / SERVO_HZ
@@ -160,5 +176,15 @@ def run_drive(setup: DriveSetup, operator: DriverParams, *, engine: InferenceEng
         completion_time_s=(finished_at - started) if done else float("nan"),
         collisions=body.collisions,
         mean_closeness_m=float(np.mean(closeness)) if closeness else float("nan"),
-        meta={"skill": operator.skill, "seed": operator.seed},
+        obstacles_hit=obstacles_hit(setup.world, data["x"], data["y"]), obstacles=len(setup.world.radii),
+        meta={"skill": operator.skill, "seed": operator.seed, "world": setup.world.spec.name},
     )
+
+
+def obstacles_hit(world: World, x: np.ndarray, y: np.ndarray) -> int:
+    """Round obstacles whose surface the robot's disc reached at some 50 Hz sample (the
+    robot body checks collisions at the same instants)."""
+    if not world.radii.size or not x.size:
+        return 0
+    d = np.hypot(x[:, None] - world.centres[:, 0], y[:, None] - world.centres[:, 1]) - world.radii
+    return int(np.sum(d.min(axis=0) < world.spec.robot_radius_m))
