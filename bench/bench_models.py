@@ -224,18 +224,36 @@ def bench_hcrf() -> None:
     print(f"HCRFWindowScorer.push (window 5)       {stats(times)}")
 
 
-def baseline_module(rev: str, name: str):
-    """``lbg_net/models/<name>.py`` as it was at git revision ``rev``, loaded as a module."""
+def _git_source(rev: str, name: str) -> str:
     root = Path(__file__).resolve().parents[1]
-    source = subprocess.run(
+    return subprocess.run(
         ["git", "show", f"{rev}:lbg_net/models/{name}.py"], cwd=root, check=True,
         capture_output=True, text=True,
     ).stdout
-    spec = importlib.util.spec_from_loader(f"_baseline_{name}", loader=None)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module
-    exec(compile(source, f"{rev}:lbg_net/models/{name}.py", "exec"), module.__dict__)
-    return module
+
+
+def baseline_module(rev: str, name: str, helpers: tuple[str, ...] = ("gaussian",)):
+    """``lbg_net/models/<name>.py`` as it was at git revision ``rev``, loaded as a module,
+    with the ``helpers`` modules it imports also taken from ``rev``."""
+    def load(module_name: str, source_name: str):
+        spec = importlib.util.spec_from_loader(module_name, loader=None)
+        module = importlib.util.module_from_spec(spec)
+        sys.modules[module_name] = module  # dataclasses look their module up
+        exec(compile(_git_source(rev, source_name), f"{rev}:lbg_net/models/{source_name}.py", "exec"),
+             module.__dict__)
+        return module
+
+    saved = {h: sys.modules.get(f"lbg_net.models.{h}") for h in helpers}
+    try:
+        for h in helpers:  # the old module binds the old helpers' names at import
+            sys.modules[f"lbg_net.models.{h}"] = load(f"_baseline_{rev}_{h}", h)
+        return load(f"_baseline_{rev}_{name}", name)
+    finally:
+        for h, mod in saved.items():
+            if mod is None:
+                sys.modules.pop(f"lbg_net.models.{h}", None)
+            else:
+                sys.modules[f"lbg_net.models.{h}"] = mod
 
 
 def drives(model, n_streams, n_steps, scale, seed):

@@ -17,23 +17,31 @@ import numpy as np
 LOG_2PI = float(np.log(2.0 * np.pi))
 
 
-def floor_covariances(covars: np.ndarray, floor: float) -> np.ndarray:
-    """Clip the eigenvalues of each covariance to at least ``floor``.
+def floor_covariances(covars: np.ndarray, floor) -> np.ndarray:
+    """The nearest covariances ⪰ F = diag(floor): eigenvalue clipping in F's metric.
 
-    covars: (..., D, D) symmetric. Returns an array of the same shape.
+    covars: (..., D, D) symmetric; floor: a scalar or per-feature (D,) array of
+    variances (feature units²). Returns an array of the same shape: with
+    S = F^-½ Σ F^-½, the eigenvalues of S clipped at 1, mapped back (for a scalar
+    floor: Σ's eigenvalues clipped at ``floor``). Covariances already ⪰ F are
+    returned unchanged.
 
-    Why eigenvalue clipping rather than adding ``floor·I``: for a Gaussian with
-    scatter matrix S, the maximiser of the likelihood over {Σ : Σ ⪰ floor·I}
-    keeps the eigenvectors of S and clips its eigenvalues at ``floor``. So the
-    floored M-step is still an exact (constrained) maximisation and EM stays
-    monotone, which an additive regulariser would not guarantee.
+    Why clipping rather than adding ``F``: for a Gaussian with scatter matrix Σ,
+    the maximiser of the likelihood over {Σ' : Σ' ⪰ F} is F^½ clip(S) F^½ (in
+    the coordinates x F^-½ the constraint is Σ' ⪰ I, where the maximiser keeps
+    the eigenvectors and clips the eigenvalues at 1). So the floored M-step is
+    still an exact (constrained) maximisation and EM stays monotone, which an
+    additive regulariser would not guarantee; and a floor proportional to each
+    feature's variance makes the fit equivariant under rescaling the features.
     """
     covars = 0.5 * (covars + np.swapaxes(covars, -1, -2))
-    eigval, eigvec = np.linalg.eigh(covars)
-    if np.all(eigval >= floor):
+    s = np.sqrt(np.broadcast_to(np.asarray(floor, dtype=float), covars.shape[-1:]))
+    metric = s[:, None] * s  # F^½ (·) F^½ elementwise, F diagonal
+    eigval, eigvec = np.linalg.eigh(covars / metric)
+    if np.all(eigval >= 1.0):
         return covars
-    eigval = np.maximum(eigval, floor)
-    out = (eigvec * eigval[..., None, :]) @ np.swapaxes(eigvec, -1, -2)
+    eigval = np.maximum(eigval, 1.0)
+    out = (eigvec * eigval[..., None, :]) @ np.swapaxes(eigvec, -1, -2) * metric
     return 0.5 * (out + np.swapaxes(out, -1, -2))
 
 
@@ -99,13 +107,15 @@ def logsumexp(a: np.ndarray, axis: int) -> np.ndarray:
 
 
 def quadratic_form_weights(means: np.ndarray, covars: np.ndarray, log_w: np.ndarray) -> np.ndarray:
-    """Rows w_g with log(w_g N_g(x)) = w_g · [vec(x xᵀ), x, 1], shape (G, D² + D + 1).
+    """Rows w_g with log(w_g N_g(x)) = w_g · vec(z zᵀ), z = [x, 1]; shape (G, (D + 1)²).
 
     means (G, D), covars (G, D, D), log_w (G,) (−inf marks padding components).
-    log N = −½ (D log 2π + log|Σ| + xᵀPx − 2 μᵀPx + μᵀPμ), P = Σ⁻¹ = U Uᵀ.
-    One matrix-vector product then evaluates every component on a sample,
-    which is what the per-sample hot paths use. Expand around a centre close
-    to the data (pass means − centre, evaluate x − centre) to keep the terms small.
+    log N = −½ (D log 2π + log|Σ| + xᵀPx − 2 μᵀPx + μᵀPμ), P = Σ⁻¹ = U Uᵀ: the
+    quadratic terms sit in the (D, D) block of z zᵀ, the linear ones in its last
+    column, the constant in its corner. One matrix-vector product with
+    :func:`outer_features` then evaluates every component on a sample, which is
+    what the per-sample hot paths use. Expand around a centre close to the data
+    (pass means − centre, evaluate x − centre) to keep the terms small.
     """
     n_comp, D = means.shape
     prec_chol, log_det = precision_cholesky(covars)
@@ -113,12 +123,18 @@ def quadratic_form_weights(means: np.ndarray, covars: np.ndarray, log_w: np.ndar
     p_mu = np.einsum("gij,gj->gi", prec, means)
     with np.errstate(invalid="ignore"):
         const = log_w - 0.5 * (D * LOG_2PI + log_det + np.einsum("gi,gi->g", means, p_mu))
-    quad = np.empty((n_comp, D * D + D + 1))
-    quad[:, : D * D] = -0.5 * prec.reshape(n_comp, D * D)
-    quad[:, D * D : -1] = p_mu
-    quad[:, -1] = const
+    quad = np.zeros((n_comp, D + 1, D + 1))
+    quad[:, :D, :D] = -0.5 * prec
+    quad[:, :D, D] = p_mu
+    quad[:, D, D] = const
+    quad = quad.reshape(n_comp, -1)
     # Padding components: a finite, very negative constant keeps the matvec NaN-free.
     pad = ~np.isfinite(const)
     quad[pad] = 0.0
     quad[pad, -1] = -1e300
     return quad
+
+
+def outer_features(z: np.ndarray) -> np.ndarray:
+    """vec(z zᵀ) of each row of z (T, D + 1) whose last column is 1 -> (T, (D + 1)²)."""
+    return (z[:, :, None] * z[:, None, :]).reshape(len(z), -1)

@@ -8,9 +8,12 @@ Learned attributes are named and shaped as hmmlearn's ``GMMHMM`` with
 
 Differences from hmmlearn that matter on real data:
 
-- the covariance floor ``min_covar`` is applied in *every* M-step (by
-  eigenvalue clipping, see :func:`gaussian.floor_covariances`), not only at
-  initialisation, so variances cannot collapse on near-constant features;
+- the covariance floor is applied in *every* M-step (by eigenvalue clipping,
+  see :func:`gaussian.floor_covariances`), not only at initialisation, so
+  variances cannot collapse on near-constant features; and by default it is
+  relative to each feature's variance in the training data
+  (``covar_floor="relative"``: ``min_covar`` is a fraction, not feature units²
+  as in hmmlearn), so data of any scale trains the same model;
 - Bakis topology is built in; its structural zeros stay exactly zero;
 - initialisation is uniform temporal segmentation (Bakis) or k-means (ergodic);
 - the E-step is batched over all sequences (see :mod:`forward_backward`).
@@ -35,6 +38,10 @@ from lbg_net.models.topology import (
 )
 
 INITS = ("auto", "segmentation", "kmeans", "none")
+COVAR_FLOORS = ("relative", "absolute")
+# A feature whose training variance is below (this x its largest |value|)² is constant
+# to within rounding; its relative floor uses a reference variance of 1 (feature units²).
+_CONSTANT_FEATURE = 1e-12
 # Counts below this are treated as "state/component unused": keep its old parameters.
 _MIN_COUNT = 1e-8
 
@@ -59,12 +66,24 @@ class GMMHMM:
     max_jump : Bakis only; 1 allows i→i and i→i+1.
     n_iter, tol : EM stops after ``n_iter`` iterations or when the
         log-likelihood gains less than ``tol``.
-    min_covar : eigenvalue floor of every covariance (feature units²).
+    min_covar : the covariance floor. Every covariance Σ is kept ⪰ F = diag(f) (in
+        F's metric its eigenvalues are clipped at 1, the exact constrained M-step).
+    covar_floor : how ``min_covar`` sets f (the floor of each feature's variance):
+        ``"relative"`` (default): f_d = min_covar · var_d, var_d the variance of
+        feature d over all training samples (a feature constant in the training
+        data: var_d := 1 feature unit²); the default 1e-3 lets no state's
+        variance fall below 0.1 % of the feature's spread, whatever its units.
+        ``"absolute"``: f_d = min_covar in feature units² (hmmlearn's ``min_covar``;
+        this class's only floor before floors became relative).
     init : ``"auto"`` (segmentation for Bakis, k-means for ergodic),
         ``"segmentation"``, ``"kmeans"``, or ``"none"`` (use the parameters already set).
     init_refine : rounds of Viterbi re-segmentation after the initial split (0 = off).
     random_state : seed for k-means and sampling.
     callback : called as ``callback(iteration, log_likelihood)`` after each E-step.
+
+    Learned: ``startprob_``, ``transmat_``, ``weights_``, ``means_``, ``covars_``,
+    ``covar_floor_`` (D,) the floor f of the last fit (feature units²),
+    ``occupancy_``, ``history_``, ``converged_``.
     """
 
     def __init__(
@@ -76,6 +95,7 @@ class GMMHMM:
         n_iter: int = 100,
         tol: float = 1e-2,
         min_covar: float = 1e-3,
+        covar_floor: str = "relative",
         init: str = "auto",
         init_refine: int = 5,
         random_state: int | None = None,
@@ -88,6 +108,7 @@ class GMMHMM:
         self.n_iter = n_iter
         self.tol = tol
         self.min_covar = min_covar
+        self.covar_floor = covar_floor
         self.init = init
         self.init_refine = init_refine
         self.random_state = random_state
@@ -104,6 +125,7 @@ class GMMHMM:
             "n_iter": int(self.n_iter),
             "tol": float(self.tol),
             "min_covar": float(self.min_covar),
+            "covar_floor": self.covar_floor,
             "init": self.init,
             "init_refine": int(self.init_refine),
             "random_state": self.random_state,
@@ -199,6 +221,7 @@ class GMMHMM:
         if self.init not in INITS:
             raise ValueError(f"init must be one of {INITS}, got {self.init!r}")
         X, lengths = concatenate(X, lengths)
+        self.covar_floor_ = self.floor_for(X)
         if self.init != "none":
             self._initialise(X, lengths)
         else:
@@ -214,6 +237,18 @@ class GMMHMM:
             else self._e_step(X, fb.PaddedBatch.from_lengths(lengths)).occupancy
         )
         return self
+
+    def floor_for(self, X: np.ndarray) -> np.ndarray:
+        """The per-feature covariance floor f (D,) that ``fit`` uses on data X (n_samples, D)."""
+        if self.covar_floor not in COVAR_FLOORS:
+            raise ValueError(f"covar_floor must be one of {COVAR_FLOORS}, got {self.covar_floor!r}")
+        if not self.min_covar > 0:
+            raise ValueError(f"min_covar must be > 0, got {self.min_covar!r}")
+        if self.covar_floor == "absolute":
+            return np.full(X.shape[1], float(self.min_covar))
+        var = X.var(axis=0)
+        constant = var <= (_CONSTANT_FEATURE * np.abs(X).max(axis=0)) ** 2
+        return float(self.min_covar) * np.where(constant, 1.0, var)
 
     def _run_em(self, X, lengths, n_iter, tol, history, callback) -> tuple[bool, _Stats]:
         """Baum-Welch iterations on the current parameters. Returns (converged, last E-step stats)."""
@@ -270,7 +305,7 @@ class GMMHMM:
         mean_c = (stats.comp_resp.T @ Xc) / safe[:, None]
         second = (stats.comp_resp.T @ outer).reshape(K * M, D, D) / safe[:, None, None]
         covars = second - mean_c[:, :, None] * mean_c[:, None, :]
-        covars = floor_covariances(covars, self.min_covar)
+        covars = floor_covariances(covars, self.covar_floor_)
         means = self.means_.reshape(K * M, D).copy()
         old_cov = self.covars_.reshape(K * M, D, D).copy()
         means[used] = mean_c[used] + center
@@ -320,8 +355,11 @@ class GMMHMM:
         self._split_components(self.n_mix)
 
     def _split_components(self, n_mix: int) -> None:
-        eigval, eigvec = np.linalg.eigh(self.covars_[:, 0])  # (K, D), (K, D, D)
-        axis = eigvec[:, :, -1] * np.sqrt(eigval[:, -1:])  # principal std-dev direction
+        # principal std-dev direction in the floor's metric (units of each feature's floor,
+        # so that rescaling a feature rescales the split with it)
+        s = np.sqrt(self.covar_floor_)
+        eigval, eigvec = np.linalg.eigh(self.covars_[:, 0] / (s[:, None] * s))  # (K, D), (K, D, D)
+        axis = s * eigvec[:, :, -1] * np.sqrt(eigval[:, -1:])
         offsets = np.linspace(-0.5, 0.5, n_mix)
         self.means_ = self.means_[:, :1] + offsets[None, :, None] * axis[:, None, :]
         self.covars_ = np.repeat(self.covars_[:, :1], n_mix, axis=1)
@@ -344,7 +382,8 @@ class GMMHMM:
         self.startprob_ = smask / smask.sum()
         D = X.shape[1]
         global_cov = floor_covariances(
-            np.atleast_2d(np.cov(X.T)) if X.shape[0] > 1 else np.eye(D), self.min_covar
+            np.atleast_2d(np.cov(X.T)) if X.shape[0] > 1 else np.eye(D),
+            self.covar_floor_,
         )
         self.means_ = np.empty((K, 1, D))
         self.covars_ = np.empty((K, 1, D, D))
@@ -355,7 +394,7 @@ class GMMHMM:
                 Xk = X[rng.integers(len(X), size=1)]
             self.means_[k, 0] = Xk.mean(axis=0)
             self.covars_[k, 0] = (
-                floor_covariances(np.atleast_2d(np.cov(Xk.T)), self.min_covar)
+                floor_covariances(np.atleast_2d(np.cov(Xk.T)), self.covar_floor_)
                 if len(Xk) > D
                 else global_cov
             )

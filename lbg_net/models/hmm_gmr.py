@@ -44,7 +44,7 @@ from collections.abc import Hashable, Sequence
 
 import numpy as np
 
-from lbg_net.models.gaussian import logsumexp, quadratic_form_weights
+from lbg_net.models.gaussian import logsumexp, outer_features, quadratic_form_weights
 from lbg_net.models.hmm import GMMHMM
 
 WEIGHTS = ("thesis", "joint", "input")
@@ -131,10 +131,9 @@ class HMMGMR:
         )
         # [gain | offset] acting on [θ̇, θ, 1]: the offset rides in the same product.
         self._gain = np.hstack([self._gain, offset.reshape(-1, 1)])
-        # Emission log-densities as quadratic forms in the centred, augmented input
-        # w = [u − centre, 1], u = [θ̇, θ]: one product of vec(w wᵀ) (which holds the
-        # quadratic, the linear and the constant terms) gives every row's log-densities
-        # (in "input" mode a row gives zero weight to the other block's features).
+        # Emission log-densities as quadratic forms in z = [u − centre, 1], u = [θ̇, θ]:
+        # one product of vec(z zᵀ) gives every row's log-densities (a row gives zero
+        # weight to the inputs its density does not see).
         n_in = dv + dp
         self._center_in = np.concatenate([mu[:, v].mean(axis=0), mu[:, p].mean(axis=0), [0.0]])
         mu_in = np.concatenate([mu[:, v], mu[:, p]], axis=1) - self._center_in[:-1]
@@ -150,10 +149,8 @@ class HMMGMR:
         quad = np.zeros((len(blocks), K, n_in + 1, n_in + 1))
         for row, idx in enumerate(blocks):
             q = quadratic_form_weights(mu_in[:, idx], cov_in[:, idx][:, :, idx], np.zeros(K))
-            d = len(idx)
-            quad[row, :, idx[:, None], idx[None, :]] = q[:, : d * d].reshape(K, d, d).transpose(1, 2, 0)
-            quad[row, :, idx, n_in] = q[:, d * d : d * d + d].T
-            quad[row, :, n_in, n_in] = q[:, -1]
+            ext = np.r_[idx, n_in]  # the block's inputs and the constant 1
+            quad[row][:, ext[:, None], ext[None, :]] = q.reshape(K, len(ext), len(ext))
         self._quad = np.ascontiguousarray(quad.reshape(len(blocks) * K, -1).T)  # ((n_in+1)², rows·K)
 
     # ------------------------------------------------------------------ API
@@ -197,8 +194,7 @@ class HMMGMR:
             u[:, :dv], u[:, dv:-1] = theta_dot, theta
         except ValueError:  # e.g. (B,) for d = 1
             u[:, :dv], u[:, dv:-1] = np.reshape(theta_dot, (B, dv)), np.reshape(theta, (B, dp))
-        w = u - self._center_in  # [u − centre, 1]
-        log_b = ((w[:, :, None] * w[:, None, :]).reshape(B, -1) @ self._quad).reshape(B, self._n_rows, self._K)
+        log_b = (outer_features(u - self._center_in) @ self._quad).reshape(B, self._n_rows, self._K)
         idx, fresh = self._slots_of(stream_ids)
         la = self._predict(self._log_h[idx], fresh)
         la += log_b

@@ -31,7 +31,7 @@ import numpy as np
 from lbg_net.errors import ModelFileError
 from lbg_net.models.classify import HMMClassifier
 from lbg_net.models.hcrf import HCRF
-from lbg_net.models.hmm import GMMHMM
+from lbg_net.models.hmm import COVAR_FLOORS, GMMHMM
 from lbg_net.models.hmm_gmr import HMMGMR
 from lbg_net.models.seds import SEDS
 from lbg_net.models.topology import TOPOLOGIES, transition_mask
@@ -131,13 +131,25 @@ def _meta_error(path: str, key: str, reason: str) -> ModelFileError:
 # ---------------------------------------------------------------- GMMHMM codec
 def _encode_gmmhmm(model: GMMHMM) -> tuple[dict, dict, dict]:
     arrays = {name: np.asarray(getattr(model, name), dtype=float) for name in _GMMHMM_ARRAYS}
-    occupancy = getattr(model, "occupancy_", None)
-    if occupancy is not None:
-        arrays["occupancy_"] = np.asarray(occupancy, dtype=float)
+    for name in _GMMHMM_OPTIONAL:  # absent for models whose parameters were set, not fitted
+        value = getattr(model, name, None)
+        if value is not None:
+            arrays[name] = np.asarray(value, dtype=float)
     return arrays, model.get_params(), {}
 
 
 _GMMHMM_ARRAYS = ("startprob_", "transmat_", "weights_", "means_", "covars_")
+# covar_floor_: the per-feature covariance floor the fit used (feature units²)
+_GMMHMM_OPTIONAL = ("occupancy_", "covar_floor_")
+
+
+def _upgrade_hyperparameters(hyper: dict) -> dict:
+    """Hyperparameters of a file written before covariance floors became relative
+    (no ``covar_floor`` key): its ``min_covar`` was an absolute floor, so it reads as
+    ``covar_floor="absolute"`` and refitting reproduces the old behaviour."""
+    if "covar_floor" in hyper:
+        return hyper
+    return {**hyper, "covar_floor": "absolute"}
 
 
 def _decode_gmmhmm(reader: _Reader, hyper: dict, n_features: int, extra: dict) -> GMMHMM:
@@ -156,6 +168,12 @@ def _decode_gmmhmm(reader: _Reader, hyper: dict, n_features: int, extra: dict) -
     for name, arr in (("startprob_", start), ("transmat_", trans), ("weights_", weights)):
         reader.stochastic(name, arr)
     reader.positive_definite("covars_", covars)
+    legacy_floor = "covar_floor" not in hyper
+    hyper = _upgrade_hyperparameters(hyper)
+    if hyper["covar_floor"] not in COVAR_FLOORS:
+        raise reader.error(
+            "hyperparameters.covar_floor", f"must be one of {COVAR_FLOORS}, got {hyper['covar_floor']!r}"
+        )
     topology = hyper.get("topology", "ergodic")
     if topology not in TOPOLOGIES:
         raise reader.error(
@@ -188,6 +206,14 @@ def _decode_gmmhmm(reader: _Reader, hyper: dict, n_features: int, extra: dict) -
         reader.shape("occupancy_", occ, (K,))
         reader.stochastic("occupancy_", occ)
         model.occupancy_ = occ
+    if reader.has("covar_floor_"):
+        floor = reader.array("covar_floor_", 1)
+        reader.shape("covar_floor_", floor, (n_features,))
+        if not np.all(floor > 0):
+            raise reader.error("covar_floor_", "must be positive")
+        model.covar_floor_ = floor
+    elif legacy_floor and isinstance(hyper.get("min_covar"), (int, float)):
+        model.covar_floor_ = np.full(n_features, float(hyper["min_covar"]))  # what that fit used
     return model
 
 
@@ -295,7 +321,7 @@ def _decode_hmm_classifier(
         raise reader.error(
             "extra.per_class_hyperparameters", f"must be a list of {len(classes)} objects"
         )
-    template = hyper.get("template", {})
+    template = _upgrade_hyperparameters(hyper.get("template", {}))
     try:
         clf = HMMClassifier(
             GMMHMM(**{k: v for k, v in template.items() if k in GMMHMM().get_params()}),

@@ -74,7 +74,13 @@ from collections.abc import Hashable, Sequence
 
 import numpy as np
 
-from lbg_net.models.gaussian import LOG_2PI, logsumexp, precision_cholesky, quadratic_form_weights
+from lbg_net.models.gaussian import (
+    LOG_2PI,
+    logsumexp,
+    outer_features,
+    precision_cholesky,
+    quadratic_form_weights,
+)
 from lbg_net.models.hmm import GMMHMM
 
 START_PRIORS = ("occupancy", "forward", "model")
@@ -187,7 +193,7 @@ class StreamingScorer:
         flat_means = means.reshape(-1, D)
         self._center = flat_means[real.reshape(-1)].mean(axis=0)
         log_w = np.where(real, 0.0, -np.inf).reshape(-1)
-        # (F, J·S): [vec(xxᵀ), x, 1] @ quad gives every sub-state's log N(x) − c_j
+        # (F, J·S): vec(z zᵀ) @ quad, z = [x − centre, 1], gives every sub-state's log N(x) − c_j
         quad = quadratic_form_weights(
             flat_means - self._center, covars.reshape(-1, D, D), log_w
         ).reshape(J, S, -1)
@@ -202,10 +208,6 @@ class StreamingScorer:
         self._prior = {"occupancy": self._occupancy, "model": self._startprob, "forward": None}[
             self.start_prior
         ]
-        self._features = np.zeros(D * D + D + 1)
-        self._features[-1] = 1.0
-        self._outer = self._features[: D * D].reshape(D, D)
-        self._linear = self._features[D * D : D * D + D]
 
     def _allocate(self, capacity: int) -> None:
         """Grow the pooled per-stream arrays to ``capacity`` slots (keeps existing streams)."""
@@ -259,43 +261,10 @@ class StreamingScorer:
 
     def push(self, stream_id: Hashable, x: np.ndarray) -> np.ndarray:
         """Add one sample (n_features,) to a stream; return log P(window | λ_j), shape (n_models,)."""
-        if getattr(x, "shape", None) != (self.n_features,):
-            x = np.asarray(x, dtype=float)
-            if x.shape != (self.n_features,):
-                raise ValueError(f"sample must have shape ({self.n_features},), got {x.shape}")
-        i = self._slot(stream_id)
-        n = self.window
-        t = int(self._count[i])
-        self._count[i] = t + 1
-        self._samples[i, t % n] = x
-        # log N(x) − c_j of every sub-state of every model: one product
-        xc = np.subtract(x, self._center, out=self._linear)
-        np.multiply(xc[:, None], xc, out=self._outer)
-        log_e = (self._features @ self._quad).reshape(self.n_models, -1)  # (J, S)
-        if self._prior is not None:
-            prior, fresh = self._prior, None
-        else:  # "forward": π' at the first sample, then the filter of sample t−1 propagated
-            prior, fresh = (self._startprob, None) if t == 0 else (None, None)
-        clean = t > self._dirty_until[i]
-        total, used, bad = self._advance(
-            self._rows[:, i], self._extra[:, i], self._limit[:, i], log_e, prior, fresh,
-            new=(slice(None), t % n), prev=(slice(None), (t - 1) % n),
-            live=None if t >= n - 1 else (slice(None), slice(0, t + 1)), clean=clean,
-        )
-        if self._prior is None:
-            self._priors[i, t % n] = used
-        first = (t + 1 - n) % n if t + 1 >= n else 0
-        if total is None:  # redone with shifted emissions: rows carry corrections for n samples
-            self._dirty_until[i] = t + n
-            if bad is not None:
-                self._rescue(np.array([i]), bad[:, None])
-            out = self._extra[:, i, first].copy()  # every row sums to one
-        else:
-            out = np.log(total[:, first])
-            if not clean:
-                out += self._extra[:, i, first]
-        out += self._offsets[min(n, t + 1)]
-        return out
+        x = np.asarray(x, dtype=float)
+        if x.shape != (self.n_features,):
+            raise ValueError(f"sample must have shape ({self.n_features},), got {x.shape}")
+        return self._push(np.array([self._slot(stream_id)]), x[None])[0]
 
     def push_many(self, stream_ids: Sequence[Hashable], X: np.ndarray) -> np.ndarray:
         """``push`` for several distinct streams at once: X (B, n_features) -> (B, n_models).
@@ -310,49 +279,7 @@ class StreamingScorer:
         idx = np.fromiter((self._slot(s) for s in stream_ids), dtype=np.intp, count=B)
         if np.unique(idx).size != B:
             raise ValueError("push_many needs distinct streams")
-        n, D = self.window, self.n_features
-        t = self._count[idx]
-        self._count[idx] = t + 1
-        self._samples[idx, t % n] = X
-        Xc = X - self._center
-        feats = np.empty((B, D * D + D + 1))
-        feats[:, : D * D] = (Xc[:, :, None] * Xc[:, None, :]).reshape(B, D * D)
-        feats[:, D * D : -1] = Xc
-        feats[:, -1] = 1.0
-        log_e = _matmul_in_row_blocks(feats, self._quad).reshape(B, self.n_models, -1)
-        log_e = log_e.transpose(1, 0, 2)  # (J, B, S)
-        # contiguous slots (the usual case: the same rigs in the same order) are
-        # advanced in place through a view; otherwise gathered and written back
-        lo = int(idx[0])
-        view = int(idx[-1]) == lo + B - 1 and bool(np.all(np.diff(idx) == 1))
-        sel = slice(lo, lo + B) if view else idx
-        rows, extra, limit = self._rows[:, sel], self._extra[:, sel], self._limit[:, sel]
-        if self._prior is not None:
-            prior, fresh = self._prior[:, None, :], None
-        else:  # "forward": streams at their first sample start from π'
-            prior, fresh = None, (t == 0)
-        everyone = np.arange(B)
-        warm = t < n - 1
-        total, used, bad = self._advance(
-            rows, extra, limit, log_e, prior, fresh,
-            new=(slice(None), everyone, t % n), prev=(slice(None), everyone, (t - 1) % n),
-            live=(slice(None), np.arange(n)[None, :] <= t[:, None]) if np.any(warm) else None,
-            clean=bool(np.all(t > self._dirty_until[idx])),
-        )
-        if self._prior is None:
-            self._priors[idx, t % n] = used.transpose(1, 0, 2)
-        if not view:
-            self._rows[:, idx], self._extra[:, idx], self._limit[:, idx] = rows, extra, limit
-        first = np.where(warm | (t == n - 1), 0, (t + 1 - n) % n)
-        if total is None:  # redone with shifted emissions (all rows now sum to one)
-            self._dirty_until[idx] = t + n
-            if bad is not None:
-                self._rescue(idx, bad)
-            out = self._extra[:, idx, first]
-        else:
-            out = np.log(total[:, everyone, first]) + self._extra[:, idx, first]
-        out += self._offsets[np.minimum(n, t + 1)].T
-        return out.T
+        return self._push(idx, X)
 
     def window_prior(self, stream_id: Hashable) -> np.ndarray:
         """Start prior over states of the stream's current window, (n_models, n_states) (padded states 0)."""
@@ -371,6 +298,59 @@ class StreamingScorer:
         return logsumexp(la, axis=1)
 
     # ------------------------------------------------------------- internals
+    def _push(self, idx: np.ndarray, X: np.ndarray) -> np.ndarray:
+        """One sample X[b] (B, D) for each distinct stream slot idx[b] (B,); (B, n_models).
+        The one implementation of ``push`` and ``push_many``."""
+        B, n = len(idx), self.window
+        t = self._count[idx]
+        self._count[idx] = t + 1
+        place = t % n  # ring place of this sample (place − 1: the previous one)
+        self._samples[idx, place] = X
+        log_e = self._log_densities(X).transpose(1, 0, 2)  # (J, B, S)
+        # contiguous slots (one stream, or the same rigs in the same order) are
+        # advanced in place through a view; otherwise gathered and written back
+        lo = int(idx[0])
+        view = int(idx[-1]) == lo + B - 1 and (B == 1 or bool(np.all(np.diff(idx) == 1)))
+        sel = slice(lo, lo + B) if view else idx
+        rows, extra, limit = self._rows[:, sel], self._extra[:, sel], self._limit[:, sel]
+        if self._prior is not None:
+            prior, fresh = self._prior[:, None, :], None
+        else:  # "forward": streams at their first sample start from π'
+            prior, fresh = None, (t == 0)
+        warm = bool(np.minimum.reduce(t) < n - 1)  # a window still shorter than n
+        clean = bool(np.minimum.reduce(t - self._dirty_until[idx]) > 0)
+        # ring places: one scalar when every stream is at the same place and, while a
+        # window is short, the same sample (one stream, or rigs that started together:
+        # basic indexing, views), else one per stream
+        if B == 1 or (bool(np.all(place == place[0])) and (not warm or bool(np.all(t == t[0])))):
+            streams, place, t0 = slice(None), int(place[0]), int(t[0])
+            live = (slice(None), slice(None), slice(0, t0 + 1)) if warm else None
+            first = (place + 1) % n if t0 >= n - 1 else 0  # the window's first row
+            offset = self._offsets[min(n, t0 + 1)][:, None]  # (J, 1)
+        else:
+            streams = np.arange(B)
+            live = (slice(None), np.arange(n)[None, :] <= t[:, None]) if warm else None
+            first = np.where(t >= n - 1, (place + 1) % n, 0)
+            offset = self._offsets[np.minimum(n, t + 1)].T  # (J, B)
+        total, used, bad = self._advance(
+            rows, extra, limit, log_e, prior, fresh, new=(slice(None), streams, place),
+            prev=(slice(None), streams, place - 1), live=live, clean=clean,
+        )
+        if self._prior is None:
+            self._priors[idx, place] = used.transpose(1, 0, 2)
+        if not view:
+            self._rows[:, idx], self._extra[:, idx], self._limit[:, idx] = rows, extra, limit
+        if total is None:  # redone with shifted emissions (all rows now sum to one)
+            self._dirty_until[idx] = t + n
+            if bad is not None:
+                self._rescue(idx, bad)
+            out = self._extra[:, sel][:, streams, first] + offset  # (a new array, not a view)
+        else:
+            out = np.log(total[:, streams, first]) + offset
+            if not clean:  # corrections are 0 unless a row was renormalised in the last n samples
+                out += extra[:, streams, first]
+        return out.T
+
     def _window_prior(self, slot: int) -> np.ndarray:
         if self._prior is not None:
             return self._prior
@@ -393,10 +373,7 @@ class StreamingScorer:
         """
         J, S = rows.shape[0], rows.shape[-1]
         # every row propagated by A': one (rows, S)·(S, S) product per model
-        if rows.ndim == 3:  # one stream: one small product per model
-            pred = np.matmul(rows, self._transmat)
-        else:
-            pred = _matmul_in_row_blocks(rows.reshape(J, -1, S), self._transmat).reshape(rows.shape)
+        pred = _matmul_in_row_blocks(rows.reshape(J, -1, S), self._transmat).reshape(rows.shape)
         if prior is None:
             last = pred[prev]
             with np.errstate(invalid="ignore"):
@@ -492,9 +469,7 @@ class StreamingScorer:
 
     def _log_densities(self, X: np.ndarray) -> np.ndarray:
         """log N(x) − c_j for every sub-state, (T, J, S)."""
-        Xc = X - self._center
-        T, D = Xc.shape
-        feats = np.concatenate(
-            [(Xc[:, :, None] * Xc[:, None, :]).reshape(T, D * D), Xc, np.ones((T, 1))], axis=1
-        )
-        return (feats @ self._quad).reshape(T, self.n_models, -1)
+        T, D = X.shape
+        z = np.ones((T, D + 1))
+        np.subtract(X, self._center, out=z[:, :D])
+        return _matmul_in_row_blocks(outer_features(z), self._quad).reshape(T, self.n_models, -1)

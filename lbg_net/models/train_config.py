@@ -15,7 +15,7 @@ Example (paths are relative to the YAML file)::
       max_jump: 1
       n_iter: 100
       tol: 0.01
-      min_covar: 1.0e-6
+      min_covar: 1.0e-3          # covariance floor: this fraction of each feature's variance
       random_state: 0
     hcrf:
       n_hidden: 15
@@ -27,7 +27,7 @@ Example (paths are relative to the YAML file)::
     gmr:                         # hmm_gmr only
       theta: [theta_s]
       theta_dot: [theta_s_dot]
-      weights: joint             # or input
+      weights: thesis            # eq. 20 as printed (forward variable on N(θ)); or joint, input
 """
 
 from __future__ import annotations
@@ -36,6 +36,7 @@ from dataclasses import dataclass, field, fields
 from pathlib import Path
 
 from lbg_net.errors import ConfigError
+from lbg_net.models.hmm_gmr import WEIGHTS
 
 MODEL_KINDS = ("gmmhmm", "hmm_gmr", "hmm_classifier", "hcrf")
 
@@ -68,7 +69,7 @@ class HCRFSettings:
 class GMRSettings:
     theta: tuple[str, ...] = ()
     theta_dot: tuple[str, ...] = ()
-    weights: str = "joint"
+    weights: str = "thesis"
 
 
 @dataclass(frozen=True)
@@ -156,8 +157,8 @@ def parse_train_config(raw, path: Path) -> TrainConfig:
         for name in gmr.theta + gmr.theta_dot:
             if name not in features:
                 raise fail("gmr", f"{name!r} is not one of the features")
-        if gmr.weights not in ("joint", "input"):
-            raise fail("gmr.weights", f"must be joint or input (got {gmr.weights!r})")
+        if gmr.weights not in WEIGHTS:
+            raise fail("gmr.weights", f"must be one of {', '.join(WEIGHTS)} (got {gmr.weights!r})")
     label = raw.get("label")
     return TrainConfig(
         path=path,

@@ -42,9 +42,34 @@ def gesture_data():
     return gestures(12, seed=10), gestures(6, seed=11)
 
 
-def hmm_template():
+def hmm_template(**kw):
     # Few states: 9-D full covariances need ~100 samples per state not to overfit.
-    return GMMHMM(3, 1, topology="bakis", n_iter=15, min_covar=1e-6, random_state=0)
+    return GMMHMM(3, 1, topology="bakis", n_iter=15, random_state=0, **kw)
+
+
+def test_features_of_variance_1e_minus_4_and_1e2_lose_no_accuracy(gesture_data):
+    """Per-class Bakis HMMs with the default (relative) covariance floor classify gestures
+    whose velocities are rescaled to variance 1e-4 and positions and accelerations to 1e2
+    exactly as they classify the same data standardised. The absolute floor of before
+    (1e-3 feature units²) buries the velocities under the floor and loses a third."""
+    (train, y_train), (test, y_test) = gesture_data
+    X = np.vstack(train)
+    mean, std = X.mean(axis=0), X.std(axis=0)
+    target = np.r_[[1e2] * 3, [1e-4] * 3, [1e2] * 3]  # x, v, a
+    scaled = lambda seqs: [(x - mean) / std * np.sqrt(target) for x in seqs]  # noqa: E731
+    standard = lambda seqs: [(x - mean) / std for x in seqs]  # noqa: E731
+    np.testing.assert_allclose(np.vstack(scaled(train)).var(axis=0), target, rtol=1e-9)
+    on_scaled = HMMClassifier(hmm_template()).fit(scaled(train), y_train).predict(scaled(test))
+    on_standard = HMMClassifier(hmm_template()).fit(standard(train), y_train).predict(standard(test))
+    acc = evaluate(y_test, on_scaled).accuracy
+    print(f"relative floor: {100 * acc:.1f} % on the scaled data, "
+          f"{100 * evaluate(y_test, on_standard).accuracy:.1f} % standardised")
+    np.testing.assert_array_equal(on_scaled, on_standard)
+    assert acc >= 0.9
+    absolute = HMMClassifier(hmm_template(covar_floor="absolute")).fit(scaled(train), y_train)
+    acc_abs = evaluate(y_test, absolute.predict(scaled(test))).accuracy
+    print(f"absolute floor 1e-3: {100 * acc_abs:.1f} % on the scaled data")
+    assert acc_abs < acc - 0.2
 
 
 def test_hmm_classifier_recognises_gestures(gesture_data):

@@ -101,16 +101,54 @@ def test_em_log_likelihood_is_monotone(random_model, topology):
     assert hist[-1] > hist[0]
 
 
-def test_covariance_floor_holds_after_every_m_step():
+@pytest.mark.parametrize("covar_floor", ["relative", "absolute"])
+def test_covariance_floor_holds_after_every_m_step(covar_floor):
+    """Every covariance stays ⪰ F = diag(covar_floor_): the eigenvalues of F^-½ Σ F^-½ >= 1.
+    Relative: F = min_covar x each feature's training variance (1 for a constant one)."""
     rng = np.random.default_rng(2)
-    X = np.column_stack([rng.normal(size=300), np.full(300, 0.5)])  # second feature constant
+    X = np.column_stack([rng.normal(scale=30.0, size=300), np.full(300, 0.5), rng.normal(scale=1e-3, size=300)])
     floor = 1e-2
+    want = floor * (X.var(axis=0) if covar_floor == "relative" else np.ones(3))
+    want[1] = floor  # constant feature: reference variance 1 in either mode
     for n_iter in (1, 4, 15):
         model = GMMHMM(
-            3, 2, topology="bakis", n_iter=n_iter, tol=-np.inf, min_covar=floor, random_state=0
+            3, 2, topology="bakis", n_iter=n_iter, tol=-np.inf, min_covar=floor,
+            covar_floor=covar_floor, random_state=0,
         ).fit(X)
-        assert np.linalg.eigvalsh(model.covars_).min() >= floor * (1 - 1e-9)
+        np.testing.assert_allclose(model.covar_floor_, want, rtol=1e-12)
+        s = np.sqrt(model.covar_floor_)
+        assert np.linalg.eigvalsh(model.covars_ / (s[:, None] * s)).min() >= 1 - 1e-9
         assert np.all(np.isfinite(model.history_))
+
+
+def test_relative_floor_makes_the_fit_equivariant_under_feature_scaling():
+    """Features rescaled to variances 1e-4, 1e2 and 1e-4 train the same model, rescaled
+    (means, covariances, floor; log-likelihood shifted by the Jacobian), mixtures
+    included, with the floor binding (the third feature is nearly constant within each
+    state). The absolute floor of before (1e-3 feature units²) swamps the small features."""
+    rng = np.random.default_rng(5)
+    truth = _bakis_truth()
+    seqs = []
+    for i in range(6):
+        x, states = truth.sample(120, random_state=i)
+        seqs.append(np.column_stack([x, states + 1e-4 * rng.normal(size=len(x))]))
+    X = np.vstack(seqs)
+    z = [(x - X.mean(axis=0)) / X.std(axis=0) for x in seqs]  # standardised
+    scale = np.sqrt([1e-4, 1e2, 1e-4])
+    scaled = [x * scale for x in z]
+    kw = dict(n_components=3, n_mix=2, topology="bakis", n_iter=25, tol=-np.inf, random_state=0)
+    a = GMMHMM(**kw).fit(z)
+    b = GMMHMM(**kw).fit(scaled)
+    s = np.sqrt(a.covar_floor_)
+    assert np.isclose(np.linalg.eigvalsh(a.covars_ / (s[:, None] * s)).min(), 1.0)  # binding
+    np.testing.assert_allclose(b.covar_floor_, a.covar_floor_ * scale**2, rtol=1e-9)
+    np.testing.assert_allclose(b.means_ / scale, a.means_, rtol=1e-6, atol=1e-9)
+    np.testing.assert_allclose(b.covars_ / np.outer(scale, scale), a.covars_, rtol=1e-6, atol=1e-12)
+    np.testing.assert_allclose(b.transmat_, a.transmat_, rtol=1e-6, atol=1e-12)
+    n = sum(len(x) for x in z)
+    assert b.score(scaled) == pytest.approx(a.score(z) - n * np.log(scale).sum(), rel=1e-9)
+    c = GMMHMM(**kw, covar_floor="absolute").fit(scaled)
+    assert c.covars_[..., 0, 0].min() >= 1e-3 * (1 - 1e-9) > 5 * b.covars_[..., 0, 0].max()
 
 
 def test_sample_follows_bakis_structure():

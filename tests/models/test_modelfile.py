@@ -190,3 +190,33 @@ def test_hmm_classifier_round_trip_and_nested_field_in_errors(tmp_path):
         match=r"clf.npz: models/2/covars_: covariance \[0, 0\] is not positive definite",
     ):
         load_model(path)
+
+
+def test_fitted_floor_round_trips_and_a_file_from_before_relative_floors_loads(tmp_path):
+    """The floor a fit used is stored (covar_floor_, feature units²). A file written before
+    floors became relative (no covar_floor hyperparameter, no covar_floor_ array) loads as
+    covar_floor="absolute" with covar_floor_ = min_covar, so refitting behaves as then."""
+    from lbg_net.models.hmm import GMMHMM
+
+    rng = np.random.default_rng(6)
+    X = np.column_stack([rng.normal(scale=0.01, size=200), rng.normal(scale=50.0, size=200)])
+    model = GMMHMM(2, 1, n_iter=5, random_state=0).fit(X)
+    path = save_model(tmp_path / "fitted.npz", model, FEATURES)
+    loaded = load_model(path).model
+    np.testing.assert_array_equal(loaded.covar_floor_, 1e-3 * X.var(axis=0))
+    assert loaded.get_params() == model.get_params() and loaded.covar_floor == "relative"
+    with zipfile.ZipFile(path) as zf:
+        meta = json.loads(zf.read("metadata.json"))
+    old_hyper = {k: v for k, v in meta["hyperparameters"].items() if k != "covar_floor"}
+    rewrite(path, drop="covar_floor_.npy", metadata={"hyperparameters": old_hyper})
+    legacy = load_model(path).model
+    assert legacy.covar_floor == "absolute" and legacy.min_covar == 1e-3
+    np.testing.assert_array_equal(legacy.covar_floor_, [1e-3, 1e-3])
+    assert legacy.score(X) == model.score(X)
+    rewrite(path, metadata={"hyperparameters": {**old_hyper, "covar_floor": "percent"}})
+    with pytest.raises(ModelFileError, match=r"fitted.npz: hyperparameters.covar_floor: must be one of"):
+        load_model(path)
+    rewrite(path, metadata={"hyperparameters": meta["hyperparameters"]},
+            replace={"covar_floor_.npy": np.array([1e-3, -1.0])})
+    with pytest.raises(ModelFileError, match=r"fitted.npz: covar_floor_: must be positive"):
+        load_model(path)

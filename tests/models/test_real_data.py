@@ -39,9 +39,10 @@ def test_hmm_hcrf_and_dtw_on_basic_motions(basic_motions):
     X_train, y_train, X_test, y_test = basic_motions
     train = [x.T for x in X_train]  # (channels, time) -> (time, channels)
     test = [x.T for x in X_test]
-    hmm = HMMClassifier(
-        GMMHMM(3, 1, topology="bakis", n_iter=30, min_covar=1e-3, random_state=0)
-    ).fit(train, y_train)
+    # default covariance floor: 1e-3 of each feature's variance in the class's data
+    hmm = HMMClassifier(GMMHMM(3, 1, topology="bakis", n_iter=30, random_state=0)).fit(
+        train, y_train
+    )
     hmm_report = report("HMM classifier (Bakis, 3 states)", y_test, hmm.predict(test))
     hcrf = HCRF(n_hidden=4, sigma2=10.0, max_iter=100, random_state=0).fit(train, y_train)
     hcrf_report = report("HCRF (4 hidden states)", y_test, hcrf.predict(test))
@@ -51,5 +52,25 @@ def test_hmm_hcrf_and_dtw_on_basic_motions(basic_motions):
     dtw_report = report("1-NN DTW", y_test, np.asarray(knn.predict(X_test)).astype(str))
     # chance is 25 %; the published 1-NN DTW accuracy on this split is ~97.5 %
     assert dtw_report.accuracy >= 0.9
-    assert hmm_report.accuracy >= 0.85
+    assert hmm_report.accuracy >= 0.95
     assert hcrf_report.accuracy >= 0.85
+
+
+def test_rescaled_channels_classify_as_the_standardised_ones(basic_motions):
+    """Per-class Bakis HMMs with the default floor give the same test predictions when
+    the channels are rescaled to variances 1e-4 and 1e2 (alternately) as on the
+    standardised channels, and reach the same >= 0.95."""
+    X_train, y_train, X_test, y_test = basic_motions
+    train = [x.T for x in X_train]
+    test = [x.T for x in X_test]
+    pooled = np.vstack(train)
+    mean, std = pooled.mean(axis=0), pooled.std(axis=0)
+    target = np.where(np.arange(pooled.shape[1]) % 2 == 0, 1e-4, 1e2)
+    preds = {}
+    for name, f in (("standardised", lambda x: (x - mean) / std),
+                    ("variances 1e-4 / 1e2", lambda x: (x - mean) / std * np.sqrt(target))):
+        clf = HMMClassifier(GMMHMM(3, 1, topology="bakis", n_iter=30, random_state=0))
+        preds[name] = clf.fit([f(x) for x in train], y_train).predict([f(x) for x in test])
+        rep = report(f"HMM classifier, {name}", y_test, preds[name])
+        assert rep.accuracy >= 0.95
+    np.testing.assert_array_equal(*preds.values())
