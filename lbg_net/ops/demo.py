@@ -123,24 +123,29 @@ def run_full_demo(out: str | None, *, timeout_s: float, verbose: bool, quick: bo
     import tempfile
 
     from lbg_net.trials.drive import DriveSetup
-    from lbg_net.training.drive import DriveTrainingConfig, train_drive_models
+    from lbg_net.training.drive import DriveTrainingConfig, train_drive_models, training_record
 
     work = Path(out) if out else Path(tempfile.mkdtemp(prefix="lbg-demo-"))
     work.mkdir(parents=True, exist_ok=True)
     print("lbg-net demo: learning-based guidance on a simulated haptic wheel and pedal (thesis ch. 4)")
     print(f"  working folder: {work}")
     t0 = time.monotonic()
-    cfg = DriveTrainingConfig(demonstrations=4, n_iter=8) if quick else DriveTrainingConfig()
-    print(f"1. recording {cfg.demonstrations} simulated expert demonstrations and training "
-          f"lambda_K, lambda_B ({cfg.n_states} states, {cfg.n_mix} mixtures, Bakis) and the HMM-GMR set-point model ...",
-          flush=True)
+    cfg = DriveTrainingConfig(demonstrations=4, experts=2, bic_states=(10, 20), n_iter=8) if quick \
+        else DriveTrainingConfig()
+    states = f"K = {cfg.n_states}" if cfg.n_states else f"K by BIC over {', '.join(map(str, cfg.state_candidates))}"
+    print(f"1. recording {cfg.demonstrations} simulated expert demonstrations on {cfg.training_tracks} random "
+          f"training tracks and training lambda_K, lambda_B ({states}, {cfg.n_mix} mixtures, Bakis) and the "
+          f"HMM-GMR set-point models ({cfg.setpoints} form) ...", flush=True)
     world = shipped_config(DEMO_WORLD)
     spec = train_drive_models(DriveSetup.from_world_file(world), work / "models", cfg)
+    chosen = training_record(spec)["n_states"]
     print(f"   trained in {time.monotonic() - t0:.0f} s -> {spec}")
+    print("   states: " + ", ".join(f"{k} {v}" for k, v in chosen.items())
+          + (f" (BIC curves: {spec.with_name('bic.png')})" if spec.with_name("bic.png").exists() else ""))
     results = {}
     for step, (label, mode) in enumerate((("no guidance", "none"), ("MG-VIC", "mg_vic")), start=2):
-        print(f"{step}. a simulated novice drives the tight slalom with {label}: every service its own process, "
-              "talking over Zenoh ...", flush=True)
+        print(f"{step}. a simulated novice drives the tight slalom (no demonstration drove it) with {label}: "
+              "every service its own process, talking over Zenoh ...", flush=True)
         obs, launcher = drive_once(guided_setup(work, spec, mode, seed=seed, world=world, robot=robot),
                                    timeout_s=timeout_s, verbose=verbose)
         if launcher.failed:

@@ -1,0 +1,102 @@
+"""Chapter 4 training: the thesis form by default (HMM-GMR λ_θs on (θ_s, θ̇_s), λ_θp on
+(θ_p, θ̇_p); λ_K, λ_B on the features of EQUATIONS.md), states by BIC recorded in the
+model files, demonstrations on training tracks only, and a clear error when the
+demonstrations cannot support K."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import pytest
+
+from lbg_net.errors import ConfigError
+from lbg_net.models.hmm_gmr import HMMGMR
+from lbg_net.models.modelfile import load_model
+from lbg_net.sim.world.obstacles import World
+from lbg_net.sim.world.tracks import TrackConfig, generate_track
+from lbg_net.training.drive import (LAMBDA_B, LAMBDA_K, DriveTrainingConfig, collect_drives, fit_skill_hmm,
+                                    load_inference_spec, samples_needed, supports, train_from_drives)
+from lbg_net.trials.drive import DriveSetup
+
+TINY = DriveTrainingConfig(demonstrations=2, experts=2, calibration_runs=2, training_tracks=2, n_states=4, n_mix=1,
+                           n_iter=3)
+
+
+@pytest.fixture(scope="module")
+def drives():
+    setup = DriveSetup(World(generate_track(TrackConfig(), 0)), max_time_s=60)
+    return collect_drives(setup, TINY)
+
+
+def test_defaults_are_the_thesis_form():
+    cfg = DriveTrainingConfig()
+    assert cfg.setpoints == "thesis" and cfg.gmr_weights == "thesis" and cfg.track == "random"
+    assert cfg.n_states is None and 25 in cfg.bic_states and cfg.n_mix == 2
+
+
+def test_demonstrations_come_from_expert_subjects_on_training_tracks(drives):
+    seeds = TINY.track_seeds()
+    assert seeds == [TINY.track_seed, TINY.track_seed + 1] and min(seeds) >= 10_000
+    assert {d.meta["track_seed"] for d in drives.demos} <= set(seeds)
+    assert all(d.finished and d.collisions == 0 for d in drives.demos)
+    assert {d.meta["skill"] for d in drives.demos + drives.heldout} == {"expert"}
+    assert {d.meta["skill"] for d in drives.pretest} == {"novice"}
+    people = drives.by_subject()
+    assert len([p for p in people if p.startswith("expert")]) == 2 and len(
+        [p for p in people if p.startswith("novice")]) == 2
+
+
+def test_thesis_form_models_and_metadata(drives, tmp_path):
+    spec_path = train_from_drives(drives, tmp_path, TINY)
+    spec = load_inference_spec(spec_path)
+    assert load_model(spec.stiffness.models[0]).feature_names == list(LAMBDA_K)
+    assert load_model(spec.damping.models[0]).feature_names == list(LAMBDA_B)
+    for axis, path in (("steer", spec.setpoints.steer), ("pedal", spec.setpoints.pedal)):
+        mf = load_model(path)
+        assert isinstance(mf.model, HMMGMR) and mf.feature_names == [axis, f"{axis}_rate"]
+        assert mf.model.weights == "thesis" and (mf.model.theta_dims, mf.model.theta_dot_dims) == ([0], [1])
+    assert spec.start_prior == "occupancy" and spec.window == 5
+    record = json.loads(spec_path.with_name("training.json").read_text())
+    assert record["track_seeds"] == TINY.track_seeds() and record["setpoints"] == "thesis"
+    assert record["n_states"] == {"lambda_K": 4, "lambda_B": 4, "lambda_theta_steer": 4, "lambda_theta_pedal": 4}
+    assert not spec_path.with_name("bic.png").exists()  # a fixed K: no BIC
+
+
+def test_context_option_conditions_the_set_points_on_the_pose(drives, tmp_path):
+    spec = load_inference_spec(train_from_drives(drives, tmp_path, dataclasses.replace(TINY, setpoints="context")))
+    mf = load_model(spec.setpoints.steer)
+    assert mf.feature_names == ["steer", "x", "y", "steer_rate", "vx", "vy"]
+    assert (mf.model.theta_dims, mf.model.theta_dot_dims) == ([0, 1, 2], [3, 4, 5])
+
+
+def test_bic_picks_k_records_the_curve_and_saves_the_png(drives, tmp_path):
+    cfg = dataclasses.replace(TINY, n_states=None, bic_states=(2, 5))
+    spec_path = train_from_drives(drives, tmp_path, cfg)
+    for label in ("lambda_K", "lambda_B", "lambda_theta_steer", "lambda_theta_pedal"):
+        mf = load_model(tmp_path / f"{label}.npz")
+        bic = mf.training["bic"]
+        assert bic["n_states"] == [2, 5] and len(bic["bic"]) == 2
+        best = bic["n_states"][bic["bic"].index(min(bic["bic"]))]
+        assert bic["chosen"] == best
+        assert (mf.model.model if isinstance(mf.model, HMMGMR) else mf.model).n_components == best
+    png = spec_path.with_name("bic.png").read_bytes()
+    assert png[:8] == b"\x89PNG\r\n\x1a\n"
+    assert "<- chosen" in spec_path.with_name("bic.txt").read_text()
+
+
+def test_too_few_demonstrations_for_k_is_a_clear_error(drives):
+    X = [d.features(LAMBDA_K) for d in drives.demos]
+    n = sum(len(x) for x in X)
+    too_many = n // samples_needed(1, 2, len(LAMBDA_K)) + 1  # one state more than the samples support
+    assert supports(X, too_many - 1, 2) is None and "samples" in supports(X, too_many, 2)
+    with pytest.raises(ConfigError) as err:
+        fit_skill_hmm(X, dataclasses.replace(TINY, n_states=too_many, n_mix=2), 2, "lambda_K")
+    assert err.value.key == "training.demonstrations"
+    assert f"K = {too_many}" in str(err.value) and "training.n_states" in str(err.value)
+    # under BIC an unsupported candidate is dropped, the supported ones fitted
+    cfg = dataclasses.replace(TINY, n_states=None, bic_states=(2, too_many))
+    model, table = fit_skill_hmm(X, cfg, 2, "lambda_K")
+    assert [row[0] for row in table] == [2] and model.n_components == 2
+    with pytest.raises(ConfigError, match="bic_states"):
+        DriveTrainingConfig(n_states=None, bic_states=())
