@@ -28,5 +28,6 @@ k_max: 250.0
 smoothing: 3               # moving average of the gain
 discrimination: label_vote # thesis: per motion label, the more similar model; also sum, threshold
 cross_validation: trial    # thesis: leave one trial out (subject: leave one subject out)
-# the R-LbG subjects replayed (same people, same noise) under other settings, written to options/
-compare_options: [none, zero_gain, max/calibrated, true_layer/thesis, true_layer/calibrated]
+# the R-LbG subjects replayed (same people, same noise) under other settings, written to options/;
+# zero_gain (the negative control, identical to none) is in ch3_small.yaml, where it is cheap
+compare_options: [none, max/calibrated, true_layer/thesis, true_layer/calibrated]
