@@ -17,5 +17,6 @@ for top in MAPPED:
 setup(
     packages=packages,
     package_dir=package_dir,
-    package_data={"lbg_net.configs": ["*.yaml", "*.dbc", "**/*.yaml", "**/*.dbc", "**/*.json5"]},
+    package_data={"lbg_net.configs": ["*.yaml", "*.dbc", "**/*.yaml", "**/*.dbc", "**/*.json5"],
+                  "lbg_net.record": ["msg/*.msg"]},  # the lbg_msgs ROS 2 definitions
 )
