@@ -1,12 +1,17 @@
-"""The chapter 4 study runs small and its table has every column."""
+"""The chapter 4 study end to end (configs/experiments/ch4_small.yaml through the
+runner): training in the thesis form with BIC on training tracks, novices on other
+random tracks in every mode, the tables, the recognition report, the negative
+control and the thesis comparison."""
 
 import csv
+import json
 from pathlib import Path
 
 import pytest
 
+from lbg_net.study.ch4 import CONTROL, METRICS, MODES
+from lbg_net.study.ch4_thesis import CLAIMS
 from lbg_net.study.runner import run_study
-from lbg_net.study.ch4 import METRICS, MODES
 
 pytestmark = pytest.mark.slow
 ROOT = Path(__file__).resolve().parents[1]
@@ -14,13 +19,28 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def test_small_ch4_study(tmp_path):
     result, table, out = run_study(ROOT / "configs" / "experiments" / "ch4_small.yaml", tmp_path, quiet=True)
-    assert len(result.records) == 3 * len(MODES)
+    rows = list(csv.DictReader(open(out / "trials.csv")))
+    assert {r["mode"] for r in rows} == set(MODES) | {CONTROL}
+    assert len(result.records) == 4 * 1 * (len(MODES) + 1)
     for mode in MODES:
         assert mode in table
+    assert CONTROL not in table  # the control arm is reported apart, not in the ANOVA
     for metric in METRICS:
-        assert metric in table
-        assert (out / f"{metric}.png").exists() or any(metric in p.name for p in out.glob("*.png"))
-    rows = list(csv.DictReader(open(out / "trials.csv")))
-    assert {r["mode"] for r in rows} == set(MODES)
-    assert (out / "models" / "inference.yaml").exists()
-    assert "F(" in table or "F =" in table
+        assert metric in table and (out / f"{metric}.png").exists()
+    assert "F(2,6)" in table
+    # tests ran on random tracks none of which was a training track
+    training = json.loads((out / "models" / "training.json").read_text())
+    test_tracks = {int(r["track_seed"]) for r in rows}
+    assert len(test_tracks) == 4 and not test_tracks & set(training["track_seeds"])
+    assert training["setpoints"] == "thesis" and (out / "models" / "bic.png").exists()
+    assert set(training["n_states"].values()) <= {3, 6, 9}
+    # zero-gain guidance drove exactly as no guidance
+    assert "max |difference| = 0\n" in (out / "negative_control.txt").read_text()
+    assert all(" = 0" in line for line in (out / "negative_control.txt").read_text().splitlines()[1:])
+    recognition = json.loads((out / "recognition.json").read_text())
+    assert 0.0 <= recognition["window_accuracy"] <= 1.0 and recognition["start_prior"] == "occupancy"
+    comparison = (out / "thesis_comparison.md").read_text()
+    stated = [row for row in comparison.splitlines() if row.startswith("| NC") or row.startswith("| TC")
+              or row.startswith("| AC")]
+    assert len(stated) == len(CLAIMS) + 3  # every pair the thesis states, and the three ANOVAs
+    assert all(any(v in row for v in ("reproduced", "reversed")) for row in stated)
