@@ -298,6 +298,13 @@ def _fast_test(c: _FieldCheck, v: str) -> str | None:
         return f"type({v}) is str and {v} in {tuple(c.choices)!r}"
     if c.kind in ("bool", "str"):
         return f"type({v}) is {c.kind}"
+    if c.kind == "floats":  # every item a float in bounds (C-level map/min/max), no NaN if finite
+        lo = repr(c.flo) if math.isfinite(c.flo) else "-_inf"
+        hi = repr(c.fhi) if math.isfinite(c.fhi) else "_inf"
+        size = f" and len({v}) <= {c.n_max}" if c.n_max else ""
+        nan = f" and not any(map(_isnan, {v}))" if c.finite else ""
+        return (f"type({v}) is tuple{size} and _floats.issuperset(map(type, {v})) and (not {v} or "
+                f"({lo} <= min({v}) and max({v}) <= {hi})){nan}")
     return None
 
 
@@ -309,6 +316,7 @@ def _compile_decoder(cls: type[Message], checks: tuple[_FieldCheck, ...]):
     env: dict[str, Any] = {
         "_check": _check, "_new": object.__new__, "_cls": cls, "_schema": cls.SCHEMA, "_inf": math.inf,
         "_unpackb": msgpack.unpackb, "_errors": _UNPACK_ERRORS, "_any": _decode_any,
+        "_floats": frozenset((float,)), "_isnan": math.isnan,
     }
     fields_src = [f"    _s, _v, {', '.join(names)}, = body"]
     for i, (c, v) in enumerate(zip(checks, names)):
