@@ -18,6 +18,7 @@ import struct
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
+from typing import NamedTuple
 
 from mcap.data_stream import ReadDataStream
 from mcap.opcode import Opcode
@@ -52,8 +53,9 @@ class ChannelInfo:
         return self.topic.startswith(REJECTED_PREFIX)
 
 
-@dataclass(frozen=True)
-class RecordedMessage:
+class RecordedMessage(NamedTuple):
+    """One message as recorded (a NamedTuple: one is built per message read)."""
+
     channel: ChannelInfo
     log_time_ns: int
     publish_time_ns: int
@@ -135,11 +137,7 @@ class RecordingReader:
                         reason = _describe(exc)
                     self.damage = Damage(good_end, self.size, reason)
                     return
-                if isinstance(rec, Schema):
-                    self.schemas.setdefault(rec.id, (rec.name, rec.encoding, rec.data))
-                elif isinstance(rec, Channel):
-                    self._record_channel(rec)
-                elif isinstance(rec, Message):
+                if type(rec) is Message:  # nearly every record: tested first
                     ch = self.channels.get(rec.channel_id)
                     if ch is None:
                         self.damage = Damage(
@@ -152,6 +150,10 @@ class RecordingReader:
                     ch.last_ns = rec.log_time
                     if not emit_messages:
                         continue
+                elif isinstance(rec, Schema):
+                    self.schemas.setdefault(rec.id, (rec.name, rec.encoding, rec.data))
+                elif isinstance(rec, Channel):
+                    self._record_channel(rec)
                 elif isinstance(rec, Metadata):
                     self.metadata.setdefault(rec.name, dict(rec.metadata))
                 elif isinstance(rec, Header):
@@ -164,15 +166,11 @@ class RecordingReader:
 
     def messages(self) -> Iterator[RecordedMessage]:
         """Messages in file (= arrival) order."""
+        channels = self.channels
         for rec in self.records():
-            if isinstance(rec, Message):
-                yield RecordedMessage(
-                    self.channels[rec.channel_id],
-                    rec.log_time,
-                    rec.publish_time,
-                    rec.sequence,
-                    rec.data,
-                )
+            if type(rec) is Message:
+                yield RecordedMessage(channels[rec.channel_id], rec.log_time, rec.publish_time, rec.sequence,
+                                      rec.data)
 
     def messages_by_publish_time(self, window_s: float = 1.0) -> Iterator[RecordedMessage]:
         """Messages in publish-time order (see :func:`by_publish_time`): the order they
