@@ -23,6 +23,15 @@ Safety:
 
 The HD calls go through a small :class:`HDLayer` interface: :class:`PyOpenHapticsLayer`
 is the real one; :class:`lbg_net.testing.FakeHD` is the test double.
+
+Compiled servo (:meth:`OpenHapticsStylus.use_compiled_servo`, the phantom service's
+default): instead of a ctypes thunk into Python, the driver schedules the numba
+``cfunc`` of :mod:`lbg_net.devices.phantom.hd_servo`, which calls libHD directly and
+never takes the GIL; commands and samples cross through seqlock blocks. It needs an
+HD layer that can give the HD functions' addresses (``servo_symbols``) and schedule a
+C callback (``schedule_compiled``); a layer without them keeps the Python callback.
+The compiled callback stamps samples and runs the ramp on CLOCK_MONOTONIC (the
+``clock`` argument only drives the Python callback).
 """
 
 from __future__ import annotations
@@ -44,6 +53,7 @@ from lbg_net.devices.phantom.base import (
 )
 
 from lbg_net.control.limits import StylusLimits
+from lbg_net.control.servo.loop import ServoConfig
 from lbg_net.errors import DeviceError
 
 # OpenHaptics HD API constants (HD/hdDefines.h)
@@ -98,6 +108,9 @@ class HDLayer(Protocol):
     def set_force(self, force_n: Sequence[float]) -> None: ...
     def pop_error(self) -> tuple[int, int] | None:
         """The oldest pending error as (code, internal code), or None."""
+    # optional, for the compiled servo callback:
+    #   servo_symbols() -> {HD function name: address} for hd_servo.SYMBOLS
+    #   schedule_compiled(address, user_data) -> handle: hdScheduleAsynchronous of a C callback
 
 
 class PyOpenHapticsLayer:
@@ -160,6 +173,19 @@ class PyOpenHapticsLayer:
     def unschedule(self, handle: int) -> None:
         self._lib.hdUnschedule(handle)
         self._callbacks.pop(handle, None)
+
+    def servo_symbols(self) -> dict[str, int]:
+        from lbg_net.devices.phantom.hd_servo import SYMBOLS
+
+        ct = self._ct
+        return {name: ct.cast(getattr(self._lib, name), ct.c_void_p).value for name in SYMBOLS}
+
+    def schedule_compiled(self, address: int, user_data: int) -> int:
+        d = self._def
+        fn = self._callback_type(address)   # a C function pointer: no Python thunk
+        handle = int(self._lib.hdScheduleAsynchronous(fn, user_data, d.HD_MAX_SCHEDULER_PRIORITY))
+        self._callbacks[handle] = fn
+        return handle
 
     def run_sync(self, callback: Callable[[], None]) -> None:
         d = self._def
@@ -233,6 +259,59 @@ class OpenHapticsStylus(StylusDevice):
         self._t_start = math.inf
         self._latest: StylusSample | None = None
         self._stopping = False
+        self._servo_config: ServoConfig | None = None
+        self._hd_mem = None
+        self._sample_buf = None
+
+    # -- compiled servo ----------------------------------------------------------
+    def use_compiled_servo(self, config: ServoConfig) -> bool:
+        """Schedule the compiled callback instead of the Python one from :meth:`open` on;
+        False (nothing changes) if the HD layer cannot give the HD functions' addresses."""
+        if not (hasattr(self.hd, "servo_symbols") and hasattr(self.hd, "schedule_compiled")):
+            return False
+        from lbg_net.control.servo.renderers import StylusCommandSlot
+
+        self._servo_config = config
+        self.renderer = StylusCommandSlot(config.max_valid_s)   # set_command() now feeds the callback
+        return True
+
+    def _schedule_compiled(self) -> int:
+        from lbg_net.control.servo.kernels import STYLUS_SAMPLE, stylus_limits
+        from lbg_net.devices.phantom import hd_servo
+
+        cfg, lim = self._servo_config, self.limits
+        try:
+            hd_servo.bind_symbols(self.hd.servo_symbols())
+        except (AttributeError, ValueError) as exc:
+            raise DeviceError(f"OpenHaptics compiled servo: libHD does not export what it needs ({exc})") from None
+        callback = hd_servo.make_servo_callback()
+        mem = hd_servo.HDServoMemory(self.renderer.block, stylus_limits(
+            lim.k_max, lim.b_max, lim.force_peak, cfg.fade_s, cfg.max_valid_s))
+        c = mem.control
+        c[hd_servo.C_HANDLE], c[hd_servo.C_RAMP_S], c[hd_servo.C_T_START] = self.handle, self.params.ramp_s, time.monotonic()
+        self._hd_mem, self._sample_buf = mem, np.zeros(STYLUS_SAMPLE)
+        return self.hd.schedule_compiled(callback.address, mem.user_data)
+
+    def _compiled_ticks(self) -> int:
+        from lbg_net.devices.phantom.hd_servo import C_TICKS
+
+        return 0 if self._hd_mem is None else int(self._hd_mem.control[C_TICKS])
+
+    def _read_compiled(self) -> StylusSample:
+        from lbg_net.devices.phantom import hd_servo
+        from lbg_net.devices.phantom.servo_sample import read_stylus_sample
+
+        s, force, _ = read_stylus_sample(self._hd_mem.sample_block, self._sample_buf)
+        c = self._hd_mem.control
+        self.fault |= int(c[hd_servo.C_FAULT])
+        if c[hd_servo.C_ERROR] and not self.fault_detail:
+            self.fault_detail = describe_hd_error(int(c[hd_servo.C_ERROR]), int(c[hd_servo.C_ERROR_INTERNAL]))
+        if s is None:
+            return StylusSample(np.full(3, np.nan), np.full(3, np.nan), 0, FAULT_STALE, 0.0)
+        self.last_force_n = force
+        if time.monotonic() - s.stamp_s > self.params.stale_s:
+            return StylusSample(s.position_m, s.velocity_m_s, s.buttons, s.fault | FAULT_STALE, s.stamp_s)
+        return s
 
     # -- errors ----------------------------------------------------------------
     def _errors(self) -> list[tuple[int, int]]:
@@ -270,6 +349,7 @@ class OpenHapticsStylus(StylusDevice):
     def _open(self) -> None:
         p, hd = self.params, self.hd
         self.fault, self.fault_detail, self._stopping, self._latest = 0, "", False, None
+        self._hd_mem = None
         handle = hd.init_device(p.device_name)
         self._check(f"hdInitDevice({p.device_name!r})")
         if handle is None or handle == HD_INVALID_HANDLE:
@@ -283,19 +363,20 @@ class OpenHapticsStylus(StylusDevice):
         force_peak = min(peak, p.force_peak_n)
         self.limits = StylusLimits(k_max=min(k, p.stiffness_max_n_m), b_max=min(b, p.damping_max_ns_m),
                                    force_peak=force_peak, force_continuous=min(cont, force_peak))
-        self.init_rendering(self.renderer.fade_s)
+        if self._servo_config is None:
+            self.init_rendering(self.renderer.fade_s)
         hd.enable_force()
         self._check("hdEnable(HD_FORCE_OUTPUT)")
         self._t_start = self.clock()
-        self._sched = hd.schedule_async(self._servo_callback)
+        self._sched = hd.schedule_async(self._servo_callback) if self._servo_config is None else self._schedule_compiled()
         self._check("hdScheduleAsynchronous")
         hd.start_scheduler()
         self._scheduler_running = True
         self._check("hdStartScheduler")
         deadline = time.monotonic() + p.first_sample_timeout_s
-        while self._latest is None and time.monotonic() < deadline:
+        while self._latest is None and not self._compiled_ticks() and time.monotonic() < deadline:
             time.sleep(0.002)
-        if self._latest is None:
+        if self._latest is None and not self._compiled_ticks():
             raise DeviceError(f"OpenHaptics scheduler ran no servo callback within {p.first_sample_timeout_s} s")
 
     def close(self) -> None:
@@ -303,6 +384,10 @@ class OpenHapticsStylus(StylusDevice):
         the device. Safe to call twice and on a device that never opened."""
         self.renderer.clear()
         self._stopping = True  # from now on the servo callback writes zero
+        if self._hd_mem is not None:
+            from lbg_net.devices.phantom.hd_servo import C_STOPPING
+
+            self._hd_mem.control[C_STOPPING] = 1.0
         if self._scheduler_running:
             self.hd.run_sync(self._zero_frame)
         if self._sched is not None:
@@ -369,6 +454,8 @@ class OpenHapticsStylus(StylusDevice):
     # -- service side -------------------------------------------------------------
     def read(self) -> StylusSample:
         """The latest sample of the servo callback (FAULT_STALE if it stopped updating)."""
+        if self._hd_mem is not None:
+            return self._read_compiled()
         s = self._latest
         if s is None:
             return StylusSample(np.full(3, np.nan), np.full(3, np.nan), 0, FAULT_STALE, 0.0)

@@ -28,13 +28,14 @@ class SimStylus(StylusDevice):
         self._last = StylusSample(self.plant.x.copy(), self.plant.v.copy())
 
     # -- compiled servo ----------------------------------------------------------
-    def use_compiled_servo(self, config: ServoConfig) -> None:
+    def use_compiled_servo(self, config: ServoConfig) -> bool:
         """Servo in compiled code on a thread of its own from :meth:`open` on."""
         from lbg_net.devices.phantom.sim_servo import SimStylusServo
 
         self.servo_loop = SimStylusServo(self.plant, config)
         self.renderer = self.servo_loop.slot   # set_command() now goes to the compiled loop
         self.self_servo = True
+        return True
 
     def servo_report(self):
         return None if self.servo_loop is None else self.servo_loop.thread.report()

@@ -15,10 +15,11 @@ import numpy as np
 from numba import njit
 
 from lbg_net.control.servo import kernels as k
-from lbg_net.control.servo.block import WriterLock, new_block, read_latest, seqlock_read, seqlock_write
+from lbg_net.control.servo.block import WriterLock, new_block, seqlock_read, seqlock_write
 from lbg_net.control.servo.loop import ServoConfig, ServoThread, begin_cycle, end_cycle, should_stop
 from lbg_net.control.servo.renderers import StylusCommandSlot
 from lbg_net.devices.phantom.base import StylusSample
+from lbg_net.devices.phantom.servo_sample import read_stylus_sample
 from lbg_net.sim.world.plant_kernels import limb_force, stylus_params, stylus_step
 from lbg_net.sim.world.stylus import StylusPlant
 
@@ -60,15 +61,6 @@ def run_sim_stylus(timing, lateness_s, cmd_block, cmd_scratch, active, lim, limb
     seqlock_write(sample_block, sample)
 
 
-def read_stylus_sample(block: np.ndarray, out: np.ndarray) -> tuple[StylusSample, np.ndarray, str]:
-    """The latest sample of a stylus servo block: (sample, force N (3,), rejection reason)."""
-    if read_latest(block, out) <= 0.0:
-        return StylusSample(np.full(3, np.nan), np.full(3, np.nan), 0, 0, 0.0), np.zeros(3), ""
-    s = StylusSample(out[k.SS_X:k.SS_X + 3].copy(), out[k.SS_V:k.SS_V + 3].copy(), int(out[k.SS_BUTTONS]),
-                     int(out[k.SS_FAULT]), float(out[k.SS_STAMP]))
-    return s, out[k.SS_FORCE:k.SS_FORCE + 3].copy(), k.REASON_NAMES.get(int(out[k.SS_REASON]), "")
-
-
 class SimStylusServo:
     """The compiled loop of one simulated stylus, over ``plant`` (whose state it takes
     at :meth:`start` and gives back at :meth:`stop`)."""
@@ -104,6 +96,8 @@ class SimStylusServo:
 
     def read(self) -> tuple[StylusSample, np.ndarray]:
         s, force, self.reason = read_stylus_sample(self.sample_block, self._sample)
+        if s is None:   # before the first cycle
+            s = StylusSample(self.plant.x.copy(), self.plant.v.copy(), self.plant.buttons, 0)
         return s, force
 
     def set_limb(self, force_n: np.ndarray, x_ref: np.ndarray, v_ref: np.ndarray, stiffness: float,

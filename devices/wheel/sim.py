@@ -26,11 +26,12 @@ class SimWheelPedal(WheelPedalDevice):
         self._last = WheelPedalSample(*self.plant.reading())
 
     # -- compiled servo ----------------------------------------------------------
-    def use_compiled_servo(self, config: ServoConfig) -> None:
+    def use_compiled_servo(self, config: ServoConfig) -> bool:
         """Render and step in compiled code on a thread of its own from :meth:`open` on."""
         from lbg_net.devices.wheel.sim_servo import SimWheelPedalServo
 
         self.servo_loop = SimWheelPedalServo(self.plant, config)
+        return True
 
     @property
     def command_slots(self) -> dict:

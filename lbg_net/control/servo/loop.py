@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import dataclasses
 import logging
+import os
 import threading
 import time
 from dataclasses import dataclass
@@ -49,6 +50,8 @@ class ServoConfig:
     late_threshold_s : a cycle starting later than this after its deadline is late (s)
     fade_s : ramp to zero after a command expires (s)
     realtime_priority : SCHED_FIFO priority of the loop thread (0: normal scheduling)
+    nice : niceness of the loop thread under normal scheduling (< 0 needs CAP_SYS_NICE;
+        refused -> a warning): a weight, not a real-time guarantee
     spin_s : sleep to this long before the deadline, then busy-wait on the clock (s;
         0: sleep all the way; a spin costs CPU but hides the kernel's wake-up latency)
     max_valid_s : longest a command is rendered after it arrived (s)
@@ -60,6 +63,7 @@ class ServoConfig:
     late_threshold_s: float = 0.5e-3
     fade_s: float = 0.02
     realtime_priority: int = 0
+    nice: int = 0
     spin_s: float = 0.0
     max_valid_s: float = MAX_VALID_S
     window: int = 8192
@@ -75,6 +79,8 @@ class ServoConfig:
         if self.window < 1 or self.max_substeps < 1:
             raise ValueError("window and max_substeps must be >= 1")
         check_realtime_priority(self.realtime_priority)
+        if not -20 <= self.nice <= 19:
+            raise ValueError(f"nice must be in [-20, 19] (got {self.nice})")
 
 
 @njit(nogil=True, cache=True)
@@ -141,6 +147,7 @@ class ServoThread:
         self.log = logger
         self.timing = new_timing(config)
         self.lateness_s = np.zeros(config.window)
+        self.lateness_s.fill(0.0)   # fault the pages in now, not one by one in the loop
         self.realtime = False
         self._thread: threading.Thread | None = None
         self._error: BaseException | None = None
@@ -161,6 +168,11 @@ class ServoThread:
 
         def run() -> None:
             set_timer_slack_ns(1)
+            if self.config.nice:
+                try:
+                    os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), self.config.nice)
+                except OSError as exc:
+                    self.log.warning("servo loop %r stays at nice 0: %s", self.name, exc)
             prio = self.config.realtime_priority
             self.realtime = bool(prio) and set_realtime(prio, self.log)
             t[T_DEADLINE_NS] = time.monotonic_ns()
@@ -203,10 +215,9 @@ def enable_compiled_servo(device, config: ServoConfig, logger: logging.Logger = 
     """Have ``device`` run its servo loop compiled (before it is opened); False (and a
     log line) for a driver that has no compiled loop, which then keeps the Python one."""
     use = getattr(device, "use_compiled_servo", None)
-    if use is None:
-        logger.info("driver %s has no compiled servo loop: the service runs the Python one", type(device).__name__)
+    if use is None or not use(config):
+        logger.info("driver %s has no compiled servo loop here: the Python one runs", type(device).__name__)
         return False
-    use(config)
     return True
 
 

@@ -1,0 +1,229 @@
+"""Benchmark: can the Python interpreter stall the haptic servo loop?
+
+    python bench/bench_servo_isolation.py [--duration 60] [--loads spin,gc,setup]
+                                          [--rt-priority 20] [--models models/ch2]
+
+Two 1 kHz simulated-Phantom servo loops run side by side in this process, in the
+same run, under the same load, each rendering the same path-guidance command stream
+(50 Hz, K = 118 N/m, like the guidance service) and stepping its plant:
+
+* compiled: :class:`~lbg_net.devices.phantom.sim.SimStylus` with its compiled servo
+  (numba ``nogil`` render + plant step on its own thread; sleeps to each deadline with
+  ``clock_nanosleep(TIMER_ABSTIME)``; timer slack 1 ns);
+* python: today's loop, :class:`~lbg_net.bus.runtime.RateLoop` calling
+  ``SimStylus.servo`` (the Python renderer) and ``step``, on its own thread.
+
+Loads, one after the other, each for ``--duration`` s:
+
+* spin: a thread spinning a pure-Python loop (holds the GIL but for the 5 ms
+  switch interval);
+* gc: a thread forcing ``gc.collect()`` every 100 ms over a heap of ~2 M objects;
+* setup: the whole simulated guided-stylus setup (``lbg-net launch
+  configs/sim_phantom_guided.yaml``: phantom, inference, guidance as processes;
+  needs the ch2 models, ``lbg-net demonstrate ch2 --out models/ch2``) as a
+  subprocess, killed by pid at the end.
+
+Each load runs with both loop threads at normal scheduling, optionally at ``--nice``
+(e.g. -20: a larger EEVDF weight, still no real-time policy), and SCHED_FIFO at
+``--rt-priority`` (default 30, above the launched setup's own servo threads at 20/21;
+0 skips those rows). Prints per loop the % of cycles starting
+more than 0.5 ms late (skipped cycles count as late), p50/p99/max lateness.
+Targets (compiled): < 0.05 % late without SCHED_FIFO, < 0.01 % with.
+"""
+
+from __future__ import annotations
+
+import argparse
+import gc
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+
+from lbg_net.bus.messages import StylusImpedanceCommand
+from lbg_net.bus.runtime import LoopStats, RateLoop, set_realtime
+from lbg_net.control.servo.loop import T_CYCLES, T_SKIPPED, ServoConfig
+from lbg_net.devices.phantom.sim import SimStylus
+from lbg_net.sim.operators.stylus import square_task
+
+REPO = Path(__file__).resolve().parents[1]
+RATE_HZ = 1000.0
+LATE_S = 0.5e-3
+TARGETS = {False: 0.05, True: 0.01}   # % late, compiled loop, without / with SCHED_FIFO
+
+
+# -- loads ---------------------------------------------------------------------------
+def spin_load(stop: threading.Event) -> None:
+    x = 0
+    while not stop.is_set():
+        for _ in range(10_000):
+            x += 1
+
+
+def gc_load(stop: threading.Event, out: dict) -> None:
+    heap = [[i, (i,), {"k": i}] for i in range(700_000)]   # ~2 M tracked containers
+    pauses = []
+    while not stop.wait(0.1):
+        t0 = time.perf_counter()
+        gc.collect()
+        pauses.append(time.perf_counter() - t0)
+    out["gc_pause_s"] = np.array(pauses)
+    del heap
+
+
+def start_setup(models: Path, tmp: Path) -> subprocess.Popen:
+    spec = models / "inference_hmm.yaml"
+    if not spec.is_file():
+        sys.exit(f"load 'setup' needs {spec}: run `lbg-net demonstrate ch2 --out {models}` first "
+                 "(or pass --models, or leave 'setup' out of --loads)")
+    cfg = (REPO / "configs" / "sim_phantom_guided.yaml").read_text()
+    path = tmp / "sim_phantom_guided.yaml"
+    path.write_text(cfg.replace("../models/ch2/", f"{models.resolve()}/"))
+    return subprocess.Popen([sys.executable, "-m", "lbg_net.cli", "launch", str(path)],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+
+
+def stop_setup(proc: subprocess.Popen) -> None:
+    os.kill(proc.pid, signal.SIGINT)
+    try:
+        proc.wait(15)
+    except subprocess.TimeoutExpired:
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait(5)
+
+
+# -- the two loops -------------------------------------------------------------------
+def command_stream(devices, stop: threading.Event) -> None:
+    """Path guidance for the square task at 50 Hz into every device (as guidance does)."""
+    path = square_task().polyline
+    seq = 0
+    while not stop.wait(0.02):
+        for dev in devices:
+            now = time.monotonic()
+            x = dev.read().position_m
+            piece = path.local_piece(x if np.all(np.isfinite(x)) else path.points[0], 1, 3)
+            seq += 1
+            dev.set_command(StylusImpedanceCommand(seq=seq, stamp_s=now, stiffness=118.0, damping=0.5,
+                                                   force_limit=3.3, valid_until_s=now + 0.1,
+                                                   path_m=tuple(piece.reshape(-1).tolist())), now)
+
+
+def python_loop(dev: SimStylus, duration_s: float, rt_priority: int, nice: int, out: dict) -> None:
+    if rt_priority:
+        set_realtime(rt_priority)
+    if nice:
+        os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), nice)
+    loop = RateLoop(RATE_HZ, LATE_S)
+    loop.stats = LoopStats(LATE_S, window=int(duration_s * RATE_HZ * 1.2) + 1000)
+    dt = 1.0 / RATE_HZ
+
+    def body(now: float) -> None:
+        dev.servo(now)
+        dev.step(dt)
+
+    loop.run(body, threading.Event(), until=time.monotonic() + duration_s)
+    s = loop.stats
+    out["python"] = (s._recent[:min(s.cycles, s._recent.size)].copy(), s.skipped_cycles)
+
+
+def run_case(load: str, rt_priority: int, nice: int, args, tmp: Path) -> dict:
+    compiled = SimStylus()
+    compiled.reset(square_task().points[0])
+    compiled.use_compiled_servo(ServoConfig(rate_hz=RATE_HZ, late_threshold_s=LATE_S, realtime_priority=rt_priority,
+                                            nice=nice, window=int(args.duration * RATE_HZ * 1.2) + 1000))
+    python = SimStylus()
+    python.reset(square_task().points[0])
+    stop, out, extra = threading.Event(), {}, {}
+    helpers = [threading.Thread(target=command_stream, args=((compiled, python), stop), daemon=True)]
+    if load == "spin":
+        helpers.append(threading.Thread(target=spin_load, args=(stop,), daemon=True))
+    elif load == "gc":
+        helpers.append(threading.Thread(target=gc_load, args=(stop, extra), daemon=True))
+    setup = start_setup(Path(args.models), tmp) if load == "setup" else None
+    try:
+        if setup is not None:
+            time.sleep(args.settle)   # let the setup start and settle into guiding
+            if setup.poll() is not None:
+                sys.exit(f"the 'setup' load exited with code {setup.returncode} before the run")
+        compiled.open()
+        for h in helpers:
+            h.start()
+        time.sleep(0.5)
+        timing = compiled.servo_loop.thread.timing
+        c0, s0 = int(timing[T_CYCLES]), int(timing[T_SKIPPED])
+        py = threading.Thread(target=python_loop, args=(python, args.duration, rt_priority, nice, out))
+        py.start()
+        py.join()
+        c1, s1 = int(timing[T_CYCLES]), int(timing[T_SKIPPED])
+    finally:
+        stop.set()
+        for h in helpers:
+            h.join(5)
+        compiled.close()
+        if setup is not None:
+            stop_setup(setup)
+    # the window holds every cycle since open(): the slice is the python loop's span
+    out["compiled"] = (compiled.servo_loop.thread.lateness_s[c0:c1].copy(), s1 - s0)
+    out.update(extra)
+    return out
+
+
+def describe(name: str, late: np.ndarray, skipped: int) -> tuple[str, float]:
+    n = late.size + skipped
+    frac = 100.0 * (np.count_nonzero(late > LATE_S) + skipped) / n
+    p50, p99 = np.percentile(late, [50, 99])
+    return (f"{name:<34}{n:>8}{frac:>9.3f}{p50 * 1e3:>9.3f}{p99 * 1e3:>9.3f}{late.max() * 1e3:>9.2f}"
+            f"{skipped:>8}"), frac
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--duration", type=float, default=60.0, help="seconds per load and scheduling (default 60)")
+    ap.add_argument("--loads", default="spin,gc,setup", help="comma-separated: spin, gc, setup")
+    ap.add_argument("--rt-priority", type=int, default=30,
+                    help="SCHED_FIFO priority for the rt rows (0: none); above the setup's own servo threads (20, 21)")
+    ap.add_argument("--nice", type=int, default=0, help="also run rows at this niceness (e.g. -20; default 0: none)")
+    ap.add_argument("--models", default=str(REPO / "models" / "ch2"), help="ch2 models for the 'setup' load")
+    ap.add_argument("--settle", type=float, default=5.0, help="s to let the 'setup' load start")
+    args = ap.parse_args()
+    loads = [x.strip() for x in args.loads.split(",") if x.strip()]
+    bad = set(loads) - {"spin", "gc", "setup"}
+    if bad:
+        ap.error(f"unknown loads {sorted(bad)} (known: spin, gc, setup)")
+    modes = [(0, 0)] + ([(0, args.nice)] if args.nice else []) + ([(args.rt_priority, 0)] if args.rt_priority else [])
+    print(f"1 kHz loops side by side, {args.duration:.0f} s per case, {os.cpu_count()} cores, "
+          f"loadavg at start {os.getloadavg()[0]:.2f}", flush=True)
+    rows, verdicts = [], []
+    with tempfile.TemporaryDirectory() as tmp:
+        for load in loads:
+            for prio, nice in modes:
+                r = run_case(load, prio, nice, args, Path(tmp))
+                tag = f"{load}, " + (f"SCHED_FIFO {prio}" if prio else f"nice {nice}")
+                for loop in ("compiled", "python"):
+                    line, frac = describe(f"{loop:<9}[{tag}]", *r[loop])
+                    rows.append(line)
+                    if loop == "compiled":
+                        verdicts.append((tag, frac, TARGETS[bool(prio)]))
+                    print(line, flush=True)
+                if "gc_pause_s" in r and r["gc_pause_s"].size:
+                    g = r["gc_pause_s"]
+                    rows.append(f"  gc.collect(): {g.size} calls, median {np.median(g) * 1e3:.1f} ms, "
+                                f"max {g.max() * 1e3:.1f} ms")
+    print(f"loadavg at the end {os.getloadavg()[0]:.2f}")
+    print(f"\n{'loop [load, scheduling]':<34}{'cycles':>8}{'late %':>9}{'p50 ms':>9}{'p99 ms':>9}{'max ms':>9}"
+          f"{'skipped':>8}")
+    for line in rows:
+        print(line)
+    for tag, frac, target in verdicts:
+        print(f"target compiled < {target} % late [{tag}]: {'met' if frac < target else 'NOT met'} ({frac:.3f} %)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
