@@ -300,7 +300,7 @@ class Bus:
             self._entities.append(self._schema_queryable)
 
     def _answer_schema(self, query: zenoh.Query) -> None:
-        wanted = zenoh.KeyExpr(query.key_expr)
+        wanted = query.key_expr
         for cls in list(self._published.values()):
             key = schema_key(self.rig, cls)
             if wanted.intersects(zenoh.KeyExpr(key)):
