@@ -19,7 +19,11 @@ Reported per shape:
   Billard 2014, eq. 14), mean over demonstrations (mm²);
 - end: distance of the reproduction's last point to the attractor (mm);
 - margin: max over components of max eig(A_k + A_kᵀ) (1/s, must be < 0);
-- fit time (s).
+- far: 1000 starts at 1–10× the shape's range from x* (random directions),
+  RK4: share within 0.1 mm of x* after 60 s ("@60s") and at the Lyapunov bound
+  T = 2 ln(r0_max / 0.1 mm) / |margin| ("@T"; T capped at 600 s), the slowest
+  arrival ("t_far", s) and T ("T", s);
+- fit: CPU time per fit (s; CPU rather than wall time because the machine is shared).
 """
 
 from __future__ import annotations
@@ -69,19 +73,51 @@ def reproduce(model: SEDS, pos: np.ndarray, dt: float) -> np.ndarray:
     return model.simulate(pos[0], dt, len(pos) - 1)
 
 
-def evaluate_shape(root, name, objective, k, subsample, held_out, seed=0) -> dict:
+def far_starts(model: SEDS, span: float, n: int = 1000, tol: float = 0.1, cap: float = 600.0):
+    """n starts at 1–10× ``span`` from x* (random directions), integrated (RK4) up to the
+    Lyapunov bound T = 2 ln(‖x0 − x*‖ / tol) / |max margin| of the slowest one (at most ``cap`` s).
+
+    Returns the share within ``tol`` of x* at 60 s, the share at the end, the
+    slowest arrival time (s, inf if one never arrived) and the bound (s)."""
+    rng = np.random.default_rng(0)
+    u = rng.normal(size=(n, model.attractor_.size))
+    x = model.attractor_ + u / np.linalg.norm(u, axis=1, keepdims=True) * span * rng.uniform(1, 10, (n, 1))
+    bound = 2.0 * np.log(np.linalg.norm(x - model.attractor_, axis=1).max() / tol) / abs(model.stability_margins_().max())
+    horizon = min(bound, cap)
+    dt = 0.2 / np.abs(np.linalg.eigvals(model.A_)).max()
+    first = np.full(n, np.inf)
+    at_60 = None
+    t, chunk = 0.0, 500
+    while t < horizon:  # in chunks: the whole trajectory would not fit in memory
+        traj = model.simulate(x, dt, chunk)
+        dist = np.linalg.norm(traj[1:] - model.attractor_, axis=2)
+        times = t + dt * np.arange(1, chunk + 1)
+        hit = (dist < tol) & ~np.isfinite(first)
+        first = np.where(hit.any(0), np.where(np.isfinite(first), first, times[hit.argmax(0)]), first)
+        if at_60 is None and times[-1] >= 60.0:
+            at_60 = float(dist[np.searchsorted(times, 60.0)].__lt__(tol).mean())
+        x, t = traj[-1], times[-1]
+    at_end = float((np.linalg.norm(x - model.attractor_, axis=1) < tol).mean())
+    return (at_end if at_60 is None else at_60), at_end, float(first.max()), float(bound)
+
+
+def evaluate_shape(root, name, objective, k, subsample, held_out, margin=None, seed=0) -> dict:
     pos, vel, dt = load_shape(root, name)
     fits, seas, ends, t_fit, margins = [], [], [], 0.0, []
     folds = range(len(pos)) if held_out else [None]
     for out in folds:
         train = [i for i in range(len(pos)) if i != out]
         model = SEDS(n_components=k, objective=objective, random_state=seed)
-        t0 = time.perf_counter()
+        if margin is not None:
+            model.stability_margin = margin
+        t0 = time.process_time()  # CPU time: the machine is shared
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # k-means empty-cluster notes
             model.fit([pos[i][::subsample] for i in train], [vel[i][::subsample] for i in train])
-        t_fit += time.perf_counter() - t0
+        t_fit += time.process_time() - t0
         margins.append(model.stability_margins_().max())
+        if out in (None, 0):
+            far60, far, t_far, t_bound = far_starts(model, float(np.ptp(np.vstack(pos), axis=0).max()))
         tested = [out] if held_out else train
         for i in tested:
             rep = reproduce(model, pos[i], dt)
@@ -94,6 +130,7 @@ def evaluate_shape(root, name, objective, k, subsample, held_out, seed=0) -> dic
     return {
         "shape": name, "v_rmse": v_rmse, "v_nrmse": v_rmse / speed, "sea": float(np.mean(seas)),
         "end": float(np.max(ends)), "margin": float(np.max(margins)), "fit_s": t_fit / len(folds),
+        "far60": far60, "far": far, "t_far": t_far, "t_bound": t_bound,
     }
 
 
@@ -104,6 +141,7 @@ def main() -> None:
     ap.add_argument("-k", "--n-components", type=int, default=5)
     ap.add_argument("--subsample", type=int, default=5)
     ap.add_argument("--held-out", action="store_true", help="leave-one-demonstration-out")
+    ap.add_argument("--margin", type=float, help="stability_margin (default: SEDS's)")
     args = ap.parse_args()
     root = lasa_dir()
     if root is None:
@@ -111,17 +149,23 @@ def main() -> None:
     names = args.shapes or shapes(root)
     mode = "held-out (leave one out)" if args.held_out else "training demonstrations"
     for objective in args.objectives:
-        print(f"\nSEDS objective={objective} K={args.n_components} subsample={args.subsample}, {mode}")
-        print(f"{'shape':18s} {'v-RMSE':>8s} {'v-NRMSE':>8s} {'SEA mm²':>9s} {'end mm':>8s} {'margin':>9s} {'fit s':>6s}")
+        eps = SEDS().stability_margin if args.margin is None else args.margin
+        print(f"\nSEDS objective={objective} K={args.n_components} stability_margin={eps} "
+              f"subsample={args.subsample}, {mode}")
+        print(f"{'shape':18s} {'v-RMSE':>8s} {'v-NRMSE':>8s} {'SEA mm²':>9s} {'end mm':>8s} {'margin':>9s} "
+              f"{'@60s':>6s} {'@T':>6s} {'t_far':>7s} {'T':>6s} {'fit s':>6s}")  # fit: CPU s
         rows = []
         for name in names:
-            r = evaluate_shape(root, name, objective, args.n_components, args.subsample, args.held_out)
+            r = evaluate_shape(root, name, objective, args.n_components, args.subsample, args.held_out, args.margin)
             rows.append(r)
             print(f"{name:18s} {r['v_rmse']:8.2f} {r['v_nrmse']:8.3f} {r['sea']:9.0f} {r['end']:8.2g} "
-                  f"{r['margin']:9.3g} {r['fit_s']:6.2f}", flush=True)
+                  f"{r['margin']:9.3g} {r['far60']:6.1%} {r['far']:6.1%} {r['t_far']:7.1f} {r['t_bound']:6.0f} "
+                  f"{r['fit_s']:6.2f}", flush=True)
         col = {key: np.array([r[key] for r in rows]) for key in ("v_rmse", "v_nrmse", "sea", "fit_s")}
-        print(f"{'mean':18s} {col['v_rmse'].mean():8.2f} {col['v_nrmse'].mean():8.3f} {col['sea'].mean():9.0f} "
-              f"{max(r['end'] for r in rows):8.2g} {max(r['margin'] for r in rows):9.3g} {col['fit_s'].mean():6.2f}")
+        print(f"{'mean (max)':18s} {col['v_rmse'].mean():8.2f} {col['v_nrmse'].mean():8.3f} {col['sea'].mean():9.0f} "
+              f"{max(r['end'] for r in rows):8.2g} {max(r['margin'] for r in rows):9.3g} "
+              f"{min(r['far60'] for r in rows):6.1%} {min(r['far'] for r in rows):6.1%} "
+              f"{max(r['t_far'] for r in rows):7.1f} {max(r['t_bound'] for r in rows):6.0f} {col['fit_s'].mean():6.2f}")
         print(f"{'median':18s} {np.median(col['v_rmse']):8.2f} {np.median(col['v_nrmse']):8.3f} "
               f"{np.median(col['sea']):9.0f}")
 

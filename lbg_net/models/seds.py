@@ -91,7 +91,7 @@ class SEDS:
         objective: str = "likelihood",
         max_iter: int = 1000,
         tol: float = 1e-6,
-        stability_margin: float = 1e-3,
+        stability_margin: float = 0.05,
         min_covar: float = 1e-4,
         em_iter: int = 100,
         attractor: Sequence[float] | None = None,

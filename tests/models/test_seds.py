@@ -153,11 +153,15 @@ def test_1000_far_starts_converge_to_the_target(fitted):
     dist = np.linalg.norm(traj - model.attractor_, axis=2)
     assert np.all(dist[-1] < 1e-3 * span), dist[-1].max()
     assert np.all(np.diff(dist, axis=0) <= 1e-12)
+    # The Lyapunov rate bound: ‖x(t) − x*‖ ≤ ‖x0 − x*‖ exp(λ t), λ = max margin / 2 < 0.
+    t = dt * np.arange(len(dist))[:, None]
+    rate = model.stability_margins_().max() / 2
+    assert np.all(dist <= dist[0] * np.exp(rate * t) * (1 + 1e-6) + 1e-12 * span)  # + rounding at x*
 
 
 # ------------------------------------------------------------- reproduction
 # Relative held-out error bounds per objective. Measured (two held-out demonstrations):
-# 2-D likelihood 0.046/0.016, mse 0.013/0.010; 1-D likelihood 0.056/0.056, mse 0.004/0.006.
+# 2-D likelihood 0.048/0.017, mse 0.007/0.010; 1-D likelihood 0.056/0.056, mse 0.004/0.006.
 # A linear system (K = 1) scores 0.078/0.066 (2-D) and 0.37/0.45 (1-D), above every bound.
 # Likelihood is looser: it places components by the density of the samples, not by
 # where the velocity field needs them (the paper also finds SEDS-MSE more accurate).
