@@ -40,7 +40,6 @@ def test_small_ch4_study(tmp_path):
     recognition = json.loads((out / "recognition.json").read_text())
     assert 0.0 <= recognition["window_accuracy"] <= 1.0 and recognition["start_prior"] == "occupancy"
     comparison = (out / "thesis_comparison.md").read_text()
-    stated = [row for row in comparison.splitlines() if row.startswith("| NC") or row.startswith("| TC")
-              or row.startswith("| AC")]
+    stated = [row for row in comparison.splitlines() if row.startswith(("| NC (%):", "| TC (s):", "| AC (m):"))]
     assert len(stated) == len(CLAIMS) + 3  # every pair the thesis states, and the three ANOVAs
     assert all(any(v in row for v in ("reproduced", "reversed")) for row in stated)
