@@ -27,6 +27,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from lbg_net.bus.config import SessionConfig, SetupConfig
+from lbg_net.bus.discovery import remove_hub, write_hub
 from lbg_net.services import load_setup
 from lbg_net.errors import ConfigError
 from lbg_net.bus.runtime import LAUNCHER_PID_ENV, set_realtime
@@ -158,6 +159,7 @@ class Launcher:
         self.env[LAUNCHER_PID_ENV] = str(os.getpid())
         self.hub = None
         self.hub_endpoint: str | None = None
+        self._hub_file: Path | None = None
         self.hub_boost: ZenohThreadBoost | None = None
         self.events: list[str] = []
         self.failed: list[str] = []
@@ -179,6 +181,8 @@ class Launcher:
             self.hub_boost = ZenohThreadBoost(self.setup.hub_realtime_priority)
             self.hub_boost.scan()
             self.event(f"hub (Zenoh router) at {self.hub_endpoint}")
+            # where `lbg-net list/echo/hz/status` find it (lbg_net.bus.discovery)
+            self._hub_file = write_hub(self.setup.rig, self.hub_endpoint, self.config_path.resolve())
         for child in self.children:
             self._spawn(child)
 
@@ -254,6 +258,9 @@ class Launcher:
             if c.proc is not None and c.proc.returncode is not None and not c.done:
                 c.exit_codes.append(c.proc.returncode)
                 c.done = True
+        if self._hub_file is not None:
+            remove_hub(self._hub_file)
+            self._hub_file = None
         if self.hub is not None:
             self.hub.close()
             self.hub = None
