@@ -17,7 +17,8 @@ Loads, one after the other, each for ``--duration`` s:
 
 * spin: a thread spinning a pure-Python loop (holds the GIL but for the 5 ms
   switch interval);
-* gc: a thread forcing ``gc.collect()`` every 100 ms over a heap of ~2 M objects;
+* gc: a thread forcing ``gc.collect()`` every 100 ms (after the previous one ended)
+  over a heap of ``--gc-objects`` containers (default 1 M; the pause is printed);
 * setup: the whole simulated guided-stylus setup (``lbg-net launch
   configs/sim_phantom_guided.yaml``: phantom, inference, guidance as processes;
   needs the ch2 models, ``lbg-net demonstrate ch2 --out models/ch2``) as a
@@ -48,7 +49,8 @@ import numpy as np
 
 from lbg_net.bus.messages import StylusImpedanceCommand
 from lbg_net.bus.runtime import LoopStats, RateLoop, set_realtime
-from lbg_net.control.servo.loop import T_CYCLES, T_SKIPPED, ServoConfig
+from lbg_net.control.servo.config import ServoConfig
+from lbg_net.control.servo.loop import T_CYCLES, T_SKIPPED
 from lbg_net.devices.phantom.sim import SimStylus
 from lbg_net.sim.operators.stylus import square_task
 
@@ -66,8 +68,8 @@ def spin_load(stop: threading.Event) -> None:
             x += 1
 
 
-def gc_load(stop: threading.Event, out: dict) -> None:
-    heap = [[i, (i,), {"k": i}] for i in range(700_000)]   # ~2 M tracked containers
+def gc_load(stop: threading.Event, out: dict, n_objects: int) -> None:
+    heap = [[i, (i,), {"k": i}] for i in range(n_objects // 3)]   # tracked containers for gc to walk
     pauses = []
     while not stop.wait(0.1):
         t0 = time.perf_counter()
@@ -144,7 +146,7 @@ def run_case(load: str, rt_priority: int, nice: int, args, tmp: Path) -> dict:
     if load == "spin":
         helpers.append(threading.Thread(target=spin_load, args=(stop,), daemon=True))
     elif load == "gc":
-        helpers.append(threading.Thread(target=gc_load, args=(stop, extra), daemon=True))
+        helpers.append(threading.Thread(target=gc_load, args=(stop, extra, args.gc_objects), daemon=True))
     setup = start_setup(Path(args.models), tmp) if load == "setup" else None
     try:
         if setup is not None:
@@ -190,6 +192,7 @@ def main() -> int:
                     help="SCHED_FIFO priority for the rt rows (0: none); above the setup's own servo threads (20, 21)")
     ap.add_argument("--nice", type=int, default=0, help="also run rows at this niceness (e.g. -20; default 0: none)")
     ap.add_argument("--models", default=str(REPO / "models" / "ch2"), help="ch2 models for the 'setup' load")
+    ap.add_argument("--gc-objects", type=int, default=1_000_000, help="heap size of the 'gc' load (containers)")
     ap.add_argument("--settle", type=float, default=5.0, help="s to let the 'setup' load start")
     args = ap.parse_args()
     loads = [x.strip() for x in args.loads.split(",") if x.strip()]

@@ -27,7 +27,7 @@ from lbg_net.bus.messages import IMPEDANCE_STYLUS, STYLUS_STATE, StylusImpedance
 from lbg_net.bus.config import check_realtime_priority
 from lbg_net.bus.runtime import RealtimeBoost, Service, SubstepClock, set_realtime
 from lbg_net.control.servo import ServoKind
-from lbg_net.control.servo.loop import ServoConfig, enable_compiled_servo, servo_health
+from lbg_net.control.servo.config import ServoConfig, enable_compiled_servo, servo_health
 
 
 @dataclass(frozen=True)

@@ -18,7 +18,7 @@ from lbg_net.errors import ConfigError
 from lbg_net.bus.messages import IMPEDANCE_PEDAL, IMPEDANCE_STEER, ROBOT_STATE, WHEEL_STATE, WheelPedalState
 from lbg_net.bus.runtime import RealtimeBoost, Service, SubstepClock, set_realtime
 from lbg_net.control.servo import ServoKind
-from lbg_net.control.servo.loop import ServoConfig, enable_compiled_servo, servo_health
+from lbg_net.control.servo.config import ServoConfig, enable_compiled_servo, servo_health
 
 
 @dataclass(frozen=True)

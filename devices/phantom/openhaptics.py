@@ -53,7 +53,7 @@ from lbg_net.devices.phantom.base import (
 )
 
 from lbg_net.control.limits import StylusLimits
-from lbg_net.control.servo.loop import ServoConfig
+from lbg_net.control.servo.config import ServoConfig
 from lbg_net.errors import DeviceError
 
 # OpenHaptics HD API constants (HD/hdDefines.h)

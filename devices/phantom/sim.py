@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from lbg_net.control.servo.loop import ServoConfig
+from lbg_net.control.servo.config import ServoConfig
 from lbg_net.devices.phantom.base import ZERO3, StylusDevice, StylusSample
 from lbg_net.sim.world.stylus import SimStylusParams, StylusPlant
 

@@ -16,7 +16,8 @@ from numba import njit
 
 from lbg_net.control.servo import kernels as k
 from lbg_net.control.servo.block import WriterLock, new_block, seqlock_read, seqlock_write
-from lbg_net.control.servo.loop import ServoConfig, ServoThread, begin_cycle, end_cycle, should_stop
+from lbg_net.control.servo.config import ServoConfig
+from lbg_net.control.servo.loop import ServoThread, begin_cycle, end_cycle, should_stop
 from lbg_net.control.servo.renderers import StylusCommandSlot
 from lbg_net.devices.phantom.base import StylusSample
 from lbg_net.devices.phantom.servo_sample import read_stylus_sample

@@ -8,7 +8,7 @@ service then writes commands into :attr:`command_slots` and reads samples."""
 
 from __future__ import annotations
 
-from lbg_net.control.servo.loop import ServoConfig
+from lbg_net.control.servo.config import ServoConfig
 from lbg_net.devices.wheel.base import WheelPedalDevice, WheelPedalSample
 from lbg_net.sim.world.wheel_pedal import SimWheelPedalParams, WheelPedalPlant
 

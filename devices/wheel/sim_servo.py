@@ -14,7 +14,8 @@ from numba import njit
 
 from lbg_net.control.servo import kernels as k
 from lbg_net.control.servo.block import WriterLock, new_block, read_latest, seqlock_read, seqlock_write
-from lbg_net.control.servo.loop import ServoConfig, ServoThread, begin_cycle, end_cycle, should_stop
+from lbg_net.control.servo.config import ServoConfig
+from lbg_net.control.servo.loop import ServoThread, begin_cycle, end_cycle, should_stop
 from lbg_net.control.servo.renderers import AxisCommandSlot
 from lbg_net.devices.wheel.base import WheelPedalSample
 from lbg_net.sim.world.plant_kernels import limb_force, wheel_pedal_params, wheel_pedal_step

@@ -16,7 +16,7 @@ import pytest
 from lbg_net.bus.messages import StylusImpedanceCommand
 from lbg_net.control.servo import kernels as k
 from lbg_net.control.servo.block import seqlock_write
-from lbg_net.control.servo.loop import ServoConfig
+from lbg_net.control.servo.config import ServoConfig
 from lbg_net.control.stylus_render import StylusRenderer
 from lbg_net.devices.phantom.base import FAULT_FORCE
 from lbg_net.devices.phantom.openhaptics import OpenHapticsParams, OpenHapticsStylus

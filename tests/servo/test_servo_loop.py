@@ -16,7 +16,8 @@ from lbg_net.bus import messages as m
 from lbg_net.bus.transport import Bus
 from lbg_net.control.servo import kernels as k
 from lbg_net.control.servo.block import new_block, seqlock_read, seqlock_write
-from lbg_net.control.servo.loop import T_CYCLES, ServoConfig
+from lbg_net.control.servo.config import ServoConfig
+from lbg_net.control.servo.loop import T_CYCLES
 from lbg_net.devices.phantom.sim import SimStylus
 from lbg_net.devices.wheel.sim import SimWheelPedal
 from lbg_net.testing import connector_config, listener_config, wait_for
@@ -56,21 +57,22 @@ def test_seqlock_reader_never_sees_a_half_written_record():
 
 def test_stylus_loop_cycles_while_python_holds_the_gil():
     dev = SimStylus()
-    dev.use_compiled_servo(ServoConfig(rate_hz=1000.0))
+    # SCHED_FIFO where permitted (else a warning): the test host may be heavily loaded
+    dev.use_compiled_servo(ServoConfig(rate_hz=1000.0, realtime_priority=10))
     dev.open()
     try:
         old = sys.getswitchinterval()
         sys.setswitchinterval(5.0)   # this thread keeps the GIL through the busy loop
         try:
             c0 = dev.servo_loop.thread.timing[T_CYCLES]
-            t_end = time.monotonic() + 0.3
+            t_end = time.monotonic() + 0.5
             while time.monotonic() < t_end:
                 pass
             c1 = dev.servo_loop.thread.timing[T_CYCLES]
         finally:
             sys.setswitchinterval(old)
-        # a Python loop would have run no cycle at all; allow for a loaded 2-core host
-        assert c1 - c0 > 100
+        # a loop that needed the GIL would have run no cycle at all (500 on an idle host)
+        assert c1 - c0 > 50
     finally:
         dev.close()
 

@@ -11,14 +11,52 @@ numba-compiled code that never takes the Python GIL.
   :mod:`lbg_net.control.render` / :mod:`lbg_net.control.stylus_render`;
 * :mod:`.loop` — the fixed-rate loop's timing (absolute deadlines, lateness
   statistics) and :class:`.loop.ServoThread`, the thread that runs a compiled loop;
+* :mod:`.config` — :class:`.config.ServoConfig` and the service-side helpers (no numba);
 * :mod:`.renderers` — Python front ends with the Python renderers' API.
 
 The Python renderers stay the reference: tests check these kernels against them
-sample by sample. Everything compiles on first use and is cached (``cache=True``,
-next to the module or in ``NUMBA_CACHE_DIR``).
+sample by sample. Everything compiles on first use and is cached (``cache=True``):
+next to the module if its folder is writable, else in ``NUMBA_CACHE_DIR`` if set,
+else (:func:`ensure_cache_dir`) in ``$XDG_CACHE_HOME/lbg_net/numba``
+(``~/.cache/...``) or, without a writable home, ``<tmp>/lbg_net-numba-<uid>`` — an
+installed package in a read-only site-packages still caches, for any user.
 """
 
+import os
+import tempfile
+from pathlib import Path
 from typing import Literal
+
+
+def _writable(folder: Path) -> bool:
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryFile(dir=folder):
+            return True
+    except OSError:
+        return False
+
+
+def ensure_cache_dir() -> str:
+    """Where numba caches this package's kernels ("" = next to the modules); sets
+    ``numba.config.CACHE_DIR`` when the package folder is not writable and the
+    environment names no cache dir (numba would otherwise refuse to cache without a
+    writable home). Must run before the kernels' decorators: :mod:`.machine`, which
+    every kernel module imports first, calls it. (This package itself does not import
+    numba: a service running the Python servo never loads it.)"""
+    import numba
+
+    if os.environ.get("NUMBA_CACHE_DIR") or numba.config.CACHE_DIR:
+        return numba.config.CACHE_DIR
+    if _writable(Path(__file__).resolve().parent / "__pycache__"):
+        return ""
+    xdg = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    for candidate in (Path(xdg) / "lbg_net" / "numba",
+                      Path(tempfile.gettempdir()) / f"lbg_net-numba-{os.getuid() if hasattr(os, 'getuid') else 0}"):
+        if _writable(candidate):
+            numba.config.CACHE_DIR = str(candidate)
+            return numba.config.CACHE_DIR
+    return ""
 
 #: which servo loop a device service runs: the compiled one (this package) or the
 #: Python one (:class:`lbg_net.bus.runtime.RateLoop` calling the Python renderers)

@@ -12,10 +12,14 @@ from __future__ import annotations
 import ctypes
 import ctypes.util
 
-from llvmlite import ir
-from numba import types
-from numba.core import cgutils
-from numba.extending import intrinsic
+from lbg_net.control.servo import ensure_cache_dir
+
+ensure_cache_dir()   # before any kernel module's cache=True decorator (they all import this first)
+
+from llvmlite import ir  # noqa: E402
+from numba import types  # noqa: E402
+from numba.core import cgutils  # noqa: E402
+from numba.extending import intrinsic  # noqa: E402
 
 CLOCK_MONOTONIC = 1
 TIMER_ABSTIME = 1

@@ -13,6 +13,7 @@ import math
 import numpy as np
 from numba import njit
 
+import lbg_net.control.servo.machine  # noqa: F401  (chooses a writable numba cache dir before the decorators below)
 from lbg_net.sim.world.stylus import StylusPlant
 from lbg_net.sim.world.wheel_pedal import WheelPedalPlant
 

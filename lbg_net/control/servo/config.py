@@ -1,0 +1,76 @@
+"""How a device runs its compiled servo loop, and the service-side helpers: nothing
+here imports numba, so a service on the Python servo never loads it."""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+from dataclasses import dataclass
+
+from lbg_net.bus.config import check_realtime_priority
+from lbg_net.bus.messages import Health
+from lbg_net.control.render import MAX_VALID_S
+
+log = logging.getLogger("lbg_net.control.servo")
+
+
+@dataclass(frozen=True)
+class ServoConfig:
+    """How a device runs its compiled servo loop.
+
+    rate_hz : servo rate (Hz)
+    late_threshold_s : a cycle starting later than this after its deadline is late (s)
+    fade_s : ramp to zero after a command expires (s)
+    realtime_priority : SCHED_FIFO priority of the loop thread (0: normal scheduling)
+    nice : niceness of the loop thread under normal scheduling (< 0 needs CAP_SYS_NICE;
+        refused -> a warning): a weight, not a real-time guarantee
+    spin_s : sleep to this long before the deadline, then busy-wait on the clock (s;
+        0: sleep all the way; a spin costs CPU but hides the kernel's wake-up latency)
+    max_valid_s : longest a command is rendered after it arrived (s)
+    window : cycles whose lateness is kept for the percentiles
+    max_substeps : periods a simulated plant may catch up after a stall
+    """
+
+    rate_hz: float = 1000.0
+    late_threshold_s: float = 0.5e-3
+    fade_s: float = 0.02
+    realtime_priority: int = 0
+    nice: int = 0
+    spin_s: float = 0.0
+    max_valid_s: float = MAX_VALID_S
+    window: int = 8192
+    max_substeps: int = 25
+
+    def __post_init__(self) -> None:
+        if not self.rate_hz > 0:
+            raise ValueError(f"rate_hz must be > 0 (got {self.rate_hz})")
+        if not (self.late_threshold_s > 0 and self.fade_s >= 0 and self.max_valid_s > 0):
+            raise ValueError("late_threshold_s and max_valid_s must be > 0, fade_s >= 0")
+        if not 0 <= self.spin_s < 1.0 / self.rate_hz:
+            raise ValueError(f"spin_s must be in [0, one period) (got {self.spin_s})")
+        if self.window < 1 or self.max_substeps < 1:
+            raise ValueError("window and max_substeps must be >= 1")
+        check_realtime_priority(self.realtime_priority)
+        if not -20 <= self.nice <= 19:
+            raise ValueError(f"nice must be in [-20, 19] (got {self.nice})")
+
+
+
+def enable_compiled_servo(device, config: ServoConfig, logger: logging.Logger = log) -> bool:
+    """Have ``device`` run its servo loop compiled (before it is opened); False (and a
+    log line) for a driver that has no compiled loop, which then keeps the Python one."""
+    use = getattr(device, "use_compiled_servo", None)
+    if use is None or not use(config):
+        logger.info("driver %s has no compiled servo loop here: the Python one runs", type(device).__name__)
+        return False
+    return True
+
+
+def servo_health(health: Health, device) -> Health:
+    """``health`` with the loop figures of ``device``'s compiled servo loop, when it runs one."""
+    report = getattr(device, "servo_report", None)
+    rep = report() if report is not None else None
+    if rep is None:
+        return health
+    return dataclasses.replace(health, cycles=rep.cycles, late_cycles=rep.late_cycles,
+                               max_late_s=rep.max_late_s, p99_late_s=rep.p99_late_s)
