@@ -153,3 +153,34 @@ def test_phantom_service_renders_with_either_servo(bus, servo):
         thread.join(5)
     assert not thread.is_alive()
     assert np.all(np.asarray(svc.device.last_force_n) == 0.0)
+
+
+@pytest.mark.parametrize("servo", ["compiled", "python"])
+def test_wheel_service_renders_with_either_servo(bus, servo):
+    from lbg_net.services.wheel import WheelPedalParams, WheelPedalService
+
+    observer, endpoint = bus
+    states = observer.subscriber(m.WHEEL_STATE)
+    svc = WheelPedalService("wheel", "test", WheelPedalParams(servo=servo), Bus.open(connector_config(endpoint), "test"),
+                            SimWheelPedal())
+    thread = threading.Thread(target=svc.run)
+    thread.start()
+    try:
+        assert wait_for(lambda: states.count > 10, timeout=10)
+        assert (svc.device.servo_loop is not None) == (servo == "compiled")
+        pub = observer.publisher(m.IMPEDANCE_STEER)
+        torques = []
+        t_end = time.monotonic() + 0.5
+        while time.monotonic() < t_end:
+            now = time.monotonic()
+            pub.put(m.ImpedanceCommand(seq=1, stamp_s=now, axis="steer", stiffness=10.0, damping=0.5,
+                                       setpoint_rad=0.3, setpoint_rate_rad_s=0.0, force_limit=2.0,
+                                       valid_until_s=now + 0.1))
+            torques.append(states.latest().msg.steer_torque_nm)
+            time.sleep(0.02)
+        assert max(torques) > 1.0                      # 10 N·m/rad towards 0.3 rad: 2 N·m (the limit) at first
+        assert states.latest().msg.steer_rad > 0.05    # and the wheel turned
+    finally:
+        svc.request_stop()
+        thread.join(5)
+    assert not thread.is_alive()
