@@ -31,8 +31,7 @@ def main(args) -> int:
 
     from lbg_net.control.modulation import CH3_DRILLING
     from lbg_net.guidance.drilling import DrillingLbG, SkillModelParams, SkillModels, pretest_ms_min
-    from lbg_net.sim.drilling.phantom import FemurGeometry, make_femur_phantom
-    from lbg_net.sim.operators.drilling import SKILL_LEVELS, DrillTrialSetup, planned_path, run_trial
+    from lbg_net.sim.operators.drilling import SKILL_LEVELS, DrillTrialSetup, drilling_world, run_trial
     from lbg_net.study.ch3 import trial_metrics
 
     if args.train_trials < 1:
@@ -43,9 +42,7 @@ def main(args) -> int:
         return 2
     rng = np.random.default_rng(args.seed)
     setup = DrillTrialSetup(max_time_s=args.max_time)
-    geometry = replace(FemurGeometry(), cortical_thickness=args.cortical)
-    volume, geometry = make_femur_phantom(args.spacing, geometry=geometry, noise_std=20.0, random_state=args.seed)
-    path = planned_path(geometry, args.path)
+    volume, path = drilling_world(args.spacing, args.cortical, args.path, seed=args.seed)
     skills = {level: SKILL_LEVELS[level].draw(rng) for level in ("expert", "resident")}
 
     print(f"training skill models on {args.train_trials} trial(s) per level ...", flush=True)

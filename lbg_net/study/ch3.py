@@ -35,7 +35,7 @@ from __future__ import annotations
 import json
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, replace
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Literal
 
@@ -56,14 +56,13 @@ from lbg_net.guidance.drilling import (
     pretest_ms_min,
     recognition_report,
 )
-from lbg_net.sim.drilling.phantom import FemurGeometry, make_femur_phantom
 from lbg_net.sim.operators.drilling import (
     FEATURE_NAMES,
     FEATURE_UNITS,
     SKILL_LEVELS,
     DrillTrial,
     DrillTrialSetup,
-    planned_path,
+    drilling_world,
     run_trial,
 )
 from lbg_net.study.ch3_compare import discrimination_text, recognition_table, thesis_comparison
@@ -275,10 +274,8 @@ def run(config: Config, out_dir, quiet: bool = False) -> StudyResult:
         if not quiet:
             print(msg, flush=True)
 
-    geometry = replace(FemurGeometry(), cortical_thickness=config.cortical_thickness_m)
-    volume, geometry = make_femur_phantom(config.spacing_m, geometry=geometry, noise_std=config.noise_std,
-                                          random_state=config.seed)
-    path = planned_path(geometry, config.path)
+    volume, path = drilling_world(config.spacing_m, config.cortical_thickness_m, config.path, config.noise_std,
+                                  config.seed)
     params = config.model_params
 
     experts = _run_group(volume, path, "expert", "E-NG", config, log)

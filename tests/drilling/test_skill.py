@@ -6,13 +6,11 @@ Fast setting: 1 mm phantom with a 1.5 mm cortical shell, the 14 mm head path.
 from __future__ import annotations
 
 import math
-from dataclasses import replace
 
 import numpy as np
 import pytest
 
-from lbg_net.sim.operators.drilling import SKILL_LEVELS, DrillTrialSetup, planned_path, run_trial
-from lbg_net.sim.drilling.phantom import FemurGeometry, make_femur_phantom
+from lbg_net.sim.operators.drilling import SKILL_LEVELS, DrillTrialSetup, drilling_world, run_trial
 from lbg_net.control.modulation import LinearModulation
 from lbg_net.guidance.drilling import (
     DrillingLbG,
@@ -35,9 +33,7 @@ SETUP = DrillTrialSetup(max_time_s=40.0)
 
 @pytest.fixture(scope="module")
 def world():
-    geometry = replace(FemurGeometry(), cortical_thickness=0.0015)
-    volume, geometry = make_femur_phantom(1e-3, geometry=geometry, noise_std=20.0, random_state=0)
-    return volume, planned_path(geometry, "head")
+    return drilling_world(1e-3, 0.0015, "head")
 
 
 @pytest.fixture(scope="module")

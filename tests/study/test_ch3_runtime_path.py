@@ -29,10 +29,9 @@ from lbg_net.guidance.drilling import (
     feature_windows,
     window_similarity,
 )
-from lbg_net.sim.drilling.phantom import FemurGeometry, make_femur_phantom
 from lbg_net.sim.drilling.sim import DrillingSim
 from lbg_net.sim.drilling.volume import Layer
-from lbg_net.sim.operators.drilling import SKILL_LEVELS, DrillTrialSetup, planned_path, run_trial
+from lbg_net.sim.operators.drilling import SKILL_LEVELS, DrillTrialSetup, drilling_world, run_trial
 from lbg_net.study.metrics import rmse_to_path
 
 SETUP = DrillTrialSetup(max_time_s=3.0)
@@ -41,9 +40,7 @@ PARAMS = SkillModelParams(expert_hidden=3, resident_hidden=3, max_iter=15)
 
 @pytest.fixture(scope="module")
 def world():
-    geometry = replace(FemurGeometry(), cortical_thickness=0.0015)
-    volume, geometry = make_femur_phantom(1e-3, geometry=geometry, noise_std=20.0, random_state=0)
-    return volume, planned_path(geometry, "shallow")
+    return drilling_world(1e-3, 0.0015, "shallow")
 
 
 @pytest.fixture(scope="module")

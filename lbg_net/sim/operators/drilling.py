@@ -55,7 +55,7 @@ import numpy as np
 from scipy.signal import lfilter
 
 from lbg_net.sim.world.stylus import SimStylusParams, StylusPlant
-from lbg_net.sim.drilling.phantom import FemurGeometry
+from lbg_net.sim.drilling.phantom import FemurGeometry, make_femur_phantom
 from lbg_net.sim.drilling.sim import DrillingConfig, DrillingSim
 from lbg_net.sim.drilling.thermal import NecrosisEvent
 from lbg_net.sim.drilling.volume import BoneVolume, Layer
@@ -180,6 +180,14 @@ def planned_path(geometry: FemurGeometry, kind: str = "head") -> np.ndarray:
         t = (-b + math.sqrt(b * b - 4 * a * c)) / (2 * a)
         return np.array([target + t * direction, target])
     raise ValueError(f"unknown path kind {kind!r} (head, shallow, core)")
+
+
+def drilling_world(spacing_m: float = 0.5e-3, cortical_thickness_m: float = 0.003, path: str = "core",
+                   noise_std: float = 20.0, seed: int = 0) -> tuple[BoneVolume, np.ndarray]:
+    """The femur phantom (voxel size, cortical shell, CT-like noise) and a planned path in it."""
+    geometry = replace(FemurGeometry(), cortical_thickness=cortical_thickness_m)
+    volume, geometry = make_femur_phantom(spacing_m, geometry=geometry, noise_std=noise_std, random_state=seed)
+    return volume, planned_path(geometry, path)
 
 
 class GainSource(Protocol):
