@@ -4,8 +4,10 @@
 
 A scripted "operator" pushes the tip along the planned path (from outside the
 lateral head into the necrosis) at a constant feed rate with a small lateral
-wobble; the chapter 3 guidance (eq. 16/17, a fixed mid-range similarity)
-pulls it back.  Prints the layer timeline, forces, temperature and necrosis
+wobble; the chapter 3 guidance (eq. 16/17 with a fixed similarity, -1000 by
+default: 100 N/m) pulls it back.  A fixed MS shows the force law only: eq. 15
+itself lies in [-ln 5, 0] and gives K <= 0.16 N/m through the thesis range
+(docs/chapter3.md).  Prints the layer timeline, forces, temperature and necrosis
 events; writes front/side/top DRRs with the drill and path drawn on them.
 """
 
@@ -91,7 +93,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--feed-mm-s", type=float, default=2.0)
     parser.add_argument("--rpm", type=float, default=1000.0)
     parser.add_argument("--similarity", type=float, default=-1000.0,
-                        help="motion similarity MS fed to eq. 17 (-2500..0)")
+                        help="fixed motion similarity MS fed to eq. 17 (thesis range -2500..0)")
     args = parser.parse_args(argv)
     summary = run(args.out, args.feed_mm_s, args.rpm, args.similarity)
     for key, value in summary.items():
