@@ -25,11 +25,13 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import importlib
+import inspect
 import json
 import platform
 import shutil
 import subprocess
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from datetime import datetime, timezone
 from importlib import metadata
@@ -108,8 +110,11 @@ def load_study(path: str | Path):
     return module, build(module.Config, body, file=str(path))
 
 
-def run_study(path: str | Path, out_dir: str | Path | None = None, *, quiet: bool = False) -> tuple[StudyResult, str, Path]:
-    """Run the study in ``path``; write the results folder; return (result, table text, folder)."""
+def run_study(path: str | Path, out_dir: str | Path | None = None, *, quiet: bool = False,
+              progress: Callable[[int, int, str], None] | None = None) -> tuple[StudyResult, str, Path]:
+    """Run the study in ``path``; write the results folder; return (result, table text, folder).
+    ``progress(done, total, note)`` is called after each trial by studies whose ``run``
+    takes a ``progress`` parameter."""
     from lbg_net.study.report import write_outputs
 
     t0 = time.perf_counter()
@@ -118,7 +123,10 @@ def run_study(path: str | Path, out_dir: str | Path | None = None, *, quiet: boo
     out = Path(out_dir) if out_dir else Path("results") / Path(path).stem
     out.mkdir(parents=True, exist_ok=True)
     shutil.copyfile(path, out / CONFIG_COPY)
-    result: StudyResult = module.run(config, out, quiet=quiet)
+    if progress is not None and "progress" in inspect.signature(module.run).parameters:
+        result: StudyResult = module.run(config, out, quiet=quiet, progress=progress)
+    else:
+        result = module.run(config, out, quiet=quiet)
     files = write_outputs(result.records, list(result.metrics), out, modes=result.modes,
                           design=result.design, posthoc=result.posthoc, title=result.title,
                           second_factor=result.second_factor, second_levels=result.second_levels)
@@ -177,8 +185,9 @@ def find_seeds(config: Any, records: list[dict] | None = None) -> dict[str, Any]
 def git_state(repo: Path = _REPO) -> dict[str, Any]:
     """{'commit': sha or None, 'dirty': bool or None (tracked files changed), 'reason': why None}."""
     def git(*args: str) -> str:
-        return subprocess.run(["git", "-C", str(repo), *args], check=True, capture_output=True,
-                              text=True, timeout=30).stdout
+        # --no-optional-locks: status must not take .git/index.lock (a concurrent commit would fail)
+        return subprocess.run(["git", "--no-optional-locks", "-C", str(repo), *args], check=True,
+                              capture_output=True, text=True, timeout=30).stdout
 
     try:
         commit = git("rev-parse", "HEAD").strip()
