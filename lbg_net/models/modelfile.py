@@ -349,7 +349,9 @@ def _encode_seds(model: SEDS) -> tuple[dict, dict, dict]:
 
 def _decode_seds(reader: _Reader, hyper: dict, n_features: int, extra: dict) -> SEDS:
     if n_features % 2:
-        raise reader.error("feature_names", f"SEDS needs d positions then d velocities, got {n_features}")
+        raise reader.error(
+            "feature_names", f"SEDS needs d positions then d velocities, got {n_features}"
+        )
     d = n_features // 2
     attractor = reader.array("attractor_", 1)
     reader.shape("attractor_", attractor, (d,))

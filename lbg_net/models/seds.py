@@ -69,9 +69,11 @@ class SEDS:
     objective : ``"likelihood"`` or ``"mse"`` (see the module docstring).
     max_iter : L-BFGS-B iteration budget of the constrained fit.
     tol : stop when the objective's relative decrease per iteration is below ``tol``.
-    stability_margin : ε > 0, every A_k + A_kᵀ ≼ −2ε I in the normalised units
-        (velocity RMS / position RMS = 1); ``stability_margins_()`` reports the
-        margins in the data's units.
+    stability_margin : ε > 0, every A_k + A_kᵀ ≼ −2ε (s_v / s_x) I, s_x and s_v the
+        RMS of x − x* and of ẋ: ‖x − x*‖ shrinks at least as exp(−ε (s_v / s_x) t)
+        from anywhere. Larger ε: faster guaranteed convergence from far away,
+        less freedom to follow curved demonstrations (docs/seds.md measures it).
+        ``stability_margins_()`` reports the margins in the data's units.
     min_covar : δ > 0, floor added to Σ^x and C (normalised units); keeps a
         component from collapsing onto repeated samples, e.g. at the attractor.
     em_iter : EM iterations of the unconstrained GMM that initialises the fit.
@@ -146,22 +148,31 @@ class SEDS:
         else:
             target = np.asarray(self.attractor, dtype=float).reshape(-1)
             if target.shape != (d,) or not np.all(np.isfinite(target)):
-                raise ValueError(f"{self!r}: attractor must be {d} finite numbers, got {self.attractor!r}")
+                raise ValueError(
+                    f"{self!r}: attractor must be {d} finite numbers, got {self.attractor!r}"
+                )
         s_x = float(np.sqrt(np.mean((X - target) ** 2)))
         s_v = float(np.sqrt(np.mean(V**2)))
         if s_x == 0.0 or s_v == 0.0:
-            raise ValueError(f"{self!r}: the demonstrations do not move (all positions at the attractor or all velocities zero)")
+            raise ValueError(
+                f"{self!r}: the demonstrations do not move (all positions at the attractor or all velocities zero)"
+            )
         Xn, Vn = (X - target) / s_x, V / s_v
         layout = _Layout(self.n_components, d)
         theta0 = self._initial_parameters(Xn, Vn, layout)
         objective = _likelihood if self.objective == "likelihood" else _mse
 
         def fun(theta):
-            return objective(layout.unpack(theta, self.stability_margin, self.min_covar), Xn, Vn, layout)
+            return objective(
+                layout.unpack(theta, self.stability_margin, self.min_covar), Xn, Vn, layout
+            )
 
         with np.errstate(over="ignore", under="ignore"):
             res = minimize(
-                fun, theta0, jac=True, method="L-BFGS-B",
+                fun,
+                theta0,
+                jac=True,
+                method="L-BFGS-B",
                 options={"maxiter": int(self.max_iter), "ftol": float(self.tol), "maxcor": 30},
             )
         if not (np.isfinite(res.fun) and np.all(np.isfinite(res.x))):
@@ -171,6 +182,7 @@ class SEDS:
             )
         # Any θ is a stable model (the reparametrisation), so a fit stopped by its
         # budget is complete and consistent, only not optimal: warn, don't discard.
+        # status 2: the line search made no progress (the objective is flat to rounding).
         converged = res.status == 0 or (res.status == 2 and res.nit > 0)
         if res.status == 1:
             warnings.warn(
@@ -219,7 +231,9 @@ class SEDS:
             S[k] = np.linalg.cholesky(-sym - eps * eye)
             W[k] = np.tril(skew, -1)
             res = Vn - Xn @ (sym + skew).T
-            M[k] = _cholesky_above(((res * r[:, None]).T @ res / max(r.sum(), 1e-12))[None], delta)[0]
+            M[k] = _cholesky_above(((res * r[:, None]).T @ res / max(r.sum(), 1e-12))[None], delta)[
+                0
+            ]
         p.update(S=S, W=W, M=M)
         return layout.pack(p)
 
@@ -231,14 +245,22 @@ class SEDS:
         A = np.linalg.solve(Sx, np.swapaxes(Svx, 1, 2)).transpose(0, 2, 1)  # Σ^{ẋx} (Σ^x)⁻¹
         margins = np.linalg.eigvalsh(A + np.swapaxes(A, 1, 2)).max(axis=1)
         if np.any(margins >= 0):
-            raise ValueError(f"SEDS: A_k + A_kᵀ is not negative definite for components {np.flatnonzero(margins >= 0).tolist()}")
+            raise ValueError(
+                f"SEDS: A_k + A_kᵀ is not negative definite for components {np.flatnonzero(margins >= 0).tolist()}"
+            )
         offset = means[:, :d] - attractor
         b = means[:, d:] - np.einsum("kij,kj->ki", A, offset)
         if np.any(np.abs(b) > 1e-8 * np.einsum("kij,kj->ki", np.abs(A), np.abs(offset)) + 1e-300):
-            raise ValueError("SEDS: a component's velocity mean is off its system: μ^ẋ ≠ A (μ^x − x*)")
+            raise ValueError(
+                "SEDS: a component's velocity mean is off its system: μ^ẋ ≠ A (μ^x − x*)"
+            )
         np.linalg.cholesky(covariances)  # raises LinAlgError if a Σ_k is not positive definite
         self.attractor_, self.priors_, self.means_, self.covariances_, self.A_ = (
-            attractor, np.asarray(priors, float), np.asarray(means, float), np.asarray(covariances, float), A,
+            attractor,
+            np.asarray(priors, float),
+            np.asarray(means, float),
+            np.asarray(covariances, float),
+            A,
         )
 
     # ------------------------------------------------------------- inference
@@ -314,7 +336,9 @@ def _demonstrations(X, V, lengths) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         a = np.asarray(a, dtype=float)
         a = a.reshape(-1, 1) if a.ndim == 1 else a
         if a.ndim != 2 or a.shape[0] < 2:
-            raise ValueError(f"SEDS.fit: demonstration {i} {what}: expected (T >= 2, d), got shape {np.shape(a)}")
+            raise ValueError(
+                f"SEDS.fit: demonstration {i} {what}: expected (T >= 2, d), got shape {np.shape(a)}"
+            )
         if not np.all(np.isfinite(a)):
             raise ValueError(f"SEDS.fit: demonstration {i} {what} contains NaN or infinite values")
         return a
@@ -327,14 +351,18 @@ def _demonstrations(X, V, lengths) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         cuts = np.cumsum(lengths)[:-1]
         X, V = np.split(X, cuts), np.split(V, cuts)
     elif lengths is not None:
-        raise ValueError("SEDS.fit: lengths applies to stacked arrays, not to lists of demonstrations")
+        raise ValueError(
+            "SEDS.fit: lengths applies to stacked arrays, not to lists of demonstrations"
+        )
     if len(X) != len(V) or len(X) == 0:
         raise ValueError(f"SEDS.fit: {len(X)} position and {len(V)} velocity demonstrations")
     xs = [rows(x, "positions", i) for i, x in enumerate(X)]
     vs = [rows(v, "velocities", i) for i, v in enumerate(V)]
     for i, (x, v) in enumerate(zip(xs, vs)):
         if x.shape != v.shape or x.shape[1] != xs[0].shape[1]:
-            raise ValueError(f"SEDS.fit: demonstration {i}: positions {x.shape} and velocities {v.shape} differ")
+            raise ValueError(
+                f"SEDS.fit: demonstration {i}: positions {x.shape} and velocities {v.shape} differ"
+            )
     ends = np.cumsum([len(x) for x in xs]) - 1
     return np.vstack(xs), np.vstack(vs), ends
 
@@ -351,9 +379,12 @@ class _Layout:
 
     def pack(self, p: dict) -> np.ndarray:
         parts = {
-            "logit": p["logit"][:, None], "mu": p["mu"],
-            "L": p["L"][:, *self.tril], "S": p["S"][:, *self.tril],
-            "W": p["W"][:, *self.stril], "M": p["M"][:, *self.tril],
+            "logit": p["logit"][:, None],
+            "mu": p["mu"],
+            "L": p["L"][:, *self.tril],
+            "S": p["S"][:, *self.tril],
+            "W": p["W"][:, *self.stril],
+            "M": p["M"][:, *self.tril],
         }
         return np.concatenate([parts[k].reshape(self.K, -1) for k in self.sizes], axis=1).ravel()
 
@@ -378,7 +409,8 @@ class _Layout:
         gA = g["A"]
         gAT = np.swapaxes(gA, 1, 2)
         out = {
-            "logit": g["logit"], "mu": g["mu"],
+            "logit": g["logit"],
+            "mu": g["mu"],
             "L": 2.0 * g["Sx"] @ p["L"],  # ∂/∂L of f(L Lᵀ) for a symmetric gradient
             "S": -(gA + gAT) @ p["S"],
             "W": gA - gAT,
@@ -463,7 +495,9 @@ def _to_data_units(p: dict, s_x: float, s_v: float, target: np.ndarray):
     Sx = p["Sx"] * s_x**2
     mu = p["mu"] * s_x
     cross = A @ Sx  # Σ^{ẋx} = A Σ^x
-    cov = np.block([[Sx, np.swapaxes(cross, 1, 2)], [cross, cross @ np.swapaxes(A, 1, 2) + p["C"] * s_v**2]])
+    cov = np.block(
+        [[Sx, np.swapaxes(cross, 1, 2)], [cross, cross @ np.swapaxes(A, 1, 2) + p["C"] * s_v**2]]
+    )
     means = np.hstack([mu + target, np.einsum("kij,kj->ki", A, mu)])
     priors = np.exp(p["logit"] - _lse(p["logit"]))
     return priors, means, cov

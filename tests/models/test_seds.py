@@ -58,7 +58,10 @@ def rel_reproduction_error(model, X, dt):
     out = []
     for x in X:
         rep = model.simulate(x[0], dt, len(x) - 1)
-        out.append(np.sqrt(((rep - x) ** 2).sum(1).mean()) / np.sqrt(((x - model.attractor_) ** 2).sum(1).mean()))
+        out.append(
+            np.sqrt(((rep - x) ** 2).sum(1).mean())
+            / np.sqrt(((x - model.attractor_) ** 2).sum(1).mean())
+        )
     return np.array(out)
 
 
@@ -85,7 +88,9 @@ def fitted_1d(request):
     return _fitted("1d", request.param)
 
 
-@pytest.fixture(params=[(k, o) for k in ("1d", "2d") for o in S.OBJECTIVES], ids=lambda p: "-".join(p))
+@pytest.fixture(
+    params=[(k, o) for k in ("1d", "2d") for o in S.OBJECTIVES], ids=lambda p: "-".join(p)
+)
 def fitted(request):
     return _fitted(*request.param)
 
@@ -104,7 +109,9 @@ def test_analytic_gradient_matches_central_differences(d, objective):
 
     grad = f(theta)[1]
     h = 1e-5
-    num = np.array([(f(theta + h * e)[0] - f(theta - h * e)[0]) / (2 * h) for e in np.eye(theta.size)])
+    num = np.array(
+        [(f(theta + h * e)[0] - f(theta - h * e)[0]) / (2 * h) for e in np.eye(theta.size)]
+    )
     assert np.abs(num - grad).max() <= 1e-5 * np.abs(num).max()
 
 
@@ -133,7 +140,11 @@ def test_lyapunov_function_decreases_everywhere(fitted):
     model, X, _, _ = fitted
     span = np.ptp(np.vstack(X), axis=0)
     rng = np.random.default_rng(0)
-    e = rng.uniform(-1, 1, size=(100_000, span.size)) * span * 10.0 ** rng.uniform(-3, 2, (100_000, 1))
+    e = (
+        rng.uniform(-1, 1, size=(100_000, span.size))
+        * span
+        * 10.0 ** rng.uniform(-3, 2, (100_000, 1))
+    )
     assert np.all(np.einsum("ni,ni->n", e, model.predict(model.attractor_ + e)) < 0)
 
 
@@ -156,7 +167,9 @@ def test_1000_far_starts_converge_to_the_target(fitted):
     # The Lyapunov rate bound: ‖x(t) − x*‖ ≤ ‖x0 − x*‖ exp(λ t), λ = max margin / 2 < 0.
     t = dt * np.arange(len(dist))[:, None]
     rate = model.stability_margins_().max() / 2
-    assert np.all(dist <= dist[0] * np.exp(rate * t) * (1 + 1e-6) + 1e-12 * span)  # + rounding at x*
+    assert np.all(
+        dist <= dist[0] * np.exp(rate * t) * (1 + 1e-6) + 1e-12 * span
+    )  # + rounding at x*
 
 
 # ------------------------------------------------------------- reproduction
@@ -165,7 +178,12 @@ def test_1000_far_starts_converge_to_the_target(fitted):
 # A linear system (K = 1) scores 0.078/0.066 (2-D) and 0.37/0.45 (1-D), above every bound.
 # Likelihood is looser: it places components by the density of the samples, not by
 # where the velocity field needs them (the paper also finds SEDS-MSE more accurate).
-BOUNDS = {("2d", "likelihood"): 0.06, ("2d", "mse"): 0.03, ("1d", "likelihood"): 0.10, ("1d", "mse"): 0.02}
+BOUNDS = {
+    ("2d", "likelihood"): 0.06,
+    ("2d", "mse"): 0.03,
+    ("1d", "likelihood"): 0.10,
+    ("1d", "mse"): 0.02,
+}
 
 
 @pytest.mark.parametrize("kind", ["1d", "2d"])
@@ -211,13 +229,18 @@ def test_euler_and_rk4_reproductions_agree_at_small_steps(fitted_2d):
 
 # ---------------------------------------------------------------- bad input
 def _unfitted(model):
-    return not any(hasattr(model, a) for a in ("A_", "means_", "priors_", "attractor_", "converged_"))
+    return not any(
+        hasattr(model, a) for a in ("A_", "means_", "priors_", "attractor_", "converged_")
+    )
 
 
 def test_too_few_samples_for_the_components():
     X, V, _ = steer_demos(1, seed=0, n=10)
     model = SEDS(n_components=3)
-    with pytest.raises(ValueError, match=r"SEDS\(n_components=3.*10 samples.*fewer components or more demonstrations"):
+    with pytest.raises(
+        ValueError,
+        match=r"SEDS\(n_components=3.*10 samples.*fewer components or more demonstrations",
+    ):
         model.fit(X, V)
     assert _unfitted(model)
 
@@ -251,7 +274,9 @@ def test_malformed_input_is_rejected():
 def test_iteration_budget_gives_a_convergence_warning_and_a_stable_model():
     X, V, _ = hump_demos(4, seed=0)
     model = SEDS(n_components=4, max_iter=3, random_state=0)
-    with pytest.warns(ConvergenceWarning, match=r"SEDS\(n_components=4.*max_iter=3.*raise max_iter"):
+    with pytest.warns(
+        ConvergenceWarning, match=r"SEDS\(n_components=4.*max_iter=3.*raise max_iter"
+    ):
         model.fit(X, V)
     assert model.converged_ is False and model.n_iter_ == 3
     assert np.all(model.stability_margins_() < 0)  # every iterate is feasible
@@ -268,7 +293,13 @@ def test_model_file_round_trip(fitted_2d, tmp_path):
         np.testing.assert_array_equal(getattr(mf.model, name), getattr(model, name))
     x = np.random.default_rng(0).normal(size=(50, 2))
     np.testing.assert_array_equal(mf.model.predict(x), model.predict(x))
-    assert set(np.load(path).files) == {"metadata.json", "attractor_", "priors_", "means_", "covariances_"}
+    assert set(np.load(path).files) == {
+        "metadata.json",
+        "attractor_",
+        "priors_",
+        "means_",
+        "covariances_",
+    }
 
 
 def test_model_file_with_an_unstable_component_is_rejected(fitted_1d, tmp_path):
@@ -315,14 +346,20 @@ def test_lasa_handwriting_held_out_demonstration(shape):
     pos, vel, dt = lasa.load_shape(root, shape)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
-        model = SEDS(n_components=5, random_state=0).fit([p[::5] for p in pos[:6]], [v[::5] for v in vel[:6]])
+        model = SEDS(n_components=5, random_state=0).fit(
+            [p[::5] for p in pos[:6]], [v[::5] for v in vel[:6]]
+        )
     assert np.all(model.stability_margins_() < 0)
     v_rmse = np.sqrt(((model.predict(pos[6]) - vel[6]) ** 2).sum(1).mean())
     v_nrmse = v_rmse / np.sqrt((vel[6] ** 2).sum(1).mean())
     rep = model.simulate(pos[6][0], dt, len(pos[6]) - 1)
     sea = lasa.swept_error_area(pos[6], rep)
-    print(f"\nLASA {shape}: held-out v-NRMSE {v_nrmse:.3f}, SEA {sea:.0f} mm², end {np.linalg.norm(rep[-1]):.2f} mm")
+    print(
+        f"\nLASA {shape}: held-out v-NRMSE {v_nrmse:.3f}, SEA {sea:.0f} mm², end {np.linalg.norm(rep[-1]):.2f} mm"
+    )
     assert v_nrmse < LASA_BOUNDS[shape]
-    far = model.attractor_ + np.random.default_rng(0).uniform(-5, 5, (100, 2)) * np.ptp(np.vstack(pos), axis=0)
+    far = model.attractor_ + np.random.default_rng(0).uniform(-5, 5, (100, 2)) * np.ptp(
+        np.vstack(pos), axis=0
+    )
     traj = model.simulate(far, 0.02, 2000)
     assert np.all(np.linalg.norm(traj[-1] - model.attractor_, axis=1) < 0.5)  # mm, after 40 s
