@@ -10,7 +10,9 @@ observer on loopback receives:
 * compiled, warm: the same cache dir again, ``--runs`` times;
 * python: ``servo: python`` (no numba kernels at all), ``--runs`` times — the baseline.
 
-Target: warm < 2 s. Prints each run and the medians.
+Target: warm < 2 s. Prints each run and the medians, then where a warm compiled start
+spends its extra time (in a fresh process: ``import numba``; numba's CPU target set-up
+on the first kernel; loading the stylus loop from the cache).
 """
 
 from __future__ import annotations
@@ -65,6 +67,26 @@ def time_to_first_state(setup: Path, observer: Bus, cache_dir: Path, timeout_s: 
         proc.wait(15)
 
 
+BREAKDOWN = """\
+import time
+t0 = time.perf_counter()
+import numba
+t1 = time.perf_counter()
+from lbg_net.control.servo.block import new_block, seqlock_write
+import numpy as np
+b = new_block(2)
+t2 = time.perf_counter()
+seqlock_write(b, np.zeros(2))   # first cached kernel: numba's target set-up + one cache load
+t3 = time.perf_counter()
+from lbg_net.devices.phantom.sim import SimStylus
+from lbg_net.control.servo.config import ServoConfig
+d = SimStylus(); d.use_compiled_servo(ServoConfig()); d.open(); d.close()
+t4 = time.perf_counter()
+print(f"import numba {t1 - t0:.2f} s, first kernel (target set-up + cache load) {t3 - t2:.2f} s, "
+      f"stylus servo open/close from the cache {t4 - t3:.2f} s")
+"""
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=3, help="warm and python runs (default 3)")
@@ -89,10 +111,14 @@ def main() -> int:
             rows["compiled, warm"].append(time_to_first_state(setups["compiled"], observer, cache))
             rows["python"].append(time_to_first_state(setups["python"], observer, cache))
             print(f"compiled, warm: {rows['compiled, warm'][-1]:.2f} s   python: {rows['python'][-1]:.2f} s", flush=True)
+        env = {**os.environ, "NUMBA_CACHE_DIR": str(cache)}
+        out = subprocess.run([sys.executable, "-c", BREAKDOWN], env=env, capture_output=True, text=True, timeout=300)
+        breakdown = out.stdout.strip() or out.stderr[-500:]
     observer.close()
     warm, py = np.median(rows["compiled, warm"]), np.median(rows["python"])
     print(f"\nmedian time to first StylusState: compiled warm {warm:.2f} s, python {py:.2f} s "
           f"(ratio {warm / py:.2f}); cold {cold:.2f} s; loadavg {os.getloadavg()[0]:.2f}")
+    print(f"warm compiled start, in-process: {breakdown}")
     print(f"target warm < 2 s: {'met' if warm < 2.0 else 'NOT met'}")
     return 0
 

@@ -11,12 +11,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from lbg_net.control.servo.config import ServoConfig
+from lbg_net.control.servo.config import CompiledServoOwner, ServoConfig
 from lbg_net.devices.phantom.base import ZERO3, StylusDevice, StylusSample
 from lbg_net.sim.world.stylus import SimStylusParams, StylusPlant
 
 
-class SimStylus(StylusDevice):
+class SimStylus(CompiledServoOwner, StylusDevice):
     Params = SimStylusParams
 
     def __init__(self, params: SimStylusParams = SimStylusParams()):
@@ -24,7 +24,6 @@ class SimStylus(StylusDevice):
         self.plant = StylusPlant(params)
         self.limits = self.plant.limits
         self.init_rendering()
-        self.servo_loop = None
         self._last = StylusSample(self.plant.x.copy(), self.plant.v.copy())
 
     # -- compiled servo ----------------------------------------------------------
@@ -36,13 +35,6 @@ class SimStylus(StylusDevice):
         self.renderer = self.servo_loop.slot   # set_command() now goes to the compiled loop
         self.self_servo = True
         return True
-
-    def servo_report(self):
-        return None if self.servo_loop is None else self.servo_loop.thread.report()
-
-    def open(self) -> None:
-        if self.servo_loop is not None:
-            self.servo_loop.start()
 
     def close(self) -> None:
         if self.servo_loop is None:

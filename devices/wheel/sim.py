@@ -8,12 +8,12 @@ service then writes commands into :attr:`command_slots` and reads samples."""
 
 from __future__ import annotations
 
-from lbg_net.control.servo.config import ServoConfig
+from lbg_net.control.servo.config import CompiledServoOwner, ServoConfig
 from lbg_net.devices.wheel.base import WheelPedalDevice, WheelPedalSample
 from lbg_net.sim.world.wheel_pedal import SimWheelPedalParams, WheelPedalPlant
 
 
-class SimWheelPedal(WheelPedalDevice):
+class SimWheelPedal(CompiledServoOwner, WheelPedalDevice):
     Params = SimWheelPedalParams
 
     def __init__(self, params: SimWheelPedalParams = SimWheelPedalParams()):
@@ -21,7 +21,6 @@ class SimWheelPedal(WheelPedalDevice):
         self.plant = WheelPedalPlant(params)
         self.steer_limits = self.plant.steer_limits
         self.pedal_limits = self.plant.pedal_limits
-        self.servo_loop = None
         self.last_torques = (0.0, 0.0)
         self._last = WheelPedalSample(*self.plant.reading())
 
@@ -37,13 +36,6 @@ class SimWheelPedal(WheelPedalDevice):
     def command_slots(self) -> dict:
         """Per axis, where commands enter the compiled loop (``set_command``/``clear``)."""
         return self.servo_loop.slots
-
-    def servo_report(self):
-        return None if self.servo_loop is None else self.servo_loop.thread.report()
-
-    def open(self) -> None:
-        if self.servo_loop is not None:
-            self.servo_loop.start()
 
     def close(self) -> None:
         if self.servo_loop is not None:

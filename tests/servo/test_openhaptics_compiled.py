@@ -31,6 +31,16 @@ def command(now: float, **over) -> StylusImpedanceCommand:
     return StylusImpedanceCommand(**{**base, **over})
 
 
+def guide(dev, hd) -> float:
+    """A command, the tool off the path, one tick: the callback pushes (> 1 N)."""
+    now = time.monotonic()
+    dev.set_command(command(now), now)
+    hd.place((20.0, 10.0, 0.0))
+    hd.tick()
+    assert np.linalg.norm(hd.compiled_force) > 1.0
+    return now
+
+
 @pytest.fixture
 def device():
     hd = CompiledFakeHD()
@@ -64,11 +74,7 @@ def test_compiled_callback_writes_the_python_renderers_force(device):
 
 def test_force_error_latches_a_fault_and_zero_force(device):
     dev, hd = device
-    now = time.monotonic()
-    dev.set_command(command(now), now)
-    hd.place((20.0, 10.0, 0.0))
-    hd.tick()
-    assert np.linalg.norm(hd.compiled_force) > 1.0
+    guide(dev, hd)
     hd.inject_error(0x0201, 7)   # HD_EXCEEDED_MAX_FORCE
     hd.tick(3)
     s = dev.read()
@@ -78,10 +84,7 @@ def test_force_error_latches_a_fault_and_zero_force(device):
 
 def test_nan_command_in_the_block_is_zero_force_and_a_command_fault(device):
     dev, hd = device
-    now = time.monotonic()
-    dev.set_command(command(now), now)
-    hd.place((20.0, 10.0, 0.0))
-    hd.tick()
+    now = guide(dev, hd)
     rec = np.zeros(k.STYLUS_RECORD)
     rec[[k.S_PRESENT, k.S_STIFFNESS, k.S_DAMPING, k.S_FORCE_LIMIT, k.S_RECEIVED, k.S_EXPIRES, k.S_N_POINTS]] = (
         1.0, math.nan, 0.5, 3.0, now, now + 1.0, 1.0)
@@ -92,11 +95,7 @@ def test_nan_command_in_the_block_is_zero_force_and_a_command_fault(device):
 
 def test_close_writes_zero_force_and_unschedules(device):
     dev, hd = device
-    now = time.monotonic()
-    dev.set_command(command(now), now)
-    hd.place((20.0, 10.0, 0.0))
-    hd.tick()
-    assert np.linalg.norm(hd.compiled_force) > 1.0
+    guide(dev, hd)
     dev.close()
     assert np.all(hd.compiled_force == 0.0) and not hd._callbacks and not hd.scheduler_running
 

@@ -74,3 +74,18 @@ def servo_health(health: Health, device) -> Health:
         return health
     return dataclasses.replace(health, cycles=rep.cycles, late_cycles=rep.late_cycles,
                                max_late_s=rep.max_late_s, p99_late_s=rep.p99_late_s)
+
+
+class CompiledServoOwner:
+    """Mixin of a device driver that can run a compiled servo loop (``servo_loop``,
+    set by its ``use_compiled_servo``): started by :meth:`open`, reported by
+    :meth:`servo_report` (None while it has none)."""
+
+    servo_loop = None
+
+    def servo_report(self):
+        return None if self.servo_loop is None else self.servo_loop.thread.report()
+
+    def open(self) -> None:
+        if self.servo_loop is not None:
+            self.servo_loop.start()

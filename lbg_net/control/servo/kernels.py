@@ -187,15 +187,24 @@ def accept_axis(record, lim, now, active):
 
 
 @njit(nogil=True, cache=True)
-def poll_axis(block, scratch, lim, now, active):
-    """Take the newest record of ``block`` into ``active`` if it changed."""
-    if block[0] == active[A_SEQ]:
-        return
+def take_new_record(block, scratch, active, seq_index):
+    """Copy ``block``'s record into ``scratch`` if its sequence differs from the one
+    kept in ``active[seq_index]`` (then updated); False if nothing new (or mid-write:
+    the old command stays, the loop looks again next cycle)."""
+    if block[0] == active[seq_index]:
+        return False
     seq = seqlock_read(block, scratch, READ_TRIES)
     if seq < 0.0:
-        return  # mid-write: keep the old command, look again next cycle
-    active[A_SEQ] = seq
-    accept_axis(scratch, lim, now, active)
+        return False
+    active[seq_index] = seq
+    return True
+
+
+@njit(nogil=True, cache=True)
+def poll_axis(block, scratch, lim, now, active):
+    """Take the newest record of ``block`` into ``active`` if it changed."""
+    if take_new_record(block, scratch, active, A_SEQ):
+        accept_axis(scratch, lim, now, active)
 
 
 @njit(nogil=True, cache=True)
@@ -266,13 +275,8 @@ def accept_stylus(record, lim, now, active):
 @njit(nogil=True, cache=True)
 def poll_stylus(block, scratch, lim, now, active):
     """Take the newest record of ``block`` into ``active`` if it changed."""
-    if block[0] == active[S_SEQ]:
-        return
-    seq = seqlock_read(block, scratch, READ_TRIES)
-    if seq < 0.0:
-        return
-    active[S_SEQ] = seq
-    accept_stylus(scratch, lim, now, active)
+    if take_new_record(block, scratch, active, S_SEQ):
+        accept_stylus(scratch, lim, now, active)
 
 
 @njit(nogil=True, cache=True)

@@ -94,8 +94,26 @@ def _stylus_cycle(block, scratch, lim, active, x, v, now, out):
     k.stylus_force(active, lim, x, v, now, out)
 
 
-class CompiledAxisRenderer(AxisCommandSlot):
+class _RejectionState:
+    """``fault``/``reason`` of the latest command, read from the active record."""
+
+    active: np.ndarray
+    _REASON: int
+
+    @property
+    def fault(self) -> int:
+        """:data:`~lbg_net.control.servo.kernels.FAULT_COMMAND` if the latest command was rejected."""
+        return k.FAULT_COMMAND if self.active[self._REASON] else 0
+
+    @property
+    def reason(self) -> str:
+        return k.REASON_NAMES[int(self.active[self._REASON])]
+
+
+class CompiledAxisRenderer(_RejectionState, AxisCommandSlot):
     """:class:`~lbg_net.control.render.ImpedanceRenderer`'s API over the compiled kernel."""
+
+    _REASON = k.A_REASON
 
     def __init__(self, limits: AxisLimits, fade_s: float = 0.01, max_valid_s: float = MAX_VALID_S):
         super().__init__(max_valid_s)
@@ -104,23 +122,16 @@ class CompiledAxisRenderer(AxisCommandSlot):
         self._scratch = np.zeros(k.AXIS_RECORD)
         self.last_torque = 0.0
 
-    @property
-    def fault(self) -> int:
-        """:data:`~lbg_net.control.servo.kernels.FAULT_COMMAND` if the latest command was rejected."""
-        return k.FAULT_COMMAND if self.active[k.A_REASON] else 0
-
-    @property
-    def reason(self) -> str:
-        return k.REASON_NAMES[int(self.active[k.A_REASON])]
-
     def torque(self, angle: float, rate: float, now: float) -> float:
         self.last_torque = _axis_cycle(self.block, self._scratch, self.lim, self.active,
                                        float(angle), float(rate), float(now))
         return self.last_torque
 
 
-class CompiledStylusRenderer(StylusCommandSlot):
+class CompiledStylusRenderer(_RejectionState, StylusCommandSlot):
     """:class:`~lbg_net.control.stylus_render.StylusRenderer`'s API over the compiled kernel."""
+
+    _REASON = k.S_REASON
 
     def __init__(self, limits: StylusLimits, fade_s: float = 0.02, max_valid_s: float = MAX_VALID_S):
         super().__init__(max_valid_s)
@@ -128,14 +139,6 @@ class CompiledStylusRenderer(StylusCommandSlot):
         self.active = k.new_stylus_active()
         self._scratch = np.zeros(k.STYLUS_RECORD)
         self.last_force = np.zeros(3)
-
-    @property
-    def fault(self) -> int:
-        return k.FAULT_COMMAND if self.active[k.S_REASON] else 0
-
-    @property
-    def reason(self) -> str:
-        return k.REASON_NAMES[int(self.active[k.S_REASON])]
 
     def force(self, x: np.ndarray, v: np.ndarray, now: float) -> np.ndarray:
         out = np.zeros(3)
