@@ -229,7 +229,7 @@ def _discrimination(experts: list[_Subject], residents: list[_Subject], folds: d
                 models = SkillModels(params).with_models(full.expert_, fold.model, trials["expert"], rest)
             for j in fold.test:
                 scores = models.trial_scores(trials[level][j])
-                predicted = {m: decide(scores, m, models.threshold_) for m in DISCRIMINATION_METHODS}
+                predicted = _all_methods(models, trials[level][j], scores)
                 name, k = owners[level][j]
                 out.append({"subject": name, "trial": k + 1, "true": level, "predicted": predicted,
                             "expert_ms": float(scores.expert_ms.mean()),
@@ -237,6 +237,12 @@ def _discrimination(experts: list[_Subject], residents: list[_Subject], folds: d
                             "votes": scores.label_votes()})
                 log(f"discrimination {name} trial {k + 1}: {level} -> {predicted}")
     return out
+
+
+def _all_methods(models: SkillModels, trial: DrillTrial, scores=None) -> dict[str, str]:
+    """The level every discrimination method gives one trial."""
+    scores = scores if scores is not None else models.trial_scores(trial)
+    return {m: decide(scores, m, models.threshold_) for m in DISCRIMINATION_METHODS}
 
 
 def _guidance_factory(models: SkillModels, option: str, config: Config, ms_min_calibrated: dict[str, float]):
@@ -310,8 +316,7 @@ def run(config: Config, out_dir, quiet: bool = False) -> StudyResult:
         log(f"{level} recognition ({config.cross_validation} LOO, {time.perf_counter() - t0:.1f} s): "
             f"{100 * recognition[level].accuracy:.1f} %")
     discrimination = _discrimination(experts, residents_ng, folds, models, params, log)
-    guided = [{"subject": s.name, "trial": k + 1, "true": "resident",
-               "predicted": {m: decide(models.trial_scores(t), m, models.threshold_) for m in DISCRIMINATION_METHODS}}
+    guided = [{"subject": s.name, "trial": k + 1, "true": "resident", "predicted": _all_methods(models, t)}
               for s in residents_lbg for k, t in enumerate(s.trials)]
 
     records = [{"subject": s.name, "mode": s.mode, "trial": k + 1, **trial_metrics(trial)}
