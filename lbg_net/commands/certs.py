@@ -6,7 +6,7 @@ from __future__ import annotations
 
 def register(sub) -> None:
     p = sub.add_parser("certs", help="make or check TLS certificates for Zenoh (development PKI)")
-    cmds = p.add_subparsers(dest="certs_command", metavar="ACTION")
+    cmds = p.add_subparsers(dest="certs_command", metavar="ACTION", help="what to do with the certificates")
     init = cmds.add_parser("init", help="make a development CA and leaf certificates in DIR")
     init.add_argument("dir", help="output directory (created)")
     init.add_argument("--ip", action="append", default=None, metavar="ADDR",

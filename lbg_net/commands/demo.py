@@ -15,13 +15,17 @@ def register(sub) -> None:
     p.add_argument("--seed", type=int, default=28, help="seed of the simulated novice")
     p.add_argument("--timeout", type=float, default=90.0, help="give up after S seconds")
     p.add_argument("--verbose", action="store_true", help="show the services' logs")
+    p.add_argument("--quiet", "-q", action="store_true", help="no progress bar")
     p.set_defaults(func=main)
 
 
 def main(args) -> int:
+    from lbg_net.commands.progress import bar
+    from lbg_net.commands.setups import find_setup
     from lbg_net.ops.demo import run_drive_demo, run_full_demo
 
     if args.config:
-        return run_drive_demo(args.config, timeout_s=args.timeout, verbose=args.verbose)
-    return run_full_demo(args.out, timeout_s=args.timeout, verbose=args.verbose, quick=args.quick, seed=args.seed,
-                         robot=args.robot)
+        return run_drive_demo(find_setup(args.config), timeout_s=args.timeout, verbose=args.verbose)
+    with bar(total=3, desc="demo", unit="stage", quiet=args.quiet) as progress:
+        return run_full_demo(args.out, timeout_s=args.timeout, verbose=args.verbose, quick=args.quick,
+                             seed=args.seed, robot=args.robot, progress=progress.report)

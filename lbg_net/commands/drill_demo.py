@@ -16,7 +16,7 @@ def register(sub) -> None:
     p.add_argument("--ms-range", choices=("thesis", "calibrated"), default="thesis",
                    help="eq. 17 range: thesis MS in [-2500, 0] (default) or MS_min calibrated on the "
                         "training residents (5th percentile of their MS)")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=int, default=0, help="seed of the phantom, the subjects and the models")
     p.add_argument("--spacing", type=float, default=0.5e-3, help="phantom voxel size (m)")
     p.add_argument("--cortical", type=float, default=0.003, help="cortical thickness (m)")
     p.add_argument("--max-time", type=float, default=90.0, help="trial time limit (s)")

@@ -13,7 +13,9 @@ def register(sub) -> None:
     p = sub.add_parser("experiment", help="run a simulated user study (ch2, ch3, ch4) and print its tables")
     p.add_argument("config", help="study YAML (see configs/experiments/)")
     p.add_argument("--out", default=None, help="results folder (default: results/<config name>)")
-    p.add_argument("--quiet", action="store_true", help="no per-trial progress")
+    p.add_argument("--quiet", action="store_true", help="no progress bar and no per-trial lines")
+    p.add_argument("--verbose", action="store_true",
+                   help="a line per trial instead of the progress bar (studies without a bar always print lines)")
     p.add_argument("--compare", default=None, metavar="DIR",
                    help="committed results folder to compare the fresh tables with (exit 1 if they differ)")
     p.add_argument("--export", default=None, metavar="DIR",
@@ -28,7 +30,12 @@ def main(args) -> int:
     from lbg_net.study.runner import compare_results, export_results, run_study
 
     try:
-        _, table, out = run_study(args.config, args.out, quiet=args.quiet)
+        from lbg_net.commands.progress import bar
+
+        plain = args.quiet or args.verbose  # no bar: nothing, or the per-trial lines
+        with bar(desc="trials", unit="trial", quiet=plain) as progress:
+            _, table, out = run_study(args.config, args.out, quiet=args.quiet,
+                                      progress=None if plain else progress.report)
         print(table)
         print(f"\nresults in {out}/ (table.md, table.txt, *.csv, trials.csv, *.png, manifest.json)")
         if args.export:

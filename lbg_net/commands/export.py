@@ -31,7 +31,9 @@ def main(args) -> int:
 
     from lbg_net.commands.progress import bar
     from lbg_net.record.export import export, message_total
+    from lbg_net.record.reader import RecordingReader
 
+    RecordingReader(args.file)  # a missing or non-MCAP file: its error before any progress bar
     with bar(total=message_total(args.file), unit="msg", desc="export", quiet=args.quiet) as progress:
         report = export(args.file, args.out, args.format, order=args.order, cdr=args.cdr, overwrite=args.force,
                         progress=progress.to)

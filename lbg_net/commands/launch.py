@@ -5,7 +5,7 @@ from __future__ import annotations
 
 def register(sub) -> None:
     p = sub.add_parser("launch", help="start the services of a setup file as processes")
-    p.add_argument("config", help="setup YAML")
+    p.add_argument("config", help="setup YAML, or the name of a shipped one (sim_teleop.yaml)")
     p.add_argument("--only", nargs="+", metavar="SERVICE", help="start only these services")
     p.add_argument("--duration", type=float, default=None, help="stop everything after S seconds")
     p.set_defaults(func=main)
@@ -17,8 +17,10 @@ def main(args) -> int:
     from lbg_net.errors import LbgError
     from lbg_net.ops.launch import Launcher
 
+    from lbg_net.commands.setups import find_setup
+
     try:
-        launcher = Launcher(args.config, only=args.only, duration_s=args.duration)
+        launcher = Launcher(find_setup(args.config), only=args.only, duration_s=args.duration)
     except LbgError as exc:
         print(f"lbg-net launch: {exc}", file=sys.stderr)
         return 2

@@ -27,6 +27,15 @@ class Progress:
         if self._bar is not None:
             self._bar.update(done - self._bar.n)
 
+    def report(self, done: int, total: int, note: str = "") -> None:
+        """The ``progress(done, total, note)`` callback library code takes."""
+        if self._bar is not None:
+            if self._bar.total != total:
+                self._bar.total = total
+            if note:
+                self._bar.set_postfix_str(note, refresh=False)
+            self._bar.update(done - self._bar.n)
+
     def total(self, n: int) -> None:
         if self._bar is not None:
             self._bar.total = n

@@ -8,7 +8,8 @@ from __future__ import annotations
 def register(sub) -> None:
     p = sub.add_parser("record", help="record bus traffic to an MCAP file")
     p.add_argument(
-        "config", nargs="?", default=None, help="setup YAML (session, rig, recorder params)"
+        "config", nargs="?", default=None,
+        help="setup YAML or a shipped setup's name (session, rig, recorder params)"
     )
     p.add_argument(
         "-o", "--output", default=None, help="MCAP file (default: the recorder params' path)"
@@ -29,9 +30,9 @@ def register(sub) -> None:
     )
     p.add_argument("--rig", default=None, help="rig name for the file name and manifest")
     p.add_argument("--duration", type=float, default=None, help="stop after S seconds")
-    p.add_argument("--operator", default=None)
-    p.add_argument("--subject", default=None)
-    p.add_argument("--notes", default=None)
+    p.add_argument("--operator", default=None, help="operator's name or id, for the manifest")
+    p.add_argument("--subject", default=None, help="subject id, for the manifest")
+    p.add_argument("--notes", default=None, help="free text, for the manifest")
     p.add_argument("--label", default=None, help="class of this demonstration, for training")
     p.set_defaults(func=main)
 
@@ -48,8 +49,12 @@ def main(args) -> int:
     from lbg_net.services.recorder import RecorderParams, RecorderService
     from lbg_net.bus.transport import Bus
 
+    from lbg_net.commands.setups import find_setup
+
     setup_logging()
     try:
+        if args.config:
+            args.config = find_setup(args.config)
         cfg, rig = session_config(args.config, args.connect)
         params = RecorderParams()
         if args.config:

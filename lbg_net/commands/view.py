@@ -6,7 +6,8 @@ from __future__ import annotations
 
 def register(sub) -> None:
     p = sub.add_parser("view", help="show live or recorded telemetry in Rerun")
-    p.add_argument("target", nargs="?", default=None, help="setup YAML (live) or recording .mcap")
+    p.add_argument("target", nargs="?", default=None,
+                   help="setup YAML or a shipped setup's name (live), or a recording .mcap")
     where = p.add_mutually_exclusive_group()
     where.add_argument(
         "--connect",
@@ -40,6 +41,12 @@ def main(args) -> int:
 
     from lbg_net.bus.config import load_yaml, service_params
     from lbg_net.errors import LbgError
+
+    try:
+        import rerun  # noqa: F401 - the viz extra
+    except ImportError:
+        print("lbg-net view needs Rerun (the viz extra): pip install 'lbg-net[viz]'", file=sys.stderr)
+        return 2
     from lbg_net.viz.telemetry import DisplayParams, Sink
 
     # the command shows by default (spawn), whatever sink a setup's viewer service uses
@@ -67,8 +74,12 @@ def main(args) -> int:
                 )
                 return 1
             return 0
+        from lbg_net.commands.setups import find_setup
         from lbg_net.logsetup import setup_logging
         from lbg_net.record.session import session_config
+
+        if args.target:
+            args.target = find_setup(args.target)
         from lbg_net.services.viewer import ViewerParams, ViewerService
         from lbg_net.bus.transport import Bus
 

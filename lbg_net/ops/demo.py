@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import sys
 import time
+from collections.abc import Callable
 from importlib import resources
 from pathlib import Path
 
@@ -118,8 +119,9 @@ DEMO_WORLD = "worlds/slalom_tight.yaml"
 
 
 def run_full_demo(out: str | None, *, timeout_s: float, verbose: bool, quick: bool, seed: int = 28,
-                  robot: str = "sim") -> int:
-    """The whole story: expert demonstrations -> models -> a novice without and with MG-VIC, over the bus."""
+                  robot: str = "sim", progress: Callable[[int, int, str], None] | None = None) -> int:
+    """The whole story: expert demonstrations -> models -> a novice without and with MG-VIC, over the bus.
+    ``progress(done, total, note)`` after each of its three stages (a command's progress bar)."""
     import tempfile
 
     from lbg_net.trials.drive import DriveSetup
@@ -138,6 +140,8 @@ def run_full_demo(out: str | None, *, timeout_s: float, verbose: bool, quick: bo
           f"HMM-GMR set-point models ({cfg.setpoints} form) ...", flush=True)
     world = shipped_config(DEMO_WORLD)
     spec = train_drive_models(DriveSetup.from_world_file(world), work / "models", cfg)
+    if progress is not None:
+        progress(1, 3, "trained")
     chosen = training_record(spec)["n_states"]
     print(f"   trained in {time.monotonic() - t0:.0f} s -> {spec}")
     print("   states: " + ", ".join(f"{k} {v}" for k, v in chosen.items())
@@ -152,6 +156,8 @@ def run_full_demo(out: str | None, *, timeout_s: float, verbose: bool, quick: bo
             print(f"FAILED: service(s) {', '.join(launcher.failed)} died", file=sys.stderr)
             return 1
         results[label] = obs
+        if progress is not None:
+            progress(step, 3, f"drove with {label}")
         print(format_results(obs))
         print()
     print("Comparison (one simulated novice, same seed)")

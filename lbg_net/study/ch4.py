@@ -30,6 +30,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -147,7 +148,9 @@ def _check_people_and_tracks(cfg: Ch4Config, record: dict) -> None:
     check_disjoint(people, [PEOPLE + cfg.seed * 1000 + s for s in range(cfg.subjects)], key="seed")
 
 
-def run(cfg: Ch4Config, out_dir: Path, quiet: bool = False) -> StudyResult:
+def run(cfg: Ch4Config, out_dir: Path, quiet: bool = False,
+        progress: Callable[[int, int, str], None] | None = None) -> StudyResult:
+    """``progress(done, total, note)`` after each trial (a command's progress bar)."""
     out_dir = Path(out_dir)
     base = base_setup(cfg)
     spec_path, record, drives = _train_or_load(cfg, base, out_dir)
@@ -172,7 +175,9 @@ def run(cfg: Ch4Config, out_dir: Path, quiet: bool = False) -> StudyResult:
                 tr = drive_mode(setup, person, mode, arm_spec, cfg.guidance, seed)
                 records.append(trial_record(s, label, k, tr, track_seed=None if cfg.world else track, seed=seed,
                                             compliance=round(person.compliance, 4)))
-                if not quiet:
+                if progress is not None:  # a bar instead of the line
+                    progress(len(records), cfg.subjects * cfg.trials * len(arms), f"subject {s} {label}")
+                elif not quiet:
                     print(f"subject {s:2d} trial {k} {label:<16} cones hit {tr.obstacles_hit}/{tr.obstacles} "
                           f"collisions {tr.collisions} time {tr.completion_time_s:6.2f} s "
                           f"closeness {tr.mean_closeness_m:.3f} m", flush=True)
