@@ -37,7 +37,7 @@ from scipy import stats as sps
 #: fewest subjects a repeated-measures ANOVA can run with (error df (n-1)(k-1) >= 1)
 MIN_SUBJECTS_REPEATED = 2
 
-Corrections = ("bonferroni", "holm")
+CORRECTIONS = ("bonferroni", "holm")
 
 
 @dataclass(frozen=True)
@@ -234,13 +234,15 @@ def holm(p: Sequence[float] | np.ndarray) -> np.ndarray:
     return out
 
 
+def _check_correction(correction: str) -> None:
+    if correction not in CORRECTIONS:
+        raise ValueError(f"unknown correction {correction!r} (known: {', '.join(CORRECTIONS)})")
+
+
 def adjust(p: Sequence[float] | np.ndarray, correction: str) -> np.ndarray:
     """``holm`` or ``bonferroni``."""
-    if correction == "holm":
-        return holm(p)
-    if correction == "bonferroni":
-        return bonferroni(p)
-    raise ValueError(f"unknown correction {correction!r} (known: {', '.join(Corrections)})")
+    _check_correction(correction)
+    return holm(p) if correction == "holm" else bonferroni(p)
 
 
 # --------------------------------------------------------------------------- one-way
@@ -606,8 +608,7 @@ def _labels(k: int, labels: Sequence[str] | None) -> list[str]:
 
 
 def _method(test: str, correction: str) -> str:
-    if correction not in Corrections:
-        raise ValueError(f"unknown correction {correction!r} (known: {', '.join(Corrections)})")
+    _check_correction(correction)
     return f"{test}, {correction.capitalize()}"
 
 

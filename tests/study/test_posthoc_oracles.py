@@ -50,6 +50,8 @@ def test_adjustments_reject_bad_p_values():
         holm([0.1, float("nan")])
     with pytest.raises(ValueError, match="p value 0 is 1.5"):
         bonferroni([1.5])
+    with pytest.raises(ValueError, match=r"unknown correction 'sidak' \(known: bonferroni, holm\)"):
+        pairwise_paired_t(np.eye(3) + 1.0, correction="sidak")
 
 
 @pytest.mark.parametrize("correction", ["holm", "bonferroni"])
