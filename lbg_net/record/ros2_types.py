@@ -297,23 +297,20 @@ class _Cdr:
         self.pad(8)
         self.b += struct.pack(fmt, *values)
 
-    def f64seq(self, values) -> None:
+    def seq8(self, code: str, values) -> None:
+        """A sequence of 8-byte items (``d`` float64, ``Q`` uint64): count, then items aligned."""
         self.pad(4)
         self.b += _U32(len(values))
         if values:
             self.pad(8)
-            self.b += struct.pack(f"<{len(values)}d", *values)
+            self.b += struct.pack(f"<{len(values)}{code}", *values)
+
+    def f64seq(self, values) -> None:
+        self.seq8("d", values)
 
     def u64(self, v: int) -> None:
         self.pad(8)
         self.b += _U64(v)
-
-    def u64seq(self, values) -> None:
-        self.pad(4)
-        self.b += _U32(len(values))
-        if values:
-            self.pad(8)
-            self.b += struct.pack(f"<{len(values)}Q", *values)
 
     def envelope(self, msg: m.Message) -> None:
         """``uint64 seq`` and ``float64 stamp_s`` after a header."""
@@ -513,7 +510,7 @@ def _cdr_health(msg: m.Health, ns: int) -> list[bytes]:
     c.f64s("<2d", msg.max_late_s, msg.p99_late_s)
     keys = sorted(msg.rejected)
     c.strings(keys)
-    c.u64seq([msg.rejected[k] for k in keys])
+    c.seq8("Q", [msg.rejected[k] for k in keys])
     c.string(msg.detail)
     return [c.done()]
 
