@@ -25,9 +25,10 @@ Loads, one after the other, each for ``--duration`` s:
   subprocess, killed by pid at the end.
 
 Each load runs with both loop threads at normal scheduling, optionally at ``--nice``
-(e.g. -20: a larger EEVDF weight, still no real-time policy), and SCHED_FIFO at
-``--rt-priority`` (default 30, above the launched setup's own servo threads at 20/21;
-0 skips those rows). Prints per loop the % of cycles starting
+(e.g. -20: a larger EEVDF weight, still no real-time policy), and SCHED_FIFO: the
+Python loop at ``--rt-priority`` (default 30, above the launched setup's own servo
+threads at 20/21; 0 skips those rows), the compiled one a step above it, as the
+services run them (``realtime_priority`` + 1). Prints per loop the % of cycles starting
 more than 0.5 ms late (skipped cycles count as late), p50/p99/max lateness.
 Targets (compiled): < 0.05 % late without SCHED_FIFO, < 0.01 % with.
 """
@@ -137,7 +138,7 @@ def python_loop(dev: SimStylus, duration_s: float, rt_priority: int, nice: int, 
 def run_case(load: str, rt_priority: int, nice: int, args, tmp: Path) -> dict:
     compiled = SimStylus()
     compiled.reset(square_task().points[0])
-    compiled.use_compiled_servo(ServoConfig(rate_hz=RATE_HZ, late_threshold_s=LATE_S, realtime_priority=rt_priority,
+    compiled.use_compiled_servo(ServoConfig(rate_hz=RATE_HZ, late_threshold_s=LATE_S, realtime_priority=rt_priority + 1 if rt_priority else 0,
                                             nice=nice, window=int(args.duration * RATE_HZ * 1.2) + 1000))
     python = SimStylus()
     python.reset(square_task().points[0])
@@ -207,7 +208,7 @@ def main() -> int:
         for load in loads:
             for prio, nice in modes:
                 r = run_case(load, prio, nice, args, Path(tmp))
-                tag = f"{load}, " + (f"SCHED_FIFO {prio}" if prio else f"nice {nice}")
+                tag = f"{load}, " + (f"SCHED_FIFO {prio}/{prio + 1}" if prio else f"nice {nice}")
                 for loop in ("compiled", "python"):
                     line, frac = describe(f"{loop:<9}[{tag}]", *r[loop])
                     rows.append(line)
