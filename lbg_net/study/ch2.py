@@ -1,52 +1,56 @@
-"""Chapter 2 study, simulated: gesture-based adaptive haptic guidance (Tables 1, 2).
+"""Chapter 2 study, simulated: gesture-based adaptive haptic guidance (Tables 1-4).
 
 N simulated subjects, each with a skill drawn between the novice and the expert
 preset of :mod:`lbg_net.sim.operators.stylus` (``skill_low``/``skill_high``:
-0 = novice, 1 = expert, uniform), trace the task (experiment 1: ``square``;
-experiment 2: ``peg``) in every mode:
+0 = novice, 1 = expert, uniform), trace each task of ``tasks`` in every mode:
 
-* NHG: no guidance;
-* CS-HG: constant K = 118 N/m;
-* HMM-HG: K from GS = max_j log P(O | λ_j) of the per-gesture HMMs (eq. 7, 10);
-* HCRF-HG: K from GS = max_y log P(y | O) of the gesture HCRF (eq. 8, 10).
+* ``square`` -- experiment 1, task complexity (TC) "Low": four same-size gestures;
+* ``peg`` -- experiment 2, TC "Medium": more gestures of various sizes, a longer path.
+
+Modes: NHG (no guidance); CS-HG (K = 118 N/m); HMM-HG (K from GS = max_j log P(O | λ_j)
+of the four gesture HMMs, eq. 7, 10); HCRF-HG (K from GS = max_y log P(y | O) of the
+gesture HCRF, eq. 8, 10). The same models, trained once on basic-gesture strokes
+(:mod:`lbg_net.training.stylus`, never on a test route), serve both tasks.
 
 Every trial is a lock-step run of :func:`lbg_net.trials.stylus.run_guided_trial`
-through the same InferenceEngine and StylusGuidance the services use. Models come
-from ``models_dir`` or are trained in the run (expert demonstrations, see
-:mod:`lbg_net.training.stylus`) and cached in ``out_dir/models``.
+through the same InferenceEngine and StylusGuidance the services use; the operator
+knows nothing of the mode. Models come from ``models_dir`` or are trained in the
+run and cached in ``out_dir/models``.
+
+Deviation from the thesis's design: its two experiments had different subjects (16
+and 18); here the same simulated subjects do both tasks, so task complexity is a
+within-subject factor and Table 3 is a two-way repeated-measures ANOVA (mode x TC)
+with F(1, n-1) for TC. All modes run on both tasks; Table 1 keeps the thesis's three
+modes of experiment 1, Tables 3-4 the three modes common to both experiments.
 
 Metrics: completion time (s), path length (m), N-MS (eq. 1) and AAE (deg, eq. 2),
-plus the RMSE to the path (mm). N-MS: the thesis normalises "the acceleration
-data and MS ... in a range of 0 through 1"; a per-trial MS of our 50 Hz
-trajectories is > 1 (so clipped N-MS would be 0 for every trial), hence MS is
-normalised over the study: N-MS = 1 - MS / max(MS over all trials); the raw MS
-is kept in ``trials.csv`` (``ms_cost``). Repeated-measures ANOVA and Bonferroni
-pairwise tests (Tables 1, 2). ``summary.json`` adds the recognition accuracies,
-the similarity ranges and the time per 50 Hz inference + guidance step.
+plus the RMSE to the path (mm). N-MS: the thesis normalises "the acceleration data
+and MS ... in a range of 0 through 1"; a per-trial MS of our 50 Hz trajectories is
+> 1 (so a clipped N-MS would be 0 for every trial), hence MS is normalised over the
+study: N-MS = 1 - MS / max(MS over all trials); the raw MS is ``ms_cost`` in
+``trials.csv``. The runner's tables (``table.txt``) give every mode per task and the
+two-way ANOVA over all modes (``second_factor="task"``); the thesis-form Tables 1-4
+and the verdict on each of the thesis's effects go to ``thesis_tables.txt`` / ``.md`` (:mod:`lbg_net.study.ch2_tables`);
+``summary.json`` adds the recognition accuracies, the similarity ranges and scales
+and the time per 50 Hz inference + guidance step.
 """
 
 from __future__ import annotations
 
 import json
 import time
-from dataclasses import asdict, dataclass, field, fields, replace
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Literal
 
 import numpy as np
 
-from lbg_net.sim.operators.stylus import (
-    STYLUS_PRESETS,
-    StylusSkill,
-    TaskPath,
-    peg_task,
-    square_task,
-)
 from lbg_net.errors import ConfigError
-from lbg_net.study.runner import StudyResult
-from lbg_net.study.metrics import motion_smoothness_cost
-from lbg_net.trials.stylus import TrialSetup, run_guided_trial
 from lbg_net.guidance.stylus import StylusGuidance, StylusGuidanceConfig
+from lbg_net.sim.operators.stylus import TaskPath, blend_skill, peg_task, square_task
+from lbg_net.study.metrics import motion_smoothness_cost
+from lbg_net.study.runner import StudyResult
+from lbg_net.trials.stylus import TrialSetup, run_guided_trial
 from lbg_net.training.stylus import (
     HCRF_SPEC,
     HMM_SPEC,
@@ -58,22 +62,28 @@ from lbg_net.training.stylus import (
 MODES = ("NHG", "CS-HG", "HMM-HG", "HCRF-HG")
 GUIDANCE_MODE = {"NHG": "none", "CS-HG": "constant", "HMM-HG": "hmm", "HCRF-HG": "hcrf"}
 METRICS = ("time_s", "path_length_m", "n_ms", "aae_deg", "rmse_mm")
+TASKS = ("square", "peg")
+#: task complexity level of each task (ch. 2.5.3: "Low in the first experiment, and
+#: Medium in the second one")
+COMPLEXITY = {"square": "Low", "peg": "Medium"}
 
 
 @dataclass(frozen=True)
 class Config:
-    """Study size, task and model settings (see configs/experiments/ch2.yaml)."""
+    """Study size, tasks, operator and model settings (see configs/experiments/ch2.yaml)."""
 
     subjects: int = 18
     trials: int = 1
     seed: int = 0
-    task: Literal["square", "peg"] = "peg"
+    tasks: tuple[Literal["square", "peg"], ...] = TASKS
     peg_route: Literal["default", "per_subject"] = "default"
     square_side_m: float = 0.10
     modes: tuple[str, ...] = MODES
     skill_low: float = 0.0
     skill_high: float = 0.4
-    pace_error_m: float = 0.005
+    next_gesture: Literal["on_arrival", "on_schedule"] = "on_arrival"
+    arrival_tolerance_m: float = 0.005
+    arm_stiffness_scale: float = 1.0  # every subject's K_a times this (compliance option)
     max_time_s: float = 60.0
     constant_stiffness: float = 118.0
     damping: float = 0.0
@@ -90,32 +100,35 @@ class Config:
             raise ConfigError(
                 f"need >= 2 distinct modes of {list(MODES)} (got {list(self.modes)})", key="modes"
             )
+        if not self.tasks or len(set(self.tasks)) != len(self.tasks):
+            raise ConfigError(f"need distinct tasks of {list(TASKS)}", key="tasks")
         if not 0.0 <= self.skill_low <= self.skill_high <= 1.0:
             raise ConfigError("need 0 <= skill_low <= skill_high <= 1", key="skill_low")
-        if self.pace_error_m < 0:
-            raise ConfigError("must be >= 0", key="pace_error_m")
+        for key in ("arrival_tolerance_m", "arm_stiffness_scale", "square_side_m", "max_time_s"):
+            if not getattr(self, key) > 0:
+                raise ConfigError(f"must be > 0 (got {getattr(self, key)})", key=key)
         if self.models_dir is not None:
             for name in (HMM_SPEC, HCRF_SPEC):
                 if not (self.models_dir / name).is_file():
                     raise ConfigError(f"{name} not found in {self.models_dir}", key="models_dir")
 
 
-def blend_skill(u: float, name: str) -> StylusSkill:
-    """The skill a fraction ``u`` of the way from the novice (0) to the expert (1) preset:
-    every number interpolated linearly; the velocity profile is the expert's from u >= 0.5."""
-    nov, exp = STYLUS_PRESETS["novice"], STYLUS_PRESETS["expert"]
-    values = {
-        f.name: (1 - u) * getattr(nov, f.name) + u * getattr(exp, f.name)
-        for f in fields(StylusSkill)
-        if isinstance(getattr(nov, f.name), float)
-    }
-    return replace(nov, name=name, profile=exp.profile if u >= 0.5 else nov.profile, **values)
-
-
-def _task(config: Config, subject: int) -> TaskPath:
-    if config.task == "square":
+def route_for(config: Config, task: str, subject: int) -> TaskPath:
+    """The route subject ``subject`` traces in ``task``."""
+    if task == "square":
         return square_task(config.square_side_m)
     return peg_task(None if config.peg_route == "default" else config.seed * 1000 + subject)
+
+
+def subject_skill(config: Config, u: float, name: str):
+    """The subject's skill: the blend at ``u``, with the study's operator options."""
+    s = blend_skill(u, name)
+    return replace(
+        s,
+        next_gesture=config.next_gesture,
+        arrival_tolerance_m=config.arrival_tolerance_m,
+        arm_stiffness=s.arm_stiffness * config.arm_stiffness_scale,
+    )
 
 
 def prepare_models(config: Config, out: Path, log) -> Path:
@@ -137,6 +150,7 @@ def _silent(msg: str) -> None:
 
 def run(config: Config, out_dir, quiet: bool = False) -> StudyResult:
     from lbg_net.guidance.inference import InferenceEngine
+    from lbg_net.study.ch2_tables import write_thesis_tables
     from lbg_net.training.drive import load_inference_spec
 
     out = Path(out_dir)
@@ -146,66 +160,80 @@ def run(config: Config, out_dir, quiet: bool = False) -> StudyResult:
         if not quiet:
             print(msg, flush=True)
 
-    models = prepare_models(config, out, _silent if quiet else log)
-    learned = {"HMM-HG": models / HMM_SPEC, "HCRF-HG": models / HCRF_SPEC}
+    learned = {"HMM-HG": HMM_SPEC, "HCRF-HG": HCRF_SPEC}
+    models = None
+    if any(m in config.modes for m in learned):  # NHG / CS-HG alone need no models
+        models = prepare_models(config, out, _silent if quiet else log)
     engines = {
-        m: InferenceEngine(load_inference_spec(p)) for m, p in learned.items() if m in config.modes
+        m: InferenceEngine(load_inference_spec(models / spec))
+        for m, spec in learned.items()
+        if m in config.modes
     }
-    setup = TrialSetup(pace_error_m=config.pace_error_m, max_time_s=config.max_time_s)
+    setup = TrialSetup(max_time_s=config.max_time_s)
     rng = np.random.default_rng(config.seed)
     records, step_times = [], {m: [] for m in config.modes}
     for i in range(config.subjects):
         name = f"s{i + 1:02d}"
         u = float(rng.uniform(config.skill_low, config.skill_high))
-        skill = blend_skill(u, name)
-        task = _task(config, i)
-        for k in range(config.trials):
-            for j, mode in enumerate(config.modes):
-                gcfg = StylusGuidanceConfig(
-                    mode=GUIDANCE_MODE[mode],
-                    constant_stiffness=config.constant_stiffness,
-                    damping=config.damping,
-                )
-                seed = config.seed * 100_000 + 1000 * i + 10 * k + j
-                t0 = time.perf_counter()
-                trial = run_guided_trial(
-                    task,
-                    skill,
-                    seed=seed,
-                    guidance=StylusGuidance(gcfg, task.points),
-                    engine=engines.get(mode),
-                    setup=setup,
-                    timing=True,
-                )
-                step_times[mode].append(trial.step_times_s)
-                m = trial.metrics
-                a, b = trial.start_index, trial.end_index
-                ms = motion_smoothness_cost(trial.data["t"][a:b], trial.positions()[a:b])
-                records.append(
-                    {
-                        "subject": name,
-                        "mode": mode,
-                        "trial": k + 1,
-                        "skill": round(u, 3),
-                        **{
-                            key: m[key] for key in ("time_s", "path_length_m", "aae_deg", "rmse_mm")
-                        },
-                        "ms_cost": ms,
-                        "mean_stiffness_n_m": m["mean_stiffness_n_m"],
-                        "finished": bool(m["finished"]),
-                    }
-                )
-                log(
-                    f"{name} (skill {u:.2f}) {mode:8s} trial {k + 1}: T={m['time_s']:.2f} s "
-                    f"L={m['path_length_m']:.3f} m AAE={m['aae_deg']:.1f} deg RMSE={m['rmse_mm']:.2f} mm "
-                    f"K={m['mean_stiffness_n_m']:.0f} N/m ({time.perf_counter() - t0:.1f} s wall)"
-                )
+        skill = subject_skill(config, u, name)
+        for t_index, task_name in enumerate(config.tasks):
+            task = route_for(config, task_name, i)
+            for k in range(config.trials):
+                for j, mode in enumerate(config.modes):
+                    gcfg = StylusGuidanceConfig(
+                        mode=GUIDANCE_MODE[mode],
+                        constant_stiffness=config.constant_stiffness,
+                        damping=config.damping,
+                    )
+                    # one noise stream per trial (as a person's are): subject, task, trial, mode
+                    seed = config.seed * 1_000_000 + 10_000 * i + 1000 * t_index + 10 * k + j
+                    t0 = time.perf_counter()
+                    trial = run_guided_trial(
+                        task,
+                        skill,
+                        seed=seed,
+                        guidance=StylusGuidance(gcfg, task.points),
+                        engine=engines.get(mode),
+                        setup=setup,
+                        timing=True,
+                    )
+                    step_times[mode].append(trial.step_times_s)
+                    m = trial.metrics
+                    a, b = trial.start_index, trial.end_index
+                    ms = motion_smoothness_cost(trial.data["t"][a:b], trial.positions()[a:b])
+                    records.append(
+                        {
+                            "subject": name,
+                            "task": task_name,
+                            "complexity": COMPLEXITY[task_name],
+                            "mode": mode,
+                            "trial": k + 1,
+                            "seed": seed,
+                            "skill": round(u, 3),
+                            **{
+                                key: m[key]
+                                for key in ("time_s", "path_length_m", "aae_deg", "rmse_mm")
+                            },
+                            "ms_cost": ms,
+                            "mean_stiffness_n_m": m["mean_stiffness_n_m"],
+                            "mean_hand_force_n": m["mean_hand_force_n"],
+                            "finished": bool(m["finished"]),
+                        }
+                    )
+                    log(
+                        f"{name} (skill {u:.2f}) {task_name:6s} {mode:8s} trial {k + 1}: "
+                        f"T={m['time_s']:.2f} s L={m['path_length_m']:.3f} m "
+                        f"AAE={m['aae_deg']:.1f} deg RMSE={m['rmse_mm']:.2f} mm "
+                        f"K={m['mean_stiffness_n_m']:.0f} N/m "
+                        f"({time.perf_counter() - t0:.1f} s wall)"
+                    )
     ms_max = max(r["ms_cost"] for r in records) or 1.0
     for r in records:
         r["n_ms"] = 1.0 - r["ms_cost"] / ms_max
-    _write_summary(out, config, models, step_times)
-    task_name = (
-        "square (experiment 1)" if config.task == "square" else "peg transfer (experiment 2)"
+    verdicts = write_thesis_tables(records, config.modes, config.tasks, out)
+    _write_summary(out, config, models, step_times, records, verdicts)
+    tasks = " + ".join(
+        f"{t} (experiment {1 if t == 'square' else 2}, TC {COMPLEXITY[t]})" for t in config.tasks
     )
     return StudyResult(
         records=records,
@@ -213,15 +241,19 @@ def run(config: Config, out_dir, quiet: bool = False) -> StudyResult:
         modes=tuple(config.modes),
         design="repeated",
         posthoc="bonferroni",
-        title=f"Chapter 2 (simulated): {task_name}, {config.subjects} subjects, skill "
+        title=f"Chapter 2 (simulated): {tasks}, {config.subjects} subjects, skill "
         f"U({config.skill_low:g}, {config.skill_high:g}) novice->expert, "
         f"{config.trials} trial(s) per mode",
+        second_factor="task" if len(config.tasks) > 1 else None,
+        second_levels=tuple(config.tasks) if len(config.tasks) > 1 else None,
     )
 
 
-def _write_summary(out: Path, config: Config, models: Path, step_times: dict) -> None:
+def _write_summary(
+    out: Path, config: Config, models: Path | None, step_times: dict, records: list, verdicts: list
+) -> None:
     try:
-        training = json.loads((models / "training.json").read_text())
+        training = json.loads((models / "training.json").read_text()) if models else {}
     except (OSError, ValueError):
         training = {}
     steps = {}
@@ -232,12 +264,22 @@ def _write_summary(out: Path, config: Config, models: Path, step_times: dict) ->
                 "median_us": float(1e6 * np.median(s)),
                 "p99_us": float(1e6 * np.percentile(s, 99)),
             }
+    gains = {
+        f"{t}/{m}": float(
+            np.mean([r["mean_stiffness_n_m"] for r in records if r["task"] == t and r["mode"] == m])
+        )
+        for t in config.tasks
+        for m in config.modes
+    }
     summary = {
         "config": json.loads(json.dumps(asdict(config), default=str)),
-        "models": str(models),
+        "models": None if models is None else str(models),
         "accuracy": training.get("accuracy"),
         "ranges": training.get("ranges"),
         "score_percentiles": training.get("score_percentiles"),
+        "mean_stiffness_n_m": gains,
+        "unfinished_trials": sum(not r["finished"] for r in records),
         "inference_and_guidance_step": steps,
+        "thesis_effects": verdicts,
     }
     (out / "summary.json").write_text(json.dumps(summary, indent=2))

@@ -1,38 +1,56 @@
-"""Chapter 2 gesture models from simulated expert demonstrations.
+"""Chapter 2 gesture models from simulated demonstrations of the basic gestures.
 
-1. Demonstrations: the expert operator of :mod:`lbg_net.sim.operators.stylus`
-   traces the square and the peg task (the default route and ``peg_routes`` random
-   ones) with guidance off (:func:`run_trial`).
+1. Data set (ch. 2.4.2): ``users`` (9) expert users "performed each basic gesture ten
+   times" (``repetitions``) with guidance off: one stroke per recording
+   (:func:`~lbg_net.sim.operators.stylus.stroke_task`: a random length and start in the
+   workspace). Each user's skill is drawn between ``user_skill_low`` and
+   ``user_skill_high`` on the novice (0) -> expert (1) line. Training never sees the
+   study's routes (square, peg): they are other paths, so a test route is never a
+   training route (:func:`training_routes`).
 2. Features: (x, ẋ, ẍ) = ``CH2_FEATURES`` at 50 Hz, built by the same
-   :class:`~lbg_net.guidance.features.FeatureSampler` the inference engine runs (ẍ is the
-   difference of consecutive 50 Hz velocities), so models see at run time exactly
-   what they were trained on. The operator's ground-truth gesture labels segment
-   the demonstrations (rest before the first gesture is dropped).
-3. Models (ch. 2.4.2, 2.5.1): one Bakis GMM-HMM per gesture (15 states,
-   2 mixtures), and one HCRF (15 hidden states) over the gesture labels, trained
-   on ``window``-sample windows, as it scores them at run time (eq. 8).
-4. Similarity range of eq. 10. The thesis maps GS ∈ [-400, 0] to K ∈ [0, 222] N/m.
-   With SI features the 5-sample window scores are nowhere near that range: an
-   expert's HMM window log-likelihood is positive (densities of mm-scale positions
-   are >> 1 per m), an unguided novice's is a few hundred to a few thousand below;
-   an HCRF's GS = max_y log P(y | O) lies in [-log 6, 0]. So by default
-   (``calibration="mean_gain"``) the range is recalibrated from held-out runs, like
-   the thesis's pretest: S_max = median GS of expert windows, S_min such that
-   unguided novice windows get on average ``target_gain`` (the CS-HG gain, 118 N/m)
-   -- the learned modes then differ from CS-HG in *when* they guide, not in how
-   much on average. ``"percentile"`` puts S_min at the ``s_min_percentile`` of
-   novice windows (as :mod:`lbg_net.training.drive`); ``"thesis"`` keeps [-400, 0].
-   The measured score percentiles are written to ``training.json``.
-5. Output: model files (npz + JSON), ``inference_hmm.yaml`` and
-   ``inference_hcrf.yaml`` (the :class:`~lbg_net.guidance.inference.InferenceSpec` the
-   inference service and the study load) and ``training.json`` (data summary,
-   recognition accuracies, score scales, the ranges chosen).
+   :class:`~lbg_net.guidance.features.FeatureSampler` the inference engine runs, SI
+   units (m, m/s, m/s²). The operator's ground-truth labels segment the recordings.
+3. Models: four Bakis GMM-HMMs, one per gesture of ``hmm_gestures`` (thesis: right, up,
+   left, down; 15 states, 2 mixtures), trained once and used in both experiments
+   ("the gesture models (HMMs) of the first experiment are precisely used in the
+   second", ch. 2.5.3); one HCRF over the six ``hcrf_gestures`` (15 hidden states,
+   "the training data was the same"), trained on ``window``-sample windows as it
+   scores them at run time (eq. 8).
+4. Eq. 10 range (``calibration``):
+
+   * ``"thesis"`` (default): HMM GS ∈ [-400, 0] -> K ∈ [0, 222] N/m (eq. 10 as
+     printed). The HCRF's GS = max_y log P(y | O) (eq. 8) lies in [-ln |Y|, 0]
+     (-1.79 for six gestures), where [-400, 0] would give K ≤ 1 N/m, i.e. no
+     guidance, which contradicts the thesis's HCRF-HG results; the thesis states no
+     other range, so ``hcrf_range="posterior"`` (default) maps the whole attainable
+     domain [-ln |Y|, 0] -> [0, 222] N/m (a flat posterior gets K_max, a certain one
+     K_min), and ``hcrf_range="thesis"`` keeps [-400, 0] literally.
+     ``feature_units="mm"`` reads [-400, 0] as a range of log-likelihoods of
+     features in mm (the Phantom's API unit): for a window of n samples of d
+     features log p_mm = log p_SI - n d ln 1000, so the HMM range becomes
+     [-400, 0] + n d ln 1000 in the engine's SI scores (exact; the HCRF posterior is
+     unit-free).
+   * ``"mean_gain"``: recalibrated from data: GS_max = median expert window GS,
+     GS_min such that the pretest novices' windows get on average ``target_gain``
+     (default the CS-HG 118 N/m). Changes what the learned modes are: they then match
+     CS-HG in mean gain *by construction* and differ only in when they guide.
+   * ``"percentile"``: GS_max as above, GS_min = the ``s_min_percentile`` of the
+     novices' windows.
+
+   Both data-driven options use the training users' held-out and the pretest
+   novices' strokes (never a test route). The measured GS percentiles of experts and
+   novices, and the share of their windows at K_min / K_max under the range chosen,
+   are written to ``training.json`` whatever the option.
+5. Output: model files (npz + JSON), ``inference_hmm.yaml`` and ``inference_hcrf.yaml``
+   (the :class:`~lbg_net.guidance.inference.InferenceSpec` the inference service and
+   the study load) and ``training.json``.
 """
 
 from __future__ import annotations
 
 import json
 import logging
+import math
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -41,18 +59,17 @@ from typing import Literal
 import numpy as np
 import yaml
 
+from lbg_net.bus.messages import StylusState
+from lbg_net.guidance.features import FEATURES, FeatureSampler
 from lbg_net.sim.operators.stylus import (
     GESTURE_LABELS,
     StylusOperator,
     StylusTrial,
     TaskPath,
-    peg_task,
+    blend_skill,
     run_trial,
-    square_task,
-    stylus_preset,
+    stroke_task,
 )
-from lbg_net.guidance.features import FEATURES, FeatureSampler
-from lbg_net.bus.messages import StylusState
 
 log = logging.getLogger("lbg_net.training")
 
@@ -61,15 +78,19 @@ RATE_HZ = 50.0
 HMM_SPEC = "inference_hmm.yaml"
 HCRF_SPEC = "inference_hcrf.yaml"
 HCRF_FILE = "gestures_hcrf.npz"
+THESIS_HMM_GESTURES = ("right", "up", "left", "down")
 
 
 @dataclass(frozen=True)
 class StylusTrainingConfig:
-    demonstrations: int = 6  # expert runs per task route
-    peg_routes: int = 2  # random peg routes besides the default one
-    square_side_m: float = 0.10
-    heldout: int = 2  # expert runs per route kept for the recognition accuracy
-    calibration_runs: int = 2  # expert and novice runs per route for the S range
+    users: int = 9  # thesis: nine users
+    repetitions: int = 10  # of each basic gesture per user
+    user_skill_low: float = 0.8  # users with >= 10 h of practice: near the expert preset
+    user_skill_high: float = 1.0
+    heldout_users: int = 2  # other users, for the recognition accuracy and the GS scale
+    pretest_novices: int = 2  # novices performing the same strokes (GS scale, calibration)
+    hmm_gestures: tuple[str, ...] = THESIS_HMM_GESTURES
+    hcrf_gestures: tuple[str, ...] = GESTURE_LABELS
     n_states: int = 15
     n_mix: int = 2
     n_iter: int = 20
@@ -82,18 +103,21 @@ class StylusTrainingConfig:
     filter_window: int = 3
     k_min: float = 0.0
     k_max: float = 222.0
-    calibration: Literal["mean_gain", "percentile", "thesis"] = "mean_gain"
+    calibration: Literal["thesis", "mean_gain", "percentile"] = "thesis"
+    hcrf_range: Literal["posterior", "thesis"] = "posterior"
+    feature_units: Literal["SI", "mm"] = "SI"
     target_gain: float = 118.0
     s_min_percentile: float = 10.0
     thesis_s_min: float = -400.0
     thesis_s_max: float = 0.0
-    seed: int = 1000  # demonstration seeds start here (studies use small seeds)
+    seed: int = 1000  # recording seeds start here (studies use small seeds)
 
     def __post_init__(self) -> None:
         for name in (
-            "demonstrations",
-            "heldout",
-            "calibration_runs",
+            "users",
+            "repetitions",
+            "heldout_users",
+            "pretest_novices",
             "n_states",
             "n_mix",
             "n_iter",
@@ -105,21 +129,29 @@ class StylusTrainingConfig:
         ):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be >= 1 (got {getattr(self, name)})")
-        if self.peg_routes < 0:
-            raise ValueError("peg_routes must be >= 0")
+        if not 0.0 <= self.user_skill_low <= self.user_skill_high <= 1.0:
+            raise ValueError("need 0 <= user_skill_low <= user_skill_high <= 1")
+        for name in ("hmm_gestures", "hcrf_gestures"):
+            got = getattr(self, name)
+            if len(got) < 2 or len(set(got)) != len(got) or set(got) - set(GESTURE_LABELS):
+                raise ValueError(f"{name} must be >= 2 distinct gestures of {GESTURE_LABELS}")
+        if set(self.hmm_gestures) - set(self.hcrf_gestures):
+            raise ValueError("hmm_gestures must be among hcrf_gestures (the strokes recorded)")
         if not 0 <= self.k_min <= self.k_max:
             raise ValueError("need 0 <= k_min <= k_max")
         if not self.k_min <= self.target_gain <= self.k_max:
             raise ValueError("target_gain must lie in [k_min, k_max]")
         if not 0 < self.s_min_percentile < 100:
             raise ValueError("s_min_percentile must be in (0, 100)")
+        if not self.thesis_s_min < self.thesis_s_max:
+            raise ValueError("need thesis_s_min < thesis_s_max")
 
 
 QUICK = StylusTrainingConfig(
-    demonstrations=3,
-    peg_routes=1,
-    heldout=1,
-    calibration_runs=1,
+    users=3,
+    repetitions=3,
+    heldout_users=1,
+    pretest_novices=1,
     n_states=5,
     n_iter=8,
     hcrf_hidden=6,
@@ -130,18 +162,60 @@ QUICK = StylusTrainingConfig(
 # --------------------------------------------------------------------------- data
 
 
-def task_routes(cfg: StylusTrainingConfig) -> list[TaskPath]:
-    """The square, the default peg route and ``peg_routes`` random ones (seeded by cfg.seed)."""
-    routes = [square_task(cfg.square_side_m), peg_task()]
-    return routes + [peg_task(cfg.seed + r) for r in range(cfg.peg_routes)]
+@dataclass(frozen=True)
+class Recording:
+    """One unguided stroke: who did it and what the simulation recorded."""
+
+    user: str
+    skill: float
+    trial: StylusTrial
 
 
-def record(routes: list[TaskPath], skill: str, n: int, seed: int) -> list[StylusTrial]:
-    """``n`` unguided runs of each route by ``skill``, seeds from ``seed``."""
+def _group_seed(cfg: StylusTrainingConfig, group: str) -> int:
+    return cfg.seed + {"train": 0, "heldout": 100_000, "novice": 200_000}[group]
+
+
+def _users(cfg: StylusTrainingConfig, group: str) -> list[tuple[str, float, int]]:
+    """(name, skill fraction, seed) of every user of ``group`` (train | heldout | novice)."""
+    count = {"train": cfg.users, "heldout": cfg.heldout_users, "novice": cfg.pretest_novices}[group]
+    rng = np.random.default_rng(_group_seed(cfg, group))
+    lo, hi = (0.0, 0.0) if group == "novice" else (cfg.user_skill_low, cfg.user_skill_high)
     return [
-        run_trial(StylusOperator(route, stylus_preset(skill), seed=seed + k * len(routes) + r))
-        for k in range(n)
-        for r, route in enumerate(routes)
+        (f"{group}{i + 1}", float(rng.uniform(lo, hi)), _group_seed(cfg, group) + 1000 * (i + 1))
+        for i in range(count)
+    ]
+
+
+def user_strokes(cfg: StylusTrainingConfig, group: str) -> list[tuple[str, float, int, TaskPath]]:
+    """(user, skill, seed, stroke) of every recording of ``group``: each user performs each
+    gesture of ``hcrf_gestures`` (a superset of ``hmm_gestures``) ``repetitions`` times."""
+    out = []
+    for name, u, seed in _users(cfg, group):
+        rng = np.random.default_rng(seed)
+        for r in range(cfg.repetitions):
+            for g, label in enumerate(cfg.hcrf_gestures):
+                out.append((name, u, seed + 10 * r + g, stroke_task(label, rng)))
+    return out
+
+
+def training_routes(cfg: StylusTrainingConfig) -> list[TaskPath]:
+    """Every path traced in training and calibration (all groups)."""
+    return [s for group in ("train", "heldout", "novice") for *_, s in user_strokes(cfg, group)]
+
+
+def record(cfg: StylusTrainingConfig, group: str) -> list[Recording]:
+    """The unguided recordings of ``group`` (see :func:`user_strokes`)."""
+    return [
+        Recording(
+            name,
+            u,
+            run_trial(
+                StylusOperator(stroke, blend_skill(u, name), seed=seed, start_delay_s=0.2),
+                settle_s=0.1,
+                max_s=10.0,
+            ),
+        )
+        for name, u, seed, stroke in user_strokes(cfg, group)
     ]
 
 
@@ -200,6 +274,20 @@ def gesture_windows(
     return windows, y
 
 
+def _segments(feats, gestures) -> list[tuple[str, np.ndarray]]:
+    return [s for X, L in feats for s in gesture_segments(X, L) if s[0] in gestures]
+
+
+def _windows(feats, gestures, n: int, step: int) -> tuple[list[np.ndarray], list[str]]:
+    pairs = [
+        (w, lab)
+        for X, L in feats
+        for w, lab in zip(*gesture_windows(X, L, n, step))
+        if lab in gestures
+    ]
+    return [w for w, _ in pairs], [lab for _, lab in pairs]
+
+
 # --------------------------------------------------------------------------- models
 
 
@@ -235,36 +323,54 @@ def accuracy(predicted, truth) -> float:
     return float(np.mean(p == t)) if t.size else float("nan")
 
 
-# --------------------------------------------------------------------------- calibration
+# --------------------------------------------------------------------------- eq. 10 range
 
 
-def window_similarities(spec_path: Path, trials: list[StylusTrial]) -> np.ndarray:
-    """GS of every in-gesture 50 Hz window of ``trials`` through the inference engine
-    itself (GS = the max of its finite scores)."""
+def window_similarities(spec_path: Path, trials: list[StylusTrial], gestures) -> np.ndarray:
+    """GS of every 50 Hz window of ``trials`` that lies in one gesture of ``gestures``,
+    through the inference engine itself (GS = the max of its finite scores)."""
     from lbg_net.guidance.inference import InferenceEngine
     from lbg_net.training.drive import load_inference_spec
 
     engine = InferenceEngine(load_inference_spec(spec_path))
+    n = engine.spec.window
+    keep = {GESTURE_LABELS.index(g) for g in gestures}
     gs = []
     for k, trial in enumerate(trials):
         msgs, labels = trial_messages(trial, engine.spec.rate_hz)
         for i, msg in enumerate(msgs):
             scores = np.asarray(engine.step(k, {"stylus": msg}).scores)
             finite = scores[np.isfinite(scores)]
-            if i >= engine.spec.window and labels[i] >= 0:
+            inside = i >= n and labels[i] in keep and np.all(labels[i - n + 1 : i + 1] == labels[i])
+            if inside:
                 gs.append(finite.max() if finite.size else -np.inf)
     gs = np.asarray(gs)
     return gs[np.isfinite(gs)]
 
 
+def units_shift(cfg: StylusTrainingConfig) -> float:
+    """log p_SI - log p_<feature_units> of one window (0 for SI; n d ln 1000 for mm)."""
+    return cfg.window * len(CH2_FEATURES) * math.log(1000.0) if cfg.feature_units == "mm" else 0.0
+
+
+def thesis_range(kind: str, cfg: StylusTrainingConfig) -> tuple[float, float]:
+    """(S_min, S_max) of eq. 10 in the engine's scores, thesis form (module docstring)."""
+    if kind == "hcrf":
+        if cfg.hcrf_range == "posterior":
+            return -math.log(len(cfg.hcrf_gestures)), 0.0
+        return cfg.thesis_s_min, cfg.thesis_s_max
+    shift = units_shift(cfg)
+    return cfg.thesis_s_min + shift, cfg.thesis_s_max + shift
+
+
 def similarity_range(
-    expert: np.ndarray, novice: np.ndarray, cfg: StylusTrainingConfig
+    expert: np.ndarray, novice: np.ndarray, cfg: StylusTrainingConfig, kind: str = "hmm"
 ) -> tuple[float, float]:
-    """(S_min, S_max) of eq. 10 (see the module docstring)."""
+    """(S_min, S_max) of eq. 10 for ``cfg.calibration`` (see the module docstring)."""
     from lbg_net.control.modulation import LinearModulation
 
     if cfg.calibration == "thesis":
-        return cfg.thesis_s_min, cfg.thesis_s_max
+        return thesis_range(kind, cfg)
     s_max = float(np.median(expert))
     if cfg.calibration == "percentile":
         s_min = float(np.percentile(novice, cfg.s_min_percentile))
@@ -312,8 +418,14 @@ def write_spec(
     return path
 
 
-def _percentiles(a: np.ndarray) -> dict[str, float]:
-    return {f"p{q}": float(np.percentile(a, q)) for q in (5, 25, 50, 75, 95)} if a.size else {}
+def _scale(gs: np.ndarray, s_range: tuple[float, float]) -> dict[str, float]:
+    """Percentiles of ``gs`` and the share of its windows at K_min / K_max under ``s_range``."""
+    if not gs.size:
+        return {}
+    out = {f"p{q}": float(np.percentile(gs, q)) for q in (5, 25, 50, 75, 95)}
+    out["share_at_k_min"] = float(np.mean(gs >= s_range[1]))
+    out["share_at_k_max"] = float(np.mean(gs <= s_range[0]))
+    return out
 
 
 # --------------------------------------------------------------------------- pipeline
@@ -322,8 +434,8 @@ def _percentiles(a: np.ndarray) -> dict[str, float]:
 def train_stylus_models(
     out_dir: str | Path, cfg: StylusTrainingConfig = StylusTrainingConfig(), quiet: bool = True
 ) -> Path:
-    """Record, train, calibrate; write the model files, both inference specs and
-    ``training.json`` into ``out_dir``; return ``out_dir``."""
+    """Record, train, set the eq. 10 ranges; write the model files, both inference specs
+    and ``training.json`` into ``out_dir``; return ``out_dir``."""
     from lbg_net.models.modelfile import save_model
 
     def say(msg: str) -> None:
@@ -334,39 +446,33 @@ def train_stylus_models(
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    routes = task_routes(cfg)
-    demos = record(routes, "expert", cfg.demonstrations, cfg.seed)
-    heldout = record(routes, "expert", cfg.heldout, cfg.seed + 300)
-    feats = [trial_features(t) for t in demos]
-    held = [trial_features(t) for t in heldout]
-    segments = [s for X, L in feats for s in gesture_segments(X, L)]
+    recordings = {group: record(cfg, group) for group in ("train", "heldout", "novice")}
+    feats = {g: [trial_features(r.trial) for r in recs] for g, recs in recordings.items()}
     say(
-        f"recorded {len(demos)} expert demonstrations ({len(segments)} gesture segments) on "
-        f"{len(routes)} routes in {time.perf_counter() - t0:.1f} s"
+        f"recorded {len(recordings['train'])} strokes of {cfg.users} users (+ "
+        f"{len(recordings['heldout'])} held-out, {len(recordings['novice'])} novice) in "
+        f"{time.perf_counter() - t0:.1f} s"
     )
 
     t0 = time.perf_counter()
+    segments = _segments(feats["train"], cfg.hmm_gestures)
     hmms = fit_gesture_hmms(segments, cfg)
-    held_segments = [s for X, L in held for s in gesture_segments(X, L)]
+    held_segments = _segments(feats["heldout"], cfg.hmm_gestures)
     hmm_acc = accuracy(
         hmms.predict([s for _, s in held_segments]), [lab for lab, _ in held_segments]
     )
     say(
-        f"trained {len(hmms.classes_)} gesture HMMs ({cfg.n_states} states, {cfg.n_mix} mixtures) in "
-        f"{time.perf_counter() - t0:.1f} s; held-out segment accuracy {100 * hmm_acc:.1f} %"
+        f"trained {len(hmms.classes_)} gesture HMMs ({cfg.n_states} states, {cfg.n_mix} "
+        f"mixtures) in {time.perf_counter() - t0:.1f} s; held-out segment accuracy "
+        f"{100 * hmm_acc:.1f} %"
     )
     t0 = time.perf_counter()
-    windows, y = zip(
-        *[
-            w
-            for X, L in feats
-            for w in zip(*gesture_windows(X, L, cfg.window, cfg.hcrf_window_step))
-        ]
-    )
-    hcrf = fit_gesture_hcrf(list(windows), list(y), cfg)
-    hw, hy = zip(*[w for X, L in held for w in zip(*gesture_windows(X, L, cfg.window, 1))])
-    hcrf_acc = accuracy(hcrf.predict(list(hw)), hy)
-    hmm_window_acc = accuracy(hmms.predict(list(hw)), hy)
+    windows, y = _windows(feats["train"], cfg.hcrf_gestures, cfg.window, cfg.hcrf_window_step)
+    hcrf = fit_gesture_hcrf(windows, y, cfg)
+    hw, hy = _windows(feats["heldout"], cfg.hcrf_gestures, cfg.window, 1)
+    hcrf_acc = accuracy(hcrf.predict(hw), hy)
+    hw4, hy4 = _windows(feats["heldout"], cfg.hmm_gestures, cfg.window, 1)
+    hmm_window_acc = accuracy(hmms.predict(hw4), hy4)
     say(
         f"trained HCRF ({cfg.hcrf_hidden} hidden states, {len(windows)} windows) in "
         f"{time.perf_counter() - t0:.1f} s; held-out window accuracy HCRF {100 * hcrf_acc:.1f} %, "
@@ -375,10 +481,10 @@ def train_stylus_models(
 
     units = [FEATURES[n][1] for n in CH2_FEATURES]
     summary = {
-        "source": "lbg_net.sim.operators.stylus expert, guidance off",
-        "demonstrations": len(demos),
+        "source": "lbg_net.sim.operators.stylus basic-gesture strokes, guidance off",
+        "users": cfg.users,
+        "strokes": len(recordings["train"]),
         "segments": len(segments),
-        "routes": [r.name for r in routes],
     }
     hmm_files = []
     for label, model in zip(hmms.classes_, hmms.models_):
@@ -388,30 +494,27 @@ def train_stylus_models(
         hmm_files.append(p.name)
     save_model(out / HCRF_FILE, hcrf, CH2_FEATURES, units, {**summary, "windows": len(windows)})
 
-    # provisional specs (thesis range) to score the calibration runs through the engine
-    specs = {
-        "hmm": write_spec(
-            out / HMM_SPEC, hmm_files, (cfg.thesis_s_min, cfg.thesis_s_max), cfg, "provisional"
-        ),
-        "hcrf": write_spec(
-            out / HCRF_SPEC, [HCRF_FILE], (cfg.thesis_s_min, cfg.thesis_s_max), cfg, "provisional"
-        ),
+    kinds = {
+        "hmm": (out / HMM_SPEC, hmm_files, cfg.hmm_gestures),
+        "hcrf": (out / HCRF_SPEC, [HCRF_FILE], cfg.hcrf_gestures),
     }
-    experts = record(routes, "expert", cfg.calibration_runs, cfg.seed + 500)
-    novices = record(routes, "novice", cfg.calibration_runs, cfg.seed + 700)
+    experts = [r.trial for r in recordings["heldout"]]
+    novices = [r.trial for r in recordings["novice"]]
     scales, ranges = {}, {}
-    for kind, spec in specs.items():
-        e, n = window_similarities(spec, experts), window_similarities(spec, novices)
-        ranges[kind] = similarity_range(e, n, cfg)
-        scales[kind] = {"expert": _percentiles(e), "novice": _percentiles(n)}
-        files = hmm_files if kind == "hmm" else [HCRF_FILE]
+    for kind, (spec, files, gestures) in kinds.items():
+        write_spec(spec, files, thesis_range(kind, cfg), cfg, "provisional")  # to score through
+        e = window_similarities(spec, experts, gestures)
+        n = window_similarities(spec, novices, gestures)
+        ranges[kind] = similarity_range(e, n, cfg, kind)
+        scales[kind] = {"expert": _scale(e, ranges[kind]), "novice": _scale(n, ranges[kind])}
         write_spec(spec, files, ranges[kind], cfg, f"{kind}, calibration {cfg.calibration}")
         say(
-            f"{kind}: window GS expert median {np.median(e):.3g}, novice median {np.median(n):.3g}; "
-            f"eq. 10 range [{ranges[kind][0]:.4g}, {ranges[kind][1]:.4g}] -> K [{cfg.k_min:g}, {cfg.k_max:g}] N/m"
+            f"{kind}: window GS expert median {np.median(e):.4g}, novice median "
+            f"{np.median(n):.4g}; eq. 10 range [{ranges[kind][0]:.4g}, {ranges[kind][1]:.4g}] "
+            f"-> K [{cfg.k_min:g}, {cfg.k_max:g}] N/m"
         )
     report = {
-        "config": asdict(cfg),
+        "config": json.loads(json.dumps(asdict(cfg))),
         "summary": summary,
         "accuracy": {
             "hmm_segments": hmm_acc,
@@ -436,8 +539,8 @@ def models_current(out_dir: Path, cfg: StylusTrainingConfig) -> bool:
 
 
 def demonstrate(out_dir: str | Path, quick: bool) -> Path:
-    """`lbg-net demonstrate ch2`: record expert demonstrations, train the gesture HMMs
-    and the HCRF, calibrate and write both inference specs into ``out_dir``.
+    """`lbg-net demonstrate ch2`: record the basic-gesture strokes, train the gesture HMMs
+    and the HCRF, write both inference specs into ``out_dir`` (thesis eq. 10 ranges).
     ``quick``: a small data set and tiny models (seconds, for a smoke test).
     Progress goes to the ``lbg_net.training`` logger."""
     return train_stylus_models(out_dir, QUICK if quick else StylusTrainingConfig())

@@ -7,19 +7,15 @@ stepped in one loop without the bus (faster than real time).
 As over the bus, the command computed in a control cycle reaches the device's
 renderer in that cycle and is rendered until the next one (or until it expires).
 
-Pacing (``pace_error_m`` > 0): the simulated operator's plan is time-based, so
-without feedback every mode would finish at the same time. Subjects were told to
-trace the path "precisely as quickly as possible"; we model that as an operator
-who slows their plan while the tool is off the path:
-plan rate = 1 / (1 + d / pace_error_m), d the tool's distance to the path.
-Guidance that keeps the tool nearer the path therefore also shortens the trial.
-This is a modelling assumption of the simulation (documented in docs/chapter2.md),
-not a result; ``pace_error_m = 0`` gives the open-loop operator.
+The operator is :class:`~lbg_net.sim.operators.stylus.StylusOperator` as is: its plan,
+its perception and its arm; nothing here changes its pace. The trial ends
+``settle_s`` after the operator completed its last gesture (or at ``max_time_s``).
 
 Metrics (ch. 2.2.2) on the 50 Hz samples of the task (from the operator's first
-gesture to the end of its plan): completion time, path length, N-MS (eq. 1),
-AAE (eq. 2, steps shorter than ``aae_min_step_m`` have no direction and are skipped),
-plus the RMSE to the path and the mean rendered stiffness.
+gesture to its completion of the last): completion time, path length, N-MS (eq. 1),
+AAE (eq. 2, steps shorter than ``aae_min_step_m`` have no direction and are
+skipped), plus the RMSE to the path, the mean rendered stiffness and the mean
+magnitude of the hand's force (how hard the operator pushed).
 """
 
 from __future__ import annotations
@@ -61,51 +57,15 @@ COLUMNS = (
     "fz",
     "label",
     "stiffness",
-    "plan_rate",
+    "hand_force_n",
 )
 METRICS = ("time_s", "path_length_m", "n_ms", "aae_deg")
-
-
-class PacedOperator(StylusOperator):
-    """A :class:`StylusOperator` whose plan runs at ``rate`` (set each control cycle):
-    its reference and gesture are those of the plan time, the integral of the rate
-    over the real time its methods are called with."""
-
-    def __init__(
-        self,
-        task: TaskPath,
-        skill: StylusSkill,
-        seed: int = 0,
-        laps: int = 1,
-        start_delay_s: float = 0.3,
-    ):
-        self.rate = 1.0
-        self._plan_t = 0.0
-        self._real_t = 0.0
-        super().__init__(task, skill, seed=seed, laps=laps, start_delay_s=start_delay_s)
-
-    def plan_time(self, t: float) -> float:
-        if t > self._real_t:
-            self._plan_t += self.rate * (t - self._real_t)
-            self._real_t = t
-        return self._plan_t
-
-    def reference(self, t: float) -> np.ndarray:
-        return super().reference(self.plan_time(t))
-
-    def gesture_at(self, t: float) -> int:
-        return super().gesture_at(self.plan_time(t))
-
-    def done(self, t: float) -> bool:
-        return self.plan_time(t) >= self.end_time_s
 
 
 @dataclass(frozen=True)
 class TrialSetup:
     stylus: SimStylusParams = field(default_factory=SimStylusParams)
-    pace_error_m: float = 0.0  # 0: open-loop plan (see module doc)
-    min_plan_rate: float = 0.2
-    settle_s: float = 0.3  # simulated after the plan ends (not part of the metrics)
+    settle_s: float = 0.3  # simulated after the operator finished (not part of the metrics)
     max_time_s: float = 60.0
     aae_min_step_m: float = 1e-4  # at 50 Hz: 5 mm/s
 
@@ -168,7 +128,7 @@ def run_guided_trial(
     import time
 
     setup = setup or TrialSetup()
-    op = PacedOperator(task, skill, seed=seed)
+    op = StylusOperator(task, skill, seed=seed)
     dev = RenderedStylus(setup.stylus)
     dev.reset(task.points[0])
     if engine is not None:
@@ -180,6 +140,7 @@ def run_guided_trial(
     steps: list[float] = []
     out = None
     k_now = 0.0
+    h = np.zeros(3)
     end_at: float | None = None
     started_row = ended_row = None
     for i in range(n_steps):
@@ -197,15 +158,12 @@ def run_guided_trial(
                     k_now = cmd.stiffness
             if timing:
                 steps.append(time.perf_counter() - t0)
-            if setup.pace_error_m > 0:
-                d = path.closest(x).distance
-                op.rate = max(setup.min_plan_rate, 1.0 / (1.0 + d / setup.pace_error_m))
             label = op.gesture_at(op.elapsed(now))
             if started_row is None and label >= 0:
                 started_row = len(rows)
-            if end_at is None and op.elapsed(now) > 0 and op.done(op.elapsed(now)):
+            if end_at is None and op.finished:
                 end_at, ended_row = now, len(rows)
-            rows.append((now, *x, *v, *f, label, k_now, op.rate))
+            rows.append((now, *x, *v, *f, label, k_now, float(np.linalg.norm(h))))
             if end_at is not None and now - end_at >= setup.settle_s:
                 break
         h = op.hand_force(now, x, v)
@@ -219,5 +177,6 @@ def run_guided_trial(
     x = tr.positions()[a:b]
     tr.metrics = trial_metrics(data["t"][a:b], x, path, setup.aae_min_step_m)
     tr.metrics["mean_stiffness_n_m"] = float(np.mean(data["stiffness"][a:b]))
+    tr.metrics["mean_hand_force_n"] = float(np.mean(data["hand_force_n"][a:b]))
     tr.metrics["finished"] = float(finished)
     return tr

@@ -1,7 +1,9 @@
-"""The chapter 2 study end to end (tiny): every mode and metric in the table, repeated
-design, models trained in the run and cached, or taken from models_dir."""
+"""The chapter 2 study end to end (tiny): both tasks, every mode and metric, the runner's
+per-task and two-way tables, the thesis-form Tables 1-4 with verdicts; models trained in
+the run and cached, or taken from models_dir."""
 
 import csv
+import json
 
 import pytest
 import yaml
@@ -9,7 +11,6 @@ import yaml
 from lbg_net.errors import ConfigError
 from lbg_net.study.runner import load_study, run_study
 
-METRICS = ("time_s", "path_length_m", "n_ms", "aae_deg")
 MODES = ("NHG", "CS-HG", "HMM-HG", "HCRF-HG")
 
 
@@ -17,10 +18,10 @@ def write(tmp_path, **body):
     data = {
         "study": "ch2",
         "subjects": 2,
-        "task": "square",
+        "tasks": ["square", "peg"],
         "square_side_m": 0.03,
         "skill_high": 0.3,
-        "pace_error_m": 0.0,
+        "max_time_s": 8.0,
         **body,
     }
     path = tmp_path / "ch2_tiny.yaml"
@@ -28,27 +29,30 @@ def write(tmp_path, **body):
     return path
 
 
-def test_small_study_table_has_every_metric_and_mode(tmp_path, tiny_models):
+def test_small_study_writes_every_table(tmp_path, tiny_models):
     result, table, out = run_study(
         write(tmp_path, models_dir=str(tiny_models)), tmp_path / "out", quiet=True
     )
-    assert result.design == "repeated" and result.posthoc == "bonferroni"
+    assert result.design == "repeated" and result.second_factor == "task"
     assert result.modes == MODES
-    header = table.splitlines()[1]
-    for mode in MODES:
-        assert mode in header
-    for metric in METRICS:
-        row = next(line for line in table.splitlines() if line.startswith(metric))
-        assert "F(3,3)" in row
     with open(out / "trials.csv") as f:
         rows = list(csv.DictReader(f))
-    assert len(rows) == 2 * 4
-    assert {r["mode"] for r in rows} == set(MODES)
+    assert len(rows) == 2 * 2 * 4
+    assert {(r["task"], r["mode"]) for r in rows} == {(t, m) for t in ("square", "peg") for m in MODES}
+    assert {r["complexity"] for r in rows if r["task"] == "peg"} == {"Medium"}
     nms = [float(r["n_ms"]) for r in rows]
     assert min(nms) >= 0.0 and max(nms) <= 1.0 and min(nms) == 0.0  # normalised over the study
-    assert (out / "summary.json").is_file() and (out / "table.txt").is_file()
     cs = [float(r["mean_stiffness_n_m"]) for r in rows if r["mode"] == "CS-HG"]
-    assert cs == pytest.approx([118.0] * 2)
+    assert cs == pytest.approx([118.0] * 4)
+    thesis = (out / "thesis_tables.txt").read_text()
+    for title in ("Table 1", "Table 2", "Table 3", "Table 4", "Thesis effects"):
+        assert title in thesis
+    assert "HCRF-HG" not in thesis.split("Table 2")[0]  # Table 1: the thesis's three modes
+    summary = json.loads((out / "summary.json").read_text())
+    verdicts = summary["thesis_effects"]
+    assert {v["table"] for v in verdicts} == {1, 2, 3, 4}
+    assert {v["verdict"] for v in verdicts} <= {"reproduced", "not reproduced", "reversed"}
+    assert set(summary["mean_stiffness_n_m"]) == {f"{t}/{m}" for t in ("square", "peg") for m in MODES}
 
 
 def test_config_errors(tmp_path):
@@ -58,6 +62,12 @@ def test_config_errors(tmp_path):
         load_study(write(tmp_path, models_dir=str(tmp_path)))
     with pytest.raises(ConfigError, match="subjects"):
         load_study(write(tmp_path, subjects=1))
+    with pytest.raises(ConfigError, match="tasks"):
+        load_study(write(tmp_path, tasks=["square", "square"]))
+    with pytest.raises(ConfigError, match="arrival_tolerance_m"):
+        load_study(write(tmp_path, arrival_tolerance_m=0.0))
+    with pytest.raises(ConfigError, match="next_gesture"):
+        load_study(write(tmp_path, next_gesture="sometimes"))
 
 
 @pytest.mark.slow

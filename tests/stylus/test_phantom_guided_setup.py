@@ -40,7 +40,7 @@ def test_guided_phantom_setup_renders_learned_guidance(tmp_path, tiny_models):
         learned = [c for c in commands if c.stiffness > 0]
         assert all(0.0 < c.stiffness <= 222.0 for c in learned)
         assert len({round(c.stiffness, 3) for c in learned}) > 3  # the gain adapts
-        assert len(sims) > 10 and all(len(s.scores) == 6 for s in sims)  # one score per gesture HMM
+        assert len(sims) > 10 and all(len(s.scores) == 4 for s in sims)  # one score per gesture HMM (thesis: 4)
         for c in learned[-5:]:
             piece = np.array(c.path_m).reshape(-1, 3)
             assert 2 <= len(piece) <= 5
