@@ -110,6 +110,8 @@ def far_starts(model: SEDS, span: float, n: int = 1000, tol: float = 0.1, cap: f
         if at_60 is None and times[-1] >= 60.0:
             at_60 = float(dist[np.searchsorted(times, 60.0)].__lt__(tol).mean())
         x, t = traj[-1], times[-1]
+        if np.all(np.isfinite(first)) and t >= 60.0:
+            break  # all arrived; V = ‖x − x*‖² only decreases from here
     at_end = float((np.linalg.norm(x - model.attractor_, axis=1) < tol).mean())
     return (at_end if at_60 is None else at_60), at_end, float(first.max()), float(bound)
 
