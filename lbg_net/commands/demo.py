@@ -26,6 +26,6 @@ def main(args) -> int:
 
     if args.config:
         return run_drive_demo(find_setup(args.config), timeout_s=args.timeout, verbose=args.verbose)
-    with bar(total=3, desc="demo", unit="stage", quiet=args.quiet) as progress:
+    with bar(total=4, desc="demo", unit="stage", quiet=args.quiet) as progress:
         return run_full_demo(args.out, timeout_s=args.timeout, verbose=args.verbose, quick=args.quick,
                              seed=args.seed, robot=args.robot, progress=progress.report)

@@ -121,7 +121,8 @@ DEMO_WORLD = "worlds/slalom_tight.yaml"
 def run_full_demo(out: str | None, *, timeout_s: float, verbose: bool, quick: bool, seed: int = 28,
                   robot: str = "sim", progress: Callable[[int, int, str], None] | None = None) -> int:
     """The whole story: expert demonstrations -> models -> a novice without and with MG-VIC, over the bus.
-    ``progress(done, total, note)`` after each of its three stages (a command's progress bar)."""
+    ``progress(done, total, note)`` after each of its four stages: recording, training, the two drives
+    (a command's progress bar)."""
     import tempfile
 
     from lbg_net.trials.drive import DriveSetup
@@ -139,9 +140,8 @@ def run_full_demo(out: str | None, *, timeout_s: float, verbose: bool, quick: bo
           f"training tracks and training lambda_K, lambda_B ({states}, {cfg.n_mix} mixtures, Bakis) and the "
           f"HMM-GMR set-point models ({cfg.setpoints} form) ...", flush=True)
     world = shipped_config(DEMO_WORLD)
-    spec = train_drive_models(DriveSetup.from_world_file(world), work / "models", cfg)
-    if progress is not None:
-        progress(1, 3, "trained")
+    stage = None if progress is None else (lambda done, _total, note: progress(done, 4, note))
+    spec = train_drive_models(DriveSetup.from_world_file(world), work / "models", cfg, progress=stage)
     chosen = training_record(spec)["n_states"]
     print(f"   trained in {time.monotonic() - t0:.0f} s -> {spec}")
     print("   states: " + ", ".join(f"{k} {v}" for k, v in chosen.items())
@@ -157,7 +157,7 @@ def run_full_demo(out: str | None, *, timeout_s: float, verbose: bool, quick: bo
             return 1
         results[label] = obs
         if progress is not None:
-            progress(step, 3, f"drove with {label}")
+            progress(step + 1, 4, f"drove with {label}")
         print(format_results(obs))
         print()
     print("Comparison (one simulated novice, same seed)")

@@ -37,6 +37,7 @@ import dataclasses
 import json
 import logging
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
@@ -298,11 +299,17 @@ def train_from_drives(drives: TrainingDrives, out_dir: str | Path, cfg: DriveTra
 
 
 def train_drive_models(setup: DriveSetup, out_dir: str | Path, cfg: DriveTrainingConfig = DriveTrainingConfig(),
-                       window: int = 5) -> Path:
-    """Record, train, calibrate; write model files and ``inference.yaml`` into ``out_dir``."""
+                       window: int = 5, progress: Callable[[int, int, str], None] | None = None) -> Path:
+    """Record, train, calibrate; write model files and ``inference.yaml`` into ``out_dir``.
+    ``progress(done, total, note)`` after recording and after training (a progress bar)."""
     drives = collect_drives(setup, cfg)
     log.info("recorded %d clean expert demonstrations", len(drives.demos))
-    return train_from_drives(drives, out_dir, cfg, window=window, world=setup.world.spec.name)
+    if progress is not None:
+        progress(1, 2, f"recorded {len(drives.demos)} demonstrations")
+    spec = train_from_drives(drives, out_dir, cfg, window=window, world=setup.world.spec.name)
+    if progress is not None:
+        progress(2, 2, "trained")
+    return spec
 
 
 def training_record(spec_path: str | Path) -> dict:
