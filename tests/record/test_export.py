@@ -83,9 +83,11 @@ def recording(tmp_path_factory) -> Path:
         assert wait_for(lambda: (counts.append(recorder.stats().written), counts[-10:] == [counts[-1]] * 10)[1],
                         timeout=10, period=0.05)
         recorder.stop()
-        assert recorder.stats().written >= 0.9 * N_PER_TOPIC * len(pubs), recorder.stats()
     finally:
         lb.close()
+    per_key = RecordingReader(path).scan().channels.values()
+    # control topics may DROP on a loaded machine; every type must be there, edge cases included
+    assert {c.topic for c in per_key if c.count >= N_PER_TOPIC // 3} >= set(pubs), [(c.topic, c.count) for c in per_key]
     return path
 
 
@@ -403,3 +405,25 @@ def test_bad_input_names_what(recording, tmp_path):
         export(recording, tmp_path / "taken.mcap", "json")
     with pytest.raises(ExportError, match="recording itself"):
         export(recording, recording, "json", overwrite=True)
+
+
+def test_ros2_export_opens_with_rosbags_anyreader(recording, tmp_path):
+    """rosbags' own reader opens the exported file (types from the file's definitions) and
+    deserialises every message; each lbg_msgs/extras message carries its recorded seq and stamp."""
+    from rosbags.highlevel import AnyReader
+
+    out = tmp_path / "s.ros2.mcap"
+    report = export(recording, out, "ros2")
+    recorded = _recorded(recording)
+    seen = 0
+    with AnyReader([out]) as reader:
+        assert reader.message_count == report.records
+        for conn, log_ns, raw in reader.messages():
+            msg = reader.deserialize(raw, conn.msgtype)
+            seen += 1
+            if hasattr(msg, "seq"):  # lbg_msgs types and the extras
+                key = conn.topic[1:].removesuffix("/extras")
+                original, rec_log, pub = recorded[(key, msg.seq)]
+                assert (msg.stamp_s, log_ns) == (original.stamp_s, rec_log)
+                assert (msg.header.stamp.sec, msg.header.stamp.nanosec) == divmod(pub, 10**9)
+    assert seen == report.records
