@@ -24,9 +24,9 @@ def find_bus(connect: list[str] | None, rig: str | None) -> tuple[tuple[str, ...
     from lbg_net.bus.transport import hub_endpoints
 
     if connect:
-        return tuple(connect), rig, "--connect"
+        return tuple(connect), rig, f"--connect {' '.join(connect)}"
     if hub_endpoints():
-        return hub_endpoints(), rig, "LBG_ZENOH_HUB"
+        return hub_endpoints(), rig, f"LBG_ZENOH_HUB {','.join(hub_endpoints())}"
     hubs = [h for h in running_hubs() if rig is None or h.rig == rig]
     if not hubs:
         what = f" for rig {rig!r}" if rig else ""
@@ -35,7 +35,7 @@ def find_bus(connect: list[str] | None, rig: str | None) -> tuple[tuple[str, ...
     if len(hubs) > 1:
         listing = "; ".join(f"rig {h.rig} at {h.endpoint} (pid {h.pid}, {h.config})" for h in hubs)
         raise ConfigError(f"several setups are running: {listing}; choose one with --rig or --connect")
-    return (hubs[0].endpoint,), hubs[0].rig, f"launcher pid {hubs[0].pid} ({hubs[0].config})"
+    return (hubs[0].endpoint,), hubs[0].rig, f"hub {hubs[0].endpoint} of launcher pid {hubs[0].pid}, {hubs[0].config}"
 
 
 def open_tool_session(endpoints: tuple[str, ...]):

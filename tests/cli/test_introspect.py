@@ -75,7 +75,7 @@ def live(runtime):
 def test_list_finds_the_running_setup_by_itself(live, capsys):
     assert main(["list", "--window", "1.5"]) == 0
     out = capsys.readouterr().out
-    assert "rig rig1 (launcher pid" in out and "1 services alive" in out
+    assert f"rig rig1 (hub {live.endpoint} of launcher pid" in out and "1 services alive" in out
     row = next(line for line in out.splitlines() if line.startswith("wheel "))
     assert "running" in row and " 500 " in row and "sim driver" in row
     topic = next(line for line in out.splitlines() if line.startswith("lbg/rig1/wheel/state"))
