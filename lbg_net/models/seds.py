@@ -262,6 +262,18 @@ class SEDS:
             np.asarray(covariances, float),
             A,
         )
+        # predict's per-sample path: every component in one (d, K·d) matmul each
+        # for the Mahalanobis terms and for A_k (x − x*).
+        K = A.shape[0]
+        inv_chol = np.linalg.inv(np.linalg.cholesky(Sx))
+        proj = np.transpose(inv_chol, (2, 0, 1)).reshape(d, K * d)  # columns: rows of L_k⁻¹
+        log_det = 2.0 * np.log(np.diagonal(np.linalg.cholesky(Sx), axis1=1, axis2=2)).sum(1)
+        self._fast = (
+            proj,
+            np.einsum("kij,kj->ki", inv_chol, means[:, :d]).reshape(-1),
+            np.log(self.priors_) - 0.5 * (d * _LOG_2PI + log_det),
+            np.transpose(A, (2, 0, 1)).reshape(d, K * d),
+        )
 
     # ------------------------------------------------------------- inference
     def predict(self, X) -> np.ndarray:
@@ -273,17 +285,16 @@ class SEDS:
         X2 = X.reshape(1, -1) if single else X
         if X2.ndim != 2 or X2.shape[1] != d:
             raise ValueError(f"SEDS.predict: expected (N, {d}) positions, got shape {X.shape}")
-        h = self._weights(X2)
-        Xc = X2 - self.attractor_
-        out = (h.T[..., None] * (Xc[None] @ np.swapaxes(self.A_, 1, 2))).sum(0)
+        proj, offset, log_const, A_stack = self._fast
+        n, K = X2.shape[0], log_const.shape[0]
+        z = (X2 @ proj - offset).reshape(n, K, d)
+        a = log_const - 0.5 * np.einsum("nkd,nkd->nk", z, z)
+        # GMR weights h_k(x) in log space: far from the data every density underflows.
+        h = np.exp(a - a.max(axis=1, keepdims=True))
+        h /= h.sum(axis=1, keepdims=True)
+        y = ((X2 - self.attractor_) @ A_stack).reshape(n, K, d)  # A_k (x − x*)
+        out = np.einsum("nk,nkd->nd", h, y)
         return out[0] if single else out
-
-    def _weights(self, X: np.ndarray) -> np.ndarray:
-        """GMR weights h_k(x) (N, K), in log space: far from the data every density underflows."""
-        d = self.attractor_.shape[0]
-        log_n, _ = _log_gauss(X[None] - self.means_[:, None, :d], self.covariances_[:, :d, :d])
-        a = np.log(self.priors_)[:, None] + log_n
-        return np.exp(a - _lse(a, 0)).T  # (N, K)
 
     def simulate(self, x0, dt: float, n_steps: int, method: str = "rk4") -> np.ndarray:
         """Reproduction from x0 (d,) or (M, d): positions (n_steps + 1, [M,] d), x0 first.
