@@ -15,6 +15,7 @@ same run, under the same load, each rendering the same path-guidance command str
 
 Loads, one after the other, each for ``--duration`` s:
 
+* none: only the two loops and the command stream (what the host alone does to them);
 * spin: a thread spinning a pure-Python loop (holds the GIL but for the 5 ms
   switch interval);
 * gc: a thread forcing ``gc.collect()`` every 100 ms (after the previous one ended)
@@ -188,7 +189,7 @@ def describe(name: str, late: np.ndarray, skipped: int) -> tuple[str, float]:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--duration", type=float, default=60.0, help="seconds per load and scheduling (default 60)")
-    ap.add_argument("--loads", default="spin,gc,setup", help="comma-separated: spin, gc, setup")
+    ap.add_argument("--loads", default="spin,gc,setup", help="comma-separated: none, spin, gc, setup")
     ap.add_argument("--rt-priority", type=int, default=30,
                     help="SCHED_FIFO priority for the rt rows (0: none); above the setup's own servo threads (20, 21)")
     ap.add_argument("--nice", type=int, default=0, help="also run rows at this niceness (e.g. -20; default 0: none)")
@@ -197,9 +198,9 @@ def main() -> int:
     ap.add_argument("--settle", type=float, default=5.0, help="s to let the 'setup' load start")
     args = ap.parse_args()
     loads = [x.strip() for x in args.loads.split(",") if x.strip()]
-    bad = set(loads) - {"spin", "gc", "setup"}
+    bad = set(loads) - {"none", "spin", "gc", "setup"}
     if bad:
-        ap.error(f"unknown loads {sorted(bad)} (known: spin, gc, setup)")
+        ap.error(f"unknown loads {sorted(bad)} (known: none, spin, gc, setup)")
     modes = [(0, 0)] + ([(0, args.nice)] if args.nice else []) + ([(args.rt_priority, 0)] if args.rt_priority else [])
     print(f"1 kHz loops side by side, {args.duration:.0f} s per case, {os.cpu_count()} cores, "
           f"loadavg at start {os.getloadavg()[0]:.2f}", flush=True)
