@@ -77,7 +77,7 @@ class PhantomService(Service):
         if p.operator is not None:
             self._setup_operator(p.operator)
         self._compiled = p.servo == "compiled" and enable_compiled_servo(dev, ServoConfig(
-                rate_hz=p.rate_hz, late_threshold_s=p.late_threshold_s, fade_s=p.fade_s,
+            rate_hz=p.rate_hz, late_threshold_s=p.late_threshold_s, fade_s=p.fade_s,
             realtime_priority=min(99, p.realtime_priority + 1) if p.realtime_priority else 0), self.log)
         dev.open()
         # before the subscriptions: their handlers call it from the first command on
