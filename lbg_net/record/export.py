@@ -181,6 +181,8 @@ def _ros2_writer(stream: McapStream, cdr: str):
 def _json_writer(stream: McapStream):
     schemas: dict[type, int] = {}
     channels: dict[tuple[int, type], tuple[int, tuple[str, ...]]] = {}
+    # tuples are written as lists by the encoder itself; only fields that may be ±inf/NaN
+    # need converting (to null), every other float was validated finite on decoding
     dumps = json.JSONEncoder(allow_nan=False, separators=(",", ":")).encode
 
     def write(rec: RecordedMessage, msg: Message) -> int:
@@ -191,12 +193,16 @@ def _json_writer(stream: McapStream):
             if sid is None:
                 sid = schemas[cls] = stream.add_schema(cls.SCHEMA, "jsonschema",
                                                        json.dumps(object_schema(cls), sort_keys=True).encode())
-            names = tuple(s.name for s in field_specs(cls))
-            entry = channels[(rec.channel.id, cls)] = (stream.add_channel(rec.channel.topic, "json", sid, {}), names)
-        cid, names = entry
-        d = msg.__dict__
-        body = dumps({n: json_value(d[n]) for n in names})
-        stream.add_message(cid, rec.sequence, rec.log_time_ns, publish_ns(rec), body.encode())
+            nonfinite = tuple(s.name for s in field_specs(cls) if not s.finite)
+            entry = channels[(rec.channel.id, cls)] = (stream.add_channel(rec.channel.topic, "json", sid, {}),
+                                                       nonfinite)
+        cid, nonfinite = entry
+        d = msg.__dict__  # exactly the fields, in order
+        if nonfinite:
+            d = dict(d)
+            for n in nonfinite:
+                d[n] = json_value(d[n])
+        stream.add_message(cid, rec.sequence, rec.log_time_ns, publish_ns(rec), dumps(d).encode())
         return 1
 
     return write
