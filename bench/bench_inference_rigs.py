@@ -62,7 +62,7 @@ def run(args) -> None:
             worst = max(worst, float(np.nanmax(np.abs(diff))))
     base, loop, many = (np.array(v) * 1e3 for v in (base, loop, many))
     rescued = sum(c._hmm.log_space_steps for c in batched.gains.values() if c._hmm is not None)
-    gmr_rescued = sum(c.gmr.log_space_rows for c in batched.setpoints.values())
+    weighting = ", ".join(sorted({c.gmr.weights for c in batched.setpoints.values()}))
     print(f"{args.rigs} rigs x {n_models} models, {args.periods} periods of 20 ms")
     print(f"{'':<40}{'p50 ms':>9}{'p99 ms':>9}{'p99/20ms':>10}")
     for label, v in (("baseline (build inputs only)", base), ("InferenceEngine.step, rig by rig", loop),
@@ -70,8 +70,8 @@ def run(args) -> None:
         print(f"{label:<40}{np.median(v):>9.3f}{np.percentile(v, 99):>9.3f}{np.percentile(v, 99) / 20:>10.2f}")
     print(f"step_many / step (p50): {np.median(many) / np.median(loop):.2f}; largest |difference| between "
           f"them (scores, gains, set-points): {worst:.1e}")
-    print(f"rescued in log space: scorer {rescued} of {args.periods * args.rigs * 5 * 2} row-steps; "
-          f"HMM-GMR {gmr_rescued} of {args.periods * args.rigs * len(batched.setpoints)} filter steps")
+    print(f"rescued in log space: scorer {rescued} of {args.periods * args.rigs * 5 * 2} row-steps "
+          f"(HMM-GMR: exact log-space filter, weights {weighting})")
     print(f"per rig: {np.median(many) / args.rigs * 1e3:.0f} us; share of the 20 ms period: "
           f"{np.median(many) / 20 * 100:.0f} % (p99 {np.percentile(many, 99) / 20 * 100:.0f} %) -> "
           f"{'keeps up' if np.percentile(many, 99) < 20 else 'falls behind'}")

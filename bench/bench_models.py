@@ -14,6 +14,10 @@
    (25-state Bakis models) on expert-like, novice-like and far-out inputs.
    ``--baseline REV`` also times the modules ``hmm_gmr.py`` and ``streaming.py`` of git
    revision REV, alternating call by call with the current ones in the same run.
+6. setpoints: HMM-GMR set-point error (RMSE of θ̂ against the held-out expert's θ, θ̂̇
+   against θ̇) of every weighting, on chapter-4 drives (lbg_net.training.drive.collect_drives:
+   expert demonstrations on random tracks, held-out expert runs), thesis and context
+   features, 25-state Bakis models, relative and absolute covariance floors.
 """
 
 from __future__ import annotations
@@ -297,7 +301,7 @@ def bench_batched(rng, baseline: str | None, n_streams: int = 50, n_steps: int =
                         continue
                     g = mod.HMMGMR(model, list(range(dim)), list(range(dim, 2 * dim)), weights=w)
                     calls[f"{label:>8s} {w:6s}"] = (
-                        lambda t, g=g: g.step_many(ids, xs[t, :, :dim], xs[t, :, dim:])
+                        lambda t, g=g, xs=xs, dim=dim: g.step_many(ids, xs[t, :, :dim], xs[t, :, dim:])
                     )
             for name, times in alternate(calls, n_steps).items():
                 print(f"{name} step_many  {stats(times)}")
@@ -305,7 +309,7 @@ def bench_batched(rng, baseline: str | None, n_streams: int = 50, n_steps: int =
             for label, (mod, _) in versions.items():
                 w = "joint"
                 g = mod.HMMGMR(model, list(range(dim)), list(range(dim, 2 * dim)), weights=w)
-                calls[f"{label:>8s} {w:6s}"] = lambda t, g=g: g.step("rig0", xs[t, 0, :dim], xs[t, 0, dim:])
+                calls[f"{label:>8s} {w:6s}"] = lambda t, g=g, xs=xs, dim=dim: g.step("rig0", xs[t, 0, :dim], xs[t, 0, dim:])
             for name, times in alternate(calls, n_steps).items():
                 print(f"{name} step (1 stream)  {stats(times)}")
     model = random_bakis(rng)  # 25 states x 2 components, 8-D
@@ -315,10 +319,59 @@ def bench_batched(rng, baseline: str | None, n_streams: int = 50, n_steps: int =
         calls = {}
         for label, (_, mod) in versions.items():
             many, one = mod.StreamingScorer([model], window=5), mod.StreamingScorer([model], window=5)
-            calls[f"{label:>8s} push_many"] = lambda t, s=many: s.push_many(ids, xs[t])
-            calls[f"{label:>8s} push (1 stream)"] = lambda t, s=one: s.push("rig0", xs[t, 0])
+            calls[f"{label:>8s} push_many"] = lambda t, s=many, xs=xs: s.push_many(ids, xs[t])
+            calls[f"{label:>8s} push (1 stream)"] = lambda t, s=one, xs=xs: s.push("rig0", xs[t, 0])
         for name, times in alternate(calls, n_steps).items():
             print(f"{name:26s} {stats(times)}")
+
+
+def bench_setpoints(n_states: int = 25) -> None:
+    from lbg_net.models.hmm_gmr import WEIGHTS, HMMGMR
+    from lbg_net.training.drive import DriveTrainingConfig, collect_drives, gmr_features
+    from lbg_net.trials.drive import DriveSetup
+
+    root = Path(__file__).resolve().parents[1]
+    cfg = DriveTrainingConfig(n_states=n_states)
+    t0 = time.perf_counter()
+    drives = collect_drives(DriveSetup.from_world_file(root / "configs" / "worlds" / "slalom.yaml"), cfg)
+    print(f"\n== HMM-GMR set-point error on {len(drives.heldout)} held-out expert drives "
+          f"({len(drives.demos)} demonstrations, {n_states} states, recorded in "
+          f"{time.perf_counter() - t0:.0f} s) ==")
+    sys.path.insert(0, str(root))
+    from tests.models.test_hmm_gmr_batch import exact_filter  # the plain exact log-space filter
+
+    print(f"{'floor':9s}{'features':9s}{'axis':6s}{'weights':8s}{'RMSE theta':>12s}{'RMSE theta_dot':>16s}"
+          f"{'vs exact filter (novices)':>28s}")
+    for floor in ("relative", "absolute"):
+        for context in (False, True):
+            for axis in ("steer", "pedal"):
+                names, pd, vd = gmr_features(axis, context)
+                X = [d.features(names) for d in drives.demos]
+                hmm = GMMHMM(n_states, 1, topology="bakis", n_iter=cfg.n_iter, min_covar=cfg.min_covar,
+                             covar_floor=floor, init_refine=cfg.init_refine, random_state=cfg.seed).fit(X)
+                held = [d.features(names) for d in drives.heldout]
+                for w in WEIGHTS:
+                    g = HMMGMR(hmm, pd, vd, weights=w)
+                    err = []
+                    for F in held:  # the controls: θ̂_s (or θ̂_p) and its rate
+                        theta_hat, theta_dot_hat = g.predict_sequence(F[:, pd], F[:, vd])
+                        err.append(np.column_stack([theta_hat[:, 0], theta_dot_hat[:, 0]]) - F[:, [pd[0], vd[0]]])
+                    err = np.concatenate(err)
+                    rmse = np.sqrt(np.mean(err**2, axis=0))
+                    # largest deviation from the exact filter on the pretest novices' drives,
+                    # relative to Σ h_k |term_k| (first 500 samples of each)
+                    worst = 0.0
+                    for d in drives.pretest:
+                        F = d.features(names)[:500]
+                        got = g.predict_sequence(F[:, pd], F[:, vd])
+                        _, pos, vel, scale_pos, scale_vel = exact_filter(g, F)
+                        worst = max(worst, float(np.max(np.abs(got[0] - pos) / scale_pos)),
+                                    float(np.max(np.abs(got[1] - vel) / scale_vel)))
+                    print(f"{floor:9s}{'context' if context else 'thesis':9s}{axis:6s}{w:8s}"
+                          f"{rmse[0]:12.4f}{rmse[1]:16.4f}{worst:28.1e}", flush=True)
+    spread = np.concatenate([d.features(("steer", "steer_rate", "pedal", "pedal_rate")) for d in drives.heldout])
+    print("held-out spread (sd): " + ", ".join(f"{n} {v:.3f}" for n, v in
+                                            zip(("steer", "steer_rate", "pedal", "pedal_rate"), spread.std(axis=0))))
 
 
 def main() -> None:
@@ -326,7 +379,7 @@ def main() -> None:
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
     parser.add_argument(
-        "--only", nargs="*", choices=["similarity", "gmr", "baum-welch", "hcrf", "batched"]
+        "--only", nargs="*", choices=["similarity", "gmr", "baum-welch", "hcrf", "batched", "setpoints"]
     )
     parser.add_argument("--baseline", help="git revision whose hmm_gmr/streaming to time alongside (batched)")
     args = parser.parse_args()
@@ -342,6 +395,8 @@ def main() -> None:
         bench_hcrf()
     if "batched" in chosen:
         bench_batched(rng, args.baseline)
+    if "setpoints" in chosen:
+        bench_setpoints()
 
 
 if __name__ == "__main__":

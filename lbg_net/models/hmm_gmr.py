@@ -44,7 +44,7 @@ from collections.abc import Hashable, Sequence
 
 import numpy as np
 
-from lbg_net.models.gaussian import logsumexp, outer_features, quadratic_form_weights
+from lbg_net.models.gaussian import StackedGaussians, logsumexp
 from lbg_net.models.hmm import GMMHMM
 
 WEIGHTS = ("thesis", "joint", "input")
@@ -87,7 +87,7 @@ class HMMGMR:
         self.weights = weights
         self.start_prior = start_prior
         self._build()
-        # per-stream state in a pool: normalised log h of stream slot i is _log_h[i]
+        # per-stream state in a pool: log h (up to a constant) of the stream in slot i is _log_h[i]
         self._slots: dict[Hashable, int] = {}
         self._free: list[int] = []
         self._log_h = np.zeros((0, self._n_rows, self._K))
@@ -131,27 +131,24 @@ class HMMGMR:
         )
         # [gain | offset] acting on [θ̇, θ, 1]: the offset rides in the same product.
         self._gain = np.hstack([self._gain, offset.reshape(-1, 1)])
-        # Emission log-densities as quadratic forms in z = [u − centre, 1], u = [θ̇, θ]:
-        # one product of vec(z zᵀ) gives every row's log-densities (a row gives zero
-        # weight to the inputs its density does not see).
+        # Emission log-densities of each filter row from the whitened residual
+        # (u − centre − μ_k) U_k of its block of the input u = [θ̇, θ] (StackedGaussians;
+        # accurate to rounding of ‖·‖² also 1000 σ out, where a quadratic form in u
+        # would cancel large terms). Row 0 weights θ̂, row −1 θ̂̇.
         n_in = dv + dp
-        self._center_in = np.concatenate([mu[:, v].mean(axis=0), mu[:, p].mean(axis=0), [0.0]])
-        mu_in = np.concatenate([mu[:, v], mu[:, p]], axis=1) - self._center_in[:-1]
+        self._center_in = np.concatenate([mu[:, v].mean(axis=0), mu[:, p].mean(axis=0)])
+        mu_in = np.concatenate([mu[:, v], mu[:, p]], axis=1) - self._center_in
         order = np.concatenate([v, p])
         cov_in = cov[:, order][:, :, order]
-        # rows of the filter and the inputs of their emissions: row 0 weights θ̂, row −1 θ̂̇
         blocks = {
-            "thesis": [np.arange(dv, n_in)],  # N(θ)
-            "joint": [np.arange(n_in)],  # N(θ, θ̇)
-            "input": [np.arange(dv), np.arange(dv, n_in)],  # N(θ̇) for θ̂, N(θ) for θ̂̇
+            "thesis": [slice(dv, n_in)],  # N(θ)
+            "joint": [slice(0, n_in)],  # N(θ, θ̇)
+            "input": [slice(0, dv), slice(dv, n_in)],  # N(θ̇) for θ̂, N(θ) for θ̂̇
         }[self.weights]
         self._n_rows = len(blocks)
-        quad = np.zeros((len(blocks), K, n_in + 1, n_in + 1))
-        for row, idx in enumerate(blocks):
-            q = quadratic_form_weights(mu_in[:, idx], cov_in[:, idx][:, :, idx], np.zeros(K))
-            ext = np.r_[idx, n_in]  # the block's inputs and the constant 1
-            quad[row][:, ext[:, None], ext[None, :]] = q.reshape(K, len(ext), len(ext))
-        self._quad = np.ascontiguousarray(quad.reshape(len(blocks) * K, -1).T)  # ((n_in+1)², rows·K)
+        self._emissions = [
+            (b, StackedGaussians.build(mu_in[:, b], cov_in[:, b, b], np.zeros(K))) for b in blocks
+        ]
 
     # ------------------------------------------------------------------ API
     @property
@@ -183,7 +180,7 @@ class HMMGMR:
         """``step`` for several distinct streams at once (one sample each).
 
         theta (B, d_θ), theta_dot (B, d_θ̇) -> (θ̂ (B, d_θ), θ̂̇ (B, d_θ̇)), in one set of
-        array operations: one (B × F)·(F × rows·K) product for the emission
+        array operations: one (B × d)·(d × K·d) product per filter row for the emission
         log-densities, one logaddexp per band of A, one batched product for the outputs.
         """
         B, dp, dv = len(stream_ids), self._dp, self._dv
@@ -194,7 +191,12 @@ class HMMGMR:
             u[:, :dv], u[:, dv:-1] = theta_dot, theta
         except ValueError:  # e.g. (B,) for d = 1
             u[:, :dv], u[:, dv:-1] = np.reshape(theta_dot, (B, dv)), np.reshape(theta, (B, dp))
-        log_b = (outer_features(u - self._center_in) @ self._quad).reshape(B, self._n_rows, self._K)
+        c = u[:, :-1] - self._center_in
+        if self._n_rows == 1:
+            (b, g), = self._emissions
+            log_b = g.log_prob(c[:, b])[:, None, :]  # (B, rows, K)
+        else:
+            log_b = np.stack([g.log_prob(c[:, b]) for b, g in self._emissions], axis=1)
         idx, fresh = self._slots_of(stream_ids)
         la = self._predict(self._log_h[idx], fresh)
         la += log_b

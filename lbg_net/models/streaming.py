@@ -4,8 +4,9 @@ One :class:`StreamingScorer` serves many streams (rigs); each stream keeps its
 last ``window`` forward rows. ``push`` returns, for every model, the
 log-likelihood of the current window, exactly what a full forward pass over
 the same window with the same start prior returns (up to float rounding);
-``push_many`` does the same for many streams in one vectorised step. During
-warm-up (fewer than ``window`` samples seen) the window is the samples seen so far.
+``push_many`` does the same for many streams in one vectorised step, and ``push``
+is ``push_many`` for one stream (one implementation, ``_push``). During warm-up
+(fewer than ``window`` samples seen) the window is the samples seen so far.
 
 Start prior of a window
 -----------------------
@@ -33,7 +34,7 @@ per-sample sum over components. Per push, for all models (and, in
 ``push_many``, all streams) at once:
 
 1. emission: one matrix-vector product gives every component's scaled
-   log-density l − c_j = w·[vec(xxᵀ), x, 1] (the Gaussian expanded around a
+   log-density l − c_j = w·vec(z zᵀ), z = [x, 1] (the Gaussian expanded around a
    common centre; precision factors, log-determinants and c_j, model j's
    highest density peak, are folded into w at construction), so every factor
    e = exp(l − c_j) is <= 1;

@@ -168,3 +168,30 @@ def test_far_sample_keeps_exact_weights_and_unreachable_sample_restarts(skill_mo
         la = np.log(pred) + log_b
     want = np.exp(la - np.logaddexp.reduce(la))
     np.testing.assert_allclose(gmr_model.weights_of("s")[0], want, rtol=1e-6, atol=1e-12)
+
+
+def test_setpoint_error_of_each_weighting_on_held_out_demonstrations():
+    """Synthetic steering manoeuvres (time-warped, lbg_net.models.synthetic): a 25-state
+    Bakis HMM on 12 demonstrations, set-points on 6 held-out ones, default start prior.
+    Measured (docs/models.md): RMSE θ̂ thesis 0.019, joint 0.023, input 0.087 (θ range
+    0.93); θ̂̇ 0.30, 0.19, 0.30 (θ̇ range 5.0). Every weighting follows the demonstration;
+    thesis and input share their θ̂̇ (both weight it by the forward variable on N(θ))."""
+    from lbg_net.models.synthetic import steering_demos
+
+    model = GMMHMM(25, 1, topology="bakis", n_iter=50, random_state=0).fit(steering_demos(12, seed=0))
+    held = steering_demos(6, seed=1)
+    theta, theta_dot = (np.concatenate([d[:, i] for d in held]) for i in (0, 1))
+    rmse = {}
+    for weights in ("thesis", "joint", "input"):
+        g = HMMGMR(model, [0], [1], weights=weights)
+        out = [g.predict_sequence(d[:, 0], d[:, 1]) for d in held]
+        pos = np.concatenate([o[0][:, 0] for o in out])
+        vel = np.concatenate([o[1][:, 0] for o in out])
+        rmse[weights] = (np.sqrt(np.mean((pos - theta) ** 2)), np.sqrt(np.mean((vel - theta_dot) ** 2)))
+        print(f"{weights:6s} RMSE theta {rmse[weights][0]:.4f} (range {np.ptp(theta):.2f}), "
+              f"theta_dot {rmse[weights][1]:.4f} (range {np.ptp(theta_dot):.2f})")
+    for weights, (pos_err, vel_err) in rmse.items():
+        assert pos_err < (0.1 if weights == "input" else 0.04) * np.ptp(theta)
+        assert vel_err < 0.1 * np.ptp(theta_dot)
+    assert rmse["thesis"][1] == pytest.approx(rmse["input"][1], rel=1e-12)
+    assert rmse["thesis"][0] != pytest.approx(rmse["joint"][0], rel=1e-3)
