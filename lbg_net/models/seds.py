@@ -231,9 +231,8 @@ class SEDS:
             S[k] = np.linalg.cholesky(-sym - eps * eye)
             W[k] = np.tril(skew, -1)
             res = Vn - Xn @ (sym + skew).T
-            M[k] = _cholesky_above(((res * r[:, None]).T @ res / max(r.sum(), 1e-12))[None], delta)[
-                0
-            ]
+            C = (res * r[:, None]).T @ res / max(r.sum(), 1e-12)  # weighted residual covariance
+            M[k] = _cholesky_above(C[None], delta)[0]
         p.update(S=S, W=W, M=M)
         return layout.pack(p)
 
