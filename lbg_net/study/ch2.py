@@ -39,6 +39,7 @@ from __future__ import annotations
 
 import json
 import time
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Literal
@@ -148,7 +149,9 @@ def _silent(msg: str) -> None:
     pass
 
 
-def run(config: Config, out_dir, quiet: bool = False) -> StudyResult:
+def run(config: Config, out_dir, quiet: bool = False,
+        progress: Callable[[int, int, str], None] | None = None) -> StudyResult:
+    """``progress(done, total, note)`` after each trial (a command's progress bar), instead of its line."""
     from lbg_net.guidance.inference import InferenceEngine
     from lbg_net.study.ch2_tables import write_thesis_tables
     from lbg_net.training.drive import load_inference_spec
@@ -220,6 +223,10 @@ def run(config: Config, out_dir, quiet: bool = False) -> StudyResult:
                             "finished": bool(m["finished"]),
                         }
                     )
+                    if progress is not None:
+                        progress(len(records), config.subjects * len(config.tasks) * config.trials
+                                 * len(config.modes), f"{name} {task_name} {mode}")
+                        continue  # the bar instead of the line
                     log(
                         f"{name} (skill {u:.2f}) {task_name:6s} {mode:8s} trial {k + 1}: "
                         f"T={m['time_s']:.2f} s L={m['path_length_m']:.3f} m "
