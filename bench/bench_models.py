@@ -161,7 +161,8 @@ def bench_baum_welch(rng, n_iter: int = 10) -> None:
     X, lengths = np.concatenate(seqs), [500] * 30
     init = GMMHMM(25, 2, topology="bakis", max_jump=2, n_iter=0, random_state=0).fit(X, lengths)
     ours = GMMHMM(
-        25, 2, topology="bakis", max_jump=2, n_iter=n_iter, tol=-np.inf, init="none", min_covar=1e-3
+        25, 2, topology="bakis", max_jump=2, n_iter=n_iter, tol=-np.inf, init="none", min_covar=1e-3,
+        covar_floor="absolute",  # hmmlearn's min_covar is absolute
     )
     for name in ("startprob_", "transmat_", "weights_", "means_", "covars_"):
         setattr(ours, name, getattr(init, name).copy())

@@ -146,9 +146,20 @@ class HMMGMR:
             "input": [slice(0, dv), slice(dv, n_in)],  # N(θ̇) for θ̂, N(θ) for θ̂̇
         }[self.weights]
         self._n_rows = len(blocks)
-        self._emissions = [
-            (b, StackedGaussians.build(mu_in[:, b], cov_in[:, b, b], np.zeros(K))) for b in blocks
-        ]
+        # every row's Gaussians side by side: y = (u − centre) P − offset, and the
+        # Mahalanobis distances of all rows and states are (y ⊙ y) S, S summing each
+        # Gaussian's columns (two products, no reduction over a short axis)
+        parts = [(b, StackedGaussians.build(mu_in[:, b], cov_in[:, b, b], np.zeros(K))) for b in blocks]
+        self._proj = np.zeros((n_in, sum(g.proj.shape[1] for _, g in parts)))
+        self._sum = np.zeros((self._proj.shape[1], len(parts) * K))
+        col = 0
+        for r, (b, g) in enumerate(parts):
+            width = g.proj.shape[1]
+            self._proj[b, col : col + width] = g.proj
+            self._sum[col : col + width, r * K : (r + 1) * K] = np.kron(np.eye(K), np.ones((g.n_dims, 1)))
+            col += width
+        self._offset = np.concatenate([g.offset for _, g in parts])
+        self._log_const = np.concatenate([g.log_const for _, g in parts])
 
     # ------------------------------------------------------------------ API
     @property
@@ -180,8 +191,8 @@ class HMMGMR:
         """``step`` for several distinct streams at once (one sample each).
 
         theta (B, d_θ), theta_dot (B, d_θ̇) -> (θ̂ (B, d_θ), θ̂̇ (B, d_θ̇)), in one set of
-        array operations: one (B × d)·(d × K·d) product per filter row for the emission
-        log-densities, one logaddexp per band of A, one batched product for the outputs.
+        array operations: two products for the emission log-densities of every row and
+        state, one logaddexp per band of A, one batched product for the outputs.
         """
         B, dp, dv = len(stream_ids), self._dp, self._dv
         if B > 1 and len(set(stream_ids)) != B:
@@ -191,12 +202,10 @@ class HMMGMR:
             u[:, :dv], u[:, dv:-1] = theta_dot, theta
         except ValueError:  # e.g. (B,) for d = 1
             u[:, :dv], u[:, dv:-1] = np.reshape(theta_dot, (B, dv)), np.reshape(theta, (B, dp))
-        c = u[:, :-1] - self._center_in
-        if self._n_rows == 1:
-            (b, g), = self._emissions
-            log_b = g.log_prob(c[:, b])[:, None, :]  # (B, rows, K)
-        else:
-            log_b = np.stack([g.log_prob(c[:, b]) for b, g in self._emissions], axis=1)
+        y = (u[:, :-1] - self._center_in) @ self._proj
+        y -= self._offset
+        y *= y
+        log_b = (self._log_const - 0.5 * (y @ self._sum)).reshape(B, self._n_rows, self._K)
         idx, fresh = self._slots_of(stream_ids)
         la = self._predict(self._log_h[idx], fresh)
         la += log_b
