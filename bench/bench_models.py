@@ -271,15 +271,20 @@ def drives(model, n_streams, n_steps, scale, seed):
 DRIVES = {"expert": 0.0, "novice": 3.0, "far (100 sd)": 100.0}
 
 
-def alternate(calls: dict, n_steps: int) -> dict:
-    """Time each callable of ``calls`` (name -> f(step)) once per step, in turn."""
-    times = {name: [] for name in calls}
+def alternate(calls: dict, n_steps: int) -> None:
+    """Time each callable of ``calls`` (name -> f(step)) once per step, in turn, and print
+    the wall-clock stats and the median CPU time of this thread (less affected by the
+    other work on a shared machine)."""
+    wall = {name: [] for name in calls}
+    cpu = {name: [] for name in calls}
     for t in range(n_steps):
         for name, f in calls.items():
-            t0 = time.perf_counter()
+            c0, t0 = time.thread_time_ns(), time.perf_counter()
             f(t)
-            times[name].append(time.perf_counter() - t0)
-    return times
+            wall[name].append(time.perf_counter() - t0)
+            cpu[name].append(time.thread_time_ns() - c0)
+    for name in calls:
+        print(f"{name:28s} {stats(wall[name])}   CPU median {np.median(cpu[name]) / 1e3:9.2f} µs")
 
 
 def bench_batched(rng, baseline: str | None, n_streams: int = 50, n_steps: int = 400) -> None:
@@ -291,28 +296,21 @@ def bench_batched(rng, baseline: str | None, n_streams: int = 50, n_steps: int =
     ids = [f"rig{i}" for i in range(n_streams)]
     for dim in (1, 3):
         model = random_bakis(rng, n_states=25, n_mix=1, n_dims=2 * dim, max_jump=1)
-        modes = sorted(set(hmm_gmr.WEIGHTS) | {"joint", "input"})
         for drive, scale in DRIVES.items():
             xs = drives(model, n_streams, n_steps, scale, seed=7)
-            print(f"\n== HMMGMR.step_many: {n_streams} streams, 25 states, theta {dim}-D, {drive} ==")
+            print(f"\n== HMMGMR: {n_streams} streams, 25 states, theta {dim}-D, {drive} ==")
             calls = {}
             for label, (mod, _) in versions.items():
-                for w in modes:
-                    if w not in mod.WEIGHTS:
-                        continue
-                    g = mod.HMMGMR(model, list(range(dim)), list(range(dim, 2 * dim)), weights=w)
-                    calls[f"{label:>8s} {w:6s}"] = (
+                for w in mod.WEIGHTS:
+                    g, one = (mod.HMMGMR(model, list(range(dim)), list(range(dim, 2 * dim)), weights=w)
+                              for _ in range(2))
+                    calls[f"{label} {w} step_many"] = (
                         lambda t, g=g, xs=xs, dim=dim: g.step_many(ids, xs[t, :, :dim], xs[t, :, dim:])
                     )
-            for name, times in alternate(calls, n_steps).items():
-                print(f"{name} step_many  {stats(times)}")
-            calls = {}
-            for label, (mod, _) in versions.items():
-                w = "joint"
-                g = mod.HMMGMR(model, list(range(dim)), list(range(dim, 2 * dim)), weights=w)
-                calls[f"{label:>8s} {w:6s}"] = lambda t, g=g, xs=xs, dim=dim: g.step("rig0", xs[t, 0, :dim], xs[t, 0, dim:])
-            for name, times in alternate(calls, n_steps).items():
-                print(f"{name} step (1 stream)  {stats(times)}")
+                    calls[f"{label} {w} step"] = (
+                        lambda t, g=one, xs=xs, dim=dim: g.step("rig0", xs[t, 0, :dim], xs[t, 0, dim:])
+                    )
+            alternate(calls, n_steps)
     model = random_bakis(rng)  # 25 states x 2 components, 8-D
     for drive, scale in DRIVES.items():
         xs = drives(model, n_streams, n_steps, scale, seed=8)
@@ -320,10 +318,9 @@ def bench_batched(rng, baseline: str | None, n_streams: int = 50, n_steps: int =
         calls = {}
         for label, (_, mod) in versions.items():
             many, one = mod.StreamingScorer([model], window=5), mod.StreamingScorer([model], window=5)
-            calls[f"{label:>8s} push_many"] = lambda t, s=many, xs=xs: s.push_many(ids, xs[t])
-            calls[f"{label:>8s} push (1 stream)"] = lambda t, s=one, xs=xs: s.push("rig0", xs[t, 0])
-        for name, times in alternate(calls, n_steps).items():
-            print(f"{name:26s} {stats(times)}")
+            calls[f"{label} push_many"] = lambda t, s=many, xs=xs: s.push_many(ids, xs[t])
+            calls[f"{label} push"] = lambda t, s=one, xs=xs: s.push("rig0", xs[t, 0])
+        alternate(calls, n_steps)
 
 
 def bench_setpoints(n_states: int = 25) -> None:
