@@ -31,7 +31,7 @@ def test_reports_sigkilled_required_service_and_exits_nonzero(tmp_path):
     t = threading.Thread(target=lambda: result.setdefault("rc", launcher.run()))
     t.start()
     # both running (their SIGTERM handlers installed) before the fault is injected
-    assert wait_for(lambda: all(any(f"running ({k})" in l for _, l in lines) for k in ("teleop", "guidance")),
+    assert wait_for(lambda: all(any(f"running ({k})" in l for _, l in lines) for k in ("teleop", "wheel_guidance")),
                     timeout=20)
     os.kill(launcher.pid("teleop"), signal.SIGKILL)
     t.join(20)
