@@ -120,7 +120,7 @@ def _field_json(spec: FieldSpec) -> dict:
         out["x-unit"] = spec.unit
     # bounds apply to the number, or to each number of a list
     target = out
-    if spec.type is tuple[float, ...]:
+    if spec.type == tuple[float, ...]:
         target = out["items"] = dict(out["items"])
     if spec.lo is not None:
         target["minimum"] = spec.lo
