@@ -197,3 +197,20 @@ def test_doc_tables_parse_to_the_registry():
     for schema, cls in m.REGISTRY.items():
         assert [n for n, _, _ in fields[schema]] == [s.name for s in field_specs(cls)]
     assert SessionConfig().lease_ms == 200  # the doc says so
+
+
+def test_list_bounds_apply_to_each_item():
+    import jsonschema
+
+    from lbg_net.bus.wire import object_schema
+
+    spec = object_schema(m.StylusState)
+    good = {"seq": 1, "stamp_s": 1.0, "position_m": [0.1, 0.2, 0.3], "velocity_m_s": [0.0] * 3,
+            "force_n": [0.0] * 3, "buttons": 0, "fault": 0}
+    jsonschema.validate(good, spec)
+    for bad in ({**good, "position_m": [0.1, 0.2, 11.0]}, {**good, "force_n": [0.0] * 4}):
+        with pytest.raises(jsonschema.ValidationError):
+            jsonschema.validate(bad, spec)
+    wire = wire_schema(m.StylusState)
+    with pytest.raises(jsonschema.ValidationError):
+        jsonschema.validate(["lbg.StylusState", 1, 1, 1.0, [0.0, 0.0, -10.5], [0.0], [0.0], 0, 0], wire)
