@@ -35,7 +35,10 @@ So no belief mass is lost however small — an operator far from the
 demonstrations (every density below 1e-300, beliefs with tails of e^-10000)
 gets the same set-points as an exact log-space filter, and a state the
 operator is approaching keeps its weight until the samples reach it. ``step``
-is ``step_many`` for one stream: there is one code path.
+is ``step_many`` for one stream: there is one code path. ``backend="numba"``
+(default) runs it as a compiled loop over streams and states
+(:func:`lbg_net.models.kernels.gmr_step`, the same arithmetic minus the NumPy call
+overhead); ``"numpy"`` runs the array code, the reference.
 """
 
 from __future__ import annotations
@@ -48,6 +51,7 @@ from lbg_net.models.gaussian import StackedGaussians, logsumexp
 from lbg_net.models.hmm import GMMHMM
 
 WEIGHTS = ("thesis", "joint", "input")
+BACKENDS = ("numba", "numpy")
 
 
 class HMMGMR:
@@ -57,6 +61,7 @@ class HMMGMR:
     theta_dims, theta_dot_dims : feature indices of θ and θ̇.
     weights : ``"thesis"``, ``"joint"`` or ``"input"`` (module doc).
     start_prior : ``"occupancy"`` or ``"model"``.
+    backend : ``"numba"`` (compiled step) or ``"numpy"`` (the reference; module doc).
     """
 
     def __init__(
@@ -66,6 +71,7 @@ class HMMGMR:
         theta_dot_dims: Sequence[int],
         weights: str = "thesis",
         start_prior: str = "occupancy",
+        backend: str = "numba",
     ):
         if model.weights_.shape[1] != 1:
             raise ValueError(
@@ -75,6 +81,8 @@ class HMMGMR:
             raise ValueError(f"weights must be one of {WEIGHTS}, got {weights!r}")
         if start_prior not in ("occupancy", "model"):
             raise ValueError(f"start_prior must be 'occupancy' or 'model', got {start_prior!r}")
+        if backend not in BACKENDS:
+            raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
         self.theta_dims = [int(i) for i in theta_dims]
         self.theta_dot_dims = [int(i) for i in theta_dot_dims]
         if (
@@ -86,7 +94,10 @@ class HMMGMR:
         self.model = model
         self.weights = weights
         self.start_prior = start_prior
+        self.backend = backend
         self._build()
+        self._kernel = self._compiled_args() if backend == "numba" else None
+        self._not_fresh = np.zeros(0, dtype=bool)  # the kernel's "no new stream" flags
         # per-stream state in a pool: log h (up to a constant) of the stream in slot i is _log_h[i]
         self._slots: dict[Hashable, int] = {}
         self._free: list[int] = []
@@ -161,6 +172,23 @@ class HMMGMR:
         self._offset = np.concatenate([g.offset for _, g in parts])
         self._log_const = np.concatenate([g.log_const for _, g in parts])
 
+    def _compiled_args(self):
+        """The compiled step and its model constants (importing the kernels compiles or loads them)."""
+        from lbg_net.models.kernels import gmr_step
+
+        K = self._K
+        widths = np.rint(self._sum.sum(axis=0)).astype(np.intp)  # columns of Gaussian g = r K + k
+        band_offset = np.array([to.start - frm.start for to, frm, _ in self._bands], dtype=np.intp)
+        band_log_a = np.full((len(self._bands), K), -np.inf)
+        for q, (to, _, log_a) in enumerate(self._bands):
+            band_log_a[q, to] = log_a
+        return gmr_step, (
+            np.ascontiguousarray(self._center_in), np.ascontiguousarray(self._proj),
+            np.ascontiguousarray(self._offset), np.ascontiguousarray(self._log_const),
+            np.concatenate([[0], np.cumsum(widths)]).astype(np.intp), band_offset, band_log_a,
+            np.ascontiguousarray(self._log_prior, dtype=float), np.ascontiguousarray(self._gain),
+        )
+
     # ------------------------------------------------------------------ API
     @property
     def streams(self) -> list[Hashable]:
@@ -197,11 +225,14 @@ class HMMGMR:
         B, dp, dv = len(stream_ids), self._dp, self._dv
         if B > 1 and len(set(stream_ids)) != B:
             raise ValueError("step_many needs distinct streams")
-        u = np.ones((B, dv + dp + 1))  # [θ̇, θ, 1] per stream
+        u = np.empty((B, dv + dp + 1))  # [θ̇, θ, 1] per stream
+        u[:, -1] = 1.0
         try:
             u[:, :dv], u[:, dv:-1] = theta_dot, theta
         except ValueError:  # e.g. (B,) for d = 1
             u[:, :dv], u[:, dv:-1] = np.reshape(theta_dot, (B, dv)), np.reshape(theta, (B, dp))
+        if self._kernel is not None:
+            return self._step_compiled(stream_ids, u)
         y = (u[:, :-1] - self._center_in) @ self._proj
         y -= self._offset
         y *= y
@@ -223,6 +254,19 @@ class HMMGMR:
         return out[:, 0, :dp], out[:, -1, dp:]
 
     # ------------------------------------------------------------- internals
+    def _step_compiled(self, stream_ids: Sequence[Hashable], u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``step_many`` from u = [θ̇, θ, 1] (B, ·) by the compiled kernel."""
+        kernel, consts = self._kernel
+        idx, fresh = self._slots_of(stream_ids)
+        B = len(idx)
+        if fresh is None:
+            if len(self._not_fresh) < B:
+                self._not_fresh = np.zeros(2 * B, dtype=bool)
+            fresh = self._not_fresh[:B]
+        theta_hat, theta_dot_hat = np.empty((B, self._dp)), np.empty((B, self._dv))
+        kernel(idx, u, fresh, *consts, self._log_h, theta_hat, theta_dot_hat)
+        return theta_hat, theta_dot_hat
+
     def _slots_of(self, stream_ids: Sequence[Hashable]) -> tuple[np.ndarray, np.ndarray | None]:
         """Pool slots of the streams (allocated for new ones) and which are new (None: none)."""
         idx = np.empty(len(stream_ids), dtype=np.intp)

@@ -67,6 +67,15 @@ log-space recursion (log-sum-exp over each sub-state's predecessors; the same
 as :meth:`exact_window_scores`) and its limit starts afresh. Those rows are
 counted in ``log_space_steps``.
 A scorer is not thread-safe; use one per thread.
+
+Backends
+--------
+``backend="numba"`` (default) runs this step as one compiled loop over streams,
+models and ring places (:func:`lbg_net.models.kernels.scorer_push`: the same
+arithmetic and branches, minus ~40 NumPy calls per push; the redo with shifted
+emissions is decided per stream instead of per batch); ``"numpy"`` runs the
+array code below, the reference. Both go through ``_push``, and the exact
+log-space recomputation is the NumPy ``_rescue`` for both.
 """
 
 from __future__ import annotations
@@ -85,6 +94,7 @@ from lbg_net.models.gaussian import (
 from lbg_net.models.hmm import GMMHMM
 
 START_PRIORS = ("occupancy", "forward", "model")
+BACKENDS = ("numba", "numpy")
 _UNDERFLOW = 1e-280
 # OpenBLAS hands large products to a second thread (here somewhere between 6e5 and
 # 2.5e6 multiply-adds). At these sizes the hand-off costs more than it saves and,
@@ -113,6 +123,7 @@ class StreamingScorer:
     window : n, samples per window (thesis: 5 at 50 Hz).
     start_prior : ``"occupancy"``, ``"forward"`` or ``"model"`` (see module doc).
     occupancy_horizon : steps for the π Aᵗ average when a model has no ``occupancy_``.
+    backend : ``"numba"`` (compiled step) or ``"numpy"`` (the reference; module doc).
 
     Per-stream state lives in pooled arrays (one slot per stream) so that
     ``push_many`` advances many streams with one set of array operations. All
@@ -130,6 +141,7 @@ class StreamingScorer:
         window: int = 5,
         start_prior: str = "occupancy",
         occupancy_horizon: int = 100,
+        backend: str = "numba",
     ):
         if not models:
             raise ValueError("at least one model is needed")
@@ -137,16 +149,21 @@ class StreamingScorer:
             raise ValueError(f"window must be >= 1, got {window}")
         if start_prior not in START_PRIORS:
             raise ValueError(f"start_prior must be one of {START_PRIORS}, got {start_prior!r}")
+        if backend not in BACKENDS:
+            raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
         n_features = {m.n_features for m in models}
         if len(n_features) != 1:
             raise ValueError(f"models disagree on n_features: {sorted(n_features)}")
         self.window = int(window)
         self.start_prior = start_prior
+        self.backend = backend
         self.n_models = len(models)
         self.n_features = n_features.pop()
         self.shifted_steps = 0  # pushes whose emissions were re-shifted (see module doc)
         self.log_space_steps = 0  # rows recomputed exactly in log space (see module doc)
         self._build(models, occupancy_horizon)
+        self._kernel = self._compiled_args() if backend == "numba" else None
+        self._bad = np.zeros((0, self.n_models, self.window), dtype=bool)  # rows the kernel flags
         self._slots: dict[Hashable, int] = {}
         self._free: list[int] = []
         self._allocate(4)
@@ -181,6 +198,7 @@ class StreamingScorer:
             trans[:, :, None, :, None] * weights[:, None, None, :, :], (J, K, M, K, M)
         )
         self._transmat = np.ascontiguousarray(sub).reshape(J, S, S)
+        self._state_transmat, self._mix_weights = trans, weights  # its factors (compiled step)
         self._startprob = (start[:, :, None] * weights).reshape(J, S)
         self._occupancy = (occupancy[:, :, None] * weights).reshape(J, S)
         # Predecessors of every sub-state (P = the largest in-degree; padding has
@@ -209,6 +227,28 @@ class StreamingScorer:
         self._prior = {"occupancy": self._occupancy, "model": self._startprob, "forward": None}[
             self.start_prior
         ]
+
+    def _compiled_args(self):
+        """The compiled step and its model constants (importing the kernels compiles or loads them)."""
+        from lbg_net.models.kernels import scorer_push
+
+        # A' = a_ij w_jm' in its factors: the states' predecessors (P = the largest
+        # in-degree of A; padding a = 0) and the mixture weights
+        into = np.swapaxes(self._state_transmat, 1, 2)  # (J, to, from)
+        n_pred = max(1, int((into > 0).sum(axis=2).max()))
+        pred_index = np.ascontiguousarray(np.argsort(into <= 0, axis=2, kind="stable")[:, :, :n_pred])
+        pred_a = np.ascontiguousarray(np.take_along_axis(into, pred_index, axis=2))
+        # vec(z zᵀ) is symmetric: the quadratic form on its upper triangle, off-diagonal weights summed
+        D1 = self.n_features + 1
+        quad = self._quad.reshape(D1, D1, -1)
+        upper = np.triu_indices(D1)
+        quad_upper = quad[upper] + np.where((upper[0] != upper[1])[:, None], quad[upper[1], upper[0]], 0.0)
+        prior = self._startprob if self._prior is None else self._prior
+        return scorer_push, (
+            self._center, np.ascontiguousarray(quad_upper), pred_index, pred_a,
+            np.ascontiguousarray(self._mix_weights), np.ascontiguousarray(prior), self._startprob,
+            self._prior is None, np.ascontiguousarray(self._offsets), _UNDERFLOW,
+        )
 
     def _allocate(self, capacity: int) -> None:
         """Grow the pooled per-stream arrays to ``capacity`` slots (keeps existing streams)."""
@@ -302,6 +342,8 @@ class StreamingScorer:
     def _push(self, idx: np.ndarray, X: np.ndarray) -> np.ndarray:
         """One sample X[b] (B, D) for each distinct stream slot idx[b] (B,); (B, n_models).
         The one implementation of ``push`` and ``push_many``."""
+        if self._kernel is not None:
+            return self._push_compiled(idx, X)
         B, n = len(idx), self.window
         t = self._count[idx]
         self._count[idx] = t + 1
@@ -351,6 +393,26 @@ class StreamingScorer:
             if not clean:  # corrections are 0 unless a row was renormalised in the last n samples
                 out += extra[:, streams, first]
         return out.T
+
+    def _push_compiled(self, idx: np.ndarray, X: np.ndarray) -> np.ndarray:
+        """``_push`` by the compiled kernel; flagged rows are recomputed by ``_rescue``."""
+        kernel, consts = self._kernel
+        if not (X.flags.c_contiguous and X.flags.writeable):
+            X = np.array(X, order="C")
+        B, n = len(idx), self.window
+        if len(self._bad) < B:
+            self._bad = np.zeros((2 * B, self.n_models, n), dtype=bool)
+        out, bad = np.empty((B, self.n_models)), self._bad[:B]  # bad: (B, J, n), cleared by the kernel
+        shifted, n_bad = kernel(idx, X, *consts, self._rows, self._extra, self._limit, self._samples,
+                                self._priors, self._count, self._dirty_until, out, bad)
+        self.shifted_steps += shifted
+        if n_bad:
+            self._rescue(idx, bad.transpose(1, 0, 2))
+            for b in np.flatnonzero(bad.any(axis=(1, 2))):  # their scores: the rescued corrections
+                t = int(self._count[idx[b]]) - 1
+                first = (t % n + 1) % n if t >= n - 1 else 0
+                out[b] = self._extra[:, idx[b], first] + self._offsets[min(n, t + 1)]
+        return out
 
     def _window_prior(self, slot: int) -> np.ndarray:
         if self._prior is not None:

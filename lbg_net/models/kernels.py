@@ -1,0 +1,333 @@
+"""Compiled per-sample kernels: the batched step of :class:`~lbg_net.models.streaming.StreamingScorer`
+(``push``/``push_many``) and of :class:`~lbg_net.models.hmm_gmr.HMMGMR` (``step``/``step_many``).
+
+Each kernel is the NumPy step of its class written as loops over streams, models,
+ring places and states, on the class's own pooled state arrays and precomputed
+factors (built once by the class; nothing is re-derived here). Same arithmetic,
+same branches, same results up to float rounding of sums taken in another order —
+the NumPy steps stay in their classes as the reference (``backend="numpy"``), and
+tests/models/test_kernels.py compares both step by step. What the loops save is the
+NumPy call overhead: at one stream a step is a few thousand flops behind ~40 array
+calls. Two differences, both on the exact side:
+
+* the scorer propagates only the ring rows in use, through each sub-state's
+  predecessors (Bakis: P = (max_jump + 1)·M of S), not the dense (S × S) product;
+* the scorer decides "redo with shifted emissions" per stream (over all its models,
+  as NumPy does for one stream); NumPy decides it for the whole batch. Which rows end
+  up renormalised therefore differs in a batch, the scores do not (up to rounding);
+  the shifted count is per stream (``StreamingScorer.shifted_steps``).
+
+The rare exact log-space recomputation of a scorer row stays in NumPy
+(``StreamingScorer._rescue``): the kernel only flags the rows.
+
+Compilation: explicit signatures, ``cache=True``. Importing this module compiles or
+loads both kernels (the classes import it when built with ``backend="numba"``, so a
+service pays that at start-up, not in its first period). The cache lives next to
+this module if its ``__pycache__`` is writable, else in ``NUMBA_CACHE_DIR`` if set,
+else in ``$XDG_CACHE_HOME/lbg_net/numba`` (``~/.cache/...``) or
+``<tmp>/lbg_net-numba-<uid>`` (:func:`ensure_cache_dir`, the servo kernels' rule).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import tempfile
+from pathlib import Path
+
+import numba
+import numpy as np
+from numba import njit
+
+
+def _writable(folder: Path) -> bool:
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryFile(dir=folder):
+            return True
+    except OSError:
+        return False
+
+
+def ensure_cache_dir() -> str:
+    """Where numba caches these kernels ("" = next to this module); sets
+    ``numba.config.CACHE_DIR`` when the package folder is not writable and the
+    environment names none (numba would otherwise refuse to cache without a writable
+    home). Runs before the decorators below."""
+    if os.environ.get("NUMBA_CACHE_DIR") or numba.config.CACHE_DIR:
+        return numba.config.CACHE_DIR
+    if _writable(Path(__file__).resolve().parent / "__pycache__"):
+        return ""
+    xdg = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    uid = os.getuid() if hasattr(os, "getuid") else 0
+    for candidate in (Path(xdg) / "lbg_net" / "numba", Path(tempfile.gettempdir()) / f"lbg_net-numba-{uid}"):
+        if _writable(candidate):
+            numba.config.CACHE_DIR = str(candidate)
+            return numba.config.CACHE_DIR
+    return ""
+
+
+ensure_cache_dir()
+
+_F8 = numba.float64
+_I8 = numba.intp
+_B1 = numba.boolean
+# the GIL is kept: a 5 µs kernel gains nothing from releasing it, and re-taking it from
+# another thread can cost a switch interval (5 ms)
+_JIT = dict(cache=True, error_model="numpy", boundscheck=False)
+
+
+@njit(inline="always")
+def _nan_max(a) -> float:
+    """max of a 1-D array; NaN if any entry is NaN (as ``np.max``)."""
+    top = a[0]
+    for v in a[1:]:
+        if v > top or v != v:
+            top = v
+            if v != v:
+                return v
+    return top
+
+
+@njit(inline="always")
+def _logaddexp(x: float, y: float) -> float:
+    """``np.logaddexp`` (npy_logaddexp): the same cases in the same order."""
+    if x == y:
+        return x + math.log(2.0)
+    d = x - y
+    if d > 0:
+        return x + math.log1p(math.exp(-d))
+    if d <= 0:
+        return y + math.log1p(math.exp(d))
+    return d
+
+
+@njit(
+    numba.types.UniTuple(_I8, 2)(
+        _I8[::1], _F8[:, ::1],  # idx (B,), X (B, D)
+        _F8[::1], _F8[:, ::1], _I8[:, :, ::1], _F8[:, :, ::1],  # centre, quad, pred_index, pred_a
+        _F8[:, :, ::1], _F8[:, ::1], _F8[:, ::1], _B1, _F8[:, ::1], _F8,  # weights, prior, startprob,
+        # forward?, offsets, underflow
+        _F8[:, :, :, ::1], _F8[:, :, ::1], _F8[:, :, ::1],  # rows, extra, limit
+        _F8[:, :, ::1], _F8[:, :, :, ::1], numba.int64[::1], numba.int64[::1],  # samples, priors, count, dirty
+        _F8[:, ::1], _B1[:, :, ::1],  # out (B, J), bad (B, J, n)
+    ),
+    **_JIT,
+)
+def scorer_push(idx, X, center, quad, pred_index, pred_a, weights, prior, startprob, forward, offsets,
+                underflow, rows, extra, limit, samples, priors, count, dirty_until, out, bad):
+    """``StreamingScorer._push`` (NumPy: ``_push`` + ``_advance``) for sample X[b] of pool
+    slot idx[b], in place on the pooled arrays. Fills ``out`` (log P of each window,
+    except rows flagged in ``bad``, cleared first — the caller recomputes those exactly
+    and reads their scores from ``extra``). Returns (streams redone with shifted emissions,
+    rows flagged).
+
+    quad: the scorer's quadratic-form weights on the upper triangle of z zᵀ ((D+1)(D+2)/2,
+    J·S); A' = a_ij w_jm' in factors: pred_index, pred_a (J, K, P) each state's
+    predecessors and their a, weights (J, K, M)."""
+    B, D = X.shape
+    J, S = startprob.shape
+    K, M = weights.shape[1], weights.shape[2]
+    n, P, F = rows.shape[2], pred_index.shape[2], quad.shape[0]
+    z = np.empty(D + 1)
+    zz = np.empty(F)
+    mass = np.empty(K)
+    log_e = np.empty(J * S)
+    e = np.empty(S)
+    pred = np.empty((J, n, S))
+    total = np.empty((J, n))
+    used = np.empty((J, S))
+    n_shifted = 0
+    n_bad = 0
+    bad[:] = False
+    for b in range(B):
+        s = idx[b]
+        t = count[s]
+        count[s] = t + 1
+        place = t % n
+        for d in range(D):
+            samples[s, place, d] = X[b, d]
+            z[d] = X[b, d] - center[d]
+        z[D] = 1.0
+        # 1. emissions: log N(x) − c_j = vec(z zᵀ) · quad for every sub-state of every model
+        f = 0
+        for a in range(D + 1):
+            for c in range(a, D + 1):
+                zz[f] = z[a] * z[c]
+                f += 1
+        log_e[:] = 0.0
+        for f in range(F):
+            w = zz[f]
+            for q in range(J * S):
+                log_e[q] += w * quad[f, q]
+        live = t + 1 if t < n - 1 else n  # ring places 0..live-1 hold rows in use
+        first = (place + 1) % n if t >= n - 1 else 0
+        length = min(n, t + 1)
+        # 2. every row in use propagated by A': (Σ_m f_im) a_ij over j's predecessors i, times w_jm'
+        for j in range(J):
+            for k in range(live):
+                for i in range(K):
+                    acc = 0.0
+                    for m in range(M):
+                        acc += rows[j, s, k, i * M + m]
+                    mass[i] = acc
+                for to in range(K):
+                    acc = 0.0
+                    for p in range(P):
+                        acc += mass[pred_index[j, to, p]] * pred_a[j, to, p]
+                    for m in range(M):
+                        pred[j, k, to * M + m] = acc * weights[j, to, m]
+            if forward:  # the filter of the previous sample, propagated (π' at the start)
+                if t == 0:
+                    used[j] = startprob[j]
+                else:
+                    prev = (place - 1) % n
+                    norm = 0.0
+                    for i in range(S):
+                        norm += pred[j, prev, i]
+                    for i in range(S):
+                        used[j, i] = pred[j, prev, i] / norm
+                for i in range(S):
+                    priors[s, place, j, i] = used[j, i]
+            else:
+                used[j] = prior[j]
+        # 3. rows times the scaled emissions; every row in use must stay above its limit
+        ok = True
+        for j in range(J):
+            for i in range(S):
+                e[i] = math.exp(log_e[j * S + i])
+            extra[j, s, place] = 0.0
+            limit[j, s, place] = underflow
+            for k in range(live):
+                tot = 0.0
+                if k == place:
+                    for i in range(S):
+                        v = used[j, i] * e[i]
+                        rows[j, s, k, i] = v
+                        tot += v
+                else:
+                    for i in range(S):
+                        v = pred[j, k, i] * e[i]
+                        rows[j, s, k, i] = v
+                        tot += v
+                total[j, k] = tot
+                if not tot > limit[j, s, k]:  # NaN too
+                    ok = False
+        if ok:
+            for j in range(J):
+                out[b, j] = (math.log(total[j, first]) + offsets[length, j]) + extra[j, s, first]
+            continue
+        # far from the model: shift by this sample's best sub-state and renormalise every row
+        n_shifted += 1
+        dirty_until[s] = t + n
+        for j in range(J):
+            shift = _nan_max(log_e[j * S : (j + 1) * S])
+            for i in range(S):
+                e[i] = math.exp(log_e[j * S + i] - shift)
+            for k in range(live):
+                src = used[j] if k == place else pred[j, k]
+                tot = 0.0
+                for i in range(S):
+                    v = src[i] * e[i]
+                    rows[j, s, k, i] = v
+                    tot += v
+                if not tot > limit[j, s, k]:
+                    bad[b, j, k] = True
+                    n_bad += 1
+                for i in range(S):
+                    rows[j, s, k, i] /= tot
+                extra[j, s, k] += np.log(tot)
+                limit[j, s, k] /= tot  # renormalising magnifies what was lost before
+                extra[j, s, k] += shift
+            out[b, j] = extra[j, s, first] + offsets[length, j]
+    return n_shifted, n_bad
+
+
+@njit(
+    numba.void(
+        _I8[::1], _F8[:, ::1], _B1[::1],  # idx (B,), u = [θ̇, θ, 1] (B, n_in + 1), fresh (B,)
+        _F8[::1], _F8[:, ::1], _F8[::1], _F8[::1], _I8[::1],  # centre, proj, offset, log_const, col_start
+        _I8[::1], _F8[:, ::1], _F8[::1],  # band offsets (to − from), band log a (bands, K), log prior
+        _F8[:, ::1], _F8[:, :, ::1],  # gain (K·(dp + dv), n_in + 1), log_h pool (slots, rows, K)
+        _F8[:, ::1], _F8[:, ::1],  # θ̂ (B, dp), θ̂̇ (B, dv)
+    ),
+    **_JIT,
+)
+def gmr_step(idx, u, fresh, center, proj, offset, log_const, col_start, band_offset, band_log_a, log_prior,
+             gain, log_h, theta_hat, theta_dot_hat):
+    """``HMMGMR.step_many`` after slot allocation: for stream slot idx[b] the exact
+    log-space filter step on u[b] (prior instead of the belief where ``fresh``), log h
+    stored up to its maximum, and the GMR outputs."""
+    B, n_u = u.shape
+    n_in = n_u - 1
+    n_slots, R, K = log_h.shape
+    dp, dv = theta_hat.shape[1], theta_dot_hat.shape[1]
+    W = proj.shape[1]
+    y = np.empty(W)
+    log_b = np.empty((R, K))
+    la = np.empty(K)
+    h = np.empty(K)
+    per_state = np.empty((K, dp + dv))
+    for b in range(B):
+        s = idx[b]
+        # emissions of every row and state from the whitened residual (u − centre) P − offset
+        for c in range(W):
+            y[c] = 0.0
+        for i in range(n_in):
+            ci = u[b, i] - center[i]
+            for c in range(W):
+                y[c] += ci * proj[i, c]
+        for g in range(R * K):
+            maha = 0.0
+            for c in range(col_start[g], col_start[g + 1]):
+                r = y[c] - offset[c]
+                maha += r * r
+            log_b[g // K, g % K] = log_const[g] - 0.5 * maha
+        for o in range(K):  # every state's regression outputs [gain | offset] · [θ̇, θ, 1]
+            for d in range(dp + dv):
+                acc = 0.0
+                for i in range(n_u):
+                    acc += u[b, i] * gain[o * (dp + dv) + d, i]
+                per_state[o, d] = acc
+        for r in range(R):
+            # prediction: log Σ_i h_i a_ij, one logaddexp per diagonal of A (main diagonal first)
+            if fresh[b]:
+                for k in range(K):
+                    la[k] = log_prior[k]
+            else:
+                for k in range(K):
+                    la[k] = -math.inf
+                for q in range(band_offset.shape[0]):
+                    off = band_offset[q]
+                    lo, hi = max(0, off), K + min(0, off)
+                    if q == 0 and off == 0:
+                        for k in range(K):
+                            la[k] = log_h[s, r, k] + band_log_a[q, k]
+                    else:
+                        for k in range(lo, hi):
+                            la[k] = _logaddexp(la[k], log_h[s, r, k - off] + band_log_a[q, k])
+            for k in range(K):
+                la[k] += log_b[r, k]
+            top = _nan_max(la)
+            if top == -math.inf:  # impossible from the belief: restart from the prior
+                for k in range(K):
+                    la[k] = log_prior[k] + log_b[r, k]
+                top = _nan_max(la)
+            norm = 0.0
+            for k in range(K):
+                v = la[k] - top
+                log_h[s, r, k] = v
+                h[k] = math.exp(v)
+                norm += h[k]
+            if r == 0:
+                for d in range(dp):
+                    acc = 0.0
+                    for k in range(K):
+                        acc += (h[k] / norm) * per_state[k, d]
+                    theta_hat[b, d] = acc
+            if r == R - 1:
+                for d in range(dv):
+                    acc = 0.0
+                    for k in range(K):
+                        acc += (h[k] / norm) * per_state[k, dp + d]
+                    theta_dot_hat[b, d] = acc
