@@ -182,7 +182,8 @@ def run(config: Config, out_dir, quiet: bool = False,
         for t_index, task_name in enumerate(config.tasks):
             task = route_for(config, task_name, i)
             for k in range(config.trials):
-                for j, mode in enumerate(config.modes):
+                for mode in config.modes:
+                    j = MODES.index(mode)  # a mode's noise does not depend on the others run
                     gcfg = StylusGuidanceConfig(
                         mode=GUIDANCE_MODE[mode],
                         constant_stiffness=config.constant_stiffness,

@@ -494,25 +494,9 @@ def train_stylus_models(
         hmm_files.append(p.name)
     save_model(out / HCRF_FILE, hcrf, CH2_FEATURES, units, {**summary, "windows": len(windows)})
 
-    kinds = {
-        "hmm": (out / HMM_SPEC, hmm_files, cfg.hmm_gestures),
-        "hcrf": (out / HCRF_SPEC, [HCRF_FILE], cfg.hcrf_gestures),
-    }
     experts = [r.trial for r in recordings["heldout"]]
     novices = [r.trial for r in recordings["novice"]]
-    scales, ranges = {}, {}
-    for kind, (spec, files, gestures) in kinds.items():
-        write_spec(spec, files, thesis_range(kind, cfg), cfg, "provisional")  # to score through
-        e = window_similarities(spec, experts, gestures)
-        n = window_similarities(spec, novices, gestures)
-        ranges[kind] = similarity_range(e, n, cfg, kind)
-        scales[kind] = {"expert": _scale(e, ranges[kind]), "novice": _scale(n, ranges[kind])}
-        write_spec(spec, files, ranges[kind], cfg, f"{kind}, calibration {cfg.calibration}")
-        say(
-            f"{kind}: window GS expert median {np.median(e):.4g}, novice median "
-            f"{np.median(n):.4g}; eq. 10 range [{ranges[kind][0]:.4g}, {ranges[kind][1]:.4g}] "
-            f"-> K [{cfg.k_min:g}, {cfg.k_max:g}] N/m"
-        )
+    scales, ranges = set_ranges(out, cfg, hmm_files, experts, novices, say)
     report = {
         "config": json.loads(json.dumps(asdict(cfg))),
         "summary": summary,
@@ -522,8 +506,68 @@ def train_stylus_models(
             "hcrf_windows": hcrf_acc,
         },
         "score_percentiles": scales,
-        "ranges": {k: {"s_min": v[0], "s_max": v[1]} for k, v in ranges.items()},
+        "ranges": ranges,
     }
+    (out / "training.json").write_text(json.dumps(report, indent=2))
+    return out
+
+
+def set_ranges(out: Path, cfg: StylusTrainingConfig, hmm_files: list[str], experts, novices,
+               say=log.info) -> tuple[dict, dict]:
+    """Score ``experts`` and ``novices`` (unguided trials) through both engines, choose the
+    eq. 10 ranges for ``cfg`` and (re)write both specs in ``out``; (scales, ranges)."""
+    kinds = {
+        "hmm": (out / HMM_SPEC, hmm_files, cfg.hmm_gestures),
+        "hcrf": (out / HCRF_SPEC, [HCRF_FILE], cfg.hcrf_gestures),
+    }
+    scales, ranges = {}, {}
+    for kind, (spec, files, gestures) in kinds.items():
+        write_spec(spec, files, thesis_range(kind, cfg), cfg, "provisional")  # to score through
+        e = window_similarities(spec, experts, gestures)
+        n = window_similarities(spec, novices, gestures)
+        r = similarity_range(e, n, cfg, kind)
+        ranges[kind] = {"s_min": r[0], "s_max": r[1]}
+        scales[kind] = {"expert": _scale(e, r), "novice": _scale(n, r)}
+        write_spec(spec, files, r, cfg, f"{kind}, calibration {cfg.calibration}")
+        say(
+            f"{kind}: window GS expert median {np.median(e):.4g}, novice median "
+            f"{np.median(n):.4g}; eq. 10 range [{r[0]:.4g}, {r[1]:.4g}] "
+            f"-> K [{cfg.k_min:g}, {cfg.k_max:g}] N/m"
+        )
+    return scales, ranges
+
+
+#: the fields that only set the eq. 10 ranges and the filter, not the models
+RANGE_FIELDS = frozenset({
+    "calibration", "hcrf_range", "feature_units", "target_gain", "s_min_percentile",
+    "thesis_s_min", "thesis_s_max", "k_min", "k_max", "filter_window",
+})
+
+
+def rerange(models_dir: str | Path, out_dir: str | Path, cfg: StylusTrainingConfig) -> Path:
+    """Copy the models of ``models_dir`` to ``out_dir`` with the eq. 10 ranges of ``cfg``
+    (which may differ from the training config only in :data:`RANGE_FIELDS`): the
+    calibration strokes are recorded again (same seeds, same strokes), the specs and
+    ``training.json`` rewritten. Measures a range option without retraining."""
+    import shutil
+
+    src, out = Path(models_dir), Path(out_dir)
+    report = json.loads((src / "training.json").read_text())
+    trained = StylusTrainingConfig(**{
+        k: tuple(v) if isinstance(v, list) else v for k, v in report["config"].items()
+    })
+    changed = {f for f in asdict(cfg) if getattr(cfg, f) != getattr(trained, f)}
+    if changed - RANGE_FIELDS:
+        raise ValueError(f"{sorted(changed - RANGE_FIELDS)} change the models, not the range: "
+                         f"retrain instead of rerange")
+    out.mkdir(parents=True, exist_ok=True)
+    hmm_files = yaml.safe_load((src / HMM_SPEC).read_text())["stiffness"]["models"]
+    for name in [*hmm_files, HCRF_FILE]:
+        shutil.copyfile(src / name, out / name)
+    experts = [r.trial for r in record(cfg, "heldout")]
+    novices = [r.trial for r in record(cfg, "novice")]
+    report["score_percentiles"], report["ranges"] = set_ranges(out, cfg, hmm_files, experts, novices)
+    report["config"] = json.loads(json.dumps(asdict(cfg)))
     (out / "training.json").write_text(json.dumps(report, indent=2))
     return out
 

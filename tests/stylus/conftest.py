@@ -17,6 +17,11 @@ TINY = StylusTrainingConfig(
 
 
 @pytest.fixture(scope="session")
+def tiny_config():
+    return TINY
+
+
+@pytest.fixture(scope="session")
 def tiny_models(tmp_path_factory):
     """A folder trained by train_stylus_models with TINY (about 10-20 s)."""
     from lbg_net.training.stylus import train_stylus_models

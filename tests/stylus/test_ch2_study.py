@@ -21,7 +21,7 @@ def write(tmp_path, **body):
         "tasks": ["square", "peg"],
         "square_side_m": 0.03,
         "skill_high": 0.3,
-        "max_time_s": 8.0,
+        "max_time_s": 4.0,
         **body,
     }
     path = tmp_path / "ch2_tiny.yaml"

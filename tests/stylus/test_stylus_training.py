@@ -34,7 +34,6 @@ from lbg_net.training.stylus import (
 )
 from lbg_net.study.ch2 import route_for
 
-from .conftest import TINY
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -78,13 +77,13 @@ def test_four_gesture_hmms_and_a_six_gesture_hcrf(tiny_models):
     assert sorted(map(str, hcrf.classes_)) == sorted(["right", "up", "left", "down", "in", "out"])
 
 
-def test_models_recognise_strokes_of_users_they_were_not_trained_on(tiny_models):
+def test_models_recognise_strokes_of_users_they_were_not_trained_on(tiny_models, tiny_config):
     report = json.loads((tiny_models / "training.json").read_text())
     assert report["accuracy"]["hmm_segments"] >= 0.8
     hmm_spec = load_inference_spec(tiny_models / HMM_SPEC)
     files = [load_model(p) for p in hmm_spec.stiffness.models]
     names = [f.training["gesture"] for f in files]
-    fresh = replace(TINY, seed=777)
+    fresh = replace(tiny_config, seed=777)
     segs = [
         s
         for r in record(fresh, "heldout")
@@ -181,3 +180,18 @@ def test_bad_training_config_is_named():
         StylusTrainingConfig(users=0)
     with pytest.raises(ValueError, match="hcrf_gestures"):
         StylusTrainingConfig(hmm_gestures=("in", "out"), hcrf_gestures=("right", "left"))
+
+
+def test_rerange_changes_only_the_range(tiny_models, tiny_config, tmp_path):
+    from lbg_net.training.stylus import rerange
+
+    literal = replace(tiny_config, hcrf_range="thesis", feature_units="mm")
+    out = rerange(tiny_models, tmp_path / "mm", literal)
+    hcrf = load_inference_spec(out / HCRF_SPEC).stiffness.modulation
+    hmm = load_inference_spec(out / HMM_SPEC).stiffness.modulation
+    assert (hcrf.s_min, hcrf.s_max) == (-400.0, 0.0)
+    assert (hmm.s_min, hmm.s_max) == pytest.approx(thesis_range("hmm", literal))
+    for p in tiny_models.glob("*.npz"):
+        assert (out / p.name).read_bytes() == p.read_bytes()  # the same models
+    with pytest.raises(ValueError, match="n_states"):
+        rerange(tiny_models, tmp_path / "no", replace(tiny_config, n_states=7))
