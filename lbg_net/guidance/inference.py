@@ -37,6 +37,7 @@ from lbg_net.models.hmm import GMMHMM
 from lbg_net.models.modelfile import load_model
 from lbg_net.models.streaming import StreamingScorer
 from lbg_net.models.hmm_gmr import HMMGMR
+from lbg_net.models.seds import SEDS
 
 
 @dataclass(frozen=True)
@@ -69,8 +70,10 @@ class GainSpec:
 
 @dataclass(frozen=True)
 class SetpointSpec:
-    """Per-axis HMM-GMR files (``steer``, ``pedal``: θ̂, θ̂̇ of that axis), or one
-    ``policy`` file whose outputs are (θ_s, θ̇_s, θ_p, θ̇_p) given its context inputs."""
+    """Per-axis set-point files (``steer``, ``pedal``: θ̂, θ̂̇ of that axis) — HMM-GMR
+    (the default) or SEDS (an option: a stable dynamical system per axis, see
+    docs/seds.md) — or one HMM-GMR ``policy`` file whose outputs are (θ_s, θ̇_s, θ_p,
+    θ̇_p) given its context inputs."""
 
     steer: Path | None = None
     pedal: Path | None = None
@@ -202,13 +205,49 @@ class _GainChannel:
         self._smoother.reset(rig)
 
 
-class _SetpointChannel:
-    def __init__(self, path: Path, axis: str):
-        self.axis = axis
+def setpoint_channel(path: Path, axis: str, period_s: float):
+    """The set-point channel of a model file: HMM-GMR (the default), or SEDS."""
+    mf = load_model(path)
+    if isinstance(mf.model, SEDS):
+        if axis == "policy":
+            raise ModelFileError(f"{path}: a SEDS model gives one axis' set-point, not a policy")
+        return _SedsChannel(path, mf, axis, period_s)
+    if not isinstance(mf.model, HMMGMR):
+        raise ModelFileError(f"{path}: kind {mf.kind!r}, a set-point model must be hmm_gmr or seds")
+    return _SetpointChannel(path, mf, axis)
 
-        mf = load_model(path)
-        if not isinstance(mf.model, HMMGMR):
-            raise ModelFileError(f"{path}: kind {mf.kind!r}, a set-point model must be hmm_gmr")
+
+class _SedsChannel:
+    """SEDS set-points (thesis ch. 4.3.1: a stable dynamical system that converges to the
+    desired angle from any start): the desired rate at the operator's angle,
+    θ̂̇ = f(θ), and the point the system moves to in one inference period,
+    θ̂ = θ + Δt f(θ). Stateless, so rigs batch into one predict."""
+
+    def __init__(self, path: Path, mf, axis: str, period_s: float):
+        if mf.model.attractor_.shape != (1,):
+            raise ModelFileError(f"{path}: a SEDS set-point model is one axis (d = 1), "
+                                 f"got d = {mf.model.attractor_.shape[0]}")
+        check_features(mf.feature_names, where=f"{path}: feature_names")
+        self.axis, self.seds, self.period_s = axis, mf.model, period_s
+        self.feature_names = tuple(mf.feature_names)
+        self.theta_dims = [0]  # features: the position, then the velocity (not needed here)
+
+    def step(self, rig: Hashable, x: np.ndarray) -> dict[str, tuple[float, float]]:
+        return self.step_many([rig], x[None, :])[0]
+
+    def step_many(self, rigs: Sequence[Hashable], X: np.ndarray) -> list[dict[str, tuple[float, float]]]:
+        theta = X[:, self.theta_dims]
+        rate = self.seds.predict(theta)
+        ahead = theta + self.period_s * rate
+        return [{self.axis: (float(a[0]), float(r[0]))} for a, r in zip(ahead, rate)]
+
+    def reset(self, rig: Hashable) -> None:
+        """Nothing to reset: the set-point depends on the current angle only."""
+
+
+class _SetpointChannel:
+    def __init__(self, path: Path, mf, axis: str):
+        self.axis = axis
         check_features(mf.feature_names, where=f"{path}: feature_names")
         self.gmr = mf.model
         self.feature_names = tuple(mf.feature_names)
@@ -246,7 +285,7 @@ class InferenceEngine:
             for axis in ("steer", "pedal", "policy"):
                 path = getattr(spec.setpoints, axis)
                 if path is not None:
-                    self.setpoints[axis] = _SetpointChannel(path, axis)
+                    self.setpoints[axis] = setpoint_channel(path, axis, 1.0 / spec.rate_hz)
         channels = list(self.gains.values()) + list(self.setpoints.values())
         self.feature_names = tuple(dict.fromkeys(n for c in channels for n in c.feature_names))
         self._index = {id(c): np.array([self.feature_names.index(n) for n in c.feature_names]) for c in channels}
