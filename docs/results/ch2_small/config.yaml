@@ -1,0 +1,22 @@
+# Small chapter 2 study for CI: 3 subjects, both tasks (5 cm square, the peg route),
+# tiny models trained in the run on basic-gesture strokes.
+#   lbg-net experiment configs/experiments/ch2_small.yaml --out docs/results/ch2_small
+study: ch2
+subjects: 3
+trials: 1
+seed: 0
+tasks: [square, peg]
+square_side_m: 0.05
+modes: [NHG, CS-HG, HMM-HG, HCRF-HG]
+skill_low: 0.0
+skill_high: 0.3
+training:
+  users: 2
+  repetitions: 3
+  heldout_users: 1
+  pretest_novices: 1
+  n_states: 4
+  n_mix: 1
+  n_iter: 5
+  hcrf_hidden: 4
+  hcrf_max_iter: 25
