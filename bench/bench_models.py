@@ -12,8 +12,9 @@
 4. hcrf: training on 600 windows (5 samples) of 9 features, 15 hidden states, 6 labels. Target < 60 s.
 5. batched: HMMGMR.step_many and StreamingScorer.push / push_many for 50 streams
    (25-state Bakis models) on expert-like, novice-like and far-out inputs.
-   ``--baseline REV`` also times the modules ``hmm_gmr.py`` and ``streaming.py`` of git
-   revision REV, alternating call by call with the current ones in the same run.
+   Every current backend (numba, numpy); ``--baseline REV`` also times the modules
+   ``hmm_gmr.py`` and ``streaming.py`` of git revision REV, alternating call by call
+   with the current ones in the same run.
 6. setpoints: HMM-GMR set-point error (RMSE of θ̂ against the held-out expert's θ, θ̂̇
    against θ̇) of every weighting, on chapter-4 drives (lbg_net.training.drive.collect_drives:
    expert demonstrations on random tracks, held-out expert runs), thesis and context
@@ -131,13 +132,13 @@ def bench_similarity(rng) -> None:
 
 
 def bench_gmr(rng) -> None:
-    from lbg_net.models.hmm_gmr import HMMGMR
+    from lbg_net.models.hmm_gmr import WEIGHTS, HMMGMR
 
     for dim in (1, 3):
         print(f"\n== HMM-GMR step: 25 states, theta {dim}-D, theta_dot {dim}-D ==")
         model = random_bakis(rng, n_states=25, n_mix=1, n_dims=2 * dim, max_jump=1)
         stream, _ = model.sample(3000, random_state=2)
-        for weights in ("joint", "input"):
+        for weights in WEIGHTS:
             gmr = HMMGMR(model, list(range(dim)), list(range(dim, 2 * dim)), weights=weights)
             times = []
             for x in stream:
@@ -146,7 +147,7 @@ def bench_gmr(rng) -> None:
                 gmr.step("rig", theta, theta_dot)
                 times.append(time.perf_counter() - t0)
             print(
-                f"HMMGMR.step weights={weights:5s}              {stats(times)}   (target < 20 µs)"
+                f"HMMGMR.step weights={weights:6s}             {stats(times)}   (target < 20 µs)"
             )
 
 
@@ -290,9 +291,11 @@ def alternate(calls: dict, n_steps: int) -> None:
 def bench_batched(rng, baseline: str | None, n_streams: int = 50, n_steps: int = 400) -> None:
     from lbg_net.models import hmm_gmr, streaming
 
-    versions = {"now": (hmm_gmr, streaming)}
+    # (HMM-GMR module, scorer module, constructor options): each current backend, the baseline
+    versions = {f"now {b}": (hmm_gmr, streaming, {"backend": b}) for b in getattr(hmm_gmr, "BACKENDS", ())}
+    versions = versions or {"now": (hmm_gmr, streaming, {})}
     if baseline:
-        versions[baseline] = (baseline_module(baseline, "hmm_gmr"), baseline_module(baseline, "streaming"))
+        versions[baseline] = (baseline_module(baseline, "hmm_gmr"), baseline_module(baseline, "streaming"), {})
     ids = [f"rig{i}" for i in range(n_streams)]
     for dim in (1, 3):
         model = random_bakis(rng, n_states=25, n_mix=1, n_dims=2 * dim, max_jump=1)
@@ -300,9 +303,9 @@ def bench_batched(rng, baseline: str | None, n_streams: int = 50, n_steps: int =
             xs = drives(model, n_streams, n_steps, scale, seed=7)
             print(f"\n== HMMGMR: {n_streams} streams, 25 states, theta {dim}-D, {drive} ==")
             calls = {}
-            for label, (mod, _) in versions.items():
+            for label, (mod, _, kw) in versions.items():
                 for w in mod.WEIGHTS:
-                    g, one = (mod.HMMGMR(model, list(range(dim)), list(range(dim, 2 * dim)), weights=w)
+                    g, one = (mod.HMMGMR(model, list(range(dim)), list(range(dim, 2 * dim)), weights=w, **kw)
                               for _ in range(2))
                     calls[f"{label} {w} step_many"] = (
                         lambda t, g=g, xs=xs, dim=dim: g.step_many(ids, xs[t, :, :dim], xs[t, :, dim:])
@@ -316,8 +319,8 @@ def bench_batched(rng, baseline: str | None, n_streams: int = 50, n_steps: int =
         xs = drives(model, n_streams, n_steps, scale, seed=8)
         print(f"\n== StreamingScorer: {n_streams} streams, 25 states x 2 comp., 8-D, window 5, {drive} ==")
         calls = {}
-        for label, (_, mod) in versions.items():
-            many, one = mod.StreamingScorer([model], window=5), mod.StreamingScorer([model], window=5)
+        for label, (_, mod, kw) in versions.items():
+            many, one = (mod.StreamingScorer([model], window=5, **kw) for _ in range(2))
             calls[f"{label} push_many"] = lambda t, s=many, xs=xs: s.push_many(ids, xs[t])
             calls[f"{label} push"] = lambda t, s=one, xs=xs: s.push("rig0", xs[t, 0])
         alternate(calls, n_steps)
