@@ -11,7 +11,7 @@ from scipy.special import logsumexp
 from scipy.stats import multivariate_normal
 
 from lbg_net.models.hmm import GMMHMM
-from lbg_net.models.hmm_gmr import WEIGHTS, HMMGMR
+from lbg_net.models.hmm_gmr import BACKENDS, WEIGHTS, HMMGMR
 from lbg_net.models.synthetic import steering_demos
 
 N_STATES, D = 12, 2  # θ and θ̇ of 2 dims each
@@ -232,10 +232,11 @@ def skill_drives(kind: str, n_streams: int, n_steps: int, rng, demo_model: GMMHM
     return base + factor * sd * rng.standard_normal(base.shape)
 
 
+@pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("weights", WEIGHTS)
 @pytest.mark.parametrize("drive", ["expert", "novice", "far", "1000sd"])
 @pytest.mark.parametrize("skill", ["chain", "steering"])
-def test_setpoints_equal_the_exact_log_space_filter(weights, drive, skill):
+def test_setpoints_equal_the_exact_log_space_filter(weights, drive, skill, backend):
     """θ̂ and θ̂̇ of step_many (and so of step, its wrapper) equal the plain exact filter to
     1e-9 relative (of Σ_k h_k |term_k|), and so do the log weights of every state that
     holds more than e^-700 of the belief (far below what a double belief can hold)."""
@@ -245,7 +246,7 @@ def test_setpoints_equal_the_exact_log_space_filter(weights, drive, skill):
     else:
         model, pd, vd = steering_skill(), [0], [1]
     xs = skill_drives(drive, 4, 30, rng, model, skill == "chain")
-    g = HMMGMR(model, pd, vd, weights=weights)
+    g = HMMGMR(model, pd, vd, weights=weights, backend=backend)
     ids = [f"rig{i}" for i in range(len(xs))]
     got_pos, got_vel, got_w = [], [], []
     for t in range(xs.shape[1]):
