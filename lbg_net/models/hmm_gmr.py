@@ -38,7 +38,8 @@ operator is approaching keeps its weight until the samples reach it. ``step``
 is ``step_many`` for one stream: there is one code path. ``backend="numba"``
 (default) runs it as a compiled loop over streams and states
 (:func:`lbg_net.models.kernels.gmr_step`, the same arithmetic minus the NumPy call
-overhead); ``"numpy"`` runs the array code, the reference.
+overhead); ``"numpy"`` runs the array code, the reference. Both keep the same
+per-stream state: the backend may be switched at any time.
 """
 
 from __future__ import annotations
@@ -81,8 +82,6 @@ class HMMGMR:
             raise ValueError(f"weights must be one of {WEIGHTS}, got {weights!r}")
         if start_prior not in ("occupancy", "model"):
             raise ValueError(f"start_prior must be 'occupancy' or 'model', got {start_prior!r}")
-        if backend not in BACKENDS:
-            raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
         self.theta_dims = [int(i) for i in theta_dims]
         self.theta_dot_dims = [int(i) for i in theta_dot_dims]
         if (
@@ -94,9 +93,8 @@ class HMMGMR:
         self.model = model
         self.weights = weights
         self.start_prior = start_prior
-        self.backend = backend
         self._build()
-        self._kernel = self._compiled_args() if backend == "numba" else None
+        self.backend = backend
         self._not_fresh = np.zeros(0, dtype=bool)  # the kernel's "no new stream" flags
         # per-stream state in a pool: log h (up to a constant) of the stream in slot i is _log_h[i]
         self._slots: dict[Hashable, int] = {}
@@ -171,6 +169,18 @@ class HMMGMR:
             col += width
         self._offset = np.concatenate([g.offset for _, g in parts])
         self._log_const = np.concatenate([g.log_const for _, g in parts])
+
+    @property
+    def backend(self) -> str:
+        """``"numba"`` or ``"numpy"`` (module doc); settable, also between steps."""
+        return self._backend
+
+    @backend.setter
+    def backend(self, backend: str) -> None:
+        if backend not in BACKENDS:
+            raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
+        self._kernel = self._compiled_args() if backend == "numba" else None
+        self._backend = backend
 
     def _compiled_args(self):
         """The compiled step and its model constants (importing the kernels compiles or loads them)."""

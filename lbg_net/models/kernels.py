@@ -15,10 +15,10 @@ calls. Two differences, both on the exact side:
 * the scorer decides "redo with shifted emissions" per stream (over all its models,
   as NumPy does for one stream); NumPy decides it for the whole batch. Which rows end
   up renormalised therefore differs in a batch, the scores do not (up to rounding);
-  the shifted count is per stream (``StreamingScorer.shifted_steps``).
-
-The rare exact log-space recomputation of a scorer row stays in NumPy
-(``StreamingScorer._rescue``): the kernel only flags the rows.
+  the shifted count is per stream (``StreamingScorer.shifted_steps``);
+* the scorer's exact log-space recomputation of a row (NumPy: ``_rescue``) sums over
+  each state's predecessors and then over its components (log-sum-exp both times:
+  equally exact) and re-evaluates the ring's samples for that model only.
 
 Compilation: explicit signatures, ``cache=True``. Importing this module compiles or
 loads both kernels (the classes import it when built with ``backend="numba"``, so a
@@ -102,64 +102,132 @@ def _logaddexp(x: float, y: float) -> float:
     return d
 
 
+@njit(inline="always")
+def _log_sum_exp(terms, n_terms: int) -> float:
+    """log Σ exp over terms[:n_terms], as the NumPy rescue computes it: shifted by the
+    maximum (by 0 when that is not finite: −inf if every term is −inf)."""
+    top = _nan_max(terms[:n_terms])
+    safe = top if math.isfinite(top) else 0.0
+    acc = 0.0
+    for i in range(n_terms):
+        acc += math.exp(terms[i] - safe)
+    return math.log(acc) + safe
+
+
+@njit(inline="always")
+def _emissions(x, center, quad, j0, j1, S, z, zz, out):
+    """Scaled log-densities log N(x) − c_j of every sub-state of models j0..j1−1 into
+    out ((j1 − j0)·S,): vec(z zᵀ) · quad, z = [x − centre, 1], on the upper triangle."""
+    D = x.shape[0]
+    for d in range(D):
+        z[d] = x[d] - center[d]
+    z[D] = 1.0
+    f = 0
+    for a in range(D + 1):
+        for c in range(a, D + 1):
+            zz[f] = z[a] * z[c]
+            f += 1
+    out[:] = 0.0
+    for f in range(quad.shape[0]):
+        w = zz[f]
+        for q in range(j0 * S, j1 * S):
+            out[q - j0 * S] += w * quad[f, q]
+
+
+@njit
+def _exact_rows(j, s, t, todo, n_todo, samples, center, quad, prior, priors, forward, log_weights,
+                pred_index, pred_log_a, offsets, underflow, rows, extra, limit):
+    """``StreamingScorer._rescue`` for ring places todo[:n_todo] of model j, stream slot s
+    (latest sample t): each row recomputed from the raw samples by the exact log-space
+    recursion (log-sum-exp over each state's predecessors, then over its components),
+    renormalised to sum one, its log sum in ``extra``, its limit afresh."""
+    n, S = rows.shape[2], rows.shape[3]
+    K, M, P = log_weights.shape[1], log_weights.shape[2], pred_index.shape[2]
+    D = samples.shape[2]
+    log_b = np.empty((n, S))  # log N(x) of the ring's samples, by ring place
+    z, zz = np.empty(D + 1), np.empty(quad.shape[0])
+    for k in range(min(n, t + 1)):
+        _emissions(samples[s, k], center, quad, j, j + 1, S, z, zz, log_b[k])
+        for i in range(S):
+            log_b[k, i] += offsets[1, j]
+    la, g, terms = np.empty(S), np.empty(K), np.empty(max(P, M))
+    for q in range(n_todo):
+        k = todo[q]
+        start = t - (t - k) % n  # the sample this ring place's window starts at
+        p0 = priors[s, k, j] if forward else prior[j]
+        for i in range(S):
+            la[i] = np.log(p0[i]) + log_b[k, i]
+        for u in range(start + 1, t + 1):
+            for i in range(K):  # log Σ_m α_(i,m)
+                for m in range(M):
+                    terms[m] = la[i * M + m]
+                g[i] = _log_sum_exp(terms, M)
+            for to in range(K):  # log Σ_i α_i a_i,to, then the components' weights and densities
+                for p in range(P):
+                    terms[p] = g[pred_index[j, to, p]] + pred_log_a[j, to, p]
+                into = _log_sum_exp(terms, P)
+                for m in range(M):
+                    la[to * M + m] = into + log_weights[j, to, m] + log_b[u % n, to * M + m]
+        top = _nan_max(la)
+        total = 0.0
+        if math.isfinite(top):
+            for i in range(S):
+                la[i] = math.exp(la[i] - top)
+                total += la[i]
+            for i in range(S):
+                rows[j, s, k, i] = la[i] / total
+            log_p = top + math.log(total)
+        else:
+            rows[j, s, k] = 0.0
+            log_p = top
+        extra[j, s, k] = log_p - offsets[t - start + 1, j]
+        limit[j, s, k] = underflow
+
+
 @njit(
     numba.types.UniTuple(_I8, 2)(
         _I8[::1], _F8[:, ::1],  # idx (B,), X (B, D)
-        _F8[::1], _F8[:, ::1], _I8[:, :, ::1], _F8[:, :, ::1],  # centre, quad, pred_index, pred_a
-        _F8[:, :, ::1], _F8[:, ::1], _F8[:, ::1], _B1, _F8[:, ::1], _F8,  # weights, prior, startprob,
-        # forward?, offsets, underflow
+        _F8[::1], _F8[:, ::1], _F8[:, ::1], _F8[:, ::1], _B1,  # centre, quad, prior, startprob, forward?
+        _F8[:, :, ::1], _F8[:, :, ::1], _I8[:, :, ::1], _F8[:, :, ::1], _F8[:, :, ::1],
+        # weights, log weights, pred_index, pred_a, pred_log_a
+        _F8[:, ::1], _F8,  # offsets, underflow
         _F8[:, :, :, ::1], _F8[:, :, ::1], _F8[:, :, ::1],  # rows, extra, limit
         _F8[:, :, ::1], _F8[:, :, :, ::1], numba.int64[::1], numba.int64[::1],  # samples, priors, count, dirty
-        _F8[:, ::1], _B1[:, :, ::1],  # out (B, J), bad (B, J, n)
+        _F8[:, ::1],  # out (B, J)
     ),
     **_JIT,
 )
-def scorer_push(idx, X, center, quad, pred_index, pred_a, weights, prior, startprob, forward, offsets,
-                underflow, rows, extra, limit, samples, priors, count, dirty_until, out, bad):
-    """``StreamingScorer._push`` (NumPy: ``_push`` + ``_advance``) for sample X[b] of pool
-    slot idx[b], in place on the pooled arrays. Fills ``out`` (log P of each window,
-    except rows flagged in ``bad``, cleared first — the caller recomputes those exactly
-    and reads their scores from ``extra``). Returns (streams redone with shifted emissions,
-    rows flagged).
+def scorer_push(idx, X, center, quad, prior, startprob, forward, weights, log_weights, pred_index, pred_a,
+                pred_log_a, offsets, underflow, rows, extra, limit, samples, priors, count, dirty_until, out):
+    """``StreamingScorer._push`` (NumPy: ``_push``, ``_advance``, ``_rescue``) for sample X[b]
+    of pool slot idx[b], in place on the pooled arrays; out[b, j] = log P(window | λ_j).
+    Returns (streams redone with shifted emissions, rows recomputed in log space).
 
     quad: the scorer's quadratic-form weights on the upper triangle of z zᵀ ((D+1)(D+2)/2,
-    J·S); A' = a_ij w_jm' in factors: pred_index, pred_a (J, K, P) each state's
-    predecessors and their a, weights (J, K, M)."""
+    J·S); A' = a_ij w_jm' in its factors: weights (J, K, M) and each state's predecessors
+    pred_index (J, K, P) with their a (pred_a; padding 0) and logs."""
     B, D = X.shape
     J, S = startprob.shape
     K, M = weights.shape[1], weights.shape[2]
-    n, P, F = rows.shape[2], pred_index.shape[2], quad.shape[0]
-    z = np.empty(D + 1)
-    zz = np.empty(F)
+    n, P = rows.shape[2], pred_index.shape[2]
+    z, zz = np.empty(D + 1), np.empty(quad.shape[0])
     mass = np.empty(K)
     log_e = np.empty(J * S)
     e = np.empty(S)
     pred = np.empty((J, n, S))
     total = np.empty((J, n))
     used = np.empty((J, S))
+    todo = np.empty(n, dtype=np.intp)
     n_shifted = 0
-    n_bad = 0
-    bad[:] = False
+    n_exact = 0
     for b in range(B):
         s = idx[b]
         t = count[s]
         count[s] = t + 1
         place = t % n
-        for d in range(D):
-            samples[s, place, d] = X[b, d]
-            z[d] = X[b, d] - center[d]
-        z[D] = 1.0
-        # 1. emissions: log N(x) − c_j = vec(z zᵀ) · quad for every sub-state of every model
-        f = 0
-        for a in range(D + 1):
-            for c in range(a, D + 1):
-                zz[f] = z[a] * z[c]
-                f += 1
-        log_e[:] = 0.0
-        for f in range(F):
-            w = zz[f]
-            for q in range(J * S):
-                log_e[q] += w * quad[f, q]
+        samples[s, place] = X[b]
+        # 1. emissions of every sub-state of every model
+        _emissions(X[b], center, quad, 0, J, S, z, zz, log_e)
         live = t + 1 if t < n - 1 else n  # ring places 0..live-1 hold rows in use
         first = (place + 1) % n if t >= n - 1 else 0
         length = min(n, t + 1)
@@ -187,8 +255,7 @@ def scorer_push(idx, X, center, quad, pred_index, pred_a, weights, prior, startp
                         norm += pred[j, prev, i]
                     for i in range(S):
                         used[j, i] = pred[j, prev, i] / norm
-                for i in range(S):
-                    priors[s, place, j, i] = used[j, i]
+                priors[s, place, j] = used[j]
             else:
                 used[j] = prior[j]
         # 3. rows times the scaled emissions; every row in use must stay above its limit
@@ -199,17 +266,12 @@ def scorer_push(idx, X, center, quad, pred_index, pred_a, weights, prior, startp
             extra[j, s, place] = 0.0
             limit[j, s, place] = underflow
             for k in range(live):
+                src = used[j] if k == place else pred[j, k]
                 tot = 0.0
-                if k == place:
-                    for i in range(S):
-                        v = used[j, i] * e[i]
-                        rows[j, s, k, i] = v
-                        tot += v
-                else:
-                    for i in range(S):
-                        v = pred[j, k, i] * e[i]
-                        rows[j, s, k, i] = v
-                        tot += v
+                for i in range(S):
+                    v = src[i] * e[i]
+                    rows[j, s, k, i] = v
+                    tot += v
                 total[j, k] = tot
                 if not tot > limit[j, s, k]:  # NaN too
                     ok = False
@@ -217,13 +279,15 @@ def scorer_push(idx, X, center, quad, pred_index, pred_a, weights, prior, startp
             for j in range(J):
                 out[b, j] = (math.log(total[j, first]) + offsets[length, j]) + extra[j, s, first]
             continue
-        # far from the model: shift by this sample's best sub-state and renormalise every row
+        # far from the model: shift by this sample's best sub-state and renormalise every row;
+        # rows below their limit even so are recomputed exactly in log space
         n_shifted += 1
         dirty_until[s] = t + n
         for j in range(J):
             shift = _nan_max(log_e[j * S : (j + 1) * S])
             for i in range(S):
                 e[i] = math.exp(log_e[j * S + i] - shift)
+            n_todo = 0
             for k in range(live):
                 src = used[j] if k == place else pred[j, k]
                 tot = 0.0
@@ -232,15 +296,19 @@ def scorer_push(idx, X, center, quad, pred_index, pred_a, weights, prior, startp
                     rows[j, s, k, i] = v
                     tot += v
                 if not tot > limit[j, s, k]:
-                    bad[b, j, k] = True
-                    n_bad += 1
+                    todo[n_todo] = k
+                    n_todo += 1
                 for i in range(S):
                     rows[j, s, k, i] /= tot
                 extra[j, s, k] += np.log(tot)
                 limit[j, s, k] /= tot  # renormalising magnifies what was lost before
                 extra[j, s, k] += shift
+            if n_todo:
+                n_exact += n_todo
+                _exact_rows(j, s, t, todo, n_todo, samples, center, quad, prior, priors, forward,
+                            log_weights, pred_index, pred_log_a, offsets, underflow, rows, extra, limit)
             out[b, j] = extra[j, s, first] + offsets[length, j]
-    return n_shifted, n_bad
+    return n_shifted, n_exact
 
 
 @njit(

@@ -70,12 +70,13 @@ A scorer is not thread-safe; use one per thread.
 
 Backends
 --------
-``backend="numba"`` (default) runs this step as one compiled loop over streams,
-models and ring places (:func:`lbg_net.models.kernels.scorer_push`: the same
-arithmetic and branches, minus ~40 NumPy calls per push; the redo with shifted
-emissions is decided per stream instead of per batch); ``"numpy"`` runs the
-array code below, the reference. Both go through ``_push``, and the exact
-log-space recomputation is the NumPy ``_rescue`` for both.
+``backend="numba"`` (default) runs this step, the exact log-space recomputation
+included, as one compiled loop over streams, models and ring places
+(:func:`lbg_net.models.kernels.scorer_push`: the same arithmetic and branches,
+minus ~40 NumPy calls per push; the redo with shifted emissions is decided per
+stream instead of per batch); ``"numpy"`` runs the array code below, the
+reference. Both go through ``_push`` and keep the same per-stream state, so the
+backend may be switched at any time (``scorer.backend = "numpy"``).
 """
 
 from __future__ import annotations
@@ -149,21 +150,17 @@ class StreamingScorer:
             raise ValueError(f"window must be >= 1, got {window}")
         if start_prior not in START_PRIORS:
             raise ValueError(f"start_prior must be one of {START_PRIORS}, got {start_prior!r}")
-        if backend not in BACKENDS:
-            raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
         n_features = {m.n_features for m in models}
         if len(n_features) != 1:
             raise ValueError(f"models disagree on n_features: {sorted(n_features)}")
         self.window = int(window)
         self.start_prior = start_prior
-        self.backend = backend
         self.n_models = len(models)
         self.n_features = n_features.pop()
         self.shifted_steps = 0  # pushes whose emissions were re-shifted (see module doc)
         self.log_space_steps = 0  # rows recomputed exactly in log space (see module doc)
         self._build(models, occupancy_horizon)
-        self._kernel = self._compiled_args() if backend == "numba" else None
-        self._bad = np.zeros((0, self.n_models, self.window), dtype=bool)  # rows the kernel flags
+        self.backend = backend
         self._slots: dict[Hashable, int] = {}
         self._free: list[int] = []
         self._allocate(4)
@@ -228,6 +225,18 @@ class StreamingScorer:
             self.start_prior
         ]
 
+    @property
+    def backend(self) -> str:
+        """``"numba"`` or ``"numpy"`` (module doc); settable, also between pushes."""
+        return self._backend
+
+    @backend.setter
+    def backend(self, backend: str) -> None:
+        if backend not in BACKENDS:
+            raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
+        self._kernel = self._compiled_args() if backend == "numba" else None
+        self._backend = backend
+
     def _compiled_args(self):
         """The compiled step and its model constants (importing the kernels compiles or loads them)."""
         from lbg_net.models.kernels import scorer_push
@@ -244,10 +253,12 @@ class StreamingScorer:
         upper = np.triu_indices(D1)
         quad_upper = quad[upper] + np.where((upper[0] != upper[1])[:, None], quad[upper[1], upper[0]], 0.0)
         prior = self._startprob if self._prior is None else self._prior
+        with np.errstate(divide="ignore"):
+            log_weights, pred_log_a = np.log(self._mix_weights), np.log(pred_a)
         return scorer_push, (
-            self._center, np.ascontiguousarray(quad_upper), pred_index, pred_a,
-            np.ascontiguousarray(self._mix_weights), np.ascontiguousarray(prior), self._startprob,
-            self._prior is None, np.ascontiguousarray(self._offsets), _UNDERFLOW,
+            self._center, np.ascontiguousarray(quad_upper), np.ascontiguousarray(prior), self._startprob,
+            self._prior is None, np.ascontiguousarray(self._mix_weights), log_weights, pred_index, pred_a,
+            pred_log_a, np.ascontiguousarray(self._offsets), _UNDERFLOW,
         )
 
     def _allocate(self, capacity: int) -> None:
@@ -395,23 +406,15 @@ class StreamingScorer:
         return out.T
 
     def _push_compiled(self, idx: np.ndarray, X: np.ndarray) -> np.ndarray:
-        """``_push`` by the compiled kernel; flagged rows are recomputed by ``_rescue``."""
+        """``_push`` by the compiled kernel (the exact log-space recomputation included)."""
         kernel, consts = self._kernel
         if not (X.flags.c_contiguous and X.flags.writeable):
             X = np.array(X, order="C")
-        B, n = len(idx), self.window
-        if len(self._bad) < B:
-            self._bad = np.zeros((2 * B, self.n_models, n), dtype=bool)
-        out, bad = np.empty((B, self.n_models)), self._bad[:B]  # bad: (B, J, n), cleared by the kernel
-        shifted, n_bad = kernel(idx, X, *consts, self._rows, self._extra, self._limit, self._samples,
-                                self._priors, self._count, self._dirty_until, out, bad)
+        out = np.empty((len(idx), self.n_models))
+        shifted, exact = kernel(idx, X, *consts, self._rows, self._extra, self._limit, self._samples,
+                                self._priors, self._count, self._dirty_until, out)
         self.shifted_steps += shifted
-        if n_bad:
-            self._rescue(idx, bad.transpose(1, 0, 2))
-            for b in np.flatnonzero(bad.any(axis=(1, 2))):  # their scores: the rescued corrections
-                t = int(self._count[idx[b]]) - 1
-                first = (t % n + 1) % n if t >= n - 1 else 0
-                out[b] = self._extra[:, idx[b], first] + self._offsets[min(n, t + 1)]
+        self.log_space_steps += exact
         return out
 
     def _window_prior(self, slot: int) -> np.ndarray:
