@@ -13,5 +13,5 @@ hmm:
   max_jump: 1
   n_iter: 50
   tol: 0.01
-  min_covar: 1.0e-6      # feature units^2; positions in m need a small floor
+  min_covar: 1.0e-3      # covariance floor: this fraction of each feature's training variance
   random_state: 0

@@ -10,7 +10,7 @@ hmm:
   topology: bakis
   max_jump: 1
   n_iter: 100
-  min_covar: 1.0e-5
+  min_covar: 1.0e-3      # covariance floor: this fraction of each feature's training variance (covar_floor: absolute for units²)
   random_state: 0
 gmr:
   theta: [theta_s]

@@ -125,6 +125,7 @@ def _hmm_template(cfg, callback):
         n_iter=h.n_iter,
         tol=h.tol,
         min_covar=h.min_covar,
+        covar_floor=h.covar_floor,
         random_state=h.random_state,
         callback=callback,
     )

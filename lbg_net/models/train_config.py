@@ -51,7 +51,12 @@ class HMMSettings:
     n_iter: int = 100
     tol: float = 1e-2
     min_covar: float = 1e-3
+    covar_floor: str = "relative"   # min_covar a fraction of each feature's variance; "absolute": feature units²
     random_state: int | None = 0
+
+    def __post_init__(self) -> None:
+        if self.covar_floor not in ("relative", "absolute"):
+            raise ValueError(f"covar_floor must be 'relative' or 'absolute' (got {self.covar_floor!r})")
 
 
 @dataclass(frozen=True)
@@ -213,4 +218,7 @@ def _settings(cls, raw: dict, section: str, fail, extra: dict | None = None):
         elif key in ("window", "window_step") and (not isinstance(value, int) or value < 1):
             raise fail(f"{section}.{key}", f"must be a positive integer (got {value!r})")
         values[key] = value
-    return cls(**values)
+    try:
+        return cls(**values)
+    except ValueError as exc:
+        raise fail(section, str(exc)) from None

@@ -134,3 +134,18 @@ def test_eval_rejects_corrupt_model(tmp_path, gesture_files, capsys):
     bad.write_bytes(b"not a zip")
     assert main(["eval", str(bad), str(gesture_files[1])]) == 2
     assert "bad.npz: not a model file" in capsys.readouterr().err
+
+
+def test_train_config_covar_floor_reaches_the_model(tmp_path, gesture_files):
+    cfg = write_config(tmp_path, f"""
+model: gmmhmm
+features: {GESTURE_FEATURES}
+data: [train.csv]
+output: abs.npz
+hmm: {{n_states: 2, n_iter: 3, min_covar: 1.0e-6, covar_floor: absolute}}
+""")
+    assert main(["train", str(cfg)]) == 0
+    model = load_model(tmp_path / "abs.npz").model
+    assert model.covar_floor == "absolute" and model.min_covar == 1e-6
+    bad = write_config(tmp_path, cfg.read_text().replace("covar_floor: absolute", "covar_floor: bogus"))
+    assert main(["train", str(bad)]) == 2
