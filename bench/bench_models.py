@@ -4,9 +4,11 @@
     python bench/bench_models.py --only similarity gmr
 
 1. similarity: one 25-state, 2-component, 8-D full-covariance Bakis HMM on a
-   5-sample window — StreamingScorer.push per step vs hmmlearn GMMHMM.score on
-   the same window (same start prior). Targets: >= 300x, < 20 µs per model per step.
-2. gmr: one HMM-GMR step (25 states; steering θ, θ̇ 1-D each, and 3-D each). Target < 20 µs.
+   5-sample window — StreamingScorer.push per step, compiled (numba) and NumPy backends,
+   vs hmmlearn GMMHMM.score on the same window (same start prior). Targets: >= 300x,
+   push <= 10 µs.
+2. gmr: one HMM-GMR step (25 states; steering θ, θ̇ 1-D each, and 3-D each), every
+   weighting, both backends. Target <= 10 µs.
 3. baum-welch: 30 sequences x 500 samples, 25 states (2 components, 8-D), same
    initial parameters, 10 EM iterations each. Target: no slower than hmmlearn.
 4. hcrf: training on 600 windows (5 samples) of 9 features, 15 hidden states, 6 labels. Target < 60 s.
@@ -82,73 +84,53 @@ def to_hmmlearn(model: GMMHMM, startprob=None):
 
 
 def bench_similarity(rng) -> None:
-    from lbg_net.models.streaming import StreamingScorer
+    from lbg_net.models.streaming import BACKENDS, StreamingScorer
 
     print("\n== similarity: 25 states x 2 components, 8-D full covariance, window 5 ==")
     model = random_bakis(rng)
     stream, _ = model.sample(3000, random_state=1)
-    scorer = StreamingScorer([model], window=5)
-    for x in stream[:10]:
-        scorer.push("rig", x)
-    ours = []
-    for x in stream:
-        t0 = time.perf_counter()
-        scorer.push("rig", x)
-        ours.append(time.perf_counter() - t0)
     ref = to_hmmlearn(model, startprob=model.start_occupancy())
-    theirs = []
-    for t in range(5, 800):
-        window = stream[t - 5 : t]
-        t0 = time.perf_counter()
-        ref.score(window)
-        theirs.append(time.perf_counter() - t0)
-    plain = []
-    for t in range(5, 800):
-        window = stream[t - 5 : t]
-        t0 = time.perf_counter()
-        model.score(window)
-        plain.append(time.perf_counter() - t0)
-    check = StreamingScorer([model], window=5)
-    got = [check.push(0, x)[0] for x in stream[:50]][-1]
-    assert abs(got - ref.score(stream[45:50])) < 1e-8 * abs(got), "scorer disagrees with hmmlearn"
-    print(f"ours   StreamingScorer.push (1 model)   {stats(ours)}")
-    print(f"hmmlearn GMMHMM.score(window)            {stats(theirs)}")
-    print(f"ours   GMMHMM.score(window) (no streaming) {stats(plain)}")
-    print(
-        f"ratio (median hmmlearn / ours)           {np.median(theirs) / np.median(ours):9.1f} x   (target >= 300 x)"
-    )
+    scorers = {b: StreamingScorer([model], window=5, backend=b) for b in BACKENDS}
+    for b, scorer in scorers.items():  # warm-up, and the same score as hmmlearn on the same window
+        got = [scorer.push("check", x)[0] for x in stream[:50]][-1]
+        assert abs(got - ref.score(stream[45:50])) < 1e-8 * abs(got), f"{b} scorer disagrees with hmmlearn"
+    # the backends take turns every 100 pushes (call by call, each evicts the other's data from
+    # the caches, which a service running one of them does not see)
+    ours = alternate({f"StreamingScorer.push {b}": (lambda t, s=s: s.push("rig", stream[t]))
+                      for b, s in scorers.items()}, len(stream), block=100)
+    windows = range(5, 205)  # hmmlearn: ms per window here, fewer windows
+    theirs = alternate({"hmmlearn GMMHMM.score(window)": lambda t: ref.score(stream[t : t + 5]),
+                        "GMMHMM.score(window)": lambda t: model.score(stream[t : t + 5])}, len(windows))
+    hl = np.median(theirs["hmmlearn GMMHMM.score(window)"])
+    for b in BACKENDS:
+        med = np.median(ours[f"StreamingScorer.push {b}"])
+        print(f"{b:6s} push median {med * 1e6:7.2f} µs (target <= 10 µs); hmmlearn / {b}: {hl / med:9.1f} x "
+              f"(target >= 300 x)")
+    print(f"numpy / numba (push medians): {np.median(ours['StreamingScorer.push numpy']) / np.median(ours['StreamingScorer.push numba']):.2f} x")
     for n_models in (4, 8):
         models = [random_bakis(np.random.default_rng(s)) for s in range(n_models)]
-        multi = StreamingScorer(models, window=5)
-        times = []
-        for x in stream[:2000]:
-            t0 = time.perf_counter()
-            multi.push("rig", x)
-            times.append(time.perf_counter() - t0)
-        per = np.median(times) / n_models * 1e6
-        print(
-            f"ours   {n_models} models per push                {stats(times)}   = {per:.2f} µs per model"
-        )
+        multi = {b: StreamingScorer(models, window=5, backend=b) for b in BACKENDS}
+        times = alternate({f"{n_models} models per push {b}": (lambda t, s=s: s.push("rig", stream[t]))
+                           for b, s in multi.items()}, 2000, block=100)
+        print("   per model: " + ", ".join(f"{name.split()[-1]} {np.median(v) / n_models * 1e6:.2f} µs"
+                                           for name, v in times.items()))
 
 
 def bench_gmr(rng) -> None:
-    from lbg_net.models.hmm_gmr import WEIGHTS, HMMGMR
+    from lbg_net.models.hmm_gmr import BACKENDS, WEIGHTS, HMMGMR
 
     for dim in (1, 3):
-        print(f"\n== HMM-GMR step: 25 states, theta {dim}-D, theta_dot {dim}-D ==")
+        print(f"\n== HMM-GMR step: 25 states, theta {dim}-D, theta_dot {dim}-D (target <= 10 µs) ==")
         model = random_bakis(rng, n_states=25, n_mix=1, n_dims=2 * dim, max_jump=1)
         stream, _ = model.sample(3000, random_state=2)
+        calls = {}
         for weights in WEIGHTS:
-            gmr = HMMGMR(model, list(range(dim)), list(range(dim, 2 * dim)), weights=weights)
-            times = []
-            for x in stream:
-                theta, theta_dot = x[:dim], x[dim:]
-                t0 = time.perf_counter()
-                gmr.step("rig", theta, theta_dot)
-                times.append(time.perf_counter() - t0)
-            print(
-                f"HMMGMR.step weights={weights:6s}             {stats(times)}   (target < 20 µs)"
-            )
+            for b in BACKENDS:
+                gmr = HMMGMR(model, list(range(dim)), list(range(dim, 2 * dim)), weights=weights, backend=b)
+                calls[f"step {weights} {b}"] = lambda t, g=gmr, d=dim: g.step("rig", stream[t, :d], stream[t, d:])
+        times = alternate(calls, len(stream), block=100)
+        print("   numpy / numba (medians): " + ", ".join(
+            f"{w} {np.median(times[f'step {w} numpy']) / np.median(times[f'step {w} numba']):.2f} x" for w in WEIGHTS))
 
 
 def bench_baum_welch(rng, n_iter: int = 10) -> None:
@@ -272,20 +254,23 @@ def drives(model, n_streams, n_steps, scale, seed):
 DRIVES = {"expert": 0.0, "novice": 3.0, "far (100 sd)": 100.0}
 
 
-def alternate(calls: dict, n_steps: int) -> None:
-    """Time each callable of ``calls`` (name -> f(step)) once per step, in turn, and print
-    the wall-clock stats and the median CPU time of this thread (less affected by the
-    other work on a shared machine)."""
+def alternate(calls: dict, n_steps: int, block: int = 1) -> dict:
+    """Time each callable of ``calls`` (name -> f(step)) on every step, taking turns every
+    ``block`` steps (1: call by call), and print the wall-clock stats and the median CPU
+    time of this thread (less affected by the other work on a shared machine). Returns
+    the wall times (s) by name."""
     wall = {name: [] for name in calls}
     cpu = {name: [] for name in calls}
-    for t in range(n_steps):
+    for start in range(0, n_steps, block):
         for name, f in calls.items():
-            c0, t0 = time.thread_time_ns(), time.perf_counter()
-            f(t)
-            wall[name].append(time.perf_counter() - t0)
-            cpu[name].append(time.thread_time_ns() - c0)
+            for t in range(start, min(start + block, n_steps)):
+                c0, t0 = time.thread_time_ns(), time.perf_counter()
+                f(t)
+                wall[name].append(time.perf_counter() - t0)
+                cpu[name].append(time.thread_time_ns() - c0)
     for name in calls:
         print(f"{name:28s} {stats(wall[name])}   CPU median {np.median(cpu[name]) / 1e3:9.2f} µs")
+    return wall
 
 
 def bench_batched(rng, baseline: str | None, n_streams: int = 50, n_steps: int = 400) -> None:

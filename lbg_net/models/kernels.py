@@ -351,12 +351,13 @@ def gmr_step(idx, u, fresh, center, proj, offset, log_const, col_start, band_off
                 r = y[c] - offset[c]
                 maha += r * r
             log_b[g // K, g % K] = log_const[g] - 0.5 * maha
-        for o in range(K):  # every state's regression outputs [gain | offset] · [θ̇, θ, 1]
+        for o in range(K):  # every state's regressions [gain | offset] · [θ̇, θ, 1]: θ̂_k on θ̇, θ̂̇_k on θ
             for d in range(dp + dv):
+                lo, hi = (0, dv) if d < dp else (dv, n_in)  # the gain's other block is zero
                 acc = 0.0
-                for i in range(n_u):
+                for i in range(lo, hi):
                     acc += u[b, i] * gain[o * (dp + dv) + d, i]
-                per_state[o, d] = acc
+                per_state[o, d] = acc + gain[o * (dp + dv) + d, n_in]
         for r in range(R):
             # prediction: log Σ_i h_i a_ij, one logaddexp per diagonal of A (main diagonal first)
             if fresh[b]:
@@ -387,15 +388,17 @@ def gmr_step(idx, u, fresh, center, proj, offset, log_const, col_start, band_off
                 log_h[s, r, k] = v
                 h[k] = math.exp(v)
                 norm += h[k]
+            for k in range(K):
+                h[k] /= norm
             if r == 0:
                 for d in range(dp):
                     acc = 0.0
                     for k in range(K):
-                        acc += (h[k] / norm) * per_state[k, d]
+                        acc += h[k] * per_state[k, d]
                     theta_hat[b, d] = acc
             if r == R - 1:
                 for d in range(dv):
                     acc = 0.0
                     for k in range(K):
-                        acc += (h[k] / norm) * per_state[k, dp + d]
+                        acc += h[k] * per_state[k, dp + d]
                     theta_dot_hat[b, d] = acc

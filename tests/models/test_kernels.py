@@ -217,3 +217,25 @@ def test_kernels_compile_once_then_load_from_the_cache(tmp_path):
     assert len(list(tmp_path.rglob("*.nbi"))) == 2
     warm = probe()
     assert all(hits > 0 and misses == 0 for hits, misses in warm.values()), warm
+
+
+def test_switching_backend_between_steps_keeps_every_stream(scorer_models):
+    """Both backends run on the same per-stream state: a scorer and an HMM-GMR switched
+    mid-drive (far-out and rescued samples included) go on as the NumPy reference."""
+    big, small = scorer_models
+    switched, ref = StreamingScorer([big, small]), StreamingScorer([big, small], backend="numpy")
+    for t, x in enumerate(scorer_stream(big, small, 30)):
+        if t % 25 == 0:
+            switched.backend = "numpy" if switched.backend == "numba" else "numba"
+        assert_close_nats(switched.push("rig", x), ref.push("rig", x), t)
+    rng = np.random.default_rng(31)
+    model = skill_model(rng)
+    g, g_ref = HMMGMR(model, [0, 1], [2, 3]), HMMGMR(model, [0, 1], [2, 3], backend="numpy")
+    xs = skill_drives(rng, model, 3, 40, 30.0)
+    for t in range(xs.shape[1]):
+        if t % 10 == 0:
+            g.backend = "numpy" if g.backend == "numba" else "numba"
+        g.step_many([0, 1, 2], xs[:, t, :2], xs[:, t, 2:])
+        g_ref.step_many([0, 1, 2], xs[:, t, :2], xs[:, t, 2:])
+        for s in range(3):
+            assert_close_nats(g.log_weights_of(s), g_ref.log_weights_of(s), (t, s))
