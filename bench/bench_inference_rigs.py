@@ -1,19 +1,27 @@
-"""Can one inference process serve 50 rigs at 50 Hz with 4 models each?
+"""Can one inference process serve 100 rigs at 50 Hz with 4 models each, on one core?
 
 Times one 20 ms period for N rigs (lambda_K, lambda_B and the two HMM-GMR
-set-point models of chapter 4, 25 states) two ways — InferenceEngine.step rig by
-rig, and InferenceEngine.step_many for all rigs at once (what the inference service
-runs; similarity and set-point models batched) — against the same loop that only builds the per-rig input dicts (the
-baseline), and checks that both ways give the same outputs. The budget is 20 ms
-per period. The inputs are a simulated novice's drive (far from the expert
-models: most windows score in the -100s to -1000s).
+set-point models of chapter 4) three ways in the same run, period by period —
+InferenceEngine.step rig by rig, and InferenceEngine.step_many for all rigs at once
+(what the inference service runs; similarity and set-point models batched) with
+the compiled model kernels (backend "numba", the default) and with the NumPy
+reference steps (backend "numpy") — against the same loop that only builds the
+per-rig input dicts (the baseline), and checks that all give the same outputs.
+Wall-clock and this thread's CPU time are both reported: on a shared machine the
+wall clock also counts the time other processes hold the core. Target: p99 of
+step_many < 10 ms (half the period). The inputs are a simulated novice's drive
+(far from the expert models: most windows score in the -100s to -1000s, and most
+scorer steps are renormalised).
 
-    python bench/bench_inference_rigs.py [--models DIR] [--rigs 50] [--periods 200]
+    python bench/bench_inference_rigs.py [--models DIR] [--rigs 100] [--periods 300] [--cpu N]
+
+``--cpu N`` pins this process to core N first (the "one core" of the target).
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import tempfile
 import time
 from pathlib import Path
@@ -28,58 +36,85 @@ from lbg_net.training.drive import DriveTrainingConfig, load_inference_spec, tra
 ROOT = Path(__file__).resolve().parents[1]
 
 
+def use_backend(engine: InferenceEngine, backend: str) -> InferenceEngine:
+    """Switch every scorer and HMM-GMR of the engine to ``backend``."""
+    for ch in engine.gains.values():
+        if ch._hmm is not None:
+            ch._hmm.backend = backend
+    for ch in engine.setpoints.values():
+        ch.gmr.backend = backend
+    return engine
+
+
+def flat(out) -> tuple[float, ...]:
+    sp = tuple(v for axis in sorted(out.setpoints) for v in out.setpoints[axis])
+    return tuple(out.scores) + (out.stiffness, out.damping) + sp
+
+
 def run(args) -> None:
+    if args.cpu is not None:
+        os.sched_setaffinity(0, {args.cpu})
     setup = DriveSetup.from_world_file(ROOT / "configs" / "worlds" / "slalom.yaml")
     if args.models:
         spec_path = Path(args.models) / "inference.yaml"
     else:
         spec_path = train_drive_models(setup, tempfile.mkdtemp(), DriveTrainingConfig(setpoints="thesis"))
     spec = load_inference_spec(spec_path)
-    per_rig, batched = InferenceEngine(spec), InferenceEngine(spec)  # same models, separate rig state
-    n_models = sum(len(c.names) for c in batched.gains.values()) + len(batched.setpoints)
+    # same models, separate rig state
+    engines = {"InferenceEngine.step, rig by rig": InferenceEngine(spec),
+               "step_many, all rigs, numba": InferenceEngine(spec),
+               "step_many, all rigs, numpy": use_backend(InferenceEngine(spec), "numpy")}
+    per_rig = engines["InferenceEngine.step, rig by rig"]
+    n_models = sum(len(c.names) for c in per_rig.gains.values()) + len(per_rig.setpoints)
     trial = run_drive(setup, preset("novice", 1), seed=1)
     frames = [trial.messages_at(k) for k in range(len(trial.data["t"]))]
     rigs = [f"rig{i}" for i in range(args.rigs)]
-    base, loop, many = [], [], []
-    worst = 0.0
+    calls = {"baseline (build inputs only)": lambda latest: {rig: dict(latest[rig]) for rig in rigs}}
+    calls["InferenceEngine.step, rig by rig"] = lambda latest: {rig: per_rig.step(rig, latest[rig]) for rig in rigs}
+    for label in ("step_many, all rigs, numba", "step_many, all rigs, numpy"):
+        calls[label] = engines[label].step_many
+    wall = {k: [] for k in calls}
+    cpu = {k: [] for k in calls}
+    worst = dict.fromkeys(list(calls)[2:], 0.0)
     for p in range(args.periods):
         latest = {rig: frames[(p + 7 * i) % len(frames)] for i, rig in enumerate(rigs)}
-        t0 = time.perf_counter()
-        for rig in rigs:
-            dict(latest[rig])
-        base.append(time.perf_counter() - t0)
-        t0 = time.perf_counter()
-        outs = {rig: per_rig.step(rig, latest[rig]) for rig in rigs}
-        loop.append(time.perf_counter() - t0)
-        t0 = time.perf_counter()
-        outs_many = batched.step_many(latest)
-        many.append(time.perf_counter() - t0)
-        for rig in rigs:  # the batched step must give the per-rig answer
-            a, b = outs[rig], outs_many[rig]
-            sp_a = tuple(v for axis in sorted(a.setpoints) for v in a.setpoints[axis])
-            sp_b = tuple(v for axis in sorted(b.setpoints) for v in b.setpoints[axis])
-            diff = np.subtract(a.scores + (a.stiffness, a.damping) + sp_a, b.scores + (b.stiffness, b.damping) + sp_b)
-            worst = max(worst, float(np.nanmax(np.abs(diff))))
-    base, loop, many = (np.array(v) * 1e3 for v in (base, loop, many))
-    rescued = sum(c._hmm.log_space_steps for c in batched.gains.values() if c._hmm is not None)
-    weighting = ", ".join(sorted({c.gmr.weights for c in batched.setpoints.values()}))
-    print(f"{args.rigs} rigs x {n_models} models, {args.periods} periods of 20 ms")
-    print(f"{'':<40}{'p50 ms':>9}{'p99 ms':>9}{'p99/20ms':>10}")
-    for label, v in (("baseline (build inputs only)", base), ("InferenceEngine.step, rig by rig", loop),
-                     ("InferenceEngine.step_many, all rigs", many)):
-        print(f"{label:<40}{np.median(v):>9.3f}{np.percentile(v, 99):>9.3f}{np.percentile(v, 99) / 20:>10.2f}")
-    print(f"step_many / step (p50): {np.median(many) / np.median(loop):.2f}; largest |difference| between "
-          f"them (scores, gains, set-points): {worst:.1e}")
-    print(f"rescued in log space: scorer {rescued} of {args.periods * args.rigs * 5 * 2} row-steps "
-          f"(HMM-GMR: exact log-space filter, weights {weighting})")
-    print(f"per rig: {np.median(many) / args.rigs * 1e3:.0f} us; share of the 20 ms period: "
-          f"{np.median(many) / 20 * 100:.0f} % (p99 {np.percentile(many, 99) / 20 * 100:.0f} %) -> "
-          f"{'keeps up' if np.percentile(many, 99) < 20 else 'falls behind'}")
+        outs = {}
+        for label, f in calls.items():
+            c0, t0 = time.thread_time(), time.perf_counter()
+            outs[label] = f(latest)
+            wall[label].append(time.perf_counter() - t0)
+            cpu[label].append(time.thread_time() - c0)
+        ref = outs["InferenceEngine.step, rig by rig"]
+        for label in worst:  # every batched step must give the per-rig answer
+            for rig in rigs:
+                diff = np.subtract(flat(ref[rig]), flat(outs[label][rig]))
+                worst[label] = max(worst[label], float(np.nanmax(np.abs(diff))))
+    print(f"{args.rigs} rigs x {n_models} models, {args.periods} periods of 20 ms; "
+          f"{'pinned to core ' + str(args.cpu) if args.cpu is not None else 'not pinned'}; "
+          f"loadavg {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
+    print(f"{'':<36}{'wall p50':>10}{'p99 ms':>8}{'CPU p50':>10}{'p99 ms':>8}  vs step, rig by rig")
+    for label in calls:
+        w, c = np.array(wall[label]) * 1e3, np.array(cpu[label]) * 1e3
+        d = f"  max |diff| {worst[label]:.1e}" if label in worst else ""
+        print(f"{label:<36}{np.median(w):>10.3f}{np.percentile(w, 99):>8.3f}{np.median(c):>10.3f}"
+              f"{np.percentile(c, 99):>8.3f}{d}")
+    numba, numpy_ = (np.array(wall[f"step_many, all rigs, {b}"]) * 1e3 for b in ("numba", "numpy"))
+    numba_cpu = np.array(cpu["step_many, all rigs, numba"]) * 1e3
+    scorer = engines["step_many, all rigs, numba"].gains["stiffness"]._hmm
+    weighting = ", ".join(sorted({c.gmr.weights for c in per_rig.setpoints.values()}))
+    print(f"numpy / numba step_many (wall p50): {np.median(numpy_) / np.median(numba):.2f} x; "
+          f"per rig (numba): {np.median(numba) / args.rigs * 1e3:.0f} µs")
+    print(f"lambda_K scorer (numba): {scorer.shifted_steps} of {args.periods * args.rigs} pushes renormalised, "
+          f"{scorer.log_space_steps} rows recomputed in log space; HMM-GMR weights {weighting}")
+    print(f"step_many (numba) p99: wall {np.percentile(numba, 99):.2f} ms, CPU {np.percentile(numba_cpu, 99):.2f} ms "
+          f"-> {'meets' if np.percentile(numba, 99) < 10 else 'misses'} the 10 ms target on the wall clock, "
+          f"{'meets' if np.percentile(numba_cpu, 99) < 10 else 'misses'} it in CPU time")
 
 
 if __name__ == "__main__":
     ap = argparse.ArgumentParser()
     ap.add_argument("--models", help="folder with inference.yaml (default: train quick models)")
-    ap.add_argument("--rigs", type=int, default=50)
-    ap.add_argument("--periods", type=int, default=200)
+    ap.add_argument("--rigs", type=int, default=100)
+    ap.add_argument("--periods", type=int, default=300)
+    ap.add_argument("--cpu", type=int, help="pin this process to this core")
     run(ap.parse_args())
