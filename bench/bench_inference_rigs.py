@@ -14,14 +14,23 @@ step_many < 10 ms (half the period). The inputs are a simulated novice's drive
 scorer steps are renormalised).
 
     python bench/bench_inference_rigs.py [--models DIR] [--rigs 100] [--periods 300] [--cpu N]
+    python bench/bench_inference_rigs.py --startup [--models DIR] [--runs 3]
 
 ``--cpu N`` pins this process to core N first (the "one core" of the target).
+``--startup``: fresh processes that start what the inference service starts — import
+the service, the model kernels (numba: compile, or load from the cache), build the
+engine from the model files, a first step of every model — with an empty NUMBA_CACHE_DIR (cold),
+then with that cache (warm, ``--runs`` times). Without the kernels (backend numpy) a
+start costs the same minus the kernels line. Target: warm start < 2 s.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
+import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -111,10 +120,66 @@ def run(args) -> None:
           f"{'meets' if np.percentile(numba_cpu, 99) < 10 else 'misses'} it in CPU time")
 
 
+STARTUP = """
+import json, sys, time
+t0 = time.perf_counter()
+import lbg_net.services.inference  # noqa: F401  (what the service process imports)
+from lbg_net.guidance.inference import InferenceEngine
+from lbg_net.training.drive import load_inference_spec
+t1 = time.perf_counter()
+import lbg_net.models.kernels  # noqa: F401  (numba, and both kernels compiled or loaded)
+t2 = time.perf_counter()
+engine = InferenceEngine(load_inference_spec(sys.argv[1]))
+t3 = time.perf_counter()
+import numpy as np
+X = np.zeros((1, len(engine.feature_names)))  # one sample through every model (no compilation left)
+for ch in [*engine.gains.values(), *engine.setpoints.values()]:
+    ch.step_many(["rig"], X[:, engine._index[id(ch)]])
+t4 = time.perf_counter()
+print(json.dumps({"imports": t1 - t0, "kernels": t2 - t1, "engine": t3 - t2, "first step": t4 - t3}))
+"""
+
+
+def startup(spec_path: Path, runs: int) -> None:
+    with tempfile.TemporaryDirectory() as cache:
+        env = {**os.environ, "NUMBA_CACHE_DIR": cache}
+
+        def once() -> dict:
+            t0 = time.perf_counter()
+            out = subprocess.run([sys.executable, "-c", STARTUP, str(spec_path)], env=env,
+                                 capture_output=True, text=True, timeout=900)
+            if out.returncode:
+                sys.exit(out.stderr[-2000:])
+            return {**json.loads(out.stdout), "process": time.perf_counter() - t0}
+
+        rows = {"cold (empty cache)": [once()]}
+        rows["warm"] = [once() for _ in range(runs)]
+    print(f"inference service start-up, fresh processes; loadavg {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
+    for label, got in rows.items():
+        med = {k: np.median([r[k] for r in got]) for k in got[0]}
+        print(f"{label:20s} " + "  ".join(f"{k} {v:5.2f} s" for k, v in med.items()) + f"  (median of {len(got)})")
+    warm = rows["warm"]
+    total = np.median([r["process"] for r in warm])
+    kernels = np.median([r["kernels"] for r in warm])
+    print(f"warm start {total:.2f} s, of which the kernels {kernels:.2f} s (without them: {total - kernels:.2f} s) "
+          f"-> {'meets' if total < 2 else 'misses'} the 2 s target")
+
+
 if __name__ == "__main__":
     ap = argparse.ArgumentParser()
     ap.add_argument("--models", help="folder with inference.yaml (default: train quick models)")
     ap.add_argument("--rigs", type=int, default=100)
     ap.add_argument("--periods", type=int, default=300)
     ap.add_argument("--cpu", type=int, help="pin this process to this core")
-    run(ap.parse_args())
+    ap.add_argument("--startup", action="store_true", help="time the start-up instead (fresh processes)")
+    ap.add_argument("--runs", type=int, default=3, help="warm start-ups (--startup)")
+    args = ap.parse_args()
+    if args.startup:
+        if args.models:
+            spec = Path(args.models) / "inference.yaml"
+        else:
+            setup = DriveSetup.from_world_file(ROOT / "configs" / "worlds" / "slalom.yaml")
+            spec = train_drive_models(setup, tempfile.mkdtemp(), DriveTrainingConfig(setpoints="thesis"))
+        startup(spec, args.runs)
+    else:
+        run(args)

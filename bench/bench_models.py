@@ -21,6 +21,7 @@
    against θ̇) of every weighting, on chapter-4 drives (lbg_net.training.drive.collect_drives:
    expert demonstrations on random tracks, held-out expert runs), thesis and context
    features, 25-state Bakis models, relative and absolute covariance floors.
+Start-up (compile / cache load of the kernels): bench/bench_inference_rigs.py --startup.
 """
 
 from __future__ import annotations
