@@ -32,6 +32,8 @@ VARIANTS = {
     "gmr_weights: joint": ({"training": {"gmr_weights": "joint"}}, False),
     "gmr_weights: input": ({"training": {"gmr_weights": "input"}}, False),
     "track: fixed (train and test on slalom_tight)": ({"world": TIGHT, "training": {"track": "fixed"}}, False),
+    "steer guidance only (pedal_gain_scale: 0)": ({"guidance": {"pedal_gain_scale": 0.0}}, True),
+    "pedal guidance only (steer_gain_scale: 0)": ({"guidance": {"steer_gain_scale": 0.0}}, True),
     "paired_noise: false": ({"paired_noise": False}, True),
     "compliance_sd: 0 (plain spring-damper arms)": ({"compliance_sd": 0.0}, True),
 }
@@ -92,9 +94,9 @@ def main(argv=None) -> int:
     if unknown:
         print(f"unknown variants {unknown} (known: {list(VARIANTS)})", file=sys.stderr)
         return 2
-    folders = {"default": run_variant("default", out, args.subjects, None)} if "default" in names or any(
-        VARIANTS[n][1] for n in names) else {}
     models = out / _slug("default") / "models" / "inference.yaml"
+    needed = "default" in names or (any(VARIANTS[n][1] for n in names) and not models.exists())
+    folders = {"default": run_variant("default", out, args.subjects, None)} if needed else {}
     rest = [n for n in names if n != "default"]
     with ProcessPoolExecutor(max_workers=args.jobs) as pool:
         futures = {n: pool.submit(run_variant, n, out, args.subjects, models if VARIANTS[n][1] else None)
