@@ -49,13 +49,13 @@ from collections.abc import Hashable, Sequence
 import numpy as np
 
 from lbg_net.models.gaussian import StackedGaussians, logsumexp
+from lbg_net.models.backends import BACKENDS, Backend  # noqa: F401  (BACKENDS: the choices)
 from lbg_net.models.hmm import GMMHMM
 
 WEIGHTS = ("thesis", "joint", "input")
-BACKENDS = ("numba", "numpy")
 
 
-class HMMGMR:
+class HMMGMR(Backend):
     """Per-stream HMM-GMR on top of a fitted single-Gaussian GMMHMM.
 
     model : GMMHMM with n_mix == 1 over features that include θ and θ̇.
@@ -169,18 +169,6 @@ class HMMGMR:
             col += width
         self._offset = np.concatenate([g.offset for _, g in parts])
         self._log_const = np.concatenate([g.log_const for _, g in parts])
-
-    @property
-    def backend(self) -> str:
-        """``"numba"`` or ``"numpy"`` (module doc); settable, also between steps."""
-        return self._backend
-
-    @backend.setter
-    def backend(self, backend: str) -> None:
-        if backend not in BACKENDS:
-            raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
-        self._kernel = self._compiled_args() if backend == "numba" else None
-        self._backend = backend
 
     def _compiled_args(self):
         """The compiled step and its model constants (importing the kernels compiles or loads them)."""

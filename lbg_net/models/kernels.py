@@ -103,6 +103,17 @@ def _logaddexp(x: float, y: float) -> float:
 
 
 @njit(inline="always")
+def _scaled(src, e, dst) -> float:
+    """dst = src ⊙ e; returns Σ dst."""
+    tot = 0.0
+    for i in range(src.shape[0]):
+        v = src[i] * e[i]
+        dst[i] = v
+        tot += v
+    return tot
+
+
+@njit(inline="always")
 def _log_sum_exp(terms, n_terms: int) -> float:
     """log Σ exp over terms[:n_terms], as the NumPy rescue computes it: shifted by the
     maximum (by 0 when that is not finite: −inf if every term is −inf)."""
@@ -266,12 +277,7 @@ def scorer_push(idx, X, center, quad, prior, startprob, forward, weights, log_we
             extra[j, s, place] = 0.0
             limit[j, s, place] = underflow
             for k in range(live):
-                src = used[j] if k == place else pred[j, k]
-                tot = 0.0
-                for i in range(S):
-                    v = src[i] * e[i]
-                    rows[j, s, k, i] = v
-                    tot += v
+                tot = _scaled(used[j] if k == place else pred[j, k], e, rows[j, s, k])
                 total[j, k] = tot
                 if not tot > limit[j, s, k]:  # NaN too
                     ok = False
@@ -289,12 +295,7 @@ def scorer_push(idx, X, center, quad, prior, startprob, forward, weights, log_we
                 e[i] = math.exp(log_e[j * S + i] - shift)
             n_todo = 0
             for k in range(live):
-                src = used[j] if k == place else pred[j, k]
-                tot = 0.0
-                for i in range(S):
-                    v = src[i] * e[i]
-                    rows[j, s, k, i] = v
-                    tot += v
+                tot = _scaled(used[j] if k == place else pred[j, k], e, rows[j, s, k])
                 if not tot > limit[j, s, k]:
                     todo[n_todo] = k
                     n_todo += 1

@@ -92,10 +92,10 @@ from lbg_net.models.gaussian import (
     precision_cholesky,
     quadratic_form_weights,
 )
+from lbg_net.models.backends import BACKENDS, Backend  # noqa: F401  (BACKENDS: the choices)
 from lbg_net.models.hmm import GMMHMM
 
 START_PRIORS = ("occupancy", "forward", "model")
-BACKENDS = ("numba", "numpy")
 _UNDERFLOW = 1e-280
 # OpenBLAS hands large products to a second thread (here somewhere between 6e5 and
 # 2.5e6 multiply-adds). At these sizes the hand-off costs more than it saves and,
@@ -117,7 +117,7 @@ def _matmul_in_row_blocks(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return out
 
 
-class StreamingScorer:
+class StreamingScorer(Backend):
     """Score the last ``window`` samples of each stream under several GMM-HMMs.
 
     models : HMMs sharing ``n_features``; they may differ in K and M.
@@ -224,18 +224,6 @@ class StreamingScorer:
         self._prior = {"occupancy": self._occupancy, "model": self._startprob, "forward": None}[
             self.start_prior
         ]
-
-    @property
-    def backend(self) -> str:
-        """``"numba"`` or ``"numpy"`` (module doc); settable, also between pushes."""
-        return self._backend
-
-    @backend.setter
-    def backend(self, backend: str) -> None:
-        if backend not in BACKENDS:
-            raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
-        self._kernel = self._compiled_args() if backend == "numba" else None
-        self._backend = backend
 
     def _compiled_args(self):
         """The compiled step and its model constants (importing the kernels compiles or loads them)."""
