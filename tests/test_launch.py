@@ -132,11 +132,24 @@ def test_client_setup_routes_through_the_hub_at_realtime_priority(tmp_path):
             pytest.skip("SCHED_FIFO not permitted here")
         raised = set(boost.raised)
         assert raised, "no Zenoh thread raised"
+        alive = 0
         for tid in raised:
-            assert os.sched_getscheduler(tid) == os.SCHED_FIFO
-            assert os.sched_getparam(tid).sched_priority == 12
+            policy = _policy(tid)
+            if policy is None:
+                continue  # zenoh ended that worker since it was raised
+            alive += 1
+            assert policy == (os.SCHED_FIFO, 12)
+        assert alive, "every raised thread is gone"
     finally:
         if session is not None:
             session.close()
         launcher.stop()
-    assert all(os.sched_getscheduler(tid) == os.SCHED_OTHER for tid in raised if os.path.exists(f"/proc/self/task/{tid}"))
+    assert all(_policy(tid) in (None, (os.SCHED_OTHER, 0)) for tid in raised)
+
+
+def _policy(tid: int) -> tuple[int, int] | None:
+    """(scheduling policy, priority) of a thread of this process, None once it has exited."""
+    try:
+        return os.sched_getscheduler(tid), os.sched_getparam(tid).sched_priority
+    except ProcessLookupError:
+        return None
