@@ -7,7 +7,7 @@ stiffness:
   - lambda_K.npz
   filter_window: 5
   modulation:
-    s_min: -2746.0642230413287
+    s_min: -2746.0642230413305
     s_max: 67.77616843471858
     k_min: 0.0
     k_max: 0.8
@@ -16,8 +16,8 @@ damping:
   - lambda_B.npz
   filter_window: 5
   modulation:
-    s_min: -1671.0829811642998
-    s_max: 93.8047140601287
+    s_min: -1671.0829811642993
+    s_max: 93.80471406012899
     k_min: 0.0
     k_max: 0.01
 setpoints:
