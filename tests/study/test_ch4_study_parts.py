@@ -132,3 +132,22 @@ def test_test_tracks_and_people_must_not_be_the_training_ones():
     assert err.value.key == "seed"
     unpaired = Ch4Config(subjects=3, trials=2, paired_noise=False)
     assert len(unpaired.test_track_seeds()) == 3 * 2 * 3  # one track per mode
+
+
+def test_pretrained_models_without_their_training_record_are_refused(trained, tmp_path):
+    """A study given ``models`` must be able to check they were not trained on its test tracks."""
+    import shutil
+
+    from lbg_net.study.ch4 import run
+
+    setup, spec = trained
+    folder = tmp_path / "models"
+    folder.mkdir()
+    source = spec.stiffness.models[0].parent
+    for f in source.iterdir():
+        if f.name != "training.json":
+            shutil.copy(f, folder / f.name)
+    cfg = Ch4Config(subjects=2, trials=1, models=folder / "inference.yaml")
+    with pytest.raises(ConfigError) as err:
+        run(cfg, tmp_path / "out", quiet=True)
+    assert err.value.key == "models" and "training.json" in str(err.value)
