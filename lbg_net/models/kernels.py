@@ -31,40 +31,18 @@ else in ``$XDG_CACHE_HOME/lbg_net/numba`` (``~/.cache/...``) or
 from __future__ import annotations
 
 import math
-import os
-import tempfile
-from pathlib import Path
 
 import numba
 import numpy as np
 from numba import njit
 
-
-def _writable(folder: Path) -> bool:
-    try:
-        folder.mkdir(parents=True, exist_ok=True)
-        with tempfile.TemporaryFile(dir=folder):
-            return True
-    except OSError:
-        return False
+from lbg_net.numba_cache import ensure_cache_dir as _ensure_cache_dir
 
 
 def ensure_cache_dir() -> str:
-    """Where numba caches these kernels ("" = next to this module); sets
-    ``numba.config.CACHE_DIR`` when the package folder is not writable and the
-    environment names none (numba would otherwise refuse to cache without a writable
-    home). Runs before the decorators below."""
-    if os.environ.get("NUMBA_CACHE_DIR") or numba.config.CACHE_DIR:
-        return numba.config.CACHE_DIR
-    if _writable(Path(__file__).resolve().parent / "__pycache__"):
-        return ""
-    xdg = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
-    uid = os.getuid() if hasattr(os, "getuid") else 0
-    for candidate in (Path(xdg) / "lbg_net" / "numba", Path(tempfile.gettempdir()) / f"lbg_net-numba-{uid}"):
-        if _writable(candidate):
-            numba.config.CACHE_DIR = str(candidate)
-            return numba.config.CACHE_DIR
-    return ""
+    """Where numba caches these kernels (see :func:`lbg_net.numba_cache.ensure_cache_dir`);
+    runs before the decorators below."""
+    return _ensure_cache_dir(__file__)
 
 
 ensure_cache_dir()

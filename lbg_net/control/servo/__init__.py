@@ -22,41 +22,17 @@ else (:func:`ensure_cache_dir`) in ``$XDG_CACHE_HOME/lbg_net/numba``
 installed package in a read-only site-packages still caches, for any user.
 """
 
-import os
-import tempfile
-from pathlib import Path
 from typing import Literal
 
-
-def _writable(folder: Path) -> bool:
-    try:
-        folder.mkdir(parents=True, exist_ok=True)
-        with tempfile.TemporaryFile(dir=folder):
-            return True
-    except OSError:
-        return False
+from lbg_net.numba_cache import ensure_cache_dir as _ensure_cache_dir
 
 
 def ensure_cache_dir() -> str:
-    """Where numba caches this package's kernels ("" = next to the modules); sets
-    ``numba.config.CACHE_DIR`` when the package folder is not writable and the
-    environment names no cache dir (numba would otherwise refuse to cache without a
-    writable home). Must run before the kernels' decorators: :mod:`.machine`, which
-    every kernel module imports first, calls it. (This package itself does not import
-    numba: a service running the Python servo never loads it.)"""
-    import numba
-
-    if os.environ.get("NUMBA_CACHE_DIR") or numba.config.CACHE_DIR:
-        return numba.config.CACHE_DIR
-    if _writable(Path(__file__).resolve().parent / "__pycache__"):
-        return ""
-    xdg = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
-    for candidate in (Path(xdg) / "lbg_net" / "numba",
-                      Path(tempfile.gettempdir()) / f"lbg_net-numba-{os.getuid() if hasattr(os, 'getuid') else 0}"):
-        if _writable(candidate):
-            numba.config.CACHE_DIR = str(candidate)
-            return numba.config.CACHE_DIR
-    return ""
+    """Where numba caches the servo kernels (see :func:`lbg_net.numba_cache.ensure_cache_dir`).
+    Must run before the kernels' decorators: :mod:`.machine`, which every kernel module
+    imports first, calls it. (This package itself does not import numba: a service running
+    the Python servo never loads it.)"""
+    return _ensure_cache_dir(__file__)
 
 #: which servo loop a device service runs: the compiled one (this package) or the
 #: Python one (:class:`lbg_net.bus.runtime.RateLoop` calling the Python renderers)
