@@ -50,18 +50,21 @@ def scorer_stream(big, small, seed):
     return x
 
 
+@pytest.mark.parametrize("window", [1, 2, 5])
 @pytest.mark.parametrize("start_prior", START_PRIORS)
-def test_scorer_push_equals_the_numpy_step(scorer_models, start_prior):
+def test_scorer_push_equals_the_numpy_step(scorer_models, start_prior, window):
     big, small = scorer_models
-    ours = StreamingScorer([big, small], window=5, start_prior=start_prior)
-    ref = StreamingScorer([big, small], window=5, start_prior=start_prior, backend="numpy")
+    ours = StreamingScorer([big, small], window=window, start_prior=start_prior)
+    ref = StreamingScorer([big, small], window=window, start_prior=start_prior, backend="numpy")
     assert ours.backend == "numba"
     for t, x in enumerate(scorer_stream(big, small, 3)):
         assert_close_nats(ours.push("rig", x), ref.push("rig", x), t)
         np.testing.assert_allclose(ours.window_prior("rig"), ref.window_prior("rig"), rtol=BOUND, atol=1e-300)
     # one stream: the same pushes were renormalised and the same rows recomputed in log space
     assert ours.shifted_steps == ref.shifted_steps > 0
-    assert ours.log_space_steps == ref.log_space_steps > 0
+    assert ours.log_space_steps == ref.log_space_steps
+    if window > 1:  # (one sample from the occupancy always holds its best state)
+        assert ours.log_space_steps > 0
 
 
 @pytest.mark.parametrize("start_prior", START_PRIORS)
