@@ -8,10 +8,12 @@ same branches, same results up to float rounding of sums taken in another order 
 the NumPy steps stay in their classes as the reference (``backend="numpy"``), and
 tests/models/test_kernels.py compares both step by step. What the loops save is the
 NumPy call overhead: at one stream a step is a few thousand flops behind ~40 array
-calls. Two differences, both on the exact side:
+calls. Where they differ, it is on the exact side:
 
-* the scorer propagates only the ring rows in use, through each sub-state's
-  predecessors (Bakis: P = (max_jump + 1)·M of S), not the dense (S × S) product;
+* the scorer propagates only the ring rows in use, through A' = a_ij w_jm' in its
+  factors — (Σ_m f_im) a_ij over each state's predecessors (Bakis: max_jump + 1 of K),
+  times w_jm' — not the dense (S × S) product, and evaluates the quadratic form on the
+  upper triangle of z zᵀ;
 * the scorer decides "redo with shifted emissions" per stream (over all its models,
   as NumPy does for one stream); NumPy decides it for the whole batch. Which rows end
   up renormalised therefore differs in a batch, the scores do not (up to rounding);
