@@ -101,7 +101,8 @@ def _log_sum_exp(terms, n_terms: int) -> float:
     safe = top if math.isfinite(top) else 0.0
     acc = 0.0
     for i in range(n_terms):
-        acc += math.exp(terms[i] - safe)
+        d = terms[i] - safe
+        acc += 1.0 if d == 0.0 else math.exp(d)  # exp(0) = 1 exactly: one exp saved
     return math.log(acc) + safe
 
 
@@ -137,10 +138,13 @@ def _exact_rows(j, s, t, todo, n_todo, samples, center, quad, prior, priors, for
     D = samples.shape[2]
     log_b = np.empty((n, S))  # log N(x) of the ring's samples, by ring place
     z, zz = np.empty(D + 1), np.empty(quad.shape[0])
-    for k in range(min(n, t + 1)):
-        _emissions(samples[s, k], center, quad, j, j + 1, S, z, zz, log_b[k])
+    oldest = t
+    for q in range(n_todo):
+        oldest = min(oldest, t - (t - todo[q]) % n)
+    for u in range(oldest, t + 1):  # the samples of the windows to recompute
+        _emissions(samples[s, u % n], center, quad, j, j + 1, S, z, zz, log_b[u % n])
         for i in range(S):
-            log_b[k, i] += offsets[1, j]
+            log_b[u % n, i] += offsets[1, j]
     la, g, terms = np.empty(S), np.empty(K), np.empty(max(P, M))
     for q in range(n_todo):
         k = todo[q]
