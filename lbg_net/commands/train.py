@@ -37,6 +37,7 @@ def _train(config_path: str, quiet: bool) -> int:
     from lbg_net.models import data as data_io
     from lbg_net.models.modelfile import save_model
     from lbg_net.models.train_config import load_train_config
+    from lbg_net.viz.bic import bic_summary, plot_bic
 
     cfg = load_train_config(config_path)
     data = data_io.concat([data_io.load_sequences(p, cfg.features) for p in cfg.data])
@@ -68,38 +69,14 @@ def _train(config_path: str, quiet: bool) -> int:
         "fit_seconds": round(time.perf_counter() - started, 3),
     }
     if bic_tables:
-        summary["bic"] = {name: {"n_states": [row[0] for row in table], "log_likelihood": [row[1] for row in table],
-                                 "free_parameters": [row[2] for row in table], "bic": [row[3] for row in table],
-                                 "chosen": min(table, key=lambda row: row[3])[0]}
-                          for name, table in bic_tables.items()}
+        summary["bic"] = {name: bic_summary(table) for name, table in bic_tables.items()}
     save_model(cfg.output, model, list(cfg.features), units, training=summary)
     print(f"wrote {cfg.output} ({summary['fit_seconds']} s)")
     if bic_tables:
-        png = _plot_bic(bic_tables, Path(cfg.output).with_suffix(".bic.png"))
+        png = plot_bic({name or "model": table for name, table in bic_tables.items()},
+                       Path(cfg.output).with_suffix(".bic.png"))
         print(f"wrote {png} (BIC curve)")
     return 0
-
-
-def _plot_bic(tables: dict[str, list], path: Path) -> Path:
-    """BIC against the number of states, one line per fitted model, the choice marked."""
-    import matplotlib
-
-    matplotlib.use("Agg")  # no display needed
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(6, 4))
-    for name, table in tables.items():
-        ks, bics = [row[0] for row in table], [row[3] for row in table]
-        best = min(table, key=lambda row: row[3])
-        (line,) = ax.plot(ks, bics, marker="o", label=name or "model")
-        ax.plot([best[0]], [best[3]], marker="*", markersize=14, color=line.get_color())
-    ax.set_xlabel("number of states K")
-    ax.set_ylabel("BIC = -2 log L + p log N")
-    ax.legend()
-    fig.tight_layout()
-    fig.savefig(path, dpi=100, metadata={"Software": None})
-    plt.close(fig)
-    return path
 
 
 def _progress(prefix: str, quiet: bool):
