@@ -11,6 +11,7 @@ gains. Commands expire on the device, so a dead guidance service means no force.
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass
 from typing import Literal
 
 from lbg_net.bus.messages import Setpoints, Similarity
@@ -18,6 +19,16 @@ from lbg_net.bus.runtime import Service
 from lbg_net.guidance.inference import InferenceOutput
 
 Trigger = Literal["timer", "state"]
+
+
+@dataclass(frozen=True)
+class GuidanceTiming:
+    """When a guidance service sends: ``rate_hz`` on the timer, or on each device state
+    (``trigger: state``); inference output older than ``stale_s`` counts as absent."""
+
+    rate_hz: float = 50.0
+    stale_s: float = 0.1
+    trigger: Trigger = "timer"
 
 
 def output_of(sim: Similarity | None, sp: Setpoints | None) -> InferenceOutput | None:
@@ -31,8 +42,8 @@ def output_of(sim: Similarity | None, sp: Setpoints | None) -> InferenceOutput |
 
 
 class GuidanceService(Service):
-    """Base of the guidance services: subclasses implement :meth:`guide`; params carry
-    ``rate_hz``, ``stale_s`` and ``trigger``."""
+    """Base of the guidance services: subclasses implement :meth:`guide`; their params
+    extend :class:`GuidanceTiming`."""
 
     def state_callback(self):
         """The subscriber callback for the device state topic (None on the timer trigger)."""

@@ -10,17 +10,14 @@ from dataclasses import dataclass
 
 from lbg_net.bus.messages import IMPEDANCE_STYLUS, SIMILARITY, STYLUS_STATE
 from lbg_net.guidance.stylus import Mode, StylusGuidance, StylusGuidanceConfig
-from lbg_net.services.guidance_base import GuidanceService, Trigger, output_of
+from lbg_net.services.guidance_base import GuidanceService, GuidanceTiming, output_of
 
 
 @dataclass(frozen=True)
-class StylusGuidanceParams:
+class StylusGuidanceParams(GuidanceTiming):
     """``mode`` overrides ``stylus.mode``; ``stylus`` holds the path, gains and limits."""
 
     mode: Mode = "none"
-    rate_hz: float = 50.0
-    stale_s: float = 0.1
-    trigger: Trigger = "timer"
     stylus: StylusGuidanceConfig = StylusGuidanceConfig()
 
 

@@ -12,19 +12,16 @@ from lbg_net.bus.messages import IMPEDANCE_PEDAL, IMPEDANCE_STEER, ROBOT_STATE, 
     WHEEL_STATE
 from lbg_net.control.laws import AxisReading, ObstacleView, WheelPedalObservation
 from lbg_net.guidance.wheel import Mode, WheelGuidance, WheelGuidanceConfig
-from lbg_net.services.guidance_base import GuidanceService, Trigger, output_of
+from lbg_net.services.guidance_base import GuidanceService, GuidanceTiming, output_of
 
 STILL = AxisReading(0.0)
 
 
 @dataclass(frozen=True)
-class WheelGuidanceParams:
+class WheelGuidanceParams(GuidanceTiming):
     """``mode`` overrides ``wheel.mode``; ``wheel`` holds the laws' gains and limits."""
 
     mode: Mode = "none"
-    rate_hz: float = 50.0
-    stale_s: float = 0.1
-    trigger: Trigger = "timer"
     wheel: WheelGuidanceConfig = WheelGuidanceConfig()
 
 
