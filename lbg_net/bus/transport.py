@@ -24,6 +24,8 @@ from lbg_net.bus.config import SessionConfig
 from lbg_net.errors import ConfigError, DecodeError
 from lbg_net.bus.messages import Message, Topic, alive_key, decoder_for, encoder_for
 from lbg_net.bus.wire import encoding, schema_key, wire_schema
+from lbg_net.bus.config import load_yaml
+from lbg_net.bus.ratelimit import RateLimiter
 
 log = logging.getLogger("lbg_net.bus.transport")
 
@@ -40,6 +42,7 @@ def zenoh_config(cfg: SessionConfig, *, extra_connect: tuple[str, ...] = ()) -> 
     connect timeout later."""
     zc = zenoh.Config()
     if cfg.tls is not None or cfg.auth is not None:
+        # lazy: the checks load `cryptography`, which a session without TLS never needs
         from lbg_net.security.preflight import check_session_security
 
         check_session_security(cfg)  # names the bad file instead of a later connect timeout
@@ -95,8 +98,6 @@ def zenoh_config(cfg: SessionConfig, *, extra_connect: tuple[str, ...] = ()) -> 
             _require_file(auth.dictionary_file, "session.auth.dictionary_file")
             put("transport/auth/usrpwd/dictionary_file", str(auth.dictionary_file))
     if cfg.access_control is not None:
-        from lbg_net.bus.config import load_yaml
-
         _require_file(cfg.access_control, "session.access_control")
         put("access_control", load_yaml(cfg.access_control))
     for key, value in cfg.overrides.items():
@@ -225,8 +226,6 @@ class Subscriber(Generic[M]):
         self._latest: tuple[M, float] | None = None
         self._limiter = None
         if max_rate_hz is not None:
-            from lbg_net.bus.ratelimit import RateLimiter
-
             self._limiter = RateLimiter(max_rate_hz)
         self._sub = session.declare_subscriber(key_expr, self._on_sample)
 
