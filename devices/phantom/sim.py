@@ -61,7 +61,7 @@ class SimStylus(CompiledServoOwner, StylusDevice):
         return self._last
 
     def _write_force(self, force_n: np.ndarray) -> None:
-        self.plant.write_force(force_n)
+        self.plant.apply_guidance(force_n)
 
     def apply_human(self, force_n: np.ndarray, arm_stiffness_n_m: float = 0.0, arm_damping_ns_m: float = 0.0) -> None:
         """The (simulated) operator's hand force on the tool (N, (3,)) at the last sample

@@ -56,7 +56,7 @@ class SimWheelPedal(CompiledServoOwner, WheelPedalDevice):
         return self._last
 
     def _write_torque(self, steer_nm: float, pedal_nm: float) -> None:
-        self.plant.write_torque(steer_nm, pedal_nm)
+        self.plant.apply_guidance(steer_nm, pedal_nm)
 
     def apply_human(self, steer_torque_nm: float, pedal_force_n: float,
                     hand_gains: tuple[float, float] = (0.0, 0.0), foot_gains: tuple[float, float] = (0.0, 0.0)) -> None:

@@ -78,6 +78,10 @@ class StylusPlant:
         self._guidance = f
         return f
 
+    def apply_guidance(self, force_n: np.ndarray) -> None:
+        """A force (N, (3,)) already clamped (a device driver's ``_write_force``: its base class clamped)."""
+        self._guidance = force_n
+
     def apply_human(self, force_n: np.ndarray) -> None:
         """The (simulated) operator's hand force on the tool (N, (3,)); NaN -> zero."""
         f = np.asarray(force_n, dtype=float).reshape(3)

@@ -76,8 +76,12 @@ class WheelPedalPlant:
         """Guidance torques (N·m), clamped to the limits; returns what was applied."""
         s = clamp_scalar_force(steer_nm, self.steer_limits.force_max)
         p = clamp_scalar_force(pedal_nm, self.pedal_limits.force_max)
-        self._guid = (s, p)
+        self.apply_guidance(s, p)
         return s, p
+
+    def apply_guidance(self, steer_nm: float, pedal_nm: float) -> None:
+        """Torques already clamped (a device driver's ``_write_torque``: its base class clamped)."""
+        self._guid = (steer_nm, pedal_nm)
 
     def apply_human(self, steer_torque_nm: float, pedal_force_n: float) -> None:
         """The (simulated) operator's hand torque on the wheel and foot force on the pedal."""
