@@ -29,6 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
+from lbg_net.study.report import subject_cell_means
 from lbg_net.study.stats import (
     AnovaResult,
     format_p,
@@ -107,16 +108,7 @@ TC_CLAIMS = (
 def subject_cells(records: Sequence[dict], metric: str, modes: Sequence[str],
                   tasks: Sequence[str]) -> tuple[list[str], np.ndarray]:
     """(subjects, (n, modes, tasks) means over trials); NaN where a cell has no trial."""
-    subjects = list(dict.fromkeys(r["subject"] for r in records))
-    y = np.full((len(subjects), len(modes), len(tasks)), np.nan)
-    for i, s in enumerate(subjects):
-        for j, m in enumerate(modes):
-            for k, t in enumerate(tasks):
-                v = [r[metric] for r in records
-                     if r["subject"] == s and r["mode"] == m and r["task"] == t]
-                if v:
-                    y[i, j, k] = float(np.mean(v))
-    return subjects, y
+    return subject_cell_means(records, metric, ("mode", "task"), (modes, tasks), "subject")
 
 
 def _relation(diff: float, p: float) -> str:

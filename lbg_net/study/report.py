@@ -177,7 +177,7 @@ def _levels_of(rows: Sequence[Mapping[str, Any]], key: str, given: Sequence[Any]
         list(dict.fromkeys(str(r[key]) for r in rows))
 
 
-def _subject_cell_means(rows: Sequence[Mapping[str, Any]], metric: str, keys: Sequence[str],
+def subject_cell_means(rows: Sequence[Mapping[str, Any]], metric: str, keys: Sequence[str],
                         levels: Sequence[Sequence[str]], subject_key: str
                         ) -> tuple[list[str], np.ndarray]:
     """(subjects, array n_subjects x len(levels[0]) x ...) of per-subject cell means; NaN where missing."""
@@ -215,7 +215,7 @@ def summarize(records: Records, metrics: Sequence[str], modes: Sequence[str] | N
     mode_names = _levels_of(rows, mode_key, modes)
     out = []
     for metric in metrics:
-        _, y = _subject_cell_means(rows, metric, [mode_key], [mode_names], subject_key)
+        _, y = subject_cell_means(rows, metric, [mode_key], [mode_names], subject_key)
         mode_stats = []
         for j, name in enumerate(mode_names):
             col = y[:, j][np.isfinite(y[:, j])]
@@ -265,7 +265,7 @@ def summarize_two_way(records: Records, metrics: Sequence[str], factor: str,
     factors = (mode_key, factor)
     out = []
     for metric in metrics:
-        subjects, y = _subject_cell_means(rows, metric, factors, lv, subject_key)
+        subjects, y = subject_cell_means(rows, metric, factors, lv, subject_key)
         cells = []
         for j, a in enumerate(lv[0]):
             for k, b in enumerate(lv[1]):
