@@ -42,9 +42,12 @@ def test_launched_session_is_recorded_and_viewed(tmp_path):
     assert launcher.run() == 0, "\n".join(lines[-30:])
     reader = RecordingReader(tmp_path / "session.mcap")
     per_key: dict[str, list] = {}
+    wheel_log_ns: list[int] = []
     for m in reader.messages():
         if not m.channel.rejected:
             per_key.setdefault(m.channel.topic, []).append(decode(m.data))
+            if m.channel.topic == "lbg/rig1/wheel/state":
+                wheel_log_ns.append(m.log_time_ns)
     assert reader.finalised and reader.damage is None
     for key in (
         "lbg/rig1/wheel/state",
@@ -79,12 +82,21 @@ def test_launched_session_is_recorded_and_viewed(tmp_path):
 
     import rerun.chunk as rc
 
+    # the viewer and the recorder subscribe at different moments (process start order), so
+    # compare what the viewer showed while the recorder was also listening, with a margin
+    window_lo, window_hi = wheel_log_ns[0] + 200_000_000, wheel_log_ns[-1] - 200_000_000
     shown: dict[str, list] = {}
+    steer_shown: list[float] = []
     for chunk in rc.RrdReader(str(tmp_path / "view.rrd")).stream().to_chunks():
-        for col, values in chunk.to_record_batch().to_pydict().items():
+        columns = chunk.to_record_batch().to_pydict()
+        for col, values in columns.items():
             shown.setdefault(f"{chunk.entity_path}:{col}", []).extend(values)
+        if chunk.entity_path == "/angles/steer" and "time" in columns:
+            times = [t.value for t in columns["time"]]  # pandas Timestamps, ns since the epoch
+            steer_shown += [
+                v[0] for t, v in zip(times, columns["Scalars:scalars"]) if window_lo <= t <= window_hi
+            ]
     steer_on_bus = {m.steer_rad for m in wheel}
-    steer_shown = [v[0] for v in shown["/angles/steer:Scalars:scalars"]]
     assert len(steer_shown) > 100 and len(set(steer_shown) & steer_on_bus) > 0.9 * len(
         set(steer_shown)
     )
