@@ -25,6 +25,8 @@ SAMPLES = [
     m.Setpoints(seq=9, stamp_s=9.0, steer_rad=0.1, steer_rate_rad_s=0.0, pedal_rad=0.2, pedal_rate_rad_s=0.0),
     m.Health(seq=10, stamp_s=10.0, service="wheel", state="running", rate_hz=500.0, cycles=100,
              late_cycles=1, max_late_s=0.002, p99_late_s=0.0005, rejected={"lbg/x:range": 3}, detail="ok"),
+    m.ParamChange(seq=11, stamp_s=11.0, service="guidance", path="mode", value_json='"sg_vic"',
+                  previous_json='"none"', source="experimenter"),
 ]
 
 

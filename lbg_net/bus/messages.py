@@ -217,6 +217,22 @@ class Health(Message):
     detail: str = ""
 
 
+@dataclass(frozen=True, kw_only=True)
+class ParamChange(Message):
+    """A live parameter change a service accepted and applied (see docs/parameters.md):
+    ``service`` is its name in the setup, ``path`` the dotted key within its params
+    (empty: all of them), ``value_json`` / ``previous_json`` that sub-tree after and
+    before, as JSON (SI units as in the params). ``source`` is who asked, as the client
+    declared itself: not authenticated (the router's ACL decides who may set)."""
+
+    SCHEMA: ClassVar[str] = "lbg.ParamChange"
+    service: str = ""
+    path: str = ""
+    value_json: str = ""
+    previous_json: str = ""
+    source: str = ""
+
+
 # --------------------------------------------------------------------------- codec
 
 
@@ -491,6 +507,7 @@ for _cls in (
     Similarity,
     Setpoints,
     Health,
+    ParamChange,
 ):
     _register(_cls)
 
@@ -530,6 +547,11 @@ def alive_key(rig: str, service: str) -> str:
 
 def health_topic(service: str) -> Topic:
     return Topic(service, "health", Health, control=False)
+
+
+def param_topic(segment: str) -> Topic:
+    """Where a service of bus segment ``segment`` announces its accepted live parameter changes."""
+    return Topic(segment, "param", ParamChange, control=False)
 
 
 WHEEL_STATE = Topic("wheel", "state", WheelPedalState)

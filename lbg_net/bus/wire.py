@@ -15,7 +15,7 @@ from dataclasses import dataclass, fields
 from typing import Any, get_type_hints
 
 from lbg_net.bus import catalog
-from lbg_net.bus.messages import MAX_PAYLOAD_BYTES, REGISTRY, TOPICS, Message, Topic, health_topic
+from lbg_net.bus.messages import MAX_PAYLOAD_BYTES, REGISTRY, TOPICS, Message, Topic, health_topic, param_topic
 
 #: msgpack payloads, the schema name after the ``;`` (zenoh has no predefined msgpack id)
 ENCODING_PREFIX = "application/msgpack"
@@ -190,8 +190,9 @@ def json_value(v: Any) -> Any:
 
 
 def contract_topics() -> list[Topic]:
-    """Every topic of the contract, health included once (``<segment>/health``)."""
-    return [*TOPICS, health_topic("<segment>")]
+    """Every topic of the contract, health and live parameter changes included once
+    (``<segment>/health``, ``<segment>/param``)."""
+    return [*TOPICS, health_topic("<segment>"), param_topic("<segment>")]
 
 
 def _qos(t: Topic) -> str:
@@ -297,7 +298,7 @@ def wire_doc() -> str:
         "",
         "- **control** topics: `express` (no batching), priority `REAL_TIME`, congestion control `DROP` "
         "(a late sample is worth less than the next one); subscribers keep the latest valid sample.",
-        "- **data** topics (health): priority `DATA`, congestion control `BLOCK`.",
+        "- **data** topics (health, param): priority `DATA`, congestion control `BLOCK`.",
         "- Reliability is zenoh's default (reliable); no history: a late joiner sees the next sample.",
         "",
         "## Liveliness and schemas",
@@ -310,6 +311,10 @@ def wire_doc() -> str:
         "types it publishes; the reply is that type's JSON Schema (the array layout above, with "
         "`x-unit` per field), from the build that publishes it. Several processes answer the same "
         "key; zenoh's default query consolidation hands one reply per key.",
+        "- `lbg/<rig>/@param/<service>/**`: each service's live parameters (docs/parameters.md): a query "
+        "without payload gets them (or the sub-tree the rest of the key names) as JSON, a query with a "
+        "JSON payload sets that sub-tree; refusals are error replies carrying the reason. Each accepted "
+        "change is published as `lbg.ParamChange` on `<segment>/param`.",
         "",
         "## Decoding without lbg_net",
         "",
