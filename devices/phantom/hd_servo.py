@@ -6,7 +6,8 @@ a new command from the seqlock block if one was published, render it
 (:func:`~lbg_net.control.servo.kernels.stylus_force`) times the start-up ramp, clamp
 to the device's peak force, ``hdSetDoublev(HD_CURRENT_FORCE)``, end the frame, drain
 ``hdGetError`` (a force error latches FAULT_FORCE, any other FAULT_DEVICE; a latched
-fault or a stop request means zero force), publish the sample.
+fault or a stop request means zero force; so does the e-stop word of the limits
+record, inside :func:`~lbg_net.control.servo.kernels.stylus_force`), publish the sample.
 
 The HD functions are called by symbol (declared here with the HD API signatures of
 ``HD/hd.h``; ``HHD``, ``HDenum`` are ``unsigned int``, ``HDErrorInfo`` is ``{HDerror

@@ -6,7 +6,8 @@ the tool state, render the force (:func:`~lbg_net.control.servo.kernels.stylus_f
 add the simulated operator's limb force at that state, step the plant once per
 elapsed period, publish the sample. Python reaches it only through seqlock blocks:
 commands and the operator's limb (written by the service at its own pace) in, the
-sample out. On stop the loop publishes a last sample with zero force.
+sample out. On stop the loop publishes a last sample with zero force. An e-stop
+(:meth:`SimStylusServo.set_estop`) zeroes the force inside the kernel while latched.
 """
 
 from __future__ import annotations
@@ -100,6 +101,11 @@ class SimStylusServo:
         if s is None:   # before the first cycle
             s = StylusSample(self.plant.x.copy(), self.plant.v.copy(), self.plant.buttons, 0)
         return s, force
+
+    def set_estop(self, latched: bool) -> None:
+        """Zero force inside the loop from its next cycle while ``latched`` (the kernels'
+        e-stop word), whatever the command."""
+        k.set_estop_word(self.lim, latched)
 
     def set_limb(self, force_n: np.ndarray, x_ref: np.ndarray, v_ref: np.ndarray, stiffness: float,
                  damping: float, buttons: int) -> None:

@@ -4,7 +4,8 @@ Per cycle (:func:`run_sim_wheel_pedal`): take new steer/pedal commands, read the
 angles, render each axis (:func:`~lbg_net.control.servo.kernels.axis_torque`), add
 the simulated operator's hand torque and foot force at that state, step the plant
 once per elapsed period, publish the sample. On stop the loop publishes a last
-sample with zero torque.
+sample with zero torque. An e-stop (:meth:`SimWheelPedalServo.set_estop`) zeroes
+both torques inside the kernels while it is latched.
 """
 
 from __future__ import annotations
@@ -117,6 +118,12 @@ class SimWheelPedalServo:
         s = WheelPedalSample(float(r[WS_STEER]), float(r[WS_STEER_RATE]), float(r[WS_PEDAL]),
                              float(r[WS_PEDAL_RATE]), int(r[WS_FAULT]))
         return s, (float(r[WS_T_STEER]), float(r[WS_T_PEDAL]))
+
+    def set_estop(self, latched: bool) -> None:
+        """Zero torque inside the loop from its next cycle while ``latched`` (the kernels'
+        e-stop word), whatever the commands."""
+        for lim in self.lims.values():
+            k.set_estop_word(lim, latched)
 
     def set_limb(self, hand_nm: float, foot_n: float, at: WheelPedalSample, hand_gains: tuple[float, float],
                  foot_gains: tuple[float, float]) -> None:

@@ -18,6 +18,11 @@ command, not per cycle). When the loop sees a new record it checks it
 Per cycle :func:`axis_torque` / :func:`stylus_force` render it: linear fade to zero
 over ``fade_s`` after expiry, the law, the command's force limit, the device's.
 A non-finite sample gives zero force: nothing non-finite is ever returned.
+
+The e-stop latch is one word of the limits record (``L_ESTOP`` / ``SL_ESTOP``), set
+and cleared by Python with a single aligned store (:func:`set_estop_word`): while it
+is non-zero both render functions return zero force whatever the command, checked
+every cycle (see docs/hardware.md, "E-stop").
 """
 
 from __future__ import annotations
@@ -48,8 +53,8 @@ AXIS_RECORD = 8
 A_SEQ, A_REASON = AXIS_RECORD, AXIS_RECORD + 1      # the active copy adds these
 AXIS_ACTIVE = AXIS_RECORD + 2
 (L_K_MAX, L_B_MAX, L_FORCE_MAX, L_FADE, L_MAX_VALID, L_FUTURE,
- L_K_HI, L_B_HI, L_SP_LO, L_SP_HI, L_SPR_LO, L_SPR_HI, L_FL_HI) = range(13)
-AXIS_LIMITS = 13
+ L_K_HI, L_B_HI, L_SP_LO, L_SP_HI, L_SPR_LO, L_SPR_HI, L_FL_HI, L_ESTOP) = range(14)
+AXIS_LIMITS = 14
 
 # -- stylus path guidance ---------------------------------------------------------
 S_PRESENT, S_STIFFNESS, S_DAMPING, S_FORCE_LIMIT, S_RECEIVED, S_EXPIRES, S_N_POINTS, S_PATH = range(8)
@@ -58,8 +63,8 @@ S_SEQ, S_REASON, S_AB = STYLUS_RECORD, STYLUS_RECORD + 1, STYLUS_RECORD + 2
 S_INV_LEN2 = S_AB + 3 * MAX_PATH_POINTS
 STYLUS_ACTIVE = S_INV_LEN2 + MAX_PATH_POINTS
 (SL_K_MAX, SL_B_MAX, SL_FORCE_PEAK, SL_FADE, SL_MAX_VALID, SL_FUTURE,
- SL_K_HI, SL_B_HI, SL_FL_HI, SL_PATH_LO, SL_PATH_HI) = range(11)
-STYLUS_LIMITS = 11
+ SL_K_HI, SL_B_HI, SL_FL_HI, SL_PATH_LO, SL_PATH_HI, SL_ESTOP) = range(12)
+STYLUS_LIMITS = 12
 
 
 def _message_range(cls, name: str) -> tuple[float, float]:
@@ -92,6 +97,14 @@ def stylus_limits(k_max: float, b_max: float, force_peak: float, fade_s: float, 
     lim[SL_FL_HI] = _message_range(StylusImpedanceCommand, "force_limit")[1]
     lim[SL_PATH_LO], lim[SL_PATH_HI] = _message_range(StylusImpedanceCommand, "path_m")
     return lim
+
+
+def set_estop_word(lim: np.ndarray, latched: bool) -> None:
+    """Latch (or release) zero force in a servo loop reading ``lim`` (an axis or a stylus
+    limits record): one aligned float64 store, which the loop sees from its next cycle."""
+    if lim.size not in (AXIS_LIMITS, STYLUS_LIMITS):
+        raise ValueError(f"not a limits record ({lim.size} fields)")
+    lim[L_ESTOP if lim.size == AXIS_LIMITS else SL_ESTOP] = 1.0 if latched else 0.0
 
 
 def new_axis_block() -> np.ndarray:
@@ -210,7 +223,7 @@ def poll_axis(block, scratch, lim, now, active):
 @njit(nogil=True, cache=True)
 def axis_torque(active, lim, angle, rate, now):
     """Torque (clamped to the command's and the device's limit) for one axis."""
-    if active[A_PRESENT] == 0.0:
+    if active[A_PRESENT] == 0.0 or lim[L_ESTOP] != 0.0:
         return 0.0
     gain = fade_gain(active[A_EXPIRES], lim[L_FADE], now)
     if gain == 0.0:
@@ -305,7 +318,7 @@ def stylus_force(active, lim, x, v, now, out):
     (3,): f = -K (x - x_d) - B v, faded, clamped to the command's then the device's
     peak force; zero without a valid command or for a non-finite sample."""
     out[0] = out[1] = out[2] = 0.0
-    if active[S_PRESENT] == 0.0:
+    if active[S_PRESENT] == 0.0 or lim[SL_ESTOP] != 0.0:
         return
     gain = fade_gain(active[S_EXPIRES], lim[SL_FADE], now)
     if gain == 0.0 or not math.isfinite(x[0] + x[1] + x[2] + v[0] + v[1] + v[2]):

@@ -6,6 +6,10 @@ compiled kernels (for lock-step use and for the tests against the Python ones).
 A *slot* is what a bus thread touches: :meth:`set_command` converts the command's
 validity to this device's clock (:class:`~lbg_net.control.render.CommandClock`) and
 publishes one record into the seqlock block the servo loop reads; nothing else.
+
+numba's cache does not follow calls into other files: a cached ``_axis_cycle`` here
+keeps the kernels it was compiled with until this file changes (so a change to
+:mod:`.kernels` that callers must see goes with a touch of its callers).
 """
 
 from __future__ import annotations
