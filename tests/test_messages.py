@@ -27,6 +27,11 @@ SAMPLES = [
              late_cycles=1, max_late_s=0.002, p99_late_s=0.0005, rejected={"lbg/x:range": 3}, detail="ok"),
     m.ParamChange(seq=11, stamp_s=11.0, service="guidance", path="mode", value_json='"sg_vic"',
                   previous_json='"none"', source="experimenter"),
+    m.EstopEngage(seq=12, stamp_s=12.0, issuer="operator.rig1", reason="button"),
+    m.EstopRelease(seq=13, stamp_s=13.0, issuer="experimenter.rig1", wall_time_s=1.7e9, nonce="ab" * 16,
+                   certificate_pem="-----BEGIN CERTIFICATE-----", signature_hex="3045"),
+    m.EstopState(seq=14, stamp_s=14.0, service="robot", latched=True, since_s=13.5, engaged_by="operator.rig1",
+                 releases_refused=2, last_refusal="unsigned"),
 ]
 
 

@@ -200,14 +200,15 @@ class Setpoints(Message):
 class Health(Message):
     """A service's health, published about twice a second.
 
-    ``state``: starting | running | fault | stopping. Loop figures are over the
+    ``state``: starting | running | estop (outputs latched to zero, see ``detail``) |
+    fault | stopping. Loop figures are over the
     service's life: cycles run, cycles started more than the late threshold after
     their deadline, the worst lateness (s) and the p99 lateness (s) of recent cycles.
     ``rejected`` counts dropped inputs per kind (``<key>:<kind>``)."""
 
     SCHEMA: ClassVar[str] = "lbg.Health"
     service: str = ""
-    state: str = field(default="", metadata={"choices": ("starting", "running", "fault", "stopping")})
+    state: str = field(default="", metadata={"choices": ("starting", "running", "estop", "fault", "stopping")})
     rate_hz: float = _rng(0.0, 1e5)
     cycles: int = _rng(0)
     late_cycles: int = _rng(0)
@@ -231,6 +232,55 @@ class ParamChange(Message):
     value_json: str = ""
     previous_json: str = ""
     source: str = ""
+
+
+# --------------------------------------------------------------------------- e-stop
+
+
+@dataclass(frozen=True, kw_only=True)
+class EstopEngage(Message):
+    """Emergency stop of the whole rig: every output service latches its outputs to zero
+    (robot wheel speeds, wheel/pedal torque, stylus force; teleop stops sending) and
+    holds them there until a valid :class:`EstopRelease`. Needs no authentication:
+    anyone on the rig may stop it. ``issuer`` (who says so) and ``reason`` are for the
+    log only; repeats are harmless."""
+
+    SCHEMA: ClassVar[str] = "lbg.EstopEngage"
+    issuer: str = ""
+    reason: str = ""
+
+
+@dataclass(frozen=True, kw_only=True)
+class EstopRelease(Message):
+    """Lifts an e-stop latch, if a device accepts it on its own (lbg_net.bus.estop_auth):
+    ``certificate_pem`` is the issuer's leaf of the rig PKI (signed by the rig CA, common
+    name ``issuer`` in the device's allowed list), ``signature_hex`` its ECDSA-SHA256
+    signature over (rig, issuer, ``wall_time_s``, ``nonce``); ``wall_time_s`` is the
+    issuer's UTC clock (s since the epoch) and ``nonce`` a random hex string, so an old
+    release replayed is refused (outside the freshness window, or nonce seen)."""
+
+    SCHEMA: ClassVar[str] = "lbg.EstopRelease"
+    issuer: str = ""
+    wall_time_s: float = _rng(0.0)
+    nonce: str = ""
+    certificate_pem: str = ""
+    signature_hex: str = ""
+
+
+@dataclass(frozen=True, kw_only=True)
+class EstopState(Message):
+    """One output service's e-stop latch, published when it changes and about twice a
+    second, and answered to queries on the same key: ``latched``, since when (the
+    service's monotonic clock, s; 0 when not latched), by whom (the engage's issuer),
+    releases refused over the service's life and the reason of the last refusal."""
+
+    SCHEMA: ClassVar[str] = "lbg.EstopState"
+    service: str = ""
+    latched: bool = False
+    since_s: float = _rng(0.0)
+    engaged_by: str = ""
+    releases_refused: int = _rng(0)
+    last_refusal: str = ""
 
 
 # --------------------------------------------------------------------------- codec
@@ -508,6 +558,9 @@ for _cls in (
     Setpoints,
     Health,
     ParamChange,
+    EstopEngage,
+    EstopRelease,
+    EstopState,
 ):
     _register(_cls)
 
@@ -564,6 +617,14 @@ ROBOT_STATE = Topic("robot", "state", RobotState)
 ULTRASONIC = Topic("robot", "ultrasonic", UltrasonicReading)
 SIMILARITY = Topic("inference", "similarity", Similarity)
 SETPOINTS = Topic("inference", "setpoints", Setpoints)
+#: e-stop: engage and release on keys of their own, so an ACL can let everyone stop the
+#: rig and only the experimenter release it; each output service's latch on its segment
+ESTOP_ENGAGE = Topic("estop", "engage", EstopEngage, control=False)
+ESTOP_RELEASE = Topic("estop", "release", EstopRelease, control=False)
+ROBOT_ESTOP = Topic("robot", "estop", EstopState, control=False)
+WHEEL_ESTOP = Topic("wheel", "estop", EstopState, control=False)
+PHANTOM_ESTOP = Topic("phantom", "estop", EstopState, control=False)
+TELEOP_ESTOP = Topic("teleop", "estop", EstopState, control=False)
 
 TOPICS: tuple[Topic, ...] = (
     WHEEL_STATE,
@@ -576,4 +637,10 @@ TOPICS: tuple[Topic, ...] = (
     ULTRASONIC,
     SIMILARITY,
     SETPOINTS,
+    ESTOP_ENGAGE,
+    ESTOP_RELEASE,
+    ROBOT_ESTOP,
+    WHEEL_ESTOP,
+    PHANTOM_ESTOP,
+    TELEOP_ESTOP,
 )
