@@ -35,6 +35,7 @@ DEFAULT_LEAVES: dict[str, str] = {
     "compute": "compute.rig1",
     "robot": "robot.rig1",
     "monitor": "monitor.rig1",
+    "experimenter": "experimenter.rig1",  # may release an e-stop (lbg_net.bus.estop)
     "outsider": "outsider",  # a valid certificate that no access-control policy names
 }
 #: addresses every leaf is valid for: loopback and the multi-host test's namespaces
@@ -196,6 +197,21 @@ def _signed_by(cert: x509.Certificate, issuer: x509.Certificate) -> bool:
     except InvalidSignature:
         return False
     return cert.issuer == issuer.subject
+
+
+def issued_by(cert: x509.Certificate, issuer: x509.Certificate) -> bool:
+    """Whether ``issuer``'s key signed ``cert`` (and ``cert`` names it as its issuer)."""
+    return _signed_by(cert, issuer)
+
+
+def is_ca(cert: x509.Certificate) -> bool:
+    """Whether ``cert`` says ``CA:TRUE`` (basicConstraints)."""
+    return _is_ca(cert)
+
+
+def in_date(cert: x509.Certificate) -> bool:
+    """Whether now lies within ``cert``'s validity."""
+    return cert.not_valid_before_utc <= _now() <= cert.not_valid_after_utc
 
 
 def check_ca(path: Path, key: str | None = None) -> x509.Certificate:
