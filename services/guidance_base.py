@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
-from typing import Literal
+from typing import Any, Literal
 
 from lbg_net.bus.messages import Setpoints, Similarity
 from lbg_net.bus.runtime import Service
@@ -42,8 +42,22 @@ def output_of(sim: Similarity | None, sp: Setpoints | None) -> InferenceOutput |
 
 
 class GuidanceService(Service):
-    """Base of the guidance services: subclasses implement :meth:`guide`; their params
-    extend :class:`GuidanceTiming`."""
+    """Base of the guidance services: subclasses implement :meth:`make_law` and
+    :meth:`guide`; their params extend :class:`GuidanceTiming`.
+
+    A live change of the mode, gains or limits builds a new law off the loop (a path file
+    is read there) and swaps it in on the loop thread: a guide call running on the state
+    trigger's thread meanwhile finishes with the old law, the next uses the new one."""
+
+    def make_law(self, params: Any) -> Any:
+        raise NotImplementedError
+
+    def prepare_params(self, new: Any) -> Any:
+        return self.make_law(new)
+
+    def apply_params(self, new: Any, prepared: Any = None) -> None:
+        self.law = prepared if prepared is not None else self.make_law(new)
+        self.params = new
 
     def state_callback(self):
         """The subscriber callback for the device state topic (None on the timer trigger)."""

@@ -8,6 +8,7 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass
 
+from lbg_net.bus.params import live_fields
 from lbg_net.bus.messages import IMPEDANCE_STYLUS, SIMILARITY, STYLUS_STATE
 from lbg_net.guidance.stylus import Mode, StylusGuidance, StylusGuidanceConfig
 from lbg_net.services.guidance_base import GuidanceService, GuidanceTiming, output_of
@@ -24,10 +25,14 @@ class StylusGuidanceParams(GuidanceTiming):
 class StylusGuidanceService(GuidanceService):
     KIND = "stylus_guidance"
     Params = StylusGuidanceParams
+    # the mode, gains, force limit, reference path and piece; not stylus.mode (``mode`` overrides it)
+    LIVE_PARAMS = ("mode", "stale_s", *live_fields("stylus", StylusGuidanceConfig, exclude=("mode",)))
+
+    def make_law(self, params: StylusGuidanceParams) -> StylusGuidance:
+        return StylusGuidance(dataclasses.replace(params.stylus, mode=params.mode))
 
     def setup(self) -> None:
-        p = self.params
-        self.law = StylusGuidance(dataclasses.replace(p.stylus, mode=p.mode))
+        self.law = self.make_law(self.params)
         self.sim_sub = self.bus.subscriber(SIMILARITY)
         self.stylus_sub = self.bus.subscriber(STYLUS_STATE, self.state_callback())
         self.stylus_pub = self.bus.publisher(IMPEDANCE_STYLUS)

@@ -8,6 +8,7 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass
 
+from lbg_net.bus.params import live_fields
 from lbg_net.bus.messages import IMPEDANCE_PEDAL, IMPEDANCE_STEER, ROBOT_STATE, SETPOINTS, SIMILARITY, ULTRASONIC, \
     WHEEL_STATE
 from lbg_net.control.laws import AxisReading, ObstacleView, WheelPedalObservation
@@ -28,10 +29,14 @@ class WheelGuidanceParams(GuidanceTiming):
 class WheelGuidanceService(GuidanceService):
     KIND = "wheel_guidance"
     Params = WheelGuidanceParams
+    # the mode, the laws' gains and limits, staleness; not wheel.mode (``mode`` overrides it)
+    LIVE_PARAMS = ("mode", "stale_s", *live_fields("wheel", WheelGuidanceConfig, exclude=("mode",)))
+
+    def make_law(self, params: WheelGuidanceParams) -> WheelGuidance:
+        return WheelGuidance(dataclasses.replace(params.wheel, mode=params.mode))
 
     def setup(self) -> None:
-        p = self.params
-        self.law = WheelGuidance(dataclasses.replace(p.wheel, mode=p.mode))
+        self.law = self.make_law(self.params)
         self.sim_sub = self.bus.subscriber(SIMILARITY)
         self.sp_sub = self.bus.subscriber(SETPOINTS)
         self.wheel_sub = self.bus.subscriber(WHEEL_STATE, self.state_callback())

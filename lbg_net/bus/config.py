@@ -129,6 +129,20 @@ def _convert_dataclass(cls: type, value: Any, file: str | None, key: str) -> Any
     return obj
 
 
+def to_plain(obj: Any) -> Any:
+    """The plain data (YAML/JSON-ready) that :func:`build` turns back into ``obj``: dataclasses
+    become mappings of their init fields, tuples lists, paths strings."""
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        return {f.name: to_plain(getattr(obj, f.name)) for f in dataclasses.fields(obj) if f.init}
+    if isinstance(obj, (tuple, list)):
+        return [to_plain(v) for v in obj]
+    if isinstance(obj, dict):
+        return {k: to_plain(v) for k, v in obj.items()}
+    if isinstance(obj, Path):
+        return str(obj)
+    return obj
+
+
 def load_yaml(path: str | Path) -> Any:
     """Read a YAML file; a missing or malformed file raises ConfigError naming it."""
     path = Path(path)

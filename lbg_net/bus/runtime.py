@@ -5,6 +5,10 @@ A service subclasses :class:`Service`, names its ``Params`` dataclass, declares
 publishers and subscribers in :meth:`Service.setup`, does one cycle of work in
 :meth:`Service.step` and puts its outputs in a safe state in
 :meth:`Service.safe_stop`, which runs on every exit path.
+
+Parameters named in ``LIVE_PARAMS`` can be changed while it runs (:mod:`lbg_net.bus.params`):
+:meth:`Service.prepare_params` readies a change off the loop, :meth:`Service.apply_params`
+applies it on the loop thread between two cycles.
 """
 
 from __future__ import annotations
@@ -21,6 +25,7 @@ import numpy as np
 
 from lbg_net.bus import catalog
 from lbg_net.bus.messages import Health, health_topic
+from lbg_net.bus.params import ParamServer
 from lbg_net.bus.transport import Bus
 
 log = logging.getLogger("lbg_net.bus.runtime")
@@ -160,6 +165,9 @@ class Service:
 
     KIND: ClassVar[str] = ""
     Params: ClassVar[type] = object
+    #: dotted params paths (and everything under them) a live set may change; the rest is
+    #: refused (e.g. ``rate_hz``: the loop and subscriptions are made once, in setup)
+    LIVE_PARAMS: ClassVar[tuple[str, ...]] = ()
 
     def __init__(self, name: str, rig: str, params: Any, bus: Bus, device: Any = None):
         self.name = name
@@ -176,6 +184,7 @@ class Service:
         self.stop_event = threading.Event()
         self._health_pub = None
         self._next_health = 0.0
+        self.param_server: ParamServer | None = None
 
     # -- hooks for subclasses -------------------------------------------------
     def setup(self) -> None:
@@ -189,6 +198,17 @@ class Service:
 
     def health_detail(self) -> str:
         return self.fault_detail
+
+    def prepare_params(self, new: Any) -> Any:
+        """Ready a live change off the loop thread (validated ``new`` params, differing from
+        ``self.params`` only in ``LIVE_PARAMS``); the result goes to :meth:`apply_params`.
+        Slow work (loading models) belongs here; raising ConfigError refuses the set."""
+        return None
+
+    def apply_params(self, new: Any, prepared: Any = None) -> None:
+        """Apply a live change, on the loop thread before the next cycle. The default only
+        replaces ``self.params``; services whose state is built from params rebuild it."""
+        self.params = new
 
     # -- runtime -------------------------------------------------------------
     def next_seq(self) -> int:
@@ -226,6 +246,9 @@ class Service:
             self._health_pub.put(self.health())
 
     def _cycle(self, now: float) -> None:
+        params = self.param_server
+        if params is not None and params.pending:
+            params.apply_pending()
         self.step(now)
         if now >= self._next_health:
             self._next_health = now + HEALTH_PERIOD_S
@@ -235,6 +258,7 @@ class Service:
         """Set up, loop until stopped (or ``duration_s``), then stop safely and clean up."""
         self.bus.declare_alive(self.name)
         self._health_pub = self.bus.publisher(health_topic(catalog.spec(self.KIND).segment if self.KIND else self.name))
+        self.param_server = ParamServer(self)
         try:
             self.setup()
             if self.state == "starting":
@@ -243,6 +267,7 @@ class Service:
             self.loop.run(self._cycle, self.stop_event, until)
         finally:
             self.state = "stopping"
+            self.param_server.close()
             try:
                 self.safe_stop()
             finally:

@@ -316,6 +316,12 @@ class Bus:
         self._entities.append(sub)
         return sub
 
+    def queryable(self, key_expr: str, handler: Callable[[zenoh.Query], None]):
+        """A raw queryable on ``key_expr`` (undeclared with the bus); ``handler`` runs on Zenoh's thread."""
+        q = self.session.declare_queryable(key_expr, handler)
+        self._entities.append(q)
+        return q
+
     def declare_alive(self, service: str):
         token = self.session.liveliness().declare_token(alive_key(self.rig, service))
         self._entities.append(token)

@@ -14,6 +14,7 @@ The learned gain is one number (eq. 25/26); steering and pedal scale it by
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Literal
 
@@ -26,11 +27,25 @@ from lbg_net.bus.messages import ImpedanceCommand
 Mode = Literal["none", "constant", "sg_vic", "mg_vic"]
 
 
+def check_range(owner: object, lo: float, hi: float, *names: str) -> None:
+    """Raise ValueError unless each named field of ``owner`` is in [lo, hi] (``__post_init__``);
+    the bounds are those of :class:`ImpedanceCommand`, so what a config allows a device accepts."""
+    for name in names:
+        v = getattr(owner, name)
+        if not lo <= v <= hi:
+            raise ValueError(f"{name} must be in [{lo:g}, {hi:g}] (got {v})")
+
+
 @dataclass(frozen=True)
 class ConstantAxis:
     stiffness: float = 0.0        # N·m/rad
     damping: float = 0.0          # N·m·s/rad
     setpoint_rad: float = 0.0
+
+    def __post_init__(self) -> None:
+        check_range(self, 0.0, 1e5, "stiffness")
+        check_range(self, 0.0, 1e4, "damping")
+        check_range(self, -10.0, 10.0, "setpoint_rad")
 
 
 @dataclass(frozen=True)
@@ -58,6 +73,14 @@ class WheelGuidanceConfig:
     obstacle: ObstacleScalingConfig = ObstacleScalingConfig()
     steer: ConstantAxis = ConstantAxis()
     pedal: ConstantAxis = ConstantAxis()
+
+    def __post_init__(self) -> None:
+        # a command outlives its sender by valid_for_s: bounded, so a dead guidance service means no force soon
+        check_range(self, 1e-3, 1.0, "valid_for_s")
+        check_range(self, 0.0, 100.0, "steer_torque_limit_nm", "pedal_torque_limit_nm")
+        check_range(self, 0.0, 1e5, "steer_stiffness_max", "pedal_stiffness_max")
+        check_range(self, 0.0, 1e4, "steer_damping_max", "pedal_damping_max")
+        check_range(self, 0.0, math.inf, "steer_gain_scale", "pedal_gain_scale")
 
 
 class WheelGuidance:
