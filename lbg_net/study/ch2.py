@@ -145,6 +145,48 @@ def prepare_models(config: Config, out: Path, log) -> Path:
     return models
 
 
+def trial_seed(config: Config, subject: int, t_index: int, k: int, mode: str) -> int:
+    """One noise stream per trial (as a person's are): subject, task, trial, mode; a mode's
+    noise does not depend on the other modes run."""
+    return config.seed * 1_000_000 + 10_000 * subject + 1000 * t_index + 10 * k + MODES.index(mode)
+
+
+def subject_draws(config: Config) -> list[float]:
+    """The skill position u of every subject (drawn in subject order from the study seed)."""
+    rng = np.random.default_rng(config.seed)
+    return [float(rng.uniform(config.skill_low, config.skill_high)) for _ in range(config.subjects)]
+
+
+def run_trial(config: Config, engine, setup: TrialSetup, task: TaskPath, task_name: str, t_index: int,
+              name: str, i: int, u: float, skill, k: int, mode: str,
+              guidance: StylusGuidanceConfig | None = None) -> tuple[dict, np.ndarray]:
+    """One trial of subject ``name`` (index ``i``, skill position ``u``) in ``mode``: its record
+    (without ``n_ms``, see :func:`add_n_ms`) and the step times of its 50 Hz loop."""
+    gcfg = guidance or StylusGuidanceConfig(mode=GUIDANCE_MODE[mode], constant_stiffness=config.constant_stiffness,
+                                            damping=config.damping)
+    seed = trial_seed(config, i, t_index, k, mode)
+    trial = run_guided_trial(task, skill, seed=seed, guidance=StylusGuidance(gcfg, task.points), engine=engine,
+                             setup=setup, timing=True)
+    m = trial.metrics
+    a, b = trial.start_index, trial.end_index
+    record = {
+        "subject": name, "task": task_name, "complexity": COMPLEXITY[task_name], "mode": mode, "trial": k + 1,
+        "seed": seed, "skill": round(u, 3),
+        **{key: m[key] for key in ("time_s", "path_length_m", "aae_deg", "rmse_mm")},
+        "ms_cost": motion_smoothness_cost(trial.data["t"][a:b], trial.positions()[a:b]),
+        "mean_stiffness_n_m": m["mean_stiffness_n_m"], "mean_hand_force_n": m["mean_hand_force_n"],
+        "finished": bool(m["finished"]),
+    }
+    return record, trial.step_times_s
+
+
+def add_n_ms(records: list[dict]) -> None:
+    """N-MS = 1 - MS / max(MS over the study's trials) (see the module docstring), in place."""
+    ms_max = max(float(r["ms_cost"]) for r in records) or 1.0
+    for r in records:
+        r["n_ms"] = 1.0 - float(r["ms_cost"]) / ms_max
+
+
 def _silent(msg: str) -> None:
     pass
 
@@ -173,57 +215,20 @@ def run(config: Config, out_dir, quiet: bool = False,
         if m in config.modes
     }
     setup = TrialSetup(max_time_s=config.max_time_s)
-    rng = np.random.default_rng(config.seed)
     records, step_times = [], {m: [] for m in config.modes}
-    for i in range(config.subjects):
+    for i, u in enumerate(subject_draws(config)):
         name = f"s{i + 1:02d}"
-        u = float(rng.uniform(config.skill_low, config.skill_high))
         skill = subject_skill(config, u, name)
         for t_index, task_name in enumerate(config.tasks):
             task = route_for(config, task_name, i)
             for k in range(config.trials):
                 for mode in config.modes:
-                    j = MODES.index(mode)  # a mode's noise does not depend on the others run
-                    gcfg = StylusGuidanceConfig(
-                        mode=GUIDANCE_MODE[mode],
-                        constant_stiffness=config.constant_stiffness,
-                        damping=config.damping,
-                    )
-                    # one noise stream per trial (as a person's are): subject, task, trial, mode
-                    seed = config.seed * 1_000_000 + 10_000 * i + 1000 * t_index + 10 * k + j
                     t0 = time.perf_counter()
-                    trial = run_guided_trial(
-                        task,
-                        skill,
-                        seed=seed,
-                        guidance=StylusGuidance(gcfg, task.points),
-                        engine=engines.get(mode),
-                        setup=setup,
-                        timing=True,
-                    )
-                    step_times[mode].append(trial.step_times_s)
-                    m = trial.metrics
-                    a, b = trial.start_index, trial.end_index
-                    ms = motion_smoothness_cost(trial.data["t"][a:b], trial.positions()[a:b])
-                    records.append(
-                        {
-                            "subject": name,
-                            "task": task_name,
-                            "complexity": COMPLEXITY[task_name],
-                            "mode": mode,
-                            "trial": k + 1,
-                            "seed": seed,
-                            "skill": round(u, 3),
-                            **{
-                                key: m[key]
-                                for key in ("time_s", "path_length_m", "aae_deg", "rmse_mm")
-                            },
-                            "ms_cost": ms,
-                            "mean_stiffness_n_m": m["mean_stiffness_n_m"],
-                            "mean_hand_force_n": m["mean_hand_force_n"],
-                            "finished": bool(m["finished"]),
-                        }
-                    )
+                    record, times = run_trial(config, engines.get(mode), setup, task, task_name, t_index,
+                                              name, i, u, skill, k, mode)
+                    records.append(record)
+                    step_times[mode].append(times)
+                    m = record
                     if progress is not None:
                         progress(len(records), config.subjects * len(config.tasks) * config.trials
                                  * len(config.modes), f"{name} {task_name} {mode}")
@@ -235,9 +240,7 @@ def run(config: Config, out_dir, quiet: bool = False,
                         f"K={m['mean_stiffness_n_m']:.0f} N/m "
                         f"({time.perf_counter() - t0:.1f} s wall)"
                     )
-    ms_max = max(r["ms_cost"] for r in records) or 1.0
-    for r in records:
-        r["n_ms"] = 1.0 - r["ms_cost"] / ms_max
+    add_n_ms(records)
     verdicts = write_thesis_tables(records, config.modes, config.tasks, out)
     _write_summary(out, config, models, step_times, records, verdicts)
     tasks = " + ".join(

@@ -38,7 +38,7 @@ from lbg_net.bus.config import existing_file
 from lbg_net.errors import ConfigError
 from lbg_net.guidance.inference import InferenceEngine, InferenceSpec
 from lbg_net.guidance.wheel import WheelGuidance, WheelGuidanceConfig
-from lbg_net.sim.operators.driver import subject
+from lbg_net.sim.operators.driver import DriverParams, subject
 from lbg_net.sim.world.obstacles import World
 from lbg_net.sim.world.tracks import TrackConfig, check_disjoint, generate_track
 from lbg_net.study.ch4_recognition import RecognitionConfig, recognition_report
@@ -132,7 +132,22 @@ def training_config(cfg: Ch4Config) -> DriveTrainingConfig:
     return dataclasses.replace(cfg.training, tracks=cfg.tracks)
 
 
-def _train_or_load(cfg: Ch4Config, setup: DriveSetup, out_dir: Path):
+def study_person(cfg: Ch4Config, s: int) -> DriverParams:
+    """Subject ``s`` of the study (0-based): a novice drawn from the study's seed."""
+    return subject("novice", PEOPLE + cfg.seed * 1000 + s, cfg.skill_spread, cfg.compliance_sd)
+
+
+def trial_setup(cfg: Ch4Config, base: DriveSetup, track: int) -> DriveSetup:
+    """The drive setup of a trial on random track ``track`` (the fixed ``world`` if set)."""
+    return base if cfg.world else base.on(generate_track(cfg.tracks, track, key="tracks"))
+
+
+def trial_seed(cfg: Ch4Config, track: int) -> int:
+    """The noise seed of a trial on ``track`` (with paired noise, shared by every mode)."""
+    return TRIALS + cfg.seed * 100_000 + track
+
+
+def train_or_load(cfg: Ch4Config, setup: DriveSetup, out_dir: Path):
     """(inference spec path, training record, training drives or None)."""
     if cfg.models is not None:
         return cfg.models, training_record(cfg.models), None
@@ -153,7 +168,7 @@ def run(cfg: Ch4Config, out_dir: Path, quiet: bool = False,
     """``progress(done, total, note)`` after each trial (a command's progress bar)."""
     out_dir = Path(out_dir)
     base = base_setup(cfg)
-    spec_path, record, drives = _train_or_load(cfg, base, out_dir)
+    spec_path, record, drives = train_or_load(cfg, base, out_dir)
     _check_people_and_tracks(cfg, record)
     spec = load_inference_spec(spec_path)
     if not quiet:
@@ -165,13 +180,13 @@ def run(cfg: Ch4Config, out_dir: Path, quiet: bool = False,
     seeds = iter(cfg.test_track_seeds())
     records = []
     for s in range(cfg.subjects):
-        person = subject("novice", PEOPLE + cfg.seed * 1000 + s, cfg.skill_spread, cfg.compliance_sd)
+        person = study_person(cfg, s)
         for k in range(cfg.trials):
             shared = next(seeds)
             for a, (label, mode, arm_spec) in enumerate(arms):
                 track = shared if cfg.paired_noise else (shared if a == 0 else next(seeds))
-                setup = base if cfg.world else base.on(generate_track(cfg.tracks, track, key="tracks"))
-                seed = TRIALS + cfg.seed * 100_000 + track
+                setup = trial_setup(cfg, base, track)
+                seed = trial_seed(cfg, track)
                 tr = drive_mode(setup, person, mode, arm_spec, cfg.guidance, seed)
                 records.append(trial_record(s, label, k, tr, track_seed=None if cfg.world else track, seed=seed,
                                             compliance=round(person.compliance, 4)))

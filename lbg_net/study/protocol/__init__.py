@@ -1,0 +1,1 @@
+"""Study protocols (`lbg-net study run/report`): protocol files, counterbalancing, schedules, the results store and the simulated trial executor; imports the study designs and below, never services (the live executor is lbg_net.ops.study_live)."""

@@ -1,0 +1,117 @@
+"""One subject's session: walk the schedule from the first trial not yet finished, switch
+the condition, run each trial through an executor, store its row once it has ended.
+
+Executors (simulated: :mod:`lbg_net.study.protocol.simulated`; live:
+:mod:`lbg_net.ops.study_live`) share one interface::
+
+    name: str                       # the row's "executor"
+    prepare() -> None               # idempotent; the first call trains/loads models or launches the setup
+    switch(plan) -> None            # put the rig in the plan's condition (live: ParamClient)
+    run(plan) -> TrialOutcome       # run one trial; raise TrialAborted to abort it
+    close() -> None
+
+A prompter shows the experimenter and the operator what comes next (terminal lines; the
+live one waits for Enter). An aborted trial is stored as aborted and offered again.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from lbg_net.errors import ConfigError, LbgError
+from lbg_net.study.protocol.schedule import SubjectSchedule, TrialPlan, schedule_for
+from lbg_net.study.protocol.schema import Protocol
+from lbg_net.study.protocol.store import ABORTED, FINISHED, ResultsStore
+
+
+class TrialAborted(LbgError):
+    """The trial was stopped before its end (e-stop, the experimenter's abort key, a lost
+    service); ``reason`` is stored in the row's end_reason."""
+
+    def __init__(self, reason: str):
+        self.reason = reason
+        super().__init__(f"trial aborted: {reason}")
+
+
+class SessionStopped(LbgError):
+    """The experimenter ended the session; ``--resume`` continues it."""
+
+
+class LinePrompter:
+    """What comes next, as terminal lines; nothing waits (simulated subjects)."""
+
+    def __init__(self, out=print):
+        self.out = out
+
+    def session(self, schedule: SubjectSchedule, remaining: int) -> None:
+        self.out(f"subject {schedule.subject} ({schedule.group}, order {' > '.join(schedule.order)}): "
+                 f"{remaining} of {len(schedule.trials)} trials to run")
+
+    def rest(self, plan: TrialPlan) -> None:
+        self.out(f"  rest {plan.rest_before_s:g} s before the next trial")
+
+    def next(self, plan: TrialPlan) -> None:
+        self.out(f"  next: {plan.describe()}")
+
+    def ended(self, plan: TrialPlan, end_reason: str, metrics: dict) -> None:
+        shown = ", ".join(f"{k}={v:.3g}" if isinstance(v, float) else f"{k}={v}" for k, v in list(metrics.items())[:4])
+        self.out(f"  ended ({end_reason}): {shown}")
+
+    def aborted(self, plan: TrialPlan, reason: str) -> bool:
+        """True: run the trial again now; False: stop the session."""
+        self.out(f"  aborted ({reason}); running it again")
+        return True
+
+
+@dataclass(frozen=True)
+class SessionResult:
+    subject: str
+    ran: int             # trials finished in this session
+    aborted: int         # trials stored as aborted in this session (recovered ones included)
+    left: int            # trials still to run (0: the subject is done)
+
+
+def run_session(protocol: Protocol, subject: str, executor, store: ResultsStore, prompter=None,
+                resume: bool = False) -> SessionResult:
+    """Run ``subject``'s remaining trials. Without ``resume`` a subject with any stored trial
+    is refused; with it, a finished subject is reported as having nothing left."""
+    prompter = prompter or LinePrompter()
+    schedule = schedule_for(protocol, subject)
+    had_rows = bool(store.rows(subject))
+    if had_rows and not resume:
+        done = len(store.finished_indices(subject))
+        state = "is finished" if done == len(schedule.trials) else f"has {done} finished trial(s)"
+        raise ConfigError(f"subject {subject} {state} in {store.folder} (--resume continues a subject)",
+                          key="--subject")
+    lost = store.recover(schedule.trials)
+    done = store.finished_indices(subject)
+    remaining = [p for p in schedule.trials if p.index not in done]
+    if not remaining:
+        return SessionResult(subject, 0, len(lost), 0)
+    executor.prepare()  # idempotent: once per process
+    prompter.session(schedule, len(remaining))
+    ran, aborted = 0, len(lost)
+    for plan in remaining:
+        if plan.rest_before_s:
+            prompter.rest(plan)
+        while True:
+            prompter.next(plan)
+            executor.switch(plan)
+            store.begin(plan, executor.name)
+            try:
+                outcome = executor.run(plan)
+            except TrialAborted as exc:
+                store.append(store.plan_row(plan, ABORTED, exc.reason, executor.name))
+                aborted += 1
+                if prompter.aborted(plan, exc.reason):
+                    continue
+                raise SessionStopped(f"session of {subject} stopped after an aborted trial; --resume continues "
+                                     f"at trial {plan.index + 1}") from None
+            except BaseException as exc:  # Ctrl-C, a crash: the trial is marked, then the error goes on
+                store.append(store.plan_row(plan, ABORTED, f"interrupted ({type(exc).__name__})", executor.name))
+                raise
+            break
+        store.append(store.plan_row(plan, FINISHED, outcome.end_reason, executor.name, outcome.seed, outcome.metrics))
+        prompter.ended(plan, outcome.end_reason, outcome.metrics)
+        ran += 1
+    return SessionResult(subject, ran, aborted, 0)
