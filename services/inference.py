@@ -5,6 +5,11 @@ It subscribes, per rig, to the topics its models' features need, keeps the lates
 message of each, and once per period runs :class:`lbg_net.guidance.inference.InferenceEngine`.
 A rig whose inputs are stale (``stale_s``) publishes nothing — guidance then decays
 to none — and its window restarts when the inputs return.
+
+The model set (``spec``) can be changed live (:mod:`lbg_net.bus.params`): the new models
+load off the loop while the old ones keep serving, and are swapped in between two steps
+(every rig's window then restarts); a spec that does not load is refused and the old
+models stay. The new models must read the same sources (the subscriptions stay).
 """
 
 from __future__ import annotations
@@ -40,11 +45,34 @@ class InferenceParams:
 class InferenceService(Service):
     KIND = "inference"
     Params = InferenceParams
+    LIVE_PARAMS = ("spec", "stale_s")
 
-    def setup(self) -> None:
+    @staticmethod
+    def load_engine(spec: Path) -> InferenceEngine:
         from lbg_net.training.drive import load_inference_spec
 
-        self.engine = InferenceEngine(load_inference_spec(self.params.spec))
+        return InferenceEngine(load_inference_spec(spec))
+
+    def prepare_params(self, new: InferenceParams) -> InferenceEngine | None:
+        """Load the new model set (here, off the loop: the old one keeps serving meanwhile)."""
+        if new.spec == self.params.spec:
+            return None
+        engine = self.load_engine(new.spec)
+        if set(engine.sources) != set(self.engine.sources):
+            raise ConfigError(f"the new models read {sorted(engine.sources)}, the running service subscribes to "
+                              f"{sorted(self.engine.sources)}: restart it to change the sources",
+                              key=f"services.{self.name}.params.spec")
+        return engine
+
+    def apply_params(self, new: InferenceParams, prepared: InferenceEngine | None = None) -> None:
+        with self._lock:  # not while a trigger callback steps the old engine
+            if prepared is not None:
+                self.engine = prepared
+                self.live = {rig: False for rig in self.rigs}  # every window restarts on the new models
+            self.params = new
+
+    def setup(self) -> None:
+        self.engine = self.load_engine(self.params.spec)
         self.rigs = self.params.rigs or (self.rig,)
         self.sim_pub = {rig: self.bus.publisher(SIMILARITY, rig=rig) for rig in self.rigs}
         self.sp_pub = {rig: self.bus.publisher(SETPOINTS, rig=rig) for rig in self.rigs}

@@ -187,7 +187,7 @@ class ParamServer:
                 return
             try:
                 self._set(query)
-            except (ConfigError, ParamRefused) as exc:
+            except LbgError as exc:  # a bad value, a non-live field, a model file that does not load
                 self._refuse(query, str(exc))
             except Exception as exc:  # noqa: BLE001 - a failed prepare must refuse the set, not kill the worker
                 self.service.log.exception("live parameter set failed")
