@@ -17,7 +17,8 @@ from lbg_net.bus.transport import zenoh_config
 PROFILES = ("tls", "mtls", "usrpwd", "mtls_acl", "usrpwd_acl")
 
 #: development users (as in configs/security/users.txt)
-DEV_USERS = {f"{role}-rig1": f"dev-{role}-pw" for role in ("operator", "compute", "robot", "monitor")}
+DEV_USERS = {f"{role}-rig1": f"dev-{role}-pw" for role in ("operator", "compute", "robot", "monitor",
+                                                            "experimenter")}
 
 
 def write_users(path: Path, users: dict[str, str] = DEV_USERS) -> Path:
