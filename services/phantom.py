@@ -9,6 +9,10 @@ they expire on the device, so no guidance means no force.
 A self-servoing driver (OpenHaptics) renders in its own scheduler; this loop then
 only reads its latest state and publishes it.
 
+An e-stop (:mod:`lbg_net.bus.estop`) latches zero force: the driver's latch (inside a
+compiled servo's kernel too), the command cleared, new ones ignored until a signed
+release.
+
 With the simulated stylus and an ``operator``, a simulated human traces the
 square or peg task (see :mod:`lbg_net.sim.operators.stylus`); the gesture it is
 performing is kept in :attr:`PhantomService.gesture` (no bus message carries it yet).
@@ -23,11 +27,13 @@ from typing import Literal
 from lbg_net.devices.phantom.base import FAULT_STALE
 
 from lbg_net.errors import ConfigError
-from lbg_net.bus.messages import IMPEDANCE_STYLUS, STYLUS_STATE, StylusImpedanceCommand, StylusState
+from lbg_net.bus.estop import EstopConfig, EstopLatch
+from lbg_net.bus.messages import IMPEDANCE_STYLUS, PHANTOM_ESTOP, STYLUS_STATE, StylusImpedanceCommand, StylusState
 from lbg_net.bus.config import check_realtime_priority
 from lbg_net.bus.runtime import RealtimeBoost, Service, SubstepClock, set_realtime
 from lbg_net.control.servo import ServoKind
-from lbg_net.control.servo.config import ServoConfig, enable_compiled_servo, servo_health
+from lbg_net.control.passivity import STYLUS_TANK, Passivity, TankParams, tank_or_none
+from lbg_net.control.servo.config import ServoConfig, enable_compiled_servo, join_detail, servo_health, tank_detail
 
 
 @dataclass(frozen=True)
@@ -54,6 +60,11 @@ class PhantomParams:
     #: realtime_priority + 1); python: this service's loop renders. Drivers without a
     #: compiled loop keep the Python one.
     servo: ServoKind = "compiled"
+    #: tank: the renderer pays injected energy from an energy tank (docs/passivity.md);
+    #: none: the thesis's law as printed
+    passivity: Passivity = "tank"
+    tank: TankParams = STYLUS_TANK
+    estop: EstopConfig = EstopConfig()
 
     def __post_init__(self) -> None:
         if self.servo not in ("compiled", "python"):
@@ -70,7 +81,7 @@ class PhantomService(Service):
     def setup(self) -> None:
         p = self.params
         dev = self.device
-        dev.init_rendering(p.fade_s)
+        dev.init_rendering(p.fade_s, tank_or_none(p.passivity, p.tank))
         self.operator = None
         #: index into GESTURE_LABELS of the simulated operator's current gesture (-1: none)
         self.gesture = -1
@@ -78,11 +89,15 @@ class PhantomService(Service):
             self._setup_operator(p.operator)
         self._compiled = p.servo == "compiled" and enable_compiled_servo(dev, ServoConfig(
             rate_hz=p.rate_hz, late_threshold_s=p.late_threshold_s, fade_s=p.fade_s,
-            realtime_priority=min(99, p.realtime_priority + 1) if p.realtime_priority else 0), self.log)
+            realtime_priority=min(99, p.realtime_priority + 1) if p.realtime_priority else 0,
+            passivity=p.passivity, tank=p.tank), self.log)
         dev.open()
         # before the subscriptions: their handlers call it from the first command on
         self._boost = RealtimeBoost(p.realtime_priority, self.log)
         self.pub = self.bus.publisher(STYLUS_STATE)
+        # before the command subscription: a start during an e-stop is latched from the first command
+        self.estop = EstopLatch(self.bus, self.name, p.estop, self.bus.publisher(PHANTOM_ESTOP), self._on_estop,
+                                self.log)
         self._cmd_key = IMPEDANCE_STYLUS.key(self.rig)
         self.bus.subscriber(IMPEDANCE_STYLUS, self._on_command)
         self._dt = 1.0 / p.rate_hz
@@ -102,6 +117,8 @@ class PhantomService(Service):
 
     def _on_command(self, cmd: StylusImpedanceCommand) -> None:
         self._boost()
+        if self.estop.latched:
+            return
         try:
             self.device.set_command(cmd, time.monotonic())
         except ValueError as exc:
@@ -126,11 +143,19 @@ class PhantomService(Service):
             self.pub.put(StylusState(
                 seq=self.next_seq(), stamp_s=now, position_m=tuple(s.position_m.tolist()),
                 velocity_m_s=tuple(s.velocity_m_s.tolist()), force_n=tuple(force.tolist()),
-                buttons=s.buttons, fault=s.fault,
+                buttons=s.buttons, fault=s.fault, tank_j=dev.tank_j,
             ))
 
+    def _on_estop(self, latched: bool) -> None:
+        self.device.set_estop(latched)
+        if latched:   # and no command survives the latch (a release starts from the next one)
+            self.device.renderer.clear()
+
+    def health_detail(self) -> str:
+        return join_detail(super().health_detail(), tank_detail(("stylus",), (self.device.tank_j,)))
+
     def health(self):
-        return servo_health(super().health(), self.device)
+        return self.estop.health(servo_health(super().health(), self.device))
 
     def _watch_fault(self, fault: int) -> None:
         if fault:

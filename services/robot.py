@@ -4,6 +4,8 @@ Each cycle it drives the robot with the newest drive command only if that comman
 is younger than ``timeout_s`` and every watched operator station is alive
 (liveliness tokens); otherwise it commands zero wheel speed and reports why.
 A link that returns nothing fresh is a fault, with zero output, until it recovers.
+An e-stop (:mod:`lbg_net.bus.estop`) latches zero wheel speed, in this loop and in the
+driver, until a signed release.
 
 The checks run from the proxy's own fixed-rate loop, not on message arrival, so
 silence stops the robot as surely as a message does. Because that loop owns the
@@ -20,7 +22,8 @@ from dataclasses import dataclass
 
 from lbg_net.control.skid_steer import body_velocity, wheel_speeds
 from lbg_net.bus.linkwatch import AliveWatch, RouterLink
-from lbg_net.bus.messages import DRIVE, ROBOT_STATE, ULTRASONIC, RobotState, UltrasonicReading
+from lbg_net.bus.estop import EstopConfig, EstopLatch
+from lbg_net.bus.messages import DRIVE, ROBOT_ESTOP, ROBOT_STATE, ULTRASONIC, RobotState, UltrasonicReading
 from lbg_net.bus.config import check_realtime_priority
 from lbg_net.bus.runtime import RealtimeBoost, Service, set_realtime
 
@@ -35,6 +38,7 @@ class RobotProxyParams:
     require_router: bool = False  # stop while this session has no router (multi-host setups)
     drive_max_rate_hz: float = 200.0  # drive commands beyond this rate are dropped and counted
     realtime_priority: int = 10   # SCHED_FIFO priority of the proxy loop (0: normal scheduling)
+    estop: EstopConfig = EstopConfig()
 
     def __post_init__(self) -> None:
         check_realtime_priority(self.realtime_priority)
@@ -47,6 +51,9 @@ class RobotProxyService(Service):
     def setup(self) -> None:
         self.device.open()
         p = self.params
+        # before the drive subscription: a start during an e-stop is latched from the first cycle
+        self.estop = EstopLatch(self.bus, self.name, p.estop, self.bus.publisher(ROBOT_ESTOP),
+                                self.device.set_estop, self.log)
         self._boost = RealtimeBoost(p.realtime_priority, self.log)
         if p.realtime_priority:
             set_realtime(p.realtime_priority, self.log)
@@ -60,6 +67,8 @@ class RobotProxyService(Service):
         self.driving_since: float | None = None
 
     def _command(self, now: float) -> tuple[float, float, str]:
+        if self.estop.latched:
+            return 0.0, 0.0, f"e-stop latched ({self.estop.engaged_by})"
         if self.router_link is not None and not self.router_link.connected():
             return 0.0, 0.0, "no router connection"
         missing = self.liveness.missing(now)
@@ -109,7 +118,7 @@ class RobotProxyService(Service):
 
     def health(self):
         # datagrams the robot link dropped (UDP driver) count with the bus rejects
-        h = super().health()
+        h = self.estop.health(super().health())
         link = getattr(self.device, "rejects", None)
         if not link:
             return h

@@ -3,6 +3,10 @@ latest impedance command per axis locally, publishes the device state.
 
 With a simulated device and an ``operator`` preset, a simulated human drives it,
 watching the robot over the bus.
+
+An e-stop (:mod:`lbg_net.bus.estop`) latches zero torque: the driver's latch (inside
+the compiled servo's kernels too), the commands cleared, new ones ignored until a
+signed release.
 """
 
 from __future__ import annotations
@@ -11,14 +15,18 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+from lbg_net.control.passivity import WHEEL_TANK, Passivity, TankParams, tank_or_none
 from lbg_net.control.render import ImpedanceRenderer
 from lbg_net.control.teleop import TeleopMapping
 from lbg_net.bus.config import check_realtime_priority, existing_file
 from lbg_net.errors import ConfigError
-from lbg_net.bus.messages import IMPEDANCE_PEDAL, IMPEDANCE_STEER, ROBOT_STATE, WHEEL_STATE, WheelPedalState
+from lbg_net.bus.estop import EstopConfig, EstopLatch
+from lbg_net.bus.messages import (IMPEDANCE_PEDAL, IMPEDANCE_STEER, ROBOT_STATE, WHEEL_ESTOP, WHEEL_STATE,
+                                  WheelPedalState)
 from lbg_net.bus.runtime import RealtimeBoost, Service, SubstepClock, set_realtime
 from lbg_net.control.servo import ServoKind
-from lbg_net.control.servo.config import ServoConfig, enable_compiled_servo, servo_health
+from lbg_net.control.servo.config import ServoConfig, enable_compiled_servo, join_detail, servo_health, tank_detail
+from lbg_net.control.passivity import tank_level
 
 
 @dataclass(frozen=True)
@@ -49,6 +57,11 @@ class WheelPedalParams:
     #: the GIL (lbg_net.control.servo; at realtime_priority + 1); python: this loop renders.
     #: Drivers without a compiled loop keep the Python one.
     servo: ServoKind = "compiled"
+    #: tank: the renderers pay injected energy from an energy tank per axis (docs/passivity.md);
+    #: none: the thesis's law as printed
+    passivity: Passivity = "tank"
+    tank: TankParams = WHEEL_TANK
+    estop: EstopConfig = EstopConfig()
 
     def __post_init__(self) -> None:
         if self.servo not in ("compiled", "python"):
@@ -65,15 +78,21 @@ class WheelPedalService(Service):
         dev = self.device
         self._compiled = p.servo == "compiled" and enable_compiled_servo(dev, ServoConfig(
             rate_hz=p.rate_hz, late_threshold_s=p.late_threshold_s, fade_s=p.fade_s,
-            realtime_priority=min(99, p.realtime_priority + 1) if p.realtime_priority else 0), self.log)
+            realtime_priority=min(99, p.realtime_priority + 1) if p.realtime_priority else 0,
+            passivity=p.passivity, tank=p.tank), self.log)
         dev.open()
+        tank = tank_or_none(p.passivity, p.tank)
         self.renderers = dev.command_slots if self._compiled else {
-            "steer": ImpedanceRenderer(dev.steer_limits, p.fade_s),
-            "pedal": ImpedanceRenderer(dev.pedal_limits, p.fade_s),
+            "steer": ImpedanceRenderer(dev.steer_limits, p.fade_s, tank=tank, period_s=1.0 / p.rate_hz),
+            "pedal": ImpedanceRenderer(dev.pedal_limits, p.fade_s, tank=tank, period_s=1.0 / p.rate_hz),
         }
+        self.tank_j = (tank_level(None),) * 2
         # before the subscriptions: their handlers call it from the first command on
         self._boost = RealtimeBoost(p.realtime_priority, self.log)
         self.pub = self.bus.publisher(WHEEL_STATE)
+        # before the command subscriptions: a start during an e-stop is latched from the first command
+        self.estop = EstopLatch(self.bus, self.name, p.estop, self.bus.publisher(WHEEL_ESTOP), self._on_estop,
+                                self.log)
         for topic, axis in ((IMPEDANCE_STEER, "steer"), (IMPEDANCE_PEDAL, "pedal")):
             self.bus.subscriber(topic, self._command_handler(axis), max_rate_hz=p.command_max_rate_hz)
         self.operator = None
@@ -94,9 +113,16 @@ class WheelPedalService(Service):
             if cmd.axis != axis:
                 self.bus.rejects.add(f"impedance/{axis}", "axis", f"command for {cmd.axis!r}")
                 return
-            renderer.set_command(cmd, time.monotonic())
+            if not self.estop.latched:
+                renderer.set_command(cmd, time.monotonic())
 
         return on_command
+
+    def _on_estop(self, latched: bool) -> None:
+        self.device.set_estop(latched)
+        if latched:   # and no command survives the latch (a release starts from the next one)
+            for r in self.renderers.values():
+                r.clear()
 
     def _setup_operator(self, op: OperatorConfig) -> None:
         from lbg_net.sim.world.obstacles import World
@@ -131,10 +157,12 @@ class WheelPedalService(Service):
             self.clear_fault()
         if self._compiled:
             t_s, t_p = dev.last_torques   # what the device's compiled loop rendered at s
+            self.tank_j = dev.last_tank_j
         else:
             t_s = self.renderers["steer"].torque(s.steer_rad, s.steer_rate_rad_s, now)
             t_p = self.renderers["pedal"].torque(s.pedal_rad, s.pedal_rate_rad_s, now)
             t_s, t_p = dev.write_torque(t_s, t_p)
+            self.tank_j = (self.renderers["steer"].tank_j, self.renderers["pedal"].tank_j)
         if self.operator is not None:
             self._drive_operator(now, s)
         for _ in range(self._substeps.due(now)):
@@ -145,10 +173,14 @@ class WheelPedalService(Service):
                 seq=self.next_seq(), stamp_s=now, steer_rad=s.steer_rad, steer_rate_rad_s=s.steer_rate_rad_s,
                 pedal_rad=s.pedal_rad, pedal_rate_rad_s=s.pedal_rate_rad_s,
                 steer_torque_nm=t_s, pedal_torque_nm=t_p, fault=s.fault,
+                steer_tank_j=self.tank_j[0], pedal_tank_j=self.tank_j[1],
             ))
 
+    def health_detail(self) -> str:
+        return join_detail(super().health_detail(), tank_detail(("steer", "pedal"), self.tank_j))
+
     def health(self):
-        return servo_health(super().health(), self.device)
+        return self.estop.health(servo_health(super().health(), self.device))
 
     def safe_stop(self) -> None:
         for r in self.renderers.values():

@@ -24,7 +24,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from lbg_net.control.limits import PHANTOM_OMNI, StylusLimits
+from lbg_net.control.limits import PHANTOM_OMNI, EstopLatchable, StylusLimits
 from lbg_net.control.stylus_render import StylusRenderer
 from lbg_net.bus.messages import StylusImpedanceCommand
 
@@ -58,12 +58,13 @@ ZERO3 = np.zeros(3)
 ZERO3.setflags(write=False)
 
 
-class StylusDevice(ABC):
+class StylusDevice(EstopLatchable, ABC):
     """Base class of stylus drivers. ``Params`` is the driver's typed config.
 
     Forces sent through :meth:`write_force` are clamped here, at the device: the
     vector is scaled to at most ``limits.force_peak`` keeping its direction; a
-    vector with any NaN/inf component becomes zero."""
+    vector with any NaN/inf component becomes zero; so does every force while the e-stop
+    latch is set (:meth:`set_estop`)."""
 
     Params: ClassVar[type]
     servo_rate_hz: float = 1000.0
@@ -91,7 +92,7 @@ class StylusDevice(ABC):
 
     def write_force(self, force_n: np.ndarray) -> np.ndarray:
         """Command a force (N, shape (3,)), clamped to the device limits; returns what was sent."""
-        f = self.limits.clamp_force(np.asarray(force_n, dtype=float).reshape(3))
+        f = ZERO3 if self.estop_latched else self.limits.clamp_force(np.asarray(force_n, dtype=float).reshape(3))
         self._write_force(f)
         self.last_force_n = f
         return f

@@ -290,7 +290,17 @@ class OpenHapticsStylus(StylusDevice):
         c = mem.control
         c[hd_servo.C_HANDLE], c[hd_servo.C_RAMP_S], c[hd_servo.C_T_START] = self.handle, self.params.ramp_s, time.monotonic()
         self._hd_mem, self._sample_buf = mem, np.zeros(STYLUS_SAMPLE)
+        self.set_estop(self.estop_latched)   # a latch taken before open holds in the callback too
         return self.hd.schedule_compiled(callback.address, mem.user_data)
+
+    def set_estop(self, latched: bool) -> None:
+        """The base latch (zero in :meth:`write_force`, the Python callback's path) and,
+        under the compiled callback, its kernel's e-stop word."""
+        super().set_estop(latched)
+        if self._hd_mem is not None:   # only set by the compiled callback, which loaded numba already
+            from lbg_net.control.servo.kernels import set_estop_word
+
+            set_estop_word(self._hd_mem.lim, latched)
 
     def _compiled_ticks(self) -> int:
         from lbg_net.devices.phantom.hd_servo import C_TICKS

@@ -7,6 +7,7 @@ from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from typing import ClassVar
 
+from lbg_net.control.limits import EstopLatchable
 from lbg_net.control.skid_steer import SkidSteerParams
 
 
@@ -30,8 +31,9 @@ class RobotFeedback:
     finished: bool = False
 
 
-class RobotLink(ABC):
-    """Base class of robot drivers. :meth:`send_wheel_speeds` clamps at the device."""
+class RobotLink(EstopLatchable, ABC):
+    """Base class of robot drivers. :meth:`send_wheel_speeds` clamps at the device, and
+    sends zero while the e-stop latch is set (:meth:`set_estop`)."""
 
     Params: ClassVar[type]
     kinematics: SkidSteerParams
@@ -44,6 +46,8 @@ class RobotLink(ABC):
         self.send_wheel_speeds(0.0, 0.0)
 
     def send_wheel_speeds(self, left_rad_s: float, right_rad_s: float) -> None:
+        if self.estop_latched:
+            left_rad_s = right_rad_s = 0.0
         lim = self.kinematics.max_wheel_rad_s
         left = min(max(left_rad_s, -lim), lim) if left_rad_s == left_rad_s else 0.0
         right = min(max(right_rad_s, -lim), lim) if right_rad_s == right_rad_s else 0.0

@@ -9,7 +9,7 @@ from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from typing import ClassVar
 
-from lbg_net.control.limits import AxisLimits, clamp_scalar_force
+from lbg_net.control.limits import AxisLimits, EstopLatchable, clamp_scalar_force
 
 
 @dataclass(frozen=True)
@@ -24,11 +24,12 @@ class WheelPedalSample:
     fault: int = 0
 
 
-class WheelPedalDevice(ABC):
+class WheelPedalDevice(EstopLatchable, ABC):
     """Base class of wheel/pedal drivers. ``Params`` is the driver's typed config.
 
     Torques sent through :meth:`write_torque` are clamped here, at the device, to
-    ``steer_limits``/``pedal_limits``; NaN becomes zero."""
+    ``steer_limits``/``pedal_limits``; NaN becomes zero; zero while the e-stop latch
+    is set (:meth:`set_estop`)."""
 
     Params: ClassVar[type]
     servo_rate_hz: float = 500.0
@@ -48,6 +49,8 @@ class WheelPedalDevice(ABC):
 
     def write_torque(self, steer_nm: float, pedal_nm: float) -> tuple[float, float]:
         """Command torques (N·m), clamped to the device limits; returns what was sent."""
+        if self.estop_latched:
+            steer_nm = pedal_nm = 0.0
         s = clamp_scalar_force(steer_nm, self.steer_limits.force_max)
         p = clamp_scalar_force(pedal_nm, self.pedal_limits.force_max)
         self._write_torque(s, p)

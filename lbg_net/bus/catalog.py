@@ -13,8 +13,9 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Literal
 
-from lbg_net.bus.messages import (DRIVE, IMPEDANCE_PEDAL, IMPEDANCE_STEER, IMPEDANCE_STYLUS, ROBOT_STATE, SETPOINTS,
-                                  SIMILARITY, STYLUS_STATE, ULTRASONIC, WHEEL_STATE, Topic)
+from lbg_net.bus.messages import (DRIVE, ESTOP_ENGAGE, ESTOP_RELEASE, IMPEDANCE_PEDAL, IMPEDANCE_STEER,
+                                  IMPEDANCE_STYLUS, PHANTOM_ESTOP, ROBOT_ESTOP, ROBOT_STATE, SETPOINTS, SIMILARITY,
+                                  STYLUS_STATE, TELEOP_ESTOP, ULTRASONIC, WHEEL_ESTOP, WHEEL_STATE, Topic)
 
 #: the identities of a secured rig (see lbg_net.security.acl)
 Host = Literal["operator", "compute", "robot", "monitor"]
@@ -46,26 +47,28 @@ class ServiceSpec:
 
 
 _DEV = "lbg_net.devices"
+#: what every output service subscribes for its e-stop latch (lbg_net.bus.estop)
+_ESTOP = (ESTOP_ENGAGE, ESTOP_RELEASE)
 _SVC = "lbg_net.services"
 SPECS: tuple[ServiceSpec, ...] = (
     ServiceSpec("wheel", f"{_SVC}.wheel:WheelPedalService",
                 "haptic steering wheel and gas pedal: state at 500 Hz, renders impedance commands locally",
-                "operator", "wheel", publishes=(WHEEL_STATE,),
-                subscribes=(IMPEDANCE_STEER, IMPEDANCE_PEDAL, ROBOT_STATE),  # robot state: the simulated operator
+                "operator", "wheel", publishes=(WHEEL_STATE, WHEEL_ESTOP),
+                subscribes=(IMPEDANCE_STEER, IMPEDANCE_PEDAL, ROBOT_STATE, *_ESTOP),  # robot state: the simulated operator
                 drivers={"sim": f"{_DEV}.wheel.sim:SimWheelPedal", "can": f"{_DEV}.wheel.can:CanWheelPedal",
                          "can_sim": f"{_DEV}.wheel.can:SimEcuWheelPedal",
                          "evdev": f"{_DEV}.wheel.evdev:EvdevWheelPedal"}),
     ServiceSpec("phantom", f"{_SVC}.phantom:PhantomService",
                 "haptic stylus (Phantom Omni / Touch): state at 1 kHz, renders path guidance locally",
-                "operator", "phantom", publishes=(STYLUS_STATE,), subscribes=(IMPEDANCE_STYLUS,),
+                "operator", "phantom", publishes=(STYLUS_STATE, PHANTOM_ESTOP), subscribes=(IMPEDANCE_STYLUS, *_ESTOP),
                 drivers={"sim": f"{_DEV}.phantom.sim:SimStylus",
                          "openhaptics": f"{_DEV}.phantom.openhaptics:OpenHapticsStylus"}),
     ServiceSpec("teleop", f"{_SVC}.teleop:TeleopService",
                 "steering/pedal angles -> drive commands (50 Hz)",
-                "operator", "teleop", publishes=(DRIVE,), subscribes=(WHEEL_STATE,)),
+                "operator", "teleop", publishes=(DRIVE, TELEOP_ESTOP), subscribes=(WHEEL_STATE, *_ESTOP)),
     ServiceSpec("robot", f"{_SVC}.robot:RobotProxyService",
                 "robot proxy: owns robot safety (deadman, limits, liveliness), robot state and ultrasonic",
-                "robot", "robot", publishes=(ROBOT_STATE, ULTRASONIC), subscribes=(DRIVE,),
+                "robot", "robot", publishes=(ROBOT_STATE, ULTRASONIC, ROBOT_ESTOP), subscribes=(DRIVE, *_ESTOP),
                 drivers={"sim": f"{_DEV}.robot.sim:SimRobotLink", "udp": f"{_DEV}.robot.udp:UdpRobotLink",
                          "ros2": f"{_DEV}.robot.ros2:Ros2RobotLink"}),
     ServiceSpec("inference", f"{_SVC}.inference:InferenceService",

@@ -159,3 +159,18 @@ class StylusLimits:
 
 
 PHANTOM_OMNI = StylusLimits()
+
+
+class EstopLatchable:
+    """Mixin of a device driver with an e-stop latch (:mod:`lbg_net.bus.estop`): while
+    :attr:`estop_latched`, the role's base class sends zero output whatever it is asked,
+    and a compiled servo loop (``servo_loop.set_estop``) zeroes inside its kernel.
+    Setting it is one store per flag, safe from any thread."""
+
+    estop_latched: bool = False
+
+    def set_estop(self, latched: bool) -> None:
+        self.estop_latched = bool(latched)
+        loop = getattr(self, "servo_loop", None)
+        if loop is not None:
+            loop.set_estop(self.estop_latched)
