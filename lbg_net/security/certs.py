@@ -35,8 +35,8 @@ DEFAULT_LEAVES: dict[str, str] = {
     "compute": "compute.rig1",
     "robot": "robot.rig1",
     "monitor": "monitor.rig1",
-    "experimenter": "experimenter.rig1",  # gets and sets live parameters (docs/parameters.md)
-    "experimenter": "experimenter.rig1",  # may release an e-stop (lbg_net.bus.estop)
+    # gets and sets live parameters (docs/parameters.md), may release an e-stop (lbg_net.bus.estop)
+    "experimenter": "experimenter.rig1",
     "outsider": "outsider",  # a valid certificate that no access-control policy names
 }
 #: addresses every leaf is valid for: loopback and the multi-host test's namespaces
