@@ -70,7 +70,7 @@ def main() -> None:
             t0 = time.monotonic()
             client.set("guidance", "mode", mode)
             sets.append(time.monotonic() - t0)
-            assert wait_for(lambda: any(t >= t0 and k == want for t, k in arrived[-20:]), timeout=5)
+            assert wait_for(lambda t0=t0, want=want: any(t >= t0 and k == want for t, k in arrived[-20:]), timeout=5)
             device.append(next(t for t, k in arrived[-40:] if t >= t0 and k == want) - t0)
         print("per switch (ms):", " ".join(f"{d * 1e3:.0f}" for d in device))
         print(f"get round trip (baseline):         {ms(gets)}")

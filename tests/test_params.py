@@ -114,7 +114,8 @@ def test_a_mode_switch_changes_the_published_commands(running):
         mode, want = ("constant", STIFFNESS) if i % 2 == 0 else ("none", 0.0)
         t0 = time.monotonic()
         assert running.client.set("guidance", "mode", mode) == mode
-        assert wait_for(lambda: any(t >= t0 and c.stiffness == want for t, c in running.steer), timeout=5)
+        assert wait_for(lambda t0=t0, want=want: any(t >= t0 and c.stiffness == want for t, c in running.steer),
+                        timeout=5)
         latencies.append(next(t for t, c in running.steer if t >= t0 and c.stiffness == want) - t0)
         assert running.svc.params.mode == mode and running.svc.law.cfg.mode == mode
     print(f"\nmode switch -> first new command: median {statistics.median(latencies) * 1e3:.1f} ms, "
