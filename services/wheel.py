@@ -15,6 +15,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+from lbg_net.control.passivity import WHEEL_TANK, Passivity, TankParams, tank_or_none
 from lbg_net.control.render import ImpedanceRenderer
 from lbg_net.control.teleop import TeleopMapping
 from lbg_net.bus.config import check_realtime_priority, existing_file
@@ -24,7 +25,8 @@ from lbg_net.bus.messages import (IMPEDANCE_PEDAL, IMPEDANCE_STEER, ROBOT_STATE,
                                   WheelPedalState)
 from lbg_net.bus.runtime import RealtimeBoost, Service, SubstepClock, set_realtime
 from lbg_net.control.servo import ServoKind
-from lbg_net.control.servo.config import ServoConfig, enable_compiled_servo, servo_health
+from lbg_net.control.servo.config import ServoConfig, enable_compiled_servo, join_detail, servo_health, tank_detail
+from lbg_net.control.passivity import tank_level, wire_tank_j
 
 
 @dataclass(frozen=True)
@@ -55,6 +57,10 @@ class WheelPedalParams:
     #: the GIL (lbg_net.control.servo; at realtime_priority + 1); python: this loop renders.
     #: Drivers without a compiled loop keep the Python one.
     servo: ServoKind = "compiled"
+    #: tank: the renderers pay injected energy from an energy tank per axis (docs/passivity.md);
+    #: none: the thesis's law as printed
+    passivity: Passivity = "tank"
+    tank: TankParams = WHEEL_TANK
     estop: EstopConfig = EstopConfig()
 
     def __post_init__(self) -> None:
@@ -72,12 +78,15 @@ class WheelPedalService(Service):
         dev = self.device
         self._compiled = p.servo == "compiled" and enable_compiled_servo(dev, ServoConfig(
             rate_hz=p.rate_hz, late_threshold_s=p.late_threshold_s, fade_s=p.fade_s,
-            realtime_priority=min(99, p.realtime_priority + 1) if p.realtime_priority else 0), self.log)
+            realtime_priority=min(99, p.realtime_priority + 1) if p.realtime_priority else 0,
+            passivity=p.passivity, tank=p.tank), self.log)
         dev.open()
+        tank = tank_or_none(p.passivity, p.tank)
         self.renderers = dev.command_slots if self._compiled else {
-            "steer": ImpedanceRenderer(dev.steer_limits, p.fade_s),
-            "pedal": ImpedanceRenderer(dev.pedal_limits, p.fade_s),
+            "steer": ImpedanceRenderer(dev.steer_limits, p.fade_s, tank=tank, period_s=1.0 / p.rate_hz),
+            "pedal": ImpedanceRenderer(dev.pedal_limits, p.fade_s, tank=tank, period_s=1.0 / p.rate_hz),
         }
+        self.tank_j = (tank_level(None),) * 2
         # before the subscriptions: their handlers call it from the first command on
         self._boost = RealtimeBoost(p.realtime_priority, self.log)
         self.pub = self.bus.publisher(WHEEL_STATE)
@@ -148,10 +157,12 @@ class WheelPedalService(Service):
             self.clear_fault()
         if self._compiled:
             t_s, t_p = dev.last_torques   # what the device's compiled loop rendered at s
+            self.tank_j = dev.last_tank_j
         else:
             t_s = self.renderers["steer"].torque(s.steer_rad, s.steer_rate_rad_s, now)
             t_p = self.renderers["pedal"].torque(s.pedal_rad, s.pedal_rate_rad_s, now)
             t_s, t_p = dev.write_torque(t_s, t_p)
+            self.tank_j = (self.renderers["steer"].tank_j, self.renderers["pedal"].tank_j)
         if self.operator is not None:
             self._drive_operator(now, s)
         for _ in range(self._substeps.due(now)):
@@ -162,7 +173,11 @@ class WheelPedalService(Service):
                 seq=self.next_seq(), stamp_s=now, steer_rad=s.steer_rad, steer_rate_rad_s=s.steer_rate_rad_s,
                 pedal_rad=s.pedal_rad, pedal_rate_rad_s=s.pedal_rate_rad_s,
                 steer_torque_nm=t_s, pedal_torque_nm=t_p, fault=s.fault,
+                steer_tank_j=wire_tank_j(self.tank_j[0]), pedal_tank_j=wire_tank_j(self.tank_j[1]),
             ))
+
+    def health_detail(self) -> str:
+        return join_detail(super().health_detail(), tank_detail(("steer", "pedal"), self.tank_j))
 
     def health(self):
         return self.estop.health(servo_health(super().health(), self.device))

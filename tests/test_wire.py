@@ -52,7 +52,7 @@ def test_fast_list_check_agrees_with_the_checking_path(position, scores):
     """The compiled decoder's fast acceptance of float lists never accepts what the
     general path (:func:`decode` without a type) rejects, and gives the same values."""
     payloads = [
-        msgpack.packb(["lbg.StylusState", 1, 1, 1.0, position, [0.0], [0.0], 0, 0]),
+        msgpack.packb(["lbg.StylusState", 2, 1, 1.0, position, [0.0], [0.0], 0, 0, 0.0]),
         msgpack.packb(["lbg.Similarity", 1, 1, 1.0, ["a"] * len(scores), scores, 1.0, 1.0]),
     ]
     for payload, cls in zip(payloads, (m.StylusState, m.Similarity)):
@@ -101,7 +101,7 @@ def test_publishers_set_encoding_and_hlc_and_answer_schemas():
         assert schema == wire_schema(m.WheelPedalState)
         jsonschema.validate(list(msgpack.unpackb(s.payload.to_bytes())), schema)
         with pytest.raises(jsonschema.ValidationError):
-            jsonschema.validate(["lbg.WheelPedalState", 1, 1, 2.0, 99.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0], schema)
+            jsonschema.validate(["lbg.WheelPedalState", 2, 1, 2.0, 99.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0, 0.5, 0.5], schema)
         one = [r.ok for r in raw.get("lbg/rig1/@schema/lbg.DriveCommand") if r.ok is not None]
         assert [str(r.key_expr) for r in one] == ["lbg/rig1/@schema/lbg.DriveCommand"]
         sub.undeclare()
@@ -206,11 +206,11 @@ def test_list_bounds_apply_to_each_item():
 
     spec = object_schema(m.StylusState)
     good = {"seq": 1, "stamp_s": 1.0, "position_m": [0.1, 0.2, 0.3], "velocity_m_s": [0.0] * 3,
-            "force_n": [0.0] * 3, "buttons": 0, "fault": 0}
+            "force_n": [0.0] * 3, "buttons": 0, "fault": 0, "tank_j": 0.02}
     jsonschema.validate(good, spec)
     for bad in ({**good, "position_m": [0.1, 0.2, 11.0]}, {**good, "force_n": [0.0] * 4}):
         with pytest.raises(jsonschema.ValidationError):
             jsonschema.validate(bad, spec)
     wire = wire_schema(m.StylusState)
     with pytest.raises(jsonschema.ValidationError):
-        jsonschema.validate(["lbg.StylusState", 1, 1, 1.0, [0.0, 0.0, -10.5], [0.0], [0.0], 0, 0], wire)
+        jsonschema.validate(["lbg.StylusState", 2, 1, 1.0, [0.0, 0.0, -10.5], [0.0], [0.0], 0, 0, 0.02], wire)

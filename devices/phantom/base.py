@@ -18,6 +18,7 @@ force goes through :meth:`StylusDevice.write_force`, which clamps it at the devi
 
 from __future__ import annotations
 
+import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from typing import ClassVar
@@ -25,6 +26,7 @@ from typing import ClassVar
 import numpy as np
 
 from lbg_net.control.limits import PHANTOM_OMNI, EstopLatchable, StylusLimits
+from lbg_net.control.passivity import STYLUS_TANK, TankParams
 from lbg_net.control.stylus_render import StylusRenderer
 from lbg_net.bus.messages import StylusImpedanceCommand
 
@@ -72,11 +74,26 @@ class StylusDevice(EstopLatchable, ABC):
     self_servo: ClassVar[bool] = False
     limits: StylusLimits = PHANTOM_OMNI
 
-    def init_rendering(self, fade_s: float = 0.02) -> None:
-        """Create the renderer; drivers call this in ``__init__`` once ``limits`` is known
-        (and again if they learn the real limits from the hardware)."""
-        self.renderer = StylusRenderer(self.limits, fade_s)
+    #: the renderer's energy tank (None: passivity off), kept for a re-init with the real limits
+    rendering_tank: TankParams | None = STYLUS_TANK
+    #: tank level (J) a compiled servo loop reported with its latest sample
+    compiled_tank_j: float = math.nan
+
+    def init_rendering(self, fade_s: float = 0.02, tank: TankParams | None = STYLUS_TANK,
+                       period_s: float | None = None) -> None:
+        """Create the renderer (with ``tank``, None: no passivity control, accounted per
+        servo period ``period_s``, default this device's); drivers call this in ``__init__``
+        once ``limits`` is known (and again if they learn the real limits from the hardware)."""
+        self.rendering_tank = tank
+        self.renderer = StylusRenderer(self.limits, fade_s, tank=tank,
+                                       period_s=period_s or 1.0 / self.servo_rate_hz)
         self.last_force_n = ZERO3
+
+    @property
+    def tank_j(self) -> float:
+        """Energy left in the renderer's tank (J); NaN without one."""
+        level = getattr(self.renderer, "tank_j", None)   # a compiled loop's command slot has none
+        return self.compiled_tank_j if level is None else level
 
     def open(self) -> None:
         """Acquire the hardware (no-op for simulations)."""

@@ -8,6 +8,9 @@ to the device's peak force, ``hdSetDoublev(HD_CURRENT_FORCE)``, end the frame, d
 ``hdGetError`` (a force error latches FAULT_FORCE, any other FAULT_DEVICE; a latched
 fault or a stop request means zero force; so does the e-stop word of the limits
 record, inside :func:`~lbg_net.control.servo.kernels.stylus_force`), publish the sample.
+The energy tank pays for the force before the start-up ramp scales it down: during
+the ramp it is debited for more than was injected and credited for more than was
+absorbed (at most ``ramp_s`` after start, docs/passivity.md).
 
 The HD functions are called by symbol (declared here with the HD API signatures of
 ``HD/hd.h``; ``HHD``, ``HDenum`` are ``unsigned int``, ``HDErrorInfo`` is ``{HDerror
@@ -26,6 +29,7 @@ from numba import carray, cfunc, njit, types
 from numba.core import cgutils
 from numba.extending import intrinsic
 
+from lbg_net.control.passivity import STYLUS_TANK, TankParams
 from lbg_net.control.servo import kernels as k
 from lbg_net.control.servo.block import seqlock_write
 from lbg_net.control.servo.machine import monotonic_ns
@@ -209,10 +213,10 @@ def make_servo_callback():
 class HDServoMemory:
     """The arrays the callback works on (kept alive here) and the pointer table to them."""
 
-    def __init__(self, cmd_block: np.ndarray, lim: np.ndarray):
+    def __init__(self, cmd_block: np.ndarray, lim: np.ndarray, tank: TankParams | None = STYLUS_TANK):
         self.control = np.zeros(CONTROL_FIELDS)
         self.cmd_block = cmd_block
-        self.active = k.new_stylus_active()
+        self.active = k.new_stylus_active(tank)
         self.scratch = np.zeros(k.STYLUS_RECORD)
         self.lim = lim
         self.sample_block = k.new_stylus_sample_block()

@@ -276,6 +276,7 @@ class OpenHapticsStylus(StylusDevice):
         return True
 
     def _schedule_compiled(self) -> int:
+        from lbg_net.control.passivity import STYLUS_TANK
         from lbg_net.control.servo.kernels import STYLUS_SAMPLE, stylus_limits
         from lbg_net.devices.phantom import hd_servo
 
@@ -285,8 +286,9 @@ class OpenHapticsStylus(StylusDevice):
         except (AttributeError, ValueError) as exc:
             raise DeviceError(f"OpenHaptics compiled servo: libHD does not export what it needs ({exc})") from None
         callback = hd_servo.make_servo_callback()
+        tank = cfg.tank_for(STYLUS_TANK)
         mem = hd_servo.HDServoMemory(self.renderer.block, stylus_limits(
-            lim.k_max, lim.b_max, lim.force_peak, cfg.fade_s, cfg.max_valid_s))
+            lim.k_max, lim.b_max, lim.force_peak, cfg.fade_s, cfg.max_valid_s, tank, 1.0 / cfg.rate_hz), tank)
         c = mem.control
         c[hd_servo.C_HANDLE], c[hd_servo.C_RAMP_S], c[hd_servo.C_T_START] = self.handle, self.params.ramp_s, time.monotonic()
         self._hd_mem, self._sample_buf = mem, np.zeros(STYLUS_SAMPLE)
@@ -308,6 +310,7 @@ class OpenHapticsStylus(StylusDevice):
         return 0 if self._hd_mem is None else int(self._hd_mem.control[C_TICKS])
 
     def _read_compiled(self) -> StylusSample:
+        from lbg_net.control.servo.kernels import SS_TANK
         from lbg_net.devices.phantom import hd_servo
         from lbg_net.devices.phantom.servo_sample import read_stylus_sample
 
@@ -319,6 +322,7 @@ class OpenHapticsStylus(StylusDevice):
         if s is None:
             return StylusSample(np.full(3, np.nan), np.full(3, np.nan), 0, FAULT_STALE, 0.0)
         self.last_force_n = force
+        self.compiled_tank_j = float(self._sample_buf[SS_TANK])
         if time.monotonic() - s.stamp_s > self.params.stale_s:
             return StylusSample(s.position_m, s.velocity_m_s, s.buttons, s.fault | FAULT_STALE, s.stamp_s)
         return s
@@ -374,7 +378,7 @@ class OpenHapticsStylus(StylusDevice):
         self.limits = StylusLimits(k_max=min(k, p.stiffness_max_n_m), b_max=min(b, p.damping_max_ns_m),
                                    force_peak=force_peak, force_continuous=min(cont, force_peak))
         if self._servo_config is None:
-            self.init_rendering(self.renderer.fade_s)
+            self.init_rendering(self.renderer.fade_s, self.rendering_tank)
         hd.enable_force()
         self._check("hdEnable(HD_FORCE_OUTPUT)")
         self._t_start = self.clock()

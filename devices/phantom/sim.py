@@ -53,6 +53,7 @@ class SimStylus(CompiledServoOwner, StylusDevice):
     def read(self) -> StylusSample:
         if self.servo_loop is not None and self.servo_loop.thread.running:
             self._last, self.last_force_n = self.servo_loop.read()
+            self.compiled_tank_j = self.servo_loop.tank_j
             # the plant object mirrors the last sample (the loop owns the live state)
             self.plant.x, self.plant.v = self._last.position_m.copy(), self._last.velocity_m_s.copy()
             return self._last

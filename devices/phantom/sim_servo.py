@@ -15,7 +15,9 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from lbg_net.control.passivity import STYLUS_TANK
 from lbg_net.control.servo import kernels as k
+from lbg_net.control.servo.tank import initial_level
 from lbg_net.control.servo.block import WriterLock, new_block, seqlock_read, seqlock_write
 from lbg_net.control.servo.config import ServoConfig
 from lbg_net.control.servo.loop import ServoThread, begin_cycle, end_cycle, should_stop
@@ -72,10 +74,14 @@ class SimStylusServo:
         self.plant = plant
         self.config = config
         self.slot = StylusCommandSlot(config.max_valid_s)
-        self.lim = k.stylus_limits(lim.k_max, lim.b_max, lim.force_peak, config.fade_s, config.max_valid_s)
-        self.active = k.new_stylus_active()
-        self._scratch = np.zeros(k.STYLUS_RECORD)
         self.dt = 1.0 / config.rate_hz
+        tank = config.tank_for(STYLUS_TANK)
+        self.lim = k.stylus_limits(lim.k_max, lim.b_max, lim.force_peak, config.fade_s, config.max_valid_s,
+                                   tank, self.dt)
+        self.active = k.new_stylus_active(tank)
+        self._scratch = np.zeros(k.STYLUS_RECORD)
+        #: tank level (J, NaN: no tank) at the latest sample
+        self.tank_j = initial_level(tank)
         self.prm = stylus_params(plant, self.dt)
         self.state = np.zeros(6)
         self.limb = WriterLock(new_block(LIMB_RECORD))
@@ -98,6 +104,8 @@ class SimStylusServo:
 
     def read(self) -> tuple[StylusSample, np.ndarray]:
         s, force, self.reason = read_stylus_sample(self.sample_block, self._sample)
+        if s is not None:
+            self.tank_j = float(self._sample[k.SS_TANK])
         if s is None:   # before the first cycle
             s = StylusSample(self.plant.x.copy(), self.plant.v.copy(), self.plant.buttons, 0)
         return s, force

@@ -22,6 +22,8 @@ class SimWheelPedal(CompiledServoOwner, WheelPedalDevice):
         self.steer_limits = self.plant.steer_limits
         self.pedal_limits = self.plant.pedal_limits
         self.last_torques = (0.0, 0.0)
+        #: (steer, pedal) tank levels (J, NaN: no tank) the compiled loop reported
+        self.last_tank_j = (float("nan"), float("nan"))
         self._last = WheelPedalSample(*self.plant.reading())
 
     # -- compiled servo ----------------------------------------------------------
@@ -48,6 +50,7 @@ class SimWheelPedal(CompiledServoOwner, WheelPedalDevice):
     def read(self) -> WheelPedalSample:
         if self.servo_loop is not None and self.servo_loop.thread.running:
             self._last, self.last_torques = self.servo_loop.read()
+            self.last_tank_j = self.servo_loop.tank_j
             # the plant object mirrors the last sample (the loop owns the live state)
             pl, r = self.plant, self._last
             pl.steer, pl.steer_rate, pl.pedal, pl.pedal_rate = r.steer_rad, r.steer_rate_rad_s, r.pedal_rad, r.pedal_rate_rad_s

@@ -13,7 +13,9 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from lbg_net.control.passivity import WHEEL_TANK
 from lbg_net.control.servo import kernels as k
+from lbg_net.control.servo.tank import initial_level
 from lbg_net.control.servo.block import WriterLock, new_block, read_latest, seqlock_read, seqlock_write
 from lbg_net.control.servo.config import ServoConfig
 from lbg_net.control.servo.loop import ServoThread, begin_cycle, end_cycle, should_stop
@@ -28,8 +30,8 @@ LB_FOOT, LB_PEDAL, LB_PEDAL_RATE, LB_FOOT_K, LB_FOOT_B = range(5, 10)
 LIMB_RECORD = 10
 # the sample record
 WS_STAMP, WS_STEER, WS_STEER_RATE, WS_PEDAL, WS_PEDAL_RATE, WS_T_STEER, WS_T_PEDAL, WS_FAULT = range(8)
-WS_REASON_STEER, WS_REASON_PEDAL = 8, 9
-WHEEL_SAMPLE = 10
+WS_REASON_STEER, WS_REASON_PEDAL, WS_TANK_STEER, WS_TANK_PEDAL = 8, 9, 10, 11
+WHEEL_SAMPLE = 12
 
 
 @njit(nogil=True, cache=True)
@@ -72,6 +74,7 @@ def _fill(sample, now, steer, steer_rate, pedal, pedal_rate, t_s, t_p, steer_act
     rs, rp = steer_active[k.A_REASON], pedal_active[k.A_REASON]
     sample[WS_FAULT] = k.FAULT_COMMAND if (rs != 0.0 or rp != 0.0) else 0
     sample[WS_REASON_STEER], sample[WS_REASON_PEDAL] = rs, rp
+    sample[WS_TANK_STEER], sample[WS_TANK_PEDAL] = steer_active[k.A_TANK], pedal_active[k.A_TANK]
 
 
 class SimWheelPedalServo:
@@ -82,11 +85,15 @@ class SimWheelPedalServo:
         self.plant = plant
         self.config = config
         self.slots = {"steer": AxisCommandSlot(config.max_valid_s), "pedal": AxisCommandSlot(config.max_valid_s)}
-        self.lims = {axis: k.axis_limits(lim.k_max, lim.b_max, lim.force_max, config.fade_s, config.max_valid_s)
-                     for axis, lim in (("steer", plant.steer_limits), ("pedal", plant.pedal_limits))}
-        self.active = {"steer": k.new_axis_active(), "pedal": k.new_axis_active()}
-        self._scratch = np.zeros(k.AXIS_RECORD)
         self.dt = 1.0 / config.rate_hz
+        tank = config.tank_for(WHEEL_TANK)
+        self.lims = {axis: k.axis_limits(lim.k_max, lim.b_max, lim.force_max, config.fade_s, config.max_valid_s,
+                                         tank, self.dt)
+                     for axis, lim in (("steer", plant.steer_limits), ("pedal", plant.pedal_limits))}
+        self.active = {"steer": k.new_axis_active(tank), "pedal": k.new_axis_active(tank)}
+        self._scratch = np.zeros(k.AXIS_RECORD)
+        #: tank levels (J, NaN: no tank) at the latest sample
+        self.tank_j = (initial_level(tank), initial_level(tank))
         self.prm = wheel_pedal_params(plant)
         self.state = np.zeros(4)
         self.limb = WriterLock(new_block(LIMB_RECORD))
@@ -115,6 +122,7 @@ class SimWheelPedalServo:
         reasons = [f"{axis}: {k.REASON_NAMES.get(int(r[i]), '')}"
                    for axis, i in (("steer", WS_REASON_STEER), ("pedal", WS_REASON_PEDAL)) if r[i]]
         self.reason = "; ".join(reasons)
+        self.tank_j = (float(r[WS_TANK_STEER]), float(r[WS_TANK_PEDAL]))
         s = WheelPedalSample(float(r[WS_STEER]), float(r[WS_STEER_RATE]), float(r[WS_PEDAL]),
                              float(r[WS_PEDAL_RATE]), int(r[WS_FAULT]))
         return s, (float(r[WS_T_STEER]), float(r[WS_T_PEDAL]))

@@ -30,6 +30,8 @@ from lbg_net.errors import DecodeError
 
 MAX_PAYLOAD_BYTES = 64 * 1024
 MAX_PATH_POINTS = 256
+#: a device state's tank level when its renderer runs without an energy tank (J)
+NO_TANK_J = -1.0
 
 
 def _rng(lo: float | None = None, hi: float | None = None, *, finite: bool = True, n_max: int = 0):
@@ -57,10 +59,13 @@ class WheelPedalState(Message):
 
     Angles in rad (steer: + is left; pedal: + is pressed), rates in rad/s, torques
     in N·m are the guidance torques the device rendered in this sample.
-    ``fault`` is a bit field (0 = healthy, see the driver).
+    ``fault`` is a bit field (0 = healthy, see the driver). ``steer_tank_j`` /
+    ``pedal_tank_j``: energy left in each axis's passivity tank, J (``NO_TANK_J`` = −1:
+    no tank, passivity ``none``; docs/passivity.md). Version 2 added them.
     """
 
     SCHEMA: ClassVar[str] = "lbg.WheelPedalState"
+    VERSION: ClassVar[int] = 2
     steer_rad: float = _rng(-10.0, 10.0)
     steer_rate_rad_s: float = _rng(-200.0, 200.0)
     pedal_rad: float = _rng(-3.2, 3.2)
@@ -68,6 +73,8 @@ class WheelPedalState(Message):
     steer_torque_nm: float = _rng(-100.0, 100.0)
     pedal_torque_nm: float = _rng(-100.0, 100.0)
     fault: int = _rng(0)
+    steer_tank_j: float = field(default=NO_TANK_J, metadata=_rng(NO_TANK_J, 1e6).metadata)
+    pedal_tank_j: float = field(default=NO_TANK_J, metadata=_rng(NO_TANK_J, 1e6).metadata)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -94,14 +101,18 @@ class ImpedanceCommand(Message):
 @dataclass(frozen=True, kw_only=True)
 class StylusState(Message):
     """Haptic stylus (Phantom/Touch) tool tip: position in m, velocity in m/s,
-    rendered guidance force in N, all in the device frame; ``buttons`` bit field."""
+    rendered guidance force in N, all in the device frame; ``buttons`` bit field;
+    ``tank_j``: energy left in the renderer's passivity tank, J (``NO_TANK_J`` = −1: no
+    tank, passivity ``none``; docs/passivity.md). Version 2 added it."""
 
     SCHEMA: ClassVar[str] = "lbg.StylusState"
+    VERSION: ClassVar[int] = 2
     position_m: tuple[float, ...] = _rng(-10.0, 10.0, n_max=3)
     velocity_m_s: tuple[float, ...] = _rng(-100.0, 100.0, n_max=3)
     force_n: tuple[float, ...] = _rng(-100.0, 100.0, n_max=3)
     buttons: int = _rng(0)
     fault: int = _rng(0)
+    tank_j: float = field(default=NO_TANK_J, metadata=_rng(NO_TANK_J, 1e6).metadata)
 
 
 @dataclass(frozen=True, kw_only=True)

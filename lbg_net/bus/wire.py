@@ -21,7 +21,7 @@ from lbg_net.bus.messages import MAX_PAYLOAD_BYTES, REGISTRY, TOPICS, Message, T
 ENCODING_PREFIX = "application/msgpack"
 #: a name ending picks the unit; longest first so ``_rad_s`` wins over ``_s``
 _SUFFIX_UNITS = (("_rad_s", "rad/s"), ("_m_s", "m/s"), ("_rad", "rad"), ("_nm", "N·m"), ("_hz", "Hz"),
-                 ("_m", "m"), ("_n", "N"), ("_s", "s"))
+                 ("_m", "m"), ("_n", "N"), ("_s", "s"), ("_j", "J"))
 #: units of fields whose name has no unit ending ("-": a count, flag, label or name)
 _UNITS: dict[tuple[str, str], str] = {
     ("ImpedanceCommand", "stiffness"): "N·m/rad", ("ImpedanceCommand", "damping"): "N·m·s/rad",
@@ -234,7 +234,7 @@ import msgpack
 import zenoh
 
 FIELDS = ["seq", "stamp_s", "steer_rad", "steer_rate_rad_s", "pedal_rad", "pedal_rate_rad_s",
-          "steer_torque_nm", "pedal_torque_nm", "fault"]  # lbg.WheelPedalState, from the table above
+          "steer_torque_nm", "pedal_torque_nm", "fault", "steer_tank_j", "pedal_tank_j"]  # lbg.WheelPedalState, from the table above
 
 conf = zenoh.Config()
 conf.insert_json5("mode", '"client"')
@@ -243,7 +243,7 @@ with zenoh.open(conf) as session:
     sub = session.declare_subscriber("lbg/rig1/wheel/state")
     sample = sub.recv()
     schema, version, *values = msgpack.unpackb(sample.payload.to_bytes())
-    assert (schema, version) == ("lbg.WheelPedalState", 1), (schema, version)
+    assert (schema, version) == ("lbg.WheelPedalState", 2), (schema, version)
     print(str(sample.encoding), dict(zip(FIELDS, values)))
     # the JSON Schema of the same message, from any process that publishes it
     for reply in session.get("lbg/rig1/@schema/lbg.WheelPedalState"):

@@ -22,6 +22,7 @@ from __future__ import annotations
 import math
 
 from lbg_net.control.limits import AxisLimits, clamp_scalar_force
+from lbg_net.control.passivity import WHEEL_TANK, EnergyTank, TankParams, tank_level
 from lbg_net.bus.messages import ImpedanceCommand
 
 #: no command is rendered longer than this after it arrived, whatever it claims (s)
@@ -85,16 +86,23 @@ def fade_gain(expires_s: float, fade_s: float, now: float) -> float:
 class ImpedanceRenderer:
     """Renders the latest :class:`ImpedanceCommand` for one axis.
 
+    Passivity: with ``tank`` (default :data:`~lbg_net.control.passivity.WHEEL_TANK`)
+    the torque passes an :class:`~lbg_net.control.passivity.EnergyTank` sized for a
+    servo period ``period_s``; ``tank=None`` renders the law as is. The tank lives as
+    long as the renderer: a new command or :meth:`clear` does not refill it.
+
     Threading: :meth:`set_command` may run on the bus thread while :meth:`torque`
     runs in the servo loop; the command and its expiry are one tuple swapped in a
     single assignment, so the loop never pairs a new command with an old expiry."""
 
-    def __init__(self, limits: AxisLimits, fade_s: float = 0.01, max_valid_s: float = MAX_VALID_S):
+    def __init__(self, limits: AxisLimits, fade_s: float = 0.01, max_valid_s: float = MAX_VALID_S,
+                 tank: TankParams | None = WHEEL_TANK, period_s: float = 0.002):
         if not fade_s >= 0:
             raise ValueError(f"fade_s must be >= 0 (got {fade_s})")
         self.limits = limits
         self.fade_s = fade_s
         self.clock = CommandClock(max_valid_s)
+        self.tank = None if tank is None else EnergyTank(tank, period_s)
         self._active: tuple[ImpedanceCommand, float] | None = None
         self.last_torque = 0.0
 
@@ -124,13 +132,20 @@ class ImpedanceRenderer:
         active = self._active
         return 0.0 if active is None else fade_gain(active[1], self.fade_s, now)
 
+    @property
+    def tank_j(self) -> float:
+        """Energy left in the tank (J); NaN without one."""
+        return tank_level(self.tank)
+
     def torque(self, angle: float, rate: float, now: float) -> float:
         active = self._active
         gain = 0.0 if active is None else fade_gain(active[1], self.fade_s, now)
-        if gain == 0.0:
-            self.last_torque = 0.0
-            return 0.0
-        cmd = active[0]
-        raw = -cmd.stiffness * (angle - cmd.setpoint_rad) - cmd.damping * (rate - cmd.setpoint_rate_rad_s)
-        self.last_torque = clamp_scalar_force(gain * raw, cmd.force_limit)
-        return self.last_torque
+        torque = 0.0
+        if gain != 0.0:
+            cmd = active[0]
+            raw = -cmd.stiffness * (angle - cmd.setpoint_rad) - cmd.damping * (rate - cmd.setpoint_rate_rad_s)
+            torque = clamp_scalar_force(gain * raw, cmd.force_limit)
+        if self.tank is not None:
+            torque = self.tank.render_scalar(torque, angle, rate)
+        self.last_torque = torque
+        return torque

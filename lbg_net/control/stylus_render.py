@@ -16,6 +16,10 @@ Validity and fade-out are the ones every device uses
 a command is valid until its ``valid_until_s`` on the device's clock (at most
 ``max_valid_s`` after it arrived), then the force ramps to zero over ``fade_s``.
 
+Passivity: the force then passes an energy tank
+(:class:`~lbg_net.control.passivity.EnergyTank`, default
+:data:`~lbg_net.control.passivity.STYLUS_TANK`; ``tank=None``: the law as is).
+
 Threading: :meth:`StylusRenderer.set_command` may run on the bus thread while
 :meth:`StylusRenderer.force` runs in the servo loop; the whole command state is one
 immutable object swapped in a single assignment, so the loop never sees half of it.
@@ -29,6 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from lbg_net.control.limits import PHANTOM_OMNI, StylusLimits, clamp_force_vector
+from lbg_net.control.passivity import STYLUS_TANK, EnergyTank, TankParams, tank_level
 from lbg_net.control.paths import Polyline
 from lbg_net.control.render import MAX_VALID_S, CommandClock, fade_gain
 from lbg_net.bus.messages import StylusImpedanceCommand
@@ -62,12 +67,16 @@ class StylusRenderer:
     limits : StylusLimits, the device's limits (default Phantom Omni: 222 N/m, 3.3 N)
     fade_s : float, s, ramp to zero after a command expires
     max_valid_s : float, s, longest a command is rendered after it arrived
+    tank : TankParams or None, the energy tank (None: no passivity control)
+    period_s : float, s, the servo period the tank accounts each cycle at
     """
 
-    def __init__(self, limits: StylusLimits = PHANTOM_OMNI, fade_s: float = 0.02, max_valid_s: float = MAX_VALID_S):
+    def __init__(self, limits: StylusLimits = PHANTOM_OMNI, fade_s: float = 0.02, max_valid_s: float = MAX_VALID_S,
+                 tank: TankParams | None = STYLUS_TANK, period_s: float = 0.001):
         self.limits = limits
         self.fade_s = fade_s
         self.clock = CommandClock(max_valid_s)
+        self.tank = None if tank is None else EnergyTank(tank, period_s)
         self._active: _Active | None = None
         #: x_d of the last :meth:`force` call (NaN when nothing was rendered)
         self.last_target = np.full(3, np.nan)
@@ -100,6 +109,11 @@ class StylusRenderer:
         active = self._active
         return 0.0 if active is None else fade_gain(active.expires_s, self.fade_s, now)
 
+    @property
+    def tank_j(self) -> float:
+        """Energy left in the tank (J); NaN without one."""
+        return tank_level(self.tank)
+
     def force(self, x: np.ndarray, v: np.ndarray, now: float) -> np.ndarray:
         """Guidance force (N, (3,)) at tool position ``x`` (m) and velocity ``v`` (m/s).
 
@@ -112,10 +126,11 @@ class StylusRenderer:
         # one scalar check for NaN/inf in either (a sum is non-finite if any term is)
         if gain == 0.0 or not math.isfinite(float(x.sum() + v.sum())):
             self.last_target = np.full(3, np.nan)
-            self.last_force = np.zeros(3)
-            return self.last_force
-        target = active.path.closest(x).point
-        raw = -active.stiffness * (x - target) - active.damping * v
-        self.last_target = target
-        self.last_force = clamp_force_vector(gain * raw, active.force_limit)
+            force = np.zeros(3)
+        else:
+            target = active.path.closest(x).point
+            raw = -active.stiffness * (x - target) - active.damping * v
+            self.last_target = target
+            force = clamp_force_vector(gain * raw, active.force_limit)
+        self.last_force = force if self.tank is None else self.tank.render_vector3(force, x, v)
         return self.last_force

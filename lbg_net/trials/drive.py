@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from lbg_net.control.laws import AxisReading, ObstacleView, WheelPedalObservation
+from lbg_net.control.passivity import WHEEL_TANK, Passivity, TankParams, tank_or_none
 from lbg_net.control.render import ImpedanceRenderer
 from lbg_net.control.teleop import TeleopMapping
 from lbg_net.sim.world.robot import SimRobotBody, SimRobotParams
@@ -44,6 +45,9 @@ class DriveSetup:
     kinematics: SkidSteerParams = SkidSteerParams()
     ultrasonic: UltrasonicParams = UltrasonicParams()
     max_time_s: float = 90.0
+    #: the wheel/pedal renderers' energy tank (``none``: the law as printed)
+    passivity: Passivity = "tank"
+    tank: TankParams = WHEEL_TANK
 
     @classmethod
     def from_world_file(cls, path: str | Path, **kw) -> DriveSetup:
@@ -114,7 +118,9 @@ def run_drive(setup: DriveSetup, operator: DriverParams, *, engine: InferenceEng
               guidance: WheelGuidance | None = None, seed: int = 0) -> DriveTrial:
     """Drive the track once with ``operator``; guidance (and the engine it needs) optional."""
     dev = WheelPedalPlant(setup.wheel)
-    renderers = {"steer": ImpedanceRenderer(dev.steer_limits), "pedal": ImpedanceRenderer(dev.pedal_limits)}
+    tank = tank_or_none(setup.passivity, setup.tank)
+    renderers = {axis: ImpedanceRenderer(lim, tank=tank, period_s=1.0 / SERVO_HZ)
+                 for axis, lim in (("steer", dev.steer_limits), ("pedal", dev.pedal_limits))}
     op = DriverOperator(operator, setup.world, setup.mapping, setup.wheel)
     body = SimRobotBody(setup.world, SimRobotParams("", setup.kinematics, setup.ultrasonic, 0.05, seed))
     rows: list[tuple] = []

@@ -9,6 +9,7 @@ from dataclasses import dataclass
 
 from lbg_net.bus.config import check_realtime_priority
 from lbg_net.bus.messages import Health
+from lbg_net.control.passivity import Passivity, TankParams, tank_or_none
 from lbg_net.control.render import MAX_VALID_S
 
 log = logging.getLogger("lbg_net.control.servo")
@@ -29,6 +30,8 @@ class ServoConfig:
     max_valid_s : longest a command is rendered after it arrived (s)
     window : cycles whose lateness is kept for the percentiles
     max_substeps : periods a simulated plant may catch up after a stall
+    passivity : ``tank`` (the renderers pay injected energy from an energy tank) | ``none``
+    tank : the tank's size (None: the device's default, e.g. WHEEL_TANK / STYLUS_TANK)
     """
 
     rate_hz: float = 1000.0
@@ -40,6 +43,12 @@ class ServoConfig:
     max_valid_s: float = MAX_VALID_S
     window: int = 8192
     max_substeps: int = 25
+    passivity: Passivity = "tank"
+    tank: TankParams | None = None
+
+    def tank_for(self, default: TankParams) -> TankParams | None:
+        """The tank the device's renderers run with (None: passivity off)."""
+        return tank_or_none(self.passivity, self.tank or default)
 
     def __post_init__(self) -> None:
         if not self.rate_hz > 0:
@@ -53,6 +62,7 @@ class ServoConfig:
         check_realtime_priority(self.realtime_priority)
         if not -20 <= self.nice <= 19:
             raise ValueError(f"nice must be in [-20, 19] (got {self.nice})")
+        tank_or_none(self.passivity, self.tank)   # a bad passivity name fails here, not in the loop
 
 
 
@@ -89,3 +99,14 @@ class CompiledServoOwner:
     def open(self) -> None:
         if self.servo_loop is not None:
             self.servo_loop.start()
+
+
+def tank_detail(groups: tuple[str, ...], levels_j: tuple[float, ...]) -> str:
+    """Health detail words for the tank levels of a device's axis groups ("" without tanks)."""
+    words = [f"{g} {e:.3g} J" for g, e in zip(groups, levels_j) if e == e]   # NaN: passivity off
+    return "tank " + ", ".join(words) if words else ""
+
+
+def join_detail(*parts: str) -> str:
+    """Health detail parts joined by "; ", empty ones left out."""
+    return "; ".join(p for p in parts if p)

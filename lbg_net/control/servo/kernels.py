@@ -23,6 +23,10 @@ The e-stop latch is one word of the limits record (``L_ESTOP`` / ``SL_ESTOP``), 
 and cleared by Python with a single aligned store (:func:`set_estop_word`): while it
 is non-zero both render functions return zero force whatever the command, checked
 every cycle (see docs/hardware.md, "E-stop").
+
+Passivity: the rendered torque/force then passes the energy tank of
+:mod:`.tank` (its parameters at ``L_TANK`` / ``SL_TANK`` of the limits record, its
+level at ``A_TANK`` / ``S_TANK`` of the active record; docs/passivity.md).
 """
 
 from __future__ import annotations
@@ -34,7 +38,9 @@ import numpy as np
 from numba import njit
 
 from lbg_net.bus.messages import MAX_PATH_POINTS, ImpedanceCommand, StylusImpedanceCommand
+from lbg_net.control.passivity import STYLUS_TANK, WHEEL_TANK, TankParams
 from lbg_net.control.servo.block import new_block, seqlock_read
+from lbg_net.control.servo.tank import TANK_FIELDS, init_tank_state, tank_scalar, tank_vector3, write_tank_limits
 
 #: sample ``fault`` bit: the latest command was rejected (see the reason); zero force
 FAULT_COMMAND = 1 << 8
@@ -50,21 +56,24 @@ READ_TRIES = 4
 # -- one axis (wheel, pedal) ----------------------------------------------------
 A_PRESENT, A_STIFFNESS, A_DAMPING, A_SETPOINT, A_SETPOINT_RATE, A_FORCE_LIMIT, A_RECEIVED, A_EXPIRES = range(8)
 AXIS_RECORD = 8
-A_SEQ, A_REASON = AXIS_RECORD, AXIS_RECORD + 1      # the active copy adds these
-AXIS_ACTIVE = AXIS_RECORD + 2
+A_SEQ, A_REASON, A_TANK = AXIS_RECORD, AXIS_RECORD + 1, AXIS_RECORD + 2    # the active copy adds these
+AXIS_ACTIVE = A_TANK + 1
 (L_K_MAX, L_B_MAX, L_FORCE_MAX, L_FADE, L_MAX_VALID, L_FUTURE,
  L_K_HI, L_B_HI, L_SP_LO, L_SP_HI, L_SPR_LO, L_SPR_HI, L_FL_HI, L_ESTOP) = range(14)
-AXIS_LIMITS = 14
+L_TANK = 14                           # the tank's TANK_FIELDS words
+AXIS_LIMITS = L_TANK + TANK_FIELDS
 
 # -- stylus path guidance ---------------------------------------------------------
 S_PRESENT, S_STIFFNESS, S_DAMPING, S_FORCE_LIMIT, S_RECEIVED, S_EXPIRES, S_N_POINTS, S_PATH = range(8)
 STYLUS_RECORD = S_PATH + 3 * MAX_PATH_POINTS
 S_SEQ, S_REASON, S_AB = STYLUS_RECORD, STYLUS_RECORD + 1, STYLUS_RECORD + 2
 S_INV_LEN2 = S_AB + 3 * MAX_PATH_POINTS
-STYLUS_ACTIVE = S_INV_LEN2 + MAX_PATH_POINTS
+S_TANK = S_INV_LEN2 + MAX_PATH_POINTS
+STYLUS_ACTIVE = S_TANK + 1
 (SL_K_MAX, SL_B_MAX, SL_FORCE_PEAK, SL_FADE, SL_MAX_VALID, SL_FUTURE,
  SL_K_HI, SL_B_HI, SL_FL_HI, SL_PATH_LO, SL_PATH_HI, SL_ESTOP) = range(12)
-STYLUS_LIMITS = 12
+SL_TANK = 12
+STYLUS_LIMITS = SL_TANK + TANK_FIELDS
 
 
 def _message_range(cls, name: str) -> tuple[float, float]:
@@ -73,10 +82,13 @@ def _message_range(cls, name: str) -> tuple[float, float]:
     return (-math.inf if lo is None else lo), (math.inf if hi is None else hi)
 
 
-def axis_limits(k_max: float, b_max: float, force_max: float, fade_s: float, max_valid_s: float) -> np.ndarray:
-    """The limits record of one axis: the device's ceilings, the fade, and the ranges
-    of :class:`ImpedanceCommand` (a field outside them is rejected)."""
+def axis_limits(k_max: float, b_max: float, force_max: float, fade_s: float, max_valid_s: float,
+                tank: TankParams | None = WHEEL_TANK, period_s: float = 0.002) -> np.ndarray:
+    """The limits record of one axis: the device's ceilings, the fade, the ranges
+    of :class:`ImpedanceCommand` (a field outside them is rejected) and the energy
+    tank (None: passivity off) for a servo period ``period_s``."""
     lim = np.zeros(AXIS_LIMITS)
+    write_tank_limits(lim, L_TANK, tank, period_s)
     lim[[L_K_MAX, L_B_MAX, L_FORCE_MAX, L_FADE, L_MAX_VALID, L_FUTURE]] = (
         k_max, b_max, force_max, fade_s, max_valid_s, FUTURE_TOLERANCE_S)
     lim[L_K_HI] = _message_range(ImpedanceCommand, "stiffness")[1]
@@ -87,9 +99,11 @@ def axis_limits(k_max: float, b_max: float, force_max: float, fade_s: float, max
     return lim
 
 
-def stylus_limits(k_max: float, b_max: float, force_peak: float, fade_s: float, max_valid_s: float) -> np.ndarray:
+def stylus_limits(k_max: float, b_max: float, force_peak: float, fade_s: float, max_valid_s: float,
+                  tank: TankParams | None = STYLUS_TANK, period_s: float = 0.001) -> np.ndarray:
     """The limits record of a stylus (see :func:`axis_limits`)."""
     lim = np.zeros(STYLUS_LIMITS)
+    write_tank_limits(lim, SL_TANK, tank, period_s)
     lim[[SL_K_MAX, SL_B_MAX, SL_FORCE_PEAK, SL_FADE, SL_MAX_VALID, SL_FUTURE]] = (
         k_max, b_max, force_peak, fade_s, max_valid_s, FUTURE_TOLERANCE_S)
     lim[SL_K_HI] = _message_range(StylusImpedanceCommand, "stiffness")[1]
@@ -115,14 +129,18 @@ def new_stylus_block() -> np.ndarray:
     return new_block(STYLUS_RECORD)
 
 
-def new_axis_active() -> np.ndarray:
+def new_axis_active(tank: TankParams | None = WHEEL_TANK) -> np.ndarray:
+    """The active record of one axis, its tank at E(0) (NaN: no tank)."""
     a = np.zeros(AXIS_ACTIVE)
     a[A_SEQ] = 0.0   # block sequence 0: nothing written yet
+    init_tank_state(a, A_TANK, tank)
     return a
 
 
-def new_stylus_active() -> np.ndarray:
-    return np.zeros(STYLUS_ACTIVE)
+def new_stylus_active(tank: TankParams | None = STYLUS_TANK) -> np.ndarray:
+    a = np.zeros(STYLUS_ACTIVE)
+    init_tank_state(a, S_TANK, tank)
+    return a
 
 
 # -- shared pieces -----------------------------------------------------------------
@@ -222,15 +240,16 @@ def poll_axis(block, scratch, lim, now, active):
 
 @njit(nogil=True, cache=True)
 def axis_torque(active, lim, angle, rate, now):
-    """Torque (clamped to the command's and the device's limit) for one axis."""
-    if active[A_PRESENT] == 0.0 or lim[L_ESTOP] != 0.0:
-        return 0.0
-    gain = fade_gain(active[A_EXPIRES], lim[L_FADE], now)
-    if gain == 0.0:
-        return 0.0
-    raw = (-active[A_STIFFNESS] * (angle - active[A_SETPOINT])
-           - active[A_DAMPING] * (rate - active[A_SETPOINT_RATE]))
-    return clamp_scalar(clamp_scalar(gain * raw, active[A_FORCE_LIMIT]), lim[L_FORCE_MAX])
+    """Torque (clamped to the command's and the device's limit, then let through the
+    energy tank) for one axis; zero (tank unchanged) for a non-finite sample."""
+    torque = 0.0
+    if active[A_PRESENT] != 0.0 and lim[L_ESTOP] == 0.0:
+        gain = fade_gain(active[A_EXPIRES], lim[L_FADE], now)
+        if gain != 0.0:
+            raw = (-active[A_STIFFNESS] * (angle - active[A_SETPOINT])
+                   - active[A_DAMPING] * (rate - active[A_SETPOINT_RATE]))
+            torque = clamp_scalar(clamp_scalar(gain * raw, active[A_FORCE_LIMIT]), lim[L_FORCE_MAX])
+    return tank_scalar(active, A_TANK, lim, L_TANK, torque, angle, rate)
 
 
 # -- stylus ------------------------------------------------------------------------
@@ -316,13 +335,18 @@ def closest_on_path(active, x):
 def stylus_force(active, lim, x, v, now, out):
     """Guidance force (N) at tool position ``x`` (m), velocity ``v`` (m/s) into ``out``
     (3,): f = -K (x - x_d) - B v, faded, clamped to the command's then the device's
-    peak force; zero without a valid command or for a non-finite sample."""
+    peak force, let through the energy tank; zero without a valid command or for a
+    non-finite sample (tank unchanged)."""
     out[0] = out[1] = out[2] = 0.0
-    if active[S_PRESENT] == 0.0 or lim[SL_ESTOP] != 0.0:
-        return
-    gain = fade_gain(active[S_EXPIRES], lim[SL_FADE], now)
-    if gain == 0.0 or not math.isfinite(x[0] + x[1] + x[2] + v[0] + v[1] + v[2]):
-        return
+    if active[S_PRESENT] != 0.0 and lim[SL_ESTOP] == 0.0:
+        gain = fade_gain(active[S_EXPIRES], lim[SL_FADE], now)
+        if gain != 0.0 and math.isfinite(x[0] + x[1] + x[2] + v[0] + v[1] + v[2]):
+            _path_force(active, lim, x, v, gain, out)
+    tank_vector3(active, S_TANK, lim, SL_TANK, out, x, v)
+
+
+@njit(nogil=True, cache=True)
+def _path_force(active, lim, x, v, gain, out):
     t0, t1, t2 = closest_on_path(active, x)
     k, b = active[S_STIFFNESS], active[S_DAMPING]
     out[0] = gain * (-k * (x[0] - t0) - b * v[0])
@@ -334,8 +358,8 @@ def stylus_force(active, lim, x, v, now, out):
 
 # -- the stylus sample a servo loop publishes (simulated or OpenHaptics) ---------
 (SS_STAMP, SS_X, SS_V, SS_FORCE) = (0, 1, 4, 7)
-SS_BUTTONS, SS_FAULT, SS_REASON = 10, 11, 12
-STYLUS_SAMPLE = 13
+SS_BUTTONS, SS_FAULT, SS_REASON, SS_TANK = 10, 11, 12, 13
+STYLUS_SAMPLE = 14
 
 
 def new_stylus_sample_block() -> np.ndarray:
@@ -345,7 +369,7 @@ def new_stylus_sample_block() -> np.ndarray:
 @njit(nogil=True, cache=True)
 def fill_stylus_sample(sample, now, x, v, force, buttons, fault, active):
     """The sample record: ``fault`` plus :data:`FAULT_COMMAND` while the latest
-    command stands rejected."""
+    command stands rejected; the tank level (J, NaN without a tank)."""
     sample[SS_STAMP] = now
     for d in range(3):
         sample[SS_X + d] = x[d]
@@ -355,3 +379,4 @@ def fill_stylus_sample(sample, now, x, v, force, buttons, fault, active):
     reason = active[S_REASON]
     sample[SS_FAULT] = fault | (FAULT_COMMAND if reason != 0.0 else 0)
     sample[SS_REASON] = reason
+    sample[SS_TANK] = active[S_TANK]

@@ -21,6 +21,7 @@ from numba import njit
 
 from lbg_net.bus.messages import ImpedanceCommand, StylusImpedanceCommand
 from lbg_net.control.limits import AxisLimits, StylusLimits
+from lbg_net.control.passivity import STYLUS_TANK, WHEEL_TANK, TankParams
 from lbg_net.control.render import MAX_VALID_S, CommandClock
 from lbg_net.control.servo import kernels as k
 from lbg_net.control.servo.block import seqlock_write
@@ -99,10 +100,16 @@ def _stylus_cycle(block, scratch, lim, active, x, v, now, out):
 
 
 class _RejectionState:
-    """``fault``/``reason`` of the latest command, read from the active record."""
+    """``fault``/``reason`` of the latest command and the tank level, read from the active record."""
 
     active: np.ndarray
     _REASON: int
+    _TANK: int
+
+    @property
+    def tank_j(self) -> float:
+        """Energy left in the tank (J); NaN without one."""
+        return float(self.active[self._TANK])
 
     @property
     def fault(self) -> int:
@@ -117,12 +124,13 @@ class _RejectionState:
 class CompiledAxisRenderer(_RejectionState, AxisCommandSlot):
     """:class:`~lbg_net.control.render.ImpedanceRenderer`'s API over the compiled kernel."""
 
-    _REASON = k.A_REASON
+    _REASON, _TANK = k.A_REASON, k.A_TANK
 
-    def __init__(self, limits: AxisLimits, fade_s: float = 0.01, max_valid_s: float = MAX_VALID_S):
+    def __init__(self, limits: AxisLimits, fade_s: float = 0.01, max_valid_s: float = MAX_VALID_S,
+                 tank: TankParams | None = WHEEL_TANK, period_s: float = 0.002):
         super().__init__(max_valid_s)
-        self.lim = k.axis_limits(limits.k_max, limits.b_max, limits.force_max, fade_s, max_valid_s)
-        self.active = k.new_axis_active()
+        self.lim = k.axis_limits(limits.k_max, limits.b_max, limits.force_max, fade_s, max_valid_s, tank, period_s)
+        self.active = k.new_axis_active(tank)
         self._scratch = np.zeros(k.AXIS_RECORD)
         self.last_torque = 0.0
 
@@ -135,12 +143,13 @@ class CompiledAxisRenderer(_RejectionState, AxisCommandSlot):
 class CompiledStylusRenderer(_RejectionState, StylusCommandSlot):
     """:class:`~lbg_net.control.stylus_render.StylusRenderer`'s API over the compiled kernel."""
 
-    _REASON = k.S_REASON
+    _REASON, _TANK = k.S_REASON, k.S_TANK
 
-    def __init__(self, limits: StylusLimits, fade_s: float = 0.02, max_valid_s: float = MAX_VALID_S):
+    def __init__(self, limits: StylusLimits, fade_s: float = 0.02, max_valid_s: float = MAX_VALID_S,
+                 tank: TankParams | None = STYLUS_TANK, period_s: float = 0.001):
         super().__init__(max_valid_s)
-        self.lim = k.stylus_limits(limits.k_max, limits.b_max, limits.force_peak, fade_s, max_valid_s)
-        self.active = k.new_stylus_active()
+        self.lim = k.stylus_limits(limits.k_max, limits.b_max, limits.force_peak, fade_s, max_valid_s, tank, period_s)
+        self.active = k.new_stylus_active(tank)
         self._scratch = np.zeros(k.STYLUS_RECORD)
         self.last_force = np.zeros(3)
 
