@@ -30,6 +30,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
 
+from lbg_net.bus.ratelimit import RateLimiter
 from lbg_net.bus.messages import (ESTOP_ENGAGE, ESTOP_RELEASE, EstopEngage, EstopRelease, EstopState, Health,
                                   decoder_for, encode)
 from lbg_net.bus.transport import Bus, Publisher
@@ -39,7 +40,8 @@ log = logging.getLogger("lbg_net.bus.estop")
 
 #: engages beyond this rate per key are dropped (the first one already latched)
 ENGAGE_MAX_RATE_HZ = 200.0
-#: releases beyond this rate are refused unchecked: each check costs two ECDSA verifications
+#: releases beyond this rate are refused unchecked (and counted as ``rate`` refusals): each
+#: check costs two ECDSA verifications
 RELEASE_MAX_RATE_HZ = 50.0
 #: where a release is counted in ``Health.rejected``
 RELEASE_WHERE = "estop/release"
@@ -98,13 +100,14 @@ class EstopLatch:
         self.releases_refused = 0
         self.last_refusal = ""
         self._verifier = self._make_verifier(bus.rig, config)
+        self._release_limit = RateLimiter(RELEASE_MAX_RATE_HZ)
         self._queryable = bus.session.declare_queryable(state_pub.key_expr, self._answer)
         if config.start == "latched":
             self.engage("start (estop.start: latched)")
         else:
             self._learn_from_peers(bus, config.query_timeout_s)
         bus.subscriber(ESTOP_ENGAGE, self._on_engage, max_rate_hz=ENGAGE_MAX_RATE_HZ)
-        bus.subscriber(ESTOP_RELEASE, self._on_release, max_rate_hz=RELEASE_MAX_RATE_HZ)
+        bus.subscriber(ESTOP_RELEASE, self._on_release)   # rate-limited in the handler: a refusal like any other
         self.publish()
 
     @staticmethod
@@ -135,6 +138,9 @@ class EstopLatch:
     def _on_release(self, msg: EstopRelease) -> None:
         if not self.latched:
             return   # nothing to release; the nonce is not spent
+        if not self._release_limit.allow(RELEASE_WHERE):
+            self._refuse("rate", f"more than {RELEASE_MAX_RATE_HZ:g} releases a second: not checked")
+            return
         if self._verifier is None:
             self._refuse("no_ca", "no estop.ca configured: no release is accepted (restart to clear)")
             return

@@ -38,8 +38,9 @@ def find_bus(connect: list[str] | None, rig: str | None) -> tuple[tuple[str, ...
     return (hubs[0].endpoint,), hubs[0].rig, f"hub {hubs[0].endpoint} of launcher pid {hubs[0].pid}, {hubs[0].config}"
 
 
-def open_tool_session(endpoints: tuple[str, ...]):
-    """A zenoh client of ``endpoints`` (the hub routes everything to it); raises ConfigError
+def open_tool_session(endpoints: tuple[str, ...], tls=None):
+    """A zenoh client of ``endpoints`` (the hub routes everything to it; ``tls``: a
+    :class:`~lbg_net.bus.config.TlsConfig` for a secured router); raises ConfigError
     if none answers within 3 s."""
     import zenoh
 
@@ -47,7 +48,7 @@ def open_tool_session(endpoints: tuple[str, ...]):
     from lbg_net.bus.transport import zenoh_config
     from lbg_net.record.session import wait_connected
 
-    cfg = SessionConfig(mode="client", listen=(), connect=endpoints, multicast=False)
+    cfg = SessionConfig(mode="client", listen=(), connect=endpoints, multicast=False, tls=tls)
     zc = zenoh_config(cfg)
     zc.insert_json5("connect/timeout_ms", json.dumps({"client": 3000}))
     zc.insert_json5("connect/exit_on_failure", json.dumps({"client": True}))

@@ -105,9 +105,11 @@ def test_unauthorised_releases_are_refused_and_counted_then_a_valid_one_releases
     assert wait_for(lambda: lt.releases_refused == 100, timeout=5), lt.releases_refused
     assert lt.latched and changes == [True, False, True]
     counts = dev.rejects.snapshot()
+    rate = counts.get("estop/release:rate", 0)   # a burst on a loaded host: refused unchecked, still counted
+    assert rate <= 10, counts
     for kind in {k for k, _ in attempts}:
         want = sum(1 for k, _ in attempts if k == kind)
-        assert counts.get(f"estop/release:{kind}") == want, (kind, counts)
+        assert want - rate <= counts.get(f"estop/release:{kind}", 0) <= want, (kind, counts)
     assert states.latest().msg.latched and states.latest().msg.releases_refused == 100
     health = lt.health(m.Health(seq=1, stamp_s=1.0, service="robot", state="running", rate_hz=50.0, cycles=1,
                                 late_cycles=0, max_late_s=0.0, p99_late_s=0.0))
