@@ -32,6 +32,8 @@ SAMPLES = [
                    certificate_pem="-----BEGIN CERTIFICATE-----", signature_hex="3045"),
     m.EstopState(seq=14, stamp_s=14.0, service="robot", latched=True, since_s=13.5, engaged_by="operator.rig1",
                  releases_refused=2, last_refusal="unsigned"),
+    m.StudyTrial(seq=15, stamp_s=15.0, study="ch4", subject="S03", condition="MG-VIC", guidance="mg_vic",
+                 study_phase="test", index=2, repetition=0, phase="end", end_reason="goal_line"),
 ]
 
 

@@ -132,6 +132,8 @@ def topic_table() -> str:
         qos = "control (express, real-time, drop)" if t.control else "data (queued)"
         rows.append(f"| `{k}` | `{t.message.__name__}` | {qos} | {pubs} | {subs} |")
     rows.append("| `<segment>/health` | `Health` | data (queued) | every service | `lbg-net` tools |")
+    rows.append("| `study/trial` | `StudyTrial` | data (queued) | `lbg-net study run` (live executor: trial "
+                "start/end/aborted markers, docs/studies.md) | `recorder` |")
     rows.append("| `<segment>/param` | `ParamChange` | data (queued) | every service, on a live parameter change "
                 "(docs/parameters.md) | `recorder` |")
     return "\n".join(rows)

@@ -294,6 +294,31 @@ class EstopState(Message):
     last_refusal: str = ""
 
 
+# --------------------------------------------------------------------------- studies
+
+
+@dataclass(frozen=True, kw_only=True)
+class StudyTrial(Message):
+    """A study trial's marker, published by `lbg-net study run` (the live executor) on
+    ``lbg/<rig>/study/trial`` and recorded with the session (docs/studies.md): ``phase`` is
+    ``start`` once the condition is switched and the trial begins, ``end`` when it ended
+    (``end_reason``: goal_line, time_limit, key_press) or ``aborted`` (the reason in
+    ``end_reason``). ``index`` is the trial's place in the subject's schedule,
+    ``repetition`` its count within (task, condition); ``study_phase`` practice or test."""
+
+    SCHEMA: ClassVar[str] = "lbg.StudyTrial"
+    study: str = ""
+    subject: str = ""
+    condition: str = ""
+    guidance: str = ""
+    task: str = ""
+    study_phase: str = ""
+    index: int = field(default=0, metadata=_rng(0).metadata)
+    repetition: int = field(default=0, metadata=_rng(0).metadata)
+    phase: str = ""
+    end_reason: str = ""
+
+
 # --------------------------------------------------------------------------- codec
 
 
@@ -572,6 +597,7 @@ for _cls in (
     EstopEngage,
     EstopRelease,
     EstopState,
+    StudyTrial,
 ):
     _register(_cls)
 
@@ -636,6 +662,8 @@ ROBOT_ESTOP = Topic("robot", "estop", EstopState, control=False)
 WHEEL_ESTOP = Topic("wheel", "estop", EstopState, control=False)
 PHANTOM_ESTOP = Topic("phantom", "estop", EstopState, control=False)
 TELEOP_ESTOP = Topic("teleop", "estop", EstopState, control=False)
+#: study trial markers (lbg-net study run); the recorder keeps them with the session
+STUDY_TRIAL = Topic("study", "trial", StudyTrial, control=False)
 
 TOPICS: tuple[Topic, ...] = (
     WHEEL_STATE,
@@ -654,4 +682,5 @@ TOPICS: tuple[Topic, ...] = (
     WHEEL_ESTOP,
     PHANTOM_ESTOP,
     TELEOP_ESTOP,
+    STUDY_TRIAL,
 )
