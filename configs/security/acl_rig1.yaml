@@ -2,7 +2,8 @@
 #   python -m lbg_net.security.acl rig1 > configs/security/acl_rig1.yaml
 # Zenoh access_control for rig1: default deny; operator station publishes wheel/teleop (drive),
 # compute host guidance/inference (impedance), robot host robot (state, ultrasonic);
-# only the experimenter queries live parameters (lbg/rig1/@param/**).
+# only the experimenter queries live parameters (lbg/rig1/@param/**) and releases an e-stop;
+# every member may engage it (lbg/rig1/estop/engage).
 enabled: true
 default_permission: deny
 rules:
@@ -32,6 +33,25 @@ rules:
   key_exprs:
   - lbg/rig1/**
   - lbg/rig1/@alive/**
+- id: rig1:estop-engage
+  permission: allow
+  messages:
+  - put
+  flows:
+  - ingress
+  key_exprs:
+  - lbg/rig1/estop/engage
+- id: rig1:estop-state
+  permission: allow
+  messages:
+  - query
+  - declare_queryable
+  - reply
+  flows:
+  - ingress
+  - egress
+  key_exprs:
+  - lbg/rig1/*/estop
 - id: rig1:operator:0:publish
   permission: allow
   messages:
@@ -184,6 +204,14 @@ rules:
   flows:
   - egress
   key_exprs: *id005
+- id: rig1:experimenter:4:estop-release
+  permission: allow
+  messages:
+  - put
+  flows:
+  - ingress
+  key_exprs:
+  - lbg/rig1/estop/release
 subjects:
 - id: rig1:operator:0:cert
   cert_common_names:
@@ -223,6 +251,8 @@ policies:
   rules:
   - rig1:read
   - rig1:subscribe
+  - rig1:estop-engage
+  - rig1:estop-state
   - rig1:operator:0:publish
   - rig1:operator:0:alive
   - rig1:operator:0:params-answer
@@ -234,6 +264,8 @@ policies:
   rules:
   - rig1:read
   - rig1:subscribe
+  - rig1:estop-engage
+  - rig1:estop-state
   - rig1:compute:1:publish
   - rig1:compute:1:alive
   - rig1:compute:1:params-answer
@@ -245,6 +277,8 @@ policies:
   rules:
   - rig1:read
   - rig1:subscribe
+  - rig1:estop-engage
+  - rig1:estop-state
   - rig1:robot:2:publish
   - rig1:robot:2:alive
   - rig1:robot:2:params-answer
@@ -256,6 +290,8 @@ policies:
   rules:
   - rig1:read
   - rig1:subscribe
+  - rig1:estop-engage
+  - rig1:estop-state
   - rig1:monitor:3:alive
   - rig1:monitor:3:params-answer
   - rig1:monitor:3:params-hear
@@ -266,5 +302,8 @@ policies:
   rules:
   - rig1:read
   - rig1:subscribe
+  - rig1:estop-engage
+  - rig1:estop-state
   - rig1:experimenter:4:params-ask
   - rig1:experimenter:4:params-answers
+  - rig1:experimenter:4:estop-release

@@ -12,7 +12,11 @@ setup, so every message crosses it). Default: deny. Per rig:
 * only the experimenter queries the services' live parameters
   (``lbg/<rig>/@param/**``, :mod:`lbg_net.bus.params`: get and set); each service host may
   answer (declare queryables and reply) only for its own services' parameters. The
-  experimenter publishes nothing and otherwise reads like every member;
+  experimenter publishes nothing else and otherwise reads like every member;
+* e-stop (:mod:`lbg_net.bus.estop`): every member may put an engage
+  (``lbg/<rig>/estop/engage``) and query or answer the services' latch states
+  (``lbg/<rig>/*/estop``); only the experimenter may put a release
+  (``lbg/<rig>/estop/release``) — on top of the signature each service checks;
 * nobody else (an identity no subject names) may do anything.
 
 Subjects match TLS certificate common names (mutual TLS) and/or user names
@@ -26,6 +30,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from lbg_net.bus import catalog
+from lbg_net.bus.messages import ESTOP_ENGAGE, ESTOP_RELEASE
 
 #: what each role may publish, as bus segments (``lbg/<rig>/<segment>/**``), from the catalog
 ROLE_SEGMENTS: dict[str, tuple[str, ...]] = {host: catalog.publish_segments(host) for host in catalog.HOSTS}
@@ -97,6 +102,10 @@ def build_acl(spec: AclSpec) -> dict:
                            [f"lbg/{rig}/**", f"lbg/{rig}/@alive/**"], ["egress"]))
         rules.append(_rule(f"{rig}:subscribe", _SUBSCRIBE + _LIVELINESS_WATCH,
                            [f"lbg/{rig}/**", f"lbg/{rig}/@alive/**"], ["ingress"]))
+        estop = [f"{rig}:estop-engage", f"{rig}:estop-state"]
+        rules.append(_rule(estop[0], ["put"], [ESTOP_ENGAGE.key(rig)], ["ingress"]))
+        rules.append(_rule(estop[1], ["query", "declare_queryable", "reply"], [f"lbg/{rig}/*/estop"],
+                           ["ingress", "egress"]))
         for i, m in enumerate(rp.members):
             sid = f"{rig}:{m.role}:{i}"
             subs = _subjects(sid, m)
@@ -120,9 +129,10 @@ def build_acl(spec: AclSpec) -> dict:
                 params = [f"lbg/{rig}/@param/**"]
                 rules.append(_rule(f"{sid}:params-ask", ["query"], params, ["ingress"]))
                 rules.append(_rule(f"{sid}:params-answers", ["reply", "declare_queryable"], params, ["egress"]))
-                own += [f"{sid}:params-ask", f"{sid}:params-answers"]
+                rules.append(_rule(f"{sid}:estop-release", ["put"], [ESTOP_RELEASE.key(rig)], ["ingress"]))
+                own += [f"{sid}:params-ask", f"{sid}:params-answers", f"{sid}:estop-release"]
             policies.append({"id": f"{sid}:policy", "subjects": [x["id"] for x in subs],
-                             "rules": [read_id, f"{rig}:subscribe", *own]})
+                             "rules": [read_id, f"{rig}:subscribe", *estop, *own]})
     if spec.admins:
         everything = ["put", "delete", "declare_subscriber", "query", "reply", "declare_queryable",
                       "liveliness_token", "liveliness_query", "declare_liveliness_subscriber"]
@@ -160,5 +170,6 @@ if __name__ == "__main__":  # python -m lbg_net.security.acl [RIG] > configs/sec
           f"#   python -m lbg_net.security.acl {rig} > configs/security/acl_{rig}.yaml\n"
           f"# Zenoh access_control for {rig}: default deny; operator station publishes wheel/teleop (drive),\n"
           f"# compute host guidance/inference (impedance), robot host robot (state, ultrasonic);\n"
-          f"# only the experimenter queries live parameters (lbg/{rig}/@param/**).")
+          f"# only the experimenter queries live parameters (lbg/{rig}/@param/**) and releases an e-stop;\n"
+          f"# every member may engage it (lbg/{rig}/estop/engage).")
     print(yaml.safe_dump(build_acl(dev_spec(rig)), sort_keys=False, width=120), end="")
