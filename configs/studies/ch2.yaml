@@ -27,4 +27,4 @@ analysis:
   second_factor: task
   title: "Chapter 2: NHG vs CS-HG vs HMM-HG vs HCRF-HG, square and peg tasks"
 simulation: {experiment: ../experiments/ch2.yaml}
-live: {setup: ../sim_phantom_guided.yaml, guidance_service: stylus_guidance, mode_param: mode}
+live: {setup: ../sim_phantom_guided.yaml, guidance_service: guidance, mode_param: mode, params_path: stylus}

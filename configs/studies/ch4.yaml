@@ -26,4 +26,4 @@ analysis:
   posthoc: bonferroni
   title: "Chapter 4: NG vs SG-VIC vs MG-VIC (wheel and pedal, random tracks)"
 simulation: {experiment: ../experiments/ch4.yaml}
-live: {setup: ../sim_guided.yaml, guidance_service: wheel_guidance, mode_param: mode}
+live: {setup: ../sim_guided.yaml, guidance_service: guidance, mode_param: mode, world: ../worlds/slalom.yaml}

@@ -27,7 +27,7 @@ Population = Literal["novice", "expert", "resident"]
 #: guidance modes each task's engine knows (the ``mode`` of WheelGuidanceConfig /
 #: StylusGuidanceConfig; ``lbg`` is the chapter 3 expert-HCRF guidance)
 GUIDANCE_MODES: dict[str, tuple[str, ...]] = {
-    "drive": ("none", "sg_vic", "mg_vic"),
+    "drive": ("none", "constant", "sg_vic", "mg_vic"),
     "stylus": ("none", "constant", "hmm", "hcrf"),
     "drill": ("none", "lbg"),
 }
@@ -138,14 +138,15 @@ class Simulation:
 
 @dataclass(frozen=True)
 class Live:
-    """The live executor: the setup launched once, the service whose ``mode`` parameter
-    switches the guidance, and the recorder that writes one MCAP per session."""
+    """The live executor: the setup launched once, the service whose ``mode_param`` switches
+    the guidance (live parameters), and the recorder that writes one MCAP per session."""
 
     setup: Path
     guidance_service: str = "wheel_guidance"
     mode_param: str = "mode"
-    recorder: str = "recorder"
-    goal_topic: str = "robot/state"   # what says the goal line was crossed (finished=True)
+    params_path: str = "wheel"     # where a condition's params sit in the guidance service's params
+    recorder: str = "recorder"     # the session recorder's service name
+    world: Path | None = None      # the obstacle world, stored in the MCAP (cones-hit metric)
 
 
 @dataclass(frozen=True)
