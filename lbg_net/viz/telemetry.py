@@ -43,6 +43,7 @@ from lbg_net.bus.messages import (
     Setpoints,
     Similarity,
     StylusImpedanceCommand,
+    StudyTrial,
     StylusState,
     UltrasonicReading,
     WheelPedalState,
@@ -363,6 +364,13 @@ class TelemetryLogger:
             )
             self.rec.log("/events", self.rr.TextLog(text, level=level))
 
+    def _study_trial(self, key: str, m: StudyTrial) -> None:
+        """The current study trial (lbg-net study run): what the experimenter sees beside the drive."""
+        end = f" ({m.end_reason})" if m.end_reason else ""
+        text = (f"{m.study} {m.subject} trial {m.index + 1} ({m.study_phase}): {m.condition} [{m.guidance}] "
+                f"{m.phase}{end}")
+        self.rec.log("/study/trial", self.rr.TextLog(text, level="WARN" if m.phase == "aborted" else "INFO"))
+
 
 _HANDLERS = {
     WheelPedalState: TelemetryLogger._wheel,
@@ -375,6 +383,7 @@ _HANDLERS = {
     StylusState: TelemetryLogger._stylus,
     StylusImpedanceCommand: TelemetryLogger._stylus_command,
     Health: TelemetryLogger._health,
+    StudyTrial: TelemetryLogger._study_trial,
 }
 
 

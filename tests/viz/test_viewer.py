@@ -401,3 +401,24 @@ def test_a_bad_world_in_the_manifest_does_not_stop_the_view(tmp_path, read_rrd):
     rep = view_recording(mcap, Sink("save", path=str(rrd)))
     data = read_rrd(rrd)
     assert rep.logged == 1 and "/map/robot/pose" in data and "/map/world/obstacles" not in data
+
+
+def test_study_trial_markers_show_the_current_trial(tmp_path, read_rrd, capsys):
+    from lbg_net.bus.messages import STUDY_TRIAL, StudyTrial
+    from lbg_net.cli import main as cli
+
+    mcap = tmp_path / "study.mcap"
+    log = McapLog(mcap, WriterOptions(), {})
+    for k, (phase, reason) in enumerate([("start", ""), ("end", "goal_line"), ("start", ""),
+                                         ("aborted", "abort key")]):
+        msg = StudyTrial(seq=k, stamp_s=1.0 + k, study="ch4", subject="S03", condition="MG-VIC",
+                         guidance="mg_vic", study_phase="test", index=k // 2, phase=phase, end_reason=reason)
+        log.write(STUDY_TRIAL.key("rig1"), encode(msg), 10**9 * 100 + k * 10**9, envelope(encode(msg)))
+    log.finish({})
+    rrd = tmp_path / "study.rrd"
+    assert cli(["view", str(mcap), "--save", str(rrd)]) == 0
+    texts = [e[0] for e in read_rrd(rrd)["/study/trial"]["TextLog:text"]]
+    assert texts == ["ch4 S03 trial 1 (test): MG-VIC [mg_vic] start",
+                     "ch4 S03 trial 1 (test): MG-VIC [mg_vic] end (goal_line)",
+                     "ch4 S03 trial 2 (test): MG-VIC [mg_vic] start",
+                     "ch4 S03 trial 2 (test): MG-VIC [mg_vic] aborted (abort key)"]
