@@ -2,7 +2,8 @@
 #   python -m lbg_net.security.acl rig1 > configs/security/acl_rig1.yaml
 # Zenoh access_control for rig1: default deny; operator station publishes wheel/teleop (drive),
 # compute host guidance/inference (impedance), robot host robot (state, ultrasonic);
-# only the experimenter queries live parameters (lbg/rig1/@param/**) and releases an e-stop;
+# only the experimenter queries live parameters (lbg/rig1/@param/**), releases an e-stop and
+# publishes the study trial markers (lbg/rig1/study/trial);
 # every member may engage it (lbg/rig1/estop/engage).
 enabled: true
 default_permission: deny
@@ -212,6 +213,14 @@ rules:
   - ingress
   key_exprs:
   - lbg/rig1/estop/release
+- id: rig1:experimenter:4:study
+  permission: allow
+  messages:
+  - put
+  flows:
+  - ingress
+  key_exprs:
+  - lbg/rig1/study/trial
 subjects:
 - id: rig1:operator:0:cert
   cert_common_names:
@@ -307,3 +316,4 @@ policies:
   - rig1:experimenter:4:params-ask
   - rig1:experimenter:4:params-answers
   - rig1:experimenter:4:estop-release
+  - rig1:experimenter:4:study

@@ -12,7 +12,8 @@ setup, so every message crosses it). Default: deny. Per rig:
 * only the experimenter queries the services' live parameters
   (``lbg/<rig>/@param/**``, :mod:`lbg_net.bus.params`: get and set); each service host may
   answer (declare queryables and reply) only for its own services' parameters. The
-  experimenter publishes nothing else and otherwise reads like every member;
+  experimenter publishes nothing else but the study trial markers
+  (``lbg/<rig>/study/trial``, `lbg-net study run`) and otherwise reads like every member;
 * e-stop (:mod:`lbg_net.bus.estop`): every member may put an engage
   (``lbg/<rig>/estop/engage``) and query or answer the services' latch states
   (``lbg/<rig>/*/estop``); only the experimenter may put a release
@@ -30,7 +31,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from lbg_net.bus import catalog
-from lbg_net.bus.messages import ESTOP_ENGAGE, ESTOP_RELEASE
+from lbg_net.bus.messages import ESTOP_ENGAGE, ESTOP_RELEASE, STUDY_TRIAL
 
 #: what each role may publish, as bus segments (``lbg/<rig>/<segment>/**``), from the catalog
 ROLE_SEGMENTS: dict[str, tuple[str, ...]] = {host: catalog.publish_segments(host) for host in catalog.HOSTS}
@@ -130,7 +131,9 @@ def build_acl(spec: AclSpec) -> dict:
                 rules.append(_rule(f"{sid}:params-ask", ["query"], params, ["ingress"]))
                 rules.append(_rule(f"{sid}:params-answers", ["reply", "declare_queryable"], params, ["egress"]))
                 rules.append(_rule(f"{sid}:estop-release", ["put"], [ESTOP_RELEASE.key(rig)], ["ingress"]))
-                own += [f"{sid}:params-ask", f"{sid}:params-answers", f"{sid}:estop-release"]
+                # the study runner's trial markers (lbg-net study run, docs/studies.md)
+                rules.append(_rule(f"{sid}:study", ["put"], [STUDY_TRIAL.key(rig)], ["ingress"]))
+                own += [f"{sid}:params-ask", f"{sid}:params-answers", f"{sid}:estop-release", f"{sid}:study"]
             policies.append({"id": f"{sid}:policy", "subjects": [x["id"] for x in subs],
                              "rules": [read_id, f"{rig}:subscribe", *estop, *own]})
     if spec.admins:
@@ -170,6 +173,7 @@ if __name__ == "__main__":  # python -m lbg_net.security.acl [RIG] > configs/sec
           f"#   python -m lbg_net.security.acl {rig} > configs/security/acl_{rig}.yaml\n"
           f"# Zenoh access_control for {rig}: default deny; operator station publishes wheel/teleop (drive),\n"
           f"# compute host guidance/inference (impedance), robot host robot (state, ultrasonic);\n"
-          f"# only the experimenter queries live parameters (lbg/{rig}/@param/**) and releases an e-stop;\n"
+          f"# only the experimenter queries live parameters (lbg/{rig}/@param/**), releases an e-stop and\n"
+          f"# publishes the study trial markers (lbg/{rig}/study/trial);\n"
           f"# every member may engage it (lbg/{rig}/estop/engage).")
     print(yaml.safe_dump(build_acl(dev_spec(rig)), sort_keys=False, width=120), end="")
