@@ -5,41 +5,24 @@ from __future__ import annotations
 
 import time
 
-import zenoh
-
 from lbg_net.bus import messages as m
-from lbg_net.bus.transport import Bus, zenoh_config
-from lbg_net.ops.launch import free_port
-from lbg_net.security.profiles import client_session, router_session
 from lbg_net.testing import wait_for
 
 
-def test_only_the_experimenter_puts_study_markers(pki):
-    endpoint = f"tls/127.0.0.1:{free_port()}"
-    router = zenoh.open(zenoh_config(router_session("mtls_acl", pki["dir"], endpoint)))
-    buses = []
+def test_only_the_experimenter_puts_study_markers(acl_bus):
+    got: list[m.StudyTrial] = []
+    acl_bus("monitor").subscriber(m.STUDY_TRIAL, got.append)
+    operator = acl_bus("operator").publisher(m.STUDY_TRIAL)
+    experimenter = acl_bus("experimenter").publisher(m.STUDY_TRIAL)
 
-    def bus(who: str) -> Bus:
-        buses.append(Bus.open(client_session("mtls_acl", pki["dir"], endpoint, who), "rig1"))
-        return buses[-1]
+    def marker(subject: str) -> m.StudyTrial:
+        return m.StudyTrial(seq=1, stamp_s=time.monotonic(), study="ch4", subject=subject, phase="start")
 
-    try:
-        got: list[m.StudyTrial] = []
-        bus("monitor").subscriber(m.STUDY_TRIAL, got.append)
-        operator, experimenter = bus("operator").publisher(m.STUDY_TRIAL), bus("experimenter").publisher(m.STUDY_TRIAL)
-
-        def marker(subject: str) -> m.StudyTrial:
-            return m.StudyTrial(seq=1, stamp_s=time.monotonic(), study="ch4", subject=subject, phase="start")
-
-        assert wait_for(lambda: experimenter.put(marker("S01")) or any(t.subject == "S01" for t in got),
-                        timeout=15, period=0.2), "the experimenter's marker never arrived"
-        for _ in range(5):
-            operator.put(marker("FORGED"))
-            time.sleep(0.1)
-        experimenter.put(marker("S02"))
-        assert wait_for(lambda: any(t.subject == "S02" for t in got), timeout=10)
-        assert not any(t.subject == "FORGED" for t in got)
-    finally:
-        for b in reversed(buses):
-            b.close()
-        router.close()
+    assert wait_for(lambda: experimenter.put(marker("S01")) or any(t.subject == "S01" for t in got),
+                    timeout=15, period=0.2), "the experimenter's marker never arrived"
+    for _ in range(5):
+        operator.put(marker("FORGED"))
+        time.sleep(0.1)
+    experimenter.put(marker("S02"))
+    assert wait_for(lambda: any(t.subject == "S02" for t in got), timeout=10)
+    assert not any(t.subject == "FORGED" for t in got)
