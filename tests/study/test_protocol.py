@@ -254,3 +254,27 @@ def test_a_stopped_session_after_an_abort_says_how_to_resume(tmp_path):
         run_session(p, "S04", ScriptedExecutor(abort_once={2}), store, Stop(lambda _m: None))
     assert [r["status"] for r in store.rows("S04")] == ["finished", "finished", "aborted"]
     assert (store.folder / JOURNAL).read_text().count('"S04"') == 3
+
+
+def test_a_refused_condition_aborts_the_trial_and_a_started_subject_needs_resume(tmp_path):
+    p, _, store = store_for(tmp_path)
+
+    class RefusesOnce(ScriptedExecutor):
+        refused = False
+
+        def switch(self, plan):
+            if plan.index == 1 and not self.refused:
+                self.refused = True
+                raise TrialAborted("condition SG not applied: mode refused")
+
+    run_session(p, "S05", RefusesOnce(), store, LinePrompter(lambda _m: None))
+    rows = store.rows("S05")
+    assert (rows[1]["index"], rows[1]["status"], rows[1]["end_reason"]) == \
+        ("1", "aborted", "condition SG not applied: mode refused")
+    assert store.finished_indices("S05") == set(range(7))
+    # killed during its very first trial: a journalled start and no row yet
+    store.begin(schedule_for(p, "S06").trials[0], "scripted")
+    with pytest.raises(ConfigError, match="S06 has 0 finished"):
+        run_session(p, "S06", ScriptedExecutor(), store, LinePrompter(lambda _m: None))
+    run_session(p, "S06", ScriptedExecutor(), store, LinePrompter(lambda _m: None), resume=True)
+    assert [r["status"] for r in store.rows("S06")][:2] == ["aborted", "finished"]

@@ -77,8 +77,7 @@ def run_session(protocol: Protocol, subject: str, executor, store: ResultsStore,
     is refused; with it, a finished subject is reported as having nothing left."""
     prompter = prompter or LinePrompter()
     schedule = schedule_for(protocol, subject)
-    had_rows = bool(store.rows(subject))
-    if had_rows and not resume:
+    if (store.rows(subject) or store.started(subject)) and not resume:
         done = len(store.finished_indices(subject))
         state = "is finished" if done == len(schedule.trials) else f"has {done} finished trial(s)"
         raise ConfigError(f"subject {subject} {state} in {store.folder} (--resume continues a subject)",
@@ -96,9 +95,9 @@ def run_session(protocol: Protocol, subject: str, executor, store: ResultsStore,
             prompter.rest(plan)
         while True:
             prompter.next(plan)
-            executor.switch(plan)
             store.begin(plan, executor.name)
             try:
+                executor.switch(plan)  # a condition the rig refused aborts the trial
                 outcome = executor.run(plan)
             except TrialAborted as exc:
                 store.append(store.plan_row(plan, ABORTED, exc.reason, executor.name))

@@ -108,6 +108,10 @@ class ResultsStore:
         """The finished test trials: what the analysis reads."""
         return [r for r in self.rows() if r["status"] == FINISHED and r["phase"] == "test"]
 
+    def started(self, subject: str) -> bool:
+        """Whether any trial of ``subject`` was ever started (journalled)."""
+        return any(s["subject"] == subject for s in self._starts())
+
     def _starts(self) -> list[dict]:
         path = self.folder / JOURNAL
         if not path.is_file():
