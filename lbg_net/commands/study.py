@@ -14,7 +14,7 @@ DEFAULT_ROOT = "results/studies"
 
 def register(sub) -> None:
     p = sub.add_parser("study", help="run a study protocol (people or simulated subjects) and its analysis")
-    verbs = p.add_subparsers(dest="verb", metavar="VERB", required=True)
+    verbs = p.add_subparsers(dest="verb", metavar="VERB", required=True, help="run, report or plan")
     run = verbs.add_parser("run", help="walk a subject's (or N simulated subjects') trials, storing one row each")
     run.add_argument("protocol", help="study protocol YAML (see configs/studies/)")
     who = run.add_mutually_exclusive_group(required=True)
@@ -26,12 +26,12 @@ def register(sub) -> None:
     run.add_argument("--quiet", action="store_true", help="no per-trial lines")
     run.set_defaults(func=main_run)
     rep = verbs.add_parser("report", help="the protocol's statistics and charts from its results store")
-    rep.add_argument("protocol")
+    rep.add_argument("protocol", help="study protocol YAML")
     rep.add_argument("--out", default=DEFAULT_ROOT, help="root of the per-study results stores")
     rep.add_argument("--to", default=None, help="report folder (default: <store>/report)")
     rep.set_defaults(func=main_report)
     plan = verbs.add_parser("plan", help="print the schedule (orders, trials, rests) without running anything")
-    plan.add_argument("protocol")
+    plan.add_argument("protocol", help="study protocol YAML")
     plan.add_argument("--subject", default=None, help="one subject (default: every subject's order)")
     plan.set_defaults(func=main_plan)
 
