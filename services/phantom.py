@@ -33,7 +33,8 @@ from lbg_net.bus.config import check_realtime_priority
 from lbg_net.bus.runtime import RealtimeBoost, Service, SubstepClock, set_realtime
 from lbg_net.control.servo import ServoKind
 from lbg_net.control.passivity import STYLUS_TANK, Passivity, TankParams, tank_or_none, wire_tank_j
-from lbg_net.control.servo.config import ServoConfig, enable_compiled_servo, join_detail, servo_health, tank_detail
+from lbg_net.control.servo.config import (ServoConfig, as_param_error, check_live_ceiling, enable_compiled_servo,
+                                          join_detail, servo_health, tank_detail)
 
 
 @dataclass(frozen=True)
@@ -65,6 +66,9 @@ class PhantomParams:
     passivity: Passivity = "tank"
     tank: TankParams = STYLUS_TANK
     estop: EstopConfig = EstopConfig()
+    #: live force ceiling (N) below the device's peak (None: the device's); the guidance's
+    #: own ``stylus.force_limit`` is separate and only lowers what commands ask for
+    force_limit_n: float | None = None
 
     def __post_init__(self) -> None:
         if self.servo not in ("compiled", "python"):
@@ -72,11 +76,14 @@ class PhantomParams:
         if self.publish_every < 1:
             raise ValueError(f"publish_every must be >= 1 (got {self.publish_every})")
         check_realtime_priority(self.realtime_priority)
+        check_live_ceiling("force_limit_n", self.force_limit_n)
 
 
 class PhantomService(Service):
     KIND = "phantom"
     Params = PhantomParams
+    #: the energy tank (passivity, tank.*) is not live: a new size would refill it (docs/passivity.md)
+    LIVE_PARAMS = ("force_limit_n",)
 
     def setup(self) -> None:
         p = self.params
@@ -91,7 +98,8 @@ class PhantomService(Service):
             rate_hz=p.rate_hz, late_threshold_s=p.late_threshold_s, fade_s=p.fade_s,
             realtime_priority=min(99, p.realtime_priority + 1) if p.realtime_priority else 0,
             passivity=p.passivity, tank=p.tank), self.log)
-        dev.open()
+        dev.open()   # (a driver may learn its real limits here)
+        self.apply_params(p, self.prepare_params(p))   # the live force ceiling, before any command
         # before the subscriptions: their handlers call it from the first command on
         self._boost = RealtimeBoost(p.realtime_priority, self.log)
         self.pub = self.bus.publisher(STYLUS_STATE)
@@ -105,6 +113,17 @@ class PhantomService(Service):
         self._cycle_n = 0
         if p.realtime_priority:
             set_realtime(p.realtime_priority, self.log)
+
+    def prepare_params(self, new: PhantomParams) -> float:
+        """The force ceiling ``new`` asks for, checked against the device's peak."""
+        with as_param_error(self.name):
+            return self.device.force_ceiling(new.force_limit_n)
+
+    def apply_params(self, new: PhantomParams, prepared: float | None = None) -> None:
+        """The device's force ceiling (its clamp, renderer and compiled loop), then the params."""
+        with as_param_error(self.name):
+            self.device.set_force_limit(self.prepare_params(new) if prepared is None else prepared)
+        self.params = new
 
     def _setup_operator(self, op: StylusOperatorConfig) -> None:
         from lbg_net.sim.operators.stylus import make_operator

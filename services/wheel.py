@@ -16,7 +16,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from lbg_net.control.passivity import WHEEL_TANK, Passivity, TankParams, tank_or_none
-from lbg_net.control.render import ImpedanceRenderer
 from lbg_net.control.teleop import TeleopMapping
 from lbg_net.bus.config import check_realtime_priority, existing_file
 from lbg_net.errors import ConfigError
@@ -25,7 +24,8 @@ from lbg_net.bus.messages import (IMPEDANCE_PEDAL, IMPEDANCE_STEER, ROBOT_STATE,
                                   WheelPedalState)
 from lbg_net.bus.runtime import RealtimeBoost, Service, SubstepClock, set_realtime
 from lbg_net.control.servo import ServoKind
-from lbg_net.control.servo.config import ServoConfig, enable_compiled_servo, join_detail, servo_health, tank_detail
+from lbg_net.control.servo.config import (ServoConfig, as_param_error, check_live_ceiling, enable_compiled_servo,
+                                          join_detail, servo_health, tank_detail)
 from lbg_net.control.passivity import tank_level, wire_tank_j
 
 
@@ -62,30 +62,37 @@ class WheelPedalParams:
     passivity: Passivity = "tank"
     tank: TankParams = WHEEL_TANK
     estop: EstopConfig = EstopConfig()
+    #: live torque ceilings (N·m) below the device's own limits (None: the device's);
+    #: the guidance's own limits are separate and only lower what commands ask for
+    steer_torque_limit_nm: float | None = None
+    pedal_torque_limit_nm: float | None = None
 
     def __post_init__(self) -> None:
         if self.servo not in ("compiled", "python"):
             raise ValueError(f"servo must be 'compiled' or 'python' (got {self.servo!r})")
         check_realtime_priority(self.realtime_priority)
+        for name in ("steer_torque_limit_nm", "pedal_torque_limit_nm"):
+            check_live_ceiling(name, getattr(self, name))
 
 
 class WheelPedalService(Service):
     KIND = "wheel"
     Params = WheelPedalParams
+    #: the energy tank (passivity, tank.*) is not live: a new size would refill it (docs/passivity.md)
+    LIVE_PARAMS = ("steer_torque_limit_nm", "pedal_torque_limit_nm")
 
     def setup(self) -> None:
         p = self.params
         dev = self.device
+        tank = tank_or_none(p.passivity, p.tank)
+        dev.init_rendering(p.fade_s, tank, 1.0 / p.rate_hz)   # the Python servo path's renderers
         self._compiled = p.servo == "compiled" and enable_compiled_servo(dev, ServoConfig(
             rate_hz=p.rate_hz, late_threshold_s=p.late_threshold_s, fade_s=p.fade_s,
             realtime_priority=min(99, p.realtime_priority + 1) if p.realtime_priority else 0,
             passivity=p.passivity, tank=p.tank), self.log)
         dev.open()
-        tank = tank_or_none(p.passivity, p.tank)
-        self.renderers = dev.command_slots if self._compiled else {
-            "steer": ImpedanceRenderer(dev.steer_limits, p.fade_s, tank=tank, period_s=1.0 / p.rate_hz),
-            "pedal": ImpedanceRenderer(dev.pedal_limits, p.fade_s, tank=tank, period_s=1.0 / p.rate_hz),
-        }
+        self.apply_params(p, self.prepare_params(p))   # the live torque ceilings, before any command
+        self.renderers = dev.command_slots if self._compiled else dev.renderers
         self.tank_j = (tank_level(None),) * 2
         # before the subscriptions: their handlers call it from the first command on
         self._boost = RealtimeBoost(p.realtime_priority, self.log)
@@ -104,6 +111,17 @@ class WheelPedalService(Service):
         self._next_plan = 0.0
         if p.realtime_priority:
             set_realtime(p.realtime_priority, self.log)
+
+    def prepare_params(self, new: WheelPedalParams) -> tuple[float, float]:
+        """The torque ceilings ``new`` asks for, checked against the device's own limits."""
+        with as_param_error(self.name):
+            return self.device.torque_ceilings(new.steer_torque_limit_nm, new.pedal_torque_limit_nm)
+
+    def apply_params(self, new: WheelPedalParams, prepared: tuple[float, float] | None = None) -> None:
+        """The device's torque ceilings (its clamp, renderers and compiled loop), then the params."""
+        with as_param_error(self.name):
+            self.device.set_torque_limits(*(prepared or self.prepare_params(new)))
+        self.params = new
 
     def _command_handler(self, axis: str):
         renderer = self.renderers[axis]

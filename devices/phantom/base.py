@@ -25,7 +25,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from lbg_net.control.limits import PHANTOM_OMNI, EstopLatchable, StylusLimits
+from lbg_net.control.limits import PHANTOM_OMNI, EstopLatchable, StylusLimits, clamp_force_vector, live_ceiling
 from lbg_net.control.passivity import STYLUS_TANK, TankParams
 from lbg_net.control.stylus_render import StylusRenderer
 from lbg_net.bus.messages import StylusImpedanceCommand
@@ -64,9 +64,10 @@ class StylusDevice(EstopLatchable, ABC):
     """Base class of stylus drivers. ``Params`` is the driver's typed config.
 
     Forces sent through :meth:`write_force` are clamped here, at the device: the
-    vector is scaled to at most ``limits.force_peak`` keeping its direction; a
-    vector with any NaN/inf component becomes zero; so does every force while the e-stop
-    latch is set (:meth:`set_estop`)."""
+    vector is scaled to at most ``limits.force_peak`` (the driver's own) and the live
+    ceiling of :meth:`set_force_limit`, keeping its direction; a vector with any NaN/inf
+    component becomes zero; so does every force while the e-stop latch is set
+    (:meth:`set_estop`)."""
 
     Params: ClassVar[type]
     servo_rate_hz: float = 1000.0
@@ -78,6 +79,39 @@ class StylusDevice(EstopLatchable, ABC):
     rendering_tank: TankParams | None = STYLUS_TANK
     #: tank level (J) a compiled servo loop reported with its latest sample
     compiled_tank_j: float = math.nan
+    #: live force ceiling (N) below the driver's peak (inf: its own)
+    live_force_max_n: float = math.inf
+
+    @property
+    def output_limits(self) -> StylusLimits:
+        """The limits the device renders and clamps to: the driver's own, the peak lowered
+        by a live setting."""
+        lim = self.limits
+        return lim if self.live_force_max_n >= lim.force_peak else lim.with_force_peak(self.live_force_max_n)
+
+    def force_ceiling(self, force_n: float | None = None) -> float:
+        """The ceiling :meth:`set_force_limit` would set (None: the driver's peak); ValueError
+        for one above the driver's peak. Changes nothing."""
+        return live_ceiling("force_limit_n", force_n, self.limits.force_peak, "N")
+
+    def set_force_limit(self, force_n: float | None = None) -> float:
+        """Lower (or, None, restore) the force ceiling of a running device (N;
+        docs/parameters.md), for the clamp here, the Python renderer and a compiled servo
+        loop (from its next cycle). A value above the driver's peak raises ValueError in the
+        config loader's words and changes nothing. Returns the ceiling."""
+        f = self.force_ceiling(force_n)
+        self._set_compiled_force_limit(f)
+        self.live_force_max_n = f
+        set_limits = getattr(self.renderer, "set_limits", None)   # a compiled loop's command slot has none
+        if set_limits is not None:
+            set_limits(self.output_limits)
+        return f
+
+    def _set_compiled_force_limit(self, force_n: float) -> None:
+        """Hand the ceiling to a compiled servo loop, if one runs the rendering."""
+        loop = getattr(self, "servo_loop", None)
+        if loop is not None:
+            loop.set_force_limit(force_n)
 
     def init_rendering(self, fade_s: float = 0.02, tank: TankParams | None = STYLUS_TANK,
                        period_s: float | None = None) -> None:
@@ -85,7 +119,7 @@ class StylusDevice(EstopLatchable, ABC):
         servo period ``period_s``, default this device's); drivers call this in ``__init__``
         once ``limits`` is known (and again if they learn the real limits from the hardware)."""
         self.rendering_tank = tank
-        self.renderer = StylusRenderer(self.limits, fade_s, tank=tank,
+        self.renderer = StylusRenderer(self.output_limits, fade_s, tank=tank,
                                        period_s=period_s or 1.0 / self.servo_rate_hz)
         self.last_force_n = ZERO3
 
@@ -109,7 +143,8 @@ class StylusDevice(EstopLatchable, ABC):
 
     def write_force(self, force_n: np.ndarray) -> np.ndarray:
         """Command a force (N, shape (3,)), clamped to the device limits; returns what was sent."""
-        f = ZERO3 if self.estop_latched else self.limits.clamp_force(np.asarray(force_n, dtype=float).reshape(3))
+        ceiling = min(self.live_force_max_n, self.limits.force_peak)
+        f = ZERO3 if self.estop_latched else clamp_force_vector(np.asarray(force_n, dtype=float).reshape(3), ceiling)
         self._write_force(f)
         self.last_force_n = f
         return f

@@ -8,6 +8,9 @@ to the device's peak force, ``hdSetDoublev(HD_CURRENT_FORCE)``, end the frame, d
 ``hdGetError`` (a force error latches FAULT_FORCE, any other FAULT_DEVICE; a latched
 fault or a stop request means zero force; so does the e-stop word of the limits
 record, inside :func:`~lbg_net.control.servo.kernels.stylus_force`), publish the sample.
+A live force ceiling arrives through the limits record's live-limits seqlock
+(:attr:`HDServoMemory.live`; taken in ``poll_stylus``, and the final clamp uses it; this
+file was touched so numba's cache recompiles the tick with it).
 The energy tank pays for the force before the start-up ramp scales it down: during
 the ramp it is debited for more than was injected and credited for more than was
 absorbed (at most ``ramp_s`` after start, docs/passivity.md).
@@ -219,6 +222,8 @@ class HDServoMemory:
         self.active = k.new_stylus_active(tank)
         self.scratch = np.zeros(k.STYLUS_RECORD)
         self.lim = lim
+        #: Python's writer of the live force ceiling (at most the peak ``lim`` was made with)
+        self.live = k.LiveLimits(lim)
         self.sample_block = k.new_stylus_sample_block()
         self.work = np.zeros(WORK_FIELDS)
         arrays = (self.control, self.cmd_block, self.active, self.scratch, self.lim, self.sample_block, self.work)

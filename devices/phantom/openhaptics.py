@@ -293,6 +293,8 @@ class OpenHapticsStylus(StylusDevice):
         c[hd_servo.C_HANDLE], c[hd_servo.C_RAMP_S], c[hd_servo.C_T_START] = self.handle, self.params.ramp_s, time.monotonic()
         self._hd_mem, self._sample_buf = mem, np.zeros(STYLUS_SAMPLE)
         self.set_estop(self.estop_latched)   # a latch taken before open holds in the callback too
+        if self.live_force_max_n < lim.force_peak:   # and so does a live ceiling set before open
+            mem.live.set_force_max(self.live_force_max_n)
         return self.hd.schedule_compiled(callback.address, mem.user_data)
 
     def set_estop(self, latched: bool) -> None:
@@ -303,6 +305,11 @@ class OpenHapticsStylus(StylusDevice):
             from lbg_net.control.servo.kernels import set_estop_word
 
             set_estop_word(self._hd_mem.lim, latched)
+
+    def _set_compiled_force_limit(self, force_n: float) -> None:
+        """Under the compiled callback, its limits record's live ceiling (from the next tick)."""
+        if self._hd_mem is not None:
+            self._hd_mem.live.set_force_max(force_n)
 
     def _compiled_ticks(self) -> int:
         from lbg_net.devices.phantom.hd_servo import C_TICKS

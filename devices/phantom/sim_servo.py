@@ -7,7 +7,10 @@ add the simulated operator's limb force at that state, step the plant once per
 elapsed period, publish the sample. Python reaches it only through seqlock blocks:
 commands and the operator's limb (written by the service at its own pace) in, the
 sample out. On stop the loop publishes a last sample with zero force. An e-stop
-(:meth:`SimStylusServo.set_estop`) zeroes the force inside the kernel while latched.
+(:meth:`SimStylusServo.set_estop`) zeroes the force inside the kernel while latched. A
+live force ceiling (:meth:`SimStylusServo.set_force_limit`) reaches the loop through the
+limits record's live-limits seqlock (taken in ``poll_stylus``; this file was touched so
+numba's cache recompiles the loop with it).
 """
 
 from __future__ import annotations
@@ -78,6 +81,7 @@ class SimStylusServo:
         tank = config.tank_for(STYLUS_TANK)
         self.lim = k.stylus_limits(lim.k_max, lim.b_max, lim.force_peak, config.fade_s, config.max_valid_s,
                                    tank, self.dt)
+        self.live = k.LiveLimits(self.lim)
         self.active = k.new_stylus_active(tank)
         self._scratch = np.zeros(k.STYLUS_RECORD)
         #: tank level (J, NaN: no tank) at the latest sample
@@ -114,6 +118,11 @@ class SimStylusServo:
         """Zero force inside the loop from its next cycle while ``latched`` (the kernels'
         e-stop word), whatever the command."""
         k.set_estop_word(self.lim, latched)
+
+    def set_force_limit(self, force_n: float) -> None:
+        """Render at most ``force_n`` (N, within the plant's peak; ValueError otherwise)
+        from the loop's next cycle."""
+        self.live.set_force_max(force_n)
 
     def set_limb(self, force_n: np.ndarray, x_ref: np.ndarray, v_ref: np.ndarray, stiffness: float,
                  damping: float, buttons: int) -> None:

@@ -9,7 +9,11 @@ from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from typing import ClassVar
 
-from lbg_net.control.limits import AxisLimits, EstopLatchable, clamp_scalar_force
+from lbg_net.control.limits import AxisLimits, EstopLatchable, clamp_scalar_force, live_ceiling
+from lbg_net.control.passivity import WHEEL_TANK, TankParams
+from lbg_net.control.render import ImpedanceRenderer
+
+AXES = ("steer", "pedal")
 
 
 @dataclass(frozen=True)
@@ -28,13 +32,55 @@ class WheelPedalDevice(EstopLatchable, ABC):
     """Base class of wheel/pedal drivers. ``Params`` is the driver's typed config.
 
     Torques sent through :meth:`write_torque` are clamped here, at the device, to
-    ``steer_limits``/``pedal_limits``; NaN becomes zero; zero while the e-stop latch
-    is set (:meth:`set_estop`)."""
+    ``steer_limits``/``pedal_limits`` (the driver's own) and to the live ceilings of
+    :meth:`set_torque_limits`; NaN becomes zero; zero while the e-stop latch is set
+    (:meth:`set_estop`)."""
 
     Params: ClassVar[type]
     servo_rate_hz: float = 500.0
     steer_limits: AxisLimits
     pedal_limits: AxisLimits
+    #: live (steer, pedal) torque ceilings (N·m) below the driver's limits (inf: its own)
+    live_torque_max_nm: tuple[float, float] = (math.inf, math.inf)
+    #: per axis, the Python renderer of :meth:`init_rendering` (None: none made)
+    renderers: dict[str, ImpedanceRenderer] | None = None
+
+    @property
+    def output_limits(self) -> tuple[AxisLimits, AxisLimits]:
+        """(steer, pedal) limits the device renders and clamps to: the driver's own, their
+        torque ceilings lowered by a live setting."""
+        return tuple(lim.with_force_max(min(live, lim.force_max))   # type: ignore[return-value]
+                     for lim, live in zip((self.steer_limits, self.pedal_limits), self.live_torque_max_nm))
+
+    def init_rendering(self, fade_s: float = 0.01, tank: TankParams | None = WHEEL_TANK,
+                       period_s: float | None = None) -> dict[str, ImpedanceRenderer]:
+        """Make the Python renderers of both axes (:attr:`renderers`, for a servo loop in
+        Python; ``tank`` None: no passivity control) within :attr:`output_limits`."""
+        period = period_s or 1.0 / self.servo_rate_hz
+        self.renderers = {axis: ImpedanceRenderer(lim, fade_s, tank=tank, period_s=period)
+                          for axis, lim in zip(AXES, self.output_limits)}
+        return self.renderers
+
+    def torque_ceilings(self, steer_nm: float | None = None, pedal_nm: float | None = None) -> tuple[float, float]:
+        """The (steer, pedal) ceilings :meth:`set_torque_limits` would set (None: the driver's
+        own); ValueError for one above the driver's limit. Changes nothing."""
+        return (live_ceiling("steer_torque_limit_nm", steer_nm, self.steer_limits.force_max, "N·m"),
+                live_ceiling("pedal_torque_limit_nm", pedal_nm, self.pedal_limits.force_max, "N·m"))
+
+    def set_torque_limits(self, steer_nm: float | None = None, pedal_nm: float | None = None) -> tuple[float, float]:
+        """Lower (or, None, restore) the steer and pedal torque ceilings of a running device
+        (N·m; docs/parameters.md), for the clamp here, the Python renderers and a compiled
+        servo loop (from its next cycle). A value above the driver's own limit raises
+        ValueError in the config loader's words and changes nothing. Returns the ceilings."""
+        steer, pedal = self.torque_ceilings(steer_nm, pedal_nm)
+        loop = getattr(self, "servo_loop", None)
+        if loop is not None:
+            loop.set_force_limits(steer, pedal)
+        self.live_torque_max_nm = (steer, pedal)
+        if self.renderers is not None:
+            for axis, lim in zip(AXES, self.output_limits):
+                self.renderers[axis].set_limits(lim)
+        return steer, pedal
 
     def open(self) -> None:
         """Acquire the hardware (no-op for simulations)."""
@@ -51,8 +97,9 @@ class WheelPedalDevice(EstopLatchable, ABC):
         """Command torques (N·m), clamped to the device limits; returns what was sent."""
         if self.estop_latched:
             steer_nm = pedal_nm = 0.0
-        s = clamp_scalar_force(steer_nm, self.steer_limits.force_max)
-        p = clamp_scalar_force(pedal_nm, self.pedal_limits.force_max)
+        live_s, live_p = self.live_torque_max_nm
+        s = clamp_scalar_force(steer_nm, min(live_s, self.steer_limits.force_max))
+        p = clamp_scalar_force(pedal_nm, min(live_p, self.pedal_limits.force_max))
         self._write_torque(s, p)
         return s, p
 

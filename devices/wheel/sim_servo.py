@@ -5,7 +5,10 @@ angles, render each axis (:func:`~lbg_net.control.servo.kernels.axis_torque`), a
 the simulated operator's hand torque and foot force at that state, step the plant
 once per elapsed period, publish the sample. On stop the loop publishes a last
 sample with zero torque. An e-stop (:meth:`SimWheelPedalServo.set_estop`) zeroes
-both torques inside the kernels while it is latched.
+both torques inside the kernels while it is latched. A live torque ceiling
+(:meth:`SimWheelPedalServo.set_force_limits`) reaches the loop through each axis's
+live-limits seqlock (the kernels take it in ``poll_axis``; this file was touched so
+numba's cache recompiles the loop with them).
 """
 
 from __future__ import annotations
@@ -90,6 +93,7 @@ class SimWheelPedalServo:
         self.lims = {axis: k.axis_limits(lim.k_max, lim.b_max, lim.force_max, config.fade_s, config.max_valid_s,
                                          tank, self.dt)
                      for axis, lim in (("steer", plant.steer_limits), ("pedal", plant.pedal_limits))}
+        self.live = {axis: k.LiveLimits(lim) for axis, lim in self.lims.items()}
         self.active = {"steer": k.new_axis_active(tank), "pedal": k.new_axis_active(tank)}
         self._scratch = np.zeros(k.AXIS_RECORD)
         #: tank levels (J, NaN: no tank) at the latest sample
@@ -132,6 +136,12 @@ class SimWheelPedalServo:
         e-stop word), whatever the commands."""
         for lim in self.lims.values():
             k.set_estop_word(lim, latched)
+
+    def set_force_limits(self, steer_nm: float, pedal_nm: float) -> None:
+        """Render at most these torques (N·m, within the plant's limits; ValueError
+        otherwise) from the loop's next cycle."""
+        self.live["steer"].set_force_max(steer_nm)
+        self.live["pedal"].set_force_max(pedal_nm)
 
     def set_limb(self, hand_nm: float, foot_n: float, at: WheelPedalSample, hand_gains: tuple[float, float],
                  foot_gains: tuple[float, float]) -> None:

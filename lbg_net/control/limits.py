@@ -18,6 +18,7 @@ only have to be consistent with the gains the law is fed.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -111,6 +112,9 @@ class AxisLimits:
     def clamp_force(self, f: float) -> float:
         return clamp_scalar_force(f, self.force_max)
 
+    def with_force_max(self, force_max: float) -> AxisLimits:
+        return dataclasses.replace(self, force_max=force_max)
+
 
 @dataclass(frozen=True)
 class StylusLimits:
@@ -153,12 +157,31 @@ class StylusLimits:
         """Scale a force vector to at most ``force_peak``; NaN anywhere -> zero vector."""
         return clamp_force_vector(force, self.force_peak)
 
+    def with_force_peak(self, force_peak: float) -> StylusLimits:
+        """The same limits with a lower (or restored) peak; the continuous force follows it down."""
+        return dataclasses.replace(self, force_peak=force_peak,
+                                   force_continuous=min(self.force_continuous, force_peak))
+
     def axis(self) -> AxisLimits:
         """The same limits seen as one scalar axis (peak force)."""
         return AxisLimits(k_max=self.k_max, b_max=self.b_max, force_max=self.force_peak)
 
 
 PHANTOM_OMNI = StylusLimits()
+
+
+def live_ceiling(name: str, value: float | None, hardware_max: float, unit: str) -> float:
+    """A live output ceiling (docs/parameters.md) checked against the device's own maximum:
+    ``value``, or the maximum for None. ValueError in the config loader's words otherwise
+    (``NAME must be in [0, MAX] (got V)``): a live setting lowers the device's clamp, never
+    raises it."""
+    if value is None:
+        return float(hardware_max)
+    v = float(value)
+    if not (math.isfinite(v) and 0.0 <= v <= hardware_max):
+        raise ValueError(f"{name} must be in [0, {hardware_max:g}] (got {value!r}; {hardware_max:g} {unit} "
+                         "is the device's maximum)")
+    return v
 
 
 class EstopLatchable:

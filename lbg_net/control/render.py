@@ -121,6 +121,13 @@ class ImpedanceRenderer:
     def clear(self) -> None:
         self._active = None
 
+    def set_limits(self, limits: AxisLimits) -> None:
+        """Render within ``limits`` from the next cycle (a device's live torque ceiling,
+        docs/parameters.md): a lower force ceiling holds for the current command at once
+        (it is clamped every cycle), a higher one from the next command; gains are clipped
+        to the new ``k_max``/``b_max`` from the next command. One reference swap (any thread)."""
+        self.limits = limits
+
     @property
     def expires_s(self) -> float:
         """Local time at which the current command expires (-inf without one)."""
@@ -144,7 +151,8 @@ class ImpedanceRenderer:
         if gain != 0.0:
             cmd = active[0]
             raw = -cmd.stiffness * (angle - cmd.setpoint_rad) - cmd.damping * (rate - cmd.setpoint_rate_rad_s)
-            torque = clamp_scalar_force(gain * raw, cmd.force_limit)
+            # the device's ceiling again, every cycle: a live lower one holds for this command too
+            torque = clamp_scalar_force(clamp_scalar_force(gain * raw, cmd.force_limit), self.limits.force_max)
         if self.tank is not None:
             torque = self.tank.render_scalar(torque, angle, rate)
         self.last_torque = torque

@@ -101,6 +101,12 @@ class StylusRenderer:
         """Forget the command: zero force until the next one."""
         self._active = None
 
+    def set_limits(self, limits: StylusLimits) -> None:
+        """Render within ``limits`` from the next cycle (the device's live force ceiling,
+        docs/parameters.md): a lower ``force_peak`` holds for the current command at once
+        (clamped every cycle), a higher one from the next command. One reference swap."""
+        self.limits = limits
+
     @property
     def has_command(self) -> bool:
         return self._active is not None
@@ -131,6 +137,7 @@ class StylusRenderer:
             target = active.path.closest(x).point
             raw = -active.stiffness * (x - target) - active.damping * v
             self.last_target = target
-            force = clamp_force_vector(gain * raw, active.force_limit)
+            # the device's peak again, every cycle: a live lower one holds for this command too
+            force = clamp_force_vector(clamp_force_vector(gain * raw, active.force_limit), self.limits.force_peak)
         self.last_force = force if self.tank is None else self.tank.render_vector3(force, x, v)
         return self.last_force

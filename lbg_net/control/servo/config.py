@@ -5,12 +5,14 @@ from __future__ import annotations
 
 import dataclasses
 import logging
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 from lbg_net.bus.config import check_realtime_priority
 from lbg_net.bus.messages import Health
 from lbg_net.control.passivity import Passivity, TankParams, tank_or_none
 from lbg_net.control.render import MAX_VALID_S
+from lbg_net.errors import ConfigError
 
 log = logging.getLogger("lbg_net.control.servo")
 
@@ -99,6 +101,24 @@ class CompiledServoOwner:
     def open(self) -> None:
         if self.servo_loop is not None:
             self.servo_loop.start()
+
+
+def check_live_ceiling(name: str, value: float | None) -> None:
+    """A service's live output ceiling as its params hold it: None (the device's own) or a
+    number >= 0 (the device's maximum is checked when the device is known)."""
+    if value is not None and not value >= 0.0:
+        raise ValueError(f"{name} must be >= 0 or null (the device's own limit) (got {value!r})")
+
+
+@contextmanager
+def as_param_error(service: str):
+    """A ValueError inside (a value the device refuses) becomes the config loader's
+    ConfigError, ``services.<service>.params: <reason>``, as a live set or the setup file
+    would report it."""
+    try:
+        yield
+    except ValueError as exc:
+        raise ConfigError(str(exc), key=f"services.{service}.params") from None
 
 
 def tank_detail(groups: tuple[str, ...], levels_j: tuple[float, ...]) -> str:

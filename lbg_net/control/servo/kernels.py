@@ -24,6 +24,14 @@ and cleared by Python with a single aligned store (:func:`set_estop_word`): whil
 is non-zero both render functions return zero force whatever the command, checked
 every cycle (see docs/hardware.md, "E-stop").
 
+Live limits (docs/parameters.md): the device's force ceiling (``L_FORCE_MAX`` /
+``SL_FORCE_PEAK``) can be lowered on a running loop. Python never stores into the words the
+loop renders with: it publishes a *live-limits record* through a seqlock block held inside
+the limits record (:class:`LiveLimits`, one writer at a time), and the loop takes it at its
+next poll (:func:`take_live_limits`, from :func:`poll_axis` / :func:`poll_stylus`), so it never
+reads a half-written record. The loop clips what it takes to the hardware ceiling the record
+was made with (``L_FORCE_HW`` / ``SL_FORCE_HW``): no value raises the device's own clamp.
+
 Passivity: the rendered torque/force then passes the energy tank of
 :mod:`.tank` (its parameters at ``L_TANK`` / ``SL_TANK`` of the limits record, its
 level at ``A_TANK`` / ``S_TANK`` of the active record; docs/passivity.md).
@@ -39,7 +47,7 @@ from numba import njit
 
 from lbg_net.bus.messages import MAX_PATH_POINTS, ImpedanceCommand, StylusImpedanceCommand
 from lbg_net.control.passivity import STYLUS_TANK, WHEEL_TANK, TankParams
-from lbg_net.control.servo.block import new_block, seqlock_read
+from lbg_net.control.servo.block import WriterLock, new_block, seqlock_read
 from lbg_net.control.servo.tank import TANK_FIELDS, init_tank_state, tank_scalar, tank_vector3, write_tank_limits
 
 #: sample ``fault`` bit: the latest command was rejected (see the reason); zero force
@@ -61,7 +69,18 @@ AXIS_ACTIVE = A_TANK + 1
 (L_K_MAX, L_B_MAX, L_FORCE_MAX, L_FADE, L_MAX_VALID, L_FUTURE,
  L_K_HI, L_B_HI, L_SP_LO, L_SP_HI, L_SPR_LO, L_SPR_HI, L_FL_HI, L_ESTOP) = range(14)
 L_TANK = 14                           # the tank's TANK_FIELDS words
-AXIS_LIMITS = L_TANK + TANK_FIELDS
+
+# -- the live-limits record (Python -> loop), inside a limits record at L_LIVE / SL_LIVE --
+LV_FORCE_MAX = 0                      # the new force ceiling (N or N·m)
+LIVE_RECORD = 1
+# offsets from L_LIVE / SL_LIVE: the hardware ceiling (fixed), the sequence the loop took
+# last (the loop's word), the seqlock block Python writes, the loop's copy of it
+LV_HW, LV_TAKEN, LV_BLOCK = 0, 1, 2
+LV_COPY = LV_BLOCK + 1 + LIVE_RECORD
+LIVE_FIELDS = LV_COPY + LIVE_RECORD
+L_LIVE = L_TANK + TANK_FIELDS
+L_FORCE_HW = L_LIVE + LV_HW
+AXIS_LIMITS = L_LIVE + LIVE_FIELDS
 
 # -- stylus path guidance ---------------------------------------------------------
 S_PRESENT, S_STIFFNESS, S_DAMPING, S_FORCE_LIMIT, S_RECEIVED, S_EXPIRES, S_N_POINTS, S_PATH = range(8)
@@ -73,7 +92,9 @@ STYLUS_ACTIVE = S_TANK + 1
 (SL_K_MAX, SL_B_MAX, SL_FORCE_PEAK, SL_FADE, SL_MAX_VALID, SL_FUTURE,
  SL_K_HI, SL_B_HI, SL_FL_HI, SL_PATH_LO, SL_PATH_HI, SL_ESTOP) = range(12)
 SL_TANK = 12
-STYLUS_LIMITS = SL_TANK + TANK_FIELDS
+SL_LIVE = SL_TANK + TANK_FIELDS
+SL_FORCE_HW = SL_LIVE + LV_HW
+STYLUS_LIMITS = SL_LIVE + LIVE_FIELDS
 
 
 def _message_range(cls, name: str) -> tuple[float, float]:
@@ -89,8 +110,8 @@ def axis_limits(k_max: float, b_max: float, force_max: float, fade_s: float, max
     tank (None: passivity off) for a servo period ``period_s``."""
     lim = np.zeros(AXIS_LIMITS)
     write_tank_limits(lim, L_TANK, tank, period_s)
-    lim[[L_K_MAX, L_B_MAX, L_FORCE_MAX, L_FADE, L_MAX_VALID, L_FUTURE]] = (
-        k_max, b_max, force_max, fade_s, max_valid_s, FUTURE_TOLERANCE_S)
+    lim[[L_K_MAX, L_B_MAX, L_FORCE_MAX, L_FADE, L_MAX_VALID, L_FUTURE, L_FORCE_HW]] = (
+        k_max, b_max, force_max, fade_s, max_valid_s, FUTURE_TOLERANCE_S, force_max)
     lim[L_K_HI] = _message_range(ImpedanceCommand, "stiffness")[1]
     lim[L_B_HI] = _message_range(ImpedanceCommand, "damping")[1]
     lim[L_SP_LO], lim[L_SP_HI] = _message_range(ImpedanceCommand, "setpoint_rad")
@@ -104,8 +125,8 @@ def stylus_limits(k_max: float, b_max: float, force_peak: float, fade_s: float, 
     """The limits record of a stylus (see :func:`axis_limits`)."""
     lim = np.zeros(STYLUS_LIMITS)
     write_tank_limits(lim, SL_TANK, tank, period_s)
-    lim[[SL_K_MAX, SL_B_MAX, SL_FORCE_PEAK, SL_FADE, SL_MAX_VALID, SL_FUTURE]] = (
-        k_max, b_max, force_peak, fade_s, max_valid_s, FUTURE_TOLERANCE_S)
+    lim[[SL_K_MAX, SL_B_MAX, SL_FORCE_PEAK, SL_FADE, SL_MAX_VALID, SL_FUTURE, SL_FORCE_HW]] = (
+        k_max, b_max, force_peak, fade_s, max_valid_s, FUTURE_TOLERANCE_S, force_peak)
     lim[SL_K_HI] = _message_range(StylusImpedanceCommand, "stiffness")[1]
     lim[SL_B_HI] = _message_range(StylusImpedanceCommand, "damping")[1]
     lim[SL_FL_HI] = _message_range(StylusImpedanceCommand, "force_limit")[1]
@@ -119,6 +140,44 @@ def set_estop_word(lim: np.ndarray, latched: bool) -> None:
     if lim.size not in (AXIS_LIMITS, STYLUS_LIMITS):
         raise ValueError(f"not a limits record ({lim.size} fields)")
     lim[L_ESTOP if lim.size == AXIS_LIMITS else SL_ESTOP] = 1.0 if latched else 0.0
+
+
+def _live_at(lim: np.ndarray) -> tuple[int, int]:
+    """(where the live-limits fields start, the force-ceiling word) of a limits record."""
+    if lim.size == AXIS_LIMITS:
+        return L_LIVE, L_FORCE_MAX
+    if lim.size == STYLUS_LIMITS:
+        return SL_LIVE, SL_FORCE_PEAK
+    raise ValueError(f"not a limits record ({lim.size} fields)")
+
+
+class LiveLimits:
+    """Python's side of the live limits of one limits record ``lim`` (an axis's or a
+    stylus's), which a servo loop may be reading: :meth:`set_force_max` publishes a new
+    force ceiling through the record's seqlock block (one writer at a time), and the loop
+    takes it at its next poll. Nothing here stores into the words the loop renders with."""
+
+    def __init__(self, lim: np.ndarray):
+        at, self._force_at = _live_at(lim)
+        self.lim = lim
+        #: the ceiling the record was made with: the most a live value may be (N or N·m)
+        self.hardware = float(lim[at + LV_HW])
+        self._writer = WriterLock(lim[at + LV_BLOCK:at + LV_BLOCK + 1 + LIVE_RECORD])
+
+    def set_force_max(self, force_max: float) -> None:
+        """The loop renders at most ``force_max`` from its next cycle; ValueError (nothing
+        published) unless ``0 <= force_max <= hardware``."""
+        force_max = float(force_max)
+        if not (math.isfinite(force_max) and 0.0 <= force_max <= self.hardware):
+            raise ValueError(f"a live force ceiling must be in [0, {self.hardware:g}] (got {force_max!r})")
+        record = np.zeros(LIVE_RECORD)
+        record[LV_FORCE_MAX] = force_max
+        self._writer.write(record)
+
+    @property
+    def force_max(self) -> float:
+        """The ceiling the loop renders with now (what it took last)."""
+        return float(self.lim[self._force_at])
 
 
 def new_axis_block() -> np.ndarray:
@@ -187,6 +246,24 @@ def _validity_reason(received, expires, now, max_valid, future):
     return REASON_NONE
 
 
+@njit(nogil=True, cache=True)
+def take_live_limits(lim, at, force_at):
+    """Take a live-limits record Python published at ``lim[at + LV_BLOCK:]`` (see the
+    module doc) if there is a new one: the force ceiling ``lim[force_at]`` becomes its
+    value, clipped to the hardware's (``lim[at + LV_HW]``; a non-finite or negative one
+    is ignored). Mid-write: the old ceiling stays, the loop looks again next cycle."""
+    if lim[at + LV_BLOCK] == lim[at + LV_TAKEN]:
+        return
+    b, c = at + LV_BLOCK, at + LV_COPY
+    seq = seqlock_read(lim[b:b + 1 + LIVE_RECORD], lim[c:c + LIVE_RECORD], READ_TRIES)
+    if seq < 0.0:
+        return
+    lim[at + LV_TAKEN] = seq
+    f = lim[c + LV_FORCE_MAX]
+    if math.isfinite(f) and f >= 0.0:
+        lim[force_at] = min(f, lim[at + LV_HW])
+
+
 # -- one axis ----------------------------------------------------------------------
 @njit(nogil=True, cache=True)
 def accept_axis(record, lim, now, active):
@@ -233,7 +310,9 @@ def take_new_record(block, scratch, active, seq_index):
 
 @njit(nogil=True, cache=True)
 def poll_axis(block, scratch, lim, now, active):
-    """Take the newest record of ``block`` into ``active`` if it changed."""
+    """Take new live limits into ``lim`` and the newest record of ``block`` into
+    ``active``, if they changed."""
+    take_live_limits(lim, L_LIVE, L_FORCE_MAX)
     if take_new_record(block, scratch, active, A_SEQ):
         accept_axis(scratch, lim, now, active)
 
@@ -306,7 +385,9 @@ def accept_stylus(record, lim, now, active):
 
 @njit(nogil=True, cache=True)
 def poll_stylus(block, scratch, lim, now, active):
-    """Take the newest record of ``block`` into ``active`` if it changed."""
+    """Take new live limits into ``lim`` and the newest record of ``block`` into
+    ``active``, if they changed."""
+    take_live_limits(lim, SL_LIVE, SL_FORCE_PEAK)
     if take_new_record(block, scratch, active, S_SEQ):
         accept_stylus(scratch, lim, now, active)
 

@@ -9,7 +9,8 @@ publishes one record into the seqlock block the servo loop reads; nothing else.
 
 numba's cache does not follow calls into other files: a cached ``_axis_cycle`` here
 keeps the kernels it was compiled with until this file changes (so a change to
-:mod:`.kernels` that callers must see goes with a touch of its callers).
+:mod:`.kernels` that callers must see goes with a touch of its callers; last: the live
+limits polled in ``poll_axis`` / ``poll_stylus``).
 """
 
 from __future__ import annotations
@@ -130,9 +131,15 @@ class CompiledAxisRenderer(_RejectionState, AxisCommandSlot):
                  tank: TankParams | None = WHEEL_TANK, period_s: float = 0.002):
         super().__init__(max_valid_s)
         self.lim = k.axis_limits(limits.k_max, limits.b_max, limits.force_max, fade_s, max_valid_s, tank, period_s)
+        self.live = k.LiveLimits(self.lim)
         self.active = k.new_axis_active(tank)
         self._scratch = np.zeros(k.AXIS_RECORD)
         self.last_torque = 0.0
+
+    def set_limits(self, limits: AxisLimits) -> None:
+        """A live torque ceiling (``limits.force_max``, at most the one it was made with;
+        ValueError otherwise), taken by the kernel at its next cycle."""
+        self.live.set_force_max(limits.force_max)
 
     def torque(self, angle: float, rate: float, now: float) -> float:
         self.last_torque = _axis_cycle(self.block, self._scratch, self.lim, self.active,
@@ -149,9 +156,15 @@ class CompiledStylusRenderer(_RejectionState, StylusCommandSlot):
                  tank: TankParams | None = STYLUS_TANK, period_s: float = 0.001):
         super().__init__(max_valid_s)
         self.lim = k.stylus_limits(limits.k_max, limits.b_max, limits.force_peak, fade_s, max_valid_s, tank, period_s)
+        self.live = k.LiveLimits(self.lim)
         self.active = k.new_stylus_active(tank)
         self._scratch = np.zeros(k.STYLUS_RECORD)
         self.last_force = np.zeros(3)
+
+    def set_limits(self, limits: StylusLimits) -> None:
+        """A live force ceiling (``limits.force_peak``, at most the one it was made with;
+        ValueError otherwise), taken by the kernel at its next cycle."""
+        self.live.set_force_max(limits.force_peak)
 
     def force(self, x: np.ndarray, v: np.ndarray, now: float) -> np.ndarray:
         out = np.zeros(3)
