@@ -24,10 +24,8 @@ calls. Where they differ, it is on the exact side:
 
 Compilation: explicit signatures, ``cache=True``. Importing this module compiles or
 loads both kernels (the classes import it when built with ``backend="numba"``, so a
-service pays that at start-up, not in its first period). The cache lives next to
-this module if its ``__pycache__`` is writable, else in ``NUMBA_CACHE_DIR`` if set,
-else in ``$XDG_CACHE_HOME/lbg_net/numba`` (``~/.cache/...``) or
-``<tmp>/lbg_net-numba-<uid>`` (:func:`ensure_cache_dir`, the servo kernels' rule).
+service pays that at start-up, not in its first period). The cache lives
+in ``<base>/<source fingerprint>`` (:func:`lbg_net.numba_cache.ensure_cache_dir`: ``NUMBA_CACHE_DIR``, else ``$XDG_CACHE_HOME/lbg_net/numba``, else ``<tmp>/lbg_net-numba-<uid>``; a new folder whenever a library source changes, because numba keys a cached function on its own file only).
 """
 
 from __future__ import annotations

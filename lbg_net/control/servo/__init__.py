@@ -16,10 +16,7 @@ numba-compiled code that never takes the Python GIL.
 
 The Python renderers stay the reference: tests check these kernels against them
 sample by sample. Everything compiles on first use and is cached (``cache=True``):
-next to the module if its folder is writable, else in ``NUMBA_CACHE_DIR`` if set,
-else (:func:`ensure_cache_dir`) in ``$XDG_CACHE_HOME/lbg_net/numba``
-(``~/.cache/...``) or, without a writable home, ``<tmp>/lbg_net-numba-<uid>`` — an
-installed package in a read-only site-packages still caches, for any user.
+in ``<base>/<source fingerprint>`` (:func:`lbg_net.numba_cache.ensure_cache_dir`: ``NUMBA_CACHE_DIR``, else ``$XDG_CACHE_HOME/lbg_net/numba``, else ``<tmp>/lbg_net-numba-<uid>``; a new folder whenever a library source changes, because numba keys a cached function on its own file only) — an installed package in a read-only site-packages still caches, for any user.
 """
 
 from typing import Literal
