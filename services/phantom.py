@@ -88,6 +88,7 @@ class PhantomService(Service):
     def setup(self) -> None:
         p = self.params
         dev = self.device
+        self.prepare_params(p)   # a ceiling above the device's refuses the start before it opens
         dev.init_rendering(p.fade_s, tank_or_none(p.passivity, p.tank), 1.0 / p.rate_hz)
         self.operator = None
         #: index into GESTURE_LABELS of the simulated operator's current gesture (-1: none)
@@ -98,8 +99,9 @@ class PhantomService(Service):
             rate_hz=p.rate_hz, late_threshold_s=p.late_threshold_s, fade_s=p.fade_s,
             realtime_priority=min(99, p.realtime_priority + 1) if p.realtime_priority else 0,
             passivity=p.passivity, tank=p.tank), self.log)
-        dev.open()   # (a driver may learn its real limits here)
-        self.apply_params(p, self.prepare_params(p))   # the live force ceiling, before any command
+        dev.open()
+        # the live force ceiling, before any command (checked again: a driver may learn its real limits at open)
+        self.apply_params(p, self.prepare_params(p))
         # before the subscriptions: their handlers call it from the first command on
         self._boost = RealtimeBoost(p.realtime_priority, self.log)
         self.pub = self.bus.publisher(STYLUS_STATE)

@@ -13,15 +13,18 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
+from queue import SimpleQueue
+from typing import Literal
 
 from lbg_net.control.passivity import WHEEL_TANK, Passivity, TankParams, tank_or_none
 from lbg_net.control.teleop import TeleopMapping
 from lbg_net.bus.config import check_realtime_priority, existing_file
 from lbg_net.errors import ConfigError
 from lbg_net.bus.estop import EstopConfig, EstopLatch
-from lbg_net.bus.messages import (IMPEDANCE_PEDAL, IMPEDANCE_STEER, ROBOT_STATE, WHEEL_ESTOP, WHEEL_STATE,
-                                  WheelPedalState)
+from lbg_net.bus.messages import (IMPEDANCE_PEDAL, IMPEDANCE_STEER, ROBOT_STATE, STUDY_TRIAL, WHEEL_ESTOP,
+                                  WHEEL_STATE, WheelPedalState)
 from lbg_net.bus.runtime import RealtimeBoost, Service, SubstepClock, set_realtime
 from lbg_net.control.servo import ServoKind
 from lbg_net.control.servo.config import (ServoConfig, as_param_error, check_live_ceiling, enable_compiled_servo,
@@ -35,6 +38,9 @@ class OperatorConfig:
     seed: int = 0
     world: Path | None = None
     plan_rate_hz: float = 50.0
+    #: none: drives from the start; study: drives from each study trial's "start" to its
+    #: "stop", afresh each time, like a subject told so (lbg_net.sim.operators.cue)
+    cue: Literal["none", "study"] = "none"
 
     def __post_init__(self) -> None:
         existing_file("world", self.world)
@@ -84,6 +90,7 @@ class WheelPedalService(Service):
     def setup(self) -> None:
         p = self.params
         dev = self.device
+        ceilings = self.prepare_params(p)   # a ceiling above the device's refuses the start before it opens
         tank = tank_or_none(p.passivity, p.tank)
         dev.init_rendering(p.fade_s, tank, 1.0 / p.rate_hz)   # the Python servo path's renderers
         self._compiled = p.servo == "compiled" and enable_compiled_servo(dev, ServoConfig(
@@ -91,8 +98,8 @@ class WheelPedalService(Service):
             realtime_priority=min(99, p.realtime_priority + 1) if p.realtime_priority else 0,
             passivity=p.passivity, tank=p.tank), self.log)
         dev.open()
-        self.apply_params(p, self.prepare_params(p))   # the live torque ceilings, before any command
         self.renderers = dev.command_slots if self._compiled else dev.renderers
+        self.apply_params(p, ceilings)   # the live torque ceilings, before any command
         self.tank_j = (tank_level(None),) * 2
         # before the subscriptions: their handlers call it from the first command on
         self._boost = RealtimeBoost(p.realtime_priority, self.log)
@@ -144,18 +151,25 @@ class WheelPedalService(Service):
 
     def _setup_operator(self, op: OperatorConfig) -> None:
         from lbg_net.sim.world.obstacles import World
+        from lbg_net.sim.operators.cue import CuedDriver, heard
         from lbg_net.sim.operators.driver import PRESETS, DriverOperator, preset
 
         if not hasattr(self.device, "apply_human"):
             raise ConfigError("a simulated operator needs a simulated device", key="params.operator")
         if op.skill not in PRESETS:
             raise ConfigError(f"unknown skill {op.skill!r} (known: {', '.join(PRESETS)})", key="params.operator.skill")
-        self.operator = DriverOperator(preset(op.skill, op.seed), World.load(op.world), self.params.mapping)
+        person = partial(DriverOperator, preset(op.skill, op.seed), World.load(op.world), self.params.mapping)
+        self.operator = person() if op.cue == "none" else CuedDriver(person)
+        if op.cue == "study":
+            self._cues: SimpleQueue = SimpleQueue()   # heard on Zenoh's thread, taken by the loop
+            self.bus.subscriber(STUDY_TRIAL, lambda marker: self._cues.put(heard(marker)))
         limb = self.operator.p
         self._limb_gains = ((limb.hand_stiffness, limb.hand_damping), (limb.foot_stiffness, limb.foot_damping))
         self.robot_sub = self.bus.subscriber(ROBOT_STATE)
 
     def _drive_operator(self, now: float, s) -> None:
+        while self.params.operator.cue == "study" and not self._cues.empty():
+            self.operator.hear(self._cues.get())
         if now >= self._next_plan:
             self._next_plan = now + 1.0 / self.params.operator.plan_rate_hz
             rs = self.robot_sub.latest_if_fresh(self.params.robot_stale_s, now)
