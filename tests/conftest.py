@@ -1,4 +1,5 @@
 import time
+from pathlib import Path
 
 import pytest
 
@@ -16,3 +17,25 @@ def bus_pair():
     yield a, b, endpoint
     b.close()
     a.close()
+
+
+SMALL_STUDIES = Path(__file__).resolve().parents[1] / "configs" / "experiments"
+
+
+@pytest.fixture(scope="session")
+def small_study(tmp_path_factory):
+    """``small_study("ch3")`` -> ``run_study(configs/experiments/ch3_small.yaml)``'s
+    (result, table, folder), run at most once a session: the committed-results check
+    and the study tests read the same 20-90 s run instead of each repeating it. The
+    run is shared: read it, never write into it (copy the folder first)."""
+    from lbg_net.study.runner import run_study
+
+    runs = {}
+
+    def run(name: str):
+        if name not in runs:
+            out = tmp_path_factory.mktemp(f"{name}_small") / f"{name}_small"
+            runs[name] = run_study(SMALL_STUDIES / f"{name}_small.yaml", out, quiet=True)
+        return runs[name]
+
+    return run

@@ -5,20 +5,17 @@ control and the thesis comparison."""
 
 import csv
 import json
-from pathlib import Path
 
 import pytest
 
 from lbg_net.study.ch4 import CONTROL, METRICS, MODES
 from lbg_net.study.ch4_thesis import CLAIMS
-from lbg_net.study.runner import run_study
 
 pytestmark = pytest.mark.slow
-ROOT = Path(__file__).resolve().parents[1]
 
 
-def test_small_ch4_study(tmp_path):
-    result, table, out = run_study(ROOT / "configs" / "experiments" / "ch4_small.yaml", tmp_path, quiet=True)
+def test_small_ch4_study(small_study):
+    result, table, out = small_study("ch4")  # configs/experiments/ch4_small.yaml, run once a session
     rows = list(csv.DictReader(open(out / "trials.csv")))
     assert {r["mode"] for r in rows} == set(MODES) | {CONTROL}
     assert len(result.records) == 4 * 1 * (len(MODES) + 1)

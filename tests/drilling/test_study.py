@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from lbg_net.errors import ConfigError
-from lbg_net.study.runner import load_study, run_study
+from lbg_net.study.runner import load_study
 
 SMALL = Path(__file__).resolve().parents[2] / "configs" / "experiments" / "ch3_small.yaml"
 FULL = SMALL.with_name("ch3.yaml")
@@ -54,8 +54,8 @@ def test_the_shipped_configs_are_the_thesis_method():
 
 @pytest.mark.slow
 @pytest.mark.timeout(1800)
-def test_small_study_writes_every_table_column(tmp_path):
-    result, table, out = run_study(SMALL, tmp_path / "ch3", quiet=True)
+def test_small_study_writes_every_table_column(small_study):
+    result, table, out = small_study("ch3")  # SMALL, run once a session
     assert result.design == "between" and result.posthoc == "tukey"
     header = table.splitlines()[1]
     for column in ("Metric", "Mean±SE E-NG", "Mean±SE R-LbG", "Mean±SE R-NG", "F(df1,df2)", "p",

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from lbg_net.study.runner import MANIFEST, compare_results, run_study
+from lbg_net.study.runner import MANIFEST, compare_results
 
 ROOT = Path(__file__).resolve().parents[2]
 SMALL = sorted((ROOT / "configs" / "experiments").glob("*_small.yaml"))
@@ -18,14 +18,14 @@ RESULTS = ROOT / "docs" / "results"
 @pytest.mark.slow
 @pytest.mark.timeout(3600)
 @pytest.mark.parametrize("config", SMALL, ids=[p.stem for p in SMALL])
-def test_fresh_run_matches_committed_results(config, tmp_path):
+def test_fresh_run_matches_committed_results(config, small_study):
     committed = RESULTS / config.stem
     if not (committed / MANIFEST).is_file():
         pytest.skip(f"no committed results in {committed.relative_to(ROOT)}/ (make them with "
                     f"`lbg-net experiment {config.relative_to(ROOT)} --out /tmp/{config.stem} "
                     f"--export {committed.relative_to(ROOT)}` and commit the folder)")
-    run_study(config, tmp_path / config.stem, quiet=True)
-    diffs = compare_results(tmp_path / config.stem, committed)
+    _, _, fresh = small_study(config.stem.removesuffix("_small"))  # run once, shared with the study tests
+    diffs = compare_results(fresh, committed)
     assert not diffs, f"{config.name} no longer reproduces {committed}:\n" + "\n".join(diffs)
 
 

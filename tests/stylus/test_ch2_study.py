@@ -4,12 +4,13 @@ the run and cached, or taken from models_dir."""
 
 import csv
 import json
+import shutil
 
 import pytest
 import yaml
 
 from lbg_net.errors import ConfigError
-from lbg_net.study.runner import load_study, run_study
+from lbg_net.study.runner import CONFIG_COPY, load_study, run_study
 
 MODES = ("NHG", "CS-HG", "HMM-HG", "HCRF-HG")
 
@@ -71,12 +72,22 @@ def test_config_errors(tmp_path):
 
 
 @pytest.mark.slow
-def test_shipped_small_config_trains_in_the_run_and_caches(tmp_path):
-    from pathlib import Path
-
-    config = Path(__file__).parents[2] / "configs" / "experiments" / "ch2_small.yaml"
+@pytest.mark.timeout(1800)
+def test_shipped_small_config_trains_in_the_run_and_caches(small_study, tmp_path):
+    _, _, first = small_study("ch2")  # configs/experiments/ch2_small.yaml, run once a session
+    assert json.loads((first / "models" / "training.json").read_text())["config"]["n_iter"] == 5  # trained in the run
     out = tmp_path / "out"
-    run_study(config, out, quiet=True)
+    shutil.copytree(first, out)  # the shared run stays as it is; copy2 keeps the mtimes
     stamp = (out / "models" / "training.json").stat().st_mtime_ns
-    run_study(config, out, quiet=True)
+    # the same training section, fewer trials: a second run must reuse the models, not retrain
+    again = yaml.safe_load((first / CONFIG_COPY).read_text())
+    again.update(subjects=2, tasks=["square"], modes=["HMM-HG", "HCRF-HG"])
+    (tmp_path / "again.yaml").write_text(yaml.safe_dump(again))
+    run_study(tmp_path / "again.yaml", out, quiet=True)
     assert (out / "models" / "training.json").stat().st_mtime_ns == stamp  # cached, not retrained
+    # ... and the cached models drive exactly as in the first run (n_ms is normalised over a study)
+    def learned_trials(folder):
+        with open(folder / "trials.csv") as f:
+            return [{k: v for k, v in r.items() if k != "n_ms"} for r in csv.DictReader(f)
+                    if r["task"] == "square" and r["mode"] in ("HMM-HG", "HCRF-HG") and r["subject"] in ("s01", "s02")]
+    assert len(learned_trials(out)) == 4 and learned_trials(out) == learned_trials(first)
