@@ -10,8 +10,9 @@ exits 0 if every service that answered is in the state asked for, 1 if one is no
 (e.g. a refused release: the reason is printed) or none answered.
 
 On a secured rig (``--connect tls/...``) the session uses ``--pki``'s CA and the
-identity's certificate and key (mutual TLS): the router's ACL lets only the
-experimenter put a release.
+identity's certificate and key (mutual TLS; or ``--user`` on a user/password router,
+the options every tool has, :func:`lbg_net.commands.introspect.add_identity_options`):
+the router's ACL lets only the experimenter put a release.
 """
 
 from __future__ import annotations
@@ -20,14 +21,13 @@ REPEAT_S = 0.5
 
 
 def register(sub) -> None:
-    from lbg_net.commands.introspect import add_bus_options
+    from lbg_net.commands.introspect import add_bus_options, add_identity_options
 
     p = sub.add_parser("estop", help="e-stop a running rig (latched), or --release it with a signed release")
     add_bus_options(p)
+    add_identity_options(p, identity_default="experimenter",
+                         identity_help="the leaf that signs a release and, on a tls/ router, joins with mutual TLS")
     p.add_argument("--release", action="store_true", help="release the latch (needs --pki and --identity)")
-    p.add_argument("--identity", default="experimenter", metavar="STEM",
-                   help="leaf of the rig PKI that signs the release: STEM.crt and STEM.key in --pki")
-    p.add_argument("--pki", default=None, metavar="DIR", help="the rig PKI folder (ca.crt and the identity's leaf)")
     p.add_argument("--reason", default="", help="why (goes into every service's log)")
     p.add_argument("--hold", action="store_true", help="keep engaging every 0.5 s until Ctrl-C / SIGTERM")
     p.add_argument("--wait", type=float, default=1.0, metavar="S",
@@ -35,42 +35,14 @@ def register(sub) -> None:
     p.set_defaults(func=main)
 
 
-def _tls(args, endpoints):
-    """Mutual TLS with the identity's leaf when the endpoints are TLS ones, else None."""
-    from pathlib import Path
-
-    from lbg_net.bus.config import TlsConfig
-
-    if not any(e.startswith("tls/") for e in endpoints) or args.pki is None:
-        return None
-    pki = Path(args.pki)
-    return TlsConfig(root_ca=pki / "ca.crt", cert=pki / f"{args.identity}.crt", key=pki / f"{args.identity}.key",
-                     mutual=True)
-
-
-def _open(args):
-    """(session, rig): a client of the setup's hub or router (TLS with the identity's leaf if asked)."""
-    from lbg_net.commands.introspect import find_bus, open_tool_session, resolve_rig
-
-    endpoints, rig, _ = find_bus(args.connect, args.rig)
-    session = open_tool_session(endpoints, tls=_tls(args, endpoints))
-    try:
-        return session, resolve_rig(session, rig)
-    except Exception:
-        session.close()
-        raise
-
-
 def _release_message(args, rig: str):
-    from pathlib import Path
-
     from lbg_net.bus.estop_auth import make_release
+    from lbg_net.commands.introspect import identity_files
     from lbg_net.errors import ConfigError
 
     if args.pki is None:
         raise ConfigError("--release needs --pki DIR (the rig PKI with the identity's certificate and key)")
-    pki = Path(args.pki)
-    return make_release(rig, pki / f"{args.identity}.crt", pki / f"{args.identity}.key", seq=1)
+    return make_release(rig, *identity_files(args.pki, args.identity), seq=1)
 
 
 def _issuer() -> str:
@@ -99,7 +71,9 @@ def main(args) -> int:
     from lbg_net.bus.messages import ESTOP_ENGAGE, ESTOP_RELEASE, EstopEngage, EstopState, decoder_for, encode
     from lbg_net.errors import DecodeError
 
-    session, rig = _open(args)
+    from lbg_net.commands.introspect import join
+
+    session, rig, _ = join(args)   # on a tls/ router: mutual TLS with the identity's leaf
     states: dict[str, EstopState] = {}
     decode = decoder_for(EstopState)
 

@@ -1,13 +1,15 @@
 """`lbg-net param get SERVICE [PATH]` and `lbg-net param set SERVICE PATH VALUE`: the live
 parameters of a running setup's services (docs/parameters.md). PATH is dotted
 (``wheel.steer_torque_limit_nm``); VALUE is YAML or JSON (``sg_vic``, ``0.5``,
-``"{stiffness: 5.0}"``). A refused set prints the service's reason (exit 2) and changes nothing."""
+``"{stiffness: 5.0}"``). A refused set prints the service's reason (exit 2) and changes nothing.
+On a secured rig: ``--connect tls/HOST:PORT --pki DIR --identity experimenter.rig1`` (mutual
+TLS) or ``--pki DIR --user experimenter-rig1 --password-file FILE`` (user/password)."""
 
 from __future__ import annotations
 
 
 def register(sub) -> None:
-    from lbg_net.commands.introspect import add_bus_options
+    from lbg_net.commands.introspect import add_bus_options, add_identity_options
 
     p = sub.add_parser("param", help="get or set the live parameters of a running service")
     verbs = p.add_subparsers(dest="verb", metavar="VERB", required=True, help="get or set")
@@ -20,6 +22,8 @@ def register(sub) -> None:
     put.add_argument("value", help="the new value, YAML or JSON")
     for v in (get, put):
         add_bus_options(v)
+        add_identity_options(v, identity_help="who this tool is on a tls/ router with mutual TLS (the ACL lets "
+                                              "only the experimenter query parameters)")
         v.add_argument("--timeout", type=float, default=5.0, metavar="S", help="wait S seconds for the answer")
         v.set_defaults(func=main)
 
