@@ -26,6 +26,7 @@ from lbg_net.bus.estop import EstopConfig, EstopLatch
 from lbg_net.bus.messages import DRIVE, ROBOT_ESTOP, ROBOT_STATE, ULTRASONIC, RobotState, UltrasonicReading
 from lbg_net.bus.config import check_realtime_priority
 from lbg_net.bus.runtime import RealtimeBoost, Service, set_realtime
+from lbg_net.errors import ConfigError
 
 
 @dataclass(frozen=True)
@@ -39,6 +40,9 @@ class RobotProxyParams:
     drive_max_rate_hz: float = 200.0  # drive commands beyond this rate are dropped and counted
     realtime_priority: int = 10   # SCHED_FIFO priority of the proxy loop (0: normal scheduling)
     estop: EstopConfig = EstopConfig()
+    #: live: a change puts a simulated robot back at its world's start, standing (the study
+    #: executor's reset between trials); refused for a real robot (the experimenter carries it)
+    episode: int = 0
 
     def __post_init__(self) -> None:
         check_realtime_priority(self.realtime_priority)
@@ -47,6 +51,7 @@ class RobotProxyParams:
 class RobotProxyService(Service):
     KIND = "robot"
     Params = RobotProxyParams
+    LIVE_PARAMS = ("episode",)
 
     def setup(self) -> None:
         self.device.open()
@@ -65,6 +70,17 @@ class RobotProxyService(Service):
         self.liveness = AliveWatch(self.bus, self.params.watch, on_event=self._boost)
         self.stop_reason = "no command yet"
         self.driving_since: float | None = None
+
+    def prepare_params(self, new: RobotProxyParams) -> None:
+        if new.episode != self.params.episode and not self.device.resets_world:
+            raise ConfigError(f"the {type(self.device).__name__} driver drives a real robot, which software cannot "
+                              "put back at the start (the experimenter does)", key=f"services.{self.name}.params.episode")
+
+    def apply_params(self, new: RobotProxyParams, prepared=None) -> None:
+        if new.episode != self.params.episode:
+            self.device.reset_world()
+            self.log.info("episode %d: robot back at the world's start", new.episode)
+        self.params = new
 
     def _command(self, now: float) -> tuple[float, float, str]:
         if self.estop.latched:

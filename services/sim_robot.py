@@ -13,6 +13,8 @@ from lbg_net.bus.runtime import Service
 class SimRobotService(Service):
     KIND = "sim_robot"
     Params = RobotSimParams
+    #: a new episode puts the simulated robot back at the world's start (the study executor's reset)
+    LIVE_PARAMS = ("episode",)
 
     def setup(self) -> None:
         sim = RobotSimulator(self.params)
@@ -20,6 +22,11 @@ class SimRobotService(Service):
         self.sim = sim
         host, port = self.sim.address
         self.log.info("simulated DaNI listening on udp %s:%d", host, port)
+
+    def apply_params(self, new: RobotSimParams, prepared=None) -> None:
+        if new.episode != self.params.episode:
+            self.sim.reset_world()
+        self.params = new
 
     def step(self, now: float) -> None:
         self.sim.tick(now)

@@ -169,7 +169,9 @@ class WheelPedalService(Service):
 
     def _drive_operator(self, now: float, s) -> None:
         while self.params.operator.cue == "study" and not self._cues.empty():
-            self.operator.hear(self._cues.get())
+            word = self._cues.get()
+            self.operator.hear(word)
+            self.log.info("the simulated operator heard %r", word)
         if now >= self._next_plan:
             self._next_plan = now + 1.0 / self.params.operator.plan_rate_hz
             rs = self.robot_sub.latest_if_fresh(self.params.robot_stale_s, now)

@@ -9,6 +9,7 @@ from typing import ClassVar
 
 from lbg_net.control.limits import EstopLatchable
 from lbg_net.control.skid_steer import SkidSteerParams
+from lbg_net.errors import DeviceError
 
 
 @dataclass(frozen=True)
@@ -37,6 +38,13 @@ class RobotLink(EstopLatchable, ABC):
 
     Params: ClassVar[type]
     kinematics: SkidSteerParams
+    #: whether :meth:`reset_world` can put the robot back at its world's start: a simulated
+    #: robot can; a real one is carried back by the experimenter (docs/studies.md)
+    resets_world: ClassVar[bool] = False
+
+    def reset_world(self) -> None:
+        """Put the robot back at its world's start, standing (a new run of a study trial)."""
+        raise DeviceError(f"{type(self).__name__} drives a real robot: the experimenter puts it back at the start")
 
     def open(self) -> None:
         """Connect to the robot."""

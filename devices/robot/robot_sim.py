@@ -34,7 +34,9 @@ class RobotSimParams:
     """``port`` 0 binds any free port (see :attr:`RobotSimulator.address`).
     ``rate_hz``: physics and feedback rate (50-100 Hz like the real robot).
     ``peer_hold_s``: keep sending feedback this long after the proxy fell silent.
-    ``report_pose``: false emulates a robot without localisation (proxy dead-reckons)."""
+    ``report_pose``: false emulates a robot without localisation (proxy dead-reckons).
+    ``episode``: live (the ``sim_robot`` service); a change puts the robot back at the
+    world's start, standing (a new study trial, docs/studies.md)."""
 
     world: Path
     port: int = proto.DEFAULT_PORT
@@ -46,6 +48,7 @@ class RobotSimParams:
     ultrasonic: UltrasonicParams = UltrasonicParams()
     wheel_time_constant_s: float = 0.05
     seed: int = 0
+    episode: int = 0
 
     def __post_init__(self) -> None:
         if not 0 <= self.port <= 65535:
@@ -95,6 +98,11 @@ class RobotSimulator:
         if self._sock is None:
             raise DeviceError("sim-robot socket is not open")
         return self._sock.getsockname()
+
+    def reset_world(self) -> None:
+        """Back at the world's start, standing (the deadman and the controller session stay)."""
+        self.body.reset()
+        log.info("robot put back at the world's start")
 
     def close(self) -> None:
         self.body.command(0.0, 0.0)

@@ -27,6 +27,7 @@ class SimRobotLinkParams:
 
 class SimRobotLink(RobotLink):
     Params = SimRobotLinkParams
+    resets_world = True
 
     def __init__(self, params: SimRobotLinkParams):
         self.params = params
@@ -41,6 +42,9 @@ class SimRobotLink(RobotLink):
 
     def _send(self, left_rad_s: float, right_rad_s: float) -> None:
         self.body.command(left_rad_s, right_rad_s)
+
+    def reset_world(self) -> None:
+        self.body.reset()
 
     def poll(self, now: float) -> RobotFeedback:
         if self._last is not None:

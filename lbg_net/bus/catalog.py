@@ -15,7 +15,8 @@ from typing import Literal
 
 from lbg_net.bus.messages import (DRIVE, ESTOP_ENGAGE, ESTOP_RELEASE, IMPEDANCE_PEDAL, IMPEDANCE_STEER,
                                   IMPEDANCE_STYLUS, PHANTOM_ESTOP, ROBOT_ESTOP, ROBOT_STATE, SETPOINTS, SIMILARITY,
-                                  STYLUS_STATE, TELEOP_ESTOP, ULTRASONIC, WHEEL_ESTOP, WHEEL_STATE, Topic)
+                                  STUDY_TRIAL, STYLUS_STATE, TELEOP_ESTOP, ULTRASONIC, WHEEL_ESTOP, WHEEL_STATE,
+                                  Topic)
 
 #: the identities of a secured rig (see lbg_net.security.acl)
 Host = Literal["operator", "compute", "robot", "monitor"]
@@ -54,7 +55,8 @@ SPECS: tuple[ServiceSpec, ...] = (
     ServiceSpec("wheel", f"{_SVC}.wheel:WheelPedalService",
                 "haptic steering wheel and gas pedal: state at 500 Hz, renders impedance commands locally",
                 "operator", "wheel", publishes=(WHEEL_STATE, WHEEL_ESTOP),
-                subscribes=(IMPEDANCE_STEER, IMPEDANCE_PEDAL, ROBOT_STATE, *_ESTOP),  # robot state: the simulated operator
+                # robot state and study trial markers: the simulated operator's eyes and ears
+                subscribes=(IMPEDANCE_STEER, IMPEDANCE_PEDAL, ROBOT_STATE, STUDY_TRIAL, *_ESTOP),
                 drivers={"sim": f"{_DEV}.wheel.sim:SimWheelPedal", "can": f"{_DEV}.wheel.can:CanWheelPedal",
                          "can_sim": f"{_DEV}.wheel.can:SimEcuWheelPedal",
                          "evdev": f"{_DEV}.wheel.evdev:EvdevWheelPedal"}),
@@ -124,7 +126,8 @@ def topic_table() -> str:
     topics: dict[str, Topic] = {}
     for s in SPECS:
         for t in s.publishes + s.subscribes:
-            topics.setdefault(f"{t.service}/{t.name}", t)
+            if t is not STUDY_TRIAL:   # published by a tool, not a service: its own row below
+                topics.setdefault(f"{t.service}/{t.name}", t)
     for k in sorted(topics):
         t = topics[k]
         pubs = ", ".join(f"`{s.kind}`" for s in SPECS if t in s.publishes)
@@ -133,7 +136,9 @@ def topic_table() -> str:
         rows.append(f"| `{k}` | `{t.message.__name__}` | {qos} | {pubs} | {subs} |")
     rows.append("| `<segment>/health` | `Health` | data (queued) | every service | `lbg-net` tools |")
     rows.append("| `study/trial` | `StudyTrial` | data (queued) | `lbg-net study run` (live executor: trial "
-                "start/end/aborted markers, docs/studies.md) | `recorder` |")
+                "start/end/aborted markers, docs/studies.md) | `recorder`"
+                + "".join(f", `{s.kind}` (the simulated operator's cue)" for s in SPECS if STUDY_TRIAL in s.subscribes)
+                + " |")
     rows.append("| `<segment>/param` | `ParamChange` | data (queued) | every service, on a live parameter change "
                 "(docs/parameters.md) | `recorder` |")
     return "\n".join(rows)

@@ -34,7 +34,13 @@ class SimRobotBody:
         self.world = world
         self.p = params
         self.sensor = Ultrasonic(params.ultrasonic, np.random.default_rng(params.seed))
-        self.x, self.y, self.heading = world.spec.start
+        self.reset()
+
+    def reset(self) -> None:
+        """Back at the world's start, standing, no contact, not finished, nothing counted:
+        a new run in the same world (what the experimenter does between two trials). The
+        echo noise stream goes on (it is the sensor's, not the run's)."""
+        self.x, self.y, self.heading = self.world.spec.start
         self.left = self.right = 0.0
         self.cmd_left = self.cmd_right = 0.0
         self.collision = False
