@@ -137,7 +137,9 @@ class StylusRenderer:
             target = active.path.closest(x).point
             raw = -active.stiffness * (x - target) - active.damping * v
             self.last_target = target
-            # the device's peak again, every cycle: a live lower one holds for this command too
-            force = clamp_force_vector(clamp_force_vector(gain * raw, active.force_limit), self.limits.force_peak)
+            force = clamp_force_vector(gain * raw, active.force_limit)
+            peak = self.limits.force_peak
+            if peak < active.force_limit:   # a live lower peak holds for this command too (as in the kernel)
+                force = clamp_force_vector(force, peak)
         self.last_force = force if self.tank is None else self.tank.render_vector3(force, x, v)
         return self.last_force

@@ -110,3 +110,41 @@ def test_compiling_the_callback_before_binding_libhd_is_refused():
             "try:\n    hd_servo.make_servo_callback()\nexcept RuntimeError as e:\n    print('refused:', e)\n")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert "refused: bind the HD symbols" in out.stdout, out.stderr
+
+
+def test_a_live_force_ceiling_reaches_the_compiled_callback(device):
+    """Set on the open device: the next tick renders at most it (also while a command runs);
+    above the nominal force the device read at open: refused, nothing changed."""
+    dev, hd = device
+    guide(dev, hd)
+    hd.place((20.0, 60.0, 0.0))   # 36 mm off the path: 5.4 N asked
+    hd.tick()
+    assert np.linalg.norm(hd.compiled_force) == pytest.approx(3.0)   # the command's own 3 N limit
+    assert dev.set_force_limit(1.25) == 1.25
+    hd.tick()
+    assert np.linalg.norm(hd.compiled_force) == pytest.approx(1.25)
+    with pytest.raises(ValueError, match=r"force_limit_n must be in \[0, 3\.3\] \(got 4"):
+        dev.set_force_limit(4.0)
+    hd.tick()
+    assert np.linalg.norm(hd.compiled_force) == pytest.approx(1.25) and dev.live_force_max_n == 1.25
+
+
+@pytest.mark.parametrize("compiled", [True, False])
+def test_a_force_ceiling_set_before_open_holds_after_it(compiled):
+    """The driver learns its limits (and makes its renderer or callback memory) at open: a
+    ceiling set before it still holds, on the compiled and the Python callback."""
+    hd = CompiledFakeHD() if compiled else FakeHD()
+    dev = OpenHapticsStylus(OpenHapticsParams(ramp_s=0.0), hd=hd)
+    if compiled:
+        assert dev.use_compiled_servo(ServoConfig(fade_s=0.02))
+    dev.set_force_limit(0.7)
+    dev.open()
+    try:
+        now = time.monotonic()
+        dev.set_command(command(now), now)
+        hd.place((20.0, 60.0, 0.0))
+        hd.tick(2)
+        force = hd.compiled_force if compiled else hd.last_force
+        assert np.linalg.norm(force) == pytest.approx(0.7)
+    finally:
+        dev.close()
