@@ -11,6 +11,7 @@ A single-vertex path is a point.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -98,20 +99,20 @@ class Polyline:
         q = np.asarray(x, dtype=float).reshape(-1)
         if q.shape[0] != self.dim:
             raise ValueError(f"query has dimension {q.shape[0]}, path has {self.dim}")
-        if not np.all(np.isfinite(q)):
+        if not np.isfinite(q).all():  # the method, not np.all(): this runs every servo cycle
             raise ValueError("query point must be finite")
         rel = q - self._a  # (S, D)
-        t = np.clip(np.einsum("sd,sd->s", rel, self._ab) * self._inv_len2, 0.0, 1.0)
+        # np.minimum/np.maximum: np.clip's values, without its Python-level dispatch
+        t = np.minimum(np.maximum(np.einsum("sd,sd->s", rel, self._ab) * self._inv_len2, 0.0), 1.0)
         diff = rel - t[:, None] * self._ab
-        proj = self._a + t[:, None] * self._ab
         d2 = np.einsum("ij,ij->i", diff, diff)
-        i = int(np.argmin(d2))
+        i = int(d2.argmin())
         return ClosestPoint(
-            point=proj[i].copy(),
+            point=self._a[i] + t[i] * self._ab[i],  # the projection of the winning segment only
             segment=i,
             t=float(t[i]),
             s=float(self.cumulative[i] + t[i] * self.segment_lengths[i]),
-            distance=float(np.sqrt(d2[i])),
+            distance=math.sqrt(float(d2[i])),
             tangent=self._tangents[i].copy(),
         )
 
