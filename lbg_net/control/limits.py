@@ -73,9 +73,9 @@ def clamp_force_vector(force: np.ndarray, force_max: float) -> np.ndarray:
     ndarray, shape (D,), a new float array
     """
     f = np.array(force, dtype=float, copy=True).reshape(-1)
-    if not np.all(np.isfinite(f)):
+    if not np.isfinite(f).all():  # the method, not np.all(): this runs up to 3 times a servo cycle
         return np.zeros_like(f)
-    norm = float(np.linalg.norm(f))
+    norm = math.sqrt(float(f.dot(f)))  # what np.linalg.norm computes for a vector, without its dispatch
     if norm > force_max:
         f *= force_max / norm
     return f
