@@ -38,6 +38,7 @@ def register(sub) -> None:
 
 def main_run(args) -> int:
     from lbg_net.errors import ConfigError
+    from lbg_net.study.protocol.schedule import run_order
     from lbg_net.study.protocol.schema import load_protocol
     from lbg_net.study.protocol.session import LinePrompter, run_session
     from lbg_net.study.protocol.store import ResultsStore
@@ -53,7 +54,7 @@ def main_run(args) -> int:
         if not 1 <= n <= protocol.subjects:
             raise ConfigError(f"must be 1..{protocol.subjects} (the protocol's subjects), got {n}",
                               key="--simulated-subjects")
-        subjects, simulated = list(protocol.subject_ids()[:n]), True
+        subjects, simulated = run_order(protocol, list(protocol.subject_ids()[:n])), True
     else:
         subjects, simulated = [args.subject], args.simulated
     if simulated:
@@ -61,9 +62,11 @@ def main_run(args) -> int:
 
         executor, prompter = simulated_executor(protocol, args.protocol, store.folder, log), LinePrompter(log)
     else:
-        from lbg_net.ops.study_live import LiveExecutor, TerminalPrompter
+        from lbg_net.ops.study_live import KeyQueue, LiveExecutor, TerminalPrompter
 
-        executor, prompter = LiveExecutor(protocol, args.protocol, store.folder, args.subject), TerminalPrompter()
+        keys = KeyQueue()   # one reader of the terminal for the prompts and the keys during trials
+        prompter = TerminalPrompter(keys)
+        executor = LiveExecutor(protocol, args.protocol, store.folder, args.subject, keys=keys, prompter=prompter)
     try:
         for subject in subjects:
             result = run_session(protocol, subject, executor, store, prompter, resume=args.resume)

@@ -9,7 +9,10 @@ on ``lbg/<rig>/study/trial``, one MCAP per session, each trial's metrics from th
 * ``switch`` sets ``<guidance_service>.<mode_param>`` (and the condition's ``params`` under
   ``params_path``) through :class:`~lbg_net.bus.params.ParamClient`; a refusal aborts the
   trial (nothing runs in a condition that was not applied).
-* ``run`` publishes the start marker, waits for the goal line (the robot's ``finished``
+* ``run`` puts the robot back at the start (a simulated one through the live ``episode``
+  of the ``live.reset`` services, then waits for its state from there; a real one by the
+  experimenter, whom the prompter asks), publishes the start marker (which a simulated
+  operator with ``cue: study`` hears as "start"), waits for the goal line (the robot's ``finished``
   turning true), the time limit or the experimenter's key (Enter: end, ``a`` Enter: abort),
   publishes the end (or aborted) marker, then cuts the recording at the markers and computes
   the chapter's metrics from it (:mod:`lbg_net.study.protocol.recorded`).
@@ -27,8 +30,9 @@ from pathlib import Path
 
 import yaml
 
+from lbg_net.bus import catalog
 from lbg_net.bus.config import SessionConfig
-from lbg_net.bus.messages import ROBOT_STATE, STUDY_TRIAL, StudyTrial
+from lbg_net.bus.messages import ROBOT_STATE, STUDY_TRIAL, StudyTrial, health_topic
 from lbg_net.bus.params import ParamClient, ParamRefused, ParamTimeout
 from lbg_net.bus.transport import HUB_ENV, Bus
 from lbg_net.errors import ConfigError
@@ -40,7 +44,8 @@ from lbg_net.study.protocol.session import LinePrompter, TrialAborted
 from lbg_net.study.protocol.simulated import TrialOutcome
 from lbg_net.study.protocol.tasks import COLUMNS
 
-READY_TIMEOUT_S = 60.0       # services start (models load) before the first trial
+READY_TIMEOUT_S = 180.0      # services start (models load, servo loops compile) before the first trial
+RESET_TIMEOUT_S = 5.0        # a reset robot publishes its state from the start
 CUT_TIMEOUT_S = 10.0         # the recorder flushes the end marker (flush period 0.5 s)
 POLL_S = 0.02
 
@@ -89,6 +94,12 @@ class TerminalPrompter(LinePrompter):
             self.out("  press Enter when the subject is ready")
             self.keys.wait()
 
+    def reposition(self, plan: TrialPlan) -> None:
+        super().reposition(plan)
+        if self.interactive:
+            self.out("  press Enter once it stands there")
+            self.keys.wait()
+
     def aborted(self, plan: TrialPlan, reason: str) -> bool:
         if not self.interactive:
             return super().aborted(plan, reason)
@@ -116,7 +127,7 @@ class LiveExecutor:
     name = "live"
 
     def __init__(self, protocol: Protocol, file: str, folder: Path, subject: str, *, keys: KeyQueue | None = None,
-                 log=print):
+                 prompter: LinePrompter | None = None, log=print):
         if protocol.live is None:
             raise ConfigError("the live executor needs a 'live' section (setup, guidance_service)", file=file,
                               key="live")
@@ -125,6 +136,7 @@ class LiveExecutor:
                               file=file, key="task")
         self.protocol, self.file, self.folder, self.subject = protocol, file, Path(folder), subject
         self.keys = keys or KeyQueue()
+        self.prompter = prompter or TerminalPrompter(self.keys)
         self.log = log
         self.setup = self.recorder = self.bus = None
         self.mcap: Path | None = None
@@ -154,9 +166,14 @@ class LiveExecutor:
                                           multicast=False), self.rig)
         self.marker = self.bus.publisher(STUDY_TRIAL)
         self.robot = self.bus.subscriber(ROBOT_STATE)
+        self.cycles: dict[str, int] = {}   # loop cycles per service, from its health
+        services = self.setup.setup.services
+        for segment in {catalog.spec(entry.kind).segment for entry in services.values()}:
+            self.bus.subscriber(health_topic(segment), lambda h: self.cycles.__setitem__(h.service, h.cycles))
         self.params = ParamClient(self.bus, self.rig, timeout_s=5.0, source=f"lbg-net study run {self.subject}")
         self._wait_ready()
         self.setup_values = self._setup_values()
+        self.episodes = {name: self._episode(name) for name in live.reset}
         self.log(f"setup {live.setup} running; recording the session to {self.mcap}")
 
     def _line(self, name: str, line: str) -> None:
@@ -164,22 +181,37 @@ class LiveExecutor:
             self._service_log.write(f"[{name}] {line}\n")
             self._service_log.flush()
 
+    def _not_looping(self) -> list[str]:
+        """The setup's services that report no loop cycles run yet (a compiled servo loop
+        reports none while it is still being compiled, and its device does not move)."""
+        return [name for name in self.setup.setup.services if self.cycles.get(name, 0) == 0]
+
     def _wait_ready(self) -> None:
-        """The guidance service answers its params, the robot publishes, the recorder writes."""
+        """Every service runs its loop, the guidance service answers its params, the robot
+        publishes, the recorder writes."""
         live = self.protocol.live
         deadline = time.monotonic() + READY_TIMEOUT_S
         while True:
             self._check_services()
             try:
                 self.params.get(live.guidance_service, live.mode_param)
-                if self.robot.latest() is not None and self.mcap.is_file():
+                if self.robot.latest() is not None and self.mcap.is_file() and not self._not_looping():
                     return
             except (ParamTimeout, ParamRefused):
                 pass
             if time.monotonic() > deadline:
+                waiting = self._not_looping()
                 raise ConfigError(f"the setup did not come up in {READY_TIMEOUT_S:g} s (guidance service "
-                                  f"{live.guidance_service!r}, robot state, recorder)", file=str(live.setup))
+                                  f"{live.guidance_service!r}, robot state, recorder; services without loop "
+                                  f"cycles: {', '.join(waiting) or 'none'})", file=str(live.setup))
             time.sleep(0.2)
+
+    def _episode(self, service: str) -> int:
+        try:
+            return int(self.params.get(service, "episode"))
+        except (ParamTimeout, ParamRefused) as exc:
+            raise ConfigError(f"service {service!r} cannot put the robot back at the start (live param "
+                              f"'episode'): {exc}", file=self.file, key="live.reset") from None
 
     def _check_services(self) -> None:
         for launcher in (self.setup, self.recorder):
@@ -247,7 +279,33 @@ class LiveExecutor:
                 return "time_limit"
             time.sleep(POLL_S)
 
+    def _put_back(self, plan: TrialPlan) -> None:
+        """The robot at the world's start before the trial: a simulated one by a new episode
+        (then its first state from there is awaited, so the goal line is judged afresh), a
+        real one by the experimenter."""
+        if not self.episodes:
+            self.prompter.reposition(plan)
+            return
+        try:
+            for name in self.episodes:
+                self.episodes[name] += 1
+                self.params.set(name, "episode", self.episodes[name])  # answered once applied
+        except (ParamRefused, ParamTimeout) as exc:
+            raise TrialAborted(f"the robot was not put back at the start: {exc}") from None
+        latest = self.robot.latest()
+        applied = latest.msg.seq if latest is not None else -1
+        deadline = time.monotonic() + RESET_TIMEOUT_S
+        while True:
+            latest = self.robot.latest()
+            # + 1: a state from before the reset may still have been on its way when the set was answered
+            if latest is not None and latest.msg.seq > applied + 1 and not latest.msg.finished:
+                return
+            if time.monotonic() > deadline:
+                raise TrialAborted(f"no robot state from the start within {RESET_TIMEOUT_S:g} s of the reset")
+            time.sleep(POLL_S)
+
     def run(self, plan: TrialPlan) -> TrialOutcome:
+        self._put_back(plan)
         self._publish(plan, "start")
         try:
             reason = self._wait_end()

@@ -12,7 +12,7 @@ import yaml
 
 from lbg_net.errors import ConfigError
 from lbg_net.study.protocol.counterbalance import assign_orders, balanced_latin_square, orders_for
-from lbg_net.study.protocol.schedule import schedule_for
+from lbg_net.study.protocol.schedule import run_order, schedule_for, training_subjects
 from lbg_net.study.protocol.schema import load_protocol
 from lbg_net.study.protocol.session import LinePrompter, SessionStopped, TrialAborted, run_session
 from lbg_net.study.protocol.simulated import TrialOutcome
@@ -114,6 +114,37 @@ def test_the_thesis_protocols_load_with_the_thesis_designs(name):
         s = schedule_for(p, subject)
         tests = [t for t in s.trials if t.phase == "test"]
         assert len(tests) == len(s.order) * p.trials_per_condition * max(1, len(p.tasks))
+
+
+@pytest.mark.parametrize("training, key, words", [
+    (None, "training", "R-LbG run guidance trained on other groups' trials"),
+    ({"from_groups": ["E-NG", "R-NG"], "before": ["NOPE"]}, "training.before[0]", "unknown group 'NOPE'"),
+    ({"from_groups": [], "before": ["R-LbG"]}, "training.from_groups", "name at least one group"),
+    ({"from_groups": ["E-NG", "R-LbG"], "before": ["R-LbG"]}, "training.before", "cannot train the models and wait"),
+    ({"from_groups": ["E-NG"], "before": ["R-NG"]}, "training.before", "'R-LbG' runs trained guidance"),
+    ({"from_groups": ["R-LbG"], "before": ["R-LbG"]}, "training.before", "cannot train"),
+])
+def test_a_trained_guidance_group_needs_its_training_groups_named(tmp_path, training, key, words):
+    data = yaml.safe_load((STUDIES / "ch3.yaml").read_text())
+    data["simulation"]["experiment"] = str(STUDIES / data["simulation"]["experiment"])
+    if training is None:
+        del data["training"]
+    else:
+        data["training"] = training
+    path = write(tmp_path, data)
+    with pytest.raises(ConfigError) as err:
+        load_protocol(path)
+    assert (err.value.file, err.value.key) == (str(path), key) and words in str(err.value)
+
+
+def test_the_training_groups_run_first():
+    p = load_protocol(STUDIES / "ch3.yaml")
+    groups = {s: schedule_for(p, s).group for s in p.subject_ids()}
+    order = run_order(p, list(p.subject_ids()))
+    assert sorted(order) == list(p.subject_ids())
+    assert [groups[s] for s in order[:12]].count("R-LbG") == 0 and {groups[s] for s in order[12:]} == {"R-LbG"}
+    assert training_subjects(p) == tuple(s for s in p.subject_ids() if groups[s] in ("E-NG", "R-NG"))
+    assert run_order(load_protocol(STUDIES / "ch4.yaml"), ["S02", "S01"]) == ["S02", "S01"]   # no training
 
 
 # --------------------------------------------------------------------------- schedules

@@ -106,3 +106,16 @@ def schedule_for(protocol: Protocol, subject: str) -> SubjectSchedule:
                 add("test", condition, task, k, rest.seconds if due else 0.0)
                 previous, done = (task, condition), done + 1
     return SubjectSchedule(subject, index, group, order, tuple(plans))
+
+
+def training_subjects(protocol: Protocol) -> tuple[str, ...]:
+    """The subjects whose test trials train the models of ``protocol.training`` (none without it)."""
+    if protocol.training is None:
+        return ()
+    return tuple(s for s in protocol.subject_ids() if schedule_for(protocol, s).group in protocol.training.from_groups)
+
+
+def run_order(protocol: Protocol, subjects: list[str]) -> list[str]:
+    """``subjects`` in the order they may run: the training groups' subjects first."""
+    first = [s for s in subjects if s in training_subjects(protocol)]
+    return first + [s for s in subjects if s not in first]

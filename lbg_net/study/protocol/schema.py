@@ -61,6 +61,21 @@ class Group:
 
 
 @dataclass(frozen=True)
+class Training:
+    """Guidance models trained on some groups' own trials (chapter 3: the expert and the
+    resident HCRF on the E-NG and R-NG drills): every subject of ``from_groups`` runs its test
+    trials first, the models are trained once on them, then the ``before`` groups (whose
+    guidance runs on those models) may run. ``lbg-net study run`` orders the subjects so."""
+
+    from_groups: tuple[str, ...]
+    before: tuple[str, ...]
+
+
+#: guidance modes that run on models trained from a study's own trials (need ``training``)
+TRAINED_GUIDANCE: dict[str, tuple[str, ...]] = {"drive": (), "stylus": (), "drill": ("lbg",)}
+
+
+@dataclass(frozen=True)
 class Counterbalancing:
     """Condition orders of a within design. ``balanced_latin_square``: n orders for an even
     number of conditions, the double square (2n: each row and its mirror) for an odd one,
@@ -147,6 +162,10 @@ class Live:
     params_path: str = "wheel"     # where a condition's params sit in the guidance service's params
     recorder: str = "recorder"     # the session recorder's service name
     world: Path | None = None      # the obstacle world, stored in the MCAP (cones-hit metric)
+    #: services whose live ``episode`` the executor steps before each trial, which puts a
+    #: simulated robot back at its world's start (``robot`` with driver sim, ``sim_robot``);
+    #: empty (a real robot): the executor asks the experimenter to put it back, and waits
+    reset: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -161,6 +180,7 @@ class Protocol:
     trials_per_condition: int = 1
     tasks: tuple[str, ...] = ()           # stylus: the tasks each subject does (a within factor)
     groups: tuple[Group, ...] = ()        # between designs
+    training: Training | None = None      # between designs: groups whose trials train the others' guidance
     counterbalancing: Counterbalancing | None = None
     practice: Practice = Practice()
     end: TrialEnd = TrialEnd()
@@ -221,9 +241,39 @@ def _check(p: Protocol, file: str) -> None:
         _check_within(p, fail)
     else:
         _check_between(p, names, fail)
+        _check_training(p, fail)
+
+
+def _check_training(p: Protocol, fail) -> None:
+    groups = {g.name: g for g in p.groups}
+    trained = [g.name for g in p.groups if p.condition(g.condition).guidance in TRAINED_GUIDANCE[p.task]]
+    t = p.training
+    if t is None:
+        if trained:
+            fail("training", f"group(s) {', '.join(trained)} run guidance trained on other groups' trials: "
+                             "name them in training: {from_groups: [...], before: [...]}")
+        return
+    for key in ("from_groups", "before"):
+        listed = getattr(t, key)
+        if not listed:
+            fail(f"training.{key}", "name at least one group")
+        for i, name in enumerate(listed):
+            if name not in groups:
+                fail(f"training.{key}[{i}]", f"unknown group {name!r} (defined: {', '.join(groups)})")
+    both = sorted(set(t.from_groups) & set(t.before))
+    if both:
+        fail("training.before", f"group(s) {', '.join(both)} cannot train the models and wait for them")
+    for name in trained:
+        if name not in t.before:
+            fail("training.before", f"group {name!r} runs trained guidance: it must run after the training groups")
+    for name in t.from_groups:
+        if p.condition(groups[name].condition).guidance != "none":
+            fail("training.from_groups", f"group {name!r} is guided: the models train on unguided trials")
 
 
 def _check_within(p: Protocol, fail) -> None:
+    if p.training is not None:
+        fail("training", "a within design trains no models on its own groups")
     if p.groups:
         fail("groups", "a within design has no groups (every subject runs every condition)")
     if p.analysis.design != "repeated":

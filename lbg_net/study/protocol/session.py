@@ -19,7 +19,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from lbg_net.errors import ConfigError, LbgError
-from lbg_net.study.protocol.schedule import SubjectSchedule, TrialPlan, schedule_for
+from lbg_net.study.protocol.schedule import SubjectSchedule, TrialPlan, schedule_for, training_subjects
 from lbg_net.study.protocol.schema import Protocol
 from lbg_net.study.protocol.store import ABORTED, FINISHED, ResultsStore
 
@@ -53,6 +53,10 @@ class LinePrompter:
     def next(self, plan: TrialPlan) -> None:
         self.out(f"  next: {plan.describe()}")
 
+    def reposition(self, plan: TrialPlan) -> None:
+        """A real robot is put back at the start by hand before each trial (live executor)."""
+        self.out("  put the robot back at the start line")
+
     def ended(self, plan: TrialPlan, end_reason: str, metrics: dict) -> None:
         shown = ", ".join(f"{k}={v:.3g}" if isinstance(v, float) else f"{k}={v}" for k, v in list(metrics.items())[:4])
         self.out(f"  ended ({end_reason}): {shown}")
@@ -71,6 +75,20 @@ class SessionResult:
     left: int            # trials still to run (0: the subject is done)
 
 
+def _check_trained_first(protocol: Protocol, schedule: SubjectSchedule, store: ResultsStore) -> None:
+    """A subject of a ``training.before`` group runs only once every subject of the training
+    groups has finished its test trials (its guidance is trained on them)."""
+    if protocol.training is None or schedule.group not in protocol.training.before:
+        return
+    waiting = [s for s in training_subjects(protocol)
+               if not {p.index for p in schedule_for(protocol, s).trials if p.phase == "test"}
+               <= store.finished_indices(s)]
+    if waiting:
+        raise ConfigError(f"subject {schedule.subject} ({schedule.group}) runs guidance trained on the "
+                          f"{', '.join(protocol.training.from_groups)} trials: {', '.join(waiting)} must finish "
+                          "their test trials first", key="--subject")
+
+
 def run_session(protocol: Protocol, subject: str, executor, store: ResultsStore, prompter=None,
                 resume: bool = False) -> SessionResult:
     """Run ``subject``'s remaining trials. Without ``resume`` a subject with any stored trial
@@ -82,6 +100,7 @@ def run_session(protocol: Protocol, subject: str, executor, store: ResultsStore,
         state = "is finished" if done == len(schedule.trials) else f"has {done} finished trial(s)"
         raise ConfigError(f"subject {subject} {state} in {store.folder} (--resume continues a subject)",
                           key="--subject")
+    _check_trained_first(protocol, schedule, store)
     lost = store.recover(schedule.trials)
     done = store.finished_indices(subject)
     remaining = [p for p in schedule.trials if p.index not in done]
