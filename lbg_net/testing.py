@@ -222,3 +222,32 @@ class DrivePublisher(threading.Thread):
             seq += 1
             self.pub.put(DriveCommand(seq=seq, stamp_s=time.monotonic(), linear_m_s=self.linear_m_s,
                                       angular_rad_s=self.angular_rad_s))
+
+
+class ServiceThread:
+    """A service running in a daemon thread (tests), with a parameter client on ``observer``:
+    started, then awaited until it answers its params; :meth:`stop` joins it."""
+
+    def __init__(self, svc, observer: Bus, timeout_s: float = 15.0):
+        from lbg_net.bus.params import ParamClient
+
+        self.svc = svc
+        self.thread = threading.Thread(target=svc.run, daemon=True)
+        self.thread.start()
+        self.client = ParamClient(observer, svc.rig, source="test")
+        if not wait_for(self._answers, timeout=timeout_s):
+            raise TimeoutError(f"service {svc.name} did not answer its params in {timeout_s:g} s")
+
+    def _answers(self) -> bool:
+        from lbg_net.bus.params import ParamTimeout
+
+        try:
+            return self.client.get(self.svc.name) is not None
+        except ParamTimeout:
+            return False
+
+    def stop(self) -> None:
+        self.svc.request_stop()
+        self.thread.join(10)
+        if self.thread.is_alive():
+            raise TimeoutError(f"service {self.svc.name} did not stop in 10 s")

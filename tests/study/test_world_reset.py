@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from lbg_net.bus import messages as m
-from lbg_net.bus.params import ParamClient, ParamRefused, ParamTimeout
+from lbg_net.bus.params import ParamRefused
 from lbg_net.bus.transport import Bus
 from lbg_net.control.skid_steer import SkidSteerParams
 from lbg_net.control.teleop import TeleopMapping
@@ -27,7 +27,7 @@ from lbg_net.services.wheel import OperatorConfig, WheelPedalParams, WheelPedalS
 from lbg_net.sim.operators.cue import CuedDriver, heard
 from lbg_net.sim.operators.driver import DriverOperator, preset
 from lbg_net.sim.world.obstacles import World
-from lbg_net.testing import connector_config, wait_for
+from lbg_net.testing import ServiceThread, connector_config, wait_for
 
 RIG = "test"
 WORLD = Path(__file__).resolve().parents[2] / "configs" / "worlds" / "slalom.yaml"
@@ -38,27 +38,10 @@ def marker(phase: str, condition: str = "CG", guidance: str = "constant") -> m.S
                         task="", study_phase="test", index=0, repetition=0, phase=phase, end_reason="")
 
 
-class Served:
-    """A service on its own bus in a thread, with a parameter client on the observer's bus."""
-
-    def __init__(self, bus_pair, svc):
-        observer, _, endpoint = bus_pair
-        self.svc = svc(Bus.open(connector_config(endpoint), RIG))
-        self.thread = threading.Thread(target=self.svc.run, daemon=True)
-        self.thread.start()
-        self.client = ParamClient(observer, RIG, source="test")
-        assert wait_for(self._answers, timeout=15)
-
-    def _answers(self) -> bool:
-        try:
-            return self.client.get(self.svc.name) is not None
-        except ParamTimeout:
-            return False
-
-    def stop(self) -> None:
-        self.svc.request_stop()
-        self.thread.join(10)
-        assert not self.thread.is_alive()
+def in_thread(bus_pair, make) -> ServiceThread:
+    """The service ``make(bus)`` on its own bus, in a thread, answering its params."""
+    observer, _, endpoint = bus_pair
+    return ServiceThread(make(Bus.open(connector_config(endpoint), RIG)), observer)
 
 
 class CarriedRobot(RobotLink):
@@ -79,7 +62,7 @@ def test_the_sim_robot_goes_back_to_the_start_on_a_new_episode(bus_pair):
     states = observer.subscriber(m.ROBOT_STATE)
     drive = observer.publisher(m.DRIVE)
     link = SimRobotLink(SimRobotLinkParams(world=WORLD))
-    served = Served(bus_pair, lambda bus: RobotProxyService("robot", RIG, RobotProxyParams(realtime_priority=0), bus,
+    served = in_thread(bus_pair, lambda bus: RobotProxyService("robot", RIG, RobotProxyParams(realtime_priority=0), bus,
                                                             link))
     try:
         def driven_away() -> bool:
@@ -101,7 +84,7 @@ def test_the_sim_robot_goes_back_to_the_start_on_a_new_episode(bus_pair):
 
 
 def test_a_real_robot_refuses_a_new_episode(bus_pair):
-    served = Served(bus_pair, lambda bus: RobotProxyService("robot", RIG, RobotProxyParams(realtime_priority=0), bus,
+    served = in_thread(bus_pair, lambda bus: RobotProxyService("robot", RIG, RobotProxyParams(realtime_priority=0), bus,
                                                             CarriedRobot()))
     try:
         with pytest.raises(ParamRefused, match=r"services\.robot\.params\.episode.*experimenter"):
@@ -168,7 +151,7 @@ def test_the_wheel_services_operator_waits_for_the_study_start(bus_pair):
     robot = observer.publisher(m.ROBOT_STATE)
     markers = observer.publisher(m.STUDY_TRIAL)
     params = WheelPedalParams(operator=OperatorConfig(skill="novice", seed=3, world=WORLD, cue="study"))
-    served = Served(bus_pair, lambda bus: WheelPedalService("wheel", RIG, params, bus, SimWheelPedal()))
+    served = in_thread(bus_pair, lambda bus: WheelPedalService("wheel", RIG, params, bus, SimWheelPedal()))
     stop = threading.Event()
 
     def robot_at_start() -> None:   # the robot as the operator sees it: standing at the start
