@@ -3,7 +3,9 @@
 # learning-based guidance (R-LbG), 7 residents without (R-NG); 3 trials each after five
 # minutes of familiarisation; time, RMSE to the path, average bone temperature; one-way
 # ANOVA with Tukey-Kramer pairs (Table 6). Experts take S01-S05, residents S06-S19
-# (assigned to R-LbG / R-NG by the seed).
+# (assigned to R-LbG / R-NG by the seed). The R-LbG guidance runs on the expert HCRF
+# trained on the E-NG and R-NG trials (and its MS range calibrated on the R-NG ones), so
+# those groups run first (training).
 task: drill
 design: between
 subjects: 19
@@ -16,6 +18,7 @@ groups:
   - {name: E-NG, condition: E-NG, subjects: 5, population: expert}
   - {name: R-LbG, condition: R-LbG, subjects: 7, population: resident}
   - {name: R-NG, condition: R-NG, subjects: 7, population: resident}
+training: {from_groups: [E-NG, R-NG], before: [R-LbG]}
 practice: {trials: 1}
 trials_per_condition: 3
 end: {goal_line: true, time_limit_s: 120.0, key_press: true}

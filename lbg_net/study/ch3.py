@@ -73,6 +73,7 @@ from lbg_net.study.runner import StudyResult
 MODES = ("E-NG", "R-LbG", "R-NG")
 METRICS = ("time_s", "rmse_mm", "temperature_c")
 GROUP_CODE = {"E-NG": 0, "R-LbG": 1, "R-NG": 2}  # seeds: (seed, group, subject, trial)
+LEVEL = {"E-NG": "expert", "R-LbG": "resident", "R-NG": "resident"}
 MsRange = Literal["thesis", "calibrated"]
 SIMILARITIES = ("max", "true_layer")
 MS_RANGES = ("thesis", "calibrated")
@@ -182,20 +183,43 @@ def _rng(config: Config, mode: str, subject: int, trial: int) -> np.random.Gener
     return np.random.default_rng(np.random.SeedSequence(config.seed, spawn_key=(GROUP_CODE[mode], subject, trial)))
 
 
+def world(config: Config):
+    """(bone volume, planned path) of the study's phantom."""
+    return drilling_world(config.spacing_m, config.cortical_thickness_m, config.path, config.noise_std, config.seed)
+
+
+def subject_skill(config: Config, mode: str, subject: int):
+    """The skill of subject ``subject`` (0-based, within its group ``mode``)."""
+    return SKILL_LEVELS[LEVEL[mode]].draw(_rng(config, mode, subject, 0))
+
+
+def subject_trial(volume, path, config: Config, mode: str, subject: int, k: int, skill=None,
+                  guidance=None) -> DrillTrial:
+    """Trial ``k`` (0-based) of subject ``subject`` of group ``mode``: its k-th noise stream."""
+    skill = skill if skill is not None else subject_skill(config, mode, subject)
+    return run_trial(volume, path, skill, _rng(config, mode, subject, k + 1), guidance=guidance,
+                     setup=DrillTrialSetup(max_time_s=config.max_time_s))
+
+
+def train(config: Config, expert_trials, resident_trials) -> tuple[SkillModels, dict[str, float]]:
+    """The two HCRFs fitted on the unguided groups' trials, and the calibrated MS_min values."""
+    models = SkillModels(config.model_params).fit(expert_trials, resident_trials)
+    return models, _calibrations(models, resident_trials, config)
+
+
 def _run_group(volume, path, level: str, mode: str, config: Config, log,
                guidance_factory: Callable[[], object] | None = None, subjects=None) -> list[_Subject]:
     """Run a group; with ``subjects`` given, replay those people (same skill, same noise)."""
-    setup = DrillTrialSetup(max_time_s=config.max_time_s)
     n = {"E-NG": config.experts, "R-LbG": config.residents_lbg, "R-NG": config.residents_ng}[mode]
     out = []
     for i in range(n):
-        skill = subjects[i].trials[0].skill if subjects else SKILL_LEVELS[level].draw(_rng(config, mode, i, 0))
+        skill = subjects[i].trials[0].skill if subjects else subject_skill(config, mode, i)
         name = f"{mode}-{i + 1:02d}"
         trials = []
         for k in range(config.trials):
             t0 = time.perf_counter()
-            trial = run_trial(volume, path, skill, _rng(config, mode, i, k + 1),
-                              guidance=guidance_factory() if guidance_factory else None, setup=setup)
+            trial = subject_trial(volume, path, config, mode, i, k, skill,
+                                  guidance=guidance_factory() if guidance_factory else None)
             trials.append(trial)
             m = trial_metrics(trial)
             log(f"{name} trial {k + 1}: T={m['time_s']:.2f} s RMSE={m['rmse_mm']:.2f} mm "
@@ -245,7 +269,7 @@ def _all_methods(models: SkillModels, trial: DrillTrial, scores=None) -> dict[st
     return {m: decide(scores, m, models.threshold_) for m in DISCRIMINATION_METHODS}
 
 
-def _guidance_factory(models: SkillModels, option: str, config: Config, ms_min_calibrated: dict[str, float]):
+def guidance_factory(expert, option: str, config: Config, ms_min_calibrated: dict[str, float]):
     """A factory of fresh gain sources for an option name (None: no guidance)."""
     if option == "none":
         return None
@@ -257,7 +281,7 @@ def _guidance_factory(models: SkillModels, option: str, config: Config, ms_min_c
     k_min = min(config.k_min, k_max)
     ms_min = ms_min_calibrated[similarity] if ms_range == "calibrated" else config.ms_min
     modulation = LinearModulation(s_min=ms_min, s_max=config.ms_max, k_min=k_min, k_max=k_max)
-    return lambda: make_lbg(models.expert_, similarity, config.window, modulation, config.smoothing)
+    return lambda: make_lbg(expert, similarity, config.window, modulation, config.smoothing)
 
 
 def _calibrations(models: SkillModels, resident_trials, config: Config) -> dict[str, float]:
@@ -280,8 +304,7 @@ def run(config: Config, out_dir, quiet: bool = False) -> StudyResult:
         if not quiet:
             print(msg, flush=True)
 
-    volume, path = drilling_world(config.spacing_m, config.cortical_thickness_m, config.path, config.noise_std,
-                                  config.seed)
+    volume, path = world(config)
     params = config.model_params
 
     experts = _run_group(volume, path, "expert", "E-NG", config, log)
@@ -290,11 +313,10 @@ def run(config: Config, out_dir, quiet: bool = False) -> StudyResult:
     resident_trials = [t for s in residents_ng for t in s.trials]
 
     t0 = time.perf_counter()
-    models = SkillModels(params).fit(expert_trials, resident_trials)
+    models, calibrated = train(config, expert_trials, resident_trials)
     log(f"trained expert HCRF ({params.expert_hidden} states) and resident HCRF "
         f"({params.resident_hidden}) in {time.perf_counter() - t0:.1f} s")
-    calibrated = _calibrations(models, resident_trials, config)
-    factories = {o: _guidance_factory(models, o, config, calibrated)
+    factories = {o: guidance_factory(models.expert_, o, config, calibrated)
                  for o in (config.default_option, *config.compare_options)}
     residents_lbg = _run_group(volume, path, "resident", "R-LbG", config, log,
                                guidance_factory=factories[config.default_option])
@@ -332,7 +354,7 @@ def run(config: Config, out_dir, quiet: bool = False) -> StudyResult:
         thesis_comparison(table6, recognition, discrimination, config.discrimination))
     (out / "recognition.txt").write_text(recognition_table(recognition, config.cross_validation))
     (out / "discrimination.txt").write_text(discrimination_text(discrimination, guided, config.discrimination))
-    _save_models(out, models, config)
+    save_models(out, models, config)
     rates = {m: float(np.mean([d["true"] == d["predicted"][m] for d in discrimination]))
              for m in DISCRIMINATION_METHODS}
     summary = {
@@ -361,7 +383,7 @@ def run(config: Config, out_dir, quiet: bool = False) -> StudyResult:
                              f"{100 * rates[config.discrimination]:.1f} %")
 
 
-def _save_models(out: Path, models: SkillModels, config: Config) -> None:
+def save_models(out: Path, models: SkillModels, config: Config) -> None:
     from lbg_net.models.modelfile import save_model
 
     for level, model in (("expert", models.expert_), ("resident", models.resident_)):

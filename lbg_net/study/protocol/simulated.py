@@ -20,8 +20,8 @@ from pathlib import Path
 from lbg_net.bus.config import build
 from lbg_net.errors import ConfigError
 from lbg_net.guidance.stylus import StylusGuidanceConfig
-from lbg_net.study import ch2, ch4
-from lbg_net.study.protocol.schedule import TrialPlan
+from lbg_net.study import ch2, ch3, ch4
+from lbg_net.study.protocol.schedule import TrialPlan, schedule_for, training_subjects
 from lbg_net.study.protocol.schema import Protocol
 from lbg_net.study.protocol.tasks import COLUMNS
 from lbg_net.study.runner import load_study
@@ -46,7 +46,7 @@ def _experiment(protocol: Protocol, chapter: str, file: str):
         raise ConfigError(f"the simulated executor needs 'simulation.experiment' (a configs/experiments/{chapter}"
                           "*.yaml)", file=file, key="simulation")
     module, cfg = load_study(protocol.simulation.experiment)
-    if module is not {"ch4": ch4, "ch2": ch2}[chapter]:
+    if module is not {"ch4": ch4, "ch2": ch2, "ch3": ch3}[chapter]:
         raise ConfigError(f"task {protocol.task} runs a {chapter} experiment, not {module.__name__}",
                           file=file, key="simulation.experiment")
     return cfg
@@ -191,7 +191,101 @@ class SimulatedStylus:
         pass
 
 
-EXECUTORS = {"drive": SimulatedDrive, "stylus": SimulatedStylus}
+#: the chapter 3 group of a protocol group: (population, guidance) -> the ch3 study's mode (its seeds)
+DRILL_MODE = {("expert", "none"): "E-NG", ("resident", "lbg"): "R-LbG", ("resident", "none"): "R-NG"}
+#: practice drills of a subject use trial numbers from here (ch3's noise streams hold 1..trials)
+DRILL_PRACTICE_K = 1000
+DRILL_MODELS = "drill_training.json"
+
+
+class SimulatedDrill:
+    """Chapter 3: a simulated expert or resident drills the planned path in the femur
+    phantom (lbg_net.sim.operators.drilling); R-LbG drills with the expert HCRF guidance,
+    trained once on the training groups' test drills (``protocol.training``) and cached in
+    ``models/``. Subject ``i`` of a group (by ID) is the ch3 study's subject ``i`` of that group."""
+
+    name = "simulated"
+
+    def __init__(self, protocol: Protocol, file: str, folder: Path, log: Callable[[str], None] = print):
+        cfg = _experiment(protocol, "ch3", file)
+        self.protocol, self.folder, self.log = protocol, Path(folder), log
+        self.mode: dict[str, str] = {}          # protocol group -> ch3 mode
+        for i, g in enumerate(protocol.groups):
+            mode = DRILL_MODE.get((g.population, protocol.condition(g.condition).guidance))
+            if mode is None or mode in self.mode.values():
+                raise ConfigError(f"the chapter 3 study has one group each of {', '.join(DRILL_MODE.values())} "
+                                  "(expert/none, resident/lbg, resident/none)", file=file, key=f"groups[{i}]")
+            self.mode[g.name] = mode
+        size = {self.mode[g.name]: g.subjects for g in protocol.groups}
+        self.cfg = dataclasses.replace(cfg, experts=size.get("E-NG", 0), residents_lbg=size.get("R-LbG", 0),
+                                       residents_ng=size.get("R-NG", 0), trials=protocol.trials_per_condition,
+                                       seed=protocol.seed, max_time_s=protocol.end.time_limit_s,
+                                       compare_options=())
+        self.rank: dict[str, int] = {}          # subject -> its place in its group (the ch3 subject index)
+        for s in protocol.subject_ids():
+            group = schedule_for(protocol, s).group
+            self.rank[s] = sum(1 for other in self.rank if schedule_for(protocol, other).group == group)
+        self.world = None
+        self.drills: dict[tuple[str, int], object] = {}   # training drills run in this process
+        self.lbg = None                                    # the guidance factory, once trained
+
+    def prepare(self) -> None:
+        if self.world is None:
+            self.world = ch3.world(self.cfg)
+
+    def switch(self, plan: TrialPlan) -> None:
+        """Nothing to switch (see SimulatedDrive.switch)."""
+
+    def _drill(self, subject: str, group: str, k: int, guidance=None):
+        return ch3.subject_trial(*self.world, self.cfg, self.mode[group], self.rank[subject], k, guidance=guidance)
+
+    def run(self, plan: TrialPlan) -> TrialOutcome:
+        k = plan.repetition + (DRILL_PRACTICE_K if plan.phase == "practice" else 0)
+        guidance = self._guidance()() if plan.guidance == "lbg" else None
+        trial = self._drill(plan.subject, plan.group, k, guidance)
+        if plan.phase == "test" and plan.guidance == "none":
+            self.drills[(plan.subject, k)] = trial
+        record = ch3.trial_metrics(trial)
+        return TrialOutcome({c: record[c] for c in COLUMNS["drill"]},
+                            "goal_line" if trial.completed else "time_limit")
+
+    def _guidance(self):
+        """The R-LbG guidance factory: the trained models of ``models/`` when a training of
+        this config finished there, else trained now on the training groups' test drills
+        (those of this process; a resumed study draws the others again from their seeds)."""
+        from lbg_net.models.modelfile import load_model
+
+        if self.lbg is not None:
+            return self.lbg
+        models = self.folder / "models"
+        mark = models / DRILL_MODELS
+        config = json.dumps(dataclasses.asdict(self.cfg), sort_keys=True, default=str)
+        if mark.is_file() and json.loads(mark.read_text())["config"] == config:
+            self.log(f"using the trained chapter 3 models in {models}")
+            calibrated = json.loads(mark.read_text())["calibrated"]
+            expert = load_model(models / "expert_hcrf.npz").model
+        else:
+            drills = {"expert": [], "resident": []}
+            for s in training_subjects(self.protocol):
+                group = schedule_for(self.protocol, s).group
+                for k in range(self.cfg.trials):
+                    drill = self.drills.get((s, k)) or self._drill(s, group, k)
+                    drills[ch3.LEVEL[self.mode[group]]].append(drill)
+            self.log(f"training the chapter 3 models on {len(drills['expert'])} expert and "
+                     f"{len(drills['resident'])} resident drills (once per study)")
+            trained, calibrated = ch3.train(self.cfg, drills["expert"], drills["resident"])
+            models.mkdir(parents=True, exist_ok=True)
+            ch3.save_models(models, trained, self.cfg)
+            mark.write_text(json.dumps({"config": config, "calibrated": calibrated}))   # last: the training is whole
+            expert = trained.expert_
+        self.lbg = ch3.guidance_factory(expert, self.cfg.default_option, self.cfg, calibrated)
+        return self.lbg
+
+    def close(self) -> None:
+        pass
+
+
+EXECUTORS = {"drive": SimulatedDrive, "stylus": SimulatedStylus, "drill": SimulatedDrill}
 
 
 def simulated_executor(protocol: Protocol, file: str, folder: Path, log: Callable[[str], None] = print):
