@@ -45,6 +45,10 @@ def resolve_service(entry: ServiceEntry, *, file: str | None = None, key: str = 
                               file=file, key=f"{key}.driver")
         driver_cls = DRIVERS[role].load(entry.driver, file=file, key=f"{key}.driver")
         device_params = build(driver_cls.Params, entry.device, file=file, key=f"{key}.device")
+        try:
+            cls.check_device(params, driver_cls, device_params)   # e.g. a torque ceiling above the device's
+        except ValueError as exc:
+            raise ConfigError(str(exc), file=file, key=f"{key}.params") from None
     elif entry.driver is not None or entry.device:
         raise ConfigError(f"a {entry.kind} service has no device", file=file, key=f"{key}.driver")
     return ResolvedService(cls, params, driver_cls, device_params)

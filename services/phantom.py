@@ -24,7 +24,7 @@ import time
 from dataclasses import dataclass
 from typing import Literal
 
-from lbg_net.devices.phantom.base import FAULT_STALE
+from lbg_net.devices.phantom.base import FAULT_STALE, checked_force_ceiling
 
 from lbg_net.errors import ConfigError
 from lbg_net.bus.estop import EstopConfig, EstopLatch
@@ -116,6 +116,12 @@ class PhantomService(Service):
         if p.realtime_priority:
             set_realtime(p.realtime_priority, self.log)
 
+    @classmethod
+    def check_device(cls, params: PhantomParams, driver_cls: type, device_params) -> None:
+        peak = driver_cls.force_peak_max(device_params)
+        if peak is not None:
+            checked_force_ceiling(params.force_limit_n, peak)
+
     def prepare_params(self, new: PhantomParams) -> float:
         """The force ceiling ``new`` asks for, checked against the device's peak."""
         with as_param_error(self.name):
@@ -176,7 +182,9 @@ class PhantomService(Service):
         return join_detail(super().health_detail(), tank_detail(("stylus",), (self.device.tank_j,)))
 
     def health(self):
-        return self.estop.health(servo_health(super().health(), self.device))
+        health = servo_health(super().health(), self.device)
+        estop = getattr(self, "estop", None)   # none yet if setup failed early
+        return health if estop is None else estop.health(health)
 
     def _watch_fault(self, fault: int) -> None:
         if fault:

@@ -27,9 +27,10 @@ from lbg_net.bus.messages import (IMPEDANCE_PEDAL, IMPEDANCE_STEER, ROBOT_STATE,
                                   WHEEL_STATE, WheelPedalState)
 from lbg_net.bus.runtime import RealtimeBoost, Service, SubstepClock, set_realtime
 from lbg_net.control.servo import ServoKind
+from lbg_net.devices.wheel.base import checked_torque_ceilings
 from lbg_net.control.servo.config import (ServoConfig, as_param_error, check_live_ceiling, enable_compiled_servo,
                                           join_detail, servo_health, tank_detail)
-from lbg_net.control.passivity import tank_level, wire_tank_j
+from lbg_net.control.passivity import wire_tank_j
 
 
 @dataclass(frozen=True)
@@ -86,6 +87,8 @@ class WheelPedalService(Service):
     Params = WheelPedalParams
     #: the energy tank (passivity, tank.*) is not live: a new size would refill it (docs/passivity.md)
     LIVE_PARAMS = ("steer_torque_limit_nm", "pedal_torque_limit_nm")
+    #: (steer, pedal) tank levels at the latest cycle (J, NaN: no tank / not set up)
+    tank_j: tuple[float, float] = (float("nan"), float("nan"))
 
     def setup(self) -> None:
         p = self.params
@@ -100,7 +103,6 @@ class WheelPedalService(Service):
         dev.open()
         self.renderers = dev.command_slots if self._compiled else dev.renderers
         self.apply_params(p, ceilings)   # the live torque ceilings, before any command
-        self.tank_j = (tank_level(None),) * 2
         # before the subscriptions: their handlers call it from the first command on
         self._boost = RealtimeBoost(p.realtime_priority, self.log)
         self.pub = self.bus.publisher(WHEEL_STATE)
@@ -118,6 +120,12 @@ class WheelPedalService(Service):
         self._next_plan = 0.0
         if p.realtime_priority:
             set_realtime(p.realtime_priority, self.log)
+
+    @classmethod
+    def check_device(cls, params: WheelPedalParams, driver_cls: type, device_params) -> None:
+        maxima = driver_cls.torque_maxima(device_params)
+        if maxima is not None:
+            checked_torque_ceilings(params.steer_torque_limit_nm, params.pedal_torque_limit_nm, maxima)
 
     def prepare_params(self, new: WheelPedalParams) -> tuple[float, float]:
         """The torque ceilings ``new`` asks for, checked against the device's own limits."""
@@ -214,9 +222,11 @@ class WheelPedalService(Service):
         return join_detail(super().health_detail(), tank_detail(("steer", "pedal"), self.tank_j))
 
     def health(self):
-        return self.estop.health(servo_health(super().health(), self.device))
+        health = servo_health(super().health(), self.device)
+        estop = getattr(self, "estop", None)   # none yet if setup failed early
+        return health if estop is None else estop.health(health)
 
     def safe_stop(self) -> None:
-        for r in self.renderers.values():
+        for r in getattr(self, "renderers", {}).values():   # none yet if setup failed early
             r.clear()
         self.device.close()

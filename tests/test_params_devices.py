@@ -130,6 +130,7 @@ def test_the_wheel_torque_ceiling_changes_live(bus_pair, tmp_path, servo):
             run.client.set("wheel", "steer_torque_limit_nm", 5.0)
         assert str(info.value) == _startup_error(WheelPedalService, "wheel", WheelPedalParams(
             steer_torque_limit_nm=5.0), SimWheelPedal())
+        assert str(info.value) == _yaml_error(tmp_path, "wheel", {"steer_torque_limit_nm": 5.0})
         assert re.fullmatch(r"services\.wheel\.params: steer_torque_limit_nm must be in \[0, 3\] \(got 5\.0; 3 N·m "
                             r"is the device's maximum\)", str(info.value)), str(info.value)
         with pytest.raises(ParamRefused) as info:   # negative: the loader itself refuses it, as in the YAML
@@ -148,7 +149,7 @@ def test_the_wheel_torque_ceiling_changes_live(bus_pair, tmp_path, servo):
 
 
 @pytest.mark.parametrize("servo", ["compiled", "python"])
-def test_the_stylus_force_ceiling_changes_live(bus_pair, servo):
+def test_the_stylus_force_ceiling_changes_live(bus_pair, tmp_path, servo):
     run = Running(bus_pair, PhantomService, "phantom", PhantomParams(servo=servo, passivity="none"), SimStylus(),
                   m.STYLUS_STATE)
     cmd = Commander(run.observer, m.IMPEDANCE_STYLUS, stylus_beyond_the_workspace)
@@ -169,12 +170,38 @@ def test_the_stylus_force_ceiling_changes_live(bus_pair, servo):
             run.client.set("phantom", "force_limit_n", 3.5)
         assert str(info.value) == _startup_error(PhantomService, "phantom", PhantomParams(force_limit_n=3.5),
                                                  SimStylus())
+        assert str(info.value) == _yaml_error(tmp_path, "phantom", {"force_limit_n": 3.5})
         assert "force_limit_n must be in [0, 3.3] (got 3.5; 3.3 N is the device's maximum)" in str(info.value)
         assert run.svc.device.live_force_max_n == 1.2 and run.svc.params.force_limit_n == 1.2
         assert max(norm(s) for s in run.since(time.monotonic() - 0.05)) <= 1.2 + 1e-9
     finally:
         cmd.stop()
         run.stop()
+
+
+def test_the_loader_checks_a_ceiling_against_the_devices_own_params(tmp_path):
+    """A smaller simulated wheel (``device: {steer_torque_max_nm: 1.5}``): 2 N·m is above it."""
+    path = tmp_path / "setup.yaml"
+    path.write_text(yaml.safe_dump({"rig": RIG, "services": {"wheel": {
+        "kind": "wheel", "driver": "sim", "device": {"steer_torque_max_nm": 1.5},
+        "params": {"steer_torque_limit_nm": 2.0}}}}))
+    with pytest.raises(ConfigError, match=re.escape(
+            f"{path}: services.wheel.params: steer_torque_limit_nm must be in [0, 1.5] (got 2.0; 1.5 N·m is the "
+            "device's maximum)")):
+        load_setup(path)
+    path.write_text(path.read_text().replace("2.0", "1.5"))
+    assert load_setup(path).services["wheel"].params == {"steer_torque_limit_nm": 1.5}
+
+
+def test_a_service_whose_start_is_refused_stops_cleanly(bus_pair):
+    """The ceiling check refuses the start before the device opens; the service still puts
+    its outputs in the safe state and closes its bus (no error of its own on the way out)."""
+    _, _, endpoint = bus_pair
+    svc = WheelPedalService("wheel", RIG, WheelPedalParams(steer_torque_limit_nm=4.0),
+                            Bus.open(connector_config(endpoint), RIG), SimWheelPedal())
+    with pytest.raises(ConfigError, match=r"steer_torque_limit_nm must be in \[0, 3\]"):
+        svc.run()
+    assert svc.state == "stopping" and svc.device.servo_loop is None
 
 
 @pytest.mark.parametrize("path,value", [("tank.initial_j", 0.5), ("tank", {"initial_j": 0.5, "max_j": 0.5}),

@@ -56,6 +56,12 @@ class StylusSample:
     stamp_s: float = 0.0
 
 
+def checked_force_ceiling(force_n: float | None, peak_n: float) -> float:
+    """A live force ceiling within a driver's peak ``peak_n`` (None: the peak); ValueError in
+    the config loader's words for one above it."""
+    return live_ceiling("force_limit_n", force_n, peak_n, "N")
+
+
 ZERO3 = np.zeros(3)
 ZERO3.setflags(write=False)
 
@@ -82,6 +88,12 @@ class StylusDevice(EstopLatchable, ABC):
     #: live force ceiling (N) below the driver's peak (inf: its own)
     live_force_max_n: float = math.inf
 
+    @classmethod
+    def force_peak_max(cls, params) -> float | None:
+        """The most peak force (N) a driver made with ``params`` can have, so a setup can be
+        checked before anything opens (the device may report less at open); None: unknown."""
+        return None
+
     @property
     def output_limits(self) -> StylusLimits:
         """The limits the device renders and clamps to: the driver's own, the peak lowered
@@ -92,7 +104,7 @@ class StylusDevice(EstopLatchable, ABC):
     def force_ceiling(self, force_n: float | None = None) -> float:
         """The ceiling :meth:`set_force_limit` would set (None: the driver's peak); ValueError
         for one above the driver's peak. Changes nothing."""
-        return live_ceiling("force_limit_n", force_n, self.limits.force_peak, "N")
+        return checked_force_ceiling(force_n, self.limits.force_peak)
 
     def set_force_limit(self, force_n: float | None = None) -> float:
         """Lower (or, None, restore) the force ceiling of a running device (N;

@@ -242,6 +242,10 @@ class OpenHapticsStylus(StylusDevice):
     Params = OpenHapticsParams
     self_servo = True
 
+    @classmethod
+    def force_peak_max(cls, params: OpenHapticsParams) -> float:
+        return params.force_peak_n   # capped again at open by the nominal force the device reports
+
     def __init__(self, params: OpenHapticsParams = OpenHapticsParams(), *,
                  hd: HDLayer | None = None, clock: Callable[[], float] = time.monotonic):
         self.params = params

@@ -19,6 +19,10 @@ from lbg_net.sim.world.stylus import SimStylusParams, StylusPlant
 class SimStylus(CompiledServoOwner, StylusDevice):
     Params = SimStylusParams
 
+    @classmethod
+    def force_peak_max(cls, params: SimStylusParams) -> float:
+        return params.force_peak_n
+
     def __init__(self, params: SimStylusParams = SimStylusParams()):
         self.params = params
         self.plant = StylusPlant(params)

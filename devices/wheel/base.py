@@ -45,6 +45,12 @@ class WheelPedalDevice(EstopLatchable, ABC):
     #: per axis, the Python renderer of :meth:`init_rendering` (None: none made)
     renderers: dict[str, ImpedanceRenderer] | None = None
 
+    @classmethod
+    def torque_maxima(cls, params) -> tuple[float, float] | None:
+        """The (steer, pedal) torque limits (N·m) a driver made with ``params`` will have,
+        so a setup can be checked before anything opens; None: known only once made."""
+        return None
+
     @property
     def output_limits(self) -> tuple[AxisLimits, AxisLimits]:
         """(steer, pedal) limits the device renders and clamps to: the driver's own, their
@@ -64,8 +70,7 @@ class WheelPedalDevice(EstopLatchable, ABC):
     def torque_ceilings(self, steer_nm: float | None = None, pedal_nm: float | None = None) -> tuple[float, float]:
         """The (steer, pedal) ceilings :meth:`set_torque_limits` would set (None: the driver's
         own); ValueError for one above the driver's limit. Changes nothing."""
-        return (live_ceiling("steer_torque_limit_nm", steer_nm, self.steer_limits.force_max, "N·m"),
-                live_ceiling("pedal_torque_limit_nm", pedal_nm, self.pedal_limits.force_max, "N·m"))
+        return checked_torque_ceilings(steer_nm, pedal_nm, (self.steer_limits.force_max, self.pedal_limits.force_max))
 
     def set_torque_limits(self, steer_nm: float | None = None, pedal_nm: float | None = None) -> tuple[float, float]:
         """Lower (or, None, restore) the steer and pedal torque ceilings of a running device
@@ -114,6 +119,14 @@ class WheelPedalDevice(EstopLatchable, ABC):
     def probe(cls, params) -> str:
         """Open, read a few samples with zero torque, close; report (``lbg-net probe``)."""
         return probe_device(cls(params))
+
+
+def checked_torque_ceilings(steer_nm: float | None, pedal_nm: float | None,
+                            maxima: tuple[float, float]) -> tuple[float, float]:
+    """(steer, pedal) live torque ceilings within a driver's ``maxima`` (None: the maximum);
+    ValueError in the config loader's words for one above it."""
+    return (live_ceiling("steer_torque_limit_nm", steer_nm, maxima[0], "N·m"),
+            live_ceiling("pedal_torque_limit_nm", pedal_nm, maxima[1], "N·m"))
 
 
 def finite_or_zero(x: float) -> float:

@@ -106,6 +106,10 @@ class _Latest:
 class CanWheelPedal(WheelPedalDevice):
     Params = CanWheelPedalParams
 
+    @classmethod
+    def torque_maxima(cls, params: CanWheelPedalParams) -> tuple[float, float]:
+        return params.steer_torque_max_nm, params.pedal_torque_max_nm
+
     def __init__(self, params: CanWheelPedalParams = CanWheelPedalParams()):
         self.params = p = params
         self.steer_limits = AxisLimits(k_max=p.stiffness_max, b_max=p.damping_max, force_max=p.steer_torque_max_nm)
@@ -334,6 +338,10 @@ class SimEcuWheelPedal(CanWheelPedal):
     around :class:`~lbg_net.devices.wheel.sim.SimWheelPedal` physics."""
 
     Params = SimEcuWheelPedalParams
+
+    @classmethod
+    def torque_maxima(cls, params: SimEcuWheelPedalParams) -> tuple[float, float]:
+        return params.sim.steer_torque_max_nm, params.sim.pedal_torque_max_nm
 
     def __init__(self, params: SimEcuWheelPedalParams = SimEcuWheelPedalParams()):
         from lbg_net.devices.wheel.can_ecu import SimEcu, SimEcuParams

@@ -265,6 +265,10 @@ class EvdevWheelPedalParams:
 class EvdevWheelPedal(WheelPedalDevice):
     Params = EvdevWheelPedalParams
 
+    @classmethod
+    def torque_maxima(cls, params: EvdevWheelPedalParams) -> tuple[float, float]:
+        return params.steer_torque_max_nm, 0.0   # no pedal motor
+
     def __init__(self, params: EvdevWheelPedalParams = EvdevWheelPedalParams()):
         self.params = p = params
         self.steer_limits = AxisLimits(k_max=p.stiffness_max, b_max=p.damping_max, force_max=p.steer_torque_max_nm)

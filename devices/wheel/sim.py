@@ -16,6 +16,10 @@ from lbg_net.sim.world.wheel_pedal import SimWheelPedalParams, WheelPedalPlant
 class SimWheelPedal(CompiledServoOwner, WheelPedalDevice):
     Params = SimWheelPedalParams
 
+    @classmethod
+    def torque_maxima(cls, params: SimWheelPedalParams) -> tuple[float, float]:
+        return params.steer_torque_max_nm, params.pedal_torque_max_nm
+
     def __init__(self, params: SimWheelPedalParams = SimWheelPedalParams()):
         self.params = params
         self.plant = WheelPedalPlant(params)

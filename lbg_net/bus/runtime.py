@@ -199,6 +199,12 @@ class Service:
     def health_detail(self) -> str:
         return self.fault_detail
 
+    @classmethod
+    def check_device(cls, params: Any, driver_cls: type, device_params: Any) -> None:
+        """Check ``params`` against the device ``driver_cls(device_params)`` will be; the setup
+        loader calls it before anything starts (a ValueError refuses the setup, naming
+        ``services.<name>.params``). Default: nothing to check."""
+
     def prepare_params(self, new: Any) -> Any:
         """Ready a live change off the loop thread (validated ``new`` params, differing from
         ``self.params`` only in ``LIVE_PARAMS``); the result goes to :meth:`apply_params`.
