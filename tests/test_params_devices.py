@@ -123,7 +123,9 @@ def test_the_wheel_torque_ceiling_changes_live(bus_pair, tmp_path, servo):
         assert max(abs(s.steer_torque_nm) for s in after) <= 0.5 + 1e-9
         assert np.median([abs(s.steer_torque_nm) for s in after]) == pytest.approx(0.5, abs=1e-6)  # saturated
         assert run.svc.device.live_torque_max_nm == (0.5, 2.0) and run.svc.params.steer_torque_limit_nm == 0.5
-        print(f"\nset -> applied {(t_set - t0) * 1e3:.1f} ms")
+        first = next(s.stamp_s for s in run.since(t0) if abs(s.steer_torque_nm) <= 0.5 + 1e-9)
+        print(f"\n{servo}: set round trip {(t_set - t0) * 1e3:.1f} ms, first state under the new ceiling "
+              f"{(first - t0) * 1e3:.1f} ms after the set call")
 
         # above the device's 3 N·m: refused in the words the setup file would get, nothing changed
         with pytest.raises(ParamRefused) as info:
