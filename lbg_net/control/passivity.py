@@ -51,14 +51,18 @@ PASSIVITY_CHOICES: tuple[str, ...] = ("tank", "none")
 class TankParams:
     """Size of one axis group's energy tank.
 
-    initial_j : E(0), J — the most energy the renderer can ever inject net
+    initial_j : E(0), J
     max_j : E_max, J — absorbed energy beyond it is not stored
     refill_fraction : σ in (0, 1], share of absorbed energy that refills the tank
+    refill_w : P, W — a constant power budget that refills the tank every cycle (up to
+        E_max); 0 is the strict tank (net energy out of the port <= E(0) for ever), P > 0
+        bounds it by E_max + P·τ over any window τ (an energy-bounded, not a passive port)
     """
 
     initial_j: float
     max_j: float
     refill_fraction: float = 1.0
+    refill_w: float = 0.0
 
     def __post_init__(self) -> None:
         positive("max_j", self.max_j)
@@ -66,10 +70,14 @@ class TankParams:
             raise ValueError(f"initial_j must be in [0, max_j={self.max_j}] (got {self.initial_j})")
         if not (math.isfinite(self.refill_fraction) and 0.0 < self.refill_fraction <= 1.0):
             raise ValueError(f"refill_fraction must be in (0, 1] (got {self.refill_fraction})")
+        if not (math.isfinite(self.refill_w) and self.refill_w >= 0.0):
+            raise ValueError(f"refill_w must be finite and >= 0 (got {self.refill_w})")
 
 
-#: wheel and pedal (N·m, rad/s): 0.5 J is a 3 N·m guidance torque over 1/6 rad
-WHEEL_TANK = TankParams(initial_j=0.5, max_j=0.5)
+#: wheel and pedal (N·m, rad/s): 1 J is a 3 N·m guidance torque over 1/3 rad; 0.25 W is the
+#: chapter 4 guidance's largest measured average demand (a strict 0.5 J tank lost its
+#: collision effect: docs/passivity.md)
+WHEEL_TANK = TankParams(initial_j=1.0, max_j=1.0, refill_w=0.25)
 #: Phantom stylus (N, m/s): 20 mJ is its 3.3 N peak force over 6 mm
 STYLUS_TANK = TankParams(initial_j=0.02, max_j=0.02)
 
@@ -93,7 +101,7 @@ class EnergyTank:
 
     def scale(self, e: float) -> float:
         """Pay one cycle's energy ``e`` (J, finite); the factor (0..1] to render the output at."""
-        level = self.level_j
+        level = min(self.params.max_j, self.level_j + self.params.refill_w * self.period_s)
         if e <= 0.0:
             self.level_j = min(self.params.max_j, level - self.params.refill_fraction * e)
             return 1.0

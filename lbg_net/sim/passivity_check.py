@@ -47,9 +47,10 @@ class EnergyRun:
         p = self.output * self.velocity if self.output.ndim == 1 else np.sum(self.output * self.velocity, axis=1)
         return p * self.period_s
 
-    def max_window_j(self) -> float:
-        """The largest net energy injected over any window of the run (J)."""
-        c = np.concatenate([[0.0], np.cumsum(self.cycle_energy_j())])
+    def max_window_j(self, budget_w: float = 0.0) -> float:
+        """The largest net energy injected over any window of the run (J), less the
+        tank's refill budget over that window (``budget_w`` · its length)."""
+        c = np.concatenate([[0.0], np.cumsum(self.cycle_energy_j() - budget_w * self.period_s)])
         return float(np.max(c - np.minimum.accumulate(c)))
 
 

@@ -27,9 +27,9 @@ SECONDS = 20.0
 def test_adversarial_wheel_pedal_schedule_injects_at_most_the_tank(seed):
     runs = wheel_pedal_schedule(lambda axis, lim: ImpedanceRenderer(lim, tank=WHEEL_TANK), SECONDS, seed)
     for axis, run in runs.items():
-        # from the start: E(0); over any window: E_max (both 0.5 J here)
-        assert run.rendered_j <= WHEEL_TANK.initial_j + 1e-9, axis
-        assert run.max_window_j() <= WHEEL_TANK.max_j + 1e-9, axis
+        # from the start: E(0) + P·t; over any window τ: E_max + P·τ
+        assert run.rendered_j <= WHEEL_TANK.initial_j + WHEEL_TANK.refill_w * SECONDS + 1e-9, axis
+        assert run.max_window_j(WHEEL_TANK.refill_w) <= WHEEL_TANK.max_j + 1e-9, axis
         assert np.all(run.tank_before_j >= 0.0) and np.all(run.tank_before_j <= WHEEL_TANK.max_j)
         # the tank was used up: the bound is what held the energy down, not a quiet schedule
         assert run.tank_before_j.min() < 0.01 * WHEEL_TANK.max_j, axis
@@ -39,17 +39,18 @@ def test_adversarial_wheel_pedal_schedule_injects_at_most_the_tank(seed):
 def test_the_same_wheel_pedal_schedule_without_the_tank_injects_far_more(seed):
     runs = wheel_pedal_schedule(lambda axis, lim: ImpedanceRenderer(lim, tank=None), SECONDS, seed)
     for axis, run in runs.items():
-        assert run.rendered_j > 10 * WHEEL_TANK.initial_j, (axis, run.rendered_j)
+        assert run.rendered_j > 2 * (WHEEL_TANK.initial_j + WHEEL_TANK.refill_w * SECONDS), (axis, run.rendered_j)
+        assert run.max_window_j(WHEEL_TANK.refill_w) > 2 * WHEEL_TANK.max_j, axis
         assert np.all(np.isnan(run.tank_before_j))
 
 
 def test_adversarial_stylus_schedule_injects_at_most_the_tank_and_far_more_without():
     on = stylus_schedule(lambda lim: StylusRenderer(lim, tank=STYLUS_TANK), SECONDS, seed=0)
     off = stylus_schedule(lambda lim: StylusRenderer(lim, tank=None), SECONDS, seed=0)
-    assert on.rendered_j <= STYLUS_TANK.initial_j + 1e-12
-    assert on.max_window_j() <= STYLUS_TANK.max_j + 1e-12
+    assert on.rendered_j <= STYLUS_TANK.initial_j + STYLUS_TANK.refill_w * SECONDS + 1e-12
+    assert on.max_window_j(STYLUS_TANK.refill_w) <= STYLUS_TANK.max_j + 1e-12
     assert on.tank_before_j.min() < 0.01 * STYLUS_TANK.max_j
-    assert off.rendered_j > 100 * STYLUS_TANK.initial_j, off.rendered_j
+    assert off.rendered_j > 100 * (STYLUS_TANK.initial_j + STYLUS_TANK.refill_w * SECONDS), off.rendered_j
 
 
 class Twin:
@@ -198,3 +199,25 @@ def test_energy_tank_refills_a_fraction_up_to_its_cap_and_checks_its_params():
 def test_stylus_period_is_the_servo_period():
     # the harness and the default renderer account at the same 1 kHz period
     assert StylusRenderer().tank.period_s == STYLUS_PERIOD_S
+
+
+@pytest.mark.parametrize("make", [ImpedanceRenderer, CompiledAxisRenderer], ids=["python", "compiled"])
+def test_a_refill_budget_pays_p_watts_and_no_more(make):
+    """With ``refill_w`` = P the tank gains P·T a cycle (up to E_max): a law that injects
+    steadily gets E(0) + P·t over t, the strict tank (P = 0) only E(0)."""
+    rate = 2.0
+    for budget in (0.0, 0.5):
+        tank = TankParams(initial_j=0.05, max_j=0.1, refill_w=budget)
+        r = make(LIM, tank=tank)
+        n = 2000        # 4 s at 500 Hz; the law asks −1·(2 − 5) = 3 N·m at 2 rad/s: 6 W
+        e = np.zeros(n)
+        for k in range(n):
+            now = k * WHEEL_PERIOD_S
+            if k % 50 == 0:     # a fresh command every 0.1 s, as guidance sends them
+                r.set_command(ImpedanceCommand(seq=k + 1, stamp_s=now, axis="steer", stiffness=0.0, damping=1.0,
+                                               setpoint_rad=0.0, setpoint_rate_rad_s=5.0, force_limit=3.0,
+                                               valid_until_s=now + 0.2), now)
+            e[k] = r.torque(0.0, rate, now) * rate * WHEEL_PERIOD_S
+        assert e.sum() <= tank.initial_j + budget * n * WHEEL_PERIOD_S + TOL
+        assert e.sum() >= tank.initial_j + budget * (n - 1) * WHEEL_PERIOD_S - 1e-9
+        assert 0.0 <= r.tank_j <= tank.max_j

@@ -19,18 +19,18 @@ from numba import njit
 from lbg_net.control.servo import machine  # noqa: F401  (numba cache dir before the decorators)
 from lbg_net.control.passivity import TankParams
 
-#: offsets in the limits record: on (1/0), E_max (J), σ, servo period T (s)
-TANK_ON, TANK_MAX, TANK_SIGMA, TANK_PERIOD = range(4)
-TANK_FIELDS = 4
+#: offsets in the limits record: on (1/0), E_max (J), σ, servo period T (s), refill budget P (W)
+TANK_ON, TANK_MAX, TANK_SIGMA, TANK_PERIOD, TANK_REFILL = range(5)
+TANK_FIELDS = 5
 
 
 def write_tank_limits(lim: np.ndarray, at: int, tank: TankParams | None, period_s: float) -> None:
-    """Put ``tank`` (None: passivity off) for a servo period ``period_s`` into ``lim[at:at + 4]``."""
+    """Put ``tank`` (None: passivity off) for a servo period ``period_s`` into ``lim[at:at + TANK_FIELDS]``."""
     if not period_s > 0:
         raise ValueError(f"period_s must be > 0 (got {period_s})")
     on = tank is not None
     lim[at:at + TANK_FIELDS] = (1.0 if on else 0.0, tank.max_j if on else 0.0,
-                                tank.refill_fraction if on else 0.0, period_s)
+                                tank.refill_fraction if on else 0.0, period_s, tank.refill_w if on else 0.0)
 
 
 def initial_level(tank: TankParams | None) -> float:
@@ -44,7 +44,7 @@ def init_tank_state(active: np.ndarray, at: int, tank: TankParams | None) -> Non
 
 @njit(nogil=True, cache=True)
 def _scale(active, at, lim, la, e):
-    level = active[at]
+    level = min(lim[la + TANK_MAX], active[at] + lim[la + TANK_REFILL] * lim[la + TANK_PERIOD])
     if e <= 0.0:
         active[at] = min(lim[la + TANK_MAX], level - lim[la + TANK_SIGMA] * e)
         return 1.0
@@ -58,7 +58,7 @@ def _scale(active, at, lim, la, e):
 @njit(nogil=True, cache=True)
 def tank_scalar(active, at, lim, la, torque, angle, rate):
     """The torque to render (see :meth:`EnergyTank.render_scalar`); level at
-    ``active[at]``, parameters at ``lim[la:la + 4]``; ``torque`` as is with the tank off."""
+    ``active[at]``, parameters at ``lim[la:la + TANK_FIELDS]``; ``torque`` as is with the tank off."""
     if lim[la + TANK_ON] == 0.0:
         return torque
     if not (math.isfinite(angle) and math.isfinite(rate)):
