@@ -309,3 +309,40 @@ def test_a_refused_condition_aborts_the_trial_and_a_started_subject_needs_resume
         run_session(p, "S06", ScriptedExecutor(), store, LinePrompter(lambda _m: None))
     run_session(p, "S06", ScriptedExecutor(), store, LinePrompter(lambda _m: None), resume=True)
     assert [r["status"] for r in store.rows("S06")][:2] == ["aborted", "finished"]
+
+
+class AlwaysAborts(ScriptedExecutor):
+    attempts = 0
+
+    def run(self, plan):
+        if plan.index == 2 and self.attempts < 10:   # (10: the test ends if nothing stops it)
+            self.attempts += 1
+            raise TrialAborted(f"e-stop engaged (attempt {self.attempts})")
+        return super().run(plan)
+
+
+def test_a_trial_that_keeps_aborting_stops_the_session_after_max_attempts(tmp_path):
+    """LinePrompter (and a terminal prompter without a terminal) always answers "again":
+    the protocol's max_attempts_per_trial bounds it, naming subject, trial and last reason."""
+    p, _, store = store_for(tmp_path)
+    assert p.max_attempts_per_trial == 3
+    ex = AlwaysAborts()
+    with pytest.raises(SessionStopped, match=r"S05 stopped: trial 3 \(S05 trial 3 .*aborted 3 times "
+                                             r"\(max_attempts_per_trial\), last: e-stop engaged \(attempt 3\)"):
+        run_session(p, "S05", ex, store, LinePrompter(lambda _m: None))
+    assert ex.attempts == 3
+    assert [(r["index"], r["status"]) for r in store.rows("S05")] == \
+        [("0", "finished"), ("1", "finished")] + [("2", "aborted")] * 3
+    # --resume offers the trial again (which now runs)
+    again = ScriptedExecutor()
+    run_session(p, "S05", again, store, LinePrompter(lambda _m: None), resume=True)
+    assert again.ran == [2, 3, 4, 5, 6]
+
+
+def test_max_attempts_per_trial_is_checked(tmp_path):
+    path = tmp_path / "p.yaml"
+    path.write_text(yaml.safe_dump(with_(max_attempts_per_trial=0)))
+    with pytest.raises(ConfigError, match="max_attempts_per_trial: must be >= 1"):
+        load_protocol(path)
+    path.write_text(yaml.safe_dump(with_(max_attempts_per_trial=1)))
+    assert load_protocol(path).max_attempts_per_trial == 1

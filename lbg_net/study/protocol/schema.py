@@ -178,6 +178,9 @@ class Protocol:
     name: str = ""                        # default: the file's stem
     seed: int = 0
     trials_per_condition: int = 1
+    #: aborted attempts of one trial in one session before the session stops (a trial that
+    #: keeps aborting is a rig problem, not something to retry forever; --resume offers it again)
+    max_attempts_per_trial: int = 3
     tasks: tuple[str, ...] = ()           # stylus: the tasks each subject does (a within factor)
     groups: tuple[Group, ...] = ()        # between designs
     training: Training | None = None      # between designs: groups whose trials train the others' guidance
@@ -221,6 +224,8 @@ def _check(p: Protocol, file: str) -> None:
         fail("subjects", f"must be >= 1 (got {p.subjects})")
     if p.trials_per_condition < 1:
         fail("trials_per_condition", f"must be >= 1 (got {p.trials_per_condition})")
+    if p.max_attempts_per_trial < 1:
+        fail("max_attempts_per_trial", f"must be >= 1 (got {p.max_attempts_per_trial})")
     for i, t in enumerate(p.tasks):
         if t not in TASK_LEVELS[p.task]:
             known = ", ".join(TASK_LEVELS[p.task]) or "none"

@@ -57,6 +57,10 @@ class LinePrompter:
         """A real robot is put back at the start by hand before each trial (live executor)."""
         self.out("  put the robot back at the start line")
 
+    def latched(self, plan: TrialPlan, reason: str) -> None:
+        """The rig is e-stopped or a service faulted: the next trial waits for a release."""
+        self.out(f"  {reason}: release the e-stop (lbg-net estop --release) before the next trial")
+
     def ended(self, plan: TrialPlan, end_reason: str, metrics: dict) -> None:
         shown = ", ".join(f"{k}={v:.3g}" if isinstance(v, float) else f"{k}={v}" for k, v in list(metrics.items())[:4])
         self.out(f"  ended ({end_reason}): {shown}")
@@ -112,7 +116,7 @@ def run_session(protocol: Protocol, subject: str, executor, store: ResultsStore,
     for plan in remaining:
         if plan.rest_before_s:
             prompter.rest(plan)
-        while True:
+        for attempt in range(1, protocol.max_attempts_per_trial + 1):
             prompter.next(plan)
             store.begin(plan, executor.name)
             try:
@@ -121,6 +125,11 @@ def run_session(protocol: Protocol, subject: str, executor, store: ResultsStore,
             except TrialAborted as exc:
                 store.append(store.plan_row(plan, ABORTED, exc.reason, executor.name))
                 aborted += 1
+                if attempt == protocol.max_attempts_per_trial:
+                    raise SessionStopped(
+                        f"session of {subject} stopped: trial {plan.index + 1} ({plan.describe()}) aborted "
+                        f"{attempt} times (max_attempts_per_trial), last: {exc.reason}; fix the rig, then "
+                        "--resume offers the trial again") from None
                 if prompter.aborted(plan, exc.reason):
                     continue
                 raise SessionStopped(f"session of {subject} stopped after an aborted trial; --resume continues "
