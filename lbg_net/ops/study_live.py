@@ -30,13 +30,13 @@ from pathlib import Path
 
 import yaml
 
-from lbg_net.bus import catalog
 from lbg_net.bus.config import SessionConfig
-from lbg_net.bus.messages import ROBOT_STATE, STUDY_TRIAL, StudyTrial, health_topic
+from lbg_net.bus.messages import ROBOT_STATE, STUDY_TRIAL, StudyTrial
 from lbg_net.bus.params import ParamClient, ParamRefused, ParamTimeout
 from lbg_net.bus.transport import HUB_ENV, Bus
 from lbg_net.errors import ConfigError
 from lbg_net.ops.launch import Launcher
+from lbg_net.ops.study_halt import HaltWatch
 from lbg_net.study.protocol.recorded import cut_trial, drive_metrics
 from lbg_net.study.protocol.schedule import TrialPlan
 from lbg_net.study.protocol.schema import Protocol
@@ -47,6 +47,7 @@ from lbg_net.study.protocol.tasks import COLUMNS
 READY_TIMEOUT_S = 180.0      # services start (models load, servo loops compile) before the first trial
 RESET_TIMEOUT_S = 5.0        # a reset robot publishes its state from the start
 CUT_TIMEOUT_S = 10.0         # the recorder flushes the end marker (flush period 0.5 s)
+RELEASE_WAIT_S = 2.0         # a latch seen before a trial: how long a release is awaited (after the prompt)
 POLL_S = 0.02
 
 
@@ -98,6 +99,12 @@ class TerminalPrompter(LinePrompter):
         super().reposition(plan)
         if self.interactive:
             self.out("  press Enter once it stands there")
+            self.keys.wait()
+
+    def latched(self, plan: TrialPlan, reason: str) -> None:
+        super().latched(plan, reason)
+        if self.interactive:
+            self.out("  press Enter once it is released")
             self.keys.wait()
 
     def aborted(self, plan: TrialPlan, reason: str) -> bool:
@@ -167,9 +174,8 @@ class LiveExecutor:
         self.marker = self.bus.publisher(STUDY_TRIAL)
         self.robot = self.bus.subscriber(ROBOT_STATE)
         self.cycles: dict[str, int] = {}   # loop cycles per service, from its health
-        services = self.setup.setup.services
-        for segment in {catalog.spec(entry.kind).segment for entry in services.values()}:
-            self.bus.subscriber(health_topic(segment), lambda h: self.cycles.__setitem__(h.service, h.cycles))
+        kinds = {name: entry.kind for name, entry in self.setup.setup.services.items()}
+        self.halt = HaltWatch(self.bus, kinds, on_health=lambda h: self.cycles.__setitem__(h.service, h.cycles))
         self.params = ParamClient(self.bus, self.rig, timeout_s=5.0, source=f"lbg-net study run {self.subject}")
         self._wait_ready()
         self.setup_values = self._setup_values()
@@ -260,13 +266,16 @@ class LiveExecutor:
                                    task=plan.task, study_phase=plan.phase, index=plan.index,
                                    repetition=plan.repetition, phase=phase, end_reason=end_reason))
 
-    def _wait_end(self) -> str:
+    def _wait_end(self, started: float) -> str:
         end = self.protocol.end
         latest = self.robot.latest()
         already = latest is not None and latest.msg.finished
-        deadline = time.monotonic() + end.time_limit_s
+        deadline = started + end.time_limit_s
         while True:
             self._check_services()
+            halted = self.halt.since(started)
+            if halted is not None:
+                raise TrialAborted(halted)
             key = self.keys.poll()
             if key == "a":
                 raise TrialAborted("abort key")
@@ -304,11 +313,28 @@ class LiveExecutor:
                 raise TrialAborted(f"no robot state from the start within {RESET_TIMEOUT_S:g} s of the reset")
             time.sleep(POLL_S)
 
+    def _check_released(self, plan: TrialPlan) -> None:
+        """No trial starts while an output service is latched or faulted: the experimenter is
+        asked to release the e-stop (``lbg-net estop release``); a terminal waits for Enter and
+        looks again, a script waits up to RELEASE_WAIT_S."""
+        latched = self.halt.latched()
+        if latched is None:
+            return
+        self.prompter.latched(plan, latched)
+        deadline = time.monotonic() + RELEASE_WAIT_S
+        while latched is not None and time.monotonic() < deadline:
+            time.sleep(0.1)
+            latched = self.halt.latched()
+        if latched is not None:
+            raise TrialAborted(f"not started: {latched} (release the e-stop first)")
+
     def run(self, plan: TrialPlan) -> TrialOutcome:
+        self._check_released(plan)
         self._put_back(plan)
+        started = time.monotonic()
         self._publish(plan, "start")
         try:
-            reason = self._wait_end()
+            reason = self._wait_end(started)
         except TrialAborted as exc:
             self._publish(plan, "aborted", exc.reason)
             raise
