@@ -78,8 +78,9 @@ class TankParams:
 #: chapter 4 guidance's largest measured average demand (a strict 0.5 J tank lost its
 #: collision effect: docs/passivity.md)
 WHEEL_TANK = TankParams(initial_j=1.0, max_j=1.0, refill_w=0.25)
-#: Phantom stylus (N, m/s): 20 mJ is its 3.3 N peak force over 6 mm
-STYLUS_TANK = TankParams(initial_j=0.02, max_j=0.02)
+#: Phantom stylus (N, m/s): 50 mJ is its 3.3 N peak force over 15 mm; 0.05 W keeps the chapter 2
+#: learned guidance (a strict 20 mJ tank lost NHG vs HMM-HG on error: docs/passivity.md)
+STYLUS_TANK = TankParams(initial_j=0.05, max_j=0.05, refill_w=0.05)
 
 
 def tank_or_none(passivity: str, tank: TankParams) -> TankParams | None:

@@ -50,7 +50,7 @@ def test_adversarial_stylus_schedule_injects_at_most_the_tank_and_far_more_witho
     assert on.rendered_j <= STYLUS_TANK.initial_j + STYLUS_TANK.refill_w * SECONDS + 1e-12
     assert on.max_window_j(STYLUS_TANK.refill_w) <= STYLUS_TANK.max_j + 1e-12
     assert on.tank_before_j.min() < 0.01 * STYLUS_TANK.max_j
-    assert off.rendered_j > 100 * (STYLUS_TANK.initial_j + STYLUS_TANK.refill_w * SECONDS), off.rendered_j
+    assert off.rendered_j > 10 * (STYLUS_TANK.initial_j + STYLUS_TANK.refill_w * SECONDS), off.rendered_j
 
 
 class Twin:
