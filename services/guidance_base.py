@@ -14,6 +14,7 @@ import time
 from dataclasses import dataclass
 from typing import Any, Literal
 
+from lbg_net.bus.config import check_range
 from lbg_net.bus.messages import Setpoints, Similarity
 from lbg_net.bus.runtime import Service
 from lbg_net.guidance.inference import InferenceOutput
@@ -29,6 +30,10 @@ class GuidanceTiming:
     rate_hz: float = 50.0
     stale_s: float = 0.1
     trigger: Trigger = "timer"
+
+    def __post_init__(self) -> None:
+        check_range(self, 0.0, 1e4, "rate_hz", above=True)
+        check_range(self, 0.0, 60.0, "stale_s", above=True)
 
 
 def output_of(sim: Similarity | None, sp: Setpoints | None) -> InferenceOutput | None:

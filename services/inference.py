@@ -19,7 +19,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from lbg_net.bus.config import existing_file
+from lbg_net.bus.config import check_range, existing_file
 from lbg_net.errors import ConfigError
 from lbg_net.guidance.features import SOURCE_TOPICS
 from lbg_net.guidance.inference import InferenceEngine, InferenceOutput
@@ -40,6 +40,8 @@ class InferenceParams:
 
     def __post_init__(self) -> None:
         existing_file("inference spec", self.spec)
+        check_range(self, 0.0, 1e4, "rate_hz", above=True)
+        check_range(self, 0.0, 60.0, "stale_s", above=True)
 
 
 class InferenceService(Service):

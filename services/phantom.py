@@ -29,7 +29,7 @@ from lbg_net.devices.phantom.base import FAULT_STALE, checked_force_ceiling
 from lbg_net.errors import ConfigError
 from lbg_net.bus.estop import EstopConfig, EstopLatch
 from lbg_net.bus.messages import IMPEDANCE_STYLUS, PHANTOM_ESTOP, STYLUS_STATE, StylusImpedanceCommand, StylusState
-from lbg_net.bus.config import check_realtime_priority
+from lbg_net.bus.config import check_range, check_realtime_priority
 from lbg_net.bus.runtime import RealtimeBoost, Service, SubstepClock, set_realtime
 from lbg_net.control.servo import ServoKind
 from lbg_net.control.passivity import STYLUS_TANK, Passivity, TankParams, tank_or_none, wire_tank_j
@@ -76,6 +76,9 @@ class PhantomParams:
         if self.publish_every < 1:
             raise ValueError(f"publish_every must be >= 1 (got {self.publish_every})")
         check_realtime_priority(self.realtime_priority)
+        check_range(self, 0.0, 1e5, "rate_hz", above=True)
+        check_range(self, 0.0, 1.0, "late_threshold_s", above=True)
+        check_range(self, 0.0, 10.0, "fade_s")
         check_live_ceiling("force_limit_n", self.force_limit_n)
 
 

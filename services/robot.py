@@ -24,7 +24,7 @@ from lbg_net.control.skid_steer import body_velocity, wheel_speeds
 from lbg_net.bus.linkwatch import AliveWatch, RouterLink
 from lbg_net.bus.estop import EstopConfig, EstopLatch
 from lbg_net.bus.messages import DRIVE, ROBOT_ESTOP, ROBOT_STATE, ULTRASONIC, RobotState, UltrasonicReading
-from lbg_net.bus.config import check_realtime_priority
+from lbg_net.bus.config import check_range, check_realtime_priority
 from lbg_net.bus.runtime import RealtimeBoost, Service, set_realtime
 from lbg_net.errors import ConfigError
 
@@ -46,6 +46,11 @@ class RobotProxyParams:
 
     def __post_init__(self) -> None:
         check_realtime_priority(self.realtime_priority)
+        check_range(self, 0.0, 1e4, "rate_hz", "drive_max_rate_hz", above=True)
+        check_range(self, 0.0, 60.0, "timeout_s", above=True)
+        check_range(self, 0.0, 10.0, "max_linear_m_s", above=True)
+        check_range(self, 0.0, 100.0, "max_angular_rad_s", above=True)
+        check_range(self, 0, 2**62, "episode")
 
 
 class RobotProxyService(Service):

@@ -9,6 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from lbg_net.control.teleop import TeleopMapping
+from lbg_net.bus.config import check_range
 from lbg_net.bus.estop import EstopConfig, EstopLatch
 from lbg_net.bus.messages import DRIVE, TELEOP_ESTOP, WHEEL_STATE, DriveCommand
 from lbg_net.bus.runtime import Service
@@ -20,6 +21,10 @@ class TeleopParams:
     state_timeout_s: float = 0.1
     mapping: TeleopMapping = TeleopMapping()
     estop: EstopConfig = EstopConfig()
+
+    def __post_init__(self) -> None:
+        check_range(self, 0.0, 1e4, "rate_hz", above=True)
+        check_range(self, 0.0, 60.0, "state_timeout_s", above=True)
 
 
 class TeleopService(Service):

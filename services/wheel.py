@@ -20,7 +20,7 @@ from typing import Literal
 
 from lbg_net.control.passivity import WHEEL_TANK, Passivity, TankParams, tank_or_none
 from lbg_net.control.teleop import TeleopMapping
-from lbg_net.bus.config import check_realtime_priority, existing_file
+from lbg_net.bus.config import check_range, check_realtime_priority, existing_file
 from lbg_net.errors import ConfigError
 from lbg_net.bus.estop import EstopConfig, EstopLatch
 from lbg_net.bus.messages import (IMPEDANCE_PEDAL, IMPEDANCE_STEER, ROBOT_STATE, STUDY_TRIAL, WHEEL_ESTOP,
@@ -47,6 +47,7 @@ class OperatorConfig:
         existing_file("world", self.world)
         if self.world is None:
             raise ValueError("a simulated operator needs a world file")
+        check_range(self, 0.0, 1e4, "plan_rate_hz", above=True)
 
 
 @dataclass(frozen=True)
@@ -78,6 +79,11 @@ class WheelPedalParams:
         if self.servo not in ("compiled", "python"):
             raise ValueError(f"servo must be 'compiled' or 'python' (got {self.servo!r})")
         check_realtime_priority(self.realtime_priority)
+        check_range(self, 0.0, 1e5, "rate_hz", "command_max_rate_hz", above=True)
+        check_range(self, 0.0, 1.0, "late_threshold_s", above=True)
+        check_range(self, 1, 1000, "publish_every")
+        check_range(self, 0.0, 10.0, "fade_s")
+        check_range(self, 0.0, 60.0, "robot_stale_s", above=True)
         for name in ("steer_torque_limit_nm", "pedal_torque_limit_nm"):
             check_live_ceiling(name, getattr(self, name))
 

@@ -219,3 +219,6 @@ def test_cli_param_get_and_set(running, rig, capsys):
     err = capsys.readouterr().err
     assert "lbg-net param: services.guidance.params.wheel: steer_torque_limit_nm must be in [0, 100] (got -3.0)" in err
     assert running.svc.params.wheel.steer_torque_limit_nm == 2.0
+    assert main(["param", "set", "guidance", "stale_s", "-1", *bus]) == 2   # every numeric param has a range
+    assert "lbg-net param: services.guidance.params: stale_s must be in (0, 60] (got -1.0)" in capsys.readouterr().err
+    assert running.svc.params.stale_s == 0.1

@@ -167,6 +167,16 @@ def positive(name: str, value: float) -> None:
         raise ValueError(f"{name} must be > 0 (got {value})")
 
 
+def check_range(owner: object, lo: float, hi: float, *names: str, above: bool = False) -> None:
+    """Raise ValueError unless each named field of ``owner`` is in [lo, hi] (``above``: in
+    (lo, hi]); NaN is out of every range. For ``__post_init__`` checks of params: the
+    setup loader and a live set then refuse the value with the file/key and this reason."""
+    for name in names:
+        v = getattr(owner, name)
+        if not ((lo < v if above else lo <= v) and v <= hi):
+            raise ValueError(f"{name} must be in {'(' if above else '['}{lo:g}, {hi:g}] (got {v})")
+
+
 def check_realtime_priority(priority: int, name: str = "realtime_priority") -> None:
     """Raise ValueError unless ``priority`` is a SCHED_FIFO priority or 0 (off); for ``__post_init__``."""
     if not 0 <= priority <= 99:

@@ -18,6 +18,7 @@ import math
 from dataclasses import dataclass
 from typing import Literal
 
+from lbg_net.bus.config import check_range
 from lbg_net.control.laws import (AxisGains, AxisImpedance, AxisReading, ObstacleScaling, WheelPedalObservation,
                                   WheelPedalReference, axis_command, wheel_pedal_guidance)
 from lbg_net.control.limits import AxisLimits
@@ -25,15 +26,6 @@ from lbg_net.guidance.inference import InferenceOutput
 from lbg_net.bus.messages import ImpedanceCommand
 
 Mode = Literal["none", "constant", "sg_vic", "mg_vic"]
-
-
-def check_range(owner: object, lo: float, hi: float, *names: str) -> None:
-    """Raise ValueError unless each named field of ``owner`` is in [lo, hi] (``__post_init__``);
-    the bounds are those of :class:`ImpedanceCommand`, so what a config allows a device accepts."""
-    for name in names:
-        v = getattr(owner, name)
-        if not lo <= v <= hi:
-            raise ValueError(f"{name} must be in [{lo:g}, {hi:g}] (got {v})")
 
 
 @dataclass(frozen=True)
@@ -53,6 +45,11 @@ class ObstacleScalingConfig:
     lateral_floor_m: float = 0.1
     range_max_m: float = 3.0
     pedal_without_obstacle: float = 0.0
+
+    def __post_init__(self) -> None:
+        check_range(self, 0.0, 100.0, "lateral_floor_m", above=True)
+        check_range(self, self.lateral_floor_m, 100.0, "range_max_m", above=True)
+        check_range(self, 0.0, 1.0, "pedal_without_obstacle")
 
     def build(self) -> ObstacleScaling:
         return ObstacleScaling(self.lateral_floor_m, self.range_max_m, self.pedal_without_obstacle)
