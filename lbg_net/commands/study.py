@@ -39,12 +39,11 @@ def register(sub) -> None:
 def main_run(args) -> int:
     from lbg_net.errors import ConfigError
     from lbg_net.study.protocol.schedule import run_order
-    from lbg_net.study.protocol.schema import load_protocol
     from lbg_net.study.protocol.session import LinePrompter, run_session
     from lbg_net.study.protocol.store import ResultsStore
     from lbg_net.study.protocol.tasks import COLUMNS
 
-    protocol = load_protocol(args.protocol)
+    protocol = _load_checked(args.protocol)
     store = ResultsStore(args.out, protocol.name, args.protocol, COLUMNS[protocol.task])
     log = (lambda _msg: None) if args.quiet else (lambda msg: print(msg, flush=True))
     if store.torn_bytes:
@@ -89,11 +88,24 @@ def main_report(args) -> int:
     return 0
 
 
+def _load_checked(file: str):
+    """The protocol, its conditions checked against its live setup's guidance service; the
+    uneven-counterbalancing warning printed."""
+    from lbg_net.ops.study_params import check_conditions
+    from lbg_net.study.protocol.schema import counterbalancing_warning, load_protocol
+
+    protocol = load_protocol(file, warn=False)
+    check_conditions(protocol, file)
+    warning = counterbalancing_warning(protocol)
+    if warning:
+        print(f"warning: {file}: {warning}", flush=True)
+    return protocol
+
+
 def main_plan(args) -> int:
     from lbg_net.study.protocol.schedule import schedule_for
-    from lbg_net.study.protocol.schema import load_protocol
 
-    protocol = load_protocol(args.protocol)
+    protocol = _load_checked(args.protocol)
     for subject in [args.subject] if args.subject else protocol.subject_ids():
         s = schedule_for(protocol, subject)
         print(f"{subject}: {s.group}: {' > '.join(s.order)} ({len(s.trials)} trials)")

@@ -10,6 +10,7 @@ prompts, and the analysis run at the end. Reference: docs/studies.md.
 from __future__ import annotations
 
 import dataclasses
+import logging
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
@@ -19,6 +20,8 @@ from lbg_net.errors import ConfigError
 from lbg_net.study.protocol.counterbalance import orders_for
 from lbg_net.study.protocol.tasks import known_metrics
 from lbg_net.study.stats import MIN_SUBJECTS_REPEATED
+
+log = logging.getLogger("lbg_net.study.protocol")
 
 TaskKind = Literal["drive", "stylus", "drill"]
 Method = Literal["balanced_latin_square", "full_permutation", "fixed"]
@@ -312,14 +315,32 @@ def _check_between(p: Protocol, names: list[str], fail) -> None:
         fail("analysis.design", "a between design is analysed as 'between'")
 
 
-def load_protocol(path: str | Path) -> Protocol:
-    """Read and check a protocol file; ConfigError naming the file and key on any problem."""
+def counterbalancing_warning(p: Protocol) -> str | None:
+    """A within design whose subjects are not a multiple of its orders: the last block gets
+    only some orders, so the orders (and positions) are not equally often run."""
+    if p.design != "within" or len(p.conditions) < 2:
+        return None
+    cb = p.counterbalancing or Counterbalancing()
+    n = len(orders_for(cb.method, p.condition_names, cb.double_odd))
+    if p.subjects % n == 0:
+        return None
+    return (f"uneven counterbalancing: {p.subjects} subjects are not a multiple of the {n} {cb.method} orders "
+            f"(the last {p.subjects % n} subject(s) take only some orders; {p.subjects - p.subjects % n} or "
+            f"{p.subjects - p.subjects % n + n} subjects would balance them)")
+
+
+def load_protocol(path: str | Path, *, warn: bool = True) -> Protocol:
+    """Read and check a protocol file; ConfigError naming the file and key on any problem.
+    ``warn``: log the uneven-counterbalancing warning (a warning, not an error)."""
     data = load_yaml(path)
     file = str(path)
     if not isinstance(data, dict):
         raise ConfigError("expected a mapping (a study protocol)", file=file)
     protocol = build(Protocol, data, file=file)
     _check(protocol, file)
+    warning = counterbalancing_warning(protocol)
+    if warn and warning:
+        log.warning("%s: %s", file, warning)
     if not protocol.name:
         protocol = dataclasses.replace(protocol, name=Path(path).stem)
     return protocol
