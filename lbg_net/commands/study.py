@@ -13,6 +13,8 @@ DEFAULT_ROOT = "results/studies"
 
 
 def register(sub) -> None:
+    from lbg_net.commands.introspect import add_identity_options
+
     p = sub.add_parser("study", help="run a study protocol (people or simulated subjects) and its analysis")
     verbs = p.add_subparsers(dest="verb", metavar="VERB", required=True, help="run, report or plan")
     run = verbs.add_parser("run", help="walk a subject's (or N simulated subjects') trials, storing one row each")
@@ -24,6 +26,9 @@ def register(sub) -> None:
     run.add_argument("--resume", action="store_true", help="continue after the last finished trial")
     run.add_argument("--out", default=DEFAULT_ROOT, help="root of the per-study results stores")
     run.add_argument("--quiet", action="store_true", help="no per-trial lines")
+    add_identity_options(run, identity_default="experimenter",
+                         identity_help="who the live executor is on a secured hub (the ACL lets the experimenter "
+                                       "set parameters and put trial markers)")
     run.set_defaults(func=main_run)
     rep = verbs.add_parser("report", help="the protocol's statistics and charts from its results store")
     rep.add_argument("protocol", help="study protocol YAML")
@@ -61,11 +66,13 @@ def main_run(args) -> int:
 
         executor, prompter = simulated_executor(protocol, args.protocol, store.folder, log), LinePrompter(log)
     else:
+        from lbg_net.commands.introspect import tool_security
         from lbg_net.ops.study_live import KeyQueue, LiveExecutor, TerminalPrompter
 
         keys = KeyQueue()   # one reader of the terminal for the prompts and the keys during trials
         prompter = TerminalPrompter(keys)
-        executor = LiveExecutor(protocol, args.protocol, store.folder, args.subject, keys=keys, prompter=prompter)
+        executor = LiveExecutor(protocol, args.protocol, store.folder, args.subject, keys=keys, prompter=prompter,
+                                security=lambda endpoints: tool_security(args, endpoints))
     try:
         for subject in subjects:
             result = run_session(protocol, subject, executor, store, prompter, resume=args.resume)

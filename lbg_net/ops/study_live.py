@@ -134,7 +134,10 @@ class LiveExecutor:
     name = "live"
 
     def __init__(self, protocol: Protocol, file: str, folder: Path, subject: str, *, keys: KeyQueue | None = None,
-                 prompter: LinePrompter | None = None, log=print):
+                 prompter: LinePrompter | None = None, log=print, security=None):
+        """``security(endpoints) -> (TlsConfig | None, AuthConfig | None)``: who the executor is
+        on a secured hub (``lbg-net study run --pki/--identity/--user``; the ACL lets the
+        experimenter set parameters and put markers); None: an open hub."""
         if protocol.live is None:
             raise ConfigError("the live executor needs a 'live' section (setup, guidance_service)", file=file,
                               key="live")
@@ -148,6 +151,7 @@ class LiveExecutor:
         self.setup = self.recorder = self.bus = None
         self.mcap: Path | None = None
         self.rig = ""
+        self.security = security
         self._seq = 0
         self._service_log = None
 
@@ -169,8 +173,7 @@ class LiveExecutor:
         rec_file, self.mcap = recorder_setup(self.folder, self.rig, self.subject, self.protocol, stamp)
         self.recorder = Launcher(rec_file, on_line=self._line, extra_env={HUB_ENV: self.setup.hub_endpoint})
         self.recorder.start()
-        self.bus = Bus.open(SessionConfig(mode="client", listen=(), connect=(self.setup.hub_endpoint,),
-                                          multicast=False), self.rig)
+        self.bus = Bus.open(self.session_config(self.setup.hub_endpoint), self.rig)
         self.marker = self.bus.publisher(STUDY_TRIAL)
         self.robot = self.bus.subscriber(ROBOT_STATE)
         self.cycles: dict[str, int] = {}   # loop cycles per service, from its health
@@ -181,6 +184,12 @@ class LiveExecutor:
         self.setup_values = self._setup_values()
         self.episodes = {name: self._episode(name) for name in live.reset}
         self.log(f"setup {live.setup} running; recording the session to {self.mcap}")
+
+    def session_config(self, endpoint: str) -> SessionConfig:
+        """The executor's session: a client of the setup's hub, with the experimenter's TLS
+        leaf or user/password when ``security`` gives them."""
+        tls, auth = self.security((endpoint,)) if self.security is not None else (None, None)
+        return SessionConfig(mode="client", listen=(), connect=(endpoint,), multicast=False, tls=tls, auth=auth)
 
     def _line(self, name: str, line: str) -> None:
         if self._service_log is not None:
