@@ -26,4 +26,12 @@ analysis:
   posthoc: bonferroni
   title: "Chapter 4: NG vs SG-VIC vs MG-VIC (wheel and pedal, random tracks)"
 simulation: {experiment: ../experiments/ch4.yaml}
-live: {setup: ../sim_guided.yaml, guidance_service: guidance, mode_param: mode, world: ../worlds/slalom.yaml}
+# live: the simulated rig of configs/sim_study.yaml (a cued simulated novice, the robot reset
+# to the start before each trial, the models this study trains into its store's models/)
+live:
+  setup: ../sim_study.yaml
+  guidance_service: guidance
+  mode_param: mode
+  world: ../worlds/slalom.yaml
+  reset: [robot]
+  models: study

@@ -19,3 +19,10 @@ analysis:
   design: repeated
   posthoc: bonferroni
 simulation: {experiment: ../experiments/ch4_protocol_small.yaml}
+live:   # as ch4.yaml's, with this protocol's small models (trained once into its store)
+  setup: ../sim_study.yaml
+  guidance_service: guidance
+  mode_param: mode
+  world: ../worlds/slalom.yaml
+  reset: [robot]
+  models: study

@@ -2,7 +2,9 @@
 launched once, the guidance mode switched by live parameters between trials, trial markers
 on ``lbg/<rig>/study/trial``, one MCAP per session, each trial's metrics from the recording.
 
-* ``prepare`` launches ``live.setup`` (its hub and services) and a recorder of its own
+* ``prepare`` writes the session's copy of ``live.setup`` (:mod:`lbg_net.ops.study_setup`:
+  paths made absolute, the study's trained models with ``live.models: study``, the viewer's
+  .rrd in ``sessions/``), launches it (its hub and services) and a recorder of its own
   (a one-service setup written to the store's ``sessions/``, joined to that hub) that
   records ``lbg/**`` into ``sessions/<subject>-<UTC time>.mcap``, with the subject, the
   protocol and the world in its manifest; then waits until the guidance service answers.
@@ -37,6 +39,7 @@ from lbg_net.bus.transport import HUB_ENV, Bus
 from lbg_net.errors import ConfigError
 from lbg_net.ops.launch import Launcher
 from lbg_net.ops.study_halt import HaltWatch
+from lbg_net.ops.study_setup import session_setup
 from lbg_net.study.protocol.recorded import cut_trial, drive_metrics
 from lbg_net.study.protocol.schedule import TrialPlan
 from lbg_net.study.protocol.schema import Protocol
@@ -114,12 +117,14 @@ class TerminalPrompter(LinePrompter):
         return self.keys.wait() != "q"
 
 
-def recorder_setup(folder: Path, rig: str, subject: str, protocol: Protocol, stamp: str) -> tuple[Path, Path]:
-    """(setup file, MCAP path) of the session's recorder: one service, client of the hub."""
+def recorder_setup(folder: Path, rig: str, subject: str, protocol: Protocol, stamp: str,
+                   setup_file: Path) -> tuple[Path, Path]:
+    """(setup file, MCAP path) of the session's recorder: one service, client of the hub;
+    ``setup_file`` (the session's setup, as launched) goes into the manifest."""
     live = protocol.live
     mcap = folder / "sessions" / f"{subject}-{stamp}.mcap"
     params = {"path": str(mcap), "subject": subject, "label": f"{protocol.name} {subject}",
-              "setup_file": str(Path(live.setup).resolve()), "notes": f"study {protocol.name}"}
+              "setup_file": str(Path(setup_file).resolve()), "notes": f"study {protocol.name}"}
     if live.world is not None:
         params["world"] = str(Path(live.world).resolve())
     setup = {"rig": rig, "hub": False, "session": {"mode": "client", "listen": [], "multicast": False},
@@ -164,13 +169,15 @@ class LiveExecutor:
         stamp = time.strftime("%Y%m%d-%H%M%S", time.gmtime())
         (self.folder / "sessions").mkdir(parents=True, exist_ok=True)
         self._service_log = (self.folder / "sessions" / f"{self.subject}-{stamp}.log").open("a")
-        self.setup = Launcher(live.setup, on_line=self._line)
+        self.setup_file = self._session_setup(stamp)
+        self.setup = Launcher(self.setup_file, on_line=self._line)
         self.rig = self.setup.setup.rig
         if not self.setup.setup.hub:
             raise ConfigError("the live executor joins the setup's hub: the setup needs hub: true",
                               file=str(live.setup), key="hub")
         self.setup.start()
-        rec_file, self.mcap = recorder_setup(self.folder, self.rig, self.subject, self.protocol, stamp)
+        rec_file, self.mcap = recorder_setup(self.folder, self.rig, self.subject, self.protocol, stamp,
+                                             self.setup_file)
         self.recorder = Launcher(rec_file, on_line=self._line, extra_env={HUB_ENV: self.setup.hub_endpoint})
         self.recorder.start()
         self.bus = Bus.open(self.session_config(self.setup.hub_endpoint), self.rig)
@@ -183,7 +190,21 @@ class LiveExecutor:
         self._wait_ready()
         self.setup_values = self._setup_values()
         self.episodes = {name: self._episode(name) for name in live.reset}
-        self.log(f"setup {live.setup} running; recording the session to {self.mcap}")
+        self.log(f"setup {live.setup} running (session copy {self.setup_file}); recording the session to {self.mcap}")
+
+    def _session_setup(self, stamp: str) -> Path:
+        """The session's copy of ``live.setup`` (lbg_net.ops.study_setup); with ``live.models:
+        study`` the models are trained first (once per store, the simulated executor's training)."""
+        live = self.protocol.live
+        spec = None
+        if live.models == "study":
+            from lbg_net.study.protocol.simulated import SimulatedDrive
+
+            spec = SimulatedDrive(self.protocol, self.file, self.folder, self.log).trained_models()
+        sessions = self.folder / "sessions"
+        return session_setup(live.setup, sessions / f"{self.subject}-{stamp}-setup.yaml",
+                             rrd=sessions / f"{self.subject}-{stamp}.rrd", spec=spec,
+                             inference_service=live.inference_service, protocol_file=self.file)
 
     def session_config(self, endpoint: str) -> SessionConfig:
         """The executor's session: a client of the setup's hub, with the experimenter's TLS

@@ -169,6 +169,12 @@ class Live:
     #: simulated robot back at its world's start (``robot`` with driver sim, ``sim_robot``);
     #: empty (a real robot): the executor asks the experimenter to put it back, and waits
     reset: tuple[str, ...] = ()
+    #: where the inference models come from: ``setup`` (the setup's own ``spec``) or
+    #: ``study``: the models the simulated executor trains from ``simulation.experiment``,
+    #: trained once into the store's ``models/`` before the first live session and put
+    #: into ``inference_service``'s ``spec`` of the session's setup copy
+    models: Literal["setup", "study"] = "setup"
+    inference_service: str = "inference"
 
 
 @dataclass(frozen=True)
@@ -245,6 +251,12 @@ def _check(p: Protocol, file: str) -> None:
             fail(f"analysis.metrics[{i}]", f"unknown metric {m!r} for task {p.task} (known: {', '.join(known)})")
     if p.analysis.second_factor == "task" and len(p.tasks) < 2:
         fail("analysis.second_factor", "a second factor 'task' needs >= 2 tasks")
+    if p.live is not None and p.live.models == "study":
+        if p.simulation is None:
+            fail("live.models", "models: study trains the simulated executor's models: it needs "
+                                "'simulation.experiment'")
+        if p.task != "drive":
+            fail("live.models", f"models: study is only known for the drive task so far (task {p.task})")
     if p.design == "within":
         _check_within(p, fail)
     else:

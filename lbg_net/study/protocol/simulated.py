@@ -78,9 +78,10 @@ class SimulatedDrive:
         self.base = ch4.base_setup(self.cfg)
         self.spec = None
 
-    def _models(self) -> Path:
+    def trained_models(self) -> Path:
         """inference.yaml, trained into ``models/`` unless a finished training of the same
-        config is there (the mark is written last, so a training cut short is redone)."""
+        config is there (the mark is written last, so a training cut short is redone). The
+        live executor's ``live.models: study`` runs the same training."""
         if self.cfg.models is not None:
             return self.cfg.models
         mark = self.folder / "models" / TRAINING_MARK
@@ -99,7 +100,7 @@ class SimulatedDrive:
 
         if self.spec is not None:
             return
-        spec_path = self._models()
+        spec_path = self.trained_models()
         record = training_record(spec_path)
         ch4._check_people_and_tracks(self.cfg, record)
         if self.cfg.world is None and self.protocol.practice.trials:
