@@ -118,13 +118,17 @@ class TerminalPrompter(LinePrompter):
 
 
 def recorder_setup(folder: Path, rig: str, subject: str, protocol: Protocol, stamp: str,
-                   setup_file: Path) -> tuple[Path, Path]:
+                   setup_file: Path, spec: Path | None = None) -> tuple[Path, Path]:
     """(setup file, MCAP path) of the session's recorder: one service, client of the hub;
-    ``setup_file`` (the session's setup, as launched) goes into the manifest."""
+    ``setup_file`` (the session's setup, as launched) goes into the manifest, and with the
+    study's models (``spec``) that inference file and its model files, hashed."""
     live = protocol.live
     mcap = folder / "sessions" / f"{subject}-{stamp}.mcap"
     params = {"path": str(mcap), "subject": subject, "label": f"{protocol.name} {subject}",
               "setup_file": str(Path(setup_file).resolve()), "notes": f"study {protocol.name}"}
+    if spec is not None:
+        spec = Path(spec).resolve()
+        params["models"] = [str(spec)] + [str(m) for m in sorted(spec.parent.glob("*.npz"))]
     if live.world is not None:
         params["world"] = str(Path(live.world).resolve())
     setup = {"rig": rig, "hub": False, "session": {"mode": "client", "listen": [], "multicast": False},
@@ -169,7 +173,7 @@ class LiveExecutor:
         stamp = time.strftime("%Y%m%d-%H%M%S", time.gmtime())
         (self.folder / "sessions").mkdir(parents=True, exist_ok=True)
         self._service_log = (self.folder / "sessions" / f"{self.subject}-{stamp}.log").open("a")
-        self.setup_file = self._session_setup(stamp)
+        self.setup_file, spec = self._session_setup(stamp)
         self.setup = Launcher(self.setup_file, on_line=self._line)
         self.rig = self.setup.setup.rig
         if not self.setup.setup.hub:
@@ -177,7 +181,7 @@ class LiveExecutor:
                               file=str(live.setup), key="hub")
         self.setup.start()
         rec_file, self.mcap = recorder_setup(self.folder, self.rig, self.subject, self.protocol, stamp,
-                                             self.setup_file)
+                                             self.setup_file, spec)
         self.recorder = Launcher(rec_file, on_line=self._line, extra_env={HUB_ENV: self.setup.hub_endpoint})
         self.recorder.start()
         self.bus = Bus.open(self.session_config(self.setup.hub_endpoint), self.rig)
@@ -192,9 +196,10 @@ class LiveExecutor:
         self.episodes = {name: self._episode(name) for name in live.reset}
         self.log(f"setup {live.setup} running (session copy {self.setup_file}); recording the session to {self.mcap}")
 
-    def _session_setup(self, stamp: str) -> Path:
-        """The session's copy of ``live.setup`` (lbg_net.ops.study_setup); with ``live.models:
-        study`` the models are trained first (once per store, the simulated executor's training)."""
+    def _session_setup(self, stamp: str) -> tuple[Path, Path | None]:
+        """(the session's copy of ``live.setup`` (lbg_net.ops.study_setup), the study's
+        inference spec or None); with ``live.models: study`` the models are trained first
+        (once per store, the simulated executor's training)."""
         live = self.protocol.live
         spec = None
         if live.models == "study":
@@ -202,9 +207,10 @@ class LiveExecutor:
 
             spec = SimulatedDrive(self.protocol, self.file, self.folder, self.log).trained_models()
         sessions = self.folder / "sessions"
-        return session_setup(live.setup, sessions / f"{self.subject}-{stamp}-setup.yaml",
+        path = session_setup(live.setup, sessions / f"{self.subject}-{stamp}-setup.yaml",
                              rrd=sessions / f"{self.subject}-{stamp}.rrd", spec=spec,
                              inference_service=live.inference_service, protocol_file=self.file)
+        return path, spec
 
     def session_config(self, endpoint: str) -> SessionConfig:
         """The executor's session: a client of the setup's hub, with the experimenter's TLS
