@@ -87,6 +87,9 @@ def test_orders_are_assigned_block_by_block_and_seeded():
     ({"design": "between", "groups": [{"name": "G", "condition": "NOPE", "subjects": 6}],
       "analysis": {"metrics": ["time_s"], "design": "between"}}, "groups[0].condition", "unknown condition"),
     ({"subjects": 1}, "subjects", "needs >= 2 subjects"),
+    ({"live": {"setup": "s.yaml", "models": "study"}}, "live.models", "needs 'simulation.experiment'"),
+    # (an optional section's builder error names the section)
+    ({"live": {"setup": "s.yaml", "models": "trained"}}, "live", "must be one of ['setup', 'study'], got 'trained'"),
 ])
 def test_bad_protocols_name_file_and_key(tmp_path, changes, key, words):
     path = write(tmp_path, with_(**changes))
