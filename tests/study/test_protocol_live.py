@@ -11,16 +11,14 @@ import csv
 import json
 import subprocess
 import sys
+from dataclasses import dataclass, field
 from pathlib import Path
-
-import math
 
 import pytest
 import yaml
 
-from lbg_net.bus.messages import STUDY_TRIAL, decode
+from lbg_net.bus.messages import IMPEDANCE_STEER, ROBOT_STATE, STUDY_TRIAL, WHEEL_STATE, decode
 from lbg_net.record.reader import RecordingReader
-from lbg_net.study.protocol.recorded import cut_trial, drive_metrics
 
 pytestmark = pytest.mark.slow
 
@@ -29,6 +27,75 @@ WORLD = ROOT / "configs" / "worlds" / "slalom.yaml"
 STEER = {"stiffness": 4.0, "damping": 0.1, "setpoint_rad": 0.3}
 TIME_LIMIT_S = 60.0   # the novice drives the 9 m slalom in ~25 s
 GOAL_X_M = 9.0        # slalom.yaml
+
+
+@dataclass
+class RecordedTrial:
+    """One trial as the session's MCAP holds it, read here without the executor's cutting or
+    metric code: its markers and the robot, wheel and steering impedance messages between them."""
+
+    start: object
+    end: object = None
+    robot: list = field(default_factory=list)
+    wheel: list = field(default_factory=list)
+    steer: list = field(default_factory=list)
+
+
+def recorded_trials(path: Path, rig: str = "rig1") -> dict[int, RecordedTrial]:
+    topics = {ROBOT_STATE.key(rig): "robot", WHEEL_STATE.key(rig): "wheel", IMPEDANCE_STEER.key(rig): "steer"}
+    trials, open_ = {}, None
+    for m in RecordingReader(path).messages():
+        topic = m.channel.topic
+        if topic == STUDY_TRIAL.key(rig):
+            marker = decode(m.data)
+            if marker.phase == "start":
+                open_ = trials[marker.index] = RecordedTrial(marker)
+            elif open_ is not None:
+                open_.end, open_ = marker, None
+        elif open_ is not None and topic in topics:
+            getattr(open_, topics[topic]).append(decode(m.data))
+    return trials
+
+
+def check_row_against_recording(row: dict, trial: RecordedTrial, goal_x_m: float) -> None:
+    """A stored row checked against what the recording shows, independently of drive_metrics:
+    the trial started at the world's start and ended at the goal line (the world is reset
+    every trial, so anything else is a failure); its time fits the markers and the robot's
+    first finished state; its collisions are the robot's own contact counter; the guidance
+    torque is zero without guidance and non-zero with it."""
+    robot = trial.robot
+    assert trial.end is not None and trial.end.phase == "end"
+    assert row["status"] == "finished" and row["end_reason"] == "goal_line" == trial.end.end_reason, row
+    assert len(robot) > 5 * 50  # seconds of 50 Hz robot state
+    first = robot[0]  # the robot was put back at the start: standing, nothing counted, not finished
+    assert abs(first.x_m) < 0.05 and abs(first.y_m) < 0.05 and not first.finished and first.collisions == 0
+    # the goal line: the first finished state is the first one past goal_x (crossed during the trial)
+    f = next(i for i, r in enumerate(robot) if r.finished)
+    assert f > 0 and robot[f].x_m >= goal_x_m > robot[f - 1].x_m
+    assert all(r.x_m < goal_x_m for r in robot[:f])
+    # the executor ended the trial at the goal line (it polls every 20 ms; a loaded machine is slow)
+    assert 0.0 <= trial.end.stamp_s - robot[f].stamp_s < 1.5
+    # completion time: from the first motion, which follows the start marker (the cued operator
+    # drives once it hears it) within its reaction, to the goal line
+    marker_to_goal_s = robot[f].stamp_s - trial.start.stamp_s
+    time_s = float(row["time_s"])
+    assert row["finished"] == "True" and 5.0 < time_s <= marker_to_goal_s + 0.05
+    assert marker_to_goal_s - time_s < 3.0, (marker_to_goal_s, time_s)
+    # collisions: the rising edges of the recorded contact flag are at most the robot's own
+    # counter (a contact shorter than a state period is counted but never seen as a flag)
+    counted = robot[-1].collisions - first.collisions
+    assert 0 <= int(row["collisions"]) <= counted
+    if counted == 0:
+        assert int(row["collisions"]) == 0 and not any(r.collision for r in robot)
+    # guidance torque: from the guidance service's steering impedance and the wheel's rendered torque
+    rms = float(row["guidance_torque_rms_nm"])
+    rendered = max(abs(w.steer_torque_nm) for w in trial.wheel)
+    if row["guidance"] == "none":
+        assert all(c.stiffness == 0.0 and c.damping == 0.0 for c in trial.steer)
+        assert rendered == 0.0 and rms == 0.0
+    else:
+        assert sum(c.stiffness > 0.0 for c in trial.steer) > len(trial.steer) / 2, "guided, yet no stiffness"
+        assert 0.05 < rms <= rendered
 
 
 def setup_file(tmp_path: Path) -> Path:
@@ -82,7 +149,7 @@ def test_tiny_live_protocol_over_zenoh(tmp_path):
         [("S01", "finished", "live")] * 2 + [("S02", "finished", "live")] * 2
     assert {r["mode"] for r in rows if r["subject"] == "S01"} == {"NG", "CG"}
     assert [r["mode"] for r in rows[:2]] != [r["mode"] for r in rows[2:]]  # the two Latin-square orders
-    assert all(r["end_reason"] in ("time_limit", "goal_line") for r in rows)
+    assert all(r["end_reason"] == "goal_line" for r in rows)  # the world is reset: every trial reaches it
 
     mcaps = sorted((store / "sessions").glob("*.mcap"))
     assert [p.name.split("-")[0] for p in mcaps] == ["S01", "S02"]  # one recording per session
@@ -105,38 +172,57 @@ def test_tiny_live_protocol_over_zenoh(tmp_path):
             [(p, r["mode"]) for r in mine for p in ("start", "end")]
         # the guidance service had applied each condition's mode before its trial started
         assert modes_at_start == [r["guidance"] for r in mine]
+        trials = recorded_trials(path)
         for r in mine:
-            cut = cut_trial(path, "rig1", subject, int(r["index"]))
-            metrics = drive_metrics(cut)
-            robot = cut.messages["robot/state"]
-            assert len(robot) > 5 * 50  # seconds of 50 Hz robot state
-            # every trial starts from the world's start (the robot was put back), standing
-            assert abs(robot[0].x_m) < 0.05 and abs(robot[0].y_m) < 0.05 and not robot[0].finished
-            duration_s = (cut.end_ns - cut.start_ns) / 1e9
-            if r["end_reason"] == "goal_line":
-                assert robot[-1].finished and robot[-1].x_m >= GOAL_X_M
-                assert r["finished"] == "True" and 5.0 < float(r["time_s"]) < duration_s + 0.5
-            else:  # the time limit, measured as such: no completion time
-                assert r["end_reason"] == "time_limit" and math.isnan(float(r["time_s"]))
-                assert duration_s == pytest.approx(TIME_LIMIT_S, abs=2.0) and robot[-1].x_m < GOAL_X_M
-            assert float(r["guidance_torque_rms_nm"]) == pytest.approx(metrics["guidance_torque_rms_nm"])
-            assert float(r["closeness_m"]) == pytest.approx(metrics["closeness_m"], nan_ok=True)
-            if r["mode"] == "NG":
-                assert float(r["guidance_torque_rms_nm"]) == 0.0
-            else:  # constant stiffness towards 0.3 rad: the operator feels a torque
-                assert float(r["guidance_torque_rms_nm"]) > 0.05
+            check_row_against_recording(r, trials[int(r["index"])], GOAL_X_M)
 
     # the same simulated person in the same world, from the same start: a condition's two trials
     # (one per session) agree closely, the two conditions differ by more (what the guidance did)
-    goal = [r for r in rows if r["end_reason"] == "goal_line"]
-    by_mode = {mode: [float(r["time_s"]) for r in goal if r["mode"] == mode] for mode in ("NG", "CG")}
-    if all(len(times) == 2 for times in by_mode.values()):
-        spread = max(abs(a - b) for a, b in by_mode.values())
-        gap = abs(sum(by_mode["NG"]) - sum(by_mode["CG"])) / 2
-        print(f"\ncompletion times {by_mode}: within a condition <= {spread:.2f} s, between {gap:.2f} s")
-        assert spread < gap
+    by_mode = {mode: [float(r["time_s"]) for r in rows if r["mode"] == mode] for mode in ("NG", "CG")}
+    spread = max(abs(a - b) for a, b in by_mode.values())
+    gap = abs(sum(by_mode["NG"]) - sum(by_mode["CG"])) / 2
+    print(f"\ncompletion times {by_mode}: within a condition <= {spread:.2f} s, between {gap:.2f} s")
+    assert spread < gap
 
     report = subprocess.run([sys.executable, "-m", "lbg_net.cli", "study", "report", str(protocol), "--out",
                              str(out)], capture_output=True, text=True, timeout=120)
     assert report.returncode == 0, report.stderr
     assert "guidance_torque_rms_nm" in (store / "report" / "table.txt").read_text()
+
+
+def test_shipped_ch4_small_protocol_runs_live_with_the_models_it_trains(tmp_path):
+    """configs/studies/ch4_small.yaml as shipped, live on configs/sim_study.yaml, one subject x
+    its three conditions x 1 drive: nothing hand-made (the study trains its models into its
+    store first), every trial from the world's start to the goal line, checked on the MCAP."""
+    protocol, out = ROOT / "configs" / "studies" / "ch4_small.yaml", tmp_path / "out"
+    done = subprocess.run([sys.executable, "-m", "lbg_net.cli", "study", "run", str(protocol), "--subject", "S01",
+                           "--out", str(out)], capture_output=True, text=True, timeout=280, stdin=subprocess.DEVNULL,
+                          cwd=tmp_path)
+    assert done.returncode == 0, done.stdout + done.stderr
+    store = out / "ch4_small"
+    assert "training the chapter 4 models" in done.stdout
+    models = store / "models"
+    assert (models / "inference.yaml").is_file() and (models / "protocol_training.json").is_file()
+    with (store / "trials.csv").open(newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    assert sorted(r["guidance"] for r in rows) == ["mg_vic", "none", "sg_vic"]
+    assert all(r["executor"] == "live" and r["subject"] == "S01" for r in rows)
+
+    [session] = [p for p in (store / "sessions").glob("S01-*-setup.yaml")]
+    launched = yaml.safe_load(session.read_text())["services"]
+    # the inference service ran the study's models, the viewer saved the session's view beside its MCAP
+    assert launched["inference"]["params"]["spec"] == str((models / "inference.yaml").resolve())
+    stem = session.name[: -len("-setup.yaml")]
+    assert launched["viewer"]["params"]["save"] == str((store / "sessions" / f"{stem}.rrd").resolve())
+    assert (store / "sessions" / f"{stem}.rrd").stat().st_size > 10_000
+    mcap = store / "sessions" / f"{stem}.mcap"
+    trials = recorded_trials(mcap)
+    manifest = RecordingReader(mcap).scan().session
+    assert manifest["setup_file"] == str(session.resolve())
+    recorded_models = {Path(m["path"]).name: m["sha256"] for m in json.loads(manifest["models"])}
+    assert {"inference.yaml", "lambda_K.npz", "lambda_B.npz"} <= set(recorded_models)
+    assert "missing" not in recorded_models.values()
+    for r in rows:
+        check_row_against_recording(r, trials[int(r["index"])], GOAL_X_M)
+    print("\n" + "\n".join(f"{r['mode']}: {float(r['time_s']):.1f} s, {r['collisions']} collisions, guidance RMS "
+                           f"{float(r['guidance_torque_rms_nm']):.2f} N·m" for r in rows))
