@@ -25,7 +25,7 @@ import numpy as np
 
 from lbg_net.bus.config import SessionConfig
 from lbg_net.bus.messages import DRIVE, DriveCommand
-from lbg_net.bus.transport import Bus
+from lbg_net.bus.transport import Bus, open_session
 from lbg_net.ops.launch import free_port
 
 HD_INVALID_HANDLE = 0xFFFFFFFF
@@ -192,6 +192,30 @@ def listener_config() -> tuple[SessionConfig, str]:
 
 def connector_config(endpoint: str) -> SessionConfig:
     return SessionConfig(mode="peer", listen=("tcp/127.0.0.1:0",), connect=(endpoint,))
+
+
+class LoopbackHub:
+    """One listening peer session on a free loopback port; every :meth:`bus` connects to
+    it. :meth:`close` closes the buses (a service may have closed its own) and the hub."""
+
+    def __init__(self, rig: str = "rig1"):
+        cfg, self.endpoint = listener_config()
+        self.rig = rig
+        self.hub = open_session(cfg)
+        self.buses: list[Bus] = []
+
+    def bus(self, rig: str | None = None) -> Bus:
+        b = Bus.open(connector_config(self.endpoint), rig or self.rig)
+        self.buses.append(b)
+        return b
+
+    def close(self) -> None:
+        for b in self.buses:
+            try:
+                b.close()
+            except Exception:  # noqa: BLE001 - a service may have closed its bus already
+                pass
+        self.hub.close()
 
 
 def wait_for(pred, timeout: float = 5.0, period: float = 0.01) -> bool:

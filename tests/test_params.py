@@ -15,38 +15,19 @@ import yaml
 from lbg_net.bus import messages as m
 from lbg_net.bus.config import to_plain
 from lbg_net.bus.params import ParamClient, ParamRefused, ParamTimeout
-from lbg_net.bus.transport import Bus, open_session
 from lbg_net.cli import main
 from lbg_net.errors import ConfigError
 from lbg_net.guidance.wheel import ConstantAxis, WheelGuidanceConfig
 from lbg_net.services import load_setup
 from lbg_net.services.wheel_guidance import WheelGuidanceParams, WheelGuidanceService
-from lbg_net.testing import connector_config, listener_config, wait_for
+from lbg_net.testing import LoopbackHub, wait_for
 
 RIG = "rig1"
 STIFFNESS = 3.0
 
 
-class Rig:
-    """A listening hub session and the buses that connect to it."""
-
-    def __init__(self):
-        cfg, self.endpoint = listener_config()
-        self.hub = open_session(cfg)
-        self.buses: list[Bus] = []
-
-    def bus(self) -> Bus:
-        b = Bus.open(connector_config(self.endpoint), RIG)
-        self.buses.append(b)
-        return b
-
-    def close(self) -> None:
-        for b in self.buses:
-            try:
-                b.close()
-            except Exception:  # noqa: BLE001 - a service closed its own bus already
-                pass
-        self.hub.close()
+class Rig(LoopbackHub):
+    """A listening hub session and the buses (rig ``rig1``) that connect to it."""
 
 
 @pytest.fixture

@@ -2,44 +2,16 @@
 
 from __future__ import annotations
 
-import socket
 import threading
 
 import pytest
 
-from lbg_net.bus.config import SessionConfig
-from lbg_net.testing import wait_for
-from lbg_net.bus.transport import Bus, open_session
+from lbg_net.testing import LoopbackHub, wait_for
+from lbg_net.bus.transport import Bus
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-class LoopbackBus:
-    """One listening peer; every other session connects to it."""
-
-    def __init__(self):
-        self.endpoint = f"tcp/127.0.0.1:{_free_port()}"
-        self.hub = open_session(SessionConfig(listen=(self.endpoint,), connect=()))
-        self.buses: list[Bus] = []
-
-    def bus(self, rig: str = "rig1") -> Bus:
-        b = Bus(
-            open_session(SessionConfig(listen=("tcp/127.0.0.1:0",), connect=(self.endpoint,))), rig
-        )
-        self.buses.append(b)
-        return b
-
-    def close(self) -> None:
-        for b in self.buses:
-            try:
-                b.close()
-            except Exception:  # noqa: BLE001 - a service may have closed its bus already
-                pass
-        self.hub.close()
+class LoopbackBus(LoopbackHub):
+    """One listening peer; every other session connects to it (rig ``rig1``)."""
 
 
 @pytest.fixture

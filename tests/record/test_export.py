@@ -286,7 +286,8 @@ def test_json_schema_rejects_what_the_bus_rejects():
 
     spec = object_schema(m.WheelPedalState)
     good = {"seq": 1, "stamp_s": 1.0, "steer_rad": 0.1, "steer_rate_rad_s": 0.0, "pedal_rad": 0.0,
-            "pedal_rate_rad_s": 0.0, "steer_torque_nm": 0.0, "pedal_torque_nm": 0.0, "fault": 0}
+            "pedal_rate_rad_s": 0.0, "steer_torque_nm": 0.0, "pedal_torque_nm": 0.0, "fault": 0,
+            "steer_tank_j": 0.5, "pedal_tank_j": -1.0}
     jsonschema.validate(good, spec)
     for bad in ({**good, "steer_rad": 11.0}, {**good, "seq": -1}, {k: v for k, v in good.items() if k != "fault"},
                 {**good, "extra": 1}):

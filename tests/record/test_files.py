@@ -8,7 +8,7 @@ import json
 import pytest
 
 from lbg_net.cli import main as cli
-from lbg_net.bus.messages import decode, encode
+from lbg_net.bus.messages import WheelPedalState, decode, encode
 from lbg_net.record.reader import RecordingError, RecordingReader
 from lbg_net.record.recover import recover
 from lbg_net.record.schema import envelope
@@ -65,7 +65,7 @@ def test_roundtrip_and_info(tmp_path, messages, capsys):
     out = capsys.readouterr().out
     assert (
         "lbg/rig1/wheel/state" in out
-        and "lbg.WheelPedalState v1" in out
+        and f"lbg.WheelPedalState v{WheelPedalState.VERSION}" in out
         and str(N_CHUNKS * PER_CHUNK) in out
     )
     assert "0.499 s" in out  # 500 messages 1 ms apart

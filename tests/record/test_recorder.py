@@ -80,7 +80,7 @@ def test_records_channels_counts_order_values(
     assert reader.finalised and reader.complete and reader.damage is None
     wheel_ch = next(c for c in reader.channels.values() if c.topic == "lbg/rig1/wheel/state")
     assert wheel_ch.message_encoding == "msgpack"
-    assert wheel_ch.schema.name == "lbg.WheelPedalState" and wheel_ch.schema.version == 1
+    assert wheel_ch.schema.name == "lbg.WheelPedalState" and wheel_ch.schema.version == WheelPedalState.VERSION == 2
     assert wheel_ch.schema.known_class() is WheelPedalState
     # values and order survive byte for byte
     assert [decode(m.data) for m in got["lbg/rig1/wheel/state"]] == sent_wheel
