@@ -363,13 +363,13 @@ def _check_outputs(obs, limits: OutputLimits, since: float, fuzzed_key: str,
 
 def run_setup_fuzz(directory, n_per_service: int, *, seed: int = 0, rate_hz: float | None = None,
                    limits: OutputLimits = OutputLimits(), progress: Callable[[str], None] | None = None) -> FuzzReport:
-    """Launch the simulated teleop setup (rate limits off, so every payload reaches the
-    decoder), send ``n_per_service`` bad payloads to each service, split over its keys,
+    """Launch the simulated teleop setup (rate limits at their configurable ceilings, 1e4
+    and 1e5 Hz a key, so every payload reaches the decoder), send ``n_per_service`` bad payloads to each service, split over its keys,
     and check liveness, outputs and reject counts."""
     from pathlib import Path
 
 
-    opts = RigOptions(rig="fuzz", drive_max_rate_hz=1e9, command_max_rate_hz=1e9, max_restarts=0)
+    opts = RigOptions(rig="fuzz", drive_max_rate_hz=1e4, command_max_rate_hz=1e5, max_restarts=0)
     targets = teleop_targets()
     per_service: dict[str, list[Target]] = {}
     for t in targets:

@@ -424,5 +424,8 @@ def test_log_times_follow_same_host_stamps_within_the_poll_window(
     # another clock's stamps: inside the poll window after the put (slack for a loaded machine)
     drive_log = [m.log_time_ns for m in recs if m.channel.topic == "lbg/rig1/teleop/drive"]
     late = [(lg - (epoch_ns + p)) * 1e-9 for lg, p in zip(drive_log, put_ns)]
-    assert all(-0.001 < d < 0.02 + 0.1 for d in late), late
+    # the lower bound allows the wall clock to be slewed (NTP) between the recorder's and
+    # this test's sampling of the wall-minus-monotonic offset: 4 ms was seen in CI-like runs
+    assert all(-0.01 < d < 0.02 + 0.1 for d in late), late
+    assert max(late) - min(late) < 0.02 + 0.1, late   # the same offset for all: a poll window apart at most
     assert [m.log_time_ns for m in recs] == sorted(m.log_time_ns for m in recs)

@@ -1,0 +1,18 @@
+# People, tracks and models of configs/studies/ch4_small.yaml: the ch4_small pipeline on
+# two-cone tracks, so a 20-subject protocol runs in a few minutes.
+study: ch4
+subjects: 4
+trials: 1
+seed: 0
+track_seed: 0
+tracks: {cones: 2}
+training:
+  demonstrations: 3
+  experts: 3
+  calibration_runs: 2
+  training_tracks: 3
+  bic_states: [3, 6]
+  n_mix: 1
+  n_iter: 4
+guidance: {pedal_gain_scale: 10.0}
+recognition: {enabled: false}
