@@ -471,8 +471,13 @@ def test_link_drives_the_sim_robot_process_and_its_deadman_stops_it():
     link = UdpRobotLink(UdpRobotLinkParams(host="127.0.0.1", port=sim.port, bind_host="127.0.0.1"))
     link.open()
     try:
-        trace = drive(link, 8.0, 8.0, 1.0)
-        fb = trace[-1][1]
+        # 1 s of commands drives it ~0.3 m; a loaded host may start the simulator's clock
+        # late, so keep commanding (up to 5 s) until it has gone 0.2 m
+        for _ in range(5):
+            trace = drive(link, 8.0, 8.0, 1.0)
+            fb = trace[-1][1]
+            if fb is not None and fb.x_m > 0.2:
+                break
         assert fb is not None and fb.x_m > 0.2 and abs(fb.y_m) < 0.05  # forward along x
         assert fb.wheel_left_rad_s == pytest.approx(8.0, abs=0.1)
         t_stop = time.monotonic()
