@@ -26,13 +26,9 @@ RIG = "rig1"
 STIFFNESS = 3.0
 
 
-class Rig(LoopbackHub):
-    """A listening hub session and the buses (rig ``rig1``) that connect to it."""
-
-
 @pytest.fixture
 def rig():
-    r = Rig()
+    r = LoopbackHub(RIG)
     yield r
     r.close()
 
@@ -40,7 +36,7 @@ def rig():
 class Running:
     """A wheel guidance service ('guidance') running in a thread, and what it publishes."""
 
-    def __init__(self, rig: Rig, mode: str = "none"):
+    def __init__(self, rig: LoopbackHub, mode: str = "none"):
         self.rig = rig
         wheel = WheelGuidanceConfig(steer=ConstantAxis(stiffness=STIFFNESS, damping=0.1))
         self.params = WheelGuidanceParams(mode=mode, rate_hz=50.0, wheel=wheel)

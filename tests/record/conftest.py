@@ -10,13 +10,9 @@ from lbg_net.testing import LoopbackHub, wait_for
 from lbg_net.bus.transport import Bus
 
 
-class LoopbackBus(LoopbackHub):
-    """One listening peer; every other session connects to it (rig ``rig1``)."""
-
-
 @pytest.fixture
 def loopback():
-    lb = LoopbackBus()
+    lb = LoopbackHub()
     yield lb
     lb.close()
 

@@ -22,7 +22,7 @@ from lbg_net.record.export import ExportError, export
 from lbg_net.record.reader import RecordingReader
 from lbg_net.record.recorder import Recorder
 from lbg_net.record.writer import WriterOptions
-from tests.record.conftest import LoopbackBus, wait_for
+from lbg_net.testing import LoopbackHub, wait_for
 
 N_PER_TOPIC = 60
 
@@ -64,7 +64,7 @@ def _samples(i: int, t: float) -> list[tuple[m.Topic, m.Message]]:
 def recording(tmp_path_factory) -> Path:
     """A real session: every message type published on a loopback bus, recorded."""
     path = tmp_path_factory.mktemp("export") / "session.mcap"
-    lb = LoopbackBus()
+    lb = LoopbackHub()
     try:
         rec_bus, pub_bus = lb.bus(), lb.bus()
         # small chunks: a cut file keeps some of them
