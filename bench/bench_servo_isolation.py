@@ -1,7 +1,8 @@
 """Benchmark: can the Python interpreter stall the haptic servo loop?
 
     python bench/bench_servo_isolation.py [--duration 60] [--loads spin,gc,setup]
-                                          [--rt-priority 20] [--models models/ch2]
+                                          [--rt-priority 30] [--models models/ch2]
+                                          [--spin 0.0008] [--slice 0.0001] [--nice -20]
 
 Two 1 kHz simulated-Phantom servo loops run side by side in this process, in the
 same run, under the same load, each rendering the same path-guidance command stream
@@ -25,13 +26,21 @@ Loads, one after the other, each for ``--duration`` s:
   needs the ch2 models, ``lbg-net demonstrate ch2 --out models/ch2``) as a
   subprocess, killed by pid at the end.
 
-Each load runs with both loop threads at normal scheduling, optionally at ``--nice``
-(e.g. -20: a larger EEVDF weight, still no real-time policy), and SCHED_FIFO: the
-Python loop at ``--rt-priority`` (default 30, above the launched setup's own servo
-threads at 20/21; 0 skips those rows), the compiled one a step above it, as the
-services run them (``realtime_priority`` + 1). Prints per loop the % of cycles starting
-more than 0.5 ms late (skipped cycles count as late), p50/p99/max lateness.
-Targets (compiled): < 0.05 % late without SCHED_FIFO, < 0.01 % with.
+Each load runs with both loop threads at normal scheduling; then, if any of
+``--spin``/``--slice``/``--nice`` is given, "tuned" (the compiled loop with that
+:class:`~lbg_net.control.servo.config.ServoScheduling`, the Python loop with the same
+slice and niceness: still no real-time policy); then SCHED_FIFO: the Python loop at
+``--rt-priority`` (default 30, above the launched setup's own servo threads at 20/21; 0
+skips those rows), the compiled one a step above it, as the services run them
+(``realtime_priority`` + 1).
+
+The baseline in every case is the host itself: a third compiled loop with no body
+(:func:`~lbg_net.control.servo.loop.empty_loop`, what cyclictest measures) runs beside
+the two at SCHED_FIFO 99 — the best this host gives any 1 kHz thread at that moment —
+and the vCPU steal time of the case is read from /proc/stat (the hypervisor running
+other guests). Prints per loop the % of cycles starting more than 0.5 ms late (skipped
+cycles count as late), p50/p99/max lateness. Targets (compiled): < 0.05 % late without
+SCHED_FIFO, < 0.01 % with; a target below the floor's own % cannot be met on that host.
 """
 
 from __future__ import annotations
@@ -50,9 +59,10 @@ from pathlib import Path
 import numpy as np
 
 from lbg_net.bus.messages import StylusImpedanceCommand
-from lbg_net.bus.runtime import LoopStats, RateLoop, set_realtime
-from lbg_net.control.servo.config import ServoConfig
-from lbg_net.control.servo.loop import T_CYCLES, T_SKIPPED
+from lbg_net.bus.runtime import LoopStats, RateLoop
+from lbg_net.bus.scheduling import set_fair_slice, set_nice, set_realtime
+from lbg_net.control.servo.config import ServoConfig, ServoScheduling
+from lbg_net.control.servo.loop import T_CYCLES, T_SKIPPED, ServoThread, empty_loop
 from lbg_net.devices.phantom.sim import SimStylus
 from lbg_net.sim.operators.stylus import square_task
 
@@ -118,11 +128,13 @@ def command_stream(devices, stop: threading.Event) -> None:
                                                    path_m=tuple(piece.reshape(-1).tolist())), now)
 
 
-def python_loop(dev: SimStylus, duration_s: float, rt_priority: int, nice: int, out: dict) -> None:
+def python_loop(dev: SimStylus, duration_s: float, rt_priority: int, sched: ServoScheduling, out: dict) -> None:
+    if sched.slice_s:
+        set_fair_slice(sched.slice_s, sched.nice)
+    elif sched.nice:
+        set_nice(sched.nice)
     if rt_priority:
         set_realtime(rt_priority)
-    if nice:
-        os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), nice)
     loop = RateLoop(RATE_HZ, LATE_S)
     loop.stats = LoopStats(LATE_S, window=int(duration_s * RATE_HZ * 1.2) + 1000)
     dt = 1.0 / RATE_HZ
@@ -136,11 +148,24 @@ def python_loop(dev: SimStylus, duration_s: float, rt_priority: int, nice: int, 
     out["python"] = (s._recent[:min(s.cycles, s._recent.size)].copy(), s.skipped_cycles)
 
 
-def run_case(load: str, rt_priority: int, nice: int, args, tmp: Path) -> dict:
+def steal_ticks() -> int:
+    """Time the hypervisor ran others while this guest's vCPUs wanted to run (USER_HZ ticks, all CPUs)."""
+    try:
+        with open("/proc/stat") as f:
+            fields = f.readline().split()
+        return int(fields[8])
+    except (OSError, IndexError, ValueError):
+        return 0
+
+
+def run_case(load: str, rt_priority: int, sched: ServoScheduling, args, tmp: Path) -> dict:
+    window = int(args.duration * RATE_HZ * 1.2) + 1000
     compiled = SimStylus()
     compiled.reset(square_task().points[0])
     compiled.use_compiled_servo(ServoConfig(rate_hz=RATE_HZ, late_threshold_s=LATE_S, realtime_priority=rt_priority + 1 if rt_priority else 0,
-                                            nice=nice, window=int(args.duration * RATE_HZ * 1.2) + 1000))
+                                            scheduling=sched, window=window))
+    floor = ServoThread("floor", ServoConfig(rate_hz=RATE_HZ, late_threshold_s=LATE_S, realtime_priority=99,
+                                              window=window))
     python = SimStylus()
     python.reset(square_task().points[0])
     stop, out, extra = threading.Event(), {}, {}
@@ -156,24 +181,32 @@ def run_case(load: str, rt_priority: int, nice: int, args, tmp: Path) -> dict:
             if setup.poll() is not None:
                 sys.exit(f"the 'setup' load exited with code {setup.returncode} before the run")
         compiled.open()
+        floor.start(empty_loop)
         for h in helpers:
             h.start()
         time.sleep(0.5)
-        timing = compiled.servo_loop.thread.timing
-        c0, s0 = int(timing[T_CYCLES]), int(timing[T_SKIPPED])
-        py = threading.Thread(target=python_loop, args=(python, args.duration, rt_priority, nice, out))
+        loops = {"compiled": compiled.servo_loop.thread, "floor": floor}
+        marks0 = {k: (int(v.timing[T_CYCLES]), int(v.timing[T_SKIPPED])) for k, v in loops.items()}
+        steal0, t0 = steal_ticks(), time.monotonic()
+        py = threading.Thread(target=python_loop, args=(python, args.duration, rt_priority, sched, out))
         py.start()
         py.join()
-        c1, s1 = int(timing[T_CYCLES]), int(timing[T_SKIPPED])
+        marks1 = {k: (int(v.timing[T_CYCLES]), int(v.timing[T_SKIPPED])) for k, v in loops.items()}
+        steal1, t1 = steal_ticks(), time.monotonic()
     finally:
         stop.set()
         for h in helpers:
             h.join(5)
         compiled.close()
+        floor.stop()
         if setup is not None:
             stop_setup(setup)
-    # the window holds every cycle since open(): the slice is the python loop's span
-    out["compiled"] = (compiled.servo_loop.thread.lateness_s[c0:c1].copy(), s1 - s0)
+    # each window holds every cycle since its start: the slice is the python loop's span
+    for k, v in loops.items():
+        (c0, s0), (c1, s1) = marks0[k], marks1[k]
+        out[k] = (v.lateness_s[c0:c1].copy(), s1 - s0)
+    hz = os.sysconf("SC_CLK_TCK")
+    out["steal_pct"] = 100.0 * (steal1 - steal0) / hz / ((t1 - t0) * os.cpu_count())
     out.update(extra)
     return out
 
@@ -192,7 +225,9 @@ def main() -> int:
     ap.add_argument("--loads", default="spin,gc,setup", help="comma-separated: none, spin, gc, setup")
     ap.add_argument("--rt-priority", type=int, default=30,
                     help="SCHED_FIFO priority for the rt rows (0: none); above the setup's own servo threads (20, 21)")
-    ap.add_argument("--nice", type=int, default=0, help="also run rows at this niceness (e.g. -20; default 0: none)")
+    ap.add_argument("--spin", type=float, default=0.0, help="tuned rows: spin_s of the compiled loop (s; e.g. 0.0008)")
+    ap.add_argument("--slice", type=float, default=0.0, help="tuned rows: EEVDF slice of both loops (s; e.g. 0.0001)")
+    ap.add_argument("--nice", type=int, default=0, help="tuned rows: niceness of both loops (e.g. -20)")
     ap.add_argument("--models", default=str(REPO / "models" / "ch2"), help="ch2 models for the 'setup' load")
     ap.add_argument("--gc-objects", type=int, default=1_000_000, help="heap size of the 'gc' load (containers)")
     ap.add_argument("--settle", type=float, default=5.0, help="s to let the 'setup' load start")
@@ -201,21 +236,27 @@ def main() -> int:
     bad = set(loads) - {"none", "spin", "gc", "setup"}
     if bad:
         ap.error(f"unknown loads {sorted(bad)} (known: none, spin, gc, setup)")
-    modes = [(0, 0)] + ([(0, args.nice)] if args.nice else []) + ([(args.rt_priority, 0)] if args.rt_priority else [])
+    tuned = ServoScheduling(spin_s=args.spin, slice_s=args.slice, nice=args.nice)
+    modes = ([(0, ServoScheduling(), "normal")] + ([(0, tuned, "tuned")] if tuned != ServoScheduling() else [])
+             + ([(args.rt_priority, ServoScheduling(), "fifo")] if args.rt_priority else []))
+    if tuned != ServoScheduling():
+        print(f"tuned: spin {args.spin * 1e3:g} ms, slice {args.slice * 1e3:g} ms, nice {args.nice}")
     print(f"1 kHz loops side by side, {args.duration:.0f} s per case, {os.cpu_count()} cores, "
           f"loadavg at start {os.getloadavg()[0]:.2f}", flush=True)
     rows, verdicts = [], []
     with tempfile.TemporaryDirectory() as tmp:
         for load in loads:
-            for prio, nice in modes:
-                r = run_case(load, prio, nice, args, Path(tmp))
-                tag = f"{load}, " + (f"SCHED_FIFO {prio}/{prio + 1}" if prio else f"nice {nice}")
-                for loop in ("compiled", "python"):
-                    line, frac = describe(f"{loop:<9}[{tag}]", *r[loop])
+            for prio, sched, mode in modes:
+                r = run_case(load, prio, sched, args, Path(tmp))
+                tag = f"{load}, " + (f"SCHED_FIFO {prio}/{prio + 1}" if prio else mode)
+                fracs = {}
+                for loop in ("compiled", "python", "floor"):
+                    line, fracs[loop] = describe(f"{loop:<9}[{tag}]", *r[loop])
                     rows.append(line)
-                    if loop == "compiled":
-                        verdicts.append((tag, frac, TARGETS[bool(prio)]))
                     print(line, flush=True)
+                rows.append(f"  vCPU steal {r['steal_pct']:.2f} % of the case's CPU time")
+                print(rows[-1], flush=True)
+                verdicts.append((tag, fracs["compiled"], TARGETS[bool(prio)], fracs["floor"]))
                 if "gc_pause_s" in r and r["gc_pause_s"].size:
                     g = r["gc_pause_s"]
                     rows.append(f"  gc.collect(): {g.size} calls, median {np.median(g) * 1e3:.1f} ms, "
@@ -225,8 +266,11 @@ def main() -> int:
           f"{'skipped':>8}")
     for line in rows:
         print(line)
-    for tag, frac, target in verdicts:
-        print(f"target compiled < {target} % late [{tag}]: {'met' if frac < target else 'NOT met'} ({frac:.3f} %)")
+    print("(floor: an empty compiled loop at SCHED_FIFO 99 beside the two, the host's own lateness)")
+    for tag, frac, target, floor in verdicts:
+        verdict = "met" if frac < target else "NOT met"
+        why = f"; the host floor itself {floor:.3f} %" + (" is above the target" if floor >= target else "")
+        print(f"target compiled < {target} % late [{tag}]: {verdict} ({frac:.3f} %{why})")
     return 0
 
 

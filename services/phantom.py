@@ -33,7 +33,8 @@ from lbg_net.bus.config import check_range, check_realtime_priority
 from lbg_net.bus.runtime import RealtimeBoost, Service, SubstepClock, set_realtime
 from lbg_net.control.servo import ServoKind
 from lbg_net.control.passivity import STYLUS_TANK, Passivity, TankParams, tank_or_none, wire_tank_j
-from lbg_net.control.servo.config import (ServoConfig, as_param_error, check_live_ceiling, enable_compiled_servo,
+from lbg_net.control.servo.config import (ServoScheduling, as_param_error, check_live_ceiling, enable_compiled_servo,
+                                          service_servo_config,
                                           join_detail, servo_health, tank_detail)
 
 
@@ -61,6 +62,9 @@ class PhantomParams:
     #: realtime_priority + 1); python: this service's loop renders. Drivers without a
     #: compiled loop keep the Python one.
     servo: ServoKind = "compiled"
+    #: the compiled loop thread's spin, EEVDF slice, niceness and CPUs (docs/servo.md:
+    #: spin_s 0.0008 is what keeps a 1 kHz loop on time in a virtual machine)
+    servo_scheduling: ServoScheduling = ServoScheduling()
     #: tank: the renderer pays injected energy from an energy tank (docs/passivity.md);
     #: none: the thesis's law as printed
     passivity: Passivity = "tank"
@@ -98,10 +102,7 @@ class PhantomService(Service):
         self.gesture = -1
         if p.operator is not None:
             self._setup_operator(p.operator)
-        self._compiled = p.servo == "compiled" and enable_compiled_servo(dev, ServoConfig(
-            rate_hz=p.rate_hz, late_threshold_s=p.late_threshold_s, fade_s=p.fade_s,
-            realtime_priority=min(99, p.realtime_priority + 1) if p.realtime_priority else 0,
-            passivity=p.passivity, tank=p.tank), self.log)
+        self._compiled = p.servo == "compiled" and enable_compiled_servo(dev, service_servo_config(p), self.log)
         dev.open()
         # the live force ceiling, before any command (checked again: a driver may learn its real limits at open)
         self.apply_params(p, self.prepare_params(p))

@@ -28,7 +28,8 @@ from lbg_net.bus.messages import (IMPEDANCE_PEDAL, IMPEDANCE_STEER, ROBOT_STATE,
 from lbg_net.bus.runtime import RealtimeBoost, Service, SubstepClock, set_realtime
 from lbg_net.control.servo import ServoKind
 from lbg_net.devices.wheel.base import checked_torque_ceilings
-from lbg_net.control.servo.config import (ServoConfig, as_param_error, check_live_ceiling, enable_compiled_servo,
+from lbg_net.control.servo.config import (ServoScheduling, as_param_error, check_live_ceiling, enable_compiled_servo,
+                                          service_servo_config,
                                           join_detail, servo_health, tank_detail)
 from lbg_net.control.passivity import wire_tank_j
 
@@ -65,6 +66,9 @@ class WheelPedalParams:
     #: the GIL (lbg_net.control.servo; at realtime_priority + 1); python: this loop renders.
     #: Drivers without a compiled loop keep the Python one.
     servo: ServoKind = "compiled"
+    #: the compiled loop thread's spin, EEVDF slice, niceness and CPUs (docs/servo.md:
+    #: spin_s 0.0008 is what keeps a 1 kHz loop on time in a virtual machine)
+    servo_scheduling: ServoScheduling = ServoScheduling()
     #: tank: the renderers pay injected energy from an energy tank per axis (docs/passivity.md);
     #: none: the thesis's law as printed
     passivity: Passivity = "tank"
@@ -102,10 +106,7 @@ class WheelPedalService(Service):
         ceilings = self.prepare_params(p)   # a ceiling above the device's refuses the start before it opens
         tank = tank_or_none(p.passivity, p.tank)
         dev.init_rendering(p.fade_s, tank, 1.0 / p.rate_hz)   # the Python servo path's renderers
-        self._compiled = p.servo == "compiled" and enable_compiled_servo(dev, ServoConfig(
-            rate_hz=p.rate_hz, late_threshold_s=p.late_threshold_s, fade_s=p.fade_s,
-            realtime_priority=min(99, p.realtime_priority + 1) if p.realtime_priority else 0,
-            passivity=p.passivity, tank=p.tank), self.log)
+        self._compiled = p.servo == "compiled" and enable_compiled_servo(dev, service_servo_config(p), self.log)
         dev.open()
         self.renderers = dev.command_slots if self._compiled else dev.renderers
         self.apply_params(p, ceilings)   # the live torque ceilings, before any command

@@ -26,6 +26,7 @@ import numpy as np
 from lbg_net.bus import catalog
 from lbg_net.bus.messages import Health, health_topic
 from lbg_net.bus.params import ParamServer
+from lbg_net.bus.scheduling import set_realtime  # noqa: F401 - re-exported: services import it from here
 from lbg_net.bus.transport import Bus
 
 log = logging.getLogger("lbg_net.bus.runtime")
@@ -33,17 +34,6 @@ log = logging.getLogger("lbg_net.bus.runtime")
 HEALTH_PERIOD_S = 0.5
 #: Set by the launcher for its children: its pid, so a service stops when it is orphaned.
 LAUNCHER_PID_ENV = "LBG_LAUNCHER_PID"
-
-
-def set_realtime(priority: int, logger: logging.Logger = log, tid: int = 0) -> bool:
-    """Make thread ``tid`` (0: the calling one; Linux) SCHED_FIFO at ``priority``; warns
-    and returns False if not allowed."""
-    try:
-        os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(priority))
-    except (AttributeError, OSError) as exc:
-        logger.warning("staying at normal scheduling: SCHED_FIFO priority %d refused (%s)", priority, exc)
-        return False
-    return True
 
 
 class RealtimeBoost:

@@ -18,6 +18,38 @@ log = logging.getLogger("lbg_net.control.servo")
 
 
 @dataclass(frozen=True)
+class ServoScheduling:
+    """How the OS schedules a compiled servo loop's thread when it is not SCHED_FIFO
+    (docs/servo.md has the measured effect of each on this project's hosts).
+
+    spin_s : sleep to this long before each deadline, then busy-wait on the clock (s;
+        0: sleep all the way). Costs that share of a core; hides the wake-up latency of
+        the kernel and, in a virtual machine, of the hypervisor waking an idle vCPU
+    slice_s : EEVDF time slice (s; 0: the kernel's default; Linux >= 6.12, clamped to
+        [1e-4, 0.1]): a short slice lets the waking loop preempt a thread that has run
+        longer, e.g. a spinning interpreter (lbg_net.bus.scheduling)
+    nice : niceness (< 0 needs CAP_SYS_NICE; refused -> a warning): a weight, not a
+        real-time guarantee
+    cpus : CPUs the loop thread may run on (empty: any)
+    """
+
+    spin_s: float = 0.0
+    slice_s: float = 0.0
+    nice: int = 0
+    cpus: tuple[int, ...] = ()
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.spin_s < 1.0:
+            raise ValueError(f"spin_s must be in [0, 1) s (got {self.spin_s})")
+        if not (self.slice_s == 0.0 or 1e-4 <= self.slice_s <= 0.1):
+            raise ValueError(f"slice_s must be 0 (the kernel's default) or in [1e-4, 0.1] s (got {self.slice_s})")
+        if not -20 <= self.nice <= 19:
+            raise ValueError(f"nice must be in [-20, 19] (got {self.nice})")
+        if any(c < 0 for c in self.cpus):
+            raise ValueError(f"cpus must be CPU numbers >= 0 (got {list(self.cpus)})")
+
+
+@dataclass(frozen=True)
 class ServoConfig:
     """How a device runs its compiled servo loop.
 
@@ -25,10 +57,7 @@ class ServoConfig:
     late_threshold_s : a cycle starting later than this after its deadline is late (s)
     fade_s : ramp to zero after a command expires (s)
     realtime_priority : SCHED_FIFO priority of the loop thread (0: normal scheduling)
-    nice : niceness of the loop thread under normal scheduling (< 0 needs CAP_SYS_NICE;
-        refused -> a warning): a weight, not a real-time guarantee
-    spin_s : sleep to this long before the deadline, then busy-wait on the clock (s;
-        0: sleep all the way; a spin costs CPU but hides the kernel's wake-up latency)
+    scheduling : the loop thread's OS scheduling under normal (non-real-time) policy
     max_valid_s : longest a command is rendered after it arrived (s)
     window : cycles whose lateness is kept for the percentiles
     max_substeps : periods a simulated plant may catch up after a stall
@@ -40,8 +69,7 @@ class ServoConfig:
     late_threshold_s: float = 0.5e-3
     fade_s: float = 0.02
     realtime_priority: int = 0
-    nice: int = 0
-    spin_s: float = 0.0
+    scheduling: ServoScheduling = ServoScheduling()
     max_valid_s: float = MAX_VALID_S
     window: int = 8192
     max_substeps: int = 25
@@ -57,15 +85,24 @@ class ServoConfig:
             raise ValueError(f"rate_hz must be > 0 (got {self.rate_hz})")
         if not (self.late_threshold_s > 0 and self.fade_s >= 0 and self.max_valid_s > 0):
             raise ValueError("late_threshold_s and max_valid_s must be > 0, fade_s >= 0")
-        if not 0 <= self.spin_s < 1.0 / self.rate_hz:
-            raise ValueError(f"spin_s must be in [0, one period) (got {self.spin_s})")
+        if not self.scheduling.spin_s < 1.0 / self.rate_hz:
+            raise ValueError(f"scheduling.spin_s must be below one period, {1.0 / self.rate_hz} s "
+                             f"(got {self.scheduling.spin_s})")
         if self.window < 1 or self.max_substeps < 1:
             raise ValueError("window and max_substeps must be >= 1")
         check_realtime_priority(self.realtime_priority)
-        if not -20 <= self.nice <= 19:
-            raise ValueError(f"nice must be in [-20, 19] (got {self.nice})")
         tank_or_none(self.passivity, self.tank)   # a bad passivity name fails here, not in the loop
 
+
+
+def service_servo_config(params) -> ServoConfig:
+    """The compiled loop's config from a device service's params (rate_hz,
+    late_threshold_s, fade_s, realtime_priority, passivity, tank, servo_scheduling): the
+    loop thread runs a step above the service's own real-time priority."""
+    prio = params.realtime_priority
+    return ServoConfig(rate_hz=params.rate_hz, late_threshold_s=params.late_threshold_s, fade_s=params.fade_s,
+                       realtime_priority=min(99, prio + 1) if prio else 0, scheduling=params.servo_scheduling,
+                       passivity=params.passivity, tank=params.tank)
 
 
 def enable_compiled_servo(device, config: ServoConfig, logger: logging.Logger = log) -> bool:

@@ -18,14 +18,14 @@ only the OS scheduler can (hence ``realtime_priority``: SCHED_FIFO for this thre
 from __future__ import annotations
 
 import logging
-import os
 import threading
 import time
 
 import numpy as np
 from numba import njit
 
-from lbg_net.bus.runtime import LoopReport, set_realtime
+from lbg_net.bus.runtime import LoopReport
+from lbg_net.bus.scheduling import pin_thread, set_fair_slice, set_nice, set_realtime
 from lbg_net.control.servo.config import ServoConfig
 from lbg_net.control.servo.machine import monotonic_ns, set_timer_slack_ns, sleep_until_ns
 from lbg_net.errors import DeviceError
@@ -79,11 +79,20 @@ def end_cycle(timing):
         pass
 
 
+@njit(nogil=True, cache=True)
+def empty_loop(timing, lateness_s):
+    """A compiled loop with no body: the lateness it sees is what the host alone gives a
+    thread of its scheduling (the floor under any servo loop; cyclictest's measurement)."""
+    while not should_stop(timing):
+        begin_cycle(timing, lateness_s)
+        end_cycle(timing)
+
+
 def new_timing(config: ServoConfig) -> np.ndarray:
     t = np.zeros(TIMING_FIELDS, dtype=np.int64)
     t[T_PERIOD_NS] = round(1e9 / config.rate_hz)
     t[T_LATE_NS] = round(config.late_threshold_s * 1e9)
-    t[T_SPIN_NS] = round(config.spin_s * 1e9)
+    t[T_SPIN_NS] = round(config.scheduling.spin_s * 1e9)
     t[T_MAX_STEPS] = config.max_substeps
     return t
 
@@ -104,6 +113,8 @@ class ServoThread:
         self.lateness_s = np.zeros(config.window)
         self.lateness_s.fill(0.0)   # fault the pages in now, not one by one in the loop
         self.realtime = False
+        #: the loop thread's kernel thread id (None until it runs)
+        self.native_id: int | None = None
         self._thread: threading.Thread | None = None
         self._error: BaseException | None = None
 
@@ -122,14 +133,8 @@ class ServoThread:
         t[T_CYCLES] = t[T_LATE_CYCLES] = t[T_SKIPPED] = t[T_MAX_LATE_NS] = 0
 
         def run() -> None:
-            set_timer_slack_ns(1)
-            if self.config.nice:
-                try:
-                    os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), self.config.nice)
-                except OSError as exc:
-                    self.log.warning("servo loop %r stays at nice 0: %s", self.name, exc)
-            prio = self.config.realtime_priority
-            self.realtime = bool(prio) and set_realtime(prio, self.log)
+            self.native_id = threading.get_native_id()
+            self._schedule()
             t[T_DEADLINE_NS] = time.monotonic_ns()
             try:
                 loop(t, self.lateness_s, *args)
@@ -146,6 +151,19 @@ class ServoThread:
             self.stop()
             raise DeviceError(f"compiled servo loop {self.name!r} ran no cycle within {first_cycle_timeout_s} s"
                               + (f": {self._error!r}" if self._error else ""))
+
+    def _schedule(self) -> None:
+        """The calling (loop) thread's scheduling, as the config asks (each refusal warns)."""
+        c = self.config.scheduling
+        set_timer_slack_ns(1)
+        if c.cpus:
+            pin_thread(set(c.cpus), self.log)
+        if c.slice_s:
+            set_fair_slice(c.slice_s, c.nice, self.log)
+        elif c.nice:
+            set_nice(c.nice, self.log)
+        prio = self.config.realtime_priority
+        self.realtime = bool(prio) and set_realtime(prio, self.log)
 
     def stop(self, timeout_s: float = 2.0) -> None:
         """Ask the loop to stop and wait for it (safe to call twice)."""
