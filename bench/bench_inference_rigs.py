@@ -7,6 +7,9 @@ InferenceEngine.step rig by rig, and InferenceEngine.step_many for all rigs at o
 the compiled model kernels (backend "numba", the default) and with the NumPy
 reference steps (backend "numpy") — against the same loop that only builds the
 per-rig input dicts (the baseline), and checks that all give the same outputs.
+Then, after those periods, step_many runs the same periods again as the service runs
+it after its start-up: with the heap frozen once (``Service.freeze_heap``: gc.freeze(),
+so a full garbage collection walks only the objects made since).
 Wall-clock and this thread's CPU time are both reported: on a shared machine the
 wall clock also counts the time other processes hold the core. Target: p99 of
 step_many < 10 ms (half the period). The inputs are a simulated novice's drive
@@ -27,6 +30,7 @@ start costs the same minus the kernels line. Target: warm start < 2 s.
 from __future__ import annotations
 
 import argparse
+import gc
 import json
 import os
 import subprocess
@@ -60,6 +64,9 @@ def flat(out) -> tuple[float, ...]:
     return tuple(out.scores) + (out.stiffness, out.damping) + sp
 
 
+FROZEN = "step_many, numba, heap frozen"
+
+
 def run(args) -> None:
     if args.cpu is not None:
         os.sched_setaffinity(0, {args.cpu})
@@ -73,6 +80,7 @@ def run(args) -> None:
     engines = {"InferenceEngine.step, rig by rig": InferenceEngine(spec),
                "step_many, all rigs, numba": InferenceEngine(spec),
                "step_many, all rigs, numpy": use_backend(InferenceEngine(spec), "numpy")}
+    served_engine = InferenceEngine(spec)
     per_rig = engines["InferenceEngine.step, rig by rig"]
     n_models = sum(len(c.names) for c in per_rig.gains.values()) + len(per_rig.setpoints)
     trial = run_drive(setup, preset("novice", 1), seed=1)
@@ -98,17 +106,30 @@ def run(args) -> None:
             for rig in rigs:
                 diff = np.subtract(flat(ref[rig]), flat(outs[label][rig]))
                 worst[label] = max(worst[label], float(np.nanmax(np.abs(diff))))
+    # then as the service runs after its start-up: the heap frozen once (Service.freeze_heap)
+    gc.collect()
+    gc.freeze()
+    for p in range(args.periods):
+        latest = {rig: frames[(p + 7 * i) % len(frames)] for i, rig in enumerate(rigs)}
+        c0, t0 = time.thread_time(), time.perf_counter()
+        got = served_engine.step_many(latest)
+        wall.setdefault(FROZEN, []).append(time.perf_counter() - t0)
+        cpu.setdefault(FROZEN, []).append(time.thread_time() - c0)
+    gc.unfreeze()
+    last = outs["step_many, all rigs, numba"]   # the same periods from a fresh state: the same last outputs
+    worst[FROZEN] = max(float(np.nanmax(np.abs(np.subtract(flat(got[r]), flat(last[r]))))) for r in rigs)
     print(f"{args.rigs} rigs x {n_models} models, {args.periods} periods of 20 ms; "
           f"{'pinned to core ' + str(args.cpu) if args.cpu is not None else 'not pinned'}; "
           f"loadavg {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
     print(f"{'':<36}{'wall p50':>10}{'p99 ms':>8}{'CPU p50':>10}{'p99 ms':>8}  vs step, rig by rig")
-    for label in calls:
+    for label in wall:
         w, c = np.array(wall[label]) * 1e3, np.array(cpu[label]) * 1e3
         d = f"  max |diff| {worst[label]:.1e}" if label in worst else ""
         print(f"{label:<36}{np.median(w):>10.3f}{np.percentile(w, 99):>8.3f}{np.median(c):>10.3f}"
               f"{np.percentile(c, 99):>8.3f}{d}")
     numba, numpy_ = (np.array(wall[f"step_many, all rigs, {b}"]) * 1e3 for b in ("numba", "numpy"))
     numba_cpu = np.array(cpu["step_many, all rigs, numba"]) * 1e3
+    served = np.array(wall[FROZEN]) * 1e3
     scorer = engines["step_many, all rigs, numba"].gains["stiffness"]._hmm
     weighting = ", ".join(sorted({c.gmr.weights for c in per_rig.setpoints.values()}))
     print(f"numpy / numba step_many (wall p50): {np.median(numpy_) / np.median(numba):.2f} x; "
@@ -118,6 +139,8 @@ def run(args) -> None:
     print(f"step_many (numba) p99: wall {np.percentile(numba, 99):.2f} ms, CPU {np.percentile(numba_cpu, 99):.2f} ms "
           f"-> {'meets' if np.percentile(numba, 99) < 10 else 'misses'} the 10 ms target on the wall clock, "
           f"{'meets' if np.percentile(numba_cpu, 99) < 10 else 'misses'} it in CPU time")
+    print(f"step_many (numba) with the heap frozen, as the service runs it: p99 wall {np.percentile(served, 99):.2f} ms "
+          f"-> {'meets' if np.percentile(served, 99) < 10 else 'misses'} the 10 ms target")
 
 
 STARTUP = """

@@ -64,8 +64,10 @@ def load_setup(path: str | Path) -> SetupConfig:
 
 
 def run_service(name: str, entry: ServiceEntry, rig: str, session: SessionConfig, *,
-                duration_s: float | None = None, file: str | None = None, signals: bool = True) -> int:
-    """Run one service in this process; returns its exit code (0 clean, 1 fault)."""
+                duration_s: float | None = None, file: str | None = None, signals: bool = True,
+                freeze_heap: bool = True) -> int:
+    """Run one service in this process; returns its exit code (0 clean, 1 fault).
+    ``freeze_heap``: the process lives for this service (:attr:`Service.freeze_heap`)."""
     resolved = resolve_service(entry, file=file, key=f"services.{name}")
     bus = Bus.open(session, rig)
     try:
@@ -74,6 +76,7 @@ def run_service(name: str, entry: ServiceEntry, rig: str, session: SessionConfig
         bus.close()
         raise
     service = resolved.cls(name, rig, resolved.params, bus, device)
+    service.freeze_heap = freeze_heap
     if signals:
         service.install_signal_handlers()
     launcher_pid = os.environ.get(LAUNCHER_PID_ENV)

@@ -99,3 +99,32 @@ def test_handler_exception_is_counted_not_fatal(bus_pair):
         pub.put(m.DriveCommand(seq=i, stamp_s=1.0, linear_m_s=0.0, angular_rad_s=0.0))
     assert wait_for(lambda: len(seen) == 2)
     assert b.rejects.snapshot() == {f"{m.DRIVE.key('test')}:handler": 2}
+
+
+@pytest.mark.parametrize("freeze", [True, False])
+def test_a_service_alone_in_its_process_freezes_its_start_up_heap(bus_pair, freeze):
+    """Service.freeze_heap (run_service sets it): after setup every object alive is in the
+    collector's permanent generation, so a full collection in the loop walks only new ones."""
+    import gc
+
+    _, _, endpoint = bus_pair
+    svc_bus = Bus.open(connector_config(endpoint), "test")
+    svc = TeleopService("teleop", "test", TeleopParams(rate_hz=100.0), svc_bus)
+    svc.freeze_heap = freeze
+    seen = []
+    original_step = svc.step
+    svc.step = lambda now: (seen.append(gc.get_freeze_count()), original_step(now))
+    gc.unfreeze()
+    thread = threading.Thread(target=svc.run)
+    thread.start()
+    try:
+        assert wait_for(lambda: len(seen) > 3)
+    finally:
+        svc.request_stop()
+        thread.join(5)
+        frozen = gc.get_freeze_count()
+        gc.unfreeze()   # this test process is not the service's own
+    if freeze:
+        assert min(seen) > 10_000 and frozen > 0   # modules, zenoh, the service: tens of thousands
+    else:
+        assert max(seen) == 0

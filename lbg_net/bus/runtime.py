@@ -13,6 +13,7 @@ applies it on the loop thread between two cycles.
 
 from __future__ import annotations
 
+import gc
 import logging
 import os
 import signal
@@ -158,6 +159,12 @@ class Service:
     #: dotted params paths (and everything under them) a live set may change; the rest is
     #: refused (e.g. ``rate_hz``: the loop and subscriptions are made once, in setup)
     LIVE_PARAMS: ClassVar[tuple[str, ...]] = ()
+    #: freeze the heap after :meth:`setup` (set by the process that runs only this service):
+    #: every object alive then (modules, models, the bus) moves to the collector's permanent
+    #: generation, so a full garbage collection in the loop walks only what the loop made
+    #: (bench/bench_inference_rigs.py: 100 rigs' period p99 12.1 -> 7.1 ms). Cyclic garbage
+    #: among those objects is never collected: right for a process that lives for its service.
+    freeze_heap: bool = False
 
     def __init__(self, name: str, rig: str, params: Any, bus: Bus, device: Any = None):
         self.name = name
@@ -257,6 +264,9 @@ class Service:
         self.param_server = ParamServer(self)
         try:
             self.setup()
+            if self.freeze_heap:
+                gc.collect()
+                gc.freeze()
             if self.state == "starting":
                 self.state = "running"
             until = time.monotonic() + duration_s if duration_s else None

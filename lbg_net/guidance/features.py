@@ -45,24 +45,31 @@ FEATURES: dict[str, tuple[str, str]] = {
 }
 
 
-def _wheel(msg) -> dict[str, float]:
-    return {"steer": msg.steer_rad, "steer_rate": msg.steer_rate_rad_s,
-            "pedal": msg.pedal_rad, "pedal_rate": msg.pedal_rate_rad_s}
+# each source's readout: its feature names, and the values in that order
+_FIELDS: dict[str, tuple[str, ...]] = {
+    "wheel": ("steer", "steer_rate", "pedal", "pedal_rate"),
+    "robot": ("x", "y", "heading", "speed", "vx", "vy", "angular"),
+    "echo": ("distance", "angle"),
+    "stylus": ("px", "py", "pz", "vx_s", "vy_s", "vz_s"),
+}
 
 
-def _robot(msg) -> dict[str, float]:
+def _wheel(msg) -> tuple[float, ...]:
+    return msg.steer_rad, msg.steer_rate_rad_s, msg.pedal_rad, msg.pedal_rate_rad_s
+
+
+def _robot(msg) -> tuple[float, ...]:
     c, s = math.cos(msg.heading_rad), math.sin(msg.heading_rad)
-    return {"x": msg.x_m, "y": msg.y_m, "heading": msg.heading_rad, "speed": abs(msg.linear_m_s),
-            "vx": msg.linear_m_s * c, "vy": msg.linear_m_s * s, "angular": msg.angular_rad_s}
+    v = msg.linear_m_s
+    return msg.x_m, msg.y_m, msg.heading_rad, abs(v), v * c, v * s, msg.angular_rad_s
 
 
-def _echo(msg) -> dict[str, float]:
-    return {"distance": msg.distance_m if msg.valid else msg.range_m, "angle": msg.angle_rad if msg.valid else 0.0}
+def _echo(msg) -> tuple[float, ...]:
+    return (msg.distance_m, msg.angle_rad) if msg.valid else (msg.range_m, 0.0)
 
 
-def _stylus(msg) -> dict[str, float]:
-    (px, py, pz), (vx, vy, vz) = msg.position_m, msg.velocity_m_s
-    return {"px": px, "py": py, "pz": pz, "vx_s": vx, "vy_s": vy, "vz_s": vz}
+def _stylus(msg) -> tuple[float, ...]:
+    return (*msg.position_m, *msg.velocity_m_s)
 
 
 _READERS = {"wheel": _wheel, "robot": _robot, "echo": _echo, "stylus": _stylus}
@@ -92,26 +99,29 @@ class FeatureSampler:
     def __post_init__(self) -> None:
         check_features(self.names)
         self.sources = sources_of(self.names)
-        self._last_v: dict[str, float] | None = None
-        self._out = np.zeros(len(self.names))
+        # the readouts of the needed sources, concatenated, then the stylus accelerations
+        self._plan = [(src, _READERS[src]) for src in self.sources]
+        columns = [n for src in self.sources for n in _FIELDS[src]]
+        self._velocity = [columns.index(v) for v in _ACCEL.values()] if "stylus" in self.sources else None
+        if self._velocity is not None:
+            columns += list(_ACCEL)
+        self._take = [columns.index(n) for n in self.names]
+        self._last_v: list[float] | None = None
 
     def sample(self, latest: dict[str, object]) -> np.ndarray | None:
         """``latest``: source name -> message. None if a needed source is missing."""
-        values: dict[str, float] = {}
-        for src in self.sources:
+        values: list[float] = []
+        for src, read in self._plan:
             msg = latest.get(src)
             if msg is None:
                 return None
-            values.update(_READERS[src](msg))
-        if "stylus" in self.sources:
+            values += read(msg)
+        if self._velocity is not None:
+            v = [values[i] for i in self._velocity]
             last = self._last_v
-            for a, v in _ACCEL.items():
-                values[a] = 0.0 if last is None else (values[v] - last[v]) / self.period_s
-            self._last_v = {v: values[v] for v in _ACCEL.values()}
-        out = self._out
-        for i, n in enumerate(self.names):
-            out[i] = values[n]
-        return out.copy()
+            values += [0.0, 0.0, 0.0] if last is None else [(a - b) / self.period_s for a, b in zip(v, last)]
+            self._last_v = v
+        return np.array([values[i] for i in self._take])
 
     def reset(self) -> None:
         self._last_v = None
