@@ -26,7 +26,9 @@ Loads, one after the other, each for ``--duration`` s:
   needs the ch2 models, ``lbg-net demonstrate ch2 --out models/ch2``) as a
   subprocess, killed by pid at the end.
 
-Each load runs with both loop threads at normal scheduling; then, if any of
+Each load is started once, and under it the schedulings take turns in ``--slice-s``
+slices (default 5 s) until each has run ``--duration`` s, so a burst of host noise
+falls on all of them alike: both loop threads at normal scheduling; if any of
 ``--spin``/``--slice``/``--nice`` is given, "tuned" (the compiled loop with that
 :class:`~lbg_net.control.servo.config.ServoScheduling`, the Python loop with the same
 slice and niceness: still no real-time policy); then SCHED_FIFO: the Python loop at
@@ -54,6 +56,7 @@ import sys
 import tempfile
 import threading
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -113,12 +116,13 @@ def stop_setup(proc: subprocess.Popen) -> None:
 
 
 # -- the two loops -------------------------------------------------------------------
-def command_stream(devices, stop: threading.Event) -> None:
-    """Path guidance for the square task at 50 Hz into every device (as guidance does)."""
+def command_stream(devices: list, stop: threading.Event) -> None:
+    """Path guidance for the square task at 50 Hz into every device in ``devices`` (as
+    guidance does; the list is swapped slice by slice)."""
     path = square_task().polyline
     seq = 0
     while not stop.wait(0.02):
-        for dev in devices:
+        for dev in list(devices):
             now = time.monotonic()
             x = dev.read().position_m
             piece = path.local_piece(x if np.all(np.isfinite(x)) else path.points[0], 1, 3)
@@ -158,18 +162,62 @@ def steal_ticks() -> int:
         return 0
 
 
-def run_case(load: str, rt_priority: int, sched: ServoScheduling, args, tmp: Path) -> dict:
-    window = int(args.duration * RATE_HZ * 1.2) + 1000
+@dataclass(frozen=True)
+class Mode:
+    name: str
+    rt_priority: int               # SCHED_FIFO of the Python loop (the compiled one a step above); 0: none
+    sched: ServoScheduling
+
+
+def run_slice(mode: Mode, devices: list, seconds: float, out: dict) -> None:
+    """Both loops and the floor for ``seconds`` under ``mode``; appends to ``out[mode.name]``."""
+    window = int(seconds * RATE_HZ * 1.5) + 1000
+    prio = mode.rt_priority
     compiled = SimStylus()
     compiled.reset(square_task().points[0])
-    compiled.use_compiled_servo(ServoConfig(rate_hz=RATE_HZ, late_threshold_s=LATE_S, realtime_priority=rt_priority + 1 if rt_priority else 0,
-                                            scheduling=sched, window=window))
+    compiled.use_compiled_servo(ServoConfig(rate_hz=RATE_HZ, late_threshold_s=LATE_S,
+                                            realtime_priority=prio + 1 if prio else 0,
+                                            scheduling=mode.sched, window=window))
     floor = ServoThread("floor", ServoConfig(rate_hz=RATE_HZ, late_threshold_s=LATE_S, realtime_priority=99,
                                               window=window))
     python = SimStylus()
     python.reset(square_task().points[0])
-    stop, out, extra = threading.Event(), {}, {}
-    helpers = [threading.Thread(target=command_stream, args=((compiled, python), stop), daemon=True)]
+    got = {}
+    compiled.open()
+    floor.start(empty_loop)
+    devices[:] = [compiled, python]
+    try:
+        time.sleep(0.2)
+        loops = {"compiled": compiled.servo_loop.thread, "floor": floor}
+        marks0 = {k: (int(v.timing[T_CYCLES]), int(v.timing[T_SKIPPED])) for k, v in loops.items()}
+        steal0, t0 = steal_ticks(), time.monotonic()
+        py = threading.Thread(target=python_loop, args=(python, seconds, prio, mode.sched, got))
+        py.start()
+        py.join()
+        marks1 = {k: (int(v.timing[T_CYCLES]), int(v.timing[T_SKIPPED])) for k, v in loops.items()}
+        steal1, t1 = steal_ticks(), time.monotonic()
+    finally:
+        devices[:] = []
+        compiled.close()
+        floor.stop()
+    # each window holds every cycle since its start: the slice is the python loop's span
+    for k, v in loops.items():
+        (c0, s0), (c1, s1) = marks0[k], marks1[k]
+        got[k] = (v.lateness_s[c0:c1].copy(), s1 - s0)
+    acc = out.setdefault(mode.name, {"steal_ticks": 0, "seconds": 0.0})
+    for k in ("compiled", "python", "floor"):
+        late, skipped = got[k]
+        prev = acc.get(k, (np.zeros(0), 0))
+        acc[k] = (np.concatenate([prev[0], late]), prev[1] + skipped)
+    acc["steal_ticks"] += steal1 - steal0
+    acc["seconds"] += t1 - t0
+
+
+def run_load(load: str, modes: list[Mode], args, tmp: Path) -> dict:
+    """One load, started once; the modes take turns in ``--slice-s`` slices until each
+    has run ``--duration`` s, so a burst of host noise falls on all of them alike."""
+    stop, out, extra, devices = threading.Event(), {}, {}, []
+    helpers = [threading.Thread(target=command_stream, args=(devices, stop), daemon=True)]
     if load == "spin":
         helpers.append(threading.Thread(target=spin_load, args=(stop,), daemon=True))
     elif load == "gc":
@@ -180,34 +228,22 @@ def run_case(load: str, rt_priority: int, sched: ServoScheduling, args, tmp: Pat
             time.sleep(args.settle)   # let the setup start and settle into guiding
             if setup.poll() is not None:
                 sys.exit(f"the 'setup' load exited with code {setup.returncode} before the run")
-        compiled.open()
-        floor.start(empty_loop)
         for h in helpers:
             h.start()
-        time.sleep(0.5)
-        loops = {"compiled": compiled.servo_loop.thread, "floor": floor}
-        marks0 = {k: (int(v.timing[T_CYCLES]), int(v.timing[T_SKIPPED])) for k, v in loops.items()}
-        steal0, t0 = steal_ticks(), time.monotonic()
-        py = threading.Thread(target=python_loop, args=(python, args.duration, rt_priority, sched, out))
-        py.start()
-        py.join()
-        marks1 = {k: (int(v.timing[T_CYCLES]), int(v.timing[T_SKIPPED])) for k, v in loops.items()}
-        steal1, t1 = steal_ticks(), time.monotonic()
+        n_slices = max(1, round(args.duration / args.slice_s))
+        for _ in range(n_slices):
+            for mode in modes:
+                run_slice(mode, devices, args.duration / n_slices, out)
     finally:
         stop.set()
         for h in helpers:
             h.join(5)
-        compiled.close()
-        floor.stop()
         if setup is not None:
             stop_setup(setup)
-    # each window holds every cycle since its start: the slice is the python loop's span
-    for k, v in loops.items():
-        (c0, s0), (c1, s1) = marks0[k], marks1[k]
-        out[k] = (v.lateness_s[c0:c1].copy(), s1 - s0)
     hz = os.sysconf("SC_CLK_TCK")
-    out["steal_pct"] = 100.0 * (steal1 - steal0) / hz / ((t1 - t0) * os.cpu_count())
-    out.update(extra)
+    for acc in out.values():
+        acc["steal_pct"] = 100.0 * acc["steal_ticks"] / hz / (acc["seconds"] * os.cpu_count())
+    out["extra"] = extra
     return out
 
 
@@ -222,6 +258,8 @@ def describe(name: str, late: np.ndarray, skipped: int) -> tuple[str, float]:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--duration", type=float, default=60.0, help="seconds per load and scheduling (default 60)")
+    ap.add_argument("--slice-s", type=float, default=5.0,
+                    help="the schedulings take turns in slices this long (default 5 s)")
     ap.add_argument("--loads", default="spin,gc,setup", help="comma-separated: none, spin, gc, setup")
     ap.add_argument("--rt-priority", type=int, default=30,
                     help="SCHED_FIFO priority for the rt rows (0: none); above the setup's own servo threads (20, 21)")
@@ -237,30 +275,31 @@ def main() -> int:
     if bad:
         ap.error(f"unknown loads {sorted(bad)} (known: none, spin, gc, setup)")
     tuned = ServoScheduling(spin_s=args.spin, slice_s=args.slice, nice=args.nice)
-    modes = ([(0, ServoScheduling(), "normal")] + ([(0, tuned, "tuned")] if tuned != ServoScheduling() else [])
-             + ([(args.rt_priority, ServoScheduling(), "fifo")] if args.rt_priority else []))
+    modes = ([Mode("normal", 0, ServoScheduling())] + ([Mode("tuned", 0, tuned)] if tuned != ServoScheduling() else [])
+             + ([Mode(f"SCHED_FIFO {args.rt_priority}/{args.rt_priority + 1}", args.rt_priority, ServoScheduling())]
+                if args.rt_priority else []))
     if tuned != ServoScheduling():
         print(f"tuned: spin {args.spin * 1e3:g} ms, slice {args.slice * 1e3:g} ms, nice {args.nice}")
-    print(f"1 kHz loops side by side, {args.duration:.0f} s per case, {os.cpu_count()} cores, "
-          f"loadavg at start {os.getloadavg()[0]:.2f}", flush=True)
+    print(f"1 kHz loops side by side, {args.duration:.0f} s per case in {args.slice_s:g} s slices taking turns, "
+          f"{os.cpu_count()} cores, loadavg at start {os.getloadavg()[0]:.2f}", flush=True)
     rows, verdicts = [], []
     with tempfile.TemporaryDirectory() as tmp:
         for load in loads:
-            for prio, sched, mode in modes:
-                r = run_case(load, prio, sched, args, Path(tmp))
-                tag = f"{load}, " + (f"SCHED_FIFO {prio}/{prio + 1}" if prio else mode)
-                fracs = {}
+            r = run_load(load, modes, args, Path(tmp))
+            for mode in modes:
+                tag = f"{load}, {mode.name}"
+                acc, fracs = r[mode.name], {}
                 for loop in ("compiled", "python", "floor"):
-                    line, fracs[loop] = describe(f"{loop:<9}[{tag}]", *r[loop])
+                    line, fracs[loop] = describe(f"{loop:<9}[{tag}]", *acc[loop])
                     rows.append(line)
                     print(line, flush=True)
-                rows.append(f"  vCPU steal {r['steal_pct']:.2f} % of the case's CPU time")
+                rows.append(f"  vCPU steal {acc['steal_pct']:.2f} % of the case's CPU time")
                 print(rows[-1], flush=True)
-                verdicts.append((tag, fracs["compiled"], TARGETS[bool(prio)], fracs["floor"]))
-                if "gc_pause_s" in r and r["gc_pause_s"].size:
-                    g = r["gc_pause_s"]
-                    rows.append(f"  gc.collect(): {g.size} calls, median {np.median(g) * 1e3:.1f} ms, "
-                                f"max {g.max() * 1e3:.1f} ms")
+                verdicts.append((tag, fracs["compiled"], TARGETS[bool(mode.rt_priority)], fracs["floor"]))
+            g = r["extra"].get("gc_pause_s")
+            if g is not None and g.size:
+                rows.append(f"  gc.collect(): {g.size} calls, median {np.median(g) * 1e3:.1f} ms, "
+                            f"max {g.max() * 1e3:.1f} ms")
     print(f"loadavg at the end {os.getloadavg()[0]:.2f}")
     print(f"\n{'loop [load, scheduling]':<34}{'cycles':>8}{'late %':>9}{'p50 ms':>9}{'p99 ms':>9}{'max ms':>9}"
           f"{'skipped':>8}")

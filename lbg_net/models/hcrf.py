@@ -25,7 +25,6 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import minimize
 
 from lbg_net.models.gaussian import logsumexp
 
@@ -293,6 +292,7 @@ class HCRF:
             if self.callback is not None:
                 self.callback(len(self.history_) - 1, value)
 
+        from scipy.optimize import minimize  # here, not at import: the run-time services never fit
         result = minimize(
             self._objective,
             theta0,

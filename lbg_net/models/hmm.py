@@ -25,7 +25,6 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.cluster.vq import kmeans2
 
 from lbg_net.models import forward_backward as fb
 from lbg_net.models.gaussian import StackedGaussians, floor_covariances, logsumexp
@@ -440,5 +439,6 @@ def _kmeans_labels(X: np.ndarray, k: int, rng: np.random.Generator) -> np.ndarra
         return np.arange(len(X)) % k
     scale = X.std(axis=0)
     scale[scale == 0] = 1.0
+    from scipy.cluster.vq import kmeans2  # here, not at import: the run-time services never fit
     _, labels = kmeans2(X / scale, k, minit="++", seed=rng)
     return labels

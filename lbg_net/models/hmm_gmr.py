@@ -96,6 +96,7 @@ class HMMGMR(Backend):
         self._build()
         self.backend = backend
         self._not_fresh = np.zeros(0, dtype=bool)  # the kernel's "no new stream" flags
+        self._one = None   # step's buffers for one known stream (idx, u, fresh, θ̂, θ̂̇)
         # per-stream state in a pool: log h (up to a constant) of the stream in slot i is _log_h[i]
         self._slots: dict[Hashable, int] = {}
         self._free: list[int] = []
@@ -208,7 +209,26 @@ class HMMGMR(Backend):
 
     def step(self, stream_id: Hashable, theta, theta_dot) -> tuple[np.ndarray, np.ndarray]:
         """Feed one observed (θ, θ̇), each (d,) or scalar; return (θ̂ (d,), θ̂̇ (d,))."""
-        theta_hat, theta_dot_hat = self.step_many((stream_id,), theta, theta_dot)
+        slot = self._slots.get(stream_id)
+        if self._kernel is None or slot is None:   # the NumPy path, or a new stream
+            theta_hat, theta_dot_hat = self.step_many((stream_id,), theta, theta_dot)
+            return theta_hat[0], theta_dot_hat[0]
+        # one known stream through the kernel: the same call as step_many's, on buffers kept
+        # for it (the per-call array set-up was most of a step's time, not the kernel)
+        one = self._one
+        if one is None:
+            u = np.ones((1, self._dv + self._dp + 1))
+            one = self._one = (np.zeros(1, dtype=np.intp), u, u[0, :self._dv], u[0, self._dv:-1],
+                               np.zeros(1, dtype=bool))
+        idx, u, u_dot, u_theta, fresh = one
+        idx[0] = slot
+        try:
+            u_dot[:], u_theta[:] = theta_dot, theta
+        except ValueError:   # e.g. (1, d)
+            u_dot[:], u_theta[:] = np.ravel(theta_dot), np.ravel(theta)
+        theta_hat, theta_dot_hat = np.empty((1, self._dp)), np.empty((1, self._dv))
+        kernel, consts = self._kernel
+        kernel(idx, u, fresh, *consts, self._log_h, theta_hat, theta_dot_hat)
         return theta_hat[0], theta_dot_hat[0]
 
     def step_many(

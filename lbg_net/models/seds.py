@@ -48,8 +48,6 @@ import warnings
 from collections.abc import Sequence
 
 import numpy as np
-from scipy.cluster.vq import kmeans2
-from scipy.optimize import minimize
 
 OBJECTIVES = ("likelihood", "mse")
 INTEGRATORS = ("rk4", "euler")
@@ -168,6 +166,7 @@ class SEDS:
             )
 
         with np.errstate(over="ignore", under="ignore"):
+            from scipy.optimize import minimize  # here, not at import: the run-time services never fit
             res = minimize(
                 fun,
                 theta0,
@@ -526,6 +525,7 @@ def _em_gmm(Z: np.ndarray, K: int, n_iter: int, reg: float, rng: np.random.Gener
     responsibilities (N, K). ``reg`` is added to every covariance's diagonal.
     """
     n, D = Z.shape
+    from scipy.cluster.vq import kmeans2  # here, not at import: the run-time services never fit
     _, labels = kmeans2(Z, K, minit="++", seed=rng)
     resp = np.eye(K)[labels]
     eye = reg * np.eye(D)

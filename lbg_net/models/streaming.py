@@ -162,6 +162,7 @@ class StreamingScorer(Backend):
         self._build(models, occupancy_horizon)
         self.backend = backend
         self._slots: dict[Hashable, int] = {}
+        self._one = None   # push's buffers for one known stream (slot index, sample row)
         self._free: list[int] = []
         self._allocate(4)
 
@@ -304,7 +305,18 @@ class StreamingScorer(Backend):
         x = np.asarray(x, dtype=float)
         if x.shape != (self.n_features,):
             raise ValueError(f"sample must have shape ({self.n_features},), got {x.shape}")
-        return self._push(np.array([self._slot(stream_id)]), x[None])[0]
+        slot = self._slots.get(stream_id)
+        if self._kernel is None or slot is None:   # the NumPy path, or a new stream
+            return self._push(np.array([self._slot(stream_id)]), x[None])[0]
+        # one known stream through the kernel: _push_compiled's call, on buffers kept for it
+        # (the per-call array set-up was a large part of a push's time)
+        one = self._one
+        if one is None:
+            one = self._one = (np.zeros(1, dtype=np.intp), np.empty((1, self.n_features)))
+        idx, X = one
+        idx[0] = slot
+        X[0] = x
+        return self._push_compiled(idx, X)[0]
 
     def push_many(self, stream_ids: Sequence[Hashable], X: np.ndarray) -> np.ndarray:
         """``push`` for several distinct streams at once: X (B, n_features) -> (B, n_models).
