@@ -2,7 +2,7 @@
 
     python bench/bench_servo_isolation.py [--duration 60] [--loads spin,gc,setup]
                                           [--rt-priority 30] [--models models/ch2]
-                                          [--spin 0.0008] [--slice 0.0001] [--nice -20]
+                                          [--tuned spin_s=0.0008,slice_s=0.0001,nice=-20 ...]
 
 Two 1 kHz simulated-Phantom servo loops run side by side in this process, in the
 same run, under the same load, each rendering the same path-guidance command stream
@@ -28,8 +28,8 @@ Loads, one after the other, each for ``--duration`` s:
 
 Each load is started once, and under it the schedulings take turns in ``--slice-s``
 slices (default 5 s) until each has run ``--duration`` s, so a burst of host noise
-falls on all of them alike: both loop threads at normal scheduling; if any of
-``--spin``/``--slice``/``--nice`` is given, "tuned" (the compiled loop with that
+falls on all of them alike: both loop threads at normal scheduling; then each
+``--tuned`` scheduling (repeatable; the compiled loop with that
 :class:`~lbg_net.control.servo.config.ServoScheduling`, the Python loop with the same
 slice and niceness: still no real-time policy); then SCHED_FIFO: the Python loop at
 ``--rt-priority`` (default 30, above the launched setup's own servo threads at 20/21; 0
@@ -251,8 +251,27 @@ def describe(name: str, late: np.ndarray, skipped: int) -> tuple[str, float]:
     n = late.size + skipped
     frac = 100.0 * (np.count_nonzero(late > LATE_S) + skipped) / n
     p50, p99 = np.percentile(late, [50, 99])
-    return (f"{name:<34}{n:>8}{frac:>9.3f}{p50 * 1e3:>9.3f}{p99 * 1e3:>9.3f}{late.max() * 1e3:>9.2f}"
+    return (f"{name:<60}{n:>8}{frac:>9.3f}{p50 * 1e3:>9.3f}{p99 * 1e3:>9.3f}{late.max() * 1e3:>9.2f}"
             f"{skipped:>8}"), frac
+
+
+def parse_scheduling(spec: str) -> tuple[str, ServoScheduling]:
+    """``spin_s=0.0008,slice_s=0.0001,nice=-20`` -> (a short tag, the ServoScheduling)."""
+    kinds = {"spin_s": float, "slice_s": float, "nice": int}
+    fields, tags = {}, []
+    for part in filter(None, spec.split(",")):
+        key, _, value = part.partition("=")
+        if key not in kinds:
+            raise argparse.ArgumentTypeError(f"{spec!r}: unknown field {key!r} (known: {', '.join(kinds)})")
+        try:
+            fields[key] = kinds[key](value)
+            sched = ServoScheduling(**fields)
+        except ValueError as exc:
+            raise argparse.ArgumentTypeError(f"{spec!r}: {exc}") from None
+        tags.append(f"{key.split('_')[0]} {value}")
+    if not fields:
+        raise argparse.ArgumentTypeError(f"{spec!r}: no field given")
+    return " ".join(tags), sched
 
 
 def main() -> int:
@@ -263,9 +282,9 @@ def main() -> int:
     ap.add_argument("--loads", default="spin,gc,setup", help="comma-separated: none, spin, gc, setup")
     ap.add_argument("--rt-priority", type=int, default=30,
                     help="SCHED_FIFO priority for the rt rows (0: none); above the setup's own servo threads (20, 21)")
-    ap.add_argument("--spin", type=float, default=0.0, help="tuned rows: spin_s of the compiled loop (s; e.g. 0.0008)")
-    ap.add_argument("--slice", type=float, default=0.0, help="tuned rows: EEVDF slice of both loops (s; e.g. 0.0001)")
-    ap.add_argument("--nice", type=int, default=0, help="tuned rows: niceness of both loops (e.g. -20)")
+    ap.add_argument("--tuned", action="append", default=[], type=parse_scheduling, metavar="SPEC",
+                    help="also run the loops at this ServoScheduling, e.g. spin_s=0.0008,slice_s=0.0001,nice=-20 "
+                         "(repeatable; no real-time policy)")
     ap.add_argument("--models", default=str(REPO / "models" / "ch2"), help="ch2 models for the 'setup' load")
     ap.add_argument("--gc-objects", type=int, default=1_000_000, help="heap size of the 'gc' load (containers)")
     ap.add_argument("--settle", type=float, default=5.0, help="s to let the 'setup' load start")
@@ -274,12 +293,9 @@ def main() -> int:
     bad = set(loads) - {"none", "spin", "gc", "setup"}
     if bad:
         ap.error(f"unknown loads {sorted(bad)} (known: none, spin, gc, setup)")
-    tuned = ServoScheduling(spin_s=args.spin, slice_s=args.slice, nice=args.nice)
-    modes = ([Mode("normal", 0, ServoScheduling())] + ([Mode("tuned", 0, tuned)] if tuned != ServoScheduling() else [])
+    modes = ([Mode("normal", 0, ServoScheduling())] + [Mode(f"tuned {spec}", 0, sched) for spec, sched in args.tuned]
              + ([Mode(f"SCHED_FIFO {args.rt_priority}/{args.rt_priority + 1}", args.rt_priority, ServoScheduling())]
                 if args.rt_priority else []))
-    if tuned != ServoScheduling():
-        print(f"tuned: spin {args.spin * 1e3:g} ms, slice {args.slice * 1e3:g} ms, nice {args.nice}")
     print(f"1 kHz loops side by side, {args.duration:.0f} s per case in {args.slice_s:g} s slices taking turns, "
           f"{os.cpu_count()} cores, loadavg at start {os.getloadavg()[0]:.2f}", flush=True)
     rows, verdicts = [], []
@@ -301,7 +317,7 @@ def main() -> int:
                 rows.append(f"  gc.collect(): {g.size} calls, median {np.median(g) * 1e3:.1f} ms, "
                             f"max {g.max() * 1e3:.1f} ms")
     print(f"loadavg at the end {os.getloadavg()[0]:.2f}")
-    print(f"\n{'loop [load, scheduling]':<34}{'cycles':>8}{'late %':>9}{'p50 ms':>9}{'p99 ms':>9}{'max ms':>9}"
+    print(f"\n{'loop [load, scheduling]':<60}{'cycles':>8}{'late %':>9}{'p50 ms':>9}{'p99 ms':>9}{'max ms':>9}"
           f"{'skipped':>8}")
     for line in rows:
         print(line)
