@@ -159,11 +159,14 @@ class Service:
     #: dotted params paths (and everything under them) a live set may change; the rest is
     #: refused (e.g. ``rate_hz``: the loop and subscriptions are made once, in setup)
     LIVE_PARAMS: ClassVar[tuple[str, ...]] = ()
-    #: freeze the heap after :meth:`setup` (set by the process that runs only this service):
-    #: every object alive then (modules, models, the bus) moves to the collector's permanent
-    #: generation, so a full garbage collection in the loop walks only what the loop made
-    #: (bench/bench_inference_rigs.py: 100 rigs' period p99 12.1 -> 7.1 ms). Cyclic garbage
-    #: among those objects is never collected: right for a process that lives for its service.
+    #: freeze the heap (set by the process that runs only this service): every object alive
+    #: (modules, models, the bus) moves to the collector's permanent generation, so a full
+    #: garbage collection in the loop walks only what the loop made (100 rigs' inference
+    #: period p99 12.1 -> 7.1 ms). Collected and frozen before :meth:`setup` (the imports:
+    #: the slow full collection happens before any subscription exists), frozen again after
+    #: it, without a collection, so the first cycle follows the set-up as before. Cyclic
+    #: garbage among those objects is never collected: right for a process that lives for
+    #: its service.
     freeze_heap: bool = False
 
     def __init__(self, name: str, rig: str, params: Any, bus: Bus, device: Any = None):
@@ -263,10 +266,12 @@ class Service:
         self._health_pub = self.bus.publisher(health_topic(catalog.spec(self.KIND).segment if self.KIND else self.name))
         self.param_server = ParamServer(self)
         try:
-            self.setup()
             if self.freeze_heap:
                 gc.collect()
                 gc.freeze()
+            self.setup()
+            if self.freeze_heap:
+                gc.freeze()   # what setup imported and built (e.g. numba and the models)
             if self.state == "starting":
                 self.state = "running"
             until = time.monotonic() + duration_s if duration_s else None

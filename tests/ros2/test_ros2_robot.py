@@ -70,7 +70,8 @@ def test_drives_and_stops_within_the_deadman_when_teleop_dies(rig):
     assert wait_for(lambda: any(t > t_dead and v == 0.0 and w == 0.0 for t, v, w in robot.received), 2.0)
     first_zero = min(t for t, v, w in robot.received if t > t_dead and v == 0.0 and w == 0.0)
     assert first_zero - t_dead <= 0.3
-    assert state.latest().msg.stop_reason != ""
+    # the state of the cycle that stopped it may arrive after the zero twist itself
+    assert wait_for(lambda: state.latest().msg.stop_reason != "", 2.0)
 
 
 def test_no_odometry_or_bad_cdr_stops_the_robot_and_is_counted(rig):

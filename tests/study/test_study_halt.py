@@ -27,7 +27,8 @@ def test_engage_latch_and_fault_halt_a_trial(bus_pair):
     assert wait_for(lambda: watch.since(started) is not None)
     assert wait_for(lambda: watch.latched() is not None)   # the wheel's own latch, from its EstopState
     assert latch.latched
-    assert "e-stop engaged (experimenter: test)" in watch.since(started)
+    # the wheel's latch may be heard before the engage itself: both abort the trial
+    assert wait_for(lambda: "e-stop engaged (experimenter: test)" in watch.since(started))
     assert watch.latched() == "wheel e-stop latched (experimenter: test)"
     # an engage before a trial started does not abort it by itself, but the latch still holds it
     assert watch.since(time.monotonic()) == watch.latched()
