@@ -23,8 +23,10 @@ scorer steps are renormalised).
 ``--startup``: fresh processes that start what the inference service starts — import
 the service, the model kernels (numba: compile, or load from the cache), build the
 engine from the model files, a first step of every model — with an empty NUMBA_CACHE_DIR (cold),
-then with that cache (warm, ``--runs`` times). Without the kernels (backend numpy) a
-start costs the same minus the kernels line. Target: warm start < 2 s.
+then with that cache (warm, ``--runs`` times). A start is the time from the spawn to
+the first step done (the process's exit, also printed, is not part of it). Without the
+kernels (backend numpy) a start costs the same minus the kernels line. Target: warm
+start < 2 s.
 """
 
 from __future__ import annotations
@@ -159,7 +161,8 @@ X = np.zeros((1, len(engine.feature_names)))  # one sample through every model (
 for ch in [*engine.gains.values(), *engine.setpoints.values()]:
     ch.step_many(["rig"], X[:, engine._index[id(ch)]])
 t4 = time.perf_counter()
-print(json.dumps({"imports": t1 - t0, "kernels": t2 - t1, "engine": t3 - t2, "first step": t4 - t3}))
+print(json.dumps({"imports": t1 - t0, "kernels": t2 - t1, "engine": t3 - t2, "first step": t4 - t3,
+                  "ready_at": time.time()}))
 """
 
 
@@ -168,12 +171,15 @@ def startup(spec_path: Path, runs: int) -> None:
         env = {**os.environ, "NUMBA_CACHE_DIR": cache}
 
         def once() -> dict:
-            t0 = time.perf_counter()
+            t0, spawned = time.perf_counter(), time.time()
             out = subprocess.run([sys.executable, "-c", STARTUP, str(spec_path)], env=env,
                                  capture_output=True, text=True, timeout=900)
             if out.returncode:
                 sys.exit(out.stderr[-2000:])
-            return {**json.loads(out.stdout), "process": time.perf_counter() - t0}
+            got = json.loads(out.stdout)
+            # ready: spawn to the first step done (what a start costs); process: to its exit
+            ready = got.pop("ready_at") - spawned
+            return {**got, "ready": ready, "process": time.perf_counter() - t0}
 
         rows = {"cold (empty cache)": [once()]}
         rows["warm"] = [once() for _ in range(runs)]
@@ -182,10 +188,11 @@ def startup(spec_path: Path, runs: int) -> None:
         med = {k: np.median([r[k] for r in got]) for k in got[0]}
         print(f"{label:20s} " + "  ".join(f"{k} {v:5.2f} s" for k, v in med.items()) + f"  (median of {len(got)})")
     warm = rows["warm"]
-    total = np.median([r["process"] for r in warm])
+    total = np.median([r["ready"] for r in warm])
     kernels = np.median([r["kernels"] for r in warm])
-    print(f"warm start {total:.2f} s, of which the kernels {kernels:.2f} s (without them: {total - kernels:.2f} s) "
-          f"-> {'meets' if total < 2 else 'misses'} the 2 s target")
+    print(f"warm start (spawn to the first step done) {total:.2f} s, of which the kernels {kernels:.2f} s "
+          f"(without them: {total - kernels:.2f} s) -> {'meets' if total < 2 else 'misses'} the 2 s target; "
+          f"the process, exit included, {np.median([r['process'] for r in warm]):.2f} s")
 
 
 if __name__ == "__main__":
