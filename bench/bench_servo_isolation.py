@@ -63,7 +63,7 @@ import numpy as np
 
 from lbg_net.bus.messages import StylusImpedanceCommand
 from lbg_net.bus.runtime import LoopStats, RateLoop
-from lbg_net.bus.scheduling import set_fair_slice, set_nice, set_realtime
+from lbg_net.bus.scheduling import set_fair, set_realtime
 from lbg_net.control.servo.config import ServoConfig, ServoScheduling
 from lbg_net.control.servo.loop import T_CYCLES, T_SKIPPED, ServoThread, empty_loop
 from lbg_net.devices.phantom.sim import SimStylus
@@ -133,10 +133,7 @@ def command_stream(devices: list, stop: threading.Event) -> None:
 
 
 def python_loop(dev: SimStylus, duration_s: float, rt_priority: int, sched: ServoScheduling, out: dict) -> None:
-    if sched.slice_s:
-        set_fair_slice(sched.slice_s, sched.nice)
-    elif sched.nice:
-        set_nice(sched.nice)
+    set_fair(sched.slice_s, sched.nice)
     if rt_priority:
         set_realtime(rt_priority)
     loop = RateLoop(RATE_HZ, LATE_S)

@@ -18,7 +18,6 @@ import platform
 
 log = logging.getLogger("lbg_net.bus.scheduling")
 
-SCHED_OTHER = 0
 #: the kernel's clamp of a custom EEVDF slice (ns)
 MIN_SLICE_NS, MAX_SLICE_NS = 100_000, 100_000_000
 _SCHED_SETATTR = {"x86_64": 314, "aarch64": 274}
@@ -58,7 +57,7 @@ def set_nice(nice: int, logger: logging.Logger = log, tid: int = 0) -> bool:
 
 def _syscall(table: dict[str, int]):
     nr = table.get(platform.machine())
-    if nr is None or not hasattr(ctypes, "CDLL"):
+    if nr is None:
         return None
     try:
         return nr, ctypes.CDLL(None, use_errno=True).syscall
@@ -72,14 +71,14 @@ def set_fair_slice(slice_s: float, nice: int = 0, logger: logging.Logger = log, 
     kernel without ``sched_setattr`` or custom slices, or without the rights."""
     call = _syscall(_SCHED_SETATTR)
     if call is None:
-        logger.warning("no sched_setattr on %s: the servo thread keeps the default slice", platform.machine())
+        logger.warning("no sched_setattr on %s: the thread keeps the default slice", platform.machine())
         return False
     nr, syscall = call
     ns = min(max(int(round(slice_s * 1e9)), MIN_SLICE_NS), MAX_SLICE_NS)
-    attr = SchedAttr(size=ctypes.sizeof(SchedAttr), sched_policy=SCHED_OTHER, sched_nice=nice, sched_runtime=ns)
+    attr = SchedAttr(size=ctypes.sizeof(SchedAttr), sched_policy=os.SCHED_OTHER, sched_nice=nice, sched_runtime=ns)
     if syscall(nr, tid, ctypes.byref(attr), 0) != 0:
         err = ctypes.get_errno()
-        logger.warning("the servo thread keeps the default slice: sched_setattr(slice %d us, nice %d) refused (%s)",
+        logger.warning("the thread keeps the default slice: sched_setattr(slice %d us, nice %d) refused (%s)",
                        ns // 1000, nice, os.strerror(err))
         return False
     got = fair_slice_ns(tid)
@@ -88,6 +87,15 @@ def set_fair_slice(slice_s: float, nice: int = 0, logger: logging.Logger = log, 
                        ns // 1000, got)
         return False
     return True
+
+
+def set_fair(slice_s: float, nice: int, logger: logging.Logger = log) -> None:
+    """The calling thread's normal (SCHED_OTHER) scheduling: the EEVDF slice with the
+    niceness when ``slice_s`` is set, else the niceness alone (0, 0: left as it is)."""
+    if slice_s:
+        set_fair_slice(slice_s, nice, logger)
+    elif nice:
+        set_nice(nice, logger)
 
 
 def fair_slice_ns(tid: int = 0) -> int | None:

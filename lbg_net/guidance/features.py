@@ -45,15 +45,6 @@ FEATURES: dict[str, tuple[str, str]] = {
 }
 
 
-# each source's readout: its feature names, and the values in that order
-_FIELDS: dict[str, tuple[str, ...]] = {
-    "wheel": ("steer", "steer_rate", "pedal", "pedal_rate"),
-    "robot": ("x", "y", "heading", "speed", "vx", "vy", "angular"),
-    "echo": ("distance", "angle"),
-    "stylus": ("px", "py", "pz", "vx_s", "vy_s", "vz_s"),
-}
-
-
 def _wheel(msg) -> tuple[float, ...]:
     return msg.steer_rad, msg.steer_rate_rad_s, msg.pedal_rad, msg.pedal_rate_rad_s
 
@@ -72,8 +63,11 @@ def _stylus(msg) -> tuple[float, ...]:
     return (*msg.position_m, *msg.velocity_m_s)
 
 
+# each reader returns its source's features in FEATURES' order (the accelerations, derived
+# from consecutive samples, excepted)
 _READERS = {"wheel": _wheel, "robot": _robot, "echo": _echo, "stylus": _stylus}
 _ACCEL = {"ax_s": "vx_s", "ay_s": "vy_s", "az_s": "vz_s"}
+_FIELDS = {src: tuple(n for n, (s, _) in FEATURES.items() if s == src and n not in _ACCEL) for src in _READERS}
 
 
 def check_features(names: Sequence[str], where: str = "") -> None:

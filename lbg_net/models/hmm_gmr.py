@@ -226,9 +226,7 @@ class HMMGMR(Backend):
             u_dot[:], u_theta[:] = theta_dot, theta
         except ValueError:   # e.g. (1, d)
             u_dot[:], u_theta[:] = np.ravel(theta_dot), np.ravel(theta)
-        theta_hat, theta_dot_hat = np.empty((1, self._dp)), np.empty((1, self._dv))
-        kernel, consts = self._kernel
-        kernel(idx, u, fresh, *consts, self._log_h, theta_hat, theta_dot_hat)
+        theta_hat, theta_dot_hat = self._run_kernel(idx, u, fresh)
         return theta_hat[0], theta_dot_hat[0]
 
     def step_many(
@@ -274,14 +272,18 @@ class HMMGMR(Backend):
     # ------------------------------------------------------------- internals
     def _step_compiled(self, stream_ids: Sequence[Hashable], u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``step_many`` from u = [θ̇, θ, 1] (B, ·) by the compiled kernel."""
-        kernel, consts = self._kernel
         idx, fresh = self._slots_of(stream_ids)
         B = len(idx)
         if fresh is None:
             if len(self._not_fresh) < B:
                 self._not_fresh = np.zeros(2 * B, dtype=bool)
             fresh = self._not_fresh[:B]
-        theta_hat, theta_dot_hat = np.empty((B, self._dp)), np.empty((B, self._dv))
+        return self._run_kernel(idx, u, fresh)
+
+    def _run_kernel(self, idx: np.ndarray, u: np.ndarray, fresh: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The compiled step of pool slots idx (B,) from u (B, ·), new streams ``fresh`` (B,)."""
+        kernel, consts = self._kernel
+        theta_hat, theta_dot_hat = np.empty((len(idx), self._dp)), np.empty((len(idx), self._dv))
         kernel(idx, u, fresh, *consts, self._log_h, theta_hat, theta_dot_hat)
         return theta_hat, theta_dot_hat
 

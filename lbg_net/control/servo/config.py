@@ -19,8 +19,9 @@ log = logging.getLogger("lbg_net.control.servo")
 
 @dataclass(frozen=True)
 class ServoScheduling:
-    """How the OS schedules a compiled servo loop's thread when it is not SCHED_FIFO
-    (docs/servo.md has the measured effect of each on this project's hosts).
+    """How the OS schedules a compiled servo loop's thread besides its SCHED_FIFO priority:
+    ``spin_s`` and ``cpus`` hold under either policy, ``slice_s`` and ``nice`` only under
+    normal scheduling (docs/servo.md has the measured effect of each on this project's hosts).
 
     spin_s : sleep to this long before each deadline, then busy-wait on the clock (s;
         0: sleep all the way). Costs that share of a core; hides the wake-up latency of
@@ -57,7 +58,7 @@ class ServoConfig:
     late_threshold_s : a cycle starting later than this after its deadline is late (s)
     fade_s : ramp to zero after a command expires (s)
     realtime_priority : SCHED_FIFO priority of the loop thread (0: normal scheduling)
-    scheduling : the loop thread's OS scheduling under normal (non-real-time) policy
+    scheduling : the loop thread's spin, CPUs and normal-policy slice and niceness
     max_valid_s : longest a command is rendered after it arrived (s)
     window : cycles whose lateness is kept for the percentiles
     max_substeps : periods a simulated plant may catch up after a stall

@@ -25,7 +25,7 @@ import numpy as np
 from numba import njit
 
 from lbg_net.bus.runtime import LoopReport
-from lbg_net.bus.scheduling import pin_thread, set_fair_slice, set_nice, set_realtime
+from lbg_net.bus.scheduling import pin_thread, set_fair, set_realtime
 from lbg_net.control.servo.config import ServoConfig
 from lbg_net.control.servo.machine import monotonic_ns, set_timer_slack_ns, sleep_until_ns
 from lbg_net.errors import DeviceError
@@ -158,10 +158,7 @@ class ServoThread:
         set_timer_slack_ns(1)
         if c.cpus:
             pin_thread(set(c.cpus), self.log)
-        if c.slice_s:
-            set_fair_slice(c.slice_s, c.nice, self.log)
-        elif c.nice:
-            set_nice(c.nice, self.log)
+        set_fair(c.slice_s, c.nice, self.log)
         prio = self.config.realtime_priority
         self.realtime = bool(prio) and set_realtime(prio, self.log)
 
