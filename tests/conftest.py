@@ -4,7 +4,7 @@ from pathlib import Path
 import pytest
 
 from lbg_net.testing import connector_config, listener_config, wait_for  # noqa: F401
-from lbg_net.bus.transport import Bus
+from lbg_net.bus.transport import Bus, close_open_buses
 
 
 @pytest.fixture
@@ -39,3 +39,12 @@ def small_study(tmp_path_factory):
         return runs[name]
 
     return run
+
+
+def pytest_sessionfinish(session, exitstatus):
+    """A test that failed before closing its Bus leaves Zenoh's callback threads running,
+    and the interpreter would wait for them forever after the last test (a CI run once
+    timed out so): close what is left, and say so."""
+    left = close_open_buses()
+    if left:
+        print(f"\nconftest: closed {left} Zenoh bus(es) a test left open", flush=True)

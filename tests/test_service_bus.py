@@ -128,3 +128,54 @@ def test_a_service_alone_in_its_process_freezes_its_start_up_heap(bus_pair, free
         assert min(seen) > 10_000 and frozen > 0   # modules, zenoh, the service: tens of thousands
     else:
         assert max(seen) == 0
+
+
+def _publish_until(pub, stop, errors):
+    msg = m.DriveCommand(seq=1, stamp_s=1.0, linear_m_s=0.1, angular_rad_s=0.0)
+    while not stop.is_set():
+        try:
+            pub.put(msg)
+        except Exception as exc:  # noqa: BLE001 - a put after the close: recorded, not raised
+            errors.append(exc)
+            return
+
+
+def test_close_while_another_thread_publishes_still_closes_the_session():
+    """A service's close() can meet its own loop's put on another thread: zenoh-python
+    then refuses the undeclare ("Already borrowed"). The session must close anyway, or its
+    callback threads keep the process from exiting (a CI run hung so after the e-stop test)."""
+    from lbg_net.bus import transport
+    from lbg_net.testing import listener_config
+
+    for _ in range(10):
+        bus = Bus.open(listener_config()[0], "test")
+        bus.subscriber(m.DRIVE)
+        pubs = [bus.publisher(m.DRIVE) for _ in range(4)]
+        stop, errors = threading.Event(), []
+        threads = [threading.Thread(target=_publish_until, args=(p, stop, errors)) for p in pubs]
+        for t in threads:
+            t.start()
+        time.sleep(0.02)
+        assert bus in set(transport._OPEN_BUSES)
+        bus.close()  # must not raise
+        stop.set()
+        for t in threads:
+            t.join(5)
+        assert bus.session.is_closed() and bus not in set(transport._OPEN_BUSES)
+
+
+def test_a_bus_left_open_is_closed_by_close_open_buses_so_the_process_exits():
+    import subprocess
+    import sys
+    import textwrap
+
+    script = textwrap.dedent("""
+        from lbg_net.bus import messages as m
+        from lbg_net.bus.transport import Bus, close_open_buses
+        from lbg_net.testing import listener_config
+        bus = Bus.open(listener_config()[0], "test")
+        bus.subscriber(m.DRIVE, lambda msg: None)  # a Python callback: Zenoh runs it on its own thread
+        print(close_open_buses(), bus.session.is_closed(), flush=True)
+    """)
+    out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0 and out.stdout.split() == ["1", "True"], out.stderr

@@ -2,7 +2,8 @@
 runtime file, so command-line tools (``lbg-net list``, ``echo``, ``hz``, ``status``)
 find the bus without being told.
 
-One JSON file per launcher, ``<runtime dir>/hub-<pid>.json`` with the rig, the hub's
+One JSON file per launcher, ``<runtime dir>/hub-<pid>-<n>.json`` (``n`` counts the
+launchers of one process: a test or a study may run several at once) with the rig, the hub's
 endpoint, the setup file and the launcher's pid; the runtime dir is ``$LBG_RUNTIME_DIR``,
 else ``$XDG_RUNTIME_DIR/lbg-net``, else ``/tmp/lbg-net-<uid>``. A file whose launcher is
 gone (killed with SIGKILL) is ignored and removed by the next reader.
@@ -10,6 +11,7 @@ gone (killed with SIGKILL) is ignored and removed by the next reader.
 
 from __future__ import annotations
 
+import itertools
 import json
 import os
 import tempfile
@@ -17,6 +19,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 RUNTIME_ENV = "LBG_RUNTIME_DIR"
+
+_LAUNCHERS = itertools.count(1)  # this process's launchers (next() is atomic under the GIL)
 
 
 def runtime_dir() -> Path:
@@ -40,10 +44,11 @@ def write_hub(rig: str, endpoint: str, config: str | Path) -> Path:
     """Announce this process's hub; returns the file (remove it with :func:`remove_hub`)."""
     folder = runtime_dir()
     folder.mkdir(parents=True, exist_ok=True, mode=0o700)
-    path = folder / f"hub-{os.getpid()}.json"
-    tmp = path.with_suffix(".tmp")
-    tmp.write_text(json.dumps({"rig": rig, "endpoint": endpoint, "config": str(config), "pid": os.getpid()}))
-    tmp.replace(path)  # readers never see half a file
+    path = folder / f"hub-{os.getpid()}-{next(_LAUNCHERS)}.json"
+    fd, tmp = tempfile.mkstemp(dir=folder, prefix=path.stem, suffix=".tmp")
+    with os.fdopen(fd, "w") as f:
+        json.dump({"rig": rig, "endpoint": endpoint, "config": str(config), "pid": os.getpid()}, f)
+    os.replace(tmp, path)  # readers never see half a file
     return path
 
 

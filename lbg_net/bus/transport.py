@@ -15,6 +15,7 @@ import logging
 import os
 import threading
 import time
+import weakref
 from collections.abc import Callable
 from typing import Generic, NamedTuple, TypeVar
 
@@ -33,6 +34,13 @@ M = TypeVar("M", bound=Message)
 
 #: Set by the launcher: endpoints of its local hub, appended to every session's ``connect``.
 HUB_ENV = "LBG_ZENOH_HUB"
+
+#: how long :meth:`Bus.close` retries an entity another thread is using (a put under way)
+_BUSY_RETRY_S = 0.5
+
+#: every Bus not yet closed: Zenoh runs Python callbacks on threads of its own that end
+#: only when their session closes, so one open session keeps the interpreter from exiting
+_OPEN_BUSES: weakref.WeakSet = weakref.WeakSet()
 
 
 def zenoh_config(cfg: SessionConfig, *, extra_connect: tuple[str, ...] = ()) -> zenoh.Config:
@@ -278,6 +286,7 @@ class Bus:
         #: message types this bus publishes, whose JSON Schemas its queryable answers
         self._published: dict[str, type[Message]] = {}
         self._schema_queryable = None
+        _OPEN_BUSES.add(self)
 
     @classmethod
     def open(cls, cfg: SessionConfig, rig: str) -> Bus:
@@ -338,11 +347,43 @@ class Bus:
         return sub
 
     def close(self) -> None:
-        """Undeclare everything (tokens first, so peers see us go) and close the session."""
-        for ent in reversed(self._entities):
-            try:
-                ent.undeclare()
-            except zenoh.ZError:
-                pass  # already gone with a closing session
-        self._entities.clear()
-        self.session.close()
+        """Undeclare everything (tokens first, so peers see us go) and close the session.
+        The session is closed whatever an undeclare does: an open one would keep its
+        callback threads, and so the process, alive."""
+        try:
+            for ent in reversed(self._entities):
+                _undeclare(ent)
+            self._entities.clear()
+        finally:
+            _OPEN_BUSES.discard(self)
+            self.session.close()
+
+
+def _undeclare(ent) -> None:
+    """Undeclare one entity; one that another thread is publishing on right now
+    (zenoh-python: ``RuntimeError: Already borrowed``) is retried briefly, then left to
+    the session's close, which undeclares it anyway."""
+    deadline = time.monotonic() + _BUSY_RETRY_S
+    while True:
+        try:
+            ent.undeclare()
+            return
+        except zenoh.ZError:
+            return  # already gone with a closing session
+        except RuntimeError as exc:
+            if "borrowed" not in str(exc) or time.monotonic() > deadline:
+                log.warning("could not undeclare %r (%s); closing the session undeclares it", ent, exc)
+                return
+            time.sleep(0.001)
+
+
+def close_open_buses() -> int:
+    """Close every Bus still open (a test run's or a script's safety net at exit); returns
+    how many there were."""
+    left = list(_OPEN_BUSES)
+    for bus in left:
+        try:
+            bus.close()
+        except Exception as exc:  # noqa: BLE001 - close the others whatever one does
+            log.warning("closing a leftover bus on rig %s: %r", bus.rig, exc)
+    return len(left)

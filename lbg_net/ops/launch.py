@@ -175,6 +175,15 @@ class Launcher:
 
     # -- lifecycle -----------------------------------------------------------
     def start(self) -> None:
+        """Open the hub (if any), announce it, spawn every service; on a failure part-way,
+        stop what was started and raise."""
+        try:
+            self._start()
+        except BaseException:
+            self.stop()
+            raise
+
+    def _start(self) -> None:
         if self.setup.hub:
             self.hub, self.hub_endpoint = open_hub(self.setup.session, self.setup.hub_port)
             self.env[HUB_ENV] = self.hub_endpoint

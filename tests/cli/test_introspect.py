@@ -162,7 +162,7 @@ def test_tools_find_a_launched_setup(runtime, tmp_path):
     launcher = Launcher(shipped_config("sim_teleop.yaml"), on_line=lambda n, l: None)
     launcher.start()
     try:
-        assert (runtime / f"hub-{__import__('os').getpid()}.json").exists()
+        assert len(list(runtime.glob(f"hub-{__import__('os').getpid()}-*.json"))) == 1
         def listed():
             out = subprocess.run([sys.executable, "-m", "lbg_net.cli", "list"], capture_output=True, text=True,
                                  timeout=60)
@@ -180,3 +180,31 @@ def test_tools_find_a_launched_setup(runtime, tmp_path):
     finally:
         launcher.stop()
     assert not list(runtime.glob("hub-*.json"))  # removed at stop
+
+
+def test_launchers_of_one_process_each_announce_their_own_hub(runtime):
+    """A study or a test runs several launchers in one process at once: their hub files
+    must not share a name (one launcher's stop would remove the other's) or a temp file
+    (two writers racing on one rename: a CI run saw FileNotFoundError)."""
+    import threading
+
+    from lbg_net.bus.discovery import running_hubs
+
+    paths, errors = [], []
+
+    def announce(i):
+        try:
+            paths.append(write_hub(f"rig{i}", f"tcp/127.0.0.1:{7000 + i}", "x.yaml"))
+        except Exception as exc:  # noqa: BLE001
+            errors.append(exc)
+
+    threads = [threading.Thread(target=announce, args=(i,)) for i in range(16)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert not errors and len(set(paths)) == 16
+    assert sorted(h.rig for h in running_hubs()) == sorted(f"rig{i}" for i in range(16))
+    assert not list(runtime.glob("*.tmp"))
+    remove_hub(paths[0])
+    assert len(running_hubs()) == 15

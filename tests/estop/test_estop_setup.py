@@ -160,10 +160,12 @@ def test_estop_latches_every_output_and_only_a_signed_release_lifts_it(tmp_path)
     stop = threading.Event()
     bus = None
     holder = None
+    guide = None
     try:
         bus = Bus(open_session(SessionConfig(mode="client", listen=(), connect=(launcher.hub_endpoint,))), RIG)
         out = Outputs(bus)
-        threading.Thread(target=guidance, args=(bus, stop), daemon=True).start()
+        guide = threading.Thread(target=guidance, args=(bus, stop), daemon=True)
+        guide.start()
         t0 = time.monotonic()
         assert wait_for(lambda: outputs_live(out, t0), timeout=60), "the rig never produced output"
 
@@ -248,8 +250,12 @@ def test_estop_latches_every_output_and_only_a_signed_release_lifts_it(tmp_path)
         assert all(b < 250.0 for _, b in report.values()), report
     finally:
         stop.set()
-        if holder is not None and holder.poll() is None:
-            holder.kill()
-        if bus is not None:
-            bus.close()
-        launcher.stop()
+        try:
+            if holder is not None and holder.poll() is None:
+                holder.kill()
+            if guide is not None:
+                guide.join(5)  # its puts done before the close
+            if bus is not None:
+                bus.close()
+        finally:
+            launcher.stop()
