@@ -48,3 +48,26 @@ def pytest_sessionfinish(session, exitstatus):
     left = close_open_buses()
     if left:
         print(f"\nconftest: closed {left} Zenoh bus(es) a test left open", flush=True)
+    _exit_watchdog(int(exitstatus))
+
+
+#: how long the interpreter may take to exit after the last test before the run is ended
+EXIT_GRACE_S = 60.0
+
+
+def _exit_watchdog(exitstatus: int) -> None:
+    """If some other non-daemon thread still keeps the interpreter from exiting, name it
+    and end the run with a failure instead of hanging CI until its time-out."""
+    import os
+    import threading
+
+    def bite():
+        stuck = [t.name for t in threading.enumerate()
+                 if not t.daemon and t is not threading.main_thread() and t.is_alive()]
+        print(f"\nconftest: the run could not exit {EXIT_GRACE_S:.0f} s after the last test; "
+              f"threads still running: {stuck}", flush=True)
+        os._exit(exitstatus or 3)
+
+    timer = threading.Timer(EXIT_GRACE_S, bite)
+    timer.daemon = True
+    timer.start()
