@@ -21,6 +21,60 @@ def bus_pair():
 
 SMALL_STUDIES = Path(__file__).resolve().parents[1] / "configs" / "experiments"
 
+# -- lanes (pytest-xdist, ``-n auto --dist loadgroup`` in pyproject) -----------------------
+# A test here runs beside any other: in-process numerics with no bus, no processes, no
+# threads and no wall-clock bound. Every other test (Zenoh sessions, launched services,
+# servo loops, latency bounds) runs in the one "serial" lane, one at a time, as on an idle
+# machine; a new module is serial until it is listed here.
+BESIDE_OTHERS = {
+    "control/test_control_filters.py", "control/test_control_laws.py",
+    "control/test_control_limits.py", "control/test_control_modulation.py",
+    "control/test_control_paths.py", "control/test_passivity.py", "control/test_render.py",
+    "devices/test_evdev.py", "drilling/test_rendering.py", "drilling/test_rerun_view.py",
+    "drilling/test_skill.py", "drilling/test_study.py", "drilling/test_thermal.py",
+    "drilling/test_volume.py", "drilling/test_xray.py", "faults/test_rig_setup.py",
+    "fuzz/test_codec_properties.py", "fuzz/test_config_properties.py",
+    "models/test_classify.py", "models/test_cli.py", "models/test_data.py",
+    "models/test_hcrf.py", "models/test_hmm.py", "models/test_hmm_gmr.py",
+    "models/test_hmm_gmr_batch.py", "models/test_modelfile.py", "models/test_real_data.py",
+    "models/test_seds.py", "models/test_single_stream_paths.py", "models/test_streaming.py",
+    "phantom/test_sim_stylus.py", "phantom/test_stylus_operator.py",
+    "phantom/test_stylus_render.py", "record/test_data.py", "record/test_files.py",
+    "record/test_schema_fast.py", "servo/test_servo_bad_input.py",
+    "servo/test_servo_equivalence.py", "servo/test_servo_estop.py",
+    "servo/test_servo_live_limits.py", "study/test_ch2_physics.py", "study/test_ch3_compare.py",
+    "study/test_ch3_runtime_path.py", "study/test_ch4_driver.py",
+    "study/test_ch4_study_parts.py", "study/test_ch4_tracks.py", "study/test_ch4_training.py",
+    "study/test_committed_results.py", "study/test_posthoc_oracles.py",
+    "study/test_protocol.py", "study/test_protocol_checks.py",
+    "study/test_protocol_simulated.py", "study/test_report_tables.py",
+    "study/test_rm_anova_oracles.py", "study/test_stats_input.py",
+    "study/test_study_run_identity.py", "study/test_study_setup.py", "stylus/test_ch2_study.py",
+    "stylus/test_stylus_guidance.py", "stylus/test_stylus_sim.py",
+    "stylus/test_stylus_training.py", "test_adding_a_device.py", "test_architecture.py",
+    "test_ch4_study.py", "test_features.py", "test_guidance_commands.py", "test_messages.py",
+    "test_metrics.py", "test_param_ranges.py", "test_seds_setpoints.py", "test_stats.py",
+}
+# the small studies are run once per worker process (the small_study fixture): their
+# readers share one lane so each study runs once
+SMALL_STUDY_READERS = {"drilling/test_study.py", "stylus/test_ch2_study.py", "test_ch4_study.py",
+                      "study/test_committed_results.py"}
+TESTS = Path(__file__).resolve().parent
+
+
+def pytest_collection_modifyitems(config, items):
+    """One xdist group per module beside others (its module fixtures are built once), one
+    for the small-study readers, and one "serial" group for the rest."""
+    for item in items:
+        module = Path(str(item.fspath)).resolve().relative_to(TESTS).as_posix()
+        if module in SMALL_STUDY_READERS:
+            group = "small_studies"
+        elif module in BESIDE_OTHERS:
+            group = module
+        else:
+            group = "serial"
+        item.add_marker(pytest.mark.xdist_group(group))
+
 
 @pytest.fixture(scope="session")
 def small_study(tmp_path_factory):

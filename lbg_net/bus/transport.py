@@ -36,7 +36,7 @@ M = TypeVar("M", bound=Message)
 HUB_ENV = "LBG_ZENOH_HUB"
 
 #: how long :meth:`Bus.close` retries an entity another thread is using (a put under way)
-_BUSY_RETRY_S = 0.5
+_BUSY_RETRY_S = 0.05
 
 #: every Bus not yet closed: Zenoh runs Python callbacks on threads of its own that end
 #: only when their session closes, so one open session keeps the interpreter from exiting
