@@ -54,6 +54,8 @@ BESIDE_OTHERS = {
     "stylus/test_stylus_training.py", "test_adding_a_device.py", "test_architecture.py",
     "test_ch4_study.py", "test_features.py", "test_guidance_commands.py", "test_messages.py",
     "test_metrics.py", "test_param_ranges.py", "test_seds_setpoints.py", "test_stats.py",
+    # subprocesses without a wall-clock bound: a study killed and resumed, kernels compiled
+    "study/test_protocol_resume.py", "models/test_kernels.py", "test_numba_cache.py",
 }
 # the small studies are run once per worker process (the small_study fixture): their
 # readers share one lane so each study runs once

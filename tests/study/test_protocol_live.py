@@ -23,10 +23,11 @@ from lbg_net.record.reader import RecordingReader
 pytestmark = pytest.mark.slow
 
 ROOT = Path(__file__).resolve().parents[2]
-WORLD = ROOT / "configs" / "worlds" / "slalom.yaml"
+SLALOM = ROOT / "configs" / "worlds" / "slalom.yaml"
 STEER = {"stiffness": 4.0, "damping": 0.1, "setpoint_rad": 0.3}
 TIME_LIMIT_S = 60.0   # the novice drives the 9 m slalom in ~25 s
 GOAL_X_M = 9.0        # slalom.yaml
+SHORT_GOAL_X_M = 5.0  # the tiny protocol's track: the slalom's first two cones
 
 
 @dataclass
@@ -98,17 +99,29 @@ def check_row_against_recording(row: dict, trial: RecordedTrial, goal_x_m: float
         assert 0.05 < rms <= rendered
 
 
-def setup_file(tmp_path: Path) -> Path:
+def short_slalom(tmp_path: Path) -> Path:
+    """The shipped slalom cut after its second cone (goal line at 5 m): the tiny protocol
+    tests the executor, not the track, and drives it in half the time."""
+    world = yaml.safe_load(SLALOM.read_text())
+    world.update(name="slalom_short", goal_x_m=SHORT_GOAL_X_M,
+                 circles=[c for c in world["circles"] if c[0] < SHORT_GOAL_X_M],
+                 route=[r for r in world["route"] if r[0] <= SHORT_GOAL_X_M + 2.0])
+    path = tmp_path / "slalom_short.yaml"
+    path.write_text(yaml.safe_dump(world))
+    return path
+
+
+def setup_file(tmp_path: Path, world: Path) -> Path:
     setup = {
         "rig": "rig1",
         "session": {"mode": "client", "listen": [], "multicast": False},
         "services": {
             "wheel": {"kind": "wheel", "driver": "sim",
-                      "params": {"rate_hz": 500, "operator": {"skill": "novice", "seed": 3, "world": str(WORLD),
+                      "params": {"rate_hz": 500, "operator": {"skill": "novice", "seed": 3, "world": str(world),
                                                               "cue": "study"}}},
             "teleop": {"kind": "teleop"},
             "robot": {"kind": "robot", "driver": "sim", "params": {"timeout_s": 0.25},
-                      "device": {"world": str(WORLD)}},
+                      "device": {"world": str(world)}},
             "guidance": {"kind": "wheel_guidance", "params": {"mode": "none"}},
         },
     }
@@ -118,6 +131,7 @@ def setup_file(tmp_path: Path) -> Path:
 
 
 def protocol_file(tmp_path: Path) -> Path:
+    world = short_slalom(tmp_path)
     protocol = {
         "name": "tiny_live", "task": "drive", "design": "within", "subjects": 2, "seed": 0,
         "conditions": [{"name": "NG", "guidance": "none"},
@@ -127,7 +141,7 @@ def protocol_file(tmp_path: Path) -> Path:
         "end": {"goal_line": True, "time_limit_s": TIME_LIMIT_S, "key_press": True},
         "rest": {"between_conditions": True, "seconds": 0},
         "analysis": {"metrics": ["collisions", "closeness_m", "guidance_torque_rms_nm"]},
-        "live": {"setup": str(setup_file(tmp_path)), "guidance_service": "guidance", "world": str(WORLD),
+        "live": {"setup": str(setup_file(tmp_path, world)), "guidance_service": "guidance", "world": str(world),
                  "reset": ["robot"]},
     }
     path = tmp_path / "tiny_live.yaml"
@@ -174,7 +188,7 @@ def test_tiny_live_protocol_over_zenoh(tmp_path):
         assert modes_at_start == [r["guidance"] for r in mine]
         trials = recorded_trials(path)
         for r in mine:
-            check_row_against_recording(r, trials[int(r["index"])], GOAL_X_M)
+            check_row_against_recording(r, trials[int(r["index"])], SHORT_GOAL_X_M)
 
     # the same simulated person in the same world, from the same start: a condition's two trials
     # (one per session) agree closely, the two conditions differ by more (what the guidance did)
