@@ -20,22 +20,29 @@ def register(sub) -> None:
                    help="committed results folder to compare the fresh tables with (exit 1 if they differ)")
     p.add_argument("--export", default=None, metavar="DIR",
                    help="copy manifest, tables, CSVs and charts (not models) to DIR, e.g. docs/results/<name>")
+    p.add_argument("--workers", type=int, default=1, metavar="N",
+                   help="run the trials in N processes, the same results (chapter 3; 0: one per CPU)")
     p.set_defaults(func=main)
 
 
 def main(args) -> int:
+    import os
     import sys
 
     from lbg_net.errors import LbgError
     from lbg_net.study.runner import compare_results, export_results, run_study
 
+    if args.workers < 0:
+        print(f"lbg-net experiment: --workers must be >= 0 (got {args.workers})", file=sys.stderr)
+        return 2
+    workers = args.workers or (os.cpu_count() or 1)
     try:
         from lbg_net.commands.progress import bar
 
         plain = args.quiet or args.verbose  # no bar: nothing, or the per-trial lines
         with bar(desc="trials", unit="trial", quiet=plain) as progress:
             _, table, out = run_study(args.config, args.out, quiet=args.quiet,
-                                      progress=None if plain else progress.report)
+                                      progress=None if plain else progress.report, workers=workers)
         print(table)
         print(f"\nresults in {out}/ (table.md, table.txt, *.csv, trials.csv, *.png, manifest.json)")
         if args.export:

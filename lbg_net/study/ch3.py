@@ -33,8 +33,10 @@ model files.
 from __future__ import annotations
 
 import json
+import multiprocessing
 import time
 from collections.abc import Callable
+from concurrent.futures import Executor, ProcessPoolExecutor
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Literal
@@ -208,25 +210,53 @@ def train(config: Config, expert_trials, resident_trials) -> tuple[SkillModels, 
 
 
 def _run_group(volume, path, level: str, mode: str, config: Config, log,
-               guidance_factory: Callable[[], object] | None = None, subjects=None) -> list[_Subject]:
-    """Run a group; with ``subjects`` given, replay those people (same skill, same noise)."""
+               guidance_factory: Callable[[], object] | None = None, subjects=None,
+               pool: Executor | None = None) -> list[_Subject]:
+    """Run a group; with ``subjects`` given, replay those people (same skill, same noise).
+    With ``pool`` (see :func:`trial_pool`) the trials run in its processes: every trial has
+    its own random stream and its own copy of the volume, so the results are the same."""
     n = {"E-NG": config.experts, "R-LbG": config.residents_lbg, "R-NG": config.residents_ng}[mode]
-    out = []
-    for i in range(n):
-        skill = subjects[i].trials[0].skill if subjects else subject_skill(config, mode, i)
-        name = f"{mode}-{i + 1:02d}"
-        trials = []
-        for k in range(config.trials):
-            t0 = time.perf_counter()
-            trial = subject_trial(volume, path, config, mode, i, k, skill,
-                                  guidance=guidance_factory() if guidance_factory else None)
-            trials.append(trial)
-            m = trial_metrics(trial)
-            log(f"{name} trial {k + 1}: T={m['time_s']:.2f} s RMSE={m['rmse_mm']:.2f} mm "
-                f"temp={m['temperature_c']:.2f} C gain={m['mean_gain_n_m']:.3g} N/m "
-                f"({time.perf_counter() - t0:.1f} s wall)")
-        out.append(_Subject(name, level, mode, i, trials))
-    return out
+    skills = [subjects[i].trials[0].skill if subjects else subject_skill(config, mode, i) for i in range(n)]
+    jobs = [(config, mode, i, k, skills[i], guidance_factory) for i in range(n) for k in range(config.trials)]
+    if pool is None:
+        done = (_timed_trial(volume, path, *job) for job in jobs)
+    else:
+        done = pool.map(_pooled_trial, jobs)
+    trials: dict[int, list[DrillTrial]] = {i: [] for i in range(n)}
+    for (_, _, i, k, _, _), (trial, wall_s) in zip(jobs, done):
+        trials[i].append(trial)
+        m = trial_metrics(trial)
+        log(f"{mode}-{i + 1:02d} trial {k + 1}: T={m['time_s']:.2f} s RMSE={m['rmse_mm']:.2f} mm "
+            f"temp={m['temperature_c']:.2f} C gain={m['mean_gain_n_m']:.3g} N/m ({wall_s:.1f} s wall)")
+    return [_Subject(f"{mode}-{i + 1:02d}", level, mode, i, trials[i]) for i in range(n)]
+
+
+def _timed_trial(volume, path, config: Config, mode: str, i: int, k: int, skill,
+                 guidance_factory) -> tuple[DrillTrial, float]:
+    t0 = time.perf_counter()
+    trial = subject_trial(volume, path, config, mode, i, k, skill,
+                          guidance=guidance_factory() if guidance_factory else None)
+    return trial, time.perf_counter() - t0
+
+
+_WORKER_WORLD: dict = {}  # a pool process's phantom, built once per study config
+
+
+def _pooled_trial(job) -> tuple[DrillTrial, float]:
+    config = job[0]
+    key = (config.spacing_m, config.cortical_thickness_m, config.path, config.noise_std, config.seed)
+    if key not in _WORKER_WORLD:
+        _WORKER_WORLD.clear()
+        _WORKER_WORLD[key] = world(config)
+    return _timed_trial(*_WORKER_WORLD[key], *job)
+
+
+def trial_pool(workers: int) -> Executor | None:
+    """Processes for a study's trials (``workers`` <= 1: None, the trials run here). Spawned,
+    not forked: the parent may hold Zenoh or numba threads."""
+    if workers <= 1:
+        return None
+    return ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"))
 
 
 def _groups(subjects: list[_Subject], cv: str) -> list[int] | None:
@@ -281,7 +311,22 @@ def guidance_factory(expert, option: str, config: Config, ms_min_calibrated: dic
     k_min = min(config.k_min, k_max)
     ms_min = ms_min_calibrated[similarity] if ms_range == "calibrated" else config.ms_min
     modulation = LinearModulation(s_min=ms_min, s_max=config.ms_max, k_min=k_min, k_max=k_max)
-    return lambda: make_lbg(expert, similarity, config.window, modulation, config.smoothing)
+    return GuidanceFactory(expert, similarity, config.window, modulation, config.smoothing)
+
+
+@dataclass(frozen=True)
+class GuidanceFactory:
+    """Fresh LbG gain sources for one option (a class, not a closure: a trial pool's
+    processes receive it pickled)."""
+
+    expert: object
+    similarity: str
+    window: int
+    modulation: LinearModulation
+    smoothing: int
+
+    def __call__(self):
+        return make_lbg(self.expert, self.similarity, self.window, self.modulation, self.smoothing)
 
 
 def _calibrations(models: SkillModels, resident_trials, config: Config) -> dict[str, float]:
@@ -296,7 +341,8 @@ def _calibrations(models: SkillModels, resident_trials, config: Config) -> dict[
     return out
 
 
-def run(config: Config, out_dir, quiet: bool = False) -> StudyResult:
+def run(config: Config, out_dir, quiet: bool = False, workers: int = 1) -> StudyResult:
+    """``workers`` > 1 runs the trials in that many processes (the same results)."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
 
@@ -305,10 +351,19 @@ def run(config: Config, out_dir, quiet: bool = False) -> StudyResult:
             print(msg, flush=True)
 
     volume, path = world(config)
+    pool = trial_pool(workers)
+    try:
+        return _run(config, out, log, volume, path, pool)
+    finally:
+        if pool is not None:
+            pool.shutdown()
+
+
+def _run(config: Config, out: Path, log, volume, path, pool) -> StudyResult:
     params = config.model_params
 
-    experts = _run_group(volume, path, "expert", "E-NG", config, log)
-    residents_ng = _run_group(volume, path, "resident", "R-NG", config, log)
+    experts = _run_group(volume, path, "expert", "E-NG", config, log, pool=pool)
+    residents_ng = _run_group(volume, path, "resident", "R-NG", config, log, pool=pool)
     expert_trials = [t for s in experts for t in s.trials]
     resident_trials = [t for s in residents_ng for t in s.trials]
 
@@ -319,13 +374,13 @@ def run(config: Config, out_dir, quiet: bool = False) -> StudyResult:
     factories = {o: guidance_factory(models.expert_, o, config, calibrated)
                  for o in (config.default_option, *config.compare_options)}
     residents_lbg = _run_group(volume, path, "resident", "R-LbG", config, log,
-                               guidance_factory=factories[config.default_option])
+                               guidance_factory=factories[config.default_option], pool=pool)
     options = {config.default_option: residents_lbg}
     for option in config.compare_options:
         if option not in options:
             log(f"option {option}: replaying the R-LbG subjects")
             options[option] = _run_group(volume, path, "resident", "R-LbG", config, log,
-                                         guidance_factory=factories[option], subjects=residents_lbg)
+                                         guidance_factory=factories[option], subjects=residents_lbg, pool=pool)
 
     # Table 5 (leave one trial out, or one subject) and the discrimination, from the same folds.
     folds, recognition = {}, {}

@@ -111,10 +111,12 @@ def load_study(path: str | Path):
 
 
 def run_study(path: str | Path, out_dir: str | Path | None = None, *, quiet: bool = False,
-              progress: Callable[[int, int, str], None] | None = None) -> tuple[StudyResult, str, Path]:
+              progress: Callable[[int, int, str], None] | None = None,
+              workers: int = 1) -> tuple[StudyResult, str, Path]:
     """Run the study in ``path``; write the results folder; return (result, table text, folder).
     ``progress(done, total, note)`` is called after each trial by studies whose ``run``
-    takes a ``progress`` parameter."""
+    takes a ``progress`` parameter; ``workers`` > 1 runs the trials of studies whose ``run``
+    takes ``workers`` (chapter 3) in that many processes, with the same results."""
     from lbg_net.study.report import write_outputs
 
     t0 = time.perf_counter()
@@ -123,10 +125,13 @@ def run_study(path: str | Path, out_dir: str | Path | None = None, *, quiet: boo
     out = Path(out_dir) if out_dir else Path("results") / Path(path).stem
     out.mkdir(parents=True, exist_ok=True)
     shutil.copyfile(path, out / CONFIG_COPY)
-    if progress is not None and "progress" in inspect.signature(module.run).parameters:
-        result: StudyResult = module.run(config, out, quiet=quiet, progress=progress)
-    else:
-        result = module.run(config, out, quiet=quiet)
+    takes = inspect.signature(module.run).parameters
+    extra: dict = {}
+    if progress is not None and "progress" in takes:
+        extra["progress"] = progress
+    if workers > 1 and "workers" in takes:
+        extra["workers"] = workers
+    result: StudyResult = module.run(config, out, quiet=quiet, **extra)
     files = write_outputs(result.records, list(result.metrics), out, modes=result.modes,
                           design=result.design, posthoc=result.posthoc, title=result.title,
                           second_factor=result.second_factor, second_levels=result.second_levels)
