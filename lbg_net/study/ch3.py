@@ -32,6 +32,7 @@ model files.
 
 from __future__ import annotations
 
+import functools
 import json
 import multiprocessing
 import time
@@ -209,7 +210,7 @@ def train(config: Config, expert_trials, resident_trials) -> tuple[SkillModels, 
     return models, _calibrations(models, resident_trials, config)
 
 
-def _run_group(volume, path, level: str, mode: str, config: Config, log,
+def _run_group(level: str, mode: str, config: Config, log,
                guidance_factory: Callable[[], object] | None = None, subjects=None,
                pool: Executor | None = None) -> list[_Subject]:
     """Run a group; with ``subjects`` given, replay those people (same skill, same noise).
@@ -218,10 +219,7 @@ def _run_group(volume, path, level: str, mode: str, config: Config, log,
     n = {"E-NG": config.experts, "R-LbG": config.residents_lbg, "R-NG": config.residents_ng}[mode]
     skills = [subjects[i].trials[0].skill if subjects else subject_skill(config, mode, i) for i in range(n)]
     jobs = [(config, mode, i, k, skills[i], guidance_factory) for i in range(n) for k in range(config.trials)]
-    if pool is None:
-        done = (_timed_trial(volume, path, *job) for job in jobs)
-    else:
-        done = pool.map(_pooled_trial, jobs)
+    done = map(_timed_trial, jobs) if pool is None else pool.map(_timed_trial, jobs)
     trials: dict[int, list[DrillTrial]] = {i: [] for i in range(n)}
     for (_, _, i, k, _, _), (trial, wall_s) in zip(jobs, done):
         trials[i].append(trial)
@@ -231,24 +229,19 @@ def _run_group(volume, path, level: str, mode: str, config: Config, log,
     return [_Subject(f"{mode}-{i + 1:02d}", level, mode, i, trials[i]) for i in range(n)]
 
 
-def _timed_trial(volume, path, config: Config, mode: str, i: int, k: int, skill,
-                 guidance_factory) -> tuple[DrillTrial, float]:
+@functools.lru_cache(maxsize=1)
+def _process_world(config: Config):
+    """This process's phantom of ``config`` (the study's, or a pool process's), built once."""
+    return world(config)
+
+
+def _timed_trial(job) -> tuple[DrillTrial, float]:
+    """One trial job (config, mode, subject, k, skill, guidance factory) and its wall time (s)."""
+    config, mode, i, k, skill, guidance_factory = job
     t0 = time.perf_counter()
-    trial = subject_trial(volume, path, config, mode, i, k, skill,
+    trial = subject_trial(*_process_world(config), config, mode, i, k, skill,
                           guidance=guidance_factory() if guidance_factory else None)
     return trial, time.perf_counter() - t0
-
-
-_WORKER_WORLD: dict = {}  # a pool process's phantom, built once per study config
-
-
-def _pooled_trial(job) -> tuple[DrillTrial, float]:
-    config = job[0]
-    key = (config.spacing_m, config.cortical_thickness_m, config.path, config.noise_std, config.seed)
-    if key not in _WORKER_WORLD:
-        _WORKER_WORLD.clear()
-        _WORKER_WORLD[key] = world(config)
-    return _timed_trial(*_WORKER_WORLD[key], *job)
 
 
 def trial_pool(workers: int) -> Executor | None:
@@ -350,20 +343,20 @@ def run(config: Config, out_dir, quiet: bool = False, workers: int = 1) -> Study
         if not quiet:
             print(msg, flush=True)
 
-    volume, path = world(config)
     pool = trial_pool(workers)
     try:
-        return _run(config, out, log, volume, path, pool)
+        return _run(config, out, log, pool)
     finally:
+        _process_world.cache_clear()  # the study's phantom is not kept past its run
         if pool is not None:
             pool.shutdown()
 
 
-def _run(config: Config, out: Path, log, volume, path, pool) -> StudyResult:
+def _run(config: Config, out: Path, log, pool) -> StudyResult:
     params = config.model_params
 
-    experts = _run_group(volume, path, "expert", "E-NG", config, log, pool=pool)
-    residents_ng = _run_group(volume, path, "resident", "R-NG", config, log, pool=pool)
+    experts = _run_group("expert", "E-NG", config, log, pool=pool)
+    residents_ng = _run_group("resident", "R-NG", config, log, pool=pool)
     expert_trials = [t for s in experts for t in s.trials]
     resident_trials = [t for s in residents_ng for t in s.trials]
 
@@ -373,13 +366,13 @@ def _run(config: Config, out: Path, log, volume, path, pool) -> StudyResult:
         f"({params.resident_hidden}) in {time.perf_counter() - t0:.1f} s")
     factories = {o: guidance_factory(models.expert_, o, config, calibrated)
                  for o in (config.default_option, *config.compare_options)}
-    residents_lbg = _run_group(volume, path, "resident", "R-LbG", config, log,
+    residents_lbg = _run_group("resident", "R-LbG", config, log,
                                guidance_factory=factories[config.default_option], pool=pool)
     options = {config.default_option: residents_lbg}
     for option in config.compare_options:
         if option not in options:
             log(f"option {option}: replaying the R-LbG subjects")
-            options[option] = _run_group(volume, path, "resident", "R-LbG", config, log,
+            options[option] = _run_group("resident", "R-LbG", config, log,
                                          guidance_factory=factories[option], subjects=residents_lbg, pool=pool)
 
     # Table 5 (leave one trial out, or one subject) and the discrimination, from the same folds.
