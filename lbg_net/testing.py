@@ -17,6 +17,9 @@ wait on a stack until popped, a failed init returns the invalid handle.
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
 import threading
 import time
 from collections.abc import Callable
@@ -275,3 +278,57 @@ class ServiceThread:
         self.thread.join(10)
         if self.thread.is_alive():
             raise TimeoutError(f"service {self.svc.name} did not stop in 10 s")
+
+
+#: the hog's own loop: a plain busy loop that ends once its parent is gone, so a
+#: killed test run never leaves it spinning
+_HOG_SOURCE = (
+    "import os, sys\n"
+    "parent = int(sys.argv[1])  # not getppid(): the parent may be gone before this line\n"
+    "while os.getppid() == parent:\n"
+    "    for _ in range(2_000_000):\n"
+    "        pass\n"
+)
+
+
+class CpuHog:
+    """A busy-loop process that takes one core (``pytest --under-load``, benchmarks):
+    started and stopped by its owner, killed by pid, never left behind."""
+
+    def __init__(self) -> None:
+        self.proc = None
+        self.started_s = 0.0
+        self.wall_s = 0.0
+        self.cpu_s: float | None = None
+
+    def start(self) -> "CpuHog":
+        # no inherited pipes: a reader of its owner's output must not wait on the hog
+        self.proc = subprocess.Popen([sys.executable, "-c", _HOG_SOURCE, str(os.getpid())],
+                                     stdin=subprocess.DEVNULL,
+                                     stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        self.started_s = time.monotonic()
+        return self
+
+    def _cpu_seconds(self) -> float | None:
+        try:
+            with open(f"/proc/{self.proc.pid}/stat") as f:
+                fields = f.read().rsplit(")", 1)[1].split()
+            return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+        except (OSError, IndexError, ValueError):
+            return None  # not Linux, or already gone
+
+    def stop(self) -> None:
+        if self.proc is None or self.proc.poll() is not None:
+            return
+        self.cpu_s = self._cpu_seconds()
+        self.wall_s = time.monotonic() - self.started_s
+        self.proc.kill()
+        self.proc.wait()
+
+    def summary(self) -> str:
+        pid = self.proc.pid if self.proc is not None else "-"
+        if self.cpu_s is None:
+            return f"under load: a CPU hog (pid {pid}) ran {self.wall_s:.0f} s (its CPU time unknown)"
+        share = self.cpu_s / self.wall_s if self.wall_s > 0 else 0.0
+        return (f"under load: a CPU hog (pid {pid}) busy-looped {self.wall_s:.0f} s and used "
+                f"{self.cpu_s:.0f} s of CPU ({share:.0%} of one core)")

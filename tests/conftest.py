@@ -1,3 +1,4 @@
+import lbg_net  # noqa: F401  (first: pins numpy's SIMD dispatch before anything imports numpy)
 import time
 from pathlib import Path
 
@@ -65,18 +66,77 @@ SMALL_STUDY_READERS = {"drilling/test_study.py", "stylus/test_ch2_study.py", "te
 TESTS = Path(__file__).resolve().parent
 
 
+def lane_of(module: str) -> str:
+    """The xdist group of a test module (a path relative to tests/)."""
+    if module in SMALL_STUDY_READERS:
+        return "small_studies"
+    if module in BESIDE_OTHERS:
+        return module
+    return "serial"
+
+
+def pytest_addoption(parser):
+    group = parser.getgroup("lbg_net lanes and load")
+    group.addoption("--lane", choices=("all", "serial", "beside"), default="all",
+                    help="run only the serial lane (buses, processes, servo loops, latency "
+                         "bounds) or only the tests that run beside others")
+    group.addoption("--under-load", action="store_true",
+                    help="run while a CPU hog (a plain busy-loop process, started and stopped "
+                         "by this run) takes one core: the suite must stay green on a busy host")
+
+
 def pytest_collection_modifyitems(config, items):
     """One xdist group per module beside others (its module fixtures are built once), one
-    for the small-study readers, and one "serial" group for the rest."""
+    for the small-study readers, and one "serial" group for the rest; ``--lane`` keeps one
+    side only."""
+    lane = config.getoption("--lane")
+    kept, dropped = [], []
     for item in items:
-        module = Path(str(item.fspath)).resolve().relative_to(TESTS).as_posix()
-        if module in SMALL_STUDY_READERS:
-            group = "small_studies"
-        elif module in BESIDE_OTHERS:
-            group = module
-        else:
-            group = "serial"
+        group = lane_of(Path(str(item.fspath)).resolve().relative_to(TESTS).as_posix())
         item.add_marker(pytest.mark.xdist_group(group))
+        if lane == "all" or (lane == "serial") == (group == "serial"):
+            kept.append(item)
+        else:
+            dropped.append(item)
+    if dropped:
+        config.hook.pytest_deselected(items=dropped)
+        items[:] = kept
+
+
+def _is_xdist_worker(config) -> bool:
+    return hasattr(config, "workerinput")
+
+
+def pytest_configure(config):
+    """``--under-load``: the controlling process starts the CPU hog once (xdist workers
+    share it), before any test."""
+    if config.getoption("--under-load") and not _is_xdist_worker(config):
+        from lbg_net.testing import CpuHog
+
+        config._lbg_cpu_hog = CpuHog().start()
+
+
+def pytest_unconfigure(config):
+    hog = getattr(config, "_lbg_cpu_hog", None)
+    if hog is not None:
+        hog.stop()
+
+
+#: a test slower than this on the CI machine is a candidate for a shared fixture or a
+#: smaller config (reported, not failed: a busy host must not turn it red)
+SLOW_TEST_S = 60.0
+
+
+def pytest_terminal_summary(terminalreporter, exitstatus, config):
+    hog = getattr(config, "_lbg_cpu_hog", None)
+    if hog is not None:
+        hog.stop()
+        terminalreporter.write_line(hog.summary())
+    slow = sorted(((r.duration, r.nodeid) for r in terminalreporter.stats.get("passed", [])
+                   + terminalreporter.stats.get("failed", [])
+                   if getattr(r, "when", "") == "call" and r.duration > SLOW_TEST_S), reverse=True)
+    for duration, nodeid in slow:
+        terminalreporter.write_line(f"conftest: over {SLOW_TEST_S:.0f} s: {duration:.1f} s {nodeid}")
 
 
 @pytest.fixture(scope="session")

@@ -15,7 +15,7 @@ MAPPED = {"devices": "lbg_net.devices", "services": "lbg_net.services", "configs
 
 #: low -> high; a module may import its own group and lower layers only
 LAYERS: list[list[str]] = [
-    ["lbg_net.errors", "lbg_net.logsetup", "lbg_net.numba_cache"],
+    ["lbg_net.errors", "lbg_net.logsetup", "lbg_net.numba_cache", "lbg_net.simd"],
     ["lbg_net.security.certs", "lbg_net.security.preflight"],
     ["lbg_net.bus", "lbg_net.configs"],
     ["lbg_net.models", "lbg_net.control", "lbg_net.ros2"],

@@ -39,6 +39,7 @@ from pathlib import Path
 from typing import Any
 
 from lbg_net.bus.config import build, load_yaml
+from lbg_net.simd import ENV as SIMD_ENV, simd_in_use
 from lbg_net.bus.registry import LazyRegistry
 from lbg_net.errors import ConfigError
 from lbg_net.study.stats import MIN_SUBJECTS_REPEATED
@@ -143,7 +144,8 @@ def run_study(path: str | Path, out_dir: str | Path | None = None, *, quiet: boo
         "git": git_state(),
         "package": {"name": "lbg-net", "version": _version("lbg-net")},
         "environment": {"python": platform.python_version(),
-                        **{lib: _version(lib) for lib in ("numpy", "scipy", "matplotlib")}},
+                        **{lib: _version(lib) for lib in ("numpy", "scipy", "matplotlib")},
+                        "numpy_simd": simd_in_use()},
         "outputs": {p.name: _sha256(p) for p in sorted([out / CONFIG_COPY, *files.tables])},
         "plots": {p.name: _sha256(p) for p in sorted(files.plots)},
         "started_utc": started.isoformat(timespec="seconds"),
@@ -270,6 +272,12 @@ def compare_results(fresh_dir: str | Path, committed_dir: str | Path, *,
                 a, b = (committed / name).read_bytes(), (fresh / name).read_bytes()
                 if a != b:
                     diffs.append(_first_difference(name, a, b))
+    simd_ref = ref.get("environment", {}).get("numpy_simd")
+    simd_new = new.get("environment", {}).get("numpy_simd")
+    if diffs and simd_new is not None and simd_ref != simd_new:
+        diffs.append(f"(numpy SIMD differs: fresh {simd_new}, committed {simd_ref or 'not recorded'}; "
+                     f"lbg_net pins the portable set through {SIMD_ENV} unless it is set or numpy "
+                     f"was imported first: see lbg_net/simd.py)")
     return diffs
 
 

@@ -18,6 +18,7 @@ import yaml
 
 from lbg_net.cli import main as cli_main
 from lbg_net.errors import ConfigError
+from lbg_net.simd import simd_in_use
 from lbg_net.study import runner
 from lbg_net.study.runner import compare_results, export_results, load_study, read_manifest, run_study
 
@@ -64,6 +65,7 @@ def test_manifest_records_config_seeds_commit_version_and_wall_time(tmp_path):
     assert m["seeds"] == {"seed": 3, "noise_seed": 5, "trials": trial_seeds}
     assert m["package"] == {"name": "lbg-net", "version": metadata.version("lbg-net")}
     assert m["environment"]["numpy"] == metadata.version("numpy")
+    assert m["environment"]["numpy_simd"] == simd_in_use()  # which kernels made the numbers
     assert m["wall_time_s"] > 0 and re.match(r"\d{4}-\d\d-\d\dT", m["started_utc"])
     head = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "HEAD"], capture_output=True,
                           text=True)
