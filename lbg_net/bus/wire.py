@@ -186,6 +186,22 @@ def json_value(v: Any) -> Any:
     return v
 
 
+def json_fields(msg: Message, names: list[str] | None = None) -> dict[str, Any]:
+    """The fields of ``msg`` (or only ``names``) as a JSON object, values as :func:`json_value`
+    gives them: what ``lbg-net echo --json``, the json export and the ROS 2 export's generic
+    fallback (``lbg_msgs/msg/LbgMessage``) write."""
+    d = msg.__dict__
+    return {k: json_value(d[k]) for k in (d if names is None else names)}
+
+
+def message_text(msg: Message, names: list[str] | None = None) -> str:
+    """``name=value ...`` of the fields of ``msg`` (or only ``names``), floats to 6 digits: one
+    line for people (``lbg-net echo``, the viewer's entity of a type it has no view of)."""
+    d = msg.__dict__
+    return " ".join(f"{k}={d[k]:.6g}" if type(d[k]) is float else f"{k}={d[k]}"
+                    for k in (d if names is None else names))
+
+
 # --------------------------------------------------------------------------- docs/wire.md
 
 

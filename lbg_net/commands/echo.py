@@ -18,15 +18,14 @@ def register(sub) -> None:
 
 
 def format_message(key: str, msg, fields: list[str] | None, as_json: bool) -> str:
+    """One line of ``lbg-net echo``: ``KEY name=value ...``, or a JSON object with the key."""
     import json
 
-    from lbg_net.bus.wire import json_value
+    from lbg_net.bus.wire import json_fields, message_text
 
-    values = msg.__dict__ if fields is None else {f: msg.__dict__[f] for f in fields}
     if as_json:
-        return json.dumps({"key": key, **{k: json_value(v) for k, v in values.items()}}, separators=(",", ":"))
-    body = " ".join(f"{k}={v:.6g}" if type(v) is float else f"{k}={v}" for k, v in values.items())
-    return f"{key} {body}"
+        return json.dumps({"key": key, **json_fields(msg, fields)}, separators=(",", ":"))
+    return f"{key} {message_text(msg, fields)}"
 
 
 def main(args) -> int:

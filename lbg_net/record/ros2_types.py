@@ -9,6 +9,8 @@ frame, and their CDR. One module for the exporter and the ROS 2 bridge.
 | UltrasonicReading | ``<key>``, ``<key>/extras`` | sensor_msgs/msg/Range, lbg_msgs/msg/UltrasonicReadingExtras |
 | DriveCommand | ``<key>``, ``<key>/extras`` | geometry_msgs/msg/Twist, lbg_msgs/msg/DriveCommandExtras |
 | ImpedanceCommand, StylusImpedanceCommand, Similarity, Setpoints, Health | ``<key>`` | lbg_msgs/msg/<same name> |
+| ParamChange, EstopEngage, EstopRelease, EstopState, StudyTrial | ``<key>`` | lbg_msgs/msg/<same name>: a header, then every field in order (:data:`MIRRORED`) |
+| any other (a type without a mapping yet) | ``<key>`` | lbg_msgs/msg/LbgMessage: schema, version, seq, stamp_s and every field as JSON (:data:`FALLBACK`) |
 
 Every header's ``stamp`` is the message's publish time on the wall clock (the
 recording's publish time, see docs/recording.md); the sender's own ``stamp_s``
@@ -20,6 +22,12 @@ counter-clockwise), its twist in ``base_link``; the ultrasonic reading in
 ``ultrasonic``; the wheel/pedal joints in ``wheel``; the stylus in its device frame
 ``phantom``. Covariances are not known: all zero. The lbg_msgs definitions are the
 ``.msg`` files beside this module (``lbg_net/record/msg``).
+
+Every message type of the catalog (``lbg_net.bus.messages.REGISTRY``) has a mapping of
+its own (:func:`has_mapping`; tests/record/test_catalog_export.py checks each one,
+field by field, through mcap-ros2-support and rosbags). A type added later without
+one is not an error: it is exported as ``lbg_msgs/msg/LbgMessage`` (the generic
+fallback, docs/recording.md), lossless but opaque to ROS tools that do not parse JSON.
 
 CDR: :func:`typestore` is rosbags' ROS 2 (Jazzy) typestore with lbg_msgs registered,
 :func:`to_ros` builds its message objects, and :func:`ros2msg` gives the schema text
@@ -39,6 +47,7 @@ from dataclasses import dataclass
 from importlib import resources
 
 from lbg_net.bus import messages as m
+from lbg_net.bus.wire import field_specs, json_fields
 
 PACKAGE = "lbg_msgs"
 EXTRAS = "/extras"
@@ -94,8 +103,14 @@ class RosChannel:
 
 
 def channels(cls: type[m.Message]) -> tuple[RosChannel, ...]:
-    """The ROS 2 topics (in order) a message of ``cls`` becomes."""
-    return _CHANNELS[cls]
+    """The ROS 2 topics (in order) a message of ``cls`` becomes (the generic fallback's
+    one ``lbg_msgs/msg/LbgMessage`` topic for a type without a mapping)."""
+    return _CHANNELS.get(cls, _FALLBACK_CHANNELS)
+
+
+def has_mapping(cls: type[m.Message]) -> bool:
+    """True if ``cls`` has a ROS 2 mapping of its own (not the generic fallback)."""
+    return cls in _CHANNELS
 
 
 def _split_ns(ns: int) -> tuple[int, int]:
@@ -118,7 +133,7 @@ def range_of(msg: m.UltrasonicReading) -> float:
 def to_ros(msg: m.Message, stamp_ns: int) -> list:
     """The rosbags message objects of ``msg`` (one per :func:`channels` entry), headers
     stamped ``stamp_ns`` (wall clock, ns)."""
-    return _BUILDERS[type(msg)](typestore().types, msg, stamp_ns)
+    return _BUILDERS.get(type(msg), _fallback)(typestore().types, msg, stamp_ns)
 
 
 def _header(T, stamp_ns: int, frame: str):
@@ -141,7 +156,8 @@ def _wheel(T, msg: m.WheelPedalState, ns: int):
     h = _header(T, ns, WHEEL_FRAME)
     return [_joint_state(T, h, ("steer", "pedal"), (msg.steer_rad, msg.pedal_rad),
                          (msg.steer_rate_rad_s, msg.pedal_rate_rad_s), (msg.steer_torque_nm, msg.pedal_torque_nm)),
-            T[f"{PACKAGE}/msg/WheelPedalStateExtras"](header=h, seq=msg.seq, stamp_s=msg.stamp_s, fault=msg.fault)]
+            T[f"{PACKAGE}/msg/WheelPedalStateExtras"](header=h, seq=msg.seq, stamp_s=msg.stamp_s, fault=msg.fault,
+                                                      steer_tank_j=msg.steer_tank_j, pedal_tank_j=msg.pedal_tank_j)]
 
 
 def _stylus(T, msg: m.StylusState, ns: int):
@@ -149,7 +165,7 @@ def _stylus(T, msg: m.StylusState, ns: int):
     names = ("x", "y", "z")[: len(msg.position_m)]
     return [_joint_state(T, h, names, msg.position_m, msg.velocity_m_s, msg.force_n),
             T[f"{PACKAGE}/msg/StylusStateExtras"](header=h, seq=msg.seq, stamp_s=msg.stamp_s, buttons=msg.buttons,
-                                                  fault=msg.fault)]
+                                                  fault=msg.fault, tank_j=msg.tank_j)]
 
 
 def _robot(T, msg: m.RobotState, ns: int):
@@ -229,10 +245,40 @@ def _health(T, msg: m.Health, ns: int):
         rejected_counts=np.array([msg.rejected[k] for k in keys], dtype=np.uint64), detail=msg.detail)]
 
 
+#: types whose lbg_msgs type is a header, then every field in order (uint64 ints, float64
+#: floats, float64[] / string[] tuples): built and packed from their field specs
+MIRRORED: tuple[type[m.Message], ...] = (m.ParamChange, m.EstopEngage, m.EstopRelease, m.EstopState, m.StudyTrial)
+#: the generic fallback's type, for an lbg type without a mapping of its own
+FALLBACK = f"{PACKAGE}/msg/LbgMessage"
+
+
+def _ros_value(tp, v):
+    return _f64(v) if tp == tuple[float, ...] else list(v) if tp == tuple[str, ...] else v
+
+
+def _mirror(T, msg: m.Message, ns: int):
+    cls = type(msg)
+    d = msg.__dict__
+    return [T[f"{PACKAGE}/msg/{cls.__name__}"](header=_header(T, ns, ""),
+                                               **{s.name: _ros_value(s.type, d[s.name]) for s in field_specs(cls)})]
+
+
+def _fields_json(msg: m.Message) -> str:
+    import json
+
+    return json.dumps(json_fields(msg), allow_nan=False, separators=(",", ":"))
+
+
+def _fallback(T, msg: m.Message, ns: int):
+    return [T[FALLBACK](header=_header(T, ns, ""), schema=msg.SCHEMA, version=msg.VERSION, seq=msg.seq,
+                        stamp_s=msg.stamp_s, fields_json=_fields_json(msg))]
+
+
 _BUILDERS: dict[type[m.Message], Callable] = {
     m.WheelPedalState: _wheel, m.StylusState: _stylus, m.RobotState: _robot, m.UltrasonicReading: _ultrasonic,
     m.DriveCommand: _drive, m.ImpedanceCommand: _impedance, m.StylusImpedanceCommand: _stylus_impedance,
     m.Similarity: _similarity, m.Setpoints: _setpoints, m.Health: _health,
+    **{cls: _mirror for cls in MIRRORED},
 }
 
 
@@ -247,8 +293,9 @@ _CHANNELS: dict[type[m.Message], tuple[RosChannel, ...]] = {
     m.UltrasonicReading: _standard(m.UltrasonicReading, "sensor_msgs/msg/Range"),
     m.DriveCommand: _standard(m.DriveCommand, "geometry_msgs/msg/Twist"),
     **{cls: (RosChannel("", f"{PACKAGE}/msg/{cls.__name__}"),)
-       for cls in (m.ImpedanceCommand, m.StylusImpedanceCommand, m.Similarity, m.Setpoints, m.Health)},
+       for cls in (m.ImpedanceCommand, m.StylusImpedanceCommand, m.Similarity, m.Setpoints, m.Health, *MIRRORED)},
 }
+_FALLBACK_CHANNELS = (RosChannel("", FALLBACK),)
 
 
 # --------------------------------------------------------------------------- CDR, packed directly
@@ -307,6 +354,13 @@ class _Cdr:
 
     def f64seq(self, values) -> None:
         self.seq8("d", values)
+
+    def u32(self, v: int) -> None:
+        self.pad(4)
+        self.b += _U32(v)
+
+    def bool(self, v: bool) -> None:
+        self.b += b"\x01" if v else b"\x00"
 
     def u64(self, v: int) -> None:
         self.pad(8)
@@ -395,9 +449,11 @@ def _joint_state_layout(frame: str, names: tuple[str, ...]):
 
 
 _WHEEL_JS = _joint_state_layout(WHEEL_FRAME, ("steer", "pedal"))
-_WHEEL_EXTRAS = _Layout().header(WHEEL_FRAME).values("Q", 8).values("d", 8).values("Q", 8).compile()
+_WHEEL_EXTRAS = (_Layout().header(WHEEL_FRAME).values("Q", 8).values("d", 8).values("Q", 8).values("d", 8, 2)
+                 .compile())
 _STYLUS_JS = _joint_state_layout(STYLUS_FRAME, ("x", "y", "z"))
-_STYLUS_EXTRAS = _Layout().header(STYLUS_FRAME).values("Q", 8).values("d", 8).values("Q", 8, 2).compile()
+_STYLUS_EXTRAS = (_Layout().header(STYLUS_FRAME).values("Q", 8).values("d", 8).values("Q", 8, 2).values("d", 8)
+                  .compile())
 _ZERO36 = bytes(36 * 8)
 _ODOMETRY = (_Layout().header(ODOM_FRAME).string(BASE_FRAME).values("d", 8, 7).const(_ZERO36)
              .values("d", 8, 6).const(_ZERO36).compile())
@@ -416,7 +472,7 @@ def _cdr_wheel(msg: m.WheelPedalState, ns: int) -> list[bytes]:
     sec, nsec = divmod(ns, 1_000_000_000)
     return [_WHEEL_JS(sec, nsec, msg.steer_rad, msg.pedal_rad, msg.steer_rate_rad_s, msg.pedal_rate_rad_s,
                       msg.steer_torque_nm, msg.pedal_torque_nm),
-            _WHEEL_EXTRAS(sec, nsec, msg.seq, msg.stamp_s, msg.fault)]
+            _WHEEL_EXTRAS(sec, nsec, msg.seq, msg.stamp_s, msg.fault, msg.steer_tank_j, msg.pedal_tank_j)]
 
 
 def _cdr_stylus(msg: m.StylusState, ns: int) -> list[bytes]:
@@ -432,7 +488,7 @@ def _cdr_stylus(msg: m.StylusState, ns: int) -> list[bytes]:
         c.f64seq(v)
         c.f64seq(f)
         js = c.done()
-    return [js, _STYLUS_EXTRAS(sec, nsec, msg.seq, msg.stamp_s, msg.buttons, msg.fault)]
+    return [js, _STYLUS_EXTRAS(sec, nsec, msg.seq, msg.stamp_s, msg.buttons, msg.fault, msg.tank_j)]
 
 
 def _cdr_robot(msg: m.RobotState, ns: int) -> list[bytes]:
@@ -515,17 +571,41 @@ def _cdr_health(msg: m.Health, ns: int) -> list[bytes]:
     return [c.done()]
 
 
+#: field type -> how :func:`_cdr_mirror` packs it
+_CDR_FIELD = {float: lambda c, v: c.f64s("<d", v), int: _Cdr.u64, bool: _Cdr.bool, str: _Cdr.string,
+              tuple[float, ...]: _Cdr.f64seq, tuple[str, ...]: _Cdr.strings}
+
+
+def _cdr_mirror(msg: m.Message, ns: int) -> list[bytes]:
+    c = _Cdr()
+    c.header(ns, "")
+    d = msg.__dict__
+    for s in field_specs(type(msg)):
+        _CDR_FIELD[s.type](c, d[s.name])
+    return [c.done()]
+
+
+def _cdr_fallback(msg: m.Message, ns: int) -> list[bytes]:
+    c = _Cdr()
+    c.header(ns, "")
+    c.string(msg.SCHEMA)
+    c.u32(msg.VERSION)
+    c.envelope(msg)
+    c.string(_fields_json(msg))
+    return [c.done()]
+
+
 _CDR: dict[type[m.Message], Callable[[m.Message, int], list[bytes]]] = {
     m.WheelPedalState: _cdr_wheel, m.StylusState: _cdr_stylus, m.RobotState: _cdr_robot,
     m.UltrasonicReading: _cdr_ultrasonic, m.DriveCommand: _cdr_drive, m.ImpedanceCommand: _cdr_impedance,
     m.StylusImpedanceCommand: _cdr_stylus_impedance, m.Similarity: _cdr_similarity, m.Setpoints: _cdr_setpoints,
-    m.Health: _cdr_health,
+    m.Health: _cdr_health, **{cls: _cdr_mirror for cls in MIRRORED},
 }
 
 
 def cdr_encoder(cls: type[m.Message]) -> Callable[[m.Message, int], list[bytes]]:
     """``encode(msg, stamp_ns)`` -> the CDR of each :func:`channels` entry, packed directly."""
-    return _CDR[cls]
+    return _CDR.get(cls, _cdr_fallback)
 
 
 def typestore_encoder(cls: type[m.Message]) -> Callable[[m.Message, int], list[bytes]]:

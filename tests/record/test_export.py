@@ -116,13 +116,14 @@ def _check_ros(msg: m.Message, main, extras, ns: int) -> None:
         assert list(main.position) == [msg.steer_rad, msg.pedal_rad]
         assert list(main.velocity) == [msg.steer_rate_rad_s, msg.pedal_rate_rad_s]
         assert list(main.effort) == [msg.steer_torque_nm, msg.pedal_torque_nm]
-        assert (extras.seq, extras.stamp_s, extras.fault) == (msg.seq, msg.stamp_s, msg.fault)
+        assert (extras.seq, extras.stamp_s, extras.fault, extras.steer_tank_j, extras.pedal_tank_j) == (
+            msg.seq, msg.stamp_s, msg.fault, msg.steer_tank_j, msg.pedal_tank_j)
     elif isinstance(msg, m.StylusState):
         assert list(main.name) == ["x", "y", "z"] and main.header.frame_id == "phantom"
         assert list(main.position) == list(msg.position_m) and list(main.velocity) == list(msg.velocity_m_s)
         assert list(main.effort) == list(msg.force_n)
-        assert (extras.seq, extras.stamp_s, extras.buttons, extras.fault) == (msg.seq, msg.stamp_s, msg.buttons,
-                                                                              msg.fault)
+        assert (extras.seq, extras.stamp_s, extras.buttons, extras.fault, extras.tank_j) == (
+            msg.seq, msg.stamp_s, msg.buttons, msg.fault, msg.tank_j)
     elif isinstance(msg, m.RobotState):
         _stamp(main.header, ns)
         assert (main.header.frame_id, main.child_frame_id) == ("odom", "base_link")

@@ -3,7 +3,7 @@ std_msgs/Header header
 uint64 seq
 float64 stamp_s              # the sender's monotonic clock, s
 string service
-string state                 # starting | running | fault | stopping
+string state                 # starting | running | estop | fault | stopping
 float64 rate_hz
 uint64 cycles
 uint64 late_cycles
