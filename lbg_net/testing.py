@@ -17,15 +17,22 @@ wait on a stack until popped, a failed init returns the invalid handle.
 
 from __future__ import annotations
 
+import contextlib
+import math
+import random
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field, replace
+from typing import ClassVar
 
 import numpy as np
 
 from lbg_net.bus.config import SessionConfig
-from lbg_net.bus.messages import DRIVE, DriveCommand
+from lbg_net.bus import messages as _messages
+from lbg_net.bus.messages import DRIVE, REGISTRY, DriveCommand, Message, Similarity, StylusImpedanceCommand
 from lbg_net.bus.transport import Bus, open_session
+from lbg_net.ops.fuzz import example
 from lbg_net.ops.launch import free_port
 
 HD_INVALID_HANDLE = 0xFFFFFFFF
@@ -275,3 +282,54 @@ class ServiceThread:
         self.thread.join(10)
         if self.thread.is_alive():
             raise TimeoutError(f"service {self.svc.name} did not stop in 10 s")
+
+
+# --------------------------------------------------------------------------- the message catalog
+
+
+def catalog() -> list[type[Message]]:
+    """Every message type of the bus (``lbg_net.bus.messages.REGISTRY``), by schema name."""
+    return sorted(REGISTRY.values(), key=lambda c: c.SCHEMA)
+
+
+def catalog_samples(cls: type[Message], n: int = 6, seed: int = 0) -> list[Message]:
+    """``n`` valid messages of ``cls`` (random in their ranges, :func:`lbg_net.ops.fuzz.example`),
+    ``seq`` 0..n-1; a Similarity's scores include -inf (a model the window is outside of), a
+    stylus path is whole (x, y, z) points as its contract says (the codec checks only its length)."""
+    rng = random.Random(f"{cls.SCHEMA}:{seed}")
+    out = []
+    for i in range(n):
+        msg = example(cls, rng, seq=i)
+        if cls is Similarity and i % 2:
+            msg = replace(msg, scores=(-1.5, -math.inf), models=("expert", "novice"))
+        if cls is StylusImpedanceCommand:
+            msg = replace(msg, path_m=msg.path_m[: len(msg.path_m) // 3 * 3])
+        out.append(msg)
+    return out
+
+
+@contextlib.contextmanager
+def synthetic_message_type() -> Iterator[type[Message]]:
+    """A message type that is not in the catalog (a stand-in for one added later), with a
+    field of every kind the codec has, registered while the context lasts."""
+
+    @dataclass(frozen=True, kw_only=True)
+    class SyntheticNew(Message):
+        SCHEMA: ClassVar[str] = "lbg.test.SyntheticNew"
+        VERSION: ClassVar[int] = 3
+        gain: float = _messages._rng(-10.0, 10.0)
+        count: int = _messages._rng(0)
+        flag: bool = False
+        label: str = ""
+        values: tuple[float, ...] = _messages._rng(finite=False, n_max=8)
+        names: tuple[str, ...] = ()
+        tallies: dict[str, int] = field(default_factory=dict)
+
+    assert SyntheticNew.SCHEMA not in REGISTRY
+    _messages._register(SyntheticNew)
+    try:
+        yield SyntheticNew
+    finally:
+        REGISTRY.pop(SyntheticNew.SCHEMA, None)
+        for table in (_messages._CHECKS, _messages._ENCODERS, _messages._DECODERS, _messages._BODY_DECODERS):
+            table.pop(SyntheticNew, None)

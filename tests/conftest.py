@@ -40,7 +40,7 @@ BESIDE_OTHERS = {
     "models/test_seds.py", "models/test_single_stream_paths.py", "models/test_streaming.py",
     "phantom/test_sim_stylus.py", "phantom/test_stylus_operator.py",
     "phantom/test_stylus_render.py", "record/test_data.py", "record/test_files.py",
-    "record/test_schema_fast.py", "servo/test_servo_bad_input.py",
+    "record/test_schema_fast.py", "record/test_catalog_export.py", "servo/test_servo_bad_input.py",
     "servo/test_servo_equivalence.py", "servo/test_servo_estop.py",
     "servo/test_servo_live_limits.py", "study/test_ch2_physics.py", "study/test_ch3_compare.py",
     "study/test_ch3_runtime_path.py", "study/test_ch4_driver.py",

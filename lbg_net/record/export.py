@@ -68,6 +68,8 @@ class ExportReport:
     exported: int = 0  # lbg messages exported
     records: int = 0  # records written (a ROS 2 standard type adds an extras record)
     skipped: Counter = field(default_factory=Counter)  # reason -> messages
+    #: ros2: schema -> messages of a type without a ROS 2 mapping, written as ros2_types.FALLBACK
+    fallback: Counter = field(default_factory=Counter)
     damage: Damage | None = None
     finalised: bool = True
 
@@ -76,6 +78,9 @@ class ExportReport:
                  f"({self.format}, {self.records} records)"]
         for reason, n in sorted(self.skipped.items()):
             lines.append(f"  skipped {n}: {reason}")
+        for schema, n in sorted(self.fallback.items()):
+            lines.append(f"  {n} messages of {schema} exported as lbg_msgs/msg/LbgMessage (no ROS 2 mapping "
+                         "of its own: every field as JSON, docs/recording.md)")
         if self.damage is not None:
             pct = 100.0 * self.damage.offset / self.damage.size if self.damage.size else 0.0
             lines.append(f"  the recording is damaged: {self.damage}; exported the readable part, the first "
@@ -143,7 +148,7 @@ def _mcap_out(path: Path, profile: str) -> tuple[McapStream, _FileSink]:
     return stream, sink
 
 
-def _ros2_writer(stream: McapStream, cdr: str):
+def _ros2_writer(stream: McapStream, cdr: str, report: ExportReport):
     """``write(rec, msg)`` for the ROS 2 format; returns records written."""
     from lbg_net.record import ros2_types as r
 
@@ -162,13 +167,15 @@ def _ros2_writer(stream: McapStream, cdr: str):
                 sid = schemas[rc.typename] = stream.add_schema(rc.typename, "ros2msg", r.ros2msg(rc.typename).encode())
             ids.append(stream.add_channel(r.topic_name(ch.topic) + rc.suffix, "cdr", sid, {}))
         enc = r.cdr_encoder(cls) if cdr == "direct" else r.typestore_encoder(cls)
-        return enc, ids
+        return enc, ids, not r.has_mapping(cls)
 
     def write(rec: RecordedMessage, msg: Message) -> int:
         entry = channels.get((rec.channel.id, type(msg)))
         if entry is None:
             entry = channels[(rec.channel.id, type(msg))] = setup(rec.channel, type(msg))
-        enc, ids = entry
+        enc, ids, fallback = entry
+        if fallback:
+            report.fallback[msg.SCHEMA] += 1
         pub = publish_ns(rec)
         seq = rec.sequence
         for cid, data in zip(ids, enc(msg, pub)):
@@ -329,7 +336,7 @@ def export(source: str | Path, out: str | Path | None = None, fmt: Format = "ros
     if fmt in ("ros2", "json"):
         stream, sink = _mcap_out(out, "ros2" if fmt == "ros2" else "")
         try:
-            write = _ros2_writer(stream, cdr) if fmt == "ros2" else _json_writer(stream)
+            write = _ros2_writer(stream, cdr, report) if fmt == "ros2" else _json_writer(stream)
             _run(decoded, write, report, progress)
             stream.add_metadata(SESSION_METADATA, reader.session)
             stream.add_metadata(EXPORT_METADATA, _export_metadata(report, order))
