@@ -23,6 +23,7 @@ import random
 import threading
 import time
 from collections.abc import Callable, Iterator
+from pathlib import Path
 from dataclasses import dataclass, field, replace
 from typing import ClassVar
 
@@ -287,6 +288,10 @@ class ServiceThread:
 # --------------------------------------------------------------------------- the message catalog
 
 
+#: log times of :func:`write_recording` start here (wall clock: exports keep it as publish time)
+BASE_NS = 1_800_000_000 * 10**9
+
+
 def catalog() -> list[type[Message]]:
     """Every message type of the bus (``lbg_net.bus.messages.REGISTRY``), by schema name."""
     return sorted(REGISTRY.values(), key=lambda c: c.SCHEMA)
@@ -333,3 +338,27 @@ def synthetic_message_type() -> Iterator[type[Message]]:
         REGISTRY.pop(SyntheticNew.SCHEMA, None)
         for table in (_messages._CHECKS, _messages._ENCODERS, _messages._DECODERS, _messages._BODY_DECODERS):
             table.pop(SyntheticNew, None)
+
+
+def write_recording(path: str | Path, messages: dict[str, list[Message]], step_ns: int = 1_000_000
+                    ) -> dict[str, list[tuple[Message, int, int]]]:
+    """Write ``key -> messages`` (interleaved, key by key, ``step_ns`` apart from ``BASE_NS``)
+    into an MCAP file with the recorder's writer; returns key -> [(message, log ns, publish
+    ns)] in file order."""
+    from lbg_net.bus.messages import encode
+    from lbg_net.record.schema import envelope
+    from lbg_net.record.writer import McapLog, WriterOptions
+
+    log = McapLog(path, WriterOptions(), {"operator": "test"})
+    written: dict[str, list[tuple[Message, int, int]]] = {k: [] for k in messages}
+    n = 0
+    for i in range(max(len(v) for v in messages.values())):
+        for key, msgs in messages.items():
+            if i < len(msgs):
+                payload = encode(msgs[i])
+                log_ns, pub_ns = BASE_NS + step_ns * n, BASE_NS + step_ns * n - 1234
+                log.write(key, payload, log_ns, envelope(payload), pub_ns)
+                written[key].append((msgs[i], log_ns, pub_ns))
+                n += 1
+    log.finish({})
+    return written

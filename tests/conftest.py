@@ -31,7 +31,7 @@ BESIDE_OTHERS = {
     "control/test_control_limits.py", "control/test_control_modulation.py",
     "control/test_control_paths.py", "control/test_passivity.py", "control/test_render.py",
     "devices/test_evdev.py", "drilling/test_rendering.py", "drilling/test_rerun_view.py",
-    "drilling/test_skill.py", "drilling/test_study.py", "drilling/test_thermal.py",
+    "drilling/test_skill.py", "drilling/test_study.py", "drilling/test_thermal.py", "viz/test_catalog_view.py",
     "drilling/test_volume.py", "drilling/test_xray.py", "faults/test_rig_setup.py",
     "fuzz/test_codec_properties.py", "fuzz/test_config_properties.py",
     "models/test_classify.py", "models/test_cli.py", "models/test_data.py",

@@ -17,7 +17,13 @@ Entities (timeline ``time``: when the message reached the viewer or recorder):
 - ``/stylus/{tip,trail,reference,force}`` in 3-D (m; the force arrow is
   scaled by ``force_scale_m_per_n``);
 - ``/health/<service>/{p99_late_ms,max_late_ms,late_pct,rejected}`` and
-  ``/events`` (text log of health state changes and faults).
+  ``/events`` (text log of health state changes and faults, e-stop engages,
+  releases and latch changes, live parameter changes);
+- ``/estop/<service>/latched``: 1 while the service's e-stop latch is set, else 0;
+- ``/study/trial``: the study trial markers (text log);
+- ``/other/<key>``: a message of a type with no view of its own (a type added
+  after this module was written) as a text log of its fields, so nothing on the
+  bus is dropped without a trace (:func:`has_view` says which types have one).
 
 Every key is decimated to ``max_rate_hz`` (time series) or ``map_rate_hz``
 (map and stylus scenes), so kHz streams never flood the viewer.
@@ -32,13 +38,18 @@ from typing import Any
 import numpy as np
 
 from lbg_net.bus.config import build
+from lbg_net.bus.wire import message_text
 from lbg_net.sim.world.obstacles import World, WorldSpec
 from lbg_net.errors import LbgError
 from lbg_net.bus.messages import (
     DriveCommand,
+    EstopEngage,
+    EstopRelease,
+    EstopState,
     Health,
     ImpedanceCommand,
     Message,
+    ParamChange,
     RobotState,
     Setpoints,
     Similarity,
@@ -153,6 +164,7 @@ class TelemetryLogger:
         self._trail: list[list[float]] = []
         self._stylus_trail: list[list[float]] = []
         self._health_state: dict[str, str] = {}
+        self._estop_latched: dict[str, bool] = {}
         self._robot: RobotState | None = None
         self.logged = 0
         self.skipped = 0
@@ -245,10 +257,8 @@ class TelemetryLogger:
 
     def log(self, key: str, msg: Message, t_ns: int) -> None:
         self.rec.set_time(TIMELINE, timestamp=np.datetime64(t_ns, "ns"))
-        handler = _HANDLERS.get(type(msg))
-        if handler is not None:
-            handler(self, key, msg)
-            self.logged += 1
+        _HANDLERS.get(type(msg), TelemetryLogger._other)(self, key, msg)
+        self.logged += 1
 
     def _wheel(self, key: str, m: WheelPedalState) -> None:
         self._scalar("/angles/steer", m.steer_rad)
@@ -319,6 +329,10 @@ class TelemetryLogger:
             self.rec.log("/map/robot/echo", rr.Clear(recursive=False))
 
     def _stylus(self, key: str, m: StylusState) -> None:
+        for axis, f in zip("xyz", m.force_n):
+            self._scalar(f"/effort/force/stylus/{axis}", f)
+        if len(m.position_m) != 3 or len(m.force_n) != 3:
+            return  # not a 3-D tool tip (the contract allows fewer axes): no scene
         rr = self.rr
         tip = list(m.position_m)
         self._stylus_trail.append(tip)
@@ -336,8 +350,6 @@ class TelemetryLogger:
                 origins=[tip], vectors=[[scale * f for f in m.force_n]], colors=[[220, 40, 40]]
             ),
         )
-        for axis, f in zip("xyz", m.force_n):
-            self._scalar(f"/effort/force/stylus/{axis}", f)
 
     def _stylus_command(self, key: str, m: StylusImpedanceCommand) -> None:
         pts = np.asarray(m.path_m, float).reshape(-1, 3)
@@ -364,6 +376,33 @@ class TelemetryLogger:
             )
             self.rec.log("/events", self.rr.TextLog(text, level=level))
 
+    def _estop_state(self, key: str, m: EstopState) -> None:
+        service = m.service or "unknown"
+        self._scalar(f"/estop/{service}/latched", 1.0 if m.latched else 0.0)
+        before = self._estop_latched.get(service)
+        if before != m.latched:
+            self._estop_latched[service] = m.latched
+            text = (f"{service}: e-stop latched by {m.engaged_by or '?'}" if m.latched
+                    else f"{service}: e-stop {'released' if before else 'not latched'}")
+            if m.last_refusal:
+                text += f" ({m.releases_refused} releases refused, last: {m.last_refusal})"
+            self.rec.log("/events", self.rr.TextLog(text, level="WARN" if m.latched else "INFO"))
+
+    def _estop_engage(self, key: str, m: EstopEngage) -> None:
+        self.rec.log("/events", self.rr.TextLog(f"e-stop engaged by {m.issuer or '?'}: {m.reason}", level="WARN"))
+
+    def _estop_release(self, key: str, m: EstopRelease) -> None:
+        self.rec.log("/events", self.rr.TextLog(f"e-stop release requested by {m.issuer or '?'}", level="INFO"))
+
+    def _param_change(self, key: str, m: ParamChange) -> None:
+        text = (f"{m.service}: {m.path or '(all params)'} = {m.value_json} (was {m.previous_json}) "
+                f"set by {m.source or '?'}")
+        self.rec.log("/events", self.rr.TextLog(text, level="INFO"))
+
+    def _other(self, key: str, m: Message) -> None:
+        """A type with no view of its own: its fields as text on ``/other/<key>``."""
+        self.rec.log(f"/other/{key}", self.rr.TextLog(f"{m.SCHEMA} {message_text(m)}", level="DEBUG"))
+
     def _study_trial(self, key: str, m: StudyTrial) -> None:
         """The current study trial (lbg-net study run): what the experimenter sees beside the drive."""
         end = f" ({m.end_reason})" if m.end_reason else ""
@@ -384,7 +423,16 @@ _HANDLERS = {
     StylusImpedanceCommand: TelemetryLogger._stylus_command,
     Health: TelemetryLogger._health,
     StudyTrial: TelemetryLogger._study_trial,
+    EstopState: TelemetryLogger._estop_state,
+    EstopEngage: TelemetryLogger._estop_engage,
+    EstopRelease: TelemetryLogger._estop_release,
+    ParamChange: TelemetryLogger._param_change,
 }
+
+
+def has_view(cls: type[Message]) -> bool:
+    """True if messages of ``cls`` have entities of their own (else they go to ``/other/<key>``)."""
+    return cls in _HANDLERS
 
 
 # --------------------------------------------------------------------------- sinks

@@ -21,37 +21,16 @@ from lbg_net.bus import messages as m
 from lbg_net.bus.wire import field_specs, json_fields, object_schema
 from lbg_net.record import ros2_types
 from lbg_net.record.export import FORMATS, export, table_name
-from lbg_net.record.schema import envelope
-from lbg_net.record.writer import McapLog, WriterOptions
-from lbg_net.testing import catalog, catalog_samples, synthetic_message_type
+from lbg_net.testing import BASE_NS, catalog, catalog_samples, synthetic_message_type, write_recording
 
 from .ros2_expect import check_ros, rosbags_store_from_file
 
 CATALOG = catalog()
-BASE_NS = 1_800_000_000 * 10**9  # wall clock: exports keep it as the publish time
 by_name = pytest.mark.parametrize("cls", CATALOG, ids=lambda c: c.__name__)
 
 
 def key_of(cls: type[m.Message]) -> str:
     return f"lbg/rig1/catalog/{cls.__name__}"
-
-
-def write_recording(path: Path, messages: dict[str, list[m.Message]]) -> dict[str, list[tuple[m.Message, int, int]]]:
-    """Write ``key -> messages`` (interleaved, key by key) into an MCAP with the recorder's
-    writer; returns key -> [(message, log ns, publish ns)] in file order."""
-    log = McapLog(path, WriterOptions(), {"operator": "test"})
-    written: dict[str, list[tuple[m.Message, int, int]]] = {k: [] for k in messages}
-    n = 0
-    for i in range(max(len(v) for v in messages.values())):
-        for key, msgs in messages.items():
-            if i < len(msgs):
-                payload = m.encode(msgs[i])
-                log_ns, pub_ns = BASE_NS + 1_000_000 * n, BASE_NS + 1_000_000 * n - 1234
-                log.write(key, payload, log_ns, envelope(payload), pub_ns)
-                written[key].append((msgs[i], log_ns, pub_ns))
-                n += 1
-    log.finish({})
-    return written
 
 
 def export_all(source: Path, folder: Path) -> dict[str, tuple[Path, object]]:
