@@ -162,15 +162,15 @@ def resolve_rig(session, rig: str | None) -> str:
 
 
 def known_keys(rig: str) -> dict[str, type]:
-    """Key -> message class of every topic of the catalog, and each service's health."""
+    """Key -> message class of every topic of the catalog, and each service's health and
+    live parameter changes."""
     from lbg_net.bus import catalog
-    from lbg_net.bus.messages import Health
+    from lbg_net.bus.messages import health_topic, param_topic
 
     out = {}
     for s in catalog.SPECS:
-        for t in s.publishes + s.subscribes:
+        for t in (*s.publishes, *s.subscribes, health_topic(s.segment), param_topic(s.segment)):
             out[t.key(rig)] = t.message
-        out[f"lbg/{rig}/{s.segment}/health"] = Health
     return out
 
 
