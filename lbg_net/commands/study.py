@@ -1,7 +1,7 @@
 """`lbg-net study run|report|plan PROTOCOL`: run a study protocol with people or simulated
 subjects, and its analysis (docs/studies.md).
 
-    lbg-net study plan configs/studies/ch4.yaml --subject S03
+    lbg-net study plan ch4.yaml --subject S03            # a shipped protocol by name, or a path
     lbg-net study run configs/studies/ch4.yaml --simulated-subjects 20
     lbg-net study run configs/studies/ch4.yaml --subject S03 [--resume]      # live rig
     lbg-net study report configs/studies/ch4.yaml
@@ -10,6 +10,7 @@ subjects, and its analysis (docs/studies.md).
 from __future__ import annotations
 
 DEFAULT_ROOT = "results/studies"
+PROTOCOL_HELP = "study protocol YAML: a path, or the name of a shipped one (configs/studies/: ch4_small.yaml)"
 
 
 def register(sub) -> None:
@@ -18,7 +19,7 @@ def register(sub) -> None:
     p = sub.add_parser("study", help="run a study protocol (people or simulated subjects) and its analysis")
     verbs = p.add_subparsers(dest="verb", metavar="VERB", required=True, help="run, report or plan")
     run = verbs.add_parser("run", help="walk a subject's (or N simulated subjects') trials, storing one row each")
-    run.add_argument("protocol", help="study protocol YAML (see configs/studies/)")
+    run.add_argument("protocol", help=PROTOCOL_HELP)
     who = run.add_mutually_exclusive_group(required=True)
     who.add_argument("--subject", help="subject ID (S01...) of the live session")
     who.add_argument("--simulated-subjects", type=int, metavar="N", help="run subjects 1..N with simulated people")
@@ -31,12 +32,12 @@ def register(sub) -> None:
                                        "set parameters and put trial markers)")
     run.set_defaults(func=main_run)
     rep = verbs.add_parser("report", help="the protocol's statistics and charts from its results store")
-    rep.add_argument("protocol", help="study protocol YAML")
+    rep.add_argument("protocol", help=PROTOCOL_HELP)
     rep.add_argument("--out", default=DEFAULT_ROOT, help="root of the per-study results stores")
     rep.add_argument("--to", default=None, help="report folder (default: <store>/report)")
     rep.set_defaults(func=main_report)
     plan = verbs.add_parser("plan", help="print the schedule (orders, trials, rests) without running anything")
-    plan.add_argument("protocol", help="study protocol YAML")
+    plan.add_argument("protocol", help=PROTOCOL_HELP)
     plan.add_argument("--subject", default=None, help="one subject (default: every subject's order)")
     plan.set_defaults(func=main_plan)
 
@@ -48,7 +49,7 @@ def main_run(args) -> int:
     from lbg_net.study.protocol.store import ResultsStore
     from lbg_net.study.protocol.tasks import COLUMNS
 
-    protocol = _load_checked(args.protocol)
+    protocol = _load_checked(_find(args))
     store = ResultsStore(args.out, protocol.name, args.protocol, COLUMNS[protocol.task])
     log = (lambda _msg: None) if args.quiet else (lambda msg: print(msg, flush=True))
     if store.torn_bytes:
@@ -88,11 +89,20 @@ def main_report(args) -> int:
     from lbg_net.study.protocol.analysis import report
     from lbg_net.study.protocol.schema import load_protocol
 
-    protocol = load_protocol(args.protocol)
+    protocol = load_protocol(_find(args))
     files = report(protocol, args.protocol, args.out, args.to)
     print(files.text)
     print(f"\nreport in {files.tables[0].parent}/ (table.txt, table.md, *.csv, {len(files.plots)} charts)")
     return 0
+
+
+def _find(args) -> str:
+    """The protocol file: a path, or the bare name of a shipped one (configs/studies);
+    ``args.protocol`` is set to it, for everything that reads the file after."""
+    from lbg_net.commands.setups import find_protocol
+
+    args.protocol = find_protocol(args.protocol)
+    return args.protocol
 
 
 def _load_checked(file: str):
@@ -112,7 +122,7 @@ def _load_checked(file: str):
 def main_plan(args) -> int:
     from lbg_net.study.protocol.schedule import schedule_for
 
-    protocol = _load_checked(args.protocol)
+    protocol = _load_checked(_find(args))
     for subject in [args.subject] if args.subject else protocol.subject_ids():
         s = schedule_for(protocol, subject)
         print(f"{subject}: {s.group}: {' > '.join(s.order)} ({len(s.trials)} trials)")

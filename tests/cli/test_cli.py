@@ -62,6 +62,28 @@ def test_shipped_setups_by_bare_name(tmp_path):
         find_setup("nosuch.yaml")
 
 
+def test_study_protocols_by_bare_name(tmp_path, capsys):
+    """`lbg-net study plan|run|report` find a shipped protocol (configs/studies) by its name,
+    as `launch` finds a setup; a name found nowhere is an error naming it and the folders searched."""
+    shipped = Path(__file__).resolve().parents[2] / "configs" / "studies" / "ch4_small.yaml"
+    by_path = _run("study", "plan", str(shipped))
+    assert by_path.returncode == 0 and "\nS01: order " in by_path.stdout
+    by_name = _run("study", "plan", "ch4_small.yaml")
+    assert (by_name.returncode, by_name.stdout) == (0, by_path.stdout), by_name.stderr
+    assert main(["study", "plan", "ch4_small"]) == 0 and capsys.readouterr().out == by_path.stdout
+    # run and report: found and loaded (the protocol has 20 subjects; the store is empty)
+    assert main(["study", "run", "ch4_small.yaml", "--simulated-subjects", "99", "--out", str(tmp_path)]) == 2
+    assert "must be 1..20 (the protocol's subjects)" in capsys.readouterr().err
+    assert main(["study", "report", "ch4_small.yaml", "--out", str(tmp_path)]) == 2
+    assert f"no finished test trials in {tmp_path}" in capsys.readouterr().err
+    for verb, *options in (("plan",), ("run", "--simulated-subjects", "1", "--out", str(tmp_path)),
+                           ("report", "--out", str(tmp_path))):
+        assert main(["study", verb, "nosuch.yaml", *options]) == 2
+        err = capsys.readouterr().err
+        assert f"study protocol file not found: nosuch.yaml (searched: {Path.cwd()}, {shipped.parent}; " in err
+        assert "ch4_small.yaml" in err and "Traceback" not in err
+
+
 def test_launch_by_bare_name_and_errors_without_traceback():
     out = _run("launch", "sim_teleop.yaml", "--only", "nosuch")
     # the setup was found (the error is about --only, naming the shipped file)
