@@ -9,21 +9,18 @@ without one (a synthetic new type) goes through the documented generic fallback
 
 from __future__ import annotations
 
-import csv
-import json
 import math
 from pathlib import Path
 
 import pytest
-from mcap.reader import make_reader
 
 from lbg_net.bus import messages as m
-from lbg_net.bus.wire import field_specs, json_fields, object_schema
+from lbg_net.bus.wire import field_specs
 from lbg_net.record import ros2_types
-from lbg_net.record.export import FORMATS, export, table_name
 from lbg_net.testing import BASE_NS, catalog, catalog_samples, synthetic_message_type, write_recording
 
-from .ros2_expect import check_ros, rosbags_store_from_file
+from .export_checks import (check_csv, check_json, check_parquet, check_ros2, export_all, mcap_ros2_decode,
+                            rosbags_decode)
 
 CATALOG = catalog()
 by_name = pytest.mark.parametrize("cls", CATALOG, ids=lambda c: c.__name__)
@@ -33,158 +30,12 @@ def key_of(cls: type[m.Message]) -> str:
     return f"lbg/rig1/catalog/{cls.__name__}"
 
 
-def export_all(source: Path, folder: Path) -> dict[str, tuple[Path, object]]:
-    """format -> (output, report) for every format."""
-    out = {}
-    for fmt in FORMATS:
-        target = folder / (f"out.{fmt}.mcap" if fmt in ("ros2", "json") else f"out_{fmt}")
-        out[fmt] = (target, export(source, target, fmt))
-    return out
-
-
 @pytest.fixture(scope="module")
 def exported(tmp_path_factory):
     """(what was written, format -> (output, report)) of one recording of the whole catalog."""
     folder = tmp_path_factory.mktemp("catalog")
     written = write_recording(folder / "catalog.mcap", {key_of(c): catalog_samples(c) for c in CATALOG})
     return written, export_all(folder / "catalog.mcap", folder)
-
-
-# --------------------------------------------------------------------------- readers
-
-
-def ros2_messages(path: Path, decode) -> dict[str, dict[str, list]]:
-    """key -> suffix ('' or '/extras') -> [(decoded, schema name, log ns, publish ns, sequence)]."""
-    out: dict[str, dict[str, list]] = {}
-    with path.open("rb") as f:
-        reader = make_reader(f)
-        assert reader.get_header().profile == "ros2"
-        for schema, channel, message in reader.iter_messages(log_time_order=False):
-            assert channel.message_encoding == "cdr" and schema.encoding == "ros2msg"
-            key, suffix = channel.topic[1:], ""
-            if key.endswith(ros2_types.EXTRAS):
-                key, suffix = key[: -len(ros2_types.EXTRAS)], ros2_types.EXTRAS
-            out.setdefault(key, {}).setdefault(suffix, []).append(
-                (decode(schema, message), schema.name, message.log_time, message.publish_time, message.sequence))
-    return out
-
-
-def mcap_ros2_decode():
-    from mcap_ros2.decoder import DecoderFactory
-
-    factory = DecoderFactory()
-    return lambda schema, message: factory.decoder_for("cdr", schema)(message.data)
-
-
-def rosbags_decode(path: Path):
-    store = rosbags_store_from_file(path)
-    return lambda schema, message: store.deserialize_cdr(message.data, schema.name)
-
-
-def check_ros2(path: Path, written, decode, keys) -> None:
-    got = ros2_messages(path, decode)
-    assert set(got) == set(written)  # every channel of the recording, and nothing else
-    for key in keys:
-        msgs = written[key]
-        cls = type(msgs[0][0])
-        names = [c.typename for c in ros2_types.channels(cls)]
-        suffixes = [c.suffix for c in ros2_types.channels(cls)]
-        assert sorted(got[key]) == sorted(suffixes)
-        for suffix, typename in zip(suffixes, names):
-            assert len(got[key][suffix]) == len(msgs), (key, suffix)  # one record per message
-            assert {s for _, s, _, _, _ in got[key][suffix]} == {typename}
-        for i, (msg, log_ns, pub_ns) in enumerate(msgs):
-            main = got[key][""][i]
-            extras = got[key][ros2_types.EXTRAS][i] if ros2_types.EXTRAS in got[key] else None
-            for rec in (main, extras) if extras else (main,):
-                assert rec[2:] == (log_ns, pub_ns, msg.seq)
-            check_ros(msg, main[0], extras[0] if extras else None, pub_ns)
-
-
-def json_rows(path: Path) -> dict[str, list[tuple[dict, dict, int, int]]]:
-    """key -> [(body, JSON Schema, log ns, publish ns)] of a json export."""
-    out: dict[str, list] = {}
-    with path.open("rb") as f:
-        for schema, channel, message in make_reader(f).iter_messages(log_time_order=False):
-            assert schema.encoding == "jsonschema" and channel.message_encoding == "json"
-            out.setdefault(channel.topic, []).append((json.loads(message.data), json.loads(schema.data),
-                                                      message.log_time, message.publish_time))
-    return out
-
-
-def check_json(path: Path, written, keys) -> None:
-    import jsonschema
-
-    rows = json_rows(path)
-    assert set(rows) == set(written)
-    for key in keys:
-        msgs = written[key]
-        assert len(rows[key]) == len(msgs)
-        for (body, spec, log_ns, pub_ns), (msg, want_log, want_pub) in zip(rows[key], msgs):
-            jsonschema.validate(body, spec)
-            assert spec == object_schema(type(msg))
-            assert body == json_fields(msg)  # field by field; non-finite floats are null
-            assert (log_ns, pub_ns) == (want_log, want_pub)
-
-
-def plain(v):
-    """A field value as a reader of a table gives it back: tuples as lists."""
-    return list(v) if type(v) is tuple else v
-
-
-def csv_value(tp, cell: str):
-    if tp is float:
-        return float(cell)
-    if tp is int:
-        return int(cell)
-    if tp is bool:
-        assert cell in ("True", "False")
-        return cell == "True"
-    if tp is str:
-        return cell
-    return json.loads(cell)  # tuples and maps are JSON cells (-inf as -Infinity)
-
-
-def check_table_columns(cls, columns) -> None:
-    assert list(columns) == ["log_time_ns", "publish_time_ns", *(s.name for s in field_specs(cls))]
-
-
-def check_csv(folder: Path, written, keys) -> None:
-    assert {p.stem for p in folder.glob("*.csv")} == {table_name(k) for k in written}
-    for key in keys:
-        msgs = written[key]
-        cls = type(msgs[0][0])
-        with (folder / f"{table_name(key)}.csv").open(newline="") as f:
-            reader = csv.DictReader(f)
-            rows = list(reader)
-        check_table_columns(cls, reader.fieldnames)
-        assert len(rows) == len(msgs)
-        for row, (msg, log_ns, pub_ns) in zip(rows, msgs):
-            assert (int(row["log_time_ns"]), int(row["publish_time_ns"])) == (log_ns, pub_ns)
-            for s in field_specs(cls):
-                assert csv_value(s.type, row[s.name]) == plain(getattr(msg, s.name)), s.name
-
-
-def check_parquet(folder: Path, written, keys) -> None:
-    import pyarrow.parquet as pq
-
-    assert {p.stem for p in folder.glob("*.parquet")} == {table_name(k) for k in written}
-    for key in keys:
-        msgs = written[key]
-        cls = type(msgs[0][0])
-        table = pq.read_table(folder / f"{table_name(key)}.parquet")
-        meta = table.schema.metadata
-        assert (meta[b"lbg.schema"], meta[b"lbg.version"]) == (cls.SCHEMA.encode(), str(cls.VERSION).encode())
-        check_table_columns(cls, table.column_names)
-        rows = table.to_pylist()
-        assert len(rows) == len(msgs)
-        for row, (msg, log_ns, pub_ns) in zip(rows, msgs):
-            assert (row["log_time_ns"], row["publish_time_ns"]) == (log_ns, pub_ns)
-            for s in field_specs(cls):
-                value = row[s.name]
-                if s.type == dict[str, int]:  # a parquet map reads back as (key, value) pairs
-                    value = dict(value)
-                assert value == plain(getattr(msg, s.name)), s.name
 
 
 # --------------------------------------------------------------------------- every type of the catalog

@@ -24,7 +24,7 @@ from lbg_net.record.recorder import Recorder
 from lbg_net.record.writer import WriterOptions
 from lbg_net.testing import LoopbackHub, wait_for
 
-from .ros2_expect import check_ros, rosbags_store_from_file
+from .export_checks import check_ros, rosbags_store_from_file
 
 N_PER_TOPIC = 60
 
