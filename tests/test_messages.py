@@ -41,6 +41,7 @@ def test_every_message_type_is_sampled():
     assert {type(s) for s in SAMPLES} == set(m.REGISTRY.values())
 
 
+@pytest.mark.smoke
 @pytest.mark.parametrize("msg", SAMPLES, ids=lambda s: type(s).__name__)
 def test_round_trip(msg):
     out = m.decode(m.encode(msg), type(msg))

@@ -46,6 +46,7 @@ def test_typed_pub_sub_and_reject_counting(bus_pair):
     raw.undeclare()
 
 
+@pytest.mark.smoke
 def test_service_runs_maps_and_stops_cleanly_undeclaring_token(bus_pair):
     a, observer, endpoint = bus_pair
     alive = []

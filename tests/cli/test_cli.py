@@ -130,6 +130,7 @@ def _small_recording(path: Path, n: int = 30) -> Path:
     return path
 
 
+@pytest.mark.smoke
 def test_export_command_end_to_end(tmp_path):
     src = _small_recording(tmp_path / "s.mcap")
     out = _run("export", str(src), "--format", "json")

@@ -67,6 +67,7 @@ def _bakis_truth():
     return truth
 
 
+@pytest.mark.smoke
 def test_baum_welch_recovers_bakis_model_and_keeps_zeros():
     truth = _bakis_truth()
     rng = np.random.default_rng(11)

@@ -23,6 +23,7 @@ def axis_command(rng, seq: int, t: float) -> ImpedanceCommand:
                             force_limit=rng.uniform(0, 6), valid_until_s=t + rng.choice([0.0, 0.005, 0.05, 0.5]))
 
 
+@pytest.mark.smoke
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_axis_renderer_matches_python_sample_by_sample(seed):
     rng = np.random.default_rng(seed)

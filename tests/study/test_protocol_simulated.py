@@ -26,6 +26,7 @@ from lbg_net.study.runner import load_study
 ROOT = Path(__file__).resolve().parents[2]
 
 
+@pytest.mark.smoke
 def test_stylus_protocol_trials_equal_the_chapter_2_study(tmp_path):
     experiment = tmp_path / "ch2_tiny.yaml"
     experiment.write_text(yaml.safe_dump({"study": "ch2", "subjects": 2, "tasks": ["square"],
