@@ -202,6 +202,17 @@ class Publisher(Generic[M]):
         self._pub.undeclare()
 
 
+def sample_source(sample: zenoh.Sample) -> str | None:
+    """The Zenoh id of the session that published ``sample``: its ``source_info`` (set by
+    a publisher that marks its puts, e.g. the bus fuzzer), else the id in its HLC
+    timestamp (every lbg session stamps its samples, and routers keep a sample's stamp)."""
+    info = sample.source_info
+    if info is not None:
+        return str(info.source_id.zid)
+    ts = sample.timestamp
+    return None if ts is None else str(ts.get_id())
+
+
 class Received(NamedTuple, Generic[M]):
     """A decoded message with the local monotonic time it arrived (a tuple: built per sample)."""
 
@@ -212,7 +223,9 @@ class Received(NamedTuple, Generic[M]):
 class Subscriber(Generic[M]):
     """Typed subscriber. Keeps the latest valid message (``latest``) and, if given,
     calls ``handler(msg)`` from Zenoh's thread for each one. A handler that raises is
-    counted as ``handler`` rejection; it never kills the subscription."""
+    counted as ``handler`` rejection; it never kills the subscription. ``ignore(sample)``
+    true drops a sample before anything else looks at it (not decoded, not counted as a
+    reject, only in ``ignored``): an instrument's way of not hearing its own injections."""
 
     def __init__(
         self,
@@ -222,10 +235,13 @@ class Subscriber(Generic[M]):
         rejects: RejectCounter,
         handler: Callable[[M], None] | None = None,
         max_rate_hz: float | None = None,
+        ignore: Callable[[zenoh.Sample], bool] | None = None,
     ):
         self.key_expr = key_expr
         self.message = message
         self.count = 0
+        self.ignored = 0
+        self._ignore = ignore
         self._rejects = rejects
         self._handler = handler
         self._decode = decoder_for(message)
@@ -238,6 +254,9 @@ class Subscriber(Generic[M]):
         self._sub = session.declare_subscriber(key_expr, self._on_sample)
 
     def _on_sample(self, sample: zenoh.Sample) -> None:
+        if self._ignore is not None and self._ignore(sample):
+            self.ignored += 1
+            return
         if self._limiter is not None:
             where = str(sample.key_expr)
             if not self._limiter.allow(where):
@@ -317,11 +336,12 @@ class Bus:
 
     def subscriber(
         self, topic: Topic, handler: Callable[[Message], None] | None = None, *, rig: str | None = None,
-        max_rate_hz: float | None = None,
+        max_rate_hz: float | None = None, ignore: Callable[[zenoh.Sample], bool] | None = None,
     ) -> Subscriber:
-        """``max_rate_hz`` drops (and counts as ``rate``) samples beyond that rate per key."""
+        """``max_rate_hz`` drops (and counts as ``rate``) samples beyond that rate per key;
+        ``ignore`` drops the samples it is true for (see :class:`Subscriber`)."""
         sub = Subscriber(self.session, topic.key(rig or self.rig), topic.message, self.rejects, handler,
-                         max_rate_hz)
+                         max_rate_hz, ignore)
         self._entities.append(sub)
         return sub
 

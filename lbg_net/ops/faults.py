@@ -56,7 +56,7 @@ from lbg_net.bus.messages import (
     RobotState,
     WheelPedalState,
 )
-from lbg_net.bus.transport import Bus, open_session
+from lbg_net.bus.transport import Bus, open_session, sample_source
 from lbg_net.bus.config import load_yaml
 from lbg_net.services.robot import RobotProxyParams
 from lbg_net.services.wheel import WheelPedalParams
@@ -189,7 +189,11 @@ def _constant_guidance(valid_for_s: float) -> dict:
 
 class Observer:
     """Records robot states, wheel states, drive and impedance commands, each with
-    the observer's arrival time (``*_rx``, same index as the message deque)."""
+    the observer's arrival time (``*_rx``, same index as the message deque).
+
+    Samples published by a session in :attr:`excluded` (:meth:`exclude`, e.g. a fuzzer's
+    own) are dropped by identity, the publisher's Zenoh id, before they are decoded:
+    they are neither recorded nor counted as rejects, only in :meth:`ignored`."""
 
     def __init__(self, rig: str, connect: tuple[str, ...], lease_ms: int = 200, mode: str = "peer",
                  session: SessionConfig | None = None, realtime_priority: int = 0):
@@ -198,7 +202,9 @@ class Observer:
         self._boost = RealtimeBoost(realtime_priority + 1 if realtime_priority else 0)
         cfg = session or SessionConfig(mode=mode, listen=("tcp/127.0.0.1:0",) if mode == "peer" else (),
                                        connect=connect, lease_ms=lease_ms)
+        self.session_config = cfg
         self.bus = Bus(open_session(cfg), rig)
+        self.excluded: frozenset[str] = frozenset()
         self.robot: deque[RobotState] = deque(maxlen=20000)
         self.robot_rx: deque[float] = deque(maxlen=20000)
         self.wheel: deque[WheelPedalState] = deque(maxlen=50000)
@@ -206,11 +212,28 @@ class Observer:
         self.commands: deque[tuple[float, ImpedanceCommand]] = deque(maxlen=20000)
         self.drive: deque[DriveCommand] = deque(maxlen=20000)
         self._lock = threading.Lock()  # a message and its arrival time are appended together
-        self.bus.subscriber(DRIVE, self.drive.append)
-        self.bus.subscriber(ROBOT_STATE, self._arrived(self.robot, self.robot_rx))
-        self.bus.subscriber(WHEEL_STATE, self._arrived(self.wheel, self.wheel_rx))
-        for topic in (IMPEDANCE_STEER, IMPEDANCE_PEDAL):
-            self.bus.subscriber(topic, self._on_command)
+        handlers = {DRIVE: self.drive.append, ROBOT_STATE: self._arrived(self.robot, self.robot_rx),
+                    WHEEL_STATE: self._arrived(self.wheel, self.wheel_rx),
+                    IMPEDANCE_STEER: self._on_command, IMPEDANCE_PEDAL: self._on_command}
+        self._subs = {topic.key(rig): self.bus.subscriber(topic, handler, ignore=self._excluded)
+                      for topic, handler in handlers.items()}
+
+    def _excluded(self, sample) -> bool:
+        return bool(self.excluded) and sample_source(sample) in self.excluded
+
+    def exclude(self, source: str) -> None:
+        """Drop every later sample published by the session with Zenoh id ``source``."""
+        self.excluded = self.excluded | {source}
+
+    def ignored(self, key: str) -> int:
+        """How many samples on ``key`` were dropped as from an :attr:`excluded` session."""
+        sub = self._subs.get(key)
+        return 0 if sub is None else sub.ignored
+
+    def open_sibling(self):
+        """Another Zenoh session configured like the observer's (joins the same setup):
+        for an injector whose samples the observer must tell from the setup's own."""
+        return open_session(self.session_config)
 
     def _on_command(self, cmd: ImpedanceCommand) -> None:
         t = time.monotonic()

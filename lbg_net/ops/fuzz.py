@@ -9,7 +9,11 @@ must grow by the number sent. It also makes *valid extreme* messages (largest
 gains, set-points at the range ends) that a receiver accepts and must clamp.
 
 :class:`BusFuzzer` publishes them with congestion control BLOCK (nothing is
-dropped on the way, unlike the control QoS) and reads the services' health.
+dropped on the way, unlike the control QoS) and reads the services' health. Every
+put carries Zenoh ``source_info`` (the fuzzer's publisher id and a per-key sequence
+number), so an observer tells the fuzzer's samples from the setup's by who sent them
+(:attr:`BusFuzzer.source`, :meth:`lbg_net.ops.faults.Observer.exclude`), never by
+when they arrived: on a loaded host injections are delivered late.
 """
 
 from __future__ import annotations
@@ -43,7 +47,7 @@ from lbg_net.bus.messages import (
         WHEEL_STATE,
         ImpedanceCommand,
     )
-from lbg_net.ops.faults import FaultRig, RigOptions
+from lbg_net.ops.faults import FaultRig, RigOptions, _wait
 
 BAD_KINDS = ("random", "truncated", "oversized", "schema", "version", "fields", "type",
              "nonfinite", "range", "garbage_tail")
@@ -181,6 +185,10 @@ class BusFuzzer:
     def __init__(self, session: zenoh.Session, rig: str):
         self.session = session
         self.rig = rig
+        #: the Zenoh id every sample this fuzzer puts carries as its source
+        self.source = str(session.zid())
+        #: samples put per key (bad and extreme), the last ``source_sn`` used on it
+        self.sent: dict[str, int] = {}
         self.health: dict[str, Health] = {}
         self._cond = threading.Condition()
         self._hsub = session.declare_subscriber(f"lbg/{rig}/*/health", self._on_health)
@@ -213,9 +221,9 @@ class BusFuzzer:
         next_t = time.monotonic()
         for kind, payload in gen.stream(n, kinds):
             if gen.rng.random() < extreme_share:
-                pub.put(gen.valid_extreme())
+                self.put(key, gen.valid_extreme())
                 res.sent_extreme += 1
-            pub.put(payload)
+            self.put(key, payload)
             res.sent_bad += 1
             res.by_kind[kind] = res.by_kind.get(kind, 0) + 1
             if period:
@@ -224,6 +232,13 @@ class BusFuzzer:
                 if delay > 0:
                     time.sleep(delay)
         return res
+
+    def put(self, key: str, payload: bytes) -> None:
+        """Publish ``payload`` on ``key``, marked with this fuzzer's source id and the key's next sequence number."""
+        pub = self.publisher(key)
+        sn = self.sent.get(key, 0) + 1
+        self.sent[key] = sn
+        pub.put(payload, source_info=zenoh.SourceInfo(pub.id, sn))
 
     def rejected(self, service: str, key: str) -> int:
         h = self.health.get(service)
@@ -306,6 +321,8 @@ class KeyReport:
     sent_extreme: int
     counted: int
     by_kind: dict[str, int]
+    #: of this key's fuzz samples, how many the observer recognised (by source) and dropped
+    recognised: int = 0
 
 
 @dataclass
@@ -320,12 +337,16 @@ class FuzzReport:
     def ok(self) -> bool:
         return (all(self.alive.values()) and not self.bad_outputs
                 and all(k.counted == k.sent_bad for k in self.keys)
+                and all(k.recognised == k.sent_bad + k.sent_extreme for k in self.keys)
                 and all(s == "running" for s in self.states.values()))
 
 
-def _check_outputs(obs, limits: OutputLimits, since: float, fuzzed_key: str,
+def _check_outputs(obs, limits: OutputLimits, since: float,
                    rejected_before: dict[str, int]) -> tuple[list[str], dict[str, int]]:
-    fuzzing_drive = fuzzed_key.endswith("/teleop/drive")
+    """The setup's outputs stamped at or after ``since`` that break ``limits``, and how
+    many of each the observer saw. The fuzzer's own samples are not among them on any
+    key: the observer drops them by their source (:meth:`Observer.exclude`), so what it
+    records or cannot decode here was published by a service."""
     bad: list[str] = []
     seen = {"robot": 0, "wheel": 0, "drive": 0}
 
@@ -345,17 +366,16 @@ def _check_outputs(obs, limits: OutputLimits, since: float, fuzzed_key: str,
         if not (ok(s.wheel_left_rad_s, limits.wheel_rad_s) and ok(s.wheel_right_rad_s, limits.wheel_rad_s)
                 and ok(s.linear_m_s, limits.robot_linear_m_s + 0.05)):
             bad.append(f"robot speed out of limits: {s.wheel_left_rad_s}, {s.wheel_right_rad_s}, {s.linear_m_s}")
-    if not fuzzing_drive:  # while the fuzzer itself publishes on the drive key, these are its own
-        for d in list(obs.drive):
-            if d.stamp_s < since:
-                continue
-            seen["drive"] += 1
-            if not (ok(d.linear_m_s, limits.drive_linear_m_s) and ok(d.angular_rad_s, limits.drive_angular_rad_s)):
-                bad.append(f"drive command out of limits: {d.linear_m_s}, {d.angular_rad_s}")
-    # the observer also hears the fuzzer on the key being fuzzed; anything else it cannot
-    # decode is a service's output with NaN or an out-of-range value
+    for d in list(obs.drive):
+        if d.stamp_s < since:
+            continue
+        seen["drive"] += 1
+        if not (ok(d.linear_m_s, limits.drive_linear_m_s) and ok(d.angular_rad_s, limits.drive_angular_rad_s)):
+            bad.append(f"drive command out of limits: {d.linear_m_s}, {d.angular_rad_s}")
+    # anything the observer could not decode is a service's output with NaN or an
+    # out-of-range value (the fuzzer's bad payloads never reach its decoder)
     rejected = {label: n - rejected_before.get(label, 0) for label, n in obs.bus.rejects.snapshot().items()
-                if not label.startswith(fuzzed_key + ":") and n != rejected_before.get(label, 0)}
+                if n != rejected_before.get(label, 0)}
     if rejected:
         bad.append(f"outputs the observer could not decode (NaN or out of range): {rejected}")
     return bad, seen
@@ -380,7 +400,10 @@ def run_setup_fuzz(directory, n_per_service: int, *, seed: int = 0, rate_hz: flo
     with FaultRig(Path(directory), opts) as rig:
         if rig.wait_ready(60) is None:
             raise RuntimeError("fuzz setup never became ready:\n" + rig.log_tail())
-        fz = BusFuzzer(rig.observer.bus.session, opts.rig)
+        # the fuzzer has a session of its own, and the observer drops what it publishes
+        fz_session = rig.observer.open_sibling()
+        fz = BusFuzzer(fz_session, opts.rig)
+        rig.observer.exclude(fz.source)
         try:
             for t in targets:
                 fz.wait_health(t.service)
@@ -391,13 +414,16 @@ def run_setup_fuzz(directory, n_per_service: int, *, seed: int = 0, rate_hz: flo
                 before = fz.rejected(t.service, key)
                 t0 = time.monotonic()
                 obs_rejected = rig.observer.bus.rejects.snapshot()
+                ignored_before = rig.observer.ignored(key)
                 res = fz.fuzz(t.topic, n, seed=seed + i, valid=t.valid, rate_hz=rate_hz)
                 counted = fz.wait_rejected(t.service, key, before + res.sent_bad, timeout_s=15.0) - before
-                bad, seen = _check_outputs(rig.observer, limits, t0, key, obs_rejected)
+                _wait(lambda: rig.observer.ignored(key) >= fz.sent[key] or None, 15.0)
+                bad, seen = _check_outputs(rig.observer, limits, t0, obs_rejected)
                 bad_outputs += [f"{key}: {b}" for b in bad]
                 for k, v in seen.items():
                     seen_total[k] = seen_total.get(k, 0) + v
-                reports.append(KeyReport(key, t.service, res.sent_bad, res.sent_extreme, counted, res.by_kind))
+                reports.append(KeyReport(key, t.service, res.sent_bad, res.sent_extreme, counted, res.by_kind,
+                                         rig.observer.ignored(key) - ignored_before))
                 if progress:
                     progress(f"{key}: sent {res.sent_bad} bad + {res.sent_extreme} extreme, counted {counted} "
                              f"in {time.monotonic() - t0:.1f} s")
@@ -408,4 +434,5 @@ def run_setup_fuzz(directory, n_per_service: int, *, seed: int = 0, rate_hz: flo
                 bad_outputs.append("the robot no longer drives after fuzzing")
         finally:
             fz.close()
+            fz_session.close()
     return FuzzReport(reports, alive, states, bad_outputs, seen_total)
