@@ -228,6 +228,22 @@ def wait_for(pred, timeout: float = 5.0, period: float = 0.01) -> bool:
     return bool(pred())
 
 
+def wait_quiet(count, quiet_s: float, timeout: float = 10.0, period: float = 0.01) -> bool:
+    """Wait until ``count()`` has not changed for ``quiet_s``: true if it went quiet
+    within ``timeout``. For "this stops": a stream that keeps going never passes, one
+    that stops passes however late a loaded host delivers its last messages."""
+    deadline = time.monotonic() + timeout
+    last, since = count(), time.monotonic()
+    while time.monotonic() < deadline:
+        time.sleep(period)
+        n, now = count(), time.monotonic()
+        if n != last:
+            last, since = n, now
+        elif now - since >= quiet_s:
+            return True
+    return False
+
+
 class DrivePublisher(threading.Thread):
     """Publishes a drive command at 50 Hz, like the teleop service (``linear_m_s`` may be changed
     while it runs); ``alive`` also declares the teleop liveliness token, which closing the bus drops."""

@@ -9,7 +9,7 @@ import pytest
 from lbg_net.bus import messages as m
 from lbg_net.services.teleop import TeleopParams, TeleopService
 from lbg_net.bus.transport import Bus
-from lbg_net.testing import connector_config, wait_for
+from lbg_net.testing import connector_config, wait_for, wait_quiet
 
 
 def wheel_state(seq, steer=0.3, pedal=0.2):
@@ -68,11 +68,9 @@ def test_service_runs_maps_and_stops_cleanly_undeclaring_token(bus_pair):
         assert len(drives) >= 5
         expect_v, expect_w = TeleopParams().mapping.drive(0.3, 0.2)
         assert abs(drives[-1].linear_m_s - expect_v) < 1e-12 and abs(drives[-1].angular_rad_s - expect_w) < 1e-12
-        # stale state -> no more drive commands
-        time.sleep(0.2)
-        n = len(drives)
-        time.sleep(0.2)
-        assert len(drives) == n
+        # stale state -> no more drive commands: the 100 Hz stream stops (three state
+        # timeouts without one), however late a loaded host delivers its last commands
+        assert wait_quiet(lambda: len(drives), quiet_s=0.3, timeout=10.0), len(drives)
         assert wait_for(lambda: any(h.state == "running" and h.cycles > 0 for h in health))
     finally:
         svc.request_stop()
