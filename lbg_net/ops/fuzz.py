@@ -353,25 +353,23 @@ def _check_outputs(obs, limits: OutputLimits, since: float,
     def ok(x: float, lim: float) -> bool:
         return math.isfinite(x) and abs(x) <= lim + 1e-9
 
-    for s in list(obs.wheel):
-        if s.stamp_s < since:
-            continue
-        seen["wheel"] += 1
-        if not (ok(s.steer_torque_nm, limits.steer_torque_nm) and ok(s.pedal_torque_nm, limits.pedal_torque_nm)):
-            bad.append(f"wheel torque out of limits: {s.steer_torque_nm}, {s.pedal_torque_nm}")
-    for s in list(obs.robot):
-        if s.stamp_s < since:
-            continue
-        seen["robot"] += 1
-        if not (ok(s.wheel_left_rad_s, limits.wheel_rad_s) and ok(s.wheel_right_rad_s, limits.wheel_rad_s)
-                and ok(s.linear_m_s, limits.robot_linear_m_s + 0.05)):
-            bad.append(f"robot speed out of limits: {s.wheel_left_rad_s}, {s.wheel_right_rad_s}, {s.linear_m_s}")
-    for d in list(obs.drive):
-        if d.stamp_s < since:
-            continue
-        seen["drive"] += 1
-        if not (ok(d.linear_m_s, limits.drive_linear_m_s) and ok(d.angular_rad_s, limits.drive_angular_rad_s)):
-            bad.append(f"drive command out of limits: {d.linear_m_s}, {d.angular_rad_s}")
+    L = limits
+    streams = (  # (name, messages, within limits, what to say if not)
+        ("wheel", obs.wheel, lambda s: ok(s.steer_torque_nm, L.steer_torque_nm) and ok(s.pedal_torque_nm, L.pedal_torque_nm),
+         lambda s: f"wheel torque out of limits: {s.steer_torque_nm}, {s.pedal_torque_nm}"),
+        ("robot", obs.robot, lambda s: (ok(s.wheel_left_rad_s, L.wheel_rad_s) and ok(s.wheel_right_rad_s, L.wheel_rad_s)
+                                        and ok(s.linear_m_s, L.robot_linear_m_s + 0.05)),
+         lambda s: f"robot speed out of limits: {s.wheel_left_rad_s}, {s.wheel_right_rad_s}, {s.linear_m_s}"),
+        ("drive", obs.drive, lambda d: ok(d.linear_m_s, L.drive_linear_m_s) and ok(d.angular_rad_s, L.drive_angular_rad_s),
+         lambda d: f"drive command out of limits: {d.linear_m_s}, {d.angular_rad_s}"),
+    )
+    for name, messages, within, say in streams:
+        for msg in list(messages):
+            if msg.stamp_s < since:
+                continue
+            seen[name] += 1
+            if not within(msg):
+                bad.append(say(msg))
     # anything the observer could not decode is a service's output with NaN or an
     # out-of-range value (the fuzzer's bad payloads never reach its decoder)
     rejected = {label: n - rejected_before.get(label, 0) for label, n in obs.bus.rejects.snapshot().items()
