@@ -23,10 +23,11 @@ def bus_pair():
 SMALL_STUDIES = Path(__file__).resolve().parents[1] / "configs" / "experiments"
 
 # -- lanes (pytest-xdist, ``-n auto --dist loadgroup`` in pyproject) -----------------------
-# A test here runs beside any other: in-process numerics with no bus, no processes, no
-# threads and no wall-clock bound. Every other test (Zenoh sessions, launched services,
-# servo loops, latency bounds) runs in the one "serial" lane, one at a time, as on an idle
-# machine; a new module is serial until it is listed here.
+# A module here is in-process numerics with no bus, no processes, no threads and no
+# wall-clock bound: it runs beside anything. Every other module (Zenoh sessions, launched
+# services, servo loops, latency bounds) is in the bus lane: at most two bus modules at a
+# time (one a worker), an EXCLUSIVE one alone (_bus_lane_share); each asserts what holds on
+# a busy host (docs/reliability.md), and CI runs the bus lane again beside a CPU hog.
 BESIDE_OTHERS = {
     "control/test_control_filters.py", "control/test_control_laws.py",
     "control/test_control_limits.py", "control/test_control_modulation.py",
@@ -66,35 +67,47 @@ SMALL_STUDY_READERS = {"drilling/test_study.py", "stylus/test_ch2_study.py", "te
 TESTS = Path(__file__).resolve().parent
 
 
+#: bus modules that must not share the machine with another bus module (a beside-others
+#: numerics test may still run on the other core): bounds that need the other core free
+EXCLUSIVE: set[str] = set()
+
+
+def module_of(path) -> str:
+    """A test module's path relative to tests/ (the names the tables above use)."""
+    return Path(str(path)).resolve().relative_to(TESTS).as_posix()
+
+
 def lane_of(module: str) -> str:
-    """The xdist group of a test module (a path relative to tests/)."""
-    if module in SMALL_STUDY_READERS:
-        return "small_studies"
-    if module in BESIDE_OTHERS:
-        return module
-    return "serial"
+    """"beside" for in-process numerics (and the small-study readers), "bus" for the rest:
+    Zenoh sessions, launched services, servo loops, latency bounds."""
+    return "beside" if module in BESIDE_OTHERS or module in SMALL_STUDY_READERS else "bus"
+
+
+def group_of(module: str) -> str:
+    """The xdist group of a test module: its own (module fixtures are built once), or one
+    group for the small-study readers (their study runs once)."""
+    return "small_studies" if module in SMALL_STUDY_READERS else module
 
 
 def pytest_addoption(parser):
     group = parser.getgroup("lbg_net lanes and load")
-    group.addoption("--lane", choices=("all", "serial", "beside"), default="all",
-                    help="run only the serial lane (buses, processes, servo loops, latency "
-                         "bounds) or only the tests that run beside others")
+    group.addoption("--lane", choices=("all", "bus", "beside"), default="all",
+                    help="run only the bus lane (buses, processes, servo loops, latency "
+                         "bounds) or only the in-process numerics")
     group.addoption("--under-load", action="store_true",
                     help="run while a CPU hog (a plain busy-loop process, started and stopped "
                          "by this run) takes one core: the suite must stay green on a busy host")
 
 
 def pytest_collection_modifyitems(config, items):
-    """One xdist group per module beside others (its module fixtures are built once), one
-    for the small-study readers, and one "serial" group for the rest; ``--lane`` keeps one
-    side only."""
+    """An xdist group per module (one for the small-study readers); ``--lane`` keeps one
+    lane only."""
     lane = config.getoption("--lane")
     kept, dropped = [], []
     for item in items:
-        group = lane_of(Path(str(item.fspath)).resolve().relative_to(TESTS).as_posix())
-        item.add_marker(pytest.mark.xdist_group(group))
-        if lane == "all" or (lane == "serial") == (group == "serial"):
+        module = module_of(item.fspath)
+        item.add_marker(pytest.mark.xdist_group(group_of(module)))
+        if lane in ("all", lane_of(module)):
             kept.append(item)
         else:
             dropped.append(item)
@@ -108,8 +121,16 @@ def _is_xdist_worker(config) -> bool:
 
 
 def pytest_configure(config):
-    """``--under-load``: the controlling process starts the CPU hog once (xdist workers
-    share it), before any test."""
+    """Each process gets its own launcher runtime dir (``lbg-net list`` finds the hub of
+    its own test, not another worker's); ``--under-load``: the controlling process starts
+    the CPU hog once (xdist workers share it), before any test."""
+    import os
+    import tempfile
+
+    from lbg_net.bus.discovery import RUNTIME_ENV
+
+    worker = config.workerinput["workerid"] if _is_xdist_worker(config) else "main"
+    os.environ[RUNTIME_ENV] = tempfile.mkdtemp(prefix=f"lbg-runtime-{worker}-")
     if config.getoption("--under-load") and not _is_xdist_worker(config):
         from lbg_net.testing import CpuHog
 
@@ -120,6 +141,28 @@ def pytest_unconfigure(config):
     hog = getattr(config, "_lbg_cpu_hog", None)
     if hog is not None:
         hog.stop()
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _bus_lane_share(request, tmp_path_factory):
+    """Bus modules run two at a time under xdist (one a worker), an :data:`EXCLUSIVE` one
+    alone: a readers-writer lock on a file all workers share, held for the whole module
+    (its module fixtures launch setups too). A turnstile lock lets a waiting exclusive
+    module in before the next shared one."""
+    import fcntl
+
+    if lane_of(module_of(request.path)) != "bus" or not hasattr(request.config, "workerinput"):
+        yield
+        return
+    root = tmp_path_factory.getbasetemp().parent  # shared by the workers of this run
+    with open(root / "bus-lane.turnstile", "a") as turn, open(root / "bus-lane.lock", "a") as lock:
+        fcntl.flock(turn, fcntl.LOCK_EX)
+        fcntl.flock(lock, fcntl.LOCK_EX if module_of(request.path) in EXCLUSIVE else fcntl.LOCK_SH)
+        fcntl.flock(turn, fcntl.LOCK_UN)
+        try:
+            yield
+        finally:
+            fcntl.flock(lock, fcntl.LOCK_UN)
 
 
 #: a test slower than this on the CI machine is a candidate for a shared fixture or a
