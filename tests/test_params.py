@@ -5,7 +5,6 @@ with the YAML loader's own message, non-live fields, the recorded ParamChange, t
 from __future__ import annotations
 
 import json
-import statistics
 import threading
 import time
 
@@ -83,24 +82,30 @@ def test_get_returns_the_running_values(running):
 
 
 def test_a_mode_switch_changes_the_published_commands(running):
-    """none <-> constant a few times: each set answers with the applied mode, and the steering
-    commands carry the new stiffness soon after (median and max printed; the 50 ms target is
-    measured by bench/param_switch.py on an idle machine)."""
-    latencies = []
+    """none <-> constant a few times: each set answers with the applied mode, every change
+    is announced, and every steering command stamped from a change's announcement until
+    the next set was sent carries that change's stiffness (a set is applied between
+    cycles, then announced). How soon (the 50 ms target) is measured by
+    bench/bench_param_switch.py."""
+    windows = []  # (stiffness, announced at, next set sent at)
     for i in range(8):
         mode, want = ("constant", STIFFNESS) if i % 2 == 0 else ("none", 0.0)
         t0 = time.monotonic()
+        if windows:
+            windows[-1] = (*windows[-1][:2], t0)
         assert running.client.set("guidance", "mode", mode) == mode
-        assert wait_for(lambda t0=t0, want=want: any(t >= t0 and c.stiffness == want for t, c in running.steer),
-                        timeout=5)
-        latencies.append(next(t for t, c in running.steer if t >= t0 and c.stiffness == want) - t0)
         assert running.svc.params.mode == mode and running.svc.law.cfg.mode == mode
-    print(f"\nmode switch -> first new command: median {statistics.median(latencies) * 1e3:.1f} ms, "
-          f"max {max(latencies) * 1e3:.1f} ms over {len(latencies)}")
-    assert max(latencies) < 1.0  # generous: the machine is shared; the target is 50 ms
+        assert wait_for(lambda i=i: len(running.changes) > i, timeout=30), running.changes
+        announced = running.changes[i].stamp_s
+        assert wait_for(lambda: any(c.stamp_s >= announced for _, c in list(running.steer)), timeout=30)
+        windows.append((want, announced, float("inf")))
     assert [json.loads(ch.value_json) for ch in running.changes] == ["constant", "none"] * 4
     assert running.changes[0].previous_json == '"none"' and running.changes[0].source == "test"
     assert running.changes[0].service == "guidance" and running.changes[0].path == "mode"
+    commands = [c for _, c in list(running.steer)]
+    for want, start, end in windows:
+        between = [c.stiffness for c in commands if start <= c.stamp_s < end]
+        assert between and set(between) == {want}, (want, between)
 
 
 def test_gains_and_limits_change_live(running):
