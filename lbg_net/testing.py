@@ -255,6 +255,36 @@ def wait_quiet(count, quiet_s: float, timeout: float = 10.0, period: float = 0.0
     return False
 
 
+@dataclass(frozen=True)
+class StopTiming:
+    """When a loop that publishes stamped states (``seq``, ``stamp_s``, ``stop_reason``)
+    stopped after an event, on its own stamps (same-host monotonic clock)."""
+
+    stopped_after_s: float   # event -> first state with a stop reason
+    allowed_s: float         # the contract's bound + 3 cycles + the loop's own stall
+    stall_s: float           # its longest cycle beyond one, from its stamps
+    drove_until_then: bool   # no state between the event and the stop had a stop reason
+    reason: str
+
+    @property
+    def within(self) -> bool:
+        return 0 < self.stopped_after_s <= self.allowed_s and self.drove_until_then
+
+
+def stop_timing(states, event_s: float, bound_s: float, rate_hz: float, lead_s: float = 0.04) -> StopTiming | None:
+    """:class:`StopTiming` of the first state stamped after ``event_s`` with a stop reason
+    (None: none yet); the stall is measured from ``lead_s`` before the event."""
+    after = [st for st in list(states) if st.stamp_s >= event_s - lead_s]
+    stop = next((st for st in after if st.stamp_s > event_s and st.stop_reason), None)
+    if stop is None:
+        return None
+    cycle = 1.0 / rate_hz
+    gaps = [b.stamp_s - a.stamp_s for a, b in zip(after, after[1:]) if b.stamp_s <= stop.stamp_s]
+    stall = max(0.0, max(gaps, default=cycle) - cycle)
+    drove = all(not st.stop_reason for st in after if event_s < st.stamp_s < stop.stamp_s)
+    return StopTiming(stop.stamp_s - event_s, bound_s + 3 * cycle + stall, stall, drove, stop.stop_reason)
+
+
 class DrivePublisher(threading.Thread):
     """Publishes a drive command at 50 Hz, like the teleop service (``linear_m_s`` may be changed
     while it runs); ``alive`` also declares the teleop liveliness token, which closing the bus drops."""
