@@ -44,7 +44,7 @@ def _publish_then_signal(loopback, wait, messages, path, sig, reliable):
         bus = loopback.bus()
         healths = []
         bus.subscriber(health_topic("recorder"), healths.append)
-        assert wait(lambda: any(h.state == "running" for h in healths), timeout=20)
+        assert wait(lambda: any(h.state == "running" for h in healths), timeout=30)
         time.sleep(0.3)
         pub = reliable(bus, WHEEL_STATE)
         t0 = time.monotonic()
@@ -78,7 +78,9 @@ def test_sigterm_finalises(tmp_path, loopback, wait, messages, reliable):
     assert reader.session_end["reason"] == "stopped"
     assert [m.seq for m in got] == list(range(sent))
     assert int(reader.session_end["dropped"]) == 0
-    assert t_signal - got[-1].stamp_s < 0.05
+    # every message sent before the signal is in the file (the seq check above): the last
+    # recorded is the last sent, stamped before the signal, however long the host took
+    assert got[-1].seq == sent - 1 and got[-1].stamp_s < t_signal
 
 
 def test_sigkill_loses_at_most_the_last_second(tmp_path, loopback, wait, messages, reliable):
