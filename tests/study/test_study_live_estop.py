@@ -20,15 +20,16 @@ from lbg_net.study.protocol.session import LinePrompter, SessionStopped, run_ses
 from lbg_net.study.protocol.store import ResultsStore
 from lbg_net.study.protocol.tasks import COLUMNS
 
-from .test_protocol_live import protocol_file
+from .test_protocol_live import TIME_LIMIT_S, protocol_file
 
 pytestmark = pytest.mark.slow
 
 ENGAGE_AFTER_S = 2.0
 
 
-def engage_during_first_trial(executor: LiveExecutor, done: threading.Event) -> None:
-    """Waits for the executor's bus and its first start marker, then engages the e-stop."""
+def engage_during_first_trial(executor: LiveExecutor, done: threading.Event, engaged: list[float]) -> None:
+    """Waits for the executor's bus and its first start marker, then engages the e-stop
+    (the engage's stamp appended to ``engaged``)."""
     while executor.bus is None and not done.is_set():
         time.sleep(0.1)
     if done.is_set():
@@ -38,7 +39,8 @@ def engage_during_first_trial(executor: LiveExecutor, done: threading.Event) -> 
         latest = markers.latest()
         if latest is not None and latest.msg.phase == "start":
             time.sleep(ENGAGE_AFTER_S)
-            executor.bus.publisher(ESTOP_ENGAGE).put(EstopEngage(seq=1, stamp_s=time.monotonic(),
+            engaged.append(time.monotonic())
+            executor.bus.publisher(ESTOP_ENGAGE).put(EstopEngage(seq=1, stamp_s=engaged[-1],
                                                                  issuer="experimenter", reason="subject's hand"))
             return
         time.sleep(0.05)
@@ -53,7 +55,8 @@ def test_an_estop_aborts_the_live_trial_and_holds_the_next(tmp_path):
     executor = LiveExecutor(protocol, str(path), store.folder, "S01", keys=KeyQueue(io.StringIO()),
                             prompter=prompter, log=lines.append)
     done = threading.Event()
-    engager = threading.Thread(target=engage_during_first_trial, args=(executor, done), daemon=True)
+    engaged: list[float] = []
+    engager = threading.Thread(target=engage_during_first_trial, args=(executor, done, engaged), daemon=True)
     engager.start()
     try:
         with pytest.raises(SessionStopped, match=r"S01 stopped: trial 1 .* aborted 3 times .*last: not started: "
@@ -73,4 +76,6 @@ def test_an_estop_aborts_the_live_trial_and_holds_the_next(tmp_path):
     # one start (the latched attempts never started), ended as aborted with the reason, no 'end'
     assert [(t.phase, t.index) for t in markers] == [("start", 0), ("aborted", 0)]
     assert markers[1].end_reason == rows[0]["end_reason"]
-    assert markers[1].stamp_s - markers[0].stamp_s < ENGAGE_AFTER_S + 2.0   # aborted at once, not at the time limit
+    # aborted by the e-stop: after it was engaged, and before the trial's time limit would
+    # have ended it (same-host stamps; how soon is the e-stop tests' deadline)
+    assert engaged and engaged[0] <= markers[1].stamp_s < markers[0].stamp_s + TIME_LIMIT_S, (engaged, markers)
