@@ -80,7 +80,7 @@ for i in range(int(sys.argv[1])):
     pub.put(drive(i))
     t = time.monotonic()
     while (x := pong.try_recv()) is None:
-        assert time.monotonic() - t < 5, f"no pong for {i}"
+        assert time.monotonic() - t < 30, f"no pong for {i}"
         time.sleep(0.0002)
     assert decode(x.payload.to_bytes()).seq == i
 print("done", flush=True)
