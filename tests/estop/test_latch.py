@@ -22,6 +22,11 @@ def _engage(pub, issuer="test") -> None:
     pub.put(m.EstopEngage(seq=1, stamp_s=time.monotonic(), issuer=issuer, reason="test"))
 
 
+def _rejected(bus, topic) -> int:
+    """Samples on ``topic`` that ``bus`` counted as rejected (any kind)."""
+    return sum(n for k, n in bus.rejects.snapshot().items() if k.startswith(topic.key(RIG)))
+
+
 def bad_releases(pki, used: m.EstopRelease, n: int, seed: int = 7) -> list[tuple[str, m.EstopRelease]]:
     """``n`` release attempts, none of them authorised, with the refusal kind each must get."""
     exp, op, rogue = pki["experimenter"], pki["operator"], pki["rogue"]
@@ -80,7 +85,11 @@ def test_engage_latches_and_publishes_the_state(latch):
     assert changes == [True] and "operator.test" in lt.engaged_by
     assert wait_for(lambda: states.latest() is not None and states.latest().msg.latched, timeout=2)
     _engage(engage)   # a repeat changes nothing
-    time.sleep(0.1)
+    # ...proven once a malformed marker put after it on the same publisher is counted
+    dev = lt.bus
+    before = _rejected(dev, m.ESTOP_ENGAGE)
+    engage.put_bytes(b"\xc1")
+    assert wait_for(lambda: _rejected(dev, m.ESTOP_ENGAGE) > before, timeout=30)
     assert changes == [True]
 
 
@@ -140,16 +149,15 @@ def test_malformed_estop_bytes_are_counted_and_change_nothing(latch, buses):
     for payload in (b"\xc1", b"", b"\x93\xa3abc\x01\x02", m.encode(m.DriveCommand(seq=1, stamp_s=1.0, linear_m_s=0.0, angular_rad_s=0.0))):
         raw_engage.put(payload)
         raw_release.put(payload)
-    time.sleep(0.3)
+    # every one counted: all of them were handled (none pending) when the latch is looked at
+    assert wait_for(lambda: _rejected(dev, m.ESTOP_ENGAGE) >= 4 and _rejected(dev, m.ESTOP_RELEASE) >= 4,
+                    timeout=30), dev.rejects.snapshot()
     assert not lt.latched and changes == []
-    counts = dev.rejects.snapshot()
-    engage_bad = sum(n for k, n in counts.items() if k.startswith(m.ESTOP_ENGAGE.key(RIG)))
-    release_bad = sum(n for k, n in counts.items() if k.startswith(m.ESTOP_RELEASE.key(RIG)))
-    assert engage_bad == 4 and release_bad == 4, counts
+    assert _rejected(dev, m.ESTOP_ENGAGE) == 4 and _rejected(dev, m.ESTOP_RELEASE) == 4, dev.rejects.snapshot()
     _engage(engage)   # and the latch still works
-    assert wait_for(lambda: lt.latched, timeout=2)
+    assert wait_for(lambda: lt.latched, timeout=30)
     raw_release.put(b"\x00garbage")
-    time.sleep(0.2)
+    assert wait_for(lambda: _rejected(dev, m.ESTOP_RELEASE) == 5, timeout=30)  # handled, and:
     assert lt.latched
 
 
