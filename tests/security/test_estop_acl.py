@@ -37,7 +37,15 @@ def test_only_the_experimenter_puts_a_release_and_every_member_may_engage(pki, a
     for _ in range(5):
         op_release.put(stolen)
         time.sleep(0.1)
-    time.sleep(0.5)
+    # then a malformed engage from the same session at the same (control) priority, which
+    # the ACL lets through and the robot counts: once it is counted, the releases put
+    # before it would have been handled too
+    def engage_rejects() -> int:
+        return sum(n for k, n in robot.rejects.snapshot().items() if k.startswith(m.ESTOP_ENGAGE.key("rig1")))
+
+    before = engage_rejects()
+    engage.put_bytes(b"\xc1")
+    assert wait_for(lambda: engage_rejects() > before, timeout=30), robot.rejects.snapshot()
     assert latch.latched and latch.releases_refused == 0   # never even reached the robot
     # the same release from the experimenter's session goes through
     assert wait_for(lambda: exp_release.put(stolen) or not latch.latched, timeout=10, period=0.3)
