@@ -17,7 +17,8 @@ KINDS = {"wheel": "wheel", "robot": "robot", "guidance": "wheel_guidance"}
 
 def test_engage_latch_and_fault_halt_a_trial(bus_pair):
     service_bus, executor_bus, _ = bus_pair
-    watch = HaltWatch(executor_bus, KINDS)
+    heard: list[Health] = []
+    watch = HaltWatch(executor_bus, KINDS, on_health=heard.append)
     latch = EstopLatch(service_bus, "wheel", EstopConfig(query_timeout_s=0.2), service_bus.publisher(WHEEL_ESTOP))
     time.sleep(0.3)
     started = time.monotonic()
@@ -46,7 +47,8 @@ def test_engage_latch_and_fault_halt_a_trial(bus_pair):
     health.put(Health(seq=2, stamp_s=0.0, service="robot", state="running", **loop))
     assert wait_for(lambda: watch.latched() is None)
     # a service that is not in the setup does not stop the study
-    service_bus.publisher(health_topic("robot")).put(Health(seq=3, stamp_s=0.0, service="other", state="fault",
-                                                                **loop))
-    time.sleep(0.3)
-    assert watch.latched() is None
+    health.put(Health(seq=3, stamp_s=0.0, service="other", state="fault", **loop))
+    # ...looked at once a health put after it on the same publisher has been heard
+    health.put(Health(seq=4, stamp_s=0.0, service="robot", state="running", **loop))
+    assert wait_for(lambda: any(h.seq == 4 for h in heard), timeout=30)
+    assert any(h.service == "other" for h in heard) and watch.latched() is None
