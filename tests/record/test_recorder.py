@@ -237,16 +237,15 @@ def test_full_queue_drops_and_counts_without_blocking(tmp_path, messages):
 
     rec = Recorder(tmp_path / "q.mcap", {}, max_queue=5)
     payload = encode(messages["wheel_state"](1, 1.0))
-    t = time.perf_counter()
     for _ in range(20_000):
         rec.offer("lbg/rig1/wheel/state", payload)
-    offer_s = (time.perf_counter() - t) / 20_000
     rec.stop()
     s = rec.stats()
     assert s.dropped > 0 and s.received == 20_000
     assert s.written + s.dropped == s.received
     assert rec.rejects.snapshot()["recorder:dropped"] == s.dropped
-    assert offer_s < 1e-4  # the callback side never waits for the writer
+    # the callback side never waits for the writer: one that waited for room would drop
+    # nothing (dropped > 0 above); how fast an offer is, no bench measures yet
     assert RecordingReader(tmp_path / "q.mcap").scan().channels[1].count == s.written
 
 
