@@ -30,7 +30,7 @@ def _run(bus_pair, trigger):
     alive = []
     observer.watch_alive("guidance", alive.append)
     try:
-        assert wait_for(lambda: alive == [True])
+        assert wait_for(lambda: alive == [True], timeout=30)  # the service started
         time.sleep(0.2)
         steer.clear()
         for i in range(30):

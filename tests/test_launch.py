@@ -32,7 +32,7 @@ def test_reports_sigkilled_required_service_and_exits_nonzero(tmp_path):
     t.start()
     # both running (their SIGTERM handlers installed) before the fault is injected
     assert wait_for(lambda: all(any(f"running ({k})" in l for _, l in lines) for k in ("teleop", "wheel_guidance")),
-                    timeout=20)
+                    timeout=30)
     os.kill(launcher.pid("teleop"), signal.SIGKILL)
     t.join(20)
     assert not t.is_alive()

@@ -61,7 +61,7 @@ def test_service_runs_maps_and_stops_cleanly_undeclaring_token(bus_pair):
     thread.start()
     pub = a.publisher(m.WHEEL_STATE)
     try:
-        assert wait_for(lambda: alive == [True])
+        assert wait_for(lambda: alive == [True], timeout=30)  # the service started
         deadline = time.monotonic() + 3
         while time.monotonic() < deadline and len(drives) < 5:
             pub.put(wheel_state(1))

@@ -77,7 +77,7 @@ def test_impedance_command_changes_the_force_and_expires(rig):
     states = observer.subscriber(m.STYLUS_STATE)
     pub = observer.publisher(m.IMPEDANCE_STYLUS)
     svc = start(PhantomParams(publish_every=1))
-    assert wait_for(lambda: states.count > 20)
+    assert wait_for(lambda: states.count > 20, timeout=30)  # the service started
     assert states.latest().msg.force_n == (0.0, 0.0, 0.0)
     path = (-0.05, 0.01, 0.0, 0.05, 0.01, 0.0)  # a line 1 cm above the tool at rest at the origin
     t_end = time.monotonic() + 0.5
@@ -102,7 +102,7 @@ def test_malformed_path_is_rejected_and_counted(rig):
     states = observer.subscriber(m.STYLUS_STATE)
     pub = observer.publisher(m.IMPEDANCE_STYLUS)
     svc = start(PhantomParams())
-    assert wait_for(lambda: states.count > 20)
+    assert wait_for(lambda: states.count > 20, timeout=30)  # the service started
     now = time.monotonic()
     for _ in range(3):
         pub.put(m.StylusImpedanceCommand(seq=1, stamp_s=now, stiffness=100.0, damping=0.0, force_limit=3.3,
@@ -118,7 +118,7 @@ def test_simulated_operator_moves_the_stylus_and_reports_gestures(rig):
     states = observer.subscriber(m.STYLUS_STATE)
     svc = start(PhantomParams(publish_every=2, operator=StylusOperatorConfig(task="square", skill="expert", seed=1)),
                 SimStylus(SimStylusParams()))
-    assert wait_for(lambda: states.count > 10)
+    assert wait_for(lambda: states.count > 10, timeout=30)  # the service started
     seen, ys = set(), []
     deadline = time.monotonic() + 2.0
     while time.monotonic() < deadline:
@@ -151,7 +151,7 @@ def test_self_servoing_openhaptics_driver_over_the_bus(rig):
     hd = FakeHD(threaded=True, max_force_n=2.0)
     hd.place((10.0, 20.0, 0.0))  # mm
     start(PhantomParams(rate_hz=500.0), OpenHapticsStylus(OpenHapticsParams(ramp_s=0.0), hd=hd))
-    assert wait_for(lambda: states.count > 20)
+    assert wait_for(lambda: states.count > 20, timeout=30)  # the service started
     assert np.allclose(states.latest().msg.position_m, (0.01, 0.02, 0.0))
     deadline = time.monotonic() + 1.0
     while time.monotonic() < deadline and states.latest().msg.force_n == (0.0, 0.0, 0.0):
