@@ -97,7 +97,9 @@ def test_robot_proxy_restart_starts_stopped_then_drives(rig):
     inj = rig.inject("robot", signal.SIGKILL)
     rig.recover(inj)
     assert inj.recovered_s is not None, rig.log_tail()
-    fresh = [s for s in rig.observer.robot if s.stamp_s > inj.t_inject]
+    # the new proxy's states: stamped after the old one was dead (a loaded host delivers the
+    # signal late), copied under the observer's lock (its bus thread appends meanwhile)
+    fresh = [s for _, s in rig.observer.robot_since(inj.t_halted)]
     assert fresh[0].stop_reason  # a new proxy never moves before it has a fresh command
 
 
