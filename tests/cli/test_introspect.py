@@ -73,6 +73,8 @@ def live(runtime):
 
 
 def test_list_finds_the_running_setup_by_itself(live, capsys):
+    sent = []
+    live.bus.subscriber(m.WHEEL_STATE, lambda s: sent.append(s.stamp_s))
     assert main(["list", "--window", "1.5"]) == 0
     out = capsys.readouterr().out
     assert f"rig rig1 (hub {live.endpoint} of launcher pid" in out and "1 services alive" in out
@@ -80,7 +82,11 @@ def test_list_finds_the_running_setup_by_itself(live, capsys):
     assert "running" in row and " 500 " in row and "sim driver" in row
     topic = next(line for line in out.splitlines() if line.startswith("lbg/rig1/wheel/state"))
     hz = float(topic.split()[1])
-    assert 0.7 * RATE_HZ < hz < 1.2 * RATE_HZ and "application/msgpack;lbg.WheelPedalState" in topic
+    # list counts arrivals over its own window: against what the publisher achieved meanwhile
+    # (its own stamps), not 500 Hz, with the publisher's ceiling above
+    achieved = _put_rate(list(sent))
+    assert 0.7 * achieved < hz < 1.2 * RATE_HZ, (hz, achieved)
+    assert "application/msgpack;lbg.WheelPedalState" in topic
 
 
 def test_echo_prints_decoded_messages(live, capsys):
@@ -96,13 +102,25 @@ def test_echo_prints_decoded_messages(live, capsys):
     assert all(line.split()[1].startswith("seq=") for line in plain)
 
 
+def _put_rate(stamps: list[float]) -> float:
+    """The rate the publisher achieved, from its own stamps (a busy host's rate, not RATE_HZ)."""
+    return (len(stamps) - 1) / (stamps[-1] - stamps[0])
+
+
 def test_hz_measures_the_publisher_rate(live, capsys):
+    sent = []  # the publisher's own stamps of what it put while hz ran
+    live.bus.subscriber(m.WHEEL_STATE, lambda s: sent.append(s.stamp_s))
     assert main(["hz", "wheel/state", "--duration", "2.6", "--window", "2"]) == 0
     lines = [line for line in capsys.readouterr().out.splitlines() if "Hz" in line]
     assert len(lines) >= 2
     rate = float(lines[-1].split(": ")[1].split()[0])
     mean_ms = float(lines[-1].split("mean ")[1].split()[0])
-    assert 0.8 * RATE_HZ < rate < 1.2 * RATE_HZ and 1.6 < mean_ms < 2.5
+    # hz times the puts (HLC stamps), so it reports what the publisher achieved, whatever the
+    # host let it do; the publisher keeps its 500 Hz ceiling; how close a loaded host keeps
+    # it to 500 Hz is bench/bench_introspect.py's
+    achieved = _put_rate(list(sent))
+    assert 0.9 * achieved < rate < 1.1 * achieved and rate < 1.2 * RATE_HZ, (rate, achieved)
+    assert mean_ms == pytest.approx(1e3 / rate, rel=0.01)
 
 
 def test_status_prints_the_health_table(live, capsys):
