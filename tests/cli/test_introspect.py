@@ -116,8 +116,8 @@ def test_hz_measures_the_publisher_rate(live, capsys):
     rate = float(lines[-1].split(": ")[1].split()[0])
     mean_ms = float(lines[-1].split("mean ")[1].split()[0])
     # hz times the puts (HLC stamps), so it reports what the publisher achieved, whatever the
-    # host let it do; the publisher keeps its 500 Hz ceiling; how close a loaded host keeps
-    # it to 500 Hz is bench/bench_introspect.py's
+    # host let it do; the publisher keeps its 500 Hz ceiling (how close a loaded host keeps
+    # it to 500 Hz, no bench measures: bench/bench_introspect.py measures the tools' CPU)
     achieved = _put_rate(list(sent))
     assert 0.9 * achieved < rate < 1.1 * achieved and rate < 1.2 * RATE_HZ, (rate, achieved)
     assert mean_ms == pytest.approx(1e3 / rate, rel=0.01)
