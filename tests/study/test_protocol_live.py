@@ -3,7 +3,12 @@ on the simulated wheel/robot setup, through `lbg-net study run --subject`: the s
 launched once per session, the guidance mode switched by live parameters, the simulated
 robot put back at the world's start before each trial (live ``episode``) and the simulated
 operator driving from each "start" to "stop" (``cue: study``), trial markers and parameter
-changes in one MCAP per session, each row's metrics from that recording."""
+changes in one MCAP per session, each row's metrics from that recording.
+
+Sized so that no test drives for more than ~40 s: the tiny protocol's two sessions run in
+one module fixture, one per test (the second joins the first's store), and the shipped
+protocol drives its three conditions on the slalom's first cone (its models are trained on
+two-cone tracks: the track's length is not what the test checks)."""
 
 from __future__ import annotations
 
@@ -26,8 +31,8 @@ ROOT = Path(__file__).resolve().parents[2]
 SLALOM = ROOT / "configs" / "worlds" / "slalom.yaml"
 STEER = {"stiffness": 4.0, "damping": 0.1, "setpoint_rad": 0.3}
 TIME_LIMIT_S = 60.0   # the novice drives the 9 m slalom in ~25 s
-GOAL_X_M = 9.0        # slalom.yaml
 SHORT_GOAL_X_M = 5.0  # the tiny protocol's track: the slalom's first two cones
+FIRST_CONE_GOAL_X_M = 3.0  # the shipped protocol's live track: the slalom's first cone (~9 s a drive)
 
 
 @dataclass
@@ -99,14 +104,14 @@ def check_row_against_recording(row: dict, trial: RecordedTrial, goal_x_m: float
         assert 0.05 < rms <= rendered
 
 
-def short_slalom(tmp_path: Path) -> Path:
-    """The shipped slalom cut after its second cone (goal line at 5 m): the tiny protocol
-    tests the executor, not the track, and drives it in half the time."""
+def short_slalom(tmp_path: Path, goal_x_m: float = SHORT_GOAL_X_M) -> Path:
+    """The shipped slalom cut before ``goal_x_m`` (default 5 m: after its second cone): the
+    live tests test the executor, not the track, and drive it in half the time or less."""
     world = yaml.safe_load(SLALOM.read_text())
-    world.update(name="slalom_short", goal_x_m=SHORT_GOAL_X_M,
-                 circles=[c for c in world["circles"] if c[0] < SHORT_GOAL_X_M],
-                 route=[r for r in world["route"] if r[0] <= SHORT_GOAL_X_M + 2.0])
-    path = tmp_path / "slalom_short.yaml"
+    world.update(name="slalom_short", goal_x_m=goal_x_m,
+                 circles=[c for c in world["circles"] if c[0] < goal_x_m],
+                 route=[r for r in world["route"] if r[0] <= goal_x_m + 2.0])
+    path = tmp_path / f"slalom_short_{goal_x_m:g}.yaml"
     path.write_text(yaml.safe_dump(world))
     return path
 
@@ -149,16 +154,74 @@ def protocol_file(tmp_path: Path) -> Path:
     return path
 
 
-def test_tiny_live_protocol_over_zenoh(tmp_path):
-    protocol, out = protocol_file(tmp_path), tmp_path / "out"
-    for subject in ("S01", "S02"):
-        done = subprocess.run([sys.executable, "-m", "lbg_net.cli", "study", "run", str(protocol), "--subject",
-                               subject, "--out", str(out)], capture_output=True, text=True, timeout=240,
-                              stdin=subprocess.DEVNULL)
-        assert done.returncode == 0, done.stdout + done.stderr
-    store = out / "tiny_live"
-    with (store / "trials.csv").open(newline="") as fh:
-        rows = list(csv.DictReader(fh))
+class TinyStudy:
+    """The tiny protocol's store, its sessions run through `lbg-net study run --subject` in
+    subject order, each once a module (the tests read them, never write into them)."""
+
+    def __init__(self, folder: Path):
+        self.protocol, self.out = protocol_file(folder), folder / "out"
+        self.store = self.out / "tiny_live"
+        self.ran: list[str] = []
+
+    def run(self, *subjects: str) -> list[dict]:
+        """The store's rows once ``subjects`` (and every subject before them) have run."""
+        for subject in subjects:
+            if subject not in self.ran:
+                done = subprocess.run([sys.executable, "-m", "lbg_net.cli", "study", "run", str(self.protocol),
+                                       "--subject", subject, "--out", str(self.out)], capture_output=True,
+                                      text=True, timeout=240, stdin=subprocess.DEVNULL)
+                assert done.returncode == 0, done.stdout + done.stderr
+                self.ran.append(subject)
+        with (self.store / "trials.csv").open(newline="") as fh:
+            return list(csv.DictReader(fh))
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory):
+    """One tiny study for the module: its first session is billed to the first test, its
+    second to the second (each ~35 s, a launch and two ~13 s drives)."""
+    return TinyStudy(tmp_path_factory.mktemp("tiny_live"))
+
+
+def check_session_recording(path: Path, rows: list[dict]) -> None:
+    """One session's MCAP against the store's rows of its subject: the markers, the mode
+    each trial started in, and each row against what the recording shows."""
+    reader = RecordingReader(path)
+    markers, mode, modes_at_start = [], "none", []  # the setup starts in mode none
+    for m in reader.messages():  # file order: what the recorder saw, in order
+        if m.channel.topic == STUDY_TRIAL.key("rig1"):
+            markers.append(decode(m.data))
+            if markers[-1].phase == "start":
+                modes_at_start.append(mode)
+        elif m.channel.topic.endswith("/param"):
+            change = decode(m.data)
+            if change.service == "guidance" and change.path == "mode":
+                mode = json.loads(change.value_json)
+    assert reader.finalised and reader.session.get("subject") == path.name.split("-")[0]
+    subject = markers[0].subject
+    mine = [r for r in rows if r["subject"] == subject]
+    assert [(t.phase, t.condition) for t in markers] == \
+        [(p, r["mode"]) for r in mine for p in ("start", "end")]
+    # the guidance service had applied each condition's mode before its trial started
+    assert modes_at_start == [r["guidance"] for r in mine]
+    trials = recorded_trials(path)
+    for r in mine:
+        check_row_against_recording(r, trials[int(r["index"])], SHORT_GOAL_X_M)
+
+
+def test_tiny_live_first_session_over_zenoh(tiny):
+    """The first subject's session alone: both conditions driven live, one recording."""
+    rows = tiny.run("S01")
+    assert [(r["subject"], r["status"], r["executor"]) for r in rows] == [("S01", "finished", "live")] * 2
+    assert {r["mode"] for r in rows} == {"NG", "CG"}
+    [mcap] = sorted((tiny.store / "sessions").glob("*.mcap"))
+    check_session_recording(mcap, rows)
+
+
+def test_tiny_live_protocol_over_zenoh(tiny):
+    """The second subject's session joins the first's store: both Latin-square orders, one
+    recording per session, the conditions' effect, the report."""
+    rows, store = tiny.run("S01", "S02"), tiny.store
     assert [(r["subject"], r["status"], r["executor"]) for r in rows] == \
         [("S01", "finished", "live")] * 2 + [("S02", "finished", "live")] * 2
     assert {r["mode"] for r in rows if r["subject"] == "S01"} == {"NG", "CG"}
@@ -168,27 +231,7 @@ def test_tiny_live_protocol_over_zenoh(tmp_path):
     mcaps = sorted((store / "sessions").glob("*.mcap"))
     assert [p.name.split("-")[0] for p in mcaps] == ["S01", "S02"]  # one recording per session
     for path in mcaps:
-        reader = RecordingReader(path)
-        markers, mode, modes_at_start = [], "none", []  # the setup starts in mode none
-        for m in reader.messages():  # file order: what the recorder saw, in order
-            if m.channel.topic == STUDY_TRIAL.key("rig1"):
-                markers.append(decode(m.data))
-                if markers[-1].phase == "start":
-                    modes_at_start.append(mode)
-            elif m.channel.topic.endswith("/param"):
-                change = decode(m.data)
-                if change.service == "guidance" and change.path == "mode":
-                    mode = json.loads(change.value_json)
-        assert reader.finalised and reader.session.get("subject") == path.name.split("-")[0]
-        subject = markers[0].subject
-        mine = [r for r in rows if r["subject"] == subject]
-        assert [(t.phase, t.condition) for t in markers] == \
-            [(p, r["mode"]) for r in mine for p in ("start", "end")]
-        # the guidance service had applied each condition's mode before its trial started
-        assert modes_at_start == [r["guidance"] for r in mine]
-        trials = recorded_trials(path)
-        for r in mine:
-            check_row_against_recording(r, trials[int(r["index"])], SHORT_GOAL_X_M)
+        check_session_recording(path, rows)
 
     # the same simulated person in the same world, from the same start: a condition's two trials
     # (one per session) agree closely, the two conditions differ by more (what the guidance did)
@@ -198,17 +241,38 @@ def test_tiny_live_protocol_over_zenoh(tmp_path):
     print(f"\ncompletion times {by_mode}: within a condition <= {spread:.2f} s, between {gap:.2f} s")
     assert spread < gap
 
-    report = subprocess.run([sys.executable, "-m", "lbg_net.cli", "study", "report", str(protocol), "--out",
-                             str(out)], capture_output=True, text=True, timeout=120)
+    report = subprocess.run([sys.executable, "-m", "lbg_net.cli", "study", "report", str(tiny.protocol), "--out",
+                             str(tiny.out)], capture_output=True, text=True, timeout=120)
     assert report.returncode == 0, report.stderr
     assert "guidance_torque_rms_nm" in (store / "report" / "table.txt").read_text()
 
 
+def shipped_on_first_cone(tmp_path: Path) -> Path:
+    """configs/studies/ch4_small.yaml and its live setup configs/sim_study.yaml as shipped
+    but for the track: the slalom's first cone (goal line at 3 m) instead of all four. The
+    test checks the shipped services, models and recordings, not the track's length (the
+    models are trained on two-cone tracks, the 9 m slalom is as new to them); three ~9 s
+    drives instead of three ~26 s ones."""
+    world = str(short_slalom(tmp_path, FIRST_CONE_GOAL_X_M))
+    setup = tmp_path / "sim_study.yaml"
+    shipped_setup = (ROOT / "configs" / "sim_study.yaml").read_text()
+    assert shipped_setup.count("worlds/slalom.yaml") == 3  # wheel operator, robot, viewer
+    setup.write_text(shipped_setup.replace("worlds/slalom.yaml", world))
+    shipped = ROOT / "configs" / "studies" / "ch4_small.yaml"
+    protocol = yaml.safe_load(shipped.read_text())
+    protocol["simulation"]["experiment"] = str((shipped.parent / protocol["simulation"]["experiment"]).resolve())
+    protocol["live"].update(setup=str(setup), world=world)
+    path = tmp_path / shipped.name  # the same name: the same store, ch4_small
+    path.write_text(yaml.safe_dump(protocol, sort_keys=False))
+    return path
+
+
 def test_shipped_ch4_small_protocol_runs_live_with_the_models_it_trains(tmp_path):
-    """configs/studies/ch4_small.yaml as shipped, live on configs/sim_study.yaml, one subject x
-    its three conditions x 1 drive: nothing hand-made (the study trains its models into its
-    store first), every trial from the world's start to the goal line, checked on the MCAP."""
-    protocol, out = ROOT / "configs" / "studies" / "ch4_small.yaml", tmp_path / "out"
+    """configs/studies/ch4_small.yaml as shipped (but for the track, shipped_on_first_cone),
+    live on configs/sim_study.yaml, one subject x its three conditions x 1 drive: nothing
+    hand-made (the study trains its models into its store first), every trial from the
+    world's start to the goal line, checked on the MCAP."""
+    protocol, out = shipped_on_first_cone(tmp_path), tmp_path / "out"
     done = subprocess.run([sys.executable, "-m", "lbg_net.cli", "study", "run", str(protocol), "--subject", "S01",
                            "--out", str(out)], capture_output=True, text=True, timeout=280, stdin=subprocess.DEVNULL,
                           cwd=tmp_path)
@@ -237,6 +301,6 @@ def test_shipped_ch4_small_protocol_runs_live_with_the_models_it_trains(tmp_path
     assert {"inference.yaml", "lambda_K.npz", "lambda_B.npz"} <= set(recorded_models)
     assert "missing" not in recorded_models.values()
     for r in rows:
-        check_row_against_recording(r, trials[int(r["index"])], GOAL_X_M)
+        check_row_against_recording(r, trials[int(r["index"])], FIRST_CONE_GOAL_X_M)
     print("\n" + "\n".join(f"{r['mode']}: {float(r['time_s']):.1f} s, {r['collisions']} collisions, guidance RMS "
                            f"{float(r['guidance_torque_rms_nm']):.2f} N·m" for r in rows))
