@@ -16,6 +16,11 @@ the bus"):
   guided arm is not pre-selected).
 * Both arms of a novice run at the same time (two launches, one hub each), so
   they share the machine's load.
+* The models are trained once a module (``scenario``) with K = 30 states fixed: the
+  K that BIC picks over 10..30 for all four models on this world and these
+  demonstrations; fitting K = 30 alone gives the same parameters to the bit in 40 %
+  of the training time. The first novice's bus runs are billed to the first test,
+  the second novice's to the second, which judges both.
 """
 
 from __future__ import annotations
@@ -39,6 +44,8 @@ NOVICES = 2          # novices driven over the bus, each without and with MG-VIC
 DEEP_M = 0.05        # an unguided lock-step run must enter a cone by this much (m) to be used
 SEEDS_TRIED = 30     # novice seeds scanned in lock-step to find them
 MODES = ("none", "mg_vic")
+#: the models' training: K = 30 is BIC's choice over (10, 15, 20, 25, 30) for every model here
+TRAINING = DriveTrainingConfig(demonstrations=4, n_iter=8, n_states=30)
 
 
 def deepest_penetration_m(setup: DriveSetup, trial: DriveTrial) -> float:
@@ -88,21 +95,53 @@ def drive_both_arms(work: Path, spec: Path, seed: int) -> dict:
     return results
 
 
-def test_mg_vic_reduces_novice_collisions_over_zenoh(tmp_path):
-    setup = DriveSetup.from_world_file(WORLD)
-    spec = train_drive_models(setup, tmp_path / "models", DriveTrainingConfig(demonstrations=4, n_iter=8))
-    seeds = crashing_novices(setup, NOVICES)
+class Scenario:
+    """The trained models, the selected novices and each novice's bus runs (both arms),
+    each driven once a module."""
+
+    def __init__(self, work: Path):
+        self.work = work
+        setup = DriveSetup.from_world_file(WORLD)
+        self.spec = train_drive_models(setup, work / "models", TRAINING)
+        self.seeds = crashing_novices(setup, NOVICES)
+        self.runs: dict[int, dict] = {}
+
+    def drive(self, seed: int) -> dict:
+        if seed not in self.runs:
+            self.runs[seed] = drive_both_arms(self.work / f"novice{seed}", self.spec, seed)
+        return self.runs[seed]
+
+
+@pytest.fixture(scope="module")
+def scenario(tmp_path_factory):
+    return Scenario(tmp_path_factory.mktemp("guidance_loop"))
+
+
+def check_run(mode: str, seed: int, obs, launcher) -> None:
+    assert not launcher.failed, f"{mode}, seed {seed}: {launcher.failed} died"
+    assert obs.finished_s is not None, f"{mode}, seed {seed}: the robot did not finish"
+    assert set(obs.health) >= {"wheel", "teleop", "robot", "inference", "guidance"}
+    # well-formed traffic only: nothing dropped anywhere (a command that reached the
+    # wheel before its setup finished used to be counted as a handler fault)
+    assert {n: h.rejected for n, h in obs.health.items() if h.rejected} == {}, mode
+
+
+def test_first_novice_drives_both_arms_over_zenoh(scenario):
+    """The first selected novice, unguided and with MG-VIC at once: every service runs,
+    the robot finishes, no message is dropped."""
+    seed = scenario.seeds[0]
+    for mode, (obs, launcher) in scenario.drive(seed).items():
+        check_run(mode, seed, obs, launcher)
+
+
+def test_mg_vic_reduces_novice_collisions_over_zenoh(scenario):
+    seeds = scenario.seeds
     collisions = {m: 0 for m in MODES}
     times = {m: 0.0 for m in MODES}
     per_run = []
     for seed in seeds:
-        for mode, (obs, launcher) in drive_both_arms(tmp_path / f"novice{seed}", spec, seed).items():
-            assert not launcher.failed, f"{mode}, seed {seed}: {launcher.failed} died"
-            assert obs.finished_s is not None, f"{mode}, seed {seed}: the robot did not finish"
-            assert set(obs.health) >= {"wheel", "teleop", "robot", "inference", "guidance"}
-            # well-formed traffic only: nothing dropped anywhere (a command that reached the
-            # wheel before its setup finished used to be counted as a handler fault)
-            assert {n: h.rejected for n, h in obs.health.items() if h.rejected} == {}, mode
+        for mode, (obs, launcher) in scenario.drive(seed).items():
+            check_run(mode, seed, obs, launcher)
             collisions[mode] += obs.collisions
             times[mode] += obs.completion_time_s
             late = {n: h.late_cycles for n, h in sorted(obs.health.items())}
