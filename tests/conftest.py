@@ -196,3 +196,24 @@ def _exit_watchdog(exitstatus: int) -> None:
     timer = threading.Timer(EXIT_GRACE_S, bite)
     timer.daemon = True
     timer.start()
+
+
+#: the smallest drive model set worth serving (2 s): K = 5, one mixture, 3 EM iterations
+TINY_DRIVE_TRAINING = {"demonstrations": 2, "calibration_runs": 1, "n_states": 5, "n_mix": 1, "n_iter": 3}
+
+
+@pytest.fixture(scope="session")
+def tiny_drive_models(tmp_path_factory):
+    """(inference spec, novice seed 3's lock-step drive) on the shipped slalom (30 s at most),
+    the models trained with TINY_DRIVE_TRAINING once a session for the inference tests
+    (test_inference_service, test_params_inference, record/test_replay_inference), which
+    each trained the same set. Read them; never write into the spec's folder."""
+    from lbg_net.sim.operators.driver import preset
+    from lbg_net.training.drive import DriveTrainingConfig, train_drive_models
+    from lbg_net.trials.drive import DriveSetup, run_drive
+
+    setup = DriveSetup.from_world_file(Path(__file__).resolve().parents[1] / "configs" / "worlds" / "slalom.yaml",
+                                       max_time_s=30)
+    spec = train_drive_models(setup, tmp_path_factory.mktemp("tiny_drive_models"),
+                              DriveTrainingConfig(**TINY_DRIVE_TRAINING))
+    return spec, run_drive(setup, preset("novice", 3), seed=3)

@@ -8,24 +8,20 @@ import numpy as np
 import pytest
 
 from lbg_net.bus import messages as m
-from lbg_net.sim.operators.driver import preset
 from lbg_net.guidance.inference import InferenceEngine
 from lbg_net.services.inference import InferenceParams, InferenceService
-from lbg_net.trials.drive import DriveSetup, run_drive
 from lbg_net.testing import connector_config, wait_for
-from lbg_net.training.drive import DriveTrainingConfig, load_inference_spec, train_drive_models
+from lbg_net.training.drive import DriveTrainingConfig, load_inference_spec
 from lbg_net.bus.transport import Bus
+from tests.conftest import TINY_DRIVE_TRAINING
 
 ROOT = Path(__file__).resolve().parents[1]
-TINY = DriveTrainingConfig(demonstrations=2, calibration_runs=1, n_states=5, n_mix=1, n_iter=3)
+TINY = DriveTrainingConfig(**TINY_DRIVE_TRAINING)
 
 
 @pytest.fixture(scope="module")
-def tiny_models(tmp_path_factory):
-    setup = DriveSetup.from_world_file(ROOT / "configs" / "worlds" / "slalom.yaml", max_time_s=30)
-    spec = train_drive_models(setup, tmp_path_factory.mktemp("models"), TINY)
-    novice = run_drive(setup, preset("novice", 3), seed=3)
-    return spec, novice
+def tiny_models(tiny_drive_models):
+    return tiny_drive_models  # trained once a session (conftest), shared with the other inference tests
 
 
 def messages_at(trial, k):

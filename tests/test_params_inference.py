@@ -17,22 +17,21 @@ from lbg_net.bus.params import ParamClient, ParamRefused
 from lbg_net.bus.transport import Bus
 from lbg_net.guidance.inference import InferenceEngine
 from lbg_net.services.inference import InferenceParams, InferenceService
-from lbg_net.sim.operators.driver import preset
 from lbg_net.testing import connector_config, wait_for
 from lbg_net.training.drive import DriveTrainingConfig, load_inference_spec, train_drive_models
-from lbg_net.trials.drive import DriveSetup, run_drive
+from lbg_net.trials.drive import DriveSetup
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
 @pytest.fixture(scope="module")
-def two_model_sets(tmp_path_factory):
+def two_model_sets(tmp_path_factory, tiny_drive_models):
+    """Set A: the session's tiny models (conftest); set B: another K and seed on the same slalom."""
+    a, novice = tiny_drive_models
     setup = DriveSetup.from_world_file(ROOT / "configs" / "worlds" / "slalom.yaml", max_time_s=30)
-    a = train_drive_models(setup, tmp_path_factory.mktemp("a"), DriveTrainingConfig(
-        demonstrations=2, calibration_runs=1, n_states=5, n_mix=1, n_iter=3))
     b = train_drive_models(setup, tmp_path_factory.mktemp("b"), DriveTrainingConfig(
         demonstrations=2, calibration_runs=1, n_states=3, n_mix=1, n_iter=3, seed=2000))
-    return a, b, run_drive(setup, preset("novice", 3), seed=3)
+    return a, b, novice
 
 
 def test_a_new_model_set_serves_after_a_set_and_a_bad_one_is_refused(bus_pair, two_model_sets, tmp_path):

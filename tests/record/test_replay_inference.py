@@ -32,15 +32,8 @@ N = 60
 
 
 @pytest.fixture(scope="module")
-def models_and_trial(tmp_path_factory):
-    from lbg_net.sim.operators.driver import preset
-    from lbg_net.trials.drive import DriveSetup, run_drive
-    from lbg_net.training.drive import DriveTrainingConfig, train_drive_models
-
-    tiny = DriveTrainingConfig(demonstrations=2, calibration_runs=1, n_states=5, n_mix=1, n_iter=3)
-    setup = DriveSetup.from_world_file(ROOT / "configs" / "worlds" / "slalom.yaml", max_time_s=30)
-    spec = train_drive_models(setup, tmp_path_factory.mktemp("models"), tiny)
-    return spec, run_drive(setup, preset("novice", 3), seed=3)
+def models_and_trial(tiny_drive_models):
+    return tiny_drive_models  # trained once a session (conftest), shared with the other inference tests
 
 
 def _inputs(trial, k, now):
