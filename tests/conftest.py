@@ -217,3 +217,31 @@ def tiny_drive_models(tmp_path_factory):
     spec = train_drive_models(setup, tmp_path_factory.mktemp("tiny_drive_models"),
                               DriveTrainingConfig(**TINY_DRIVE_TRAINING))
     return spec, run_drive(setup, preset("novice", 3), seed=3)
+
+
+SLALOM = Path(__file__).resolve().parents[1] / "configs" / "worlds" / "slalom.yaml"
+
+
+def short_slalom(folder: Path, goal_x_m: float = 5.0) -> Path:
+    """The shipped slalom cut before ``goal_x_m`` (default 5 m: after its second cone),
+    written into ``folder``: for tests of a loop, an executor or a setup, not of the track,
+    which drive it in half the time or less."""
+    import yaml
+
+    world = yaml.safe_load(SLALOM.read_text())
+    world.update(name="slalom_short", goal_x_m=goal_x_m,
+                 circles=[c for c in world["circles"] if c[0] < goal_x_m],
+                 route=[r for r in world["route"] if r[0] <= goal_x_m + 2.0])
+    path = Path(folder) / f"slalom_short_{goal_x_m:g}.yaml"
+    path.write_text(yaml.safe_dump(world))
+    return path
+
+
+def setup_on_world(setup: Path, world: Path, folder: Path) -> Path:
+    """A copy of the shipped ``setup`` in ``folder`` with each of its ``worlds/slalom.yaml``
+    (the operator's, the robot's, the viewer's world) replaced by ``world``."""
+    text = Path(setup).read_text()
+    assert "worlds/slalom.yaml" in text, setup
+    path = Path(folder) / Path(setup).name
+    path.write_text(text.replace("worlds/slalom.yaml", str(world)))
+    return path

@@ -12,13 +12,17 @@ from lbg_net.ops.launch import Launcher
 from lbg_net.ops.watch import SetupWatcher
 
 from lbg_net.testing import wait_for
+from tests.conftest import setup_on_world, short_slalom
 
 pytestmark = pytest.mark.slow
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def test_expert_drives_the_slalom_to_the_finish():
-    obs, launcher = drive_once(ROOT / "configs" / "sim_teleop.yaml", timeout_s=120)
+def test_expert_drives_the_slalom_to_the_finish(tmp_path):
+    """The shipped setup on the slalom's first two cones (conftest short_slalom): every
+    service, the finish line and the counters are what is tested, not the track's length."""
+    setup = setup_on_world(ROOT / "configs" / "sim_teleop.yaml", short_slalom(tmp_path), tmp_path)
+    obs, launcher = drive_once(setup, timeout_s=120)
     assert not launcher.failed
     assert obs.finished_s is not None, "robot did not reach the goal"
     assert 5.0 < obs.completion_time_s < 90.0

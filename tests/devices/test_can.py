@@ -405,10 +405,14 @@ def test_shipped_can_setups_validate():
 
 
 @pytest.mark.slow
-def test_demo_with_can_sim_finishes_the_track():
+def test_demo_with_can_sim_finishes_the_track(tmp_path):
+    """The shipped CAN setup on the slalom's first two cones (conftest short_slalom): the
+    CAN wheel's loop to the finish line is tested, not the track's length."""
     from lbg_net.ops.demo import drive_once
+    from tests.conftest import setup_on_world, short_slalom
 
-    obs, launcher = drive_once(CONFIGS / "sim_teleop_can.yaml", timeout_s=90.0)
+    setup = setup_on_world(CONFIGS / "sim_teleop_can.yaml", short_slalom(tmp_path), tmp_path)
+    obs, launcher = drive_once(setup, timeout_s=90.0)
     assert not launcher.failed
     assert obs.finished_s is not None, "the robot did not reach the finish line"
     assert obs.health["wheel"].rate_hz == pytest.approx(500.0)

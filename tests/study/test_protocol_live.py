@@ -24,11 +24,11 @@ import yaml
 
 from lbg_net.bus.messages import IMPEDANCE_STEER, ROBOT_STATE, STUDY_TRIAL, WHEEL_STATE, decode
 from lbg_net.record.reader import RecordingReader
+from tests.conftest import setup_on_world, short_slalom
 
 pytestmark = pytest.mark.slow
 
 ROOT = Path(__file__).resolve().parents[2]
-SLALOM = ROOT / "configs" / "worlds" / "slalom.yaml"
 STEER = {"stiffness": 4.0, "damping": 0.1, "setpoint_rad": 0.3}
 TIME_LIMIT_S = 60.0   # the novice drives the 9 m slalom in ~25 s
 SHORT_GOAL_X_M = 5.0  # the tiny protocol's track: the slalom's first two cones
@@ -104,18 +104,6 @@ def check_row_against_recording(row: dict, trial: RecordedTrial, goal_x_m: float
         assert 0.05 < rms <= rendered
 
 
-def short_slalom(tmp_path: Path, goal_x_m: float = SHORT_GOAL_X_M) -> Path:
-    """The shipped slalom cut before ``goal_x_m`` (default 5 m: after its second cone): the
-    live tests test the executor, not the track, and drive it in half the time or less."""
-    world = yaml.safe_load(SLALOM.read_text())
-    world.update(name="slalom_short", goal_x_m=goal_x_m,
-                 circles=[c for c in world["circles"] if c[0] < goal_x_m],
-                 route=[r for r in world["route"] if r[0] <= goal_x_m + 2.0])
-    path = tmp_path / f"slalom_short_{goal_x_m:g}.yaml"
-    path.write_text(yaml.safe_dump(world))
-    return path
-
-
 def setup_file(tmp_path: Path, world: Path) -> Path:
     setup = {
         "rig": "rig1",
@@ -136,7 +124,7 @@ def setup_file(tmp_path: Path, world: Path) -> Path:
 
 
 def protocol_file(tmp_path: Path) -> Path:
-    world = short_slalom(tmp_path)
+    world = short_slalom(tmp_path, SHORT_GOAL_X_M)
     protocol = {
         "name": "tiny_live", "task": "drive", "design": "within", "subjects": 2, "seed": 0,
         "conditions": [{"name": "NG", "guidance": "none"},
@@ -254,10 +242,7 @@ def shipped_on_first_cone(tmp_path: Path) -> Path:
     models are trained on two-cone tracks, the 9 m slalom is as new to them); three ~9 s
     drives instead of three ~26 s ones."""
     world = str(short_slalom(tmp_path, FIRST_CONE_GOAL_X_M))
-    setup = tmp_path / "sim_study.yaml"
-    shipped_setup = (ROOT / "configs" / "sim_study.yaml").read_text()
-    assert shipped_setup.count("worlds/slalom.yaml") == 3  # wheel operator, robot, viewer
-    setup.write_text(shipped_setup.replace("worlds/slalom.yaml", world))
+    setup = setup_on_world(ROOT / "configs" / "sim_study.yaml", world, tmp_path)
     shipped = ROOT / "configs" / "studies" / "ch4_small.yaml"
     protocol = yaml.safe_load(shipped.read_text())
     protocol["simulation"]["experiment"] = str((shipped.parent / protocol["simulation"]["experiment"]).resolve())
