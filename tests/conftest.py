@@ -182,12 +182,19 @@ def pytest_terminal_summary(terminalreporter, exitstatus, config):
         terminalreporter.write_line(f"conftest: over {SLOW_TEST_S:.0f} s: {duration:.1f} s {nodeid}")
 
 
+#: processes for a small study's trials (the CI machine's two cores)
+SMALL_STUDY_WORKERS = 2
+
+
 @pytest.fixture(scope="session")
 def small_study(tmp_path_factory):
     """``small_study("ch3")`` -> ``run_study(configs/experiments/ch3_small.yaml)``'s
     (result, table, folder), run at most once a session: the committed-results check
     and the study tests read the same 20-90 s run instead of each repeating it. The
-    run is shared: read it, never write into it (copy the folder first)."""
+    run is shared: read it, never write into it (copy the folder first). Its trials run
+    in SMALL_STUDY_WORKERS processes where the study can (chapter 3, the longest: ~40 s
+    CPU): the same results file for file (tests/study/test_study_workers.py), and its
+    first reader no longer waits over a minute on a shared two-core machine."""
     from lbg_net.study.runner import run_study
 
     runs = {}
@@ -195,7 +202,8 @@ def small_study(tmp_path_factory):
     def run(name: str):
         if name not in runs:
             out = tmp_path_factory.mktemp(f"{name}_small") / f"{name}_small"
-            runs[name] = run_study(SMALL_STUDIES / f"{name}_small.yaml", out, quiet=True)
+            runs[name] = run_study(SMALL_STUDIES / f"{name}_small.yaml", out, quiet=True,
+                                   workers=SMALL_STUDY_WORKERS)
         return runs[name]
 
     return run
@@ -231,3 +239,52 @@ def _exit_watchdog(exitstatus: int) -> None:
     timer = threading.Timer(EXIT_GRACE_S, bite)
     timer.daemon = True
     timer.start()
+
+
+#: the smallest drive model set worth serving (2 s): K = 5, one mixture, 3 EM iterations
+TINY_DRIVE_TRAINING = {"demonstrations": 2, "calibration_runs": 1, "n_states": 5, "n_mix": 1, "n_iter": 3}
+
+
+@pytest.fixture(scope="session")
+def tiny_drive_models(tmp_path_factory):
+    """(inference spec, novice seed 3's lock-step drive) on the shipped slalom (30 s at most),
+    the models trained with TINY_DRIVE_TRAINING once a session for the inference tests
+    (test_inference_service, test_params_inference, record/test_replay_inference), which
+    each trained the same set. Read them; never write into the spec's folder."""
+    from lbg_net.sim.operators.driver import preset
+    from lbg_net.training.drive import DriveTrainingConfig, train_drive_models
+    from lbg_net.trials.drive import DriveSetup, run_drive
+
+    setup = DriveSetup.from_world_file(Path(__file__).resolve().parents[1] / "configs" / "worlds" / "slalom.yaml",
+                                       max_time_s=30)
+    spec = train_drive_models(setup, tmp_path_factory.mktemp("tiny_drive_models"),
+                              DriveTrainingConfig(**TINY_DRIVE_TRAINING))
+    return spec, run_drive(setup, preset("novice", 3), seed=3)
+
+
+SLALOM = Path(__file__).resolve().parents[1] / "configs" / "worlds" / "slalom.yaml"
+
+
+def short_slalom(folder: Path, goal_x_m: float = 5.0) -> Path:
+    """The shipped slalom cut before ``goal_x_m`` (default 5 m: after its second cone),
+    written into ``folder``: for tests of a loop, an executor or a setup, not of the track,
+    which drive it in half the time or less."""
+    import yaml
+
+    world = yaml.safe_load(SLALOM.read_text())
+    world.update(name="slalom_short", goal_x_m=goal_x_m,
+                 circles=[c for c in world["circles"] if c[0] < goal_x_m],
+                 route=[r for r in world["route"] if r[0] <= goal_x_m + 2.0])
+    path = Path(folder) / f"slalom_short_{goal_x_m:g}.yaml"
+    path.write_text(yaml.safe_dump(world))
+    return path
+
+
+def setup_on_world(setup: Path, world: Path, folder: Path) -> Path:
+    """A copy of the shipped ``setup`` in ``folder`` with each of its ``worlds/slalom.yaml``
+    (the operator's, the robot's, the viewer's world) replaced by ``world``."""
+    text = Path(setup).read_text()
+    assert "worlds/slalom.yaml" in text, setup
+    path = Path(folder) / Path(setup).name
+    path.write_text(text.replace("worlds/slalom.yaml", str(world)))
+    return path
