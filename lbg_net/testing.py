@@ -285,6 +285,13 @@ def stop_timing(states, event_s: float, bound_s: float, rate_hz: float, lead_s: 
     return StopTiming(stop.stamp_s - event_s, bound_s + 3 * cycle + stall, stall, drove, stop.stop_reason)
 
 
+def delivered(subscriber, msg) -> bool:
+    """True once ``subscriber``'s latest message is ``msg`` (an in-process service's input
+    has arrived: order proven by identity, not by a sleep)."""
+    rec = subscriber.latest()
+    return rec is not None and rec.msg == msg
+
+
 class DrivePublisher(threading.Thread):
     """Publishes a drive command at 50 Hz, like the teleop service (``linear_m_s`` may be changed
     while it runs); ``alive`` also declares the teleop liveliness token, which closing the bus drops."""

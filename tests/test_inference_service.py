@@ -10,7 +10,7 @@ import pytest
 from lbg_net.bus import messages as m
 from lbg_net.guidance.inference import InferenceEngine
 from lbg_net.services.inference import InferenceParams, InferenceService
-from lbg_net.testing import connector_config, wait_for
+from lbg_net.testing import delivered, connector_config, wait_for
 from lbg_net.training.drive import DriveTrainingConfig, load_inference_spec
 from lbg_net.bus.transport import Bus
 from tests.conftest import TINY_DRIVE_TRAINING
@@ -52,7 +52,9 @@ def test_published_similarity_equals_offline_engine(bus_pair, tiny_models):
             wheel, robot, echo = messages_at(trial, k)
             pubs["robot"].put(robot)
             pubs["echo"].put(echo)
-            time.sleep(0.005)  # robot and echo land before the triggering wheel sample
+            # robot and echo have landed before the triggering wheel sample (seen by identity)
+            assert wait_for(lambda robot=robot, echo=echo: delivered(svc.subs["test"]["robot"], robot)
+                            and delivered(svc.subs["test"]["echo"], echo), timeout=30)
             before = len(got)
             pubs["wheel"].put(wheel)
             assert wait_for(lambda before=before: len(got) > before, timeout=3), f"no similarity for sample {k}"

@@ -17,7 +17,7 @@ from lbg_net.bus.params import ParamClient, ParamRefused
 from lbg_net.bus.transport import Bus
 from lbg_net.guidance.inference import InferenceEngine
 from lbg_net.services.inference import InferenceParams, InferenceService
-from lbg_net.testing import connector_config, wait_for
+from lbg_net.testing import delivered, connector_config, wait_for
 from lbg_net.training.drive import DriveTrainingConfig, load_inference_spec, train_drive_models
 from lbg_net.trials.drive import DriveSetup
 

@@ -325,15 +325,16 @@ def test_can_sim_driver_runs_the_physics_and_forwards_the_operator():
     dev.open()
     try:
         assert dev.read().fault == 0
-        end = time.monotonic() + 0.3
-        while time.monotonic() < end:
+        # the operator turns right until the wheel is past -0.1 rad (0.3 s on an idle host;
+        # however long the ECU thread takes on a busy one)
+        def turned() -> bool:
             dev.write_torque(0.0, 0.0)
-            dev.apply_human(-0.8, 0.0)  # the operator turns right
-            time.sleep(0.002)
-        assert dev.read().steer_rad < -0.1
+            dev.apply_human(-0.8, 0.0)
+            return dev.read().steer_rad < -0.1
+        assert wait_for(turned, timeout_s=30.0), dev.read()
     finally:
         dev.close()
-    assert dev.ecu.cycles > 100
+    assert dev.ecu.cycles > 0  # the turn came from the ECU's physics steps (none: no motion)
 
 
 # ----------------------------------------------------------------------------- service over Zenoh

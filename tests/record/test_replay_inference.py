@@ -23,6 +23,7 @@ import pytest
 from lbg_net.bus import messages as m
 from lbg_net.record.replay import Replayer, ReplayOptions
 from lbg_net.record.session import wait_connected
+from lbg_net.testing import delivered
 from lbg_net.services.recorder import RecorderParams, RecorderService
 
 pytestmark = pytest.mark.slow
@@ -126,6 +127,10 @@ def test_replay_drives_inference_to_the_live_similarities(
         pubs[0].put(robot)
         pubs[1].put(echo)
         time.sleep(0.010)
+        # live, the wheel sample goes once robot and echo have landed (seen by identity), so
+        # only the replay's delivery order can differ from the recording's
+        assert wait(lambda robot=robot, echo=echo: delivered(inf.subs["rig1"]["robot"], robot)
+                    and delivered(inf.subs["rig1"]["echo"], echo), timeout=30)
         before = len(live)
         pubs[2].put(wheel)
         assert wait(lambda n=before: len(live) > n, timeout=3), f"no live similarity for sample {k}"
