@@ -69,7 +69,12 @@ TESTS = Path(__file__).resolve().parent
 
 #: bus modules that must not share the machine with another bus module (a beside-others
 #: numerics test may still run on the other core): bounds that need the other core free
-EXCLUSIVE: set[str] = set()
+EXCLUSIVE = {
+    "test_guidance_loop.py",        # two setups at once, the outcome needs their loops on time
+    "study/test_protocol_live.py",  # live sessions whose conditions' effect is measured
+    "estop/test_estop_setup.py",    # e-stop latency bound over every output service
+    "record/test_session.py",       # a whole setup with recorder and viewer processes
+}
 
 
 def module_of(path) -> str:
