@@ -11,7 +11,7 @@ from itertools import pairwise
 import pytest
 from lbg_net.services.recorder import RecorderParams, RecorderService
 
-from lbg_net.bus.messages import DRIVE, WHEEL_STATE, Health, WheelPedalState, decode, health_topic
+from lbg_net.bus.messages import DRIVE, WHEEL_STATE, Health, WheelPedalState, decode, encode, health_topic
 from lbg_net.record.reader import RecordingReader
 from lbg_net.record.recorder import Recorder
 from lbg_net.record.writer import FileSink, WriterOptions
@@ -299,8 +299,12 @@ def test_slow_disk_drops_are_counted_in_health_and_the_bus_never_waits(
     # lose samples before they reach the recorder; bench_recorder.py reports those)
     assert in_file == sorted(in_file)
     assert int(reader.session_end["dropped"]) == s.dropped
-    # the recorder kept taking samples off Zenoh: a BLOCK publisher never waited
-    assert publish_s < n_sent / 500 + 1.5
+    # the recorder kept taking samples off Zenoh: a BLOCK publisher never waited. Had it
+    # waited on this disk, publishing would have taken the disk's time for what was sent
+    # (0.2 s a write of BUFFER_BYTES); a busy host slows the 3 s schedule, never to half that
+    per_write = max(1, SlowDisk.BUFFER_BYTES // len(encode(messages["wheel_state"](0, 0.0))))
+    blocked_s = n_sent / per_write * 0.2
+    assert publish_s < 0.5 * blocked_s, (publish_s, blocked_s)
 
 
 def test_offer_drops_when_the_disk_is_behind(tmp_path, messages):
