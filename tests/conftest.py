@@ -245,3 +245,24 @@ def setup_on_world(setup: Path, world: Path, folder: Path) -> Path:
     path = Path(folder) / Path(setup).name
     path.write_text(text.replace("worlds/slalom.yaml", str(world)))
     return path
+
+
+def built_once_a_run(tmp_path_factory, name: str, build) -> Path:
+    """``build(folder) -> Path``'s result for a fixture that several xdist workers ask for
+    (session fixtures are per worker): built once a run in the workers' shared base folder,
+    the first worker to ask building it under a lock, the others waiting for it and then
+    reading it (never write into it). Without xdist: built in this run's temporary folder."""
+    import fcntl
+    import os
+
+    if not os.environ.get("PYTEST_XDIST_WORKER"):
+        return build(tmp_path_factory.mktemp(name))
+    root = tmp_path_factory.getbasetemp().parent  # this run's, shared by its workers
+    done = root / f"{name}.built"
+    with open(root / f"{name}.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if not done.is_file():
+            folder = root / name
+            folder.mkdir(exist_ok=True)
+            done.write_text(str(build(folder)))
+    return Path(done.read_text())

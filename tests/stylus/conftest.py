@@ -1,6 +1,7 @@
 import pytest
 
 from lbg_net.training.stylus import StylusTrainingConfig
+from tests.conftest import built_once_a_run
 
 #: tiny models: two users, three strokes of each basic gesture, few states
 TINY = StylusTrainingConfig(
@@ -23,7 +24,9 @@ def tiny_config():
 
 @pytest.fixture(scope="session")
 def tiny_models(tmp_path_factory):
-    """A folder trained by train_stylus_models with TINY (about 10-20 s)."""
+    """A folder trained by train_stylus_models with TINY (about 6 s CPU), once a run: its
+    readers sit in several xdist groups (the small studies', the stylus modules', the serial
+    lane), so each worker would train the same set."""
     from lbg_net.training.stylus import train_stylus_models
 
-    return train_stylus_models(tmp_path_factory.mktemp("ch2_models"), TINY)
+    return built_once_a_run(tmp_path_factory, "ch2_models", lambda folder: train_stylus_models(folder, TINY))
