@@ -139,19 +139,12 @@ def pytest_terminal_summary(terminalreporter, exitstatus, config):
         terminalreporter.write_line(f"conftest: over {SLOW_TEST_S:.0f} s: {duration:.1f} s {nodeid}")
 
 
-#: processes for a small study's trials (the CI machine's two cores)
-SMALL_STUDY_WORKERS = 2
-
-
 @pytest.fixture(scope="session")
 def small_study(tmp_path_factory):
     """``small_study("ch3")`` -> ``run_study(configs/experiments/ch3_small.yaml)``'s
     (result, table, folder), run at most once a session: the committed-results check
     and the study tests read the same 20-90 s run instead of each repeating it. The
-    run is shared: read it, never write into it (copy the folder first). Its trials run
-    in SMALL_STUDY_WORKERS processes where the study can (chapter 3, the longest: ~40 s
-    CPU): the same results file for file (tests/study/test_study_workers.py), and its
-    first reader no longer waits over a minute on a shared two-core machine."""
+    run is shared: read it, never write into it (copy the folder first)."""
     from lbg_net.study.runner import run_study
 
     runs = {}
@@ -159,8 +152,7 @@ def small_study(tmp_path_factory):
     def run(name: str):
         if name not in runs:
             out = tmp_path_factory.mktemp(f"{name}_small") / f"{name}_small"
-            runs[name] = run_study(SMALL_STUDIES / f"{name}_small.yaml", out, quiet=True,
-                                   workers=SMALL_STUDY_WORKERS)
+            runs[name] = run_study(SMALL_STUDIES / f"{name}_small.yaml", out, quiet=True)
         return runs[name]
 
     return run
