@@ -187,19 +187,12 @@ def pytest_terminal_summary(terminalreporter, exitstatus, config):
         terminalreporter.write_line(f"conftest: over {SLOW_TEST_S:.0f} s: {duration:.1f} s {nodeid}")
 
 
-#: processes for a small study's trials (the CI machine's two cores)
-SMALL_STUDY_WORKERS = 2
-
-
 @pytest.fixture(scope="session")
 def small_study(tmp_path_factory):
     """``small_study("ch3")`` -> ``run_study(configs/experiments/ch3_small.yaml)``'s
     (result, table, folder), run at most once a session: the committed-results check
     and the study tests read the same 20-90 s run instead of each repeating it. The
-    run is shared: read it, never write into it (copy the folder first). Its trials run
-    in SMALL_STUDY_WORKERS processes where the study can (chapter 3, the longest: ~40 s
-    CPU): the same results file for file (tests/study/test_study_workers.py), and its
-    first reader no longer waits over a minute on a shared two-core machine."""
+    run is shared: read it, never write into it (copy the folder first)."""
     from lbg_net.study.runner import run_study
 
     runs = {}
@@ -207,8 +200,7 @@ def small_study(tmp_path_factory):
     def run(name: str):
         if name not in runs:
             out = tmp_path_factory.mktemp(f"{name}_small") / f"{name}_small"
-            runs[name] = run_study(SMALL_STUDIES / f"{name}_small.yaml", out, quiet=True,
-                                   workers=SMALL_STUDY_WORKERS)
+            runs[name] = run_study(SMALL_STUDIES / f"{name}_small.yaml", out, quiet=True)
         return runs[name]
 
     return run
@@ -293,3 +285,24 @@ def setup_on_world(setup: Path, world: Path, folder: Path) -> Path:
     path = Path(folder) / Path(setup).name
     path.write_text(text.replace("worlds/slalom.yaml", str(world)))
     return path
+
+
+def built_once_a_run(tmp_path_factory, name: str, build) -> Path:
+    """``build(folder) -> Path``'s result for a fixture that several xdist workers ask for
+    (session fixtures are per worker): built once a run in the workers' shared base folder,
+    the first worker to ask building it under a lock, the others waiting for it and then
+    reading it (never write into it). Without xdist: built in this run's temporary folder."""
+    import fcntl
+    import os
+
+    if not os.environ.get("PYTEST_XDIST_WORKER"):
+        return build(tmp_path_factory.mktemp(name))
+    root = tmp_path_factory.getbasetemp().parent  # this run's, shared by its workers
+    done = root / f"{name}.built"
+    with open(root / f"{name}.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if not done.is_file():
+            folder = root / name
+            folder.mkdir(exist_ok=True)
+            done.write_text(str(build(folder)))
+    return Path(done.read_text())
