@@ -54,7 +54,9 @@ def test_a_new_model_set_serves_after_a_set_and_a_bad_one_is_refused(bus_pair, t
             msgs = trial.messages_at(k)
             pubs["robot"].put(msgs["robot"])
             pubs["echo"].put(msgs["echo"])
-            time.sleep(0.005)  # robot and echo land before the triggering wheel sample
+            # robot and echo have landed before the triggering wheel sample (seen by identity)
+            assert wait_for(lambda msgs=msgs: all(delivered(svc.subs["test"][src], msgs[src])
+                                                  for src in ("robot", "echo")), timeout=30)
             before = len(got)
             pubs["wheel"].put(msgs["wheel"])
             assert wait_for(lambda before=before: len(got) > before, timeout=3), f"no similarity for sample {k}"

@@ -10,7 +10,6 @@ without one (a synthetic new type) goes through the documented generic fallback
 from __future__ import annotations
 
 import math
-from pathlib import Path
 
 import pytest
 
