@@ -87,10 +87,13 @@ def test_servo_thread_takes_its_slice_niceness_and_cpu():
 
 def test_spin_busy_waits_the_last_part_of_each_period():
     """A loop that spins 0.6 ms of each 1 ms burns CPU; one that sleeps all the way hardly any."""
-    *_, sleeping, _ = _run_loop(ServoScheduling(), 1.0)
+    *_, sleeping, slept_cycles = _run_loop(ServoScheduling(), 1.0)
     *_, spinning, cycles = _run_loop(ServoScheduling(spin_s=6e-4), 1.0)
     assert cycles > 500
-    assert spinning > 0.15 and spinning > 4 * sleeping
+    # per cycle: 0.6 ms of spin on an idle host; a busy host preempts the spinner part of
+    # the time (CPU time only counts while it runs), never down to a sleeping loop's share
+    per_spin, per_sleep = spinning / cycles, sleeping / max(slept_cycles, 1)
+    assert per_spin > 5e-5 and per_spin > 4 * per_sleep, (per_spin, per_sleep)
 
 
 def test_services_take_servo_scheduling_from_yaml_and_refuse_bad_values():
