@@ -73,9 +73,9 @@ def _train(config_path: str, quiet: bool) -> int:
     save_model(cfg.output, model, list(cfg.features), units, training=summary)
     print(f"wrote {cfg.output} ({summary['fit_seconds']} s)")
     if bic_tables:
-        png = plot_bic({name or "model": table for name, table in bic_tables.items()},
+        png = plot_bic(bic_tables,
                        Path(cfg.output).with_suffix(".bic.png"))
-        print(f"wrote {png} (BIC curve)")
+        print(f"wrote {png} (BIC and held-out log-likelihood curves)")
     return 0
 
 
@@ -109,21 +109,31 @@ def _hmm_template(cfg, callback):
 
 
 def _fit_hmm(cfg, sequences, quiet, bic_tables, prefix=""):
-    from lbg_net.models.bic import select_n_states
+    from lbg_net.errors import ConfigError
+    from lbg_net.models.bic import BICEdgeError, select_n_states
+    from lbg_net.viz.bic import format_bic
 
     template = _hmm_template(cfg, _progress(prefix, quiet))
     if cfg.hmm.bic_range is None:
         return template.fit(sequences)
     lo, hi = cfg.hmm.bic_range
+    h = cfg.hmm
 
     def candidate(k, bic):
         print(f"  {prefix}K = {k:3d}  BIC = {bic:.6g}", flush=True)
 
-    result = select_n_states(
-        sequences, n_states=range(lo, hi + 1), template=template, on_candidate=candidate
-    )
+    name = prefix.strip("[] ") or "model"
+    try:
+        result = select_n_states(
+            sequences, n_states=range(lo, hi + 1), template=template, on_candidate=candidate, name=name,
+            effective=None if h.bic_effective == "none" else h.bic_effective, max_states=h.bic_max_states,
+            heldout=h.bic_heldout,
+        )
+    except BICEdgeError as exc:
+        raise ConfigError(str(exc), file=str(cfg.path), key="hmm.n_states.bic") from None
+    print(format_bic(name, result))
     print(f"  {prefix}BIC chose K = {result.best.n_components}")
-    bic_tables[prefix.strip("[] ")] = result.table
+    bic_tables[name] = result
     return result.best
 
 

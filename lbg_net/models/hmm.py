@@ -82,7 +82,8 @@ class GMMHMM:
 
     Learned: ``startprob_``, ``transmat_``, ``weights_``, ``means_``, ``covars_``,
     ``covar_floor_`` (D,) the floor f of the last fit (feature units²),
-    ``occupancy_``, ``history_``, ``converged_``.
+    ``occupancy_``, ``history_`` (log-likelihood per E-step), ``converged_`` (EM stopped
+    by ``tol``, not by ``n_iter``), ``n_iter_`` (EM iterations used: E-steps run).
     """
 
     def __init__(
@@ -229,6 +230,7 @@ class GMMHMM:
         self.converged_, stats = self._run_em(
             X, lengths, self.n_iter, self.tol, self.history_, self.callback
         )
+        self.n_iter_ = len(self.history_)
         # Occupancy at the final parameters: the start prior of sliding windows.
         self.occupancy_ = (
             stats.occupancy

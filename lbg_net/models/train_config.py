@@ -9,7 +9,10 @@ Example (paths are relative to the YAML file)::
     output: gestures_hmm.npz
     label: null                  # gmmhmm / hmm_gmr: train only on this label
     hmm:
-      n_states: 5                # or  n_states: {bic: [3, 10]}
+      n_states: 5                # or  n_states: {bic: [3, 10]}: K by BIC (lbg_net.models.bic),
+      bic_effective: mean        #   N_eff = frames / τ_int (mean or max over features; none: N = frames)
+      bic_max_states: null       #   the grid extends upward while its minimum is at the top (cap; null: 4 x max)
+      bic_heldout: true          #   leave-one-sequence-out log-likelihood per frame beside BIC
       n_mix: 1
       topology: bakis            # or ergodic
       max_jump: 1
@@ -53,10 +56,17 @@ class HMMSettings:
     min_covar: float = 1e-3
     covar_floor: str = "relative"   # min_covar a fraction of each feature's variance; "absolute": feature units²
     random_state: int | None = 0
+    bic_effective: str = "mean"     # BIC's N: frames / τ_int (mean or max over features); "none": N = frames
+    bic_max_states: int | None = None  # cap of the grid's upward extension (None: 4 x the range's top)
+    bic_heldout: bool = True        # leave-one-sequence-out log-likelihood beside BIC
 
     def __post_init__(self) -> None:
         if self.covar_floor not in ("relative", "absolute"):
             raise ValueError(f"covar_floor must be 'relative' or 'absolute' (got {self.covar_floor!r})")
+        if self.bic_effective not in ("mean", "max", "none"):
+            raise ValueError(f"bic_effective must be mean, max or none (got {self.bic_effective!r})")
+        if self.bic_max_states is not None and (not isinstance(self.bic_max_states, int) or self.bic_max_states < 1):
+            raise ValueError(f"bic_max_states must be a positive integer (got {self.bic_max_states!r})")
 
 
 @dataclass(frozen=True)

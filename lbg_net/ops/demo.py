@@ -133,19 +133,24 @@ def run_full_demo(out: str | None, *, timeout_s: float, verbose: bool, quick: bo
     print("lbg-net demo: learning-based guidance on a simulated haptic wheel and pedal (thesis ch. 4)")
     print(f"  working folder: {work}")
     t0 = time.monotonic()
-    cfg = DriveTrainingConfig(demonstrations=4, experts=2, bic_states=(10, 20), n_iter=8) if quick \
-        else DriveTrainingConfig()
-    states = f"K = {cfg.n_states}" if cfg.n_states else f"K by BIC over {', '.join(map(str, cfg.state_candidates))}"
+    cfg = DriveTrainingConfig(demonstrations=4, experts=2, bic_heldout=False) if quick else DriveTrainingConfig()
+    states = f"K = {cfg.n_states}" if cfg.n_states else (
+        f"K by BIC with effective sample counts ({cfg.bic_effective} of the features' autocorrelation times), "
+        f"grid {', '.join(map(str, cfg.state_candidates))} extended while the minimum is on an edge "
+        f"(up to {cfg.bic_max_states})")
     print(f"1. recording {cfg.demonstrations} simulated expert demonstrations on {cfg.training_tracks} random "
           f"training tracks and training lambda_K, lambda_B ({states}, {cfg.n_mix} mixtures, Bakis) and the "
           f"HMM-GMR set-point models ({cfg.setpoints} form) ...", flush=True)
     world = shipped_config(DEMO_WORLD)
     stage = None if progress is None else (lambda done, _total, note: progress(done, 4, note))
     spec = train_drive_models(DriveSetup.from_world_file(world), work / "models", cfg, progress=stage)
-    chosen = training_record(spec)["n_states"]
+    record = training_record(spec)
+    chosen = record["n_states"]
     print(f"   trained in {time.monotonic() - t0:.0f} s -> {spec}")
     print("   states: " + ", ".join(f"{k} {v}" for k, v in chosen.items())
           + (f" (BIC curves: {spec.with_name('bic.png')})" if spec.with_name("bic.png").exists() else ""))
+    for label, why in record.get("n_states_reason", {}).items():
+        print(f"     {label}: {why}")
     results = {}
     for step, (label, mode) in enumerate((("no guidance", "none"), ("MG-VIC", "mg_vic")), start=2):
         print(f"{step}. a simulated novice drives the tight slalom (no demonstration drove it) with {label}: "

@@ -16,10 +16,18 @@
    forward variable then knows where on the track the operator is);
    ``policy``: one HMM over (θ_s, θ̇_s, θ_p, θ̇_p, x, y, heading, d) and the GMR
    conditional of the controls on the pose.
-   K: by BIC over ``bic_states`` for every model (default), or ``n_states`` for all.
+   K: by BIC for every model (default), or ``n_states`` for all. BIC
+   (:mod:`lbg_net.models.bic`) counts effective samples (frames / integrated
+   autocorrelation time, ``bic_effective``), starts from ``bic_states`` and
+   extends the grid while the minimum is on an edge (up to ``bic_max_states``);
+   a minimum still on an edge is an error; the leave-one-demonstration-out
+   log-likelihood is recorded beside it (``bic_heldout``). EM runs to ``tol``
+   (``n_iter`` a cap; iterations used and ``converged_`` recorded).
    A K the demonstrations cannot support (fewer than 2 samples per free
    parameter of a Gaussian, or a demonstration shorter than K) is an error
-   naming the keys to change (or, under BIC, that candidate is skipped).
+   naming the keys to change (or, under BIC, that candidate is skipped and
+   reported); so is a fit that fails (LinAlgError) at some K. A NaN in a
+   demonstration is an error naming it and the feature.
 3. Modulation ranges: S_max = median expert window similarity (held-out runs of
    the same experts), S_min = the ``s_min_percentile`` of the windows of
    ``calibration_runs`` pretest novices (other people than any study's
@@ -83,11 +91,15 @@ class DriveTrainingConfig:
     training_tracks: int = 4           # distinct random tracks the demonstrations cycle over
     track_seed: int = 10_000           # first training track seed (studies test below it)
     n_states: int | None = None        # one K for every model; None: by BIC over bic_states
-    bic_states: tuple[int, ...] = (10, 15, 20, 25, 30)
+    bic_states: tuple[int, ...] = (2, 4, 6, 8, 12)  # the start grid; extended while the minimum is on an edge
+    bic_max_states: int = 60           # the cap of the upward extension
+    bic_effective: Literal["mean", "max", "none"] = "mean"  # N_eff from the features' τ_int; none: N = frames
+    bic_heldout: bool = True           # leave-one-demonstration-out log-likelihood beside BIC (the check)
     n_mix: int = 2
-    n_iter: int = 15
+    n_iter: int = 500                  # EM cap: EM runs to ``tol``; the iterations used are recorded
+    tol: float = 1e-2                  # EM stops when log L gains less (GMMHMM's default)
     init_refine: int = 1               # Viterbi re-segmentation rounds before EM (GMMHMM)
-    min_covar: float = 1e-4
+    min_covar: float = 1e-3            # relative covariance floor, chosen by held-out LL (docs/chapter4.md)
     setpoints: Literal["thesis", "context", "policy"] = "thesis"
     gmr_weights: Literal["thesis", "joint", "input"] = "thesis"
     stiffness_max: float = 0.8         # K_LbG range top (N·m: eq. 35 divides by a distance)
@@ -104,6 +116,11 @@ class DriveTrainingConfig:
             raise ConfigError(f"must be >= 1 (got {self.n_states})", key="n_states")
         if self.n_states is None and (not self.bic_states or min(self.bic_states) < 1):
             raise ConfigError("give at least one candidate K >= 1 (or n_states)", key="bic_states")
+        if self.n_states is None and self.bic_max_states < max(self.bic_states):
+            raise ConfigError(f"must be >= the largest of bic_states ({max(self.bic_states)}, got "
+                              f"{self.bic_max_states})", key="bic_max_states")
+        if self.bic_effective not in ("mean", "max", "none"):
+            raise ConfigError(f"must be mean, max or none (got {self.bic_effective!r})", key="bic_effective")
         if not 0.0 <= self.s_min_percentile <= 100.0:
             raise ConfigError(f"must be in [0, 100] (got {self.s_min_percentile})", key="s_min_percentile")
 
@@ -195,31 +212,44 @@ def supports(X: list[np.ndarray], n_states: int, n_mix: int) -> str | None:
     return None
 
 
+def check_demonstrations(X: list[np.ndarray], names: tuple[str, ...], label: str, where: list[str] | None = None) -> None:
+    """A NaN or infinity in a demonstration is an error naming the demonstration and the feature."""
+    for i, x in enumerate(X):
+        bad = np.argwhere(~np.isfinite(x))
+        if len(bad):
+            who = where[i] if where else f"demonstration {i}"
+            raise ConfigError(f"{label}: {who}: NaN or infinity in feature {names[bad[0][1]]!r} at sample "
+                              f"{bad[0][0]} ({len(bad)} values)", key="training.demonstrations")
+
+
 def fit_skill_hmm(X: list[np.ndarray], cfg: DriveTrainingConfig, n_mix: int, label: str):
-    """A Bakis GMM-HMM with K by BIC over ``cfg.state_candidates`` (or the one fixed K).
-    Returns (model, BIC table or None)."""
-    from lbg_net.models.bic import select_n_states
+    """A Bakis GMM-HMM with K by BIC from ``cfg.state_candidates`` (or the one fixed K).
+    Returns (model, :class:`~lbg_net.models.bic.BICResult` or None)."""
+    from lbg_net.models.bic import BICEdgeError, select_n_states
     from lbg_net.models.hmm import GMMHMM
 
-    ks = [k for k in cfg.state_candidates if supports(X, k, n_mix) is None]
-    if not ks:
-        why = supports(X, min(cfg.state_candidates), n_mix)
-        raise ConfigError(f"{label}: {len(X)} demonstrations are too few for K = {min(cfg.state_candidates)}: {why}; "
-                          "record more (training.demonstrations) or lower training.n_states / training.bic_states",
-                          key="training.demonstrations")
-    skipped = sorted(set(cfg.state_candidates) - set(ks))
-    if skipped:
-        log.warning("%s: K = %s skipped: %s", label, skipped, supports(X, skipped[0], n_mix))
-    template = GMMHMM(n_components=ks[0], n_mix=n_mix, topology="bakis", n_iter=cfg.n_iter, min_covar=cfg.min_covar,
-                      init_refine=cfg.init_refine, random_state=cfg.seed)
-    with one_blas_thread():
-        if len(cfg.state_candidates) == 1:
+    template = GMMHMM(n_components=cfg.state_candidates[0], n_mix=n_mix, topology="bakis", n_iter=cfg.n_iter,
+                      tol=cfg.tol, min_covar=cfg.min_covar, init_refine=cfg.init_refine, random_state=cfg.seed)
+    if len(cfg.state_candidates) == 1:
+        why = supports(X, cfg.n_states, n_mix)
+        if why is not None:
+            raise ConfigError(f"{label}: {len(X)} demonstrations are too few for K = {cfg.n_states}: {why}; "
+                              "record more (training.demonstrations) or lower training.n_states / "
+                              "training.bic_states", key="training.demonstrations")
+        with one_blas_thread():
             return template.fit(X), None
-        result = select_n_states(X, n_states=ks, template=template,
-                                 on_candidate=lambda k, b: log.info("%s: K = %d BIC %.1f", label, k, b))
-    return result.best, result.table
-
-
+    try:
+        with one_blas_thread():
+            result = select_n_states(
+                X, n_states=cfg.state_candidates, template=template, name=label,
+                effective=None if cfg.bic_effective == "none" else cfg.bic_effective, max_states=cfg.bic_max_states,
+                heldout=cfg.bic_heldout, check=lambda k: supports(X, k, n_mix),
+                on_candidate=lambda k, b: log.info("%s: K = %d BIC %.1f", label, k, b))
+    except BICEdgeError as exc:
+        raise ConfigError(f"{exc}; record more demonstrations (training.demonstrations) or change "
+                          "training.bic_states / training.bic_max_states", key="training.bic_states") from None
+    log.info("%s: %s", label, result.reason())
+    return result.best, result
 def _window_scores(model_path: Path, trials: list[DriveTrial], window: int, start_prior: str) -> np.ndarray:
     from lbg_net.models.modelfile import load_model
     from lbg_net.models.streaming import StreamingScorer
@@ -258,13 +288,20 @@ def train_from_drives(drives: TrainingDrives, out_dir: str | Path, cfg: DriveTra
                "source": "lbg_net.trials.drive simulated expert subjects", "track": cfg.track,
                "world": world if cfg.track == "fixed" else "random tracks", "track_seeds": drives.track_seeds,
                "setpoints": cfg.setpoints}
-    paths, tables, chosen, fit_s = {}, {}, {}, {}
+    paths, tables, chosen, fit_s, why = {}, {}, {}, {}, {}
+    where = [f"demonstration {i} (person {d.meta.get('person')}, track {d.meta.get('track_seed')})"
+             for i, d in enumerate(demos)]
     for label, names, n_mix, dims in _model_plan(cfg):
         started = time.perf_counter()
-        hmm, table = fit_skill_hmm([d.features(names) for d in demos], cfg, n_mix, label)
+        X = [d.features(names) for d in demos]
+        check_demonstrations(X, names, label, where)
+        hmm, table = fit_skill_hmm(X, cfg, n_mix, label)
         fit_s[label] = round(time.perf_counter() - started, 2)
         chosen[label] = int(hmm.n_components)
-        info = summary | ({"bic": bic_summary(table)} if table else {})
+        why[label] = table.reason() if table else "fixed (training.n_states)"
+        info = summary | ({"bic": bic_summary(table)} if table else {}) | {
+            "em": {"n_iter": int(hmm.n_iter_), "converged": bool(hmm.converged_), "n_iter_cap": cfg.n_iter,
+                   "tol": cfg.tol, "min_covar": cfg.min_covar}}
         if table:
             tables[label] = table
         model = HMMGMR(hmm, *dims, weights=cfg.gmr_weights) if dims else hmm
@@ -289,7 +326,7 @@ def train_from_drives(drives: TrainingDrives, out_dir: str | Path, cfg: DriveTra
         spec["setpoints"] = {"policy": paths["lambda_theta"].name}
     else:
         spec["setpoints"] = {"steer": paths["lambda_theta_steer"].name, "pedal": paths["lambda_theta_pedal"].name}
-    record = summary | {"people": drives.people, "n_states": chosen, "fit_seconds": fit_s,
+    record = summary | {"people": drives.people, "n_states": chosen, "n_states_reason": why, "fit_seconds": fit_s,
                         "similarity_range": calibration, "config": dataclasses.asdict(cfg)}
     (out / "training.json").write_text(json.dumps(record, indent=2, default=list))
     target = out / "inference.yaml"

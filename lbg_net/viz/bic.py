@@ -1,52 +1,82 @@
 """BIC curves (number of states chosen by BIC, thesis ch. 4.3.1): the summary recorded in
-a model file's ``training`` metadata and a PNG of BIC against K.
+a model file's ``training`` metadata, a text table, and a PNG of the selecting BIC, the
+naive BIC and the held-out log-likelihood against K.
 
-A table is what :func:`lbg_net.models.bic.select_n_states` returns: rows of
-(n_states, log-likelihood, free parameters, BIC).
+A result is what :func:`lbg_net.models.bic.select_n_states` returns (a ``BICResult``:
+rows of K, log L, free parameters, BIC, naive BIC, held-out log-likelihood per frame,
+EM iterations, converged, error).
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+import math
+from collections.abc import Mapping
 from pathlib import Path
 
-BicTable = Sequence[tuple[int, float, int, float]]
+
+def _num(v: float) -> float | None:
+    return None if not math.isfinite(v) else float(v)
 
 
-def bic_summary(table: BicTable) -> dict:
-    """JSON-able columns of a BIC table and the chosen K (lowest BIC)."""
-    return {"n_states": [int(r[0]) for r in table], "log_likelihood": [float(r[1]) for r in table],
-            "free_parameters": [int(r[2]) for r in table], "bic": [float(r[3]) for r in table],
-            "chosen": int(min(table, key=lambda r: r[3])[0])}
+def bic_summary(result) -> dict:
+    """JSON-able columns of a BIC result and the chosen K (non-finite values as null)."""
+    t = result.table
+    return {"n_states": [int(r.n_states) for r in t], "log_likelihood": [_num(r.log_likelihood) for r in t],
+            "free_parameters": [int(r.free_parameters) for r in t], "bic": [_num(r.bic) for r in t],
+            "bic_naive": [_num(r.bic_naive) for r in t], "heldout_ll_per_frame": [_num(r.heldout_ll) for r in t],
+            "n_iter": [int(r.n_iter) for r in t], "converged": [bool(r.converged) for r in t],
+            "skipped": [r.error for r in t], "effective": result.effective, "n_samples": int(result.n_samples),
+            "n_effective": float(result.n_effective), "tau": [float(x) for x in result.tau],
+            "chosen": int(result.chosen), "reason": result.reason()}
 
 
-def format_bic(name: str, table: BicTable) -> str:
-    """Plain-text BIC table of one model, the choice marked."""
-    chosen = min(table, key=lambda r: r[3])[0]
-    lines = [f"{name}: BIC over K = {', '.join(str(r[0]) for r in table)}",
-             f"{'K':>5} {'log L':>12} {'params':>7} {'BIC':>12}"]
-    lines += [f"{k:>5} {ll:>12.1f} {p:>7d} {b:>12.1f}{'  <- chosen' if k == chosen else ''}" for k, ll, p, b in table]
+def format_bic(name: str, result) -> str:
+    """Plain-text BIC table of one model, the choice marked, skipped K with their reason."""
+    crit = f"effective BIC ({result.effective} of the features' tau)" if result.effective else "BIC"
+    lines = [f"{name}: {crit} over K = {', '.join(str(r.n_states) for r in result.table)}; "
+             f"N = {result.n_samples} frames, N_eff = {result.n_effective:.1f}",
+             f"{'K':>5} {'log L':>12} {'params':>7} {'BIC':>12} {'naive BIC':>12} {'held-out':>9} {'iter':>5} conv"]
+    for r in result.table:
+        if not r.ok:
+            lines.append(f"{r.n_states:>5}  skipped: {r.error}")
+            continue
+        mark = "  <- chosen" if r.n_states == result.chosen else ""
+        lines.append(f"{r.n_states:>5} {r.log_likelihood:>12.1f} {r.free_parameters:>7d} {r.bic:>12.1f} "
+                     f"{r.bic_naive:>12.1f} {r.heldout_ll:>9.3f} {r.n_iter:>5d} {'yes' if r.converged else 'NO'}{mark}")
+    lines.append(f"  {result.reason()}")
     return "\n".join(lines)
 
 
-def plot_bic(tables: Mapping[str, BicTable], path: str | Path, title: str = "") -> Path:
-    """BIC against the number of states, one line per model, the choice starred (Agg canvas, no pyplot)."""
+def plot_bic(results: Mapping[str, object], path: str | Path, title: str = "") -> Path:
+    """The selecting BIC, the naive BIC and the held-out log-likelihood per frame against K,
+    one line per model, the choice starred (Agg canvas, no pyplot)."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    fig = Figure(figsize=(6, 4), dpi=100)
+    fig = Figure(figsize=(12, 4), dpi=100)
     FigureCanvasAgg(fig)
-    ax = fig.add_subplot(1, 1, 1)
-    for name, table in tables.items():
-        ks, bics = [r[0] for r in table], [r[3] for r in table]
-        best = min(table, key=lambda r: r[3])
-        (line,) = ax.plot(ks, bics, marker="o", label=name)
-        ax.plot([best[0]], [best[3]], marker="*", markersize=14, color=line.get_color())
-    ax.set_xlabel("number of states K")
-    ax.set_ylabel("BIC = -2 log L + p log N")
+    axes = [fig.add_subplot(1, 3, i) for i in (1, 2, 3)]
+    columns = (("bic", "selecting BIC (effective N)"), ("bic_naive", "naive BIC (N = frames)"),
+               ("heldout_ll", "held-out log L per frame (LODO)"))
+    for name, result in results.items():
+        rows = [r for r in result.table if r.ok]
+        chosen = next(r for r in rows if r.n_states == result.chosen)
+        color = None
+        for ax, (col, _label) in zip(axes, columns):
+            ks = [r.n_states for r in rows if math.isfinite(getattr(r, col))]
+            if not ks:
+                continue
+            ys = [getattr(r, col) for r in rows if math.isfinite(getattr(r, col))]
+            (line,) = ax.plot(ks, ys, marker="o", label=name, color=color)
+            color = line.get_color()
+            if math.isfinite(getattr(chosen, col)):
+                ax.plot([chosen.n_states], [getattr(chosen, col)], marker="*", markersize=14, color=color)
+    for ax, (_col, label) in zip(axes, columns):
+        ax.set_xlabel("number of states K")
+        ax.set_title(label, fontsize=9)
+    axes[0].legend(fontsize=8)
     if title:
-        ax.set_title(title, fontsize=9)
-    ax.legend(fontsize=8)
+        fig.suptitle(title, fontsize=9)
     fig.tight_layout()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)

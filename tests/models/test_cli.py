@@ -45,7 +45,10 @@ hmm: {{n_states: {{bic: [2, 3]}}, n_iter: 10, min_covar: 1.0e-6}}
     assert loaded.kind == "hmm_classifier" and loaded.training["n_sequences"] == 72
     # the BIC curve is in the model file (one per class) and its choice is the model kept
     bic = loaded.training["bic"]["right"]
-    assert bic["n_states"] == [2, 3] and bic["chosen"] == bic["n_states"][bic["bic"].index(min(bic["bic"]))]
+    # the grid [2, 3] extends while the minimum is on an edge; the choice is the lowest BIC
+    assert {2, 3} <= set(bic["n_states"]) and bic["n_states"] == sorted(bic["n_states"])
+    fitted = [(b, k) for k, b in zip(bic["n_states"], bic["bic"]) if b is not None]
+    assert bic["chosen"] == min(fitted)[1] and len(bic["heldout_ll_per_frame"]) == len(bic["n_states"])
     right = list(loaded.model.classes_).index("right")
     assert loaded.model.models_[right].n_components == bic["chosen"]
     assert (tmp_path / "out/gestures.bic.png").stat().st_size > 1000

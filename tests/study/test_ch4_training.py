@@ -32,7 +32,10 @@ def drives():
 def test_defaults_are_the_thesis_form():
     cfg = DriveTrainingConfig()
     assert cfg.setpoints == "thesis" and cfg.gmr_weights == "thesis" and cfg.track == "random"
-    assert cfg.n_states is None and 25 in cfg.bic_states and cfg.n_mix == 2
+    assert cfg.n_states is None and cfg.n_mix == 2
+    # K by effective-sample BIC on an extending grid, EM to its tolerance, the class's covariance floor
+    assert cfg.bic_effective == "mean" and cfg.bic_heldout and cfg.bic_max_states >= 25
+    assert cfg.n_iter >= 300 and cfg.min_covar == 1e-3
 
 
 def test_demonstrations_come_from_expert_subjects_on_training_tracks(drives):
@@ -76,9 +79,11 @@ def test_bic_picks_k_records_the_curve_and_saves_the_png(drives, tmp_path):
     for label in ("lambda_K", "lambda_B", "lambda_theta_steer", "lambda_theta_pedal"):
         mf = load_model(tmp_path / f"{label}.npz")
         bic = mf.training["bic"]
-        assert bic["n_states"] == [2, 5] and len(bic["bic"]) == 2
-        best = bic["n_states"][bic["bic"].index(min(bic["bic"]))]
-        assert bic["chosen"] == best
+        assert {2, 5} <= set(bic["n_states"]) and len(bic["bic"]) == len(bic["n_states"])
+        best = min((b, k) for k, b in zip(bic["n_states"], bic["bic"]) if b is not None)[1]
+        assert bic["chosen"] == best and min(bic["n_states"]) < best < max(bic["n_states"])
+        assert len(bic["heldout_ll_per_frame"]) == len(bic["n_states"]) and bic["reason"].startswith(f"K = {best}")
+        assert mf.training["em"]["n_iter"] >= 1 and "converged" in mf.training["em"]
         assert (mf.model.model if isinstance(mf.model, HMMGMR) else mf.model).n_components == best
     png = spec_path.with_name("bic.png").read_bytes()
     assert png[:8] == b"\x89PNG\r\n\x1a\n"
@@ -94,9 +99,10 @@ def test_too_few_demonstrations_for_k_is_a_clear_error(drives):
         fit_skill_hmm(X, dataclasses.replace(TINY, n_states=too_many, n_mix=2), 2, "lambda_K")
     assert err.value.key == "training.demonstrations"
     assert f"K = {too_many}" in str(err.value) and "training.n_states" in str(err.value)
-    # under BIC an unsupported candidate is dropped, the supported ones fitted
-    cfg = dataclasses.replace(TINY, n_states=None, bic_states=(2, too_many))
-    model, table = fit_skill_hmm(X, cfg, 2, "lambda_K")
-    assert [row[0] for row in table] == [2] and model.n_components == 2
+    # under BIC an unsupported candidate is a skipped row with its reason, the supported ones fitted
+    cfg = dataclasses.replace(TINY, n_states=None, bic_states=(1, 2, 3, too_many), bic_heldout=False)
+    model, result = fit_skill_hmm(X, cfg, 2, "lambda_K")
+    rows = {row.n_states: row for row in result.table}
+    assert "samples" in rows[too_many].error and rows[2].ok and model.n_components in (2, 3)
     with pytest.raises(ConfigError, match="bic_states"):
         DriveTrainingConfig(n_states=None, bic_states=())
