@@ -35,7 +35,7 @@ BESIDE_OTHERS = {
     "drilling/test_skill.py", "drilling/test_study.py", "drilling/test_thermal.py", "viz/test_catalog_view.py",
     "drilling/test_volume.py", "drilling/test_xray.py", "faults/test_rig_setup.py",
     "fuzz/test_codec_properties.py", "fuzz/test_config_properties.py",
-    "models/test_classify.py", "models/test_cli.py", "models/test_data.py",
+    "models/test_bic.py", "models/test_classify.py", "models/test_cli.py", "models/test_data.py",
     "models/test_hcrf.py", "models/test_hmm.py", "models/test_hmm_gmr.py",
     "models/test_hmm_gmr_batch.py", "models/test_modelfile.py", "models/test_real_data.py",
     "models/test_seds.py", "models/test_single_stream_paths.py", "models/test_streaming.py",

@@ -99,7 +99,7 @@ class DriveTrainingConfig:
     n_iter: int = 500                  # EM cap: EM runs to ``tol``; the iterations used are recorded
     tol: float = 1e-2                  # EM stops when log L gains less (GMMHMM's default)
     init_refine: int = 1               # Viterbi re-segmentation rounds before EM (GMMHMM)
-    min_covar: float = 1e-3            # relative covariance floor, chosen by held-out LL (docs/chapter4.md)
+    min_covar: float = 1e-4            # relative floor: best held-out LL of 1e-4, 1e-3, 1e-2 (docs/chapter4.md)
     setpoints: Literal["thesis", "context", "policy"] = "thesis"
     gmr_weights: Literal["thesis", "joint", "input"] = "thesis"
     stiffness_max: float = 0.8         # K_LbG range top (N·m: eq. 35 divides by a distance)

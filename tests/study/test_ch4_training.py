@@ -35,7 +35,7 @@ def test_defaults_are_the_thesis_form():
     assert cfg.n_states is None and cfg.n_mix == 2
     # K by effective-sample BIC on an extending grid, EM to its tolerance, the class's covariance floor
     assert cfg.bic_effective == "mean" and cfg.bic_heldout and cfg.bic_max_states >= 25
-    assert cfg.n_iter >= 300 and cfg.min_covar == 1e-3
+    assert cfg.n_iter >= 300 and cfg.min_covar == 1e-4  # measured: docs/chapter4.md
 
 
 def test_demonstrations_come_from_expert_subjects_on_training_tracks(drives):
