@@ -7,8 +7,8 @@ stiffness:
   - lambda_K.npz
   filter_window: 5
   modulation:
-    s_min: -2746.0642230413305
-    s_max: 67.77616843471858
+    s_min: -1337.5907845019765
+    s_max: 59.72462712224114
     k_min: 0.0
     k_max: 0.8
 damping:
@@ -16,8 +16,8 @@ damping:
   - lambda_B.npz
   filter_window: 5
   modulation:
-    s_min: -1671.0829811642993
-    s_max: 93.80471406012899
+    s_min: -413.5848314898855
+    s_max: 88.39144269954642
     k_min: 0.0
     k_max: 0.01
 setpoints:
