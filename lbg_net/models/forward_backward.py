@@ -84,13 +84,20 @@ def log_likelihoods(startprob, transmat, log_b: np.ndarray) -> np.ndarray:
     """log P(O_n | λ) per padded sequence. log_b (N, T, K) (padding = 0).
 
     Sequences whose scaled pass underflows (an observation whose every
-    reachable state has a density below ~1e-308 relative to the best state)
-    are redone exactly in log space.
+    reachable state has a density below ~1e-308 relative to the best state),
+    or whose scaled backward pass overflows (a state lost to the forward pass's
+    underflow that the future favours beyond ~1e308), are redone exactly in log space.
     """
     emis, shift = scaled_emissions(log_b)
     _, log_c = forward_scaled(startprob, transmat, emis)
     out = log_c.sum(axis=1) + shift.sum(axis=1)
     bad = ~np.isfinite(out) | (log_c.min(axis=1) < -600.0)
+    # A state whose α̂ underflowed to 0 is lost to the scaled forward pass; if the future
+    # favours it by more than ~1e308 the lost paths dominate and log P is wrong. Exactly
+    # then the scaled backward variable overflows (see posteriors_log).
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+        beta = backward_scaled(transmat, emis, np.where(np.isfinite(log_c), log_c, 0.0))
+    bad |= ~np.isfinite(beta).reshape(len(beta), -1).all(axis=1)
     if np.any(bad):
         with np.errstate(divide="ignore"):
             log_start, log_trans = np.log(startprob), np.log(transmat)
@@ -124,3 +131,34 @@ def viterbi(
     for t in range(n_steps - 1, 0, -1):
         path[t - 1] = back[t, path[t]]
     return float(delta[path[-1]]), path
+
+
+def posteriors_log(
+    log_startprob: np.ndarray, log_transmat: np.ndarray, log_b: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, float]:
+    """State posteriors of one sequence by the log-space forward-backward (slow, exact).
+
+    log_b (T, K). Returns (gamma (T, K), Σ_t ξ_t (K, K), log P(O | λ)). The E-step uses it
+    for the sequences whose scaled backward pass overflows: a state whose scaled forward
+    variable has underflowed to 0 (the past rules it out beyond 1e-308) while the future
+    favours it by more than 1e308 has β̂ = ∞, and α̂ β̂ = 0 · ∞ is NaN; in log space the
+    product is finite and exact.
+    """
+    from lbg_net.models.gaussian import logsumexp
+
+    n_steps, n_states = log_b.shape
+    la = np.empty((n_steps, n_states))
+    lb = np.zeros((n_steps, n_states))
+    with np.errstate(divide="ignore"):
+        la[0] = log_startprob + log_b[0]
+        for t in range(1, n_steps):
+            la[t] = logsumexp(la[t - 1][:, None] + log_transmat, axis=0) + log_b[t]
+        for t in range(n_steps - 2, -1, -1):
+            lb[t] = logsumexp(log_transmat + (log_b[t + 1] + lb[t + 1])[None, :], axis=1)
+    log_p = float(logsumexp(la[-1], axis=0))
+    gamma = np.exp(la + lb - log_p)
+    # ξ summed over t: exp(la_t(i) + log a_ij + log b_{t+1}(j) + lb_{t+1}(j) − log P)
+    right = log_b[1:] + lb[1:]                                   # (T-1, K)
+    log_xi = la[:-1, :, None] + log_transmat[None] + right[:, None, :] - log_p
+    xi_sum = np.exp(logsumexp(log_xi, axis=0)) if n_steps > 1 else np.zeros((n_states, n_states))
+    return gamma, xi_sum, log_p

@@ -280,13 +280,31 @@ class GMMHMM:
                 "a training sequence underflows under the current parameters (an extreme outlier, "
                 "or a Bakis model that cannot reach the states explaining it); check the data or raise min_covar"
             )
-        beta = fb.backward_scaled(self.transmat_, emis, log_c)
+        with np.errstate(over="ignore", invalid="ignore"):
+            beta = fb.backward_scaled(self.transmat_, emis, log_c)
+        # A sequence whose scaled backward pass overflowed (β̂ = ∞ on a state whose α̂ has
+        # underflowed to 0, see fb.posteriors_log) gets its posteriors in log space, exactly.
+        exact = ~np.isfinite(beta).reshape(len(beta), -1).all(axis=1)
+        beta[exact] = 0.0
+        alpha = np.where(exact[:, None, None], 0.0, alpha)
         gamma_padded = alpha * beta
-        gamma = gamma_padded[batch.mask]
         # Σ_t ξ_t = A ⊙ Σ_t α̂_tᵀ (e_{t+1} β̂_{t+1} / c_{t+1}), padded steps excluded.
         right = emis[:, 1:] * beta[:, 1:] / np.exp(log_c[:, 1:, None])
         right *= batch.mask[:, 1:, None]
         trans = self.transmat_ * (alpha[:, :-1].reshape(-1, K).T @ right.reshape(-1, K))
+        if np.any(exact):
+            with np.errstate(divide="ignore"):
+                log_start, log_trans = np.log(self.startprob_), np.log(self.transmat_)
+            log_b_padded = batch.pad(log_b, 0.0)
+            # the scaled log P of such a sequence is wrong too (it lost those paths)
+            log_likelihood = float(log_c[~exact].sum() + shift[~exact].sum())
+            for i in np.flatnonzero(exact):
+                n = int(batch.lengths[i])
+                g, xi, log_p = fb.posteriors_log(log_start, log_trans, log_b_padded[i, :n])
+                gamma_padded[i, :n] = g
+                trans = trans + xi
+                log_likelihood += log_p
+        gamma = gamma_padded[batch.mask]
         comp_resp = (
             gamma[:, :, None] * np.exp(logc.reshape(-1, K, M) - log_b[:, :, None])
         ).reshape(-1, K * M)

@@ -219,3 +219,54 @@ def test_baum_welch_recovers_ergodic_model_up_to_state_order():
     np.testing.assert_allclose(model.covars_[order, 0], truth.covars_[:, 0], atol=0.06)
     np.testing.assert_allclose(model.transmat_[np.ix_(order, order)], empirical, atol=0.025)
     np.testing.assert_allclose(model.transmat_[np.ix_(order, order)], truth.transmat_, atol=0.06)
+
+
+def _passed_state_model():
+    """1-D Bakis K = 2 (state 0 at 0, state 1 at 10, unit variance), one component each."""
+    model = GMMHMM(n_components=2, n_mix=1, topology="bakis")
+    model.startprob_ = np.array([1.0, 0.0])
+    model.transmat_ = np.array([[0.99, 0.01], [0.0, 1.0]])
+    model.weights_ = np.ones((2, 1))
+    model.means_ = np.array([[[0.0]], [[10.0]]])
+    model.covars_ = np.ones((2, 1, 1, 1))
+    return model
+
+
+def test_e_step_is_exact_when_the_scaled_backward_pass_overflows():
+    """The data return to state 0 after the chain has left it: the scaled α̂ of state 0
+    underflows to 0 and its β̂ overflows (0 · ∞, measured on λ_B of the ch. 4
+    demonstrations at K = 2 and 4, where it surfaced as a LinAlgError in the M-step's
+    eigh). The E-step redoes that sequence in log space: posteriors equal hmmlearn's."""
+    from lbg_net.models import forward_backward as fb
+
+    model = _passed_state_model()
+    X = np.concatenate([np.zeros(30), np.full(20, 10.0), np.zeros(200)])[:, None]
+    batch = fb.PaddedBatch.from_lengths(np.array([len(X)]))
+    log_b = model._emission_log_prob(X)
+    emis, _ = fb.scaled_emissions(batch.pad(log_b, 0.0))
+    _, log_c = fb.forward_scaled(model.startprob_, model.transmat_, emis)
+    with np.errstate(over="ignore", invalid="ignore"):
+        assert not np.isfinite(fb.backward_scaled(model.transmat_, emis, log_c)).all()
+    stats = model._e_step(X, batch)
+    assert np.isfinite(stats.comp_resp).all() and np.isfinite(stats.trans).all()
+    ref_ll, ref_post = to_hmmlearn(model).score_samples(X)
+    assert stats.log_likelihood == pytest.approx(ref_ll, rel=1e-9)
+    np.testing.assert_allclose(stats.comp_resp, ref_post, atol=1e-9)
+    # Σ_t ξ_t: every transition from t to t+1 counted once
+    assert stats.trans.sum() == pytest.approx(len(X) - 1, rel=1e-9)
+
+
+def test_posteriors_log_equal_the_scaled_pass_where_both_work(random_model):
+    from lbg_net.models import forward_backward as fb
+
+    rng = np.random.default_rng(3)
+    model = random_model(rng, 4, 2, 3, topology="bakis", max_jump=2)
+    X, _ = model.sample(120, random_state=4)
+    batch = fb.PaddedBatch.from_lengths(np.array([len(X)]))
+    stats = model._e_step(X, batch)
+    with np.errstate(divide="ignore"):
+        g, xi, log_p = fb.posteriors_log(np.log(model.startprob_), np.log(model.transmat_),
+                                         model._emission_log_prob(X))
+    assert log_p == pytest.approx(stats.log_likelihood, rel=1e-10)
+    np.testing.assert_allclose(stats.trans, xi, rtol=1e-8, atol=1e-10)
+    np.testing.assert_allclose(stats.comp_resp.reshape(len(X), 4, 2).sum(axis=2), g, atol=1e-10)
