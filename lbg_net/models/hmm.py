@@ -280,20 +280,26 @@ class GMMHMM:
                 "a training sequence underflows under the current parameters (an extreme outlier, "
                 "or a Bakis model that cannot reach the states explaining it); check the data or raise min_covar"
             )
-        allowed = self.transmat_ > 0
         with np.errstate(over="ignore", invalid="ignore"):
             beta = fb.backward_scaled(self.transmat_, emis, log_c)
-            # Σ_t ξ_t = A ⊙ Σ_t α̂_tᵀ (e_{t+1} β̂_{t+1} / c_{t+1}) per sequence, padded steps excluded.
-            right = emis[:, 1:] * beta[:, 1:] / np.exp(log_c[:, 1:, None]) * batch.mask[:, 1:, None]
-            per_seq = np.where(allowed, self.transmat_ * (np.swapaxes(alpha[:, :-1], 1, 2) @ right), 0.0)
-        # A sequence whose scaled backward pass overflowed (β̂ = ∞ on a state whose α̂ has
-        # underflowed to 0, see fb.posteriors_log) gets its posteriors in log space, exactly.
-        exact = ~(np.isfinite(beta).reshape(len(beta), -1).all(axis=1)
-                  & np.isfinite(per_seq).reshape(len(per_seq), -1).all(axis=1))
-        beta[exact] = 0.0
-        per_seq[exact] = 0.0
-        gamma_padded = np.where(exact[:, None, None], 0.0, alpha) * beta
-        trans = per_seq.sum(axis=0)
+            # Σ_t ξ_t = A ⊙ Σ_t α̂_tᵀ (e_{t+1} β̂_{t+1} / c_{t+1}), padded steps excluded.
+            right = emis[:, 1:] * beta[:, 1:] / np.exp(log_c[:, 1:, None])
+            right *= batch.mask[:, 1:, None]
+            trans = self.transmat_ * (alpha[:, :-1].reshape(-1, K).T @ right.reshape(-1, K))
+            gamma_padded = alpha * beta
+        exact = np.zeros(len(beta), dtype=bool)
+        if not (np.isfinite(beta).all() and np.isfinite(trans).all()):
+            # A sequence whose scaled backward pass overflowed (β̂ = ∞ on a state whose α̂
+            # underflowed to 0, or a count e β̂ / c = ∞ on a transition A forbids: 0 · ∞)
+            # gets its posteriors in log space, exactly (fb.posteriors_log).
+            with np.errstate(over="ignore", invalid="ignore"):
+                per_seq = np.where(self.transmat_ > 0,
+                                   self.transmat_ * (np.swapaxes(alpha[:, :-1], 1, 2) @ right), 0.0)
+            exact = ~(np.isfinite(beta).reshape(len(beta), -1).all(axis=1)
+                      & np.isfinite(per_seq).reshape(len(per_seq), -1).all(axis=1))
+            per_seq[exact] = 0.0
+            gamma_padded[exact] = 0.0
+            trans = per_seq.sum(axis=0)
         if np.any(exact):
             with np.errstate(divide="ignore"):
                 log_start, log_trans = np.log(self.startprob_), np.log(self.transmat_)
