@@ -31,10 +31,13 @@ choice to make. A minimum at K = 1 is accepted (no smaller model exists). A fit 
 (``LinAlgError``, an underflowing sequence) or a K that ``check`` rejects is a table row
 with its reason, skipped, never a crash.
 
-**Check.** With ``heldout`` every fitted K is also scored leave-one-demonstration-out:
-fitted on all demonstrations but one, the held-out one scored; the column is
-Σ_i log P(O_i | λ_{−i}) / Σ_i T_i (nats per frame). It is printed beside BIC, never
-used to choose.
+**Check.** With ``heldout`` every fitted K is also scored on held-out data: by default
+leave-one-demonstration-out (fitted on all demonstrations but one, the held-out one
+scored); with ``heldout_groups`` (one label per demonstration, e.g. its track)
+leave-one-group-out (fitted on the demonstrations of every other group, the group's
+scored), so that a held-out drive cannot be explained by another drive of the same track.
+The column is Σ_i log P(O_i | λ_{−g(i)}) / Σ_i T_i (nats per frame). It is printed beside
+BIC, never used to choose.
 """
 
 from __future__ import annotations
@@ -86,6 +89,7 @@ class BICResult:
     n_effective: float = 0.0                            # Σ_i N_eff,i (= n_samples if naive)
     tau: list[float] = field(default_factory=list)      # τ_i per demonstration
     effective: str | None = "max"
+    heldout_by: str = "demonstration"                   # what a held-out fold leaves out
 
     @property
     def chosen(self) -> int:
@@ -104,8 +108,8 @@ class BICResult:
         text = f"K = {self.chosen}: lowest {crit} over K = {fitted[0]}..{fitted[-1]}, an interior minimum"
         hb = self.heldout_best()
         if hb is not None:
-            text += (f"; held-out log-likelihood {row.heldout_ll:.2f} nats/frame at K = {self.chosen}, "
-                     f"best {hb.heldout_ll:.2f} at K = {hb.n_states}")
+            text += (f"; held-out log-likelihood (leave one {self.heldout_by} out) {row.heldout_ll:.2f} "
+                     f"nats/frame at K = {self.chosen}, best {hb.heldout_ll:.2f} at K = {hb.n_states}")
         return text
 
 
@@ -115,20 +119,26 @@ def weighted_log_likelihood(model: GMMHMM, X, lengths, weights: np.ndarray) -> t
     return float(per_seq.sum()), float(np.dot(weights, per_seq))
 
 
-def heldout_log_likelihood(X, lengths, template: GMMHMM, n_states: int) -> float:
-    """Leave-one-demonstration-out log-likelihood per frame of K = ``n_states``:
-    Σ_i log P(O_i | λ_{−i}) / Σ_i T_i, λ_{−i} fitted with ``template``'s settings on every
-    sequence but i. NaN if there is one sequence or a fold's fit fails."""
+def heldout_log_likelihood(X, lengths, template: GMMHMM, n_states: int, groups: Sequence | None = None) -> float:
+    """Held-out log-likelihood per frame of K = ``n_states``: Σ_i log P(O_i | λ_{−g(i)}) / Σ_i T_i,
+    λ_{−g} fitted with ``template``'s settings on every sequence outside group g. ``groups``:
+    one label per sequence (default: each sequence its own group, leave-one-out). NaN if
+    there is one group or a fold's fit fails."""
     X, lengths = concatenate(X, lengths)
     seqs = split(X, lengths)
-    if len(seqs) < 2:
+    labels = list(range(len(seqs))) if groups is None else list(groups)
+    if len(labels) != len(seqs):
+        raise ValueError(f"heldout_groups has {len(labels)} labels for {len(seqs)} sequences")
+    folds = list(dict.fromkeys(labels))
+    if len(folds) < 2:
         return float("nan")
     total = 0.0
-    for i in range(len(seqs)):
-        train = [s for j, s in enumerate(seqs) if j != i]
+    for g in folds:
+        train = [s for s, lab in zip(seqs, labels) if lab != g]
+        test = [s for s, lab in zip(seqs, labels) if lab == g]
         try:
             model = _fit(template, n_states, train)
-            total += model.score(seqs[i])
+            total += float(model.score_sequences(test).sum())
         except FIT_ERRORS:
             return float("nan")
     return total / float(sum(lengths))
@@ -154,6 +164,7 @@ def select_n_states(
     max_states: int | None = None,
     extend: bool = True,
     heldout: bool = True,
+    heldout_groups: Sequence | None = None,
     check: Callable[[int], str | None] | None = None,
     name: str = "model",
 ) -> BICResult:
@@ -165,7 +176,9 @@ def select_n_states(
         None for the naive one.
     max_states : the cap of the upward extension (default: 4 × the largest candidate).
     extend : False fits ``n_states`` only (an edge minimum is still an error).
-    heldout : also compute the leave-one-demonstration-out column.
+    heldout : also compute the held-out column (leave one demonstration out).
+    heldout_groups : one label per demonstration; the held-out column then leaves one group
+        out (e.g. the demonstrations' tracks).
     check : ``check(K)`` returns why the data cannot support K (the row is skipped), or None.
     name : the model's name in messages.
     """
@@ -239,9 +252,9 @@ def select_n_states(
             "and no smaller K could be fitted: the curve did not turn, no K is chosen")
     if heldout:
         for k in sorted(models):
-            rows[k] = rows[k]._replace(heldout_ll=heldout_log_likelihood(X, lengths, template, k))
+            rows[k] = rows[k]._replace(heldout_ll=heldout_log_likelihood(X, lengths, template, k, heldout_groups))
     result = BICResult(models[best], _sorted(rows), int(n), n_eff, [float(t) for t in np.asarray(lengths) / n_eff_i],
-                       effective)
+                       effective, "demonstration" if heldout_groups is None else "group")
     if not rows[best].converged:
         log.warning("%s: EM did not converge at K = %d in %d iterations (n_iter)", name, best, rows[best].n_iter)
     return result

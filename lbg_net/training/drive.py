@@ -20,8 +20,10 @@
    (:mod:`lbg_net.models.bic`) counts effective samples (frames / integrated
    autocorrelation time, ``bic_effective``), starts from ``bic_states`` and
    extends the grid while the minimum is on an edge (up to ``bic_max_states``);
-   a minimum still on an edge is an error; the leave-one-demonstration-out
-   log-likelihood is recorded beside it (``bic_heldout``). EM runs to ``tol``
+   a minimum still on an edge is an error; the held-out log-likelihood is
+   recorded beside it (``bic_heldout``; leave one track out, ``bic_heldout_by``:
+   8 drives on 4 tracks and λ_K sees x, y, so leaving one drive out lets another
+   drive of the same track explain it). EM runs to ``tol``
    (``n_iter`` a cap; iterations used and ``converged_`` recorded).
    A K the demonstrations cannot support (fewer than 2 samples per free
    parameter of a Gaussian, or a demonstration shorter than K) is an error
@@ -94,7 +96,8 @@ class DriveTrainingConfig:
     bic_states: tuple[int, ...] = (2, 4, 6, 8, 12)  # the start grid; extended while the minimum is on an edge
     bic_max_states: int = 60           # the cap of the upward extension
     bic_effective: Literal["mean", "max", "none"] = "mean"  # N_eff from the features' τ_int; none: N = frames
-    bic_heldout: bool = True           # leave-one-demonstration-out log-likelihood beside BIC (the check)
+    bic_heldout: bool = True           # held-out log-likelihood beside BIC (the check, never the choice)
+    bic_heldout_by: Literal["track", "demonstration"] = "track"  # what a held-out fold leaves out
     n_mix: int = 2
     n_iter: int = 500                  # EM cap: EM runs to ``tol``; the iterations used are recorded
     tol: float = 1e-2                  # EM stops when log L gains less (GMMHMM's default)
@@ -119,6 +122,8 @@ class DriveTrainingConfig:
         if self.n_states is None and self.bic_max_states < max(self.bic_states):
             raise ConfigError(f"must be >= the largest of bic_states ({max(self.bic_states)}, got "
                               f"{self.bic_max_states})", key="bic_max_states")
+        if self.bic_heldout_by not in ("track", "demonstration"):
+            raise ConfigError(f"must be track or demonstration (got {self.bic_heldout_by!r})", key="bic_heldout_by")
         if self.bic_effective not in ("mean", "max", "none"):
             raise ConfigError(f"must be mean, max or none (got {self.bic_effective!r})", key="bic_effective")
         if not 0.0 <= self.s_min_percentile <= 100.0:
@@ -222,8 +227,20 @@ def check_demonstrations(X: list[np.ndarray], names: tuple[str, ...], label: str
                               f"{bad[0][0]} ({len(bad)} values)", key="training.demonstrations")
 
 
-def fit_skill_hmm(X: list[np.ndarray], cfg: DriveTrainingConfig, n_mix: int, label: str):
+def heldout_groups(demos: list[DriveTrial], cfg: DriveTrainingConfig) -> tuple[list | None, str]:
+    """(one label per demonstration or None, its name) for the held-out column:
+    ``bic_heldout_by: track`` groups the demonstrations by their track (leave one track out),
+    unless fewer than two tracks were driven (then leave one demonstration out)."""
+    tracks = [d.meta.get("track_seed") for d in demos]
+    if cfg.bic_heldout_by == "track" and len(set(tracks)) >= 2:
+        return tracks, "track"
+    return None, "demonstration"
+
+
+def fit_skill_hmm(X: list[np.ndarray], cfg: DriveTrainingConfig, n_mix: int, label: str,
+                  groups: tuple[list | None, str] = (None, "demonstration")):
     """A Bakis GMM-HMM with K by BIC from ``cfg.state_candidates`` (or the one fixed K).
+    ``groups``: :func:`heldout_groups` (what the held-out column leaves out).
     Returns (model, :class:`~lbg_net.models.bic.BICResult` or None)."""
     from lbg_net.models.bic import BICEdgeError, select_n_states
     from lbg_net.models.hmm import GMMHMM
@@ -243,11 +260,12 @@ def fit_skill_hmm(X: list[np.ndarray], cfg: DriveTrainingConfig, n_mix: int, lab
             result = select_n_states(
                 X, n_states=cfg.state_candidates, template=template, name=label,
                 effective=None if cfg.bic_effective == "none" else cfg.bic_effective, max_states=cfg.bic_max_states,
-                heldout=cfg.bic_heldout, check=lambda k: supports(X, k, n_mix),
+                heldout=cfg.bic_heldout, heldout_groups=groups[0], check=lambda k: supports(X, k, n_mix),
                 on_candidate=lambda k, b: log.info("%s: K = %d BIC %.1f", label, k, b))
     except BICEdgeError as exc:
         raise ConfigError(f"{exc}; record more demonstrations (training.demonstrations) or change "
                           "training.bic_states / training.bic_max_states", key="training.bic_states") from None
+    result.heldout_by = groups[1]
     log.info("%s: %s", label, result.reason())
     return result.best, result
 def _window_scores(model_path: Path, trials: list[DriveTrial], window: int, start_prior: str) -> np.ndarray:
@@ -295,7 +313,7 @@ def train_from_drives(drives: TrainingDrives, out_dir: str | Path, cfg: DriveTra
         started = time.perf_counter()
         X = [d.features(names) for d in demos]
         check_demonstrations(X, names, label, where)
-        hmm, table = fit_skill_hmm(X, cfg, n_mix, label)
+        hmm, table = fit_skill_hmm(X, cfg, n_mix, label, heldout_groups(demos, cfg))
         fit_s[label] = round(time.perf_counter() - started, 2)
         chosen[label] = int(hmm.n_components)
         why[label] = table.reason() if table else "fixed (training.n_states)"

@@ -25,7 +25,7 @@ def bic_summary(result) -> dict:
             "free_parameters": [int(r.free_parameters) for r in t], "bic": [_num(r.bic) for r in t],
             "bic_naive": [_num(r.bic_naive) for r in t], "heldout_ll_per_frame": [_num(r.heldout_ll) for r in t],
             "n_iter": [int(r.n_iter) for r in t], "converged": [bool(r.converged) for r in t],
-            "skipped": [r.error for r in t], "effective": result.effective, "n_samples": int(result.n_samples),
+            "skipped": [r.error for r in t], "heldout_by": result.heldout_by, "effective": result.effective, "n_samples": int(result.n_samples),
             "n_effective": float(result.n_effective), "tau": [float(x) for x in result.tau],
             "chosen": int(result.chosen), "reason": result.reason()}
 
@@ -34,7 +34,8 @@ def format_bic(name: str, result) -> str:
     """Plain-text BIC table of one model, the choice marked, skipped K with their reason."""
     crit = f"effective BIC ({result.effective} of the features' tau)" if result.effective else "BIC"
     lines = [f"{name}: {crit} over K = {', '.join(str(r.n_states) for r in result.table)}; "
-             f"N = {result.n_samples} frames, N_eff = {result.n_effective:.1f}",
+             f"N = {result.n_samples} frames, N_eff = {result.n_effective:.1f}; held-out: leave one "
+             f"{result.heldout_by} out",
              f"{'K':>5} {'log L':>12} {'params':>7} {'BIC':>12} {'naive BIC':>12} {'held-out':>9} {'iter':>5} conv"]
     for r in result.table:
         if not r.ok:
@@ -57,7 +58,8 @@ def plot_bic(results: Mapping[str, object], path: str | Path, title: str = "") -
     FigureCanvasAgg(fig)
     axes = [fig.add_subplot(1, 3, i) for i in (1, 2, 3)]
     columns = (("bic", "selecting BIC (effective N)"), ("bic_naive", "naive BIC (N = frames)"),
-               ("heldout_ll", "held-out log L per frame (LODO)"))
+               ("heldout_ll", "held-out log L per frame (leave one "
+                              f"{next(iter(results.values())).heldout_by if results else 'demonstration'} out)"))
     for name, result in results.items():
         rows = [r for r in result.table if r.ok]
         chosen = next(r for r in rows if r.n_states == result.chosen)

@@ -160,3 +160,25 @@ def test_heldout_score_matches_hmmlearn_on_the_same_parameters(sticky):
     ref.startprob_, ref.transmat_, ref.weights_ = model.startprob_, model.transmat_, model.weights_
     ref.means_, ref.covars_ = model.means_, model.covars_
     assert model.score(sticky[3]) == pytest.approx(ref.score(sticky[3]), rel=1e-9)
+
+
+def test_heldout_column_can_leave_one_group_out(sticky):
+    """heldout_groups (e.g. the demonstrations' tracks): each fold fits on the other groups'
+    demonstrations and scores the whole held-out group; one label per sequence is LODO."""
+    seqs = sticky[:4]
+    groups = ["a", "b", "a", "b"]
+    direct = 0.0
+    for g in ("a", "b"):
+        model = GMMHMM(**(TEMPLATE.get_params() | {"n_components": 4})).fit(
+            [s for s, lab in zip(seqs, groups) if lab != g])
+        direct += sum(model.score(s) for s, lab in zip(seqs, groups) if lab == g)
+    assert heldout_log_likelihood(seqs, None, TEMPLATE, 4, groups) == pytest.approx(
+        direct / sum(len(s) for s in seqs), rel=1e-10)
+    assert heldout_log_likelihood(seqs, None, TEMPLATE, 4, [0, 1, 2, 3]) == heldout_log_likelihood(
+        seqs, None, TEMPLATE, 4)
+    assert np.isnan(heldout_log_likelihood(seqs, None, TEMPLATE, 4, ["a"] * 4))
+    res = select_n_states(seqs, n_states=[3, 4, 5], template=TEMPLATE, effective="mean", extend=False,
+                          heldout_groups=groups)
+    assert res.heldout_by == "group"
+    with pytest.raises(ValueError, match="3 labels for 4 sequences"):
+        heldout_log_likelihood(seqs, None, TEMPLATE, 4, groups[:3])

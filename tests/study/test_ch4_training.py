@@ -16,7 +16,7 @@ from lbg_net.models.modelfile import load_model
 from lbg_net.sim.world.obstacles import World
 from lbg_net.sim.world.tracks import TrackConfig, generate_track
 from lbg_net.training.drive import (LAMBDA_B, LAMBDA_K, DriveTrainingConfig, collect_drives, fit_skill_hmm,
-                                    load_inference_spec, samples_needed, supports, train_from_drives)
+                                    heldout_groups, load_inference_spec, samples_needed, supports, train_from_drives)
 from lbg_net.trials.drive import DriveSetup
 
 TINY = DriveTrainingConfig(demonstrations=2, experts=2, calibration_runs=2, training_tracks=2, n_states=4, n_mix=1,
@@ -36,6 +36,21 @@ def test_defaults_are_the_thesis_form():
     # K by effective-sample BIC on an extending grid, EM to its tolerance, the class's covariance floor
     assert cfg.bic_effective == "mean" and cfg.bic_heldout and cfg.bic_max_states >= 25
     assert cfg.n_iter >= 300 and cfg.min_covar == 1e-4  # measured: docs/chapter4.md
+    assert cfg.bic_heldout_by == "track"  # the check column leaves one training track out
+
+
+def test_heldout_groups_are_the_tracks_unless_one_track(drives):
+    groups, by = heldout_groups(drives.demos, TINY)
+    assert by == "track" and groups == [d.meta["track_seed"] for d in drives.demos] and len(set(groups)) == 2
+    assert heldout_groups(drives.demos, dataclasses.replace(TINY, bic_heldout_by="demonstration")) == \
+        (None, "demonstration")
+    one = [dataclasses.replace(d, meta=d.meta | {"track_seed": None}) for d in drives.demos] \
+        if dataclasses.is_dataclass(drives.demos[0]) else None
+    if one is not None:
+        assert heldout_groups(one, TINY) == (None, "demonstration")
+    with pytest.raises(ConfigError) as err:
+        DriveTrainingConfig(bic_heldout_by="subject")
+    assert err.value.key == "bic_heldout_by"
 
 
 def test_demonstrations_come_from_expert_subjects_on_training_tracks(drives):
