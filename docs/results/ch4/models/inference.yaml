@@ -7,8 +7,8 @@ stiffness:
   - lambda_K.npz
   filter_window: 5
   modulation:
-    s_min: -11154.251949586229
-    s_max: 52.882827646722504
+    s_min: -2213.7843233857784
+    s_max: 62.46556849167561
     k_min: 0.0
     k_max: 0.8
 damping:
@@ -16,8 +16,8 @@ damping:
   - lambda_B.npz
   filter_window: 5
   modulation:
-    s_min: -7350.506494798122
-    s_max: 83.7225011384505
+    s_min: -2753.00532547162
+    s_max: 92.46061597537542
     k_min: 0.0
     k_max: 0.01
 setpoints:
