@@ -105,7 +105,8 @@ class BICResult:
         crit = f"effective BIC (N_eff = {self.n_effective:.0f} of {self.n_samples} frames)" \
             if self.effective else f"BIC (N = {self.n_samples})"
         fitted = [r.n_states for r in self.table if r.ok]
-        text = f"K = {self.chosen}: lowest {crit} over K = {fitted[0]}..{fitted[-1]}, an interior minimum"
+        where = "K = 1, the smallest model (BIC rises from it)" if self.chosen == 1 else "an interior minimum"
+        text = f"K = {self.chosen}: lowest {crit} over K = {fitted[0]}..{fitted[-1]}, {where}"
         hb = self.heldout_best()
         if hb is not None:
             text += (f"; held-out log-likelihood (leave one {self.heldout_by} out) {row.heldout_ll:.2f} "
