@@ -82,7 +82,8 @@ class GMMHMM:
 
     Learned: ``startprob_``, ``transmat_``, ``weights_``, ``means_``, ``covars_``,
     ``covar_floor_`` (D,) the floor f of the last fit (feature units²),
-    ``occupancy_``, ``history_``, ``converged_``.
+    ``occupancy_``, ``history_`` (log-likelihood per E-step), ``converged_`` (EM stopped
+    by ``tol``, not by ``n_iter``), ``n_iter_`` (EM iterations used: E-steps run).
     """
 
     def __init__(
@@ -229,6 +230,7 @@ class GMMHMM:
         self.converged_, stats = self._run_em(
             X, lengths, self.n_iter, self.tol, self.history_, self.callback
         )
+        self.n_iter_ = len(self.history_)
         # Occupancy at the final parameters: the start prior of sliding windows.
         self.occupancy_ = (
             stats.occupancy
@@ -278,13 +280,39 @@ class GMMHMM:
                 "a training sequence underflows under the current parameters (an extreme outlier, "
                 "or a Bakis model that cannot reach the states explaining it); check the data or raise min_covar"
             )
-        beta = fb.backward_scaled(self.transmat_, emis, log_c)
-        gamma_padded = alpha * beta
+        with np.errstate(over="ignore", invalid="ignore"):
+            beta = fb.backward_scaled(self.transmat_, emis, log_c)
+            # Σ_t ξ_t = A ⊙ Σ_t α̂_tᵀ (e_{t+1} β̂_{t+1} / c_{t+1}), padded steps excluded.
+            right = emis[:, 1:] * beta[:, 1:] / np.exp(log_c[:, 1:, None])
+            right *= batch.mask[:, 1:, None]
+            trans = self.transmat_ * (alpha[:, :-1].reshape(-1, K).T @ right.reshape(-1, K))
+            gamma_padded = alpha * beta
+        exact = np.zeros(len(beta), dtype=bool)
+        if not (np.isfinite(beta).all() and np.isfinite(trans).all()):
+            # A sequence whose scaled backward pass overflowed (β̂ = ∞ on a state whose α̂
+            # underflowed to 0, or a count e β̂ / c = ∞ on a transition A forbids: 0 · ∞)
+            # gets its posteriors in log space, exactly (fb.posteriors_log).
+            with np.errstate(over="ignore", invalid="ignore"):
+                per_seq = np.where(self.transmat_ > 0,
+                                   self.transmat_ * (np.swapaxes(alpha[:, :-1], 1, 2) @ right), 0.0)
+            exact = ~(np.isfinite(beta).reshape(len(beta), -1).all(axis=1)
+                      & np.isfinite(per_seq).reshape(len(per_seq), -1).all(axis=1))
+            per_seq[exact] = 0.0
+            gamma_padded[exact] = 0.0
+            trans = per_seq.sum(axis=0)
+        if np.any(exact):
+            with np.errstate(divide="ignore"):
+                log_start, log_trans = np.log(self.startprob_), np.log(self.transmat_)
+            log_b_padded = batch.pad(log_b, 0.0)
+            # the scaled log P of such a sequence is wrong too (it lost those paths)
+            log_likelihood = float(log_c[~exact].sum() + shift[~exact].sum())
+            for i in np.flatnonzero(exact):
+                n = int(batch.lengths[i])
+                g, xi, log_p = fb.posteriors_log(log_start, log_trans, log_b_padded[i, :n])
+                gamma_padded[i, :n] = g
+                trans = trans + xi
+                log_likelihood += log_p
         gamma = gamma_padded[batch.mask]
-        # Σ_t ξ_t = A ⊙ Σ_t α̂_tᵀ (e_{t+1} β̂_{t+1} / c_{t+1}), padded steps excluded.
-        right = emis[:, 1:] * beta[:, 1:] / np.exp(log_c[:, 1:, None])
-        right *= batch.mask[:, 1:, None]
-        trans = self.transmat_ * (alpha[:, :-1].reshape(-1, K).T @ right.reshape(-1, K))
         comp_resp = (
             gamma[:, :, None] * np.exp(logc.reshape(-1, K, M) - log_b[:, :, None])
         ).reshape(-1, K * M)
