@@ -10,7 +10,7 @@ Example (paths are relative to the YAML file)::
     label: null                  # gmmhmm / hmm_gmr: train only on this label
     hmm:
       n_states: 5                # or  n_states: {bic: [3, 10]}: K by BIC (lbg_net.models.bic),
-      bic_effective: mean        #   N_eff = frames / τ_int (mean or max over features; none: N = frames)
+      bic_effective: max         #   N_eff = frames / τ_int (mean or max over features; none: N = frames)
       bic_max_states: null       #   the grid extends upward while its minimum is at the top (cap; null: 4 x max)
       bic_heldout: true          #   leave-one-sequence-out log-likelihood per frame beside BIC
       n_mix: 1
@@ -56,7 +56,7 @@ class HMMSettings:
     min_covar: float = 1e-3
     covar_floor: str = "relative"   # min_covar a fraction of each feature's variance; "absolute": feature units²
     random_state: int | None = 0
-    bic_effective: str = "mean"     # BIC's N: frames / τ_int (mean or max over features); "none": N = frames
+    bic_effective: str = "max"      # BIC's N: frames / τ_int (mean or max over features); "none": N = frames
     bic_max_states: int | None = None  # cap of the grid's upward extension (None: 4 x the range's top)
     bic_heldout: bool = True        # leave-one-sequence-out log-likelihood beside BIC
 

@@ -95,7 +95,7 @@ class DriveTrainingConfig:
     n_states: int | None = None        # one K for every model; None: by BIC over bic_states
     bic_states: tuple[int, ...] = (2, 4, 6, 8, 12)  # the start grid; extended while the minimum is on an edge
     bic_max_states: int = 60           # the cap of the upward extension
-    bic_effective: Literal["mean", "max", "none"] = "mean"  # N_eff by the features' mean τ_int (max: docs/chapter4.md)
+    bic_effective: Literal["mean", "max", "none"] = "max"  # N_eff by the slowest feature's τ_int (the held-out rule: docs/chapter4.md)
     bic_heldout: bool = True           # held-out log-likelihood beside BIC (the check, never the choice)
     bic_heldout_by: Literal["track", "demonstration"] = "track"  # what a held-out fold leaves out
     n_mix: int = 2

@@ -34,7 +34,7 @@ def test_defaults_are_the_thesis_form():
     assert cfg.setpoints == "thesis" and cfg.gmr_weights == "thesis" and cfg.track == "random"
     assert cfg.n_states is None and cfg.n_mix == 2
     # K by effective-sample BIC on an extending grid, EM to its tolerance, the class's covariance floor
-    assert cfg.bic_effective == "mean" and cfg.bic_heldout and cfg.bic_max_states >= 25
+    assert cfg.bic_effective == "max" and cfg.bic_heldout and cfg.bic_max_states >= 25
     assert cfg.n_iter >= 300 and cfg.min_covar == 1e-4  # measured: docs/chapter4.md
     assert cfg.bic_heldout_by == "track"  # the check column leaves one training track out
 

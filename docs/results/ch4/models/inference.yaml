@@ -7,8 +7,8 @@ stiffness:
   - lambda_K.npz
   filter_window: 5
   modulation:
-    s_min: -2213.7843233857784
-    s_max: 62.46556849167561
+    s_min: -1042.3868757220214
+    s_max: 41.26391611435411
     k_min: 0.0
     k_max: 0.8
 damping:
@@ -16,8 +16,8 @@ damping:
   - lambda_B.npz
   filter_window: 5
   modulation:
-    s_min: -2753.00532547162
-    s_max: 92.46061597537542
+    s_min: -1272.4263959139248
+    s_max: 84.08265767977268
     k_min: 0.0
     k_max: 0.01
 setpoints:

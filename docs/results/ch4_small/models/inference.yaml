@@ -7,8 +7,8 @@ stiffness:
   - lambda_K.npz
   filter_window: 5
   modulation:
-    s_min: -1255.6079473069285
-    s_max: 62.88115828611041
+    s_min: -272.4966420975585
+    s_max: 23.268801950613273
     k_min: 0.0
     k_max: 0.8
 damping:
@@ -16,8 +16,8 @@ damping:
   - lambda_B.npz
   filter_window: 5
   modulation:
-    s_min: -419.22727934767283
-    s_max: 89.30824048269514
+    s_min: -201.51755841777282
+    s_max: 66.68916937137159
     k_min: 0.0
     k_max: 0.01
 setpoints:
