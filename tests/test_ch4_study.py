@@ -30,7 +30,14 @@ def test_small_ch4_study(small_study):
     test_tracks = {int(r["track_seed"]) for r in rows}
     assert len(test_tracks) == 4 and not test_tracks & set(training["track_seeds"])
     assert training["setpoints"] == "thesis" and (out / "models" / "bic.png").exists()
-    assert set(training["n_states"].values()) <= {3, 6, 9}
+    # every K is its BIC table's minimum over the grid it fitted ([3, 6, 9], extended where
+    # the minimum sat on an edge)
+    from lbg_net.models.modelfile import load_model
+
+    for label, k in training["n_states"].items():
+        bic = load_model(out / "models" / f"{label}.npz").training["bic"]
+        fitted = [(b, n) for n, b in zip(bic["n_states"], bic["bic"]) if b is not None]
+        assert k == bic["chosen"] == min(fitted)[1] and {3, 6, 9} <= set(bic["n_states"]), label
     # zero-gain guidance drove exactly as no guidance
     assert "max |difference| = 0\n" in (out / "negative_control.txt").read_text()
     assert all(" = 0" in line for line in (out / "negative_control.txt").read_text().splitlines()[1:])

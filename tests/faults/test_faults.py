@@ -97,10 +97,15 @@ def test_robot_proxy_restart_starts_stopped_then_drives(rig):
     inj = rig.inject("robot", signal.SIGKILL)
     rig.recover(inj)
     assert inj.recovered_s is not None, rig.log_tail()
-    # the new proxy's states: stamped after the old one was dead (a loaded host delivers the
-    # signal late), copied under the observer's lock (its bus thread appends meanwhile)
-    fresh = [s for _, s in rig.observer.robot_since(inj.t_halted)]
-    assert fresh[0].stop_reason  # a new proxy never moves before it has a fresh command
+    # the new proxy's states, by identity: it numbers its states afresh, so they are the run
+    # after the last fall of seq among the states stamped since the kill (the polled halt
+    # time may come after the new proxy's first states on a loaded host); copied under the
+    # observer's lock (its bus thread appends meanwhile)
+    since = [s for _, s in rig.observer.robot_since(inj.t_inject)]
+    falls = [i for i in range(1, len(since)) if since[i].seq < since[i - 1].seq]
+    fresh = since[falls[-1]:] if falls else since
+    assert fresh, "no state of the new proxy"
+    assert fresh[0].stop_reason, fresh[0]  # a new proxy never moves before it has a fresh command
 
 
 def test_drive_flood_is_rate_limited_and_harmless(rig):

@@ -89,7 +89,9 @@ def test_context_option_conditions_the_set_points_on_the_pose(drives, tmp_path):
 
 
 def test_bic_picks_k_records_the_curve_and_saves_the_png(drives, tmp_path):
-    cfg = dataclasses.replace(TINY, n_states=None, bic_states=(2, 5))
+    # the selection's mechanics on two tiny drives: the features' mean tau leaves an interior
+    # minimum here (max, the default, picks the smallest model, K = 1, on so little data)
+    cfg = dataclasses.replace(TINY, n_states=None, bic_states=(2, 5), bic_effective="mean")
     spec_path = train_from_drives(drives, tmp_path, cfg)
     for label in ("lambda_K", "lambda_B", "lambda_theta_steer", "lambda_theta_pedal"):
         mf = load_model(tmp_path / f"{label}.npz")
@@ -115,7 +117,8 @@ def test_too_few_demonstrations_for_k_is_a_clear_error(drives):
     assert err.value.key == "training.demonstrations"
     assert f"K = {too_many}" in str(err.value) and "training.n_states" in str(err.value)
     # under BIC an unsupported candidate is a skipped row with its reason, the supported ones fitted
-    cfg = dataclasses.replace(TINY, n_states=None, bic_states=(1, 2, 3, too_many), bic_heldout=False)
+    cfg = dataclasses.replace(TINY, n_states=None, bic_states=(1, 2, 3, too_many), bic_heldout=False,
+                              bic_effective="mean")
     model, result = fit_skill_hmm(X, cfg, 2, "lambda_K")
     rows = {row.n_states: row for row in result.table}
     assert "samples" in rows[too_many].error and rows[2].ok and model.n_components in (2, 3)
