@@ -60,8 +60,10 @@ def test_a_late_injected_extreme_is_the_fuzzers_a_services_is_reported(setup):
         fz.put(key, payload)
     # a service publishing out of limits (another session): that is an output to report
     robot.put(extreme_state(time.monotonic(), seq=2, speed=20.0, linear=0.3))
-    assert wait_for(lambda: obs.ignored(key) == 51 and len(obs.robot) >= 2, timeout=15.0), \
-        (obs.ignored(key), len(obs.robot))
+    # wait for that very state (identity: its speed), not for a count the module's earlier
+    # states may already have reached
+    assert wait_for(lambda: obs.ignored(key) == 51 and any(s.wheel_left_rad_s == 20.0 for s in list(obs.robot)),
+                    timeout=15.0), (obs.ignored(key), len(obs.robot))
     bad, seen = _check_outputs(obs, OutputLimits(), since, rejected_before)
     assert bad == ["robot speed out of limits: 20.0, -20.0, 0.3"], bad
     assert seen["robot"] == 1
