@@ -126,9 +126,12 @@ def pytest_terminal_summary(terminalreporter, exitstatus, config):
     if hog is not None:
         hog.stop()
         terminalreporter.write_line(hog.summary())
-    slow = sorted(((r.duration, r.nodeid) for r in terminalreporter.stats.get("passed", [])
-                   + terminalreporter.stats.get("failed", [])
-                   if getattr(r, "when", "") == "call" and r.duration > SLOW_TEST_S), reverse=True)
+    # a test's time is its setup (a module fixture it is the first to need) plus its call
+    spent: dict[str, float] = {}
+    for r in [r for reports in terminalreporter.stats.values() for r in reports]:
+        if getattr(r, "when", "") in ("setup", "call", "teardown") and hasattr(r, "duration"):
+            spent[r.nodeid] = spent.get(r.nodeid, 0.0) + r.duration
+    slow = sorted(((d, n) for n, d in spent.items() if d > SLOW_TEST_S), reverse=True)
     for duration, nodeid in slow:
         terminalreporter.write_line(f"conftest: over {SLOW_TEST_S:.0f} s: {duration:.1f} s {nodeid}")
 

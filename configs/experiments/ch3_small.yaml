@@ -12,4 +12,4 @@ spacing_m: 0.001
 cortical_thickness_m: 0.0015
 max_time_s: 40.0
 max_iter: 40
-compare_options: [none, zero_gain, max/calibrated, true_layer/thesis, true_layer/calibrated]
+compare_options: [none, zero_gain, max/calibrated]   # the true-layer ablations: tests/study/test_ch3_runtime_path.py and ch3.yaml

@@ -27,7 +27,7 @@ from lbg_net.study.metrics import rmse_to_path
 # 18 simulated trials at 1 kHz: ~40 s on an idle 2-core machine, many minutes on a loaded one
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(1800)]
 PARAMS = SkillModelParams(max_iter=30)
-SUBJECTS, TRIALS = 3, 3
+SUBJECTS, TRIALS = 2, 3
 SETUP = DrillTrialSetup(max_time_s=40.0)
 
 

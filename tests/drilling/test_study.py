@@ -79,8 +79,7 @@ def test_small_study_writes_every_table_column(small_study):
     summary = json.loads((out / "summary.json").read_text())
     assert 0.0 <= summary["discrimination_rate"] <= 1.0
     options = summary["options"]
-    assert set(options) == {"max/thesis", "none", "zero_gain", "max/calibrated", "true_layer/thesis",
-                            "true_layer/calibrated"}
+    assert set(options) == {"max/thesis", "none", "zero_gain", "max/calibrated"}
     # the negative control: the guidance pipeline with K_max = 0 is exactly no guidance
     for metric in ("time_s", "rmse_mm", "temperature_c"):
         assert options["zero_gain"][metric] == options["none"][metric]
