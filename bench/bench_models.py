@@ -361,16 +361,40 @@ def bench_setpoints(n_states: int = 25) -> None:
                                             zip(("steer", "steer_rate", "pedal", "pedal_rate"), spread.std(axis=0))))
 
 
+def bench_passes(rng, rounds: int = 7) -> None:
+    """The training passes (forward + backward, scaled) compiled vs the NumPy reference,
+    on ch.4's shapes (3 drives x 1600 frames, K = 9) and the Baum-Welch bench's."""
+    from lbg_net.models import forward_backward as fb
+
+    print("\n== training passes: forward + backward, numba vs numpy (median of rounds) ==")
+    for n_seq, n_steps, k in ((3, 1600, 9), (30, 500, 25)):
+        a = rng.random((k, k)) + 0.1
+        a /= a.sum(axis=1, keepdims=True)
+        pi = np.full(k, 1.0 / k)
+        emis, _ = fb.scaled_emissions(rng.normal(0, 3, (n_seq, n_steps, k)))
+        times = {}
+        for backend in fb.FB_BACKENDS:
+            fb.backward_scaled(a, emis, fb.forward_scaled(pi, a, emis, backend)[1], backend)   # warm-up
+            runs = []
+            for _ in range(rounds):
+                t0 = time.perf_counter()
+                fb.backward_scaled(a, emis, fb.forward_scaled(pi, a, emis, backend)[1], backend)
+                runs.append(time.perf_counter() - t0)
+            times[backend] = float(np.median(runs))
+        print(f"{n_seq:3d} x {n_steps:5d} x K {k:2d}: numba {times['numba'] * 1e3:8.2f} ms, "
+              f"numpy {times['numpy'] * 1e3:8.2f} ms, numpy / numba {times['numpy'] / times['numba']:6.1f} x")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
     parser.add_argument(
-        "--only", nargs="*", choices=["similarity", "gmr", "baum-welch", "hcrf", "batched", "setpoints"]
+        "--only", nargs="*", choices=["similarity", "gmr", "baum-welch", "passes", "hcrf", "batched", "setpoints"]
     )
     parser.add_argument("--baseline", help="git revision whose hmm_gmr/streaming to time alongside (batched)")
     args = parser.parse_args()
-    chosen = set(args.only or ["similarity", "gmr", "baum-welch", "hcrf", "batched"])
+    chosen = set(args.only or ["similarity", "gmr", "baum-welch", "passes", "hcrf", "batched"])
     rng = np.random.default_rng(0)
     if "similarity" in chosen:
         bench_similarity(rng)
@@ -378,6 +402,8 @@ def main() -> None:
         bench_gmr(rng)
     if "baum-welch" in chosen:
         bench_baum_welch(rng)
+    if "passes" in chosen:
+        bench_passes(rng)
     if "hcrf" in chosen:
         bench_hcrf()
     if "batched" in chosen:

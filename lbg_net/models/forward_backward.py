@@ -46,15 +46,32 @@ def scaled_emissions(log_b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.exp(log_b - shift[..., None]), shift
 
 
+#: ``backend`` of the training passes: "numba" (lbg_net.models.fb_kernels, the default) or
+#: "numpy" (the reference below)
+FB_BACKENDS = ("numba", "numpy")
+
+
+def _check_backend(backend: str) -> None:
+    if backend not in FB_BACKENDS:
+        raise ValueError(f"backend must be one of {FB_BACKENDS}, got {backend!r}")
+
+
 def forward_scaled(
-    startprob: np.ndarray, transmat: np.ndarray, emis: np.ndarray
+    startprob: np.ndarray, transmat: np.ndarray, emis: np.ndarray, backend: str = "numba"
 ) -> tuple[np.ndarray, np.ndarray]:
     """Normalised forward variables and log scales.
 
     emis: (N, T, K) scaled emissions. Returns alpha_hat (N, T, K) (each row
     sums to one) and log_c (N, T). −inf in log_c means the observation is
-    impossible under the model.
+    impossible under the model. ``backend``: "numba" (compiled loops) or "numpy".
     """
+    _check_backend(backend)
+    if backend == "numba":
+        from lbg_net.models import fb_kernels
+
+        alpha, scale = fb_kernels.forward(startprob, transmat, emis)
+        with np.errstate(divide="ignore"):
+            return alpha, np.log(scale)
     n_seq, n_steps, _n_states = emis.shape
     alpha = np.empty_like(emis)
     scale = np.empty((n_seq, n_steps))
@@ -69,12 +86,19 @@ def forward_scaled(
         return alpha, np.log(scale)
 
 
-def backward_scaled(transmat: np.ndarray, emis: np.ndarray, log_c: np.ndarray) -> np.ndarray:
-    """Backward variables scaled with the forward scales. Returns beta_hat (N, T, K)."""
+def backward_scaled(transmat: np.ndarray, emis: np.ndarray, log_c: np.ndarray,
+                    backend: str = "numba") -> np.ndarray:
+    """Backward variables scaled with the forward scales. Returns beta_hat (N, T, K).
+    ``backend``: "numba" (compiled loops) or "numpy"."""
+    _check_backend(backend)
+    scale = np.exp(log_c)
+    if backend == "numba":
+        from lbg_net.models import fb_kernels
+
+        return fb_kernels.backward(transmat, emis, scale)
     _n_seq, n_steps, _n_states = emis.shape
     beta = np.empty_like(emis)
     beta[:, -1] = 1.0
-    scale = np.exp(log_c)
     for t in range(n_steps - 2, -1, -1):
         beta[:, t] = ((emis[:, t + 1] * beta[:, t + 1]) @ transmat.T) / scale[:, t + 1, None]
     return beta
