@@ -23,7 +23,7 @@ from dataclasses import dataclass
 from lbg_net.control.skid_steer import body_velocity, wheel_speeds
 from lbg_net.bus.linkwatch import AliveWatch, RouterLink
 from lbg_net.bus.estop import EstopConfig, EstopLatch
-from lbg_net.bus.messages import DRIVE, ROBOT_ESTOP, ROBOT_STATE, ULTRASONIC, RobotState, UltrasonicReading
+from lbg_net.bus.messages import DRIVE, ROBOT_ESTOP, ROBOT_STATE, ROBOT_TRUTH, ULTRASONIC, RobotState, UltrasonicReading
 from lbg_net.bus.config import check_range, check_realtime_priority
 from lbg_net.bus.runtime import RealtimeBoost, Service, set_realtime
 from lbg_net.errors import ConfigError
@@ -71,6 +71,7 @@ class RobotProxyService(Service):
         self.drive_sub = self.bus.subscriber(DRIVE, lambda _cmd: self._boost(), max_rate_hz=p.drive_max_rate_hz)
         self.router_link = RouterLink(self.bus.session) if self.params.require_router else None
         self.state_pub = self.bus.publisher(ROBOT_STATE)
+        self.truth_pub = self.bus.publisher(ROBOT_TRUTH)  # used only by a simulated robot
         self.echo_pub = self.bus.publisher(ULTRASONIC)
         self.liveness = AliveWatch(self.bus, self.params.watch, on_event=self._boost)
         self.stop_reason = "no command yet"
@@ -133,6 +134,15 @@ class RobotProxyService(Service):
             seq=seq, stamp_s=now, distance_m=fb.distance_m, angle_rad=fb.angle_rad,
             range_m=fb.range_m, valid=fb.echo_valid,
         ))
+        truth = self.device.true_state()
+        if truth is not None:   # a simulator's body: the same cycle, the same seq as the state
+            body, lin_true, ang_true = truth
+            self.truth_pub.put(RobotState(
+                seq=seq, stamp_s=now, x_m=body.x_m, y_m=body.y_m, heading_rad=body.heading_rad,
+                linear_m_s=lin_true, angular_rad_s=ang_true, wheel_left_rad_s=body.wheel_left_rad_s,
+                wheel_right_rad_s=body.wheel_right_rad_s, collision=body.collision, collisions=body.collisions,
+                finished=body.finished, stop_reason=reason,
+            ))
 
     def health_detail(self) -> str:
         return self.fault_detail or self.stop_reason

@@ -23,7 +23,7 @@ from lbg_net.control.teleop import TeleopMapping
 from lbg_net.bus.config import check_range, check_realtime_priority, existing_file
 from lbg_net.errors import ConfigError
 from lbg_net.bus.estop import EstopConfig, EstopLatch
-from lbg_net.bus.messages import (IMPEDANCE_PEDAL, IMPEDANCE_STEER, ROBOT_STATE, STUDY_TRIAL, WHEEL_ESTOP,
+from lbg_net.bus.messages import (IMPEDANCE_PEDAL, IMPEDANCE_STEER, ROBOT_STATE, ROBOT_TRUTH, STUDY_TRIAL, WHEEL_ESTOP,
                                   WHEEL_STATE, WheelPedalState)
 from lbg_net.bus.runtime import RealtimeBoost, Service, SubstepClock, set_realtime
 from lbg_net.control.servo import ServoKind
@@ -180,7 +180,22 @@ class WheelPedalService(Service):
             self.bus.subscriber(STUDY_TRIAL, lambda marker: self._cues.put(heard(marker)))
         limb = self.operator.p
         self._limb_gains = ((limb.hand_stiffness, limb.hand_damping), (limb.foot_stiffness, limb.foot_damping))
+        # a person sees the robot itself: the simulator's true body where one is published
+        # (robot/truth), else what the robot reports (a real robot, or a simulator behind its
+        # real interface: then the operator sees its odometry)
         self.robot_sub = self.bus.subscriber(ROBOT_STATE)
+        self.truth_sub = self.bus.subscriber(ROBOT_TRUTH)
+        self._watching = ""
+
+    def _seen_robot(self, now: float):
+        for sub, what in ((self.truth_sub, "robot/truth"), (self.robot_sub, "robot/state")):
+            rs = sub.latest_if_fresh(self.params.robot_stale_s, now)
+            if rs is not None:
+                if what != self._watching:
+                    self._watching = what
+                    self.log.info("the simulated operator watches the robot through %s", what)
+                return rs
+        return None
 
     def _drive_operator(self, now: float, s) -> None:
         while self.params.operator.cue == "study" and not self._cues.empty():
@@ -189,7 +204,7 @@ class WheelPedalService(Service):
             self.log.info("the simulated operator heard %r", word)
         if now >= self._next_plan:
             self._next_plan = now + 1.0 / self.params.operator.plan_rate_hz
-            rs = self.robot_sub.latest_if_fresh(self.params.robot_stale_s, now)
+            rs = self._seen_robot(now)
             if rs is not None:
                 self.operator.observe(now, rs.x_m, rs.y_m, rs.heading_rad)
             self.operator.plan(now)

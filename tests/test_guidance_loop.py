@@ -51,7 +51,7 @@ TRAINING = DriveTrainingConfig(demonstrations=4, n_iter=8, n_states=30, setpoint
 def deepest_penetration_m(setup: DriveSetup, trial: DriveTrial) -> float:
     """How far (m) the robot's disc entered an obstacle at worst; <= 0 if it never touched one."""
     world = setup.world
-    xy = np.column_stack([trial.data["x"], trial.data["y"]])
+    xy = np.column_stack([trial.data["x_true"], trial.data["y_true"]])  # the body, not its odometry
     clearance = min(world.clearance(p) for p in xy)
     return world.spec.robot_radius_m - clearance
 

@@ -14,7 +14,7 @@ from lbg_net.errors import ConfigError
 from lbg_net.services import load_setup
 from lbg_net.sim.world.obstacles import (PAN_HALF_RANGE_RAD, PAN_RATE_RAD_S, PING_BEAM_WIDTH_RAD, PING_HZ,
                                          Ultrasonic, UltrasonicParams, World, WorldSpec)
-from lbg_net.sim.world.robot import SimRobotBody, SimRobotParams
+from lbg_net.sim.world.robot import OdometryParams, SimRobotBody, SimRobotParams
 
 HERE = Path(__file__).resolve().parent
 CONFIGS = HERE.parent / "configs"
@@ -115,7 +115,8 @@ def test_oracle_fan_unchanged():
                             segments=tuple(map(tuple, ref["world"]["segments"]))))
     for case in ref["cases"]:
         p = UltrasonicParams(model="oracle_fan", **case["params"])
-        body = SimRobotBody(world, SimRobotParams("", ultrasonic=p, seed=3))
+        # the body of the code before: it moves as its encoders say (odometry oracle)
+        body = SimRobotBody(world, SimRobotParams("", ultrasonic=p, seed=3, odometry=OdometryParams(model="oracle")))
         body.command(3.0, 4.0)
         got = []
         for _ in range(150):

@@ -68,3 +68,9 @@ class RobotLink(EstopLatchable, ABC):
     @abstractmethod
     def poll(self, now: float) -> RobotFeedback | None:
         """Newest feedback, or None while the link has nothing fresh (link lost)."""
+
+    def true_state(self) -> tuple[RobotFeedback, float, float] | None:
+        """(the simulator's true body as of the last :meth:`poll`, its linear m/s, its
+        angular rad/s), published as ``robot/truth``; None for a robot whose truth nobody
+        knows (every real one, and a simulator behind a real interface)."""
+        return None

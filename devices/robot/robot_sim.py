@@ -18,7 +18,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from lbg_net.devices.robot import protocol as proto
-from lbg_net.sim.world.robot import SimRobotBody, SimRobotParams
+from lbg_net.sim.world.robot import OdometryParams, SimRobotBody, SimRobotParams
 from lbg_net.control.skid_steer import SkidSteerParams
 from lbg_net.devices.robot.udp import new_session_id, stamp_ms
 from lbg_net.sim.world.obstacles import UltrasonicParams, World
@@ -49,6 +49,7 @@ class RobotSimParams:
     wheel_time_constant_s: float = 0.05
     seed: int = 0
     episode: int = 0
+    odometry: OdometryParams = OdometryParams()
 
     def __post_init__(self) -> None:
         if not 0 <= self.port <= 65535:
@@ -65,7 +66,7 @@ class RobotSimulator:
         self.body = SimRobotBody(
             World.load(params.world),
             SimRobotParams(str(params.world), params.kinematics, params.ultrasonic,
-                           params.wheel_time_constant_s, params.seed),
+                           params.wheel_time_constant_s, params.seed, params.odometry),
         )
         self.session = new_session_id()
         self.seq = 0
@@ -167,7 +168,8 @@ class RobotSimulator:
             flags |= proto.Flag.COLLISION
         if b.finished:
             flags |= proto.Flag.FINISHED
-        pose = (b.x, b.y, (b.heading + math.pi) % (2 * math.pi) - math.pi) if self.params.report_pose else (0, 0, 0)
+        ox, oy, oh, _, _ = b.odometry  # the robot's dead-reckoned pose, not the simulator's body
+        pose = (ox, oy, (oh + math.pi) % (2 * math.pi) - math.pi) if self.params.report_pose else (0, 0, 0)
         return proto.Feedback(
             self.ack_seq, b.left, b.right, *pose, echo.distance_m, echo.angle_rad,
             b.p.ultrasonic.range_m, flags, b.collisions, self.rx_rejects,

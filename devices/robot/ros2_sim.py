@@ -21,7 +21,7 @@ from lbg_net.control.skid_steer import SkidSteerParams, wheel_speeds
 from lbg_net.ros2 import rmw
 from lbg_net.ros2.node import Ros2Node, typestore
 from lbg_net.sim.world.obstacles import UltrasonicParams, World
-from lbg_net.sim.world.robot import SimRobotBody, SimRobotParams
+from lbg_net.sim.world.robot import OdometryParams, SimRobotBody, SimRobotParams
 
 
 @dataclass(frozen=True)
@@ -36,6 +36,7 @@ class Ros2SimRobotParams:
     kinematics: SkidSteerParams = SkidSteerParams()
     ultrasonic: UltrasonicParams = UltrasonicParams()
     seed: int = 0
+    odometry: OdometryParams = OdometryParams()
 
     def __post_init__(self) -> None:
         existing_file("world", self.world)
@@ -50,7 +51,7 @@ class Ros2SimRobot:
         self.params = params
         self.world = World.load(params.world)
         self.body = SimRobotBody(self.world, SimRobotParams(str(params.world), params.kinematics, params.ultrasonic,
-                                                            0.05, params.seed))
+                                                            0.05, params.seed, params.odometry))
         self.rng = np.random.default_rng(params.seed)
         u = params.ultrasonic
         half = u.beam_width_rad / 2
@@ -97,10 +98,10 @@ class Ros2SimRobot:
                 self.body.step(min(now - self._last_step, 0.1))
             self._last_step = now
             b = self.body
-            x, y, yaw = b.x, b.y, b.heading
-            v, w = b.velocity
+            x, y, yaw = b.x, b.y, b.heading  # the true body: what the scan sees from
+            odom = b.odometry  # what the robot reports: dead-reckoned
         if self.publish_odometry:
-            self.odom_pub.put(self._odometry(now, x, y, yaw, v, w))
+            self.odom_pub.put(self._odometry(now, *odom))
         self.scan_pub.put(self._scan(now, x, y, yaw))
 
     def _header(self, now: float, frame: str):

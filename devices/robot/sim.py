@@ -7,7 +7,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from lbg_net.devices.robot.base import RobotFeedback, RobotLink
-from lbg_net.sim.world.robot import SimRobotBody, SimRobotParams
+from lbg_net.sim.world.robot import OdometryParams, SimRobotBody, SimRobotParams
 from lbg_net.control.skid_steer import SkidSteerParams
 from lbg_net.sim.world.obstacles import UltrasonicParams, World
 from lbg_net.bus.config import existing_file
@@ -20,6 +20,7 @@ class SimRobotLinkParams:
     ultrasonic: UltrasonicParams = UltrasonicParams()
     wheel_time_constant_s: float = 0.05
     seed: int = 0
+    odometry: OdometryParams = OdometryParams()
 
     def __post_init__(self) -> None:
         existing_file("world", self.world)
@@ -36,7 +37,7 @@ class SimRobotLink(RobotLink):
         self.body = SimRobotBody(
             self.world,
             SimRobotParams(str(params.world), params.kinematics, params.ultrasonic,
-                           params.wheel_time_constant_s, params.seed),
+                           params.wheel_time_constant_s, params.seed, params.odometry),
         )
         self._last = None
 
@@ -52,5 +53,15 @@ class SimRobotLink(RobotLink):
         self._last = now
         b = self.body
         echo = b.sense()
-        return RobotFeedback(b.x, b.y, b.heading, b.left, b.right, echo.distance_m, echo.angle_rad,
+        x, y, heading, _, _ = b.odometry  # the robot reports its dead-reckoned pose
+        self._echo = echo
+        return RobotFeedback(x, y, heading, b.left, b.right, echo.distance_m, echo.angle_rad,
                              echo.valid, b.p.ultrasonic.range_m, b.collision, b.collisions, b.finished)
+
+    def true_state(self) -> tuple[RobotFeedback, float, float] | None:
+        b, echo = self.body, getattr(self, "_echo", None)
+        if echo is None:
+            return None
+        v, w = b.velocity
+        return RobotFeedback(b.x, b.y, b.heading, b.left, b.right, echo.distance_m, echo.angle_rad, echo.valid,
+                             b.p.ultrasonic.range_m, b.collision, b.collisions, b.finished), v, w

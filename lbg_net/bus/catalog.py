@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 from typing import Literal
 
 from lbg_net.bus.messages import (DRIVE, ESTOP_ENGAGE, ESTOP_RELEASE, IMPEDANCE_PEDAL, IMPEDANCE_STEER,
-                                  IMPEDANCE_STYLUS, PHANTOM_ESTOP, ROBOT_ESTOP, ROBOT_STATE, SETPOINTS, SIMILARITY,
+                                  IMPEDANCE_STYLUS, PHANTOM_ESTOP, ROBOT_ESTOP, ROBOT_STATE, ROBOT_TRUTH, SETPOINTS, SIMILARITY,
                                   STUDY_TRIAL, STYLUS_STATE, TELEOP_ESTOP, ULTRASONIC, WHEEL_ESTOP, WHEEL_STATE,
                                   Topic)
 
@@ -55,8 +55,9 @@ SPECS: tuple[ServiceSpec, ...] = (
     ServiceSpec("wheel", f"{_SVC}.wheel:WheelPedalService",
                 "haptic steering wheel and gas pedal: state at 500 Hz, renders impedance commands locally",
                 "operator", "wheel", publishes=(WHEEL_STATE, WHEEL_ESTOP),
-                # robot state and study trial markers: the simulated operator's eyes and ears
-                subscribes=(IMPEDANCE_STEER, IMPEDANCE_PEDAL, ROBOT_STATE, STUDY_TRIAL, *_ESTOP),
+                # the robot (its true body where a simulator publishes one) and study trial
+                # markers: the simulated operator's eyes and ears
+                subscribes=(IMPEDANCE_STEER, IMPEDANCE_PEDAL, ROBOT_STATE, ROBOT_TRUTH, STUDY_TRIAL, *_ESTOP),
                 drivers={"sim": f"{_DEV}.wheel.sim:SimWheelPedal", "can": f"{_DEV}.wheel.can:CanWheelPedal",
                          "can_sim": f"{_DEV}.wheel.can:SimEcuWheelPedal",
                          "evdev": f"{_DEV}.wheel.evdev:EvdevWheelPedal"}),
@@ -70,7 +71,7 @@ SPECS: tuple[ServiceSpec, ...] = (
                 "operator", "teleop", publishes=(DRIVE, TELEOP_ESTOP), subscribes=(WHEEL_STATE, *_ESTOP)),
     ServiceSpec("robot", f"{_SVC}.robot:RobotProxyService",
                 "robot proxy: owns robot safety (deadman, limits, liveliness), robot state and ultrasonic",
-                "robot", "robot", publishes=(ROBOT_STATE, ULTRASONIC, ROBOT_ESTOP), subscribes=(DRIVE, *_ESTOP),
+                "robot", "robot", publishes=(ROBOT_STATE, ROBOT_TRUTH, ULTRASONIC, ROBOT_ESTOP), subscribes=(DRIVE, *_ESTOP),
                 drivers={"sim": f"{_DEV}.robot.sim:SimRobotLink", "udp": f"{_DEV}.robot.udp:UdpRobotLink",
                          "ros2": f"{_DEV}.robot.ros2:Ros2RobotLink"}),
     ServiceSpec("inference", f"{_SVC}.inference:InferenceService",

@@ -651,6 +651,11 @@ IMPEDANCE_PEDAL = Topic("guidance", "impedance/pedal", ImpedanceCommand)
 IMPEDANCE_STYLUS = Topic("guidance", "impedance/stylus", StylusImpedanceCommand)
 DRIVE = Topic("teleop", "drive", DriveCommand)
 ROBOT_STATE = Topic("robot", "state", RobotState)
+#: the simulator's true body (pose, velocity, contact), published beside ``robot/state`` by a
+#: simulated robot only: what a person or an experimenter sees of the robot, which the
+#: robot itself does not know (its state carries dead-reckoned odometry). No guidance,
+#: model or teleop service subscribes it (lbg_net/bus/catalog.py; tests/test_robot_truth.py).
+ROBOT_TRUTH = Topic("robot", "truth", RobotState)
 ULTRASONIC = Topic("robot", "ultrasonic", UltrasonicReading)
 SIMILARITY = Topic("inference", "similarity", Similarity)
 SETPOINTS = Topic("inference", "setpoints", Setpoints)
@@ -673,6 +678,7 @@ TOPICS: tuple[Topic, ...] = (
     IMPEDANCE_STYLUS,
     DRIVE,
     ROBOT_STATE,
+    ROBOT_TRUTH,
     ULTRASONIC,
     SIMILARITY,
     SETPOINTS,

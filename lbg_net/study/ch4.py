@@ -36,6 +36,7 @@ from pathlib import Path
 
 from lbg_net.bus.config import existing_file
 from lbg_net.sim.world.obstacles import UltrasonicParams
+from lbg_net.sim.world.robot import OdometryParams
 from lbg_net.errors import ConfigError
 from lbg_net.guidance.inference import InferenceEngine, InferenceSpec
 from lbg_net.guidance.wheel import WheelGuidance, WheelGuidanceConfig
@@ -74,9 +75,10 @@ class Ch4Config:
     negative_control: bool = False
     recognition: RecognitionConfig = RecognitionConfig()
     max_time_s: float = 90.0
-    #: the robot's ultrasonic: a PING))) on a pan servo (``model: oracle_fan``: the
-    #: simulator's nearest-ray bearing, the sensor before issue 23)
+    #: the robot's sensors: a PING))) on a pan servo (``model: oracle_fan``: the simulator's
+    #: nearest-ray bearing) and dead-reckoned odometry (``model: oracle``: the true body)
     ultrasonic: UltrasonicParams = UltrasonicParams()
+    odometry: OdometryParams = OdometryParams()
 
     def __post_init__(self) -> None:
         existing_file("world", self.world)
@@ -128,7 +130,7 @@ def base_setup(cfg: Ch4Config) -> DriveSetup:
         raise ConfigError("training on a fixed track needs the study's world (or track: random)",
                           key="training.track")
     world = World.load(cfg.world) if cfg.world else World(generate_track(cfg.tracks, cfg.track_seed, key="tracks"))
-    return DriveSetup(world, ultrasonic=cfg.ultrasonic, max_time_s=cfg.max_time_s)
+    return DriveSetup(world, ultrasonic=cfg.ultrasonic, odometry=cfg.odometry, max_time_s=cfg.max_time_s)
 
 
 def training_config(cfg: Ch4Config) -> DriveTrainingConfig:

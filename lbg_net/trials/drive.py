@@ -19,8 +19,8 @@ from lbg_net.control.laws import AxisReading, ObstacleView, WheelPedalObservatio
 from lbg_net.control.passivity import WHEEL_TANK, Passivity, TankParams, tank_or_none
 from lbg_net.control.render import ImpedanceRenderer
 from lbg_net.control.teleop import TeleopMapping
-from lbg_net.sim.world.robot import SimRobotBody, SimRobotParams
-from lbg_net.control.skid_steer import SkidSteerParams, body_velocity, wheel_speeds
+from lbg_net.sim.world.robot import OdometryParams, SimRobotBody, SimRobotParams
+from lbg_net.control.skid_steer import SkidSteerParams, wheel_speeds
 from lbg_net.sim.world.obstacles import UltrasonicParams, World, WorldSpec
 from lbg_net.sim.operators.driver import DriverOperator, DriverParams
 from lbg_net.sim.world.wheel_pedal import SimWheelPedalParams, WheelPedalPlant
@@ -31,10 +31,12 @@ from lbg_net.bus.messages import RobotState, UltrasonicReading, WheelPedalState
 SERVO_HZ = 500
 CONTROL_EVERY = 10  # servo cycles per 50 Hz control cycle
 
-#: columns recorded at 50 Hz
+#: columns recorded at 50 Hz. x, y, heading, speed, vx, vy: what the robot reports (its
+#: odometry, dead-reckoned by default; the models' features); x_true, y_true: the body in the
+#: world (what cones hit is measured on)
 COLUMNS = ("t", "steer", "steer_rate", "pedal", "pedal_rate", "x", "y", "heading", "speed", "vx", "vy",
            "distance", "angle", "echo_valid", "collision", "steer_torque", "pedal_torque", "stiffness",
-           "damping", "steer_ref", "pedal_ref")
+           "damping", "steer_ref", "pedal_ref", "x_true", "y_true")
 
 
 @dataclass(frozen=True)
@@ -44,6 +46,8 @@ class DriveSetup:
     wheel: SimWheelPedalParams = SimWheelPedalParams()
     kinematics: SkidSteerParams = SkidSteerParams()
     ultrasonic: UltrasonicParams = UltrasonicParams()
+    #: what the robot reports as pose and velocity (``dead_reckoning``; ``oracle``: the true body)
+    odometry: OdometryParams = OdometryParams()
     max_time_s: float = 90.0
     #: the wheel/pedal renderers' energy tank (``none``: the law as printed)
     passivity: Passivity = "tank"
@@ -102,11 +106,11 @@ class DriveTrial:
 
 
 def _messages(now, s, t_s, t_p, body, echo, range_m):
-    lin, ang = body_velocity(body.p.kinematics, body.left, body.right)
+    x, y, heading, lin, ang = body.odometry  # what the robot reports
     wheel = WheelPedalState(seq=0, stamp_s=now, steer_rad=s.steer_rad, steer_rate_rad_s=s.steer_rate_rad_s,
                             pedal_rad=s.pedal_rad, pedal_rate_rad_s=s.pedal_rate_rad_s,
                             steer_torque_nm=t_s, pedal_torque_nm=t_p, fault=0)
-    robot = RobotState(seq=0, stamp_s=now, x_m=body.x, y_m=body.y, heading_rad=body.heading, linear_m_s=lin,
+    robot = RobotState(seq=0, stamp_s=now, x_m=x, y_m=y, heading_rad=heading, linear_m_s=lin,
                        angular_rad_s=ang, wheel_left_rad_s=body.left, wheel_right_rad_s=body.right,
                        collision=body.collision, collisions=body.collisions, finished=body.finished, stop_reason="")
     us = UltrasonicReading(seq=0, stamp_s=now, distance_m=echo.distance_m, angle_rad=echo.angle_rad,
@@ -122,7 +126,8 @@ def run_drive(setup: DriveSetup, operator: DriverParams, *, engine: InferenceEng
     renderers = {axis: ImpedanceRenderer(lim, tank=tank, period_s=1.0 / SERVO_HZ)
                  for axis, lim in (("steer", dev.steer_limits), ("pedal", dev.pedal_limits))}
     op = DriverOperator(operator, setup.world, setup.mapping, setup.wheel)
-    body = SimRobotBody(setup.world, SimRobotParams("", setup.kinematics, setup.ultrasonic, 0.05, seed))
+    body = SimRobotBody(setup.world, SimRobotParams("", setup.kinematics, setup.ultrasonic, 0.05, seed,
+                                                             setup.odometry))
     rows: list[tuple] = []
     dt = 1.0 / SERVO_HZ
     n_steps = int(setup.max_time_s * SERVO_HZ)
@@ -143,7 +148,7 @@ def run_drive(setup: DriveSetup, operator: DriverParams, *, engine: InferenceEng
             op.plan(now)
             v, w = setup.mapping.drive(s.steer_rad, s.pedal_rad)
             body.command(*wheel_speeds(setup.kinematics, v, w))
-            if started is None and abs(robot_msg.linear_m_s) > 0.02:
+            if started is None and abs(body.velocity[0]) > 0.02:  # the true body started
                 started = now
             if body.finished and finished_at is None:
                 finished_at = now
@@ -160,13 +165,14 @@ def run_drive(setup: DriveSetup, operator: DriverParams, *, engine: InferenceEng
                 renderers["steer"].set_command(cs, now)
                 renderers["pedal"].set_command(cp, now)
             sp = out.setpoints if out is not None else {}
-            rows.append((now, s.steer_rad, s.steer_rate_rad_s, s.pedal_rad, s.pedal_rate_rad_s, body.x, body.y,
-                         body.heading, abs(robot_msg.linear_m_s),
-                         robot_msg.linear_m_s * np.cos(body.heading), robot_msg.linear_m_s * np.sin(body.heading),
+            rx, ry, rh = robot_msg.x_m, robot_msg.y_m, robot_msg.heading_rad
+            rows.append((now, s.steer_rad, s.steer_rate_rad_s, s.pedal_rad, s.pedal_rate_rad_s, rx, ry,
+                         rh, abs(robot_msg.linear_m_s),
+                         robot_msg.linear_m_s * np.cos(rh), robot_msg.linear_m_s * np.sin(rh),
                          echo.distance_m if echo.valid else setup.ultrasonic.range_m,
                          echo.angle_rad if echo.valid else 0.0, float(echo.valid), float(body.collision),
                          t_s, t_p, out.stiffness if out else 0.0, out.damping if out else 0.0,
-                         sp.get("steer", (np.nan,))[0], sp.get("pedal", (np.nan,))[0]))
+                         sp.get("steer", (np.nan,))[0], sp.get("pedal", (np.nan,))[0], body.x, body.y))
             if finished_at is not None and now - finished_at > 0.5:
                 break
         t_s = renderers["steer"].torque(s.steer_rad, s.steer_rate_rad_s, now)
@@ -182,7 +188,7 @@ def run_drive(setup: DriveSetup, operator: DriverParams, *, engine: InferenceEng
         completion_time_s=(finished_at - started) if done else float("nan"),
         collisions=body.collisions,
         mean_closeness_m=float(np.mean(closeness)) if closeness else float("nan"),
-        obstacles_hit=obstacles_hit(setup.world, data["x"], data["y"]), obstacles=len(setup.world.radii),
+        obstacles_hit=obstacles_hit(setup.world, data["x_true"], data["y_true"]), obstacles=len(setup.world.radii),
         meta={"skill": operator.skill, "seed": operator.seed, "world": setup.world.spec.name},
     )
 

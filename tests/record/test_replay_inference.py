@@ -21,6 +21,8 @@ import numpy as np
 import pytest
 
 from lbg_net.bus import messages as m
+from lbg_net.guidance.inference import InferenceEngine
+from lbg_net.training.drive import load_inference_spec
 from lbg_net.record.replay import Replayer, ReplayOptions
 from lbg_net.record.session import wait_connected
 from lbg_net.testing import delivered
@@ -121,7 +123,11 @@ def test_replay_drives_inference_to_the_live_similarities(
     assert wait(lambda: (probe.put(b"probe"), seen())[1], timeout=20), "the recorder hears us"
     probe.undeclare()
     time.sleep(0.3)
-    first = 200
+    # the window starts where the gains move: the first sample the offline engine gives a
+    # stiffness > 0 (the tiny models hold it at 0 until the novice's first gates; a fixed
+    # sample number goes stale whenever the drive's inputs change, e.g. the robot's sensors)
+    offline = InferenceEngine(load_inference_spec(spec))
+    first = next(k for k in range(len(trial.data["t"]) - N) if offline.step("sim", trial.messages_at(k)).stiffness > 0)
     for k in range(first, first + N):  # 50 Hz, robot and echo 10 ms before the triggering wheel sample
         robot, echo, wheel = _inputs(trial, k, time.monotonic())
         pubs[0].put(robot)

@@ -19,6 +19,7 @@ from lbg_net.sim.world.obstacles import UltrasonicParams, World
 from lbg_net.sim.world.tracks import TrackConfig, generate_track
 from lbg_net.training.drive import (LAMBDA_B, LAMBDA_K, DriveTrainingConfig, collect_drives, fit_skill_hmm,
                                     heldout_groups, load_inference_spec, samples_needed, supports, train_from_drives)
+from lbg_net.sim.world.robot import OdometryParams
 from lbg_net.trials.drive import DriveSetup
 
 TINY = DriveTrainingConfig(demonstrations=2, experts=2, calibration_runs=2, training_tracks=2, n_states=4, n_mix=1,
@@ -33,13 +34,14 @@ def drives():
 
 @pytest.fixture(scope="module")
 def oracle_drives():
-    """The same drives with the simulator's oracle ultrasonic (the nearest ray's bearing).
+    """The same drives with the simulator's oracle sensors (the nearest ray's bearing, the
+    true body as odometry).
     The two BIC-mechanics tests below need a curve with an interior minimum on two tiny
     drives; with the swept sonar's bearing (a triangle wave in the angle feature) the
     minimum of these drives moves to K = 1, the grid's edge (measured), which tests nothing
     of the selection's interior."""
     setup = DriveSetup(World(generate_track(TrackConfig(), 0)), max_time_s=60,
-                       ultrasonic=UltrasonicParams(model="oracle_fan"))
+                       ultrasonic=UltrasonicParams(model="oracle_fan"), odometry=OdometryParams(model="oracle"))
     return collect_drives(setup, TINY)
 
 

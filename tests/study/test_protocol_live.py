@@ -22,7 +22,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from lbg_net.bus.messages import IMPEDANCE_STEER, ROBOT_STATE, STUDY_TRIAL, WHEEL_STATE, decode
+from lbg_net.bus.messages import IMPEDANCE_STEER, ROBOT_STATE, ROBOT_TRUTH, STUDY_TRIAL, WHEEL_STATE, decode
 from lbg_net.record.reader import RecordingReader
 from tests.conftest import setup_on_world, short_slalom
 
@@ -43,12 +43,14 @@ class RecordedTrial:
     start: object
     end: object = None
     robot: list = field(default_factory=list)
+    truth: list = field(default_factory=list)
     wheel: list = field(default_factory=list)
     steer: list = field(default_factory=list)
 
 
 def recorded_trials(path: Path, rig: str = "rig1") -> dict[int, RecordedTrial]:
-    topics = {ROBOT_STATE.key(rig): "robot", WHEEL_STATE.key(rig): "wheel", IMPEDANCE_STEER.key(rig): "steer"}
+    topics = {ROBOT_STATE.key(rig): "robot", ROBOT_TRUTH.key(rig): "truth", WHEEL_STATE.key(rig): "wheel",
+              IMPEDANCE_STEER.key(rig): "steer"}
     trials, open_ = {}, None
     for m in RecordingReader(path).messages():
         topic = m.channel.topic
@@ -68,8 +70,14 @@ def check_row_against_recording(row: dict, trial: RecordedTrial, goal_x_m: float
     the trial started at the world's start and ended at the goal line (the world is reset
     every trial, so anything else is a failure); its time fits the markers and the robot's
     first finished state; its collisions are the robot's own contact counter; the guidance
-    torque is zero without guidance and non-zero with it."""
-    robot = trial.robot
+    torque is zero without guidance and non-zero with it. Where the robot is, is the
+    simulator's robot/truth (what the experimenter sees); its robot/state carries the
+    dead-reckoned odometry, published in the same cycles."""
+    robot = trial.truth
+    reported = {r.seq: r for r in trial.robot}
+    assert robot and all(r.seq in reported for r in robot[1:-1])   # the same cycles as the state
+    assert any(abs(reported[r.seq].x_m - r.x_m) > 1e-6 for r in robot[1:-1] if r.seq in reported), \
+        "the robot reported its true pose: no odometry drift"
     assert trial.end is not None and trial.end.phase == "end"
     assert row["status"] == "finished" and row["end_reason"] == "goal_line" == trial.end.end_reason, row
     assert len(robot) > 5 * 50  # seconds of 50 Hz robot state

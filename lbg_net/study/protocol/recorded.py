@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from lbg_net.bus.config import build
-from lbg_net.bus.messages import ROBOT_STATE, STUDY_TRIAL, ULTRASONIC, WHEEL_STATE, decode
+from lbg_net.bus.messages import ROBOT_STATE, ROBOT_TRUTH, STUDY_TRIAL, ULTRASONIC, WHEEL_STATE, decode
 from lbg_net.record.reader import RecordingReader
 from lbg_net.sim.world.obstacles import World, WorldSpec
 from lbg_net.study.metrics import average_closeness, count_collisions
@@ -45,7 +45,7 @@ def cut_trial(path: str | Path, rig: str, subject: str, index: int, end_seq: int
     end marker has sequence number ``end_seq``, if given), or None if that end marker is not
     in the file (yet)."""
     marker = STUDY_TRIAL.key(rig)
-    wanted = {t.key(rig): _name(t) for t in (ROBOT_STATE, ULTRASONIC, WHEEL_STATE)}
+    wanted = {t.key(rig): _name(t) for t in (ROBOT_STATE, ROBOT_TRUTH, ULTRASONIC, WHEEL_STATE)}
     reader = RecordingReader(path)
     start = None
     held: dict[str, list] = {name: [] for name in wanted.values()}
@@ -72,8 +72,12 @@ def drive_metrics(cut: TrialCut) -> dict:
     """The chapter 4 columns of one recorded drive: collisions (rising edges of the robot's
     contact flag), completion time from the first motion to the goal line, mean sensed
     obstacle distance while driving, the RMS wheel guidance torque, cones hit (when the
-    recording names its world)."""
-    robot, echo, wheel = (cut.messages[_name(t)] for t in (ROBOT_STATE, ULTRASONIC, WHEEL_STATE))
+    recording names its world). The robot is measured where it really is: on the simulator's
+    ``robot/truth`` when the recording has it, else on what the robot reported (a real robot:
+    its odometry, as an experimenter without a tracker would have it)."""
+    reported, truth, echo, wheel = (cut.messages.get(_name(t), []) for t in (ROBOT_STATE, ROBOT_TRUTH, ULTRASONIC,
+                                                                                WHEEL_STATE))
+    robot = truth or reported
     t = np.array([r.stamp_s for r in robot])
     moving = [r.stamp_s for r in robot if abs(r.linear_m_s) > STARTED_M_S]
     started = moving[0] if moving else None
