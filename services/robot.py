@@ -124,6 +124,16 @@ class RobotProxyService(Service):
         self.device.send_wheel_speeds(left, right)
         lin, ang = body_velocity(self.device.kinematics, fb.wheel_left_rad_s, fb.wheel_right_rad_s)
         seq = self.next_seq()
+        truth = self.device.true_state()
+        if truth is not None:   # a simulator's body: the same cycle and seq as the state, sent first so
+            # whatever acts on the state (the study's goal line) has the truth before it
+            body, lin_true, ang_true = truth
+            self.truth_pub.put(RobotState(
+                seq=seq, stamp_s=now, x_m=body.x_m, y_m=body.y_m, heading_rad=body.heading_rad,
+                linear_m_s=lin_true, angular_rad_s=ang_true, wheel_left_rad_s=body.wheel_left_rad_s,
+                wheel_right_rad_s=body.wheel_right_rad_s, collision=body.collision, collisions=body.collisions,
+                finished=body.finished, stop_reason=reason,
+            ))
         self.state_pub.put(RobotState(
             seq=seq, stamp_s=now, x_m=fb.x_m, y_m=fb.y_m, heading_rad=fb.heading_rad,
             linear_m_s=lin, angular_rad_s=ang, wheel_left_rad_s=fb.wheel_left_rad_s,
@@ -134,15 +144,6 @@ class RobotProxyService(Service):
             seq=seq, stamp_s=now, distance_m=fb.distance_m, angle_rad=fb.angle_rad,
             range_m=fb.range_m, valid=fb.echo_valid,
         ))
-        truth = self.device.true_state()
-        if truth is not None:   # a simulator's body: the same cycle, the same seq as the state
-            body, lin_true, ang_true = truth
-            self.truth_pub.put(RobotState(
-                seq=seq, stamp_s=now, x_m=body.x_m, y_m=body.y_m, heading_rad=body.heading_rad,
-                linear_m_s=lin_true, angular_rad_s=ang_true, wheel_left_rad_s=body.wheel_left_rad_s,
-                wheel_right_rad_s=body.wheel_right_rad_s, collision=body.collision, collisions=body.collisions,
-                finished=body.finished, stop_reason=reason,
-            ))
 
     def health_detail(self) -> str:
         return self.fault_detail or self.stop_reason

@@ -284,28 +284,28 @@ class GMMHMM:
         emis, shift = fb.scaled_emissions(batch.pad(log_b, 0.0))
         alpha, log_c = fb.forward_scaled(self.startprob_, self.transmat_, emis)
         log_likelihood = float(log_c.sum() + shift.sum())
-        if not np.isfinite(log_likelihood):
-            raise FloatingPointError(
-                "a training sequence underflows under the current parameters (an extreme outlier, "
-                "or a Bakis model that cannot reach the states explaining it); check the data or raise min_covar"
-            )
-        with np.errstate(over="ignore", invalid="ignore"):
-            beta = fb.backward_scaled(self.transmat_, emis, log_c)
+        # a sequence whose scaled forward pass underflowed (every reachable state's density
+        # below ~1e-308 of the best one's at some step) is redone exactly in log space below
+        underflow = ~np.isfinite(log_c).all(axis=1)
+        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+            beta = fb.backward_scaled(self.transmat_, emis, np.where(underflow[:, None], 0.0, log_c)
+                                      if underflow.any() else log_c)
             # Σ_t ξ_t = A ⊙ Σ_t α̂_tᵀ (e_{t+1} β̂_{t+1} / c_{t+1}), padded steps excluded.
             right = emis[:, 1:] * beta[:, 1:] / np.exp(log_c[:, 1:, None])
             right *= batch.mask[:, 1:, None]
             trans = self.transmat_ * (alpha[:, :-1].reshape(-1, K).T @ right.reshape(-1, K))
             gamma_padded = alpha * beta
         exact = np.zeros(len(beta), dtype=bool)
-        if not (np.isfinite(beta).all() and np.isfinite(trans).all()):
+        if underflow.any() or not (np.isfinite(beta).all() and np.isfinite(trans).all()):
             # A sequence whose scaled backward pass overflowed (β̂ = ∞ on a state whose α̂
-            # underflowed to 0, or a count e β̂ / c = ∞ on a transition A forbids: 0 · ∞)
-            # gets its posteriors in log space, exactly (fb.posteriors_log).
+            # underflowed to 0, or a count e β̂ / c = ∞ on a transition A forbids: 0 · ∞),
+            # or whose forward pass underflowed, gets its posteriors in log space, exactly
+            # (fb.posteriors_log).
             with np.errstate(over="ignore", invalid="ignore"):
                 per_seq = np.where(self.transmat_ > 0,
                                    self.transmat_ * (np.swapaxes(alpha[:, :-1], 1, 2) @ right), 0.0)
-            exact = ~(np.isfinite(beta).reshape(len(beta), -1).all(axis=1)
-                      & np.isfinite(per_seq).reshape(len(per_seq), -1).all(axis=1))
+            exact = underflow | ~(np.isfinite(beta).reshape(len(beta), -1).all(axis=1)
+                                  & np.isfinite(per_seq).reshape(len(per_seq), -1).all(axis=1))
             per_seq[exact] = 0.0
             gamma_padded[exact] = 0.0
             trans = per_seq.sum(axis=0)
@@ -318,6 +318,11 @@ class GMMHMM:
             for i in np.flatnonzero(exact):
                 n = int(batch.lengths[i])
                 g, xi, log_p = fb.posteriors_log(log_start, log_trans, log_b_padded[i, :n])
+                if not np.isfinite(log_p):
+                    raise FloatingPointError(
+                        f"training sequence {i} is impossible under the current parameters (log P = -inf "
+                        "in log space too: an extreme outlier, or a Bakis model that cannot reach the states "
+                        "explaining it); check the data or raise min_covar")
                 gamma_padded[i, :n] = g
                 trans = trans + xi
                 log_likelihood += log_p

@@ -256,6 +256,35 @@ def test_e_step_is_exact_when_the_scaled_backward_pass_overflows():
     assert stats.trans.sum() == pytest.approx(len(X) - 1, rel=1e-9)
 
 
+def test_e_step_is_exact_when_the_scaled_forward_pass_underflows():
+    """The chain has left state 0 (20 samples at 10: its α̂ underflows to 0) when a sample
+    at -70 comes: state 1 (absorbing, at 10), the only reachable one, is e^-3200 there
+    against state 0's e^-2450, below 1e-308 of the best, so the scaled forward pass
+    underflows to 0 (log c = -inf; the E-step raised
+    FloatingPointError before, and the SEDS-stable set-point HMM hit it on dead-reckoned
+    drives). In log space the sequence is possible: the E-step redoes it there, posteriors
+    and log P equal hmmlearn's. A sample no state can explain even in log space (1e200:
+    every density 0) still raises, naming the sequence."""
+    from lbg_net.models import forward_backward as fb
+
+    model = _passed_state_model()
+    X = np.concatenate([np.zeros(5), np.full(20, 10.0), [-70.0], np.full(5, 10.0)])[:, None]
+    batch = fb.PaddedBatch.from_lengths(np.array([len(X)]))
+    emis, _ = fb.scaled_emissions(batch.pad(model._emission_log_prob(X), 0.0))
+    _, log_c = fb.forward_scaled(model.startprob_, model.transmat_, emis)
+    assert not np.isfinite(log_c).all()   # the case: the scaled pass lost the sequence
+    stats = model._e_step(X, batch)
+    ref_ll, ref_post = to_hmmlearn(model).score_samples(X)
+    assert np.isfinite(stats.log_likelihood) and stats.log_likelihood == pytest.approx(ref_ll, rel=1e-9)
+    np.testing.assert_allclose(stats.comp_resp, ref_post, atol=1e-9)
+    assert stats.trans.sum() == pytest.approx(len(X) - 1, rel=1e-9)
+    np.testing.assert_allclose(model.predict_proba(X), ref_post, atol=1e-9)
+    outlier = np.array([[0.0], [1e200], [10.0]])
+    with np.errstate(over="ignore", invalid="ignore"), \
+            pytest.raises(FloatingPointError, match="training sequence 0 is impossible"):
+        model._e_step(outlier, fb.PaddedBatch.from_lengths(np.array([3])))
+
+
 def test_posteriors_log_equal_the_scaled_pass_where_both_work(random_model):
     from lbg_net.models import forward_backward as fb
 

@@ -190,5 +190,7 @@ def test_replay_drives_inference_to_the_live_similarities(
     clean = [all(in_order[max(0, i - reach + 1): i + 1]) for i in range(N)]
     differ = [i for i in range(N) if clean[i] and not same(live[i], replayed[i])]
     assert not differ, f"samples {differ} differ although both runs used the same inputs"
-    assert sum(clean) >= 0.7 * N, f"only {sum(clean)} of {N} samples had their inputs in order in both runs"
+    # not vacuous: enough samples compared. How many is the host's doing (a loaded host
+    # collapses the replay's 10 ms gaps; 35 of 60 at load 6, ~55 quiet), so the bound is low
+    assert sum(clean) >= 0.25 * N, f"only {sum(clean)} of {N} samples had their inputs in order in both runs"
     assert len({s.stiffness for s in live}) > 1, "the gains moved during the run"
