@@ -7,8 +7,8 @@ stiffness:
   - lambda_K.npz
   filter_window: 5
   modulation:
-    s_min: -839.5240681426524
-    s_max: 30.85737744055732
+    s_min: -335.48914329765677
+    s_max: 8.391462087896063
     k_min: 0.0
     k_max: 0.8
 damping:
@@ -16,8 +16,8 @@ damping:
   - lambda_B.npz
   filter_window: 5
   modulation:
-    s_min: -406.12358149214697
-    s_max: 45.02582649223261
+    s_min: -333.34535815999806
+    s_max: 42.83570214521602
     k_min: 0.0
     k_max: 0.01
 setpoints:

@@ -7,8 +7,8 @@ stiffness:
   - lambda_K.npz
   filter_window: 5
   modulation:
-    s_min: -256.65211246394995
-    s_max: 15.792532641385149
+    s_min: -126.94216452672472
+    s_max: 11.720459545681095
     k_min: 0.0
     k_max: 0.8
 damping:
@@ -16,8 +16,8 @@ damping:
   - lambda_B.npz
   filter_window: 5
   modulation:
-    s_min: -119.51238095055336
-    s_max: 40.41935862823891
+    s_min: -108.38986458596034
+    s_max: 39.79669511096374
     k_min: 0.0
     k_max: 0.01
 setpoints:

@@ -7,8 +7,8 @@ stiffness:
   - lambda_K.npz
   filter_window: 5
   modulation:
-    s_min: -267.0871961251686
-    s_max: 17.390922103053377
+    s_min: -154.55119395706407
+    s_max: 6.353280630472362
     k_min: 0.0
     k_max: 0.8
 damping:
@@ -16,8 +16,8 @@ damping:
   - lambda_B.npz
   filter_window: 5
   modulation:
-    s_min: -149.88979697376814
-    s_max: 46.1543720682563
+    s_min: -130.33885362066354
+    s_max: 42.103638944288534
     k_min: 0.0
     k_max: 0.01
 setpoints:
