@@ -312,6 +312,30 @@ class DrivePublisher(threading.Thread):
                                       angular_rad_s=self.angular_rad_s))
 
 
+class StandingRobot:
+    """Built by :func:`standing_robot`."""
+
+
+def standing_robot():
+    """A robot link with nothing behind it, as a real robot's: it stands at (1, 0) with a
+    1 m echo, has no software reset and publishes no truth (tests of the proxy's contract)."""
+    from lbg_net.control.skid_steer import SkidSteerParams
+    from lbg_net.devices.robot.base import RobotFeedback, RobotLink
+    from lbg_net.devices.robot.sim import SimRobotLinkParams
+
+    class Standing(RobotLink, StandingRobot):
+        Params = SimRobotLinkParams
+        kinematics = SkidSteerParams()
+
+        def _send(self, left_rad_s: float, right_rad_s: float) -> None:
+            pass
+
+        def poll(self, now: float) -> RobotFeedback:
+            return RobotFeedback(1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, True, 2.0)
+
+    return Standing()
+
+
 class ServiceThread:
     """A service running in a daemon thread (tests), with a parameter client on ``observer``:
     started, then awaited until it answers its params; :meth:`stop` joins it."""

@@ -14,14 +14,12 @@ import numpy as np
 from lbg_net.bus import messages as m
 from lbg_net.bus.catalog import SPECS
 from lbg_net.bus.transport import Bus
-from lbg_net.control.skid_steer import SkidSteerParams
-from lbg_net.devices.robot.base import RobotFeedback, RobotLink
 from lbg_net.devices.robot.sim import SimRobotLink, SimRobotLinkParams
 from lbg_net.services.robot import RobotProxyParams, RobotProxyService
 from lbg_net.sim.world.obstacles import World
 from lbg_net.sim.world.robot import OdometryParams
 from lbg_net.study.protocol.recorded import TrialCut, drive_metrics
-from lbg_net.testing import ServiceThread, connector_config, delivered, wait_for
+from lbg_net.testing import ServiceThread, connector_config, standing_robot, wait_for
 
 RIG = "test"
 WORLD = Path(__file__).resolve().parents[1] / "configs" / "worlds" / "slalom.yaml"
@@ -72,25 +70,12 @@ def test_with_oracle_odometry_the_state_is_the_truth(bus_pair):
                                                                          truths[k].heading_rad)
 
 
-class RealRobot(RobotLink):
-    """A link without a simulator behind it (its truth is nobody's): a test double of the link."""
-
-    Params = SimRobotLinkParams
-    kinematics = SkidSteerParams()
-
-    def _send(self, left_rad_s: float, right_rad_s: float) -> None:
-        pass
-
-    def poll(self, now: float) -> RobotFeedback:
-        return RobotFeedback(1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, True, 2.0)
-
-
 def test_a_real_robot_publishes_no_truth(bus_pair):
     observer = bus_pair[0]
     truths = []
     observer.subscriber(m.ROBOT_TRUTH, truths.append)
     states = observer.subscriber(m.ROBOT_STATE)
-    served = serve(bus_pair, RealRobot())
+    served = serve(bus_pair, standing_robot())
     try:
         assert wait_for(lambda: (s := states.latest()) is not None and s.msg.seq > 50, timeout=30)
         # a marker on the truth key, sent after 50 states, arrives: the subscription was live

@@ -16,9 +16,7 @@ import pytest
 from lbg_net.bus import messages as m
 from lbg_net.bus.params import ParamRefused
 from lbg_net.bus.transport import Bus
-from lbg_net.control.skid_steer import SkidSteerParams
 from lbg_net.control.teleop import TeleopMapping
-from lbg_net.devices.robot.base import RobotFeedback, RobotLink
 from lbg_net.devices.robot.robot_sim import RobotSimParams, RobotSimulator
 from lbg_net.devices.robot.sim import SimRobotLink, SimRobotLinkParams
 from lbg_net.devices.wheel.sim import SimWheelPedal
@@ -27,7 +25,7 @@ from lbg_net.services.wheel import OperatorConfig, WheelPedalParams, WheelPedalS
 from lbg_net.sim.operators.cue import CuedDriver, heard
 from lbg_net.sim.operators.driver import DriverOperator, preset
 from lbg_net.sim.world.obstacles import World
-from lbg_net.testing import ServiceThread, connector_config, wait_for
+from lbg_net.testing import ServiceThread, connector_config, standing_robot, wait_for
 
 RIG = "test"
 WORLD = Path(__file__).resolve().parents[2] / "configs" / "worlds" / "slalom.yaml"
@@ -42,19 +40,6 @@ def in_thread(bus_pair, make) -> ServiceThread:
     """The service ``make(bus)`` on its own bus, in a thread, answering its params."""
     observer, _, endpoint = bus_pair
     return ServiceThread(make(Bus.open(connector_config(endpoint), RIG)), observer)
-
-
-class CarriedRobot(RobotLink):
-    """A robot link without a software reset, as a real robot's (test double of the link only)."""
-
-    Params = SimRobotLinkParams
-    kinematics = SkidSteerParams()
-
-    def _send(self, left_rad_s: float, right_rad_s: float) -> None:
-        pass
-
-    def poll(self, now: float) -> RobotFeedback:
-        return RobotFeedback(1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, True, 2.0)
 
 
 def test_the_sim_robot_goes_back_to_the_start_on_a_new_episode(bus_pair):
@@ -85,7 +70,7 @@ def test_the_sim_robot_goes_back_to_the_start_on_a_new_episode(bus_pair):
 
 def test_a_real_robot_refuses_a_new_episode(bus_pair):
     served = in_thread(bus_pair, lambda bus: RobotProxyService("robot", RIG, RobotProxyParams(realtime_priority=0), bus,
-                                                            CarriedRobot()))
+                                                            standing_robot()))
     try:
         with pytest.raises(ParamRefused, match=r"services\.robot\.params\.episode.*experimenter"):
             served.client.set("robot", "episode", 1)
