@@ -23,6 +23,13 @@ drives every mode).
   it must equal NG (``negative_control.txt``; not in the ANOVA).
 * ``thesis_comparison.md``: Table 7 beside ours, every effect the thesis states
   marked reproduced / not reproduced / reversed.
+* ``damping_share.txt`` / ``.json``: the damping term's share of the guidance law's
+  wheel torque per arm, Σ|B (θ̇ − θ̂̇)| / (Σ|K (θ − θ̂)| + Σ|B (θ̇ − θ̂̇)|) over the 50 Hz
+  commands (before clamps and tank), beside the sizing rules' figures.
+* Sizing (issue 24, :mod:`lbg_net.study.preregistration`): ``training.damping_max: rule``
+  and ``training.stiffness_max: rule`` compute the VIC tops from the wheel (``sizing``);
+  ``passivity: none`` renders the law as printed (the thesis has no tank); ``tank:
+  device`` sizes the tank from the wheel's torque limit over ``sizing.tank_angle_rad``.
 """
 
 from __future__ import annotations
@@ -30,14 +37,20 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+from typing import Literal
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
 from lbg_net.bus.config import existing_file
+from lbg_net.control.passivity import WHEEL_TANK, Passivity, TankParams, tank_or_none
+from lbg_net.control.teleop import TeleopMapping
 from lbg_net.sim.world.obstacles import UltrasonicParams
 from lbg_net.sim.world.robot import OdometryParams
+from lbg_net.sim.world.wheel_pedal import SimWheelPedalParams
 from lbg_net.errors import ConfigError
+from lbg_net.study import preregistration as prereg
+from lbg_net.study.preregistration import Entry
 from lbg_net.guidance.inference import InferenceEngine, InferenceSpec
 from lbg_net.guidance.wheel import WheelGuidance, WheelGuidanceConfig
 from lbg_net.sim.operators.driver import DriverParams, subject
@@ -55,6 +68,32 @@ CONTROL = "MG-VIC zero-gain"
 METRICS = ("obstacles_hit_pct", "collisions", "collided_pct", "time_s", "closeness_m", "guidance_torque_rms_nm")
 #: identity and trial seed blocks of the study's people (training people use lbg_net.training.drive's)
 PEOPLE, TRIALS = 50_000, 60_000
+
+
+@dataclass(frozen=True)
+class WheelSizing:
+    """Inputs of the sizing rules that are not device constants (docs/preregistration.md).
+
+    zeta : damping ratio of the guidance term on the wheel inertia at ``reference_lateral_m``
+        and the top of both gain ranges (``training.damping_max: rule``)
+    reference_lateral_m : d_ref, m, the lateral distance d sin φ the rules are sized at;
+        None: the robot's radius (``tracks.robot_radius_m``: an obstacle surface that close
+        to the heading line is touched by the body)
+    tank_angle_rad : the angle over which a ``tank: device`` may inject the wheel's torque
+        limit; None: the teleop's full-lock angle (max_angular_rad_s / steer_gain)
+    """
+
+    zeta: float = 0.7
+    reference_lateral_m: float | None = None
+    tank_angle_rad: float | None = None
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.zeta) and self.zeta > 0):
+            raise ConfigError(f"must be finite and > 0 (got {self.zeta})", key="zeta")
+        for name in ("reference_lateral_m", "tank_angle_rad"):
+            v = getattr(self, name)
+            if v is not None and not (math.isfinite(v) and v > 0):
+                raise ConfigError(f"must be finite and > 0 or null (got {v})", key=name)
 
 
 @dataclass(frozen=True)
@@ -79,8 +118,20 @@ class Ch4Config:
     #: nearest-ray bearing) and dead-reckoned odometry (``model: oracle``: the true body)
     ultrasonic: UltrasonicParams = UltrasonicParams()
     odometry: OdometryParams = OdometryParams()
+    #: inputs of the sizing rules (``training.damping_max: rule`` etc.; docs/preregistration.md)
+    sizing: WheelSizing = WheelSizing()
+    #: the wheel/pedal renderers' energy tank: ``tank`` (default, ``tank``'s size) or ``none``
+    #: (the law as printed, as the thesis)
+    passivity: Passivity = "tank"
+    #: the tank's size: WHEEL_TANK (hand-sized, docs/passivity.md) or ``device`` (the wheel's
+    #: torque limit over ``sizing.tank_angle_rad``, strict: no refill)
+    tank: TankParams | Literal["device"] = WHEEL_TANK
 
     def __post_init__(self) -> None:
+        try:
+            tank_or_none(self.passivity, WHEEL_TANK)
+        except ValueError as exc:
+            raise ConfigError(str(exc), key="passivity") from None
         existing_file("world", self.world)
         existing_file("models", self.models)
         if self.subjects < 2:
@@ -97,6 +148,88 @@ class Ch4Config:
 
 
 Config = Ch4Config
+
+#: the devices of the study (the setup's defaults: the constants the rules read)
+WHEEL = SimWheelPedalParams()
+MAPPING = TeleopMapping()
+_WHEEL_SRC = "lbg_net/sim/world/wheel_pedal.py SimWheelPedalParams"
+
+
+def sizing_entries(cfg: Ch4Config, *, file: str | None = None) -> list[Entry]:
+    """The device constants the sizing rules read and every rule value (computed whether or
+    not the config selects it, so a run records what the rule would give). Inputs come from
+    the config and the device constants only; a missing one stops with file and key."""
+    need = prereg.require_constant
+    i_s = need(WHEEL.steer_inertia, file=_WHEEL_SRC, key="steer_inertia")
+    tau = need(cfg.guidance.steer_torque_limit_nm, file=file, key="guidance.steer_torque_limit_nm")
+    tau_dev = need(WHEEL.steer_torque_max_nm, file=_WHEEL_SRC, key="steer_torque_max_nm")
+    g = need(cfg.guidance.steer_gain_scale, file=file, key="guidance.steer_gain_scale")
+    d_ref = need(cfg.tracks.robot_radius_m if cfg.sizing.reference_lateral_m is None
+                 else cfg.sizing.reference_lateral_m, file=file,
+                 key="tracks.robot_radius_m" if cfg.sizing.reference_lateral_m is None
+                 else "sizing.reference_lateral_m")
+    lock_in = {"max_angular_rad_s": need(MAPPING.max_angular_rad_s, file="lbg_net/control/teleop.py TeleopMapping",
+                                         key="max_angular_rad_s"),
+               "steer_gain": need(MAPPING.steer_gain, file="lbg_net/control/teleop.py TeleopMapping",
+                                  key="steer_gain")}
+    lock = prereg.full_lock_rad(**lock_in)
+    k_in = {"torque_limit_nm": tau, "reference_lateral_m": d_ref, "full_lock_rad": lock, "steer_gain_scale": g}
+    k_rule = prereg.wheel_stiffness_max(**k_in)
+    k_used = k_rule if cfg.training.stiffness_max == "rule" else cfg.training.stiffness_max
+    b_in = {"zeta": cfg.sizing.zeta, "steer_inertia": i_s, "stiffness_max": k_used, "reference_lateral_m": d_ref,
+            "steer_gain_scale": g}
+    b_rule = prereg.wheel_damping_max(**b_in)
+    angle = lock if cfg.sizing.tank_angle_rad is None else cfg.sizing.tank_angle_rad
+    e_in = {"torque_max_nm": tau_dev, "angle_rad": angle}
+    e_rule = prereg.device_tank_j(**e_in)
+    b_used = b_rule if cfg.training.damping_max == "rule" else cfg.training.damping_max
+    zeta_used = b_used / 2.0 / math.sqrt(k_used * i_s * d_ref / g)
+    doc = "docs/preregistration.md"
+    out = [
+        Entry("device.wheel.steer_inertia", i_s, "device_constant", source=_WHEEL_SRC + " (I_s, kg·m²)"),
+        Entry("device.wheel.steer_torque_max_nm", tau_dev, "device_constant", source=_WHEEL_SRC),
+        Entry("device.teleop.max_angular_rad_s", MAPPING.max_angular_rad_s, "device_constant",
+              source="lbg_net/control/teleop.py TeleopMapping (DaNI's heading-rate limit)"),
+        Entry("device.teleop.steer_gain", MAPPING.steer_gain, "option",
+              source="lbg_net/control/teleop.py TeleopMapping (teleop mapping gain)"),
+        Entry("rule.full_lock_rad", lock, "physical_rule", fn="full_lock_rad", inputs=lock_in, source=doc,
+              rule="the steering angle at which the heading rate saturates: max_angular_rad_s / steer_gain"),
+        Entry("rule.reference_lateral_m", d_ref, "device_constant", source=doc,
+              rule="d_ref: the robot's radius (a surface that close to the heading line is hit)"
+              if cfg.sizing.reference_lateral_m is None else "d_ref given by sizing.reference_lateral_m"),
+        Entry("rule.training.stiffness_max", k_rule, "physical_rule", fn="wheel_stiffness_max", inputs=k_in,
+              source=doc, rule="K_LbG top: at d sin φ = d_ref a full-lock set-point error asks the guidance's "
+                               "torque limit: K = τ_max d_ref / (θ_lock g)"),
+        Entry("rule.training.damping_max", b_rule, "physical_rule", fn="wheel_damping_max", inputs=b_in,
+              source=doc, rule="B_LbG top: damping ratio ζ of the guidance term on I_s at d sin φ = d_ref and "
+                               "the K top in use: B = 2 ζ sqrt(K I_s d_ref / g) (eq. 35, 37)"),
+        Entry("rule.tank.max_j", e_rule, "physical_rule", fn="device_tank_j", inputs=e_in, source=doc,
+              rule="device tank: the wheel's torque limit over the stated angle (full lock unless "
+                   "sizing.tank_angle_rad), strict (no refill)"),
+        Entry("derived.guidance_damping_ratio", zeta_used, "option", source=doc,
+              rule="ζ of the B and K tops in use at d_ref: B / (2 sqrt(K I_s d_ref / g)) (a consequence, "
+                   "not an input)"),
+    ]
+    if cfg.training.stiffness_max == "rule":
+        out.append(Entry("training.stiffness_max", k_rule, "physical_rule", fn="wheel_stiffness_max",
+                         inputs=k_in, source=doc, rule="training.stiffness_max: rule"))
+    if cfg.training.damping_max == "rule":
+        out.append(Entry("training.damping_max", b_rule, "physical_rule", fn="wheel_damping_max",
+                         inputs=b_in, source=doc, rule="training.damping_max: rule"))
+    if cfg.tank == "device":
+        out.append(Entry("tank", {"initial_j": e_rule, "max_j": e_rule, "refill_fraction": 1.0, "refill_w": 0.0},
+                         "physical_rule", fn="device_tank_j", inputs=e_in, source=doc, rule="tank: device"))
+    return out
+
+
+def resolve(cfg: Ch4Config, *, file: str | None = None) -> Ch4Config:
+    """``cfg`` with every ``rule`` / ``device`` replaced by the pre-registered value."""
+    values = {e.key: e.value for e in sizing_entries(cfg, file=file)}
+    training = dataclasses.replace(cfg.training, stiffness_max=values.get("training.stiffness_max",
+                                                                          cfg.training.stiffness_max),
+                                   damping_max=values.get("training.damping_max", cfg.training.damping_max))
+    tank = TankParams(**values["tank"]) if cfg.tank == "device" else cfg.tank
+    return dataclasses.replace(cfg, training=training, tank=tank)
 
 
 def zero_gain(spec: InferenceSpec) -> InferenceSpec:
@@ -130,7 +263,10 @@ def base_setup(cfg: Ch4Config) -> DriveSetup:
         raise ConfigError("training on a fixed track needs the study's world (or track: random)",
                           key="training.track")
     world = World.load(cfg.world) if cfg.world else World(generate_track(cfg.tracks, cfg.track_seed, key="tracks"))
-    return DriveSetup(world, ultrasonic=cfg.ultrasonic, odometry=cfg.odometry, max_time_s=cfg.max_time_s)
+    if not isinstance(cfg.tank, TankParams):
+        raise ConfigError("tank: device is resolved by the pre-registration (ch4.resolve)", key="tank")
+    return DriveSetup(world, ultrasonic=cfg.ultrasonic, odometry=cfg.odometry, max_time_s=cfg.max_time_s,
+                      passivity=cfg.passivity, tank=cfg.tank)
 
 
 def training_config(cfg: Ch4Config) -> DriveTrainingConfig:
@@ -173,6 +309,7 @@ def run(cfg: Ch4Config, out_dir: Path, quiet: bool = False,
         progress: Callable[[int, int, str], None] | None = None) -> StudyResult:
     """``progress(done, total, note)`` after each trial (a command's progress bar)."""
     out_dir = Path(out_dir)
+    cfg = resolve(cfg)
     base = base_setup(cfg)
     spec_path, record, drives = train_or_load(cfg, base, out_dir)
     _check_people_and_tracks(cfg, record)
@@ -184,7 +321,7 @@ def run(cfg: Ch4Config, out_dir: Path, quiet: bool = False,
     if cfg.negative_control:
         arms.append((CONTROL, "mg_vic", zero_gain(spec)))
     seeds = iter(cfg.test_track_seeds())
-    records = []
+    records, shares = [], []
     for s in range(cfg.subjects):
         person = study_person(cfg, s)
         for k in range(cfg.trials):
@@ -196,6 +333,7 @@ def run(cfg: Ch4Config, out_dir: Path, quiet: bool = False,
                 tr = drive_mode(setup, person, mode, arm_spec, cfg.guidance, seed)
                 records.append(trial_record(s, label, k, tr, track_seed=None if cfg.world else track, seed=seed,
                                             compliance=round(person.compliance, 4)))
+                shares.append((label, tr.damping_share()))
                 if progress is not None:  # a bar instead of the line
                     progress(len(records), cfg.subjects * cfg.trials * len(arms), f"subject {s} {label}")
                 elif not quiet:
@@ -203,6 +341,7 @@ def run(cfg: Ch4Config, out_dir: Path, quiet: bool = False,
                           f"collisions {tr.collisions} time {tr.completion_time_s:6.2f} s "
                           f"closeness {tr.mean_closeness_m:.3f} m", flush=True)
     _write_extras(cfg, out_dir, spec, spec_path, base, drives, records, quiet)
+    write_damping_share(cfg, out_dir, shares, quiet)
     return StudyResult(records, METRICS, modes=tuple(cfg.modes), design="repeated", posthoc="bonferroni",
                        title="Chapter 4 (simulated): NG vs SG-VIC vs MG-VIC on random tracks")
 
@@ -243,3 +382,33 @@ def _write_extras(cfg, out_dir, spec, spec_path, base, drives, records, quiet) -
     if not quiet:
         print("\n".join(texts), flush=True)
 
+
+
+def damping_share_report(cfg: Ch4Config, shares: list[tuple[str, float]]) -> tuple[str, dict]:
+    """Per arm: the mean damping share of the guidance law's wheel torque over the trials that
+    rendered any (see the module doc), with the B and K tops and the damping ratio at d_ref."""
+    values = {e.key: e.value for e in sizing_entries(cfg)}
+    summary: dict = {"damping_max": cfg.training.damping_max, "stiffness_max": cfg.training.stiffness_max,
+                     "damping_ratio_at_d_ref": values["derived.guidance_damping_ratio"],
+                     "reference_lateral_m": values["rule.reference_lateral_m"],
+                     "passivity": cfg.passivity, "arms": {}}
+    lines = [f"damping share of the guidance law's wheel torque: sum|B(rate - rate_ref)| / "
+             f"(sum|K(angle - ref)| + sum|B(rate - rate_ref)|) over the 50 Hz commands",
+             f"  B_LbG top {cfg.training.damping_max:.6g} N·m·s, K_LbG top {cfg.training.stiffness_max:.6g} N·m, "
+             f"damping ratio at d sin φ = {values['rule.reference_lateral_m']:.3g} m: "
+             f"{values['derived.guidance_damping_ratio']:.3f}"]
+    for label in dict.fromkeys(label for label, _ in shares):
+        xs = [x for arm, x in shares if arm == label and math.isfinite(x)]
+        mean = sum(xs) / len(xs) if xs else float("nan")
+        summary["arms"][label] = {"mean": mean, "trials": len(xs), "max": max(xs, default=float("nan"))}
+        lines.append(f"  {label:<18} mean {mean:.4f}  max {max(xs, default=float('nan')):.4f}  "
+                     f"({len(xs)} trials with guidance)")
+    return "\n".join(lines) + "\n", summary
+
+
+def write_damping_share(cfg: Ch4Config, out_dir: Path, shares: list[tuple[str, float]], quiet: bool) -> None:
+    text, summary = damping_share_report(cfg, shares)
+    (out_dir / "damping_share.txt").write_text(text)
+    (out_dir / "damping_share.json").write_text(json.dumps(prereg._jsonable(summary), indent=2) + "\n")
+    if not quiet:
+        print(text, flush=True)

@@ -11,9 +11,12 @@ study, and writes the results folder:
   ``anova2.csv``, ``simple_effects.csv``, ``cells.csv`` for a second factor) --
   the thesis-style tables (:mod:`lbg_net.study.report`);
 * one PNG chart per metric (and per level / interaction);
+* ``preregistration.json`` -- every value of the config with its source and the
+  rule values (:mod:`lbg_net.study.preregistration`), written before the first
+  trial; a folder whose pre-registration differs from the config's stops the run;
 * ``manifest.json`` -- the config, every seed, the git commit and whether the
-  tree was dirty, the package and library versions, the wall time, and the
-  SHA-256 of every table and chart.
+  tree was dirty, the package and library versions, the wall time, the
+  SHA-256 of every table and chart and of the pre-registration.
 
 Everything but ``manifest.json`` (which holds the wall time and the commit) is
 byte-for-byte the same for the same config and code; :func:`compare_results`
@@ -122,9 +125,16 @@ def run_study(path: str | Path, out_dir: str | Path | None = None, *, quiet: boo
 
     t0 = time.perf_counter()
     started = datetime.now(timezone.utc)
+    from lbg_net.study import preregistration as prereg
+
     module, config = load_study(path)
+    study = load_yaml(path)["study"]
     out = Path(out_dir) if out_dir else Path("results") / Path(path).stem
+    # the pre-registration: computed and checked before anything is written, written before the first trial
+    registered = prereg.document(study, prereg.entries(study, config, file=str(path)), str(path))
+    prereg.check_unchanged(out / prereg.FILE, registered)
     out.mkdir(parents=True, exist_ok=True)
+    prereg_sha = prereg.write(out / prereg.FILE, registered)
     shutil.copyfile(path, out / CONFIG_COPY)
     takes = inspect.signature(module.run).parameters
     extra: dict = {}
@@ -137,7 +147,7 @@ def run_study(path: str | Path, out_dir: str | Path | None = None, *, quiet: boo
                           design=result.design, posthoc=result.posthoc, title=result.title,
                           second_factor=result.second_factor, second_levels=result.second_levels)
     manifest = {
-        "study": load_yaml(path)["study"],
+        "study": study,
         "config_file": str(path),
         "config": _jsonable(dataclasses.asdict(config)),
         "seeds": find_seeds(config, result.records),
@@ -148,6 +158,7 @@ def run_study(path: str | Path, out_dir: str | Path | None = None, *, quiet: boo
                         "numpy_simd": simd_in_use()},
         "outputs": {p.name: _sha256(p) for p in sorted([out / CONFIG_COPY, *files.tables])},
         "plots": {p.name: _sha256(p) for p in sorted(files.plots)},
+        "preregistration": {"file": prereg.FILE, "sha256": prereg_sha, "hash": registered["hash"]},
         "started_utc": started.isoformat(timespec="seconds"),
         "wall_time_s": round(time.perf_counter() - t0, 3),
     }
@@ -288,4 +299,6 @@ def export_results(run_dir: str | Path, dest: str | Path) -> list[Path]:
     manifest = read_manifest(run)
     dest.mkdir(parents=True, exist_ok=True)
     names = [MANIFEST, *manifest["outputs"], *manifest.get("plots", {})]
+    if (run / "preregistration.json").is_file():
+        names.append("preregistration.json")
     return [Path(shutil.copyfile(run / name, dest / name)) for name in names]

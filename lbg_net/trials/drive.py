@@ -36,7 +36,7 @@ CONTROL_EVERY = 10  # servo cycles per 50 Hz control cycle
 #: world (what cones hit is measured on)
 COLUMNS = ("t", "steer", "steer_rate", "pedal", "pedal_rate", "x", "y", "heading", "speed", "vx", "vy",
            "distance", "angle", "echo_valid", "collision", "steer_torque", "pedal_torque", "stiffness",
-           "damping", "steer_ref", "pedal_ref", "x_true", "y_true")
+           "damping", "steer_ref", "pedal_ref", "x_true", "y_true", "steer_law_k", "steer_law_b")
 
 
 @dataclass(frozen=True)
@@ -84,6 +84,12 @@ class DriveTrial:
         """RMS of the rendered wheel torque: how much guidance the operator felt."""
         t = self.data["steer_torque"]
         return float(np.sqrt(np.mean(t**2))) if t.size else float("nan")
+
+    def damping_share(self) -> float:
+        """Σ|τ_B| / (Σ|τ_K| + Σ|τ_B|) of the guidance law's wheel torque (its stiffness and
+        damping terms at the 50 Hz commands, before fade, clamps and tank); NaN without guidance."""
+        k, b = np.abs(self.data["steer_law_k"]).sum(), np.abs(self.data["steer_law_b"]).sum()
+        return float(b / (k + b)) if k + b > 0 else float("nan")
 
     def features(self, names) -> np.ndarray:
         """(T, len(names)) array of recorded columns (feature names of lbg_net.guidance.features)."""
@@ -135,6 +141,7 @@ def run_drive(setup: DriveSetup, operator: DriverParams, *, engine: InferenceEng
     out = None
     closeness = []
     t_s = t_p = 0.0
+    law_k = law_b = 0.0
     for i in range(n_steps):
         now = i * dt
         s = dev.reading()
@@ -163,6 +170,8 @@ def run_drive(setup: DriveSetup, operator: DriverParams, *, engine: InferenceEng
                                             abs(robot_msg.linear_m_s))
                 cs, cp = guidance.commands(now, i, out, obs)
                 renderers["steer"].set_command(cs, now)
+                law_k = -cs.stiffness * (s.steer_rad - cs.setpoint_rad)
+                law_b = -cs.damping * (s.steer_rate_rad_s - cs.setpoint_rate_rad_s)
                 renderers["pedal"].set_command(cp, now)
             sp = out.setpoints if out is not None else {}
             rx, ry, rh = robot_msg.x_m, robot_msg.y_m, robot_msg.heading_rad
@@ -172,7 +181,7 @@ def run_drive(setup: DriveSetup, operator: DriverParams, *, engine: InferenceEng
                          echo.distance_m if echo.valid else setup.ultrasonic.range_m,
                          echo.angle_rad if echo.valid else 0.0, float(echo.valid), float(body.collision),
                          t_s, t_p, out.stiffness if out else 0.0, out.damping if out else 0.0,
-                         sp.get("steer", (np.nan,))[0], sp.get("pedal", (np.nan,))[0], body.x, body.y))
+                         sp.get("steer", (np.nan,))[0], sp.get("pedal", (np.nan,))[0], body.x, body.y, law_k, law_b))
             if finished_at is not None and now - finished_at > 0.5:
                 break
         t_s = renderers["steer"].torque(s.steer_rad, s.steer_rate_rad_s, now)

@@ -146,7 +146,7 @@ def test_cli_compare_and_export(tmp_path, capsys):
                      "--export", str(committed)]) == 0
     exported = {p.name for p in committed.iterdir()}
     m = read_manifest(committed)
-    assert exported == {"manifest.json", *m["outputs"], *m["plots"]}
+    assert exported == {"manifest.json", "preregistration.json", *m["outputs"], *m["plots"]}
     assert cli_main(["experiment", str(config), "--out", str(tmp_path / "run2"), "--quiet",
                      "--compare", str(committed)]) == 0
     assert "tables identical" in capsys.readouterr().out

@@ -1,0 +1,220 @@
+"""Pre-registration (issue 24): every value of every shipped study config has a source,
+every rule recomputes from its recorded inputs, no rule reads the study's people or
+outcomes, `lbg-net experiment --out` writes preregistration.json before the first trial
+(its hash in the manifest), and a changed pre-registration stops the run naming the file
+and key with nothing written. The registered test study below is this module itself."""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import inspect
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from lbg_net.errors import ConfigError
+from lbg_net.study import ch4, preregistration as prereg, runner
+from lbg_net.study.runner import StudyResult, load_study, read_manifest, run_study
+from lbg_net.trials.drive import COLUMNS, DriveTrial
+
+ROOT = Path(__file__).resolve().parents[2]
+STUDY_CONFIGS = sorted((ROOT / "configs" / "experiments").glob("*.yaml"))
+#: words a rule input may not be named by: the study's people and what they did
+OUTCOME_WORDS = ("subject", "record", "trial", "outcome", "collision", "hit", "time_s", "closeness", "score")
+
+
+def _study(path: Path) -> tuple[str, object]:
+    module, cfg = load_study(path)
+    return yaml.safe_load(path.read_text())["study"], cfg
+
+
+@pytest.mark.parametrize("path", STUDY_CONFIGS, ids=[p.stem for p in STUDY_CONFIGS])
+def test_every_value_of_every_study_config_has_a_source(path):
+    study, cfg = _study(path)
+    items = prereg.entries(study, cfg, file=str(path))
+    keys = [e.key for e in items]
+    assert len(keys) == len(set(keys))
+    assert set(prereg.flatten(cfg)) <= set(keys)  # every leaf of the typed config
+    unclassified = [e.key for e in items if e.source == "unclassified" or not e.source]
+    assert not unclassified, f"{path.name}: no source for {unclassified}"
+    for e in items:
+        assert e.kind in prereg.KINDS
+        if e.kind == "thesis":  # thesis rows cite the equation or the section
+            assert "eq." in e.source or "ch." in e.source, e
+    assert {e.kind for e in items} >= {"thesis", "design", "option", "pretest_cohort", "physical_rule"}
+
+
+@pytest.mark.parametrize("path", STUDY_CONFIGS, ids=[p.stem for p in STUDY_CONFIGS])
+def test_every_rule_recomputes_from_its_inputs_and_reads_no_subject_or_outcome(path):
+    study, cfg = _study(path)
+    computed = [e for e in prereg.entries(study, cfg, file=str(path)) if e.kind in prereg.COMPUTED]
+    assert computed
+    for e in computed:
+        value = e.value["max_j"] if isinstance(e.value, dict) else e.value
+        assert math.isclose(prereg.recompute(e), value, rel_tol=1e-12), e.key
+        assert not [k for k in e.inputs if any(w in k for w in OUTCOME_WORDS)], e
+    # the rule functions take device constants and named parameters only
+    for fn in prereg.RULES.values():
+        assert not [p for p in inspect.signature(fn).parameters if any(w in p for w in OUTCOME_WORDS)]
+
+
+def test_rules_do_not_change_with_the_study_people_seeds_or_size():
+    _, cfg = _study(ROOT / "configs" / "experiments" / "ch4_small.yaml")
+    other = dataclasses.replace(cfg, subjects=cfg.subjects + 7, trials=cfg.trials + 1, seed=cfg.seed + 5,
+                                track_seed=cfg.track_seed + 99, skill_spread=0.4, compliance_sd=0.9)
+    rules = lambda c: {e.key: (e.value, dict(e.inputs)) for e in ch4.sizing_entries(c)}  # noqa: E731
+    assert rules(cfg) == rules(other)
+
+
+def test_wheel_damping_rule_gives_the_damping_ratio_on_the_wheel():
+    # independent of the rule's algebra: the eigenvalues of I θ'' + B_w θ' + K_w θ = 0 with
+    # eq. 35/37's K_w = g K / d_ref and B_w = g B / d_ref give ζ = -Re(λ) / |λ|
+    for zeta, inertia, k, d_ref, g in ((0.7, 0.04, 0.8, 0.18, 1.0), (0.3, 0.05, 2.0, 0.3, 2.5)):
+        b = prereg.wheel_damping_max(zeta, inertia, k, d_ref, g)
+        k_w, b_w = g * k / d_ref, g * b / d_ref
+        lam = np.linalg.eigvals(np.array([[0.0, 1.0], [-k_w / inertia, -b_w / inertia]]))[0]
+        assert math.isclose(-lam.real / abs(lam), zeta, rel_tol=1e-9)
+    # the committed default B_LbG = 0.01 N·m·s is ζ = 0.066 at d sin φ = 0.18 m (0.051 at 0.3 m)
+    assert math.isclose(0.01 / (2 * math.sqrt(0.8 * 0.04 * 0.18)), 0.0659, abs_tol=1e-4)
+    assert math.isclose(prereg.wheel_damping_max(0.7, 0.04, 0.8, 0.18), 0.106253, rel_tol=1e-5)
+
+
+def test_stiffness_tank_and_stylus_rules_by_hand():
+    # at d_ref a full-lock error asks exactly the torque limit: g K / d_ref · θ_lock = τ
+    k = prereg.wheel_stiffness_max(2.0, 0.18, 1.5, 1.0)
+    assert math.isclose(k / 0.18 * 1.5, 2.0) and math.isclose(k, 0.24)
+    assert prereg.full_lock_rad(1.8, 1.2) == pytest.approx(1.5)
+    assert prereg.device_tank_j(3.0, 1.5) == pytest.approx(4.5)
+    # 2 · 0.7 · sqrt(222 N/m · 0.08 kg) = 5.90 N·s/m, above the driver's 2 N·s/m limit
+    assert prereg.stylus_damping_max(0.7, 0.08, 222.0, 2.0) == 2.0
+    assert prereg.stylus_damping_max(0.7, 0.08, 222.0, 10.0) == pytest.approx(5.8999, rel=1e-4)
+
+
+def _ch4(tmp_path, **extra) -> tuple[Path, object]:
+    body = yaml.safe_load((ROOT / "configs" / "experiments" / "ch4_small.yaml").read_text())
+    for k, v in extra.items():
+        if isinstance(v, dict):
+            body[k] = {**body.get(k, {}), **v}
+        else:
+            body[k] = v
+    path = tmp_path / "ch4_test.yaml"
+    path.write_text(yaml.safe_dump(body))
+    return path, load_study(path)[1]
+
+
+def test_rule_options_resolve_to_the_preregistered_values(tmp_path):
+    path, cfg = _ch4(tmp_path, training={"damping_max": "rule", "stiffness_max": "rule"}, tank="device",
+                     sizing={"zeta": 0.5})
+    values = {e.key: e for e in prereg.entries("ch4", cfg, file=str(path))}
+    assert values["training.damping_max"].kind == "physical_rule"
+    resolved = ch4.resolve(cfg)
+    assert resolved.training.stiffness_max == pytest.approx(0.24)
+    assert resolved.training.damping_max == pytest.approx(2 * 0.5 * math.sqrt(0.24 * 0.04 * 0.18))
+    assert values["derived.guidance_damping_ratio"].value == pytest.approx(0.5)
+    assert resolved.tank == ch4.TankParams(initial_j=4.5, max_j=4.5, refill_fraction=1.0, refill_w=0.0)
+    assert ch4.base_setup(resolved).tank.max_j == 4.5
+    # the defaults are untouched: the committed studies run as before
+    _, default = _ch4(tmp_path)
+    assert ch4.resolve(default) == default and default.tank == ch4.WHEEL_TANK and default.passivity == "tank"
+    _, off = _ch4(tmp_path, passivity="none")
+    assert ch4.base_setup(ch4.resolve(off)).passivity == "none"
+
+
+def test_bad_sizing_inputs_name_the_file_and_key(tmp_path):
+    with pytest.raises(ConfigError, match=r"ch4_test.yaml: sizing.zeta: must be finite and > 0"):
+        _ch4(tmp_path, sizing={"zeta": 0.0})
+    with pytest.raises(ConfigError, match=r"ch4_test.yaml: passivity"):
+        _ch4(tmp_path, passivity="off")
+    path, cfg = _ch4(tmp_path, guidance={"steer_torque_limit_nm": 0.0}, training={"stiffness_max": "rule"})
+    with pytest.raises(ConfigError, match=r"ch4_test.yaml: guidance.steer_torque_limit_nm: a pre-registration "
+                                          r"rule needs this constant"):
+        prereg.entries("ch4", cfg, file=str(path))
+    with pytest.raises(ConfigError, match="lbg-net experiment.* needs a number"):
+        from lbg_net.training.drive import DriveTrainingConfig, TrainingDrives, train_from_drives
+        train_from_drives(TrainingDrives([], [], [], []), tmp_path / "m", DriveTrainingConfig(damping_max="rule"))
+    assert not (tmp_path / "m").exists()  # refused before anything was written
+
+
+def test_damping_share_of_the_law_torque():
+    data = {c: np.zeros(4) for c in COLUMNS}
+    tr = DriveTrial(data, True, 1.0, 0, 1.0)
+    assert math.isnan(tr.damping_share())  # no guidance
+    data["steer_law_k"] = np.array([0.3, -0.3, 0.0, 0.2])
+    data["steer_law_b"] = np.array([-0.1, 0.1, 0.0, 0.0])
+    assert tr.damping_share() == pytest.approx(0.2 / 1.0)
+    text, summary = ch4.damping_share_report(ch4.resolve(ch4.Ch4Config()), [("SG-VIC", 0.0), ("MG-VIC", 0.25),
+                                                                            ("MG-VIC", 0.75), ("NG", math.nan)])
+    assert summary["arms"]["MG-VIC"]["mean"] == pytest.approx(0.5) and summary["arms"]["NG"]["trials"] == 0
+    assert summary["damping_ratio_at_d_ref"] == pytest.approx(0.0659, abs=1e-4) and "MG-VIC" in text
+
+
+# --------------------------------------------------------------------------- the runner, with this module as a study
+@dataclass(frozen=True)
+class Config:
+    subjects: int = 4
+    seed: int = 0
+    gain: float = 1.0
+
+
+SEEN: list[bool] = []
+
+
+def run(config: Config, out_dir: Path, quiet: bool = False) -> StudyResult:
+    SEEN.append((Path(out_dir) / prereg.FILE).is_file())  # written before the first trial
+    rng = np.random.default_rng(config.seed)
+    records = [{"subject": s, "mode": m, "time_s": float(rng.normal(10.0 * config.gain, 1.0))}
+               for s in range(config.subjects) for m in ("NG", "SG-VIC")]
+    return StudyResult(records, ("time_s",), modes=("NG", "SG-VIC"), title="prereg test")
+
+
+@pytest.fixture
+def study(monkeypatch):
+    monkeypatch.setattr(runner.STUDIES, "_entries", {**runner.STUDIES._entries, "prereg_test": __name__})
+    SEEN.clear()
+
+
+def _write(tmp_path, **body) -> Path:
+    path = tmp_path / "prereg_test.yaml"
+    path.write_text(yaml.safe_dump({"study": "prereg_test", **body}))
+    return path
+
+
+def test_experiment_writes_the_preregistration_before_the_first_trial(tmp_path, study):
+    out = tmp_path / "run"
+    run_study(_write(tmp_path, seed=3), out, quiet=True)
+    assert SEEN == [True]
+    raw = (out / prereg.FILE).read_bytes()
+    body = json.loads(raw)
+    assert body["hash"] == prereg.content_hash(body)
+    assert {e["key"] for e in body["entries"]} == {"subjects", "seed", "gain"}
+    m = read_manifest(out)["preregistration"]
+    assert m == {"file": prereg.FILE, "sha256": hashlib.sha256(raw).hexdigest(), "hash": body["hash"]}
+    assert not list(out.glob(".prereg-*"))  # the atomic write left no temp file
+    run_study(_write(tmp_path, seed=3), out, quiet=True)  # the same study again: fine
+    assert (out / prereg.FILE).read_bytes() == raw
+
+
+def test_a_changed_preregistration_stops_the_run_with_nothing_written(tmp_path, study):
+    out = tmp_path / "run"
+    run_study(_write(tmp_path, seed=3), out, quiet=True)
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    with pytest.raises(ConfigError, match=r"run/preregistration.json: gain: value changed since the "
+                                          r"pre-registration was written \(1.0 -> 2.5\)"):
+        run_study(_write(tmp_path, seed=3, gain=2.5), out, quiet=True)
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+    assert SEEN == [True]  # no trial of the changed study ran
+
+
+def test_a_changed_rule_input_names_the_rule(tmp_path):
+    path, cfg = _ch4(tmp_path, training={"damping_max": "rule"})
+    file = tmp_path / prereg.FILE
+    prereg.write(file, prereg.document("ch4", prereg.entries("ch4", cfg, file=str(path)), str(path)))
+    _, changed = _ch4(tmp_path, training={"damping_max": "rule"}, sizing={"zeta": 0.9})
+    with pytest.raises(ConfigError, match=r"preregistration.json: derived.guidance_damping_ratio: value changed"):
+        prereg.check_unchanged(file, prereg.document("ch4", prereg.entries("ch4", changed), str(path)))
