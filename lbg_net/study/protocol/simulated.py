@@ -52,6 +52,18 @@ def _experiment(protocol: Protocol, chapter: str, file: str):
     return cfg
 
 
+def preregister(chapter: str, cfg, protocol: Protocol, folder: Path) -> None:
+    """The session's ``preregistration.json`` (the experiment's values as the protocol runs
+    them, :mod:`lbg_net.study.preregistration`), written before the first trial; a folder
+    whose pre-registration differs stops the session naming the file and key."""
+    from lbg_net.study import preregistration as prereg
+
+    source = str(protocol.simulation.experiment)
+    body = prereg.document(chapter, prereg.entries(chapter, cfg, file=source), source)
+    prereg.check_unchanged(Path(folder) / prereg.FILE, body)
+    prereg.write(Path(folder) / prereg.FILE, body)
+
+
 def _guidance_configs(protocol: Protocol, base, file: str) -> dict[str, object]:
     """Each condition's guidance config: ``base`` with the condition's mode and ``params``
     (keys and types checked against the config class, errors naming the condition)."""
@@ -70,9 +82,11 @@ class SimulatedDrive:
 
     def __init__(self, protocol: Protocol, file: str, folder: Path, log: Callable[[str], None] = print):
         cfg = _experiment(protocol, "ch4", file)
-        self.cfg = dataclasses.replace(cfg, subjects=protocol.subjects, trials=protocol.trials_per_condition,
-                                       seed=protocol.seed, max_time_s=protocol.end.time_limit_s,
-                                       paired_noise=True, negative_control=False)
+        cfg = dataclasses.replace(cfg, subjects=protocol.subjects, trials=protocol.trials_per_condition,
+                                  seed=protocol.seed, max_time_s=protocol.end.time_limit_s,
+                                  paired_noise=True, negative_control=False)
+        preregister("ch4", cfg, protocol, folder)
+        self.cfg = ch4.resolve(cfg, file=str(protocol.simulation.experiment))
         self.protocol, self.folder, self.log = protocol, Path(folder), log
         self.guidance = _guidance_configs(protocol, self.cfg.guidance, file)
         self.base = ch4.base_setup(self.cfg)
@@ -155,6 +169,7 @@ class SimulatedStylus:
                                        seed=protocol.seed, max_time_s=protocol.end.time_limit_s,
                                        tasks=protocol.tasks or ("square",),
                                        modes=labels if len(labels) > 1 else cfg.modes)
+        preregister("ch2", self.cfg, protocol, folder)
         self.protocol, self.folder, self.log = protocol, Path(folder), log
         base = StylusGuidanceConfig(constant_stiffness=self.cfg.constant_stiffness, damping=self.cfg.damping)
         self.guidance = _guidance_configs(protocol, base, file)
@@ -222,6 +237,7 @@ class SimulatedDrill:
                                        residents_ng=size.get("R-NG", 0), trials=protocol.trials_per_condition,
                                        seed=protocol.seed, max_time_s=protocol.end.time_limit_s,
                                        compare_options=())
+        preregister("ch3", self.cfg, protocol, folder)
         self.rank: dict[str, int] = {}          # subject -> its place in its group (the ch3 subject index)
         for s in protocol.subject_ids():
             group = schedule_for(protocol, s).group
