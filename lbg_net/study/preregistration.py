@@ -340,7 +340,7 @@ def check_unchanged(path: Path, body: Mapping) -> None:
         raise ConfigError(f"not a pre-registration ({exc}); move it away or use another --out",
                           file=str(path)) from None
     now = {e["key"]: e for e in body["entries"]}
-    for key in sorted(set(before) | set(now)):
+    for key in [*now, *(k for k in before if k not in now)]:  # the config's keys first, then the rules'
         a, b = before.get(key), now.get(key)
         if a is None or b is None:
             raise ConfigError(f"{'added' if a is None else 'removed'} since the pre-registration was written; "

@@ -216,5 +216,30 @@ def test_a_changed_rule_input_names_the_rule(tmp_path):
     file = tmp_path / prereg.FILE
     prereg.write(file, prereg.document("ch4", prereg.entries("ch4", cfg, file=str(path)), str(path)))
     _, changed = _ch4(tmp_path, training={"damping_max": "rule"}, sizing={"zeta": 0.9})
-    with pytest.raises(ConfigError, match=r"preregistration.json: derived.guidance_damping_ratio: value changed"):
+    with pytest.raises(ConfigError, match=r"preregistration.json: training.damping_max: value changed .*\(0.1062\d* -> 0.1366\d*\)"):
         prereg.check_unchanged(file, prereg.document("ch4", prereg.entries("ch4", changed), str(path)))
+    # a rule whose inputs changed but not its value still stops (the record is of the inputs too)
+    body = json.loads(file.read_text())
+    for e in body["entries"]:
+        if e["key"] == "rule.tank.max_j":
+            e["inputs"] = {"torque_max_nm": 1.5, "angle_rad": 3.0}  # the same 4.5 J
+    file.write_text(json.dumps(body))
+    with pytest.raises(ConfigError, match=r"rule.tank.max_j: inputs changed"):
+        prereg.check_unchanged(file, prereg.document("ch4", prereg.entries("ch4", cfg), str(path)))
+
+
+def test_the_simulated_protocol_executor_preregisters_its_experiment(tmp_path):
+    from lbg_net.study.protocol.schema import load_protocol
+    from lbg_net.study.protocol.simulated import SimulatedDrive
+
+    path = ROOT / "configs" / "studies" / "ch4_small.yaml"
+    protocol = load_protocol(path, warn=False)
+    SimulatedDrive(protocol, str(path), tmp_path, log=lambda _: None)
+    body = json.loads((tmp_path / prereg.FILE).read_text())
+    values = {e["key"]: e["value"] for e in body["entries"]}
+    assert values["subjects"] == protocol.subjects and body["hash"] == prereg.content_hash(body)
+    assert "rule.training.damping_max" in values
+    SimulatedDrive(protocol, str(path), tmp_path, log=lambda _: None)  # a resumed session: the same
+    changed = dataclasses.replace(protocol, seed=protocol.seed + 1)
+    with pytest.raises(ConfigError, match=r"preregistration.json: seed: value changed"):
+        SimulatedDrive(changed, str(path), tmp_path, log=lambda _: None)
