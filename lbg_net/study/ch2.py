@@ -294,3 +294,11 @@ def _write_summary(
         "thesis_effects": verdicts,
     }
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
+
+
+def preregistration_entries(config: Config, *, file: str | None = None) -> list:
+    """The runner's hook: the Phantom's constants and the stylus damping rule
+    (:func:`lbg_net.study.preregistration.stylus_entries`)."""
+    from lbg_net.study.preregistration import stylus_entries
+
+    return stylus_entries()

@@ -440,3 +440,11 @@ def save_models(out: Path, models: SkillModels, config: Config) -> None:
 
 
 __all__ = ["METRICS", "MODES", "Config", "option_names", "run", "trial_metrics"]
+
+
+def preregistration_entries(config: Config, *, file: str | None = None) -> list:
+    """The runner's hook: the Phantom's constants and the stylus damping rule
+    (:func:`lbg_net.study.preregistration.stylus_entries`)."""
+    from lbg_net.study.preregistration import stylus_entries
+
+    return stylus_entries()

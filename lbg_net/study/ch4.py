@@ -222,6 +222,10 @@ def sizing_entries(cfg: Ch4Config, *, file: str | None = None) -> list[Entry]:
     return out
 
 
+#: the runner's hook (lbg_net.study.runner.preregistration)
+preregistration_entries = sizing_entries
+
+
 def resolve(cfg: Ch4Config, *, file: str | None = None) -> Ch4Config:
     """``cfg`` with every ``rule`` / ``device`` replaced by the pre-registered value."""
     values = {e.key: e.value for e in sizing_entries(cfg, file=file)}

@@ -17,8 +17,9 @@ A study's numbers come from a few sources only (``docs/preregistration.md``):
 
 :func:`entries` walks a study's typed config (every leaf, dotted key) and classifies
 each by its study's table (:data:`TABLES`, first matching pattern wins); the rule values
-are computed by :func:`rule_entries` from the config and the device constants only --
-nothing here takes a record, a subject or an outcome. ``lbg-net experiment --out``
+are computed by the study module's ``preregistration_entries(config, file=...)`` (ch4:
+the VIC tops and the tank; ch2/ch3: :func:`stylus_entries`) from the config and the
+device constants only -- nothing here takes a record, a subject or an outcome. ``lbg-net experiment --out``
 writes ``preregistration.json`` (:func:`write`) before the study's first trial; the
 manifest carries its SHA-256; a second run into the same folder whose values or inputs
 differ stops (:func:`check_unchanged`) naming the file and the key.
@@ -33,7 +34,7 @@ import json
 import math
 import os
 import tempfile
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
@@ -262,31 +263,21 @@ def classify(study: str, key: str) -> tuple[str, str] | None:
     return None
 
 
-def entries(study: str, config: Any, *, file: str | None = None) -> list[Entry]:
-    """Every value of ``config`` with its kind and source, then the device constants and rule
-    values of the study (:func:`rule_entries`); unclassified keys get kind ``option`` with
-    source ``unclassified`` (a test asserts none remain in the shipped studies)."""
-    rules = {e.key: e for e in rule_entries(study, config, file=file)}
+def entries(study: str, config: Any, *, file: str | None = None, rules: Sequence[Entry] = ()) -> list[Entry]:
+    """Every value of ``config`` with its kind and source, then ``rules``: the device
+    constants and rule values of the study (its module's ``preregistration_entries``; a
+    rule entry whose key is a config key replaces that key's entry). Unclassified keys get
+    kind ``option`` with source ``unclassified`` (a test asserts none remain in the shipped
+    studies)."""
+    by_key = {e.key: e for e in rules}
     out = []
     for key, value in flatten(config).items():
-        if key in rules:
-            out.append(rules.pop(key))
+        if key in by_key:
+            out.append(by_key.pop(key))
             continue
         kind, source = classify(study, key) or ("option", "unclassified")
         out.append(Entry(key, value, kind, source=source))  # type: ignore[arg-type]
-    return out + list(rules.values())
-
-
-def rule_entries(study: str, config: Any, *, file: str | None = None) -> list[Entry]:
-    """The device constants and computed values of ``study`` (ch4: the VIC tops and the tank;
-    ch2/ch3: the stylus's damping rule), from the config and the device constants only."""
-    if study == "ch4":
-        from lbg_net.study.ch4 import sizing_entries
-
-        return sizing_entries(config, file=file)
-    if study in ("ch2", "ch3"):
-        return stylus_entries()
-    return []
+    return out + list(by_key.values())
 
 
 def stylus_entries() -> list[Entry]:

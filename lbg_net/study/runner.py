@@ -131,7 +131,7 @@ def run_study(path: str | Path, out_dir: str | Path | None = None, *, quiet: boo
     study = load_yaml(path)["study"]
     out = Path(out_dir) if out_dir else Path("results") / Path(path).stem
     # the pre-registration: computed and checked before anything is written, written before the first trial
-    registered = prereg.document(study, prereg.entries(study, config, file=str(path)), str(path))
+    registered = prereg.document(study, preregistration(module, study, config, str(path)), str(path))
     prereg.check_unchanged(out / prereg.FILE, registered)
     out.mkdir(parents=True, exist_ok=True)
     prereg_sha = prereg.write(out / prereg.FILE, registered)
@@ -164,6 +164,15 @@ def run_study(path: str | Path, out_dir: str | Path | None = None, *, quiet: boo
     }
     (out / MANIFEST).write_text(json.dumps(manifest, indent=2) + "\n")
     return result, files.text, out
+
+
+def preregistration(module: Any, study: str, config: Any, file: str | None = None) -> list:
+    """Every pre-registered value of a study (:mod:`lbg_net.study.preregistration`): the
+    config's values and the module's ``preregistration_entries`` (its rules), if any."""
+    from lbg_net.study import preregistration as prereg
+
+    hook = getattr(module, "preregistration_entries", None)
+    return prereg.entries(study, config, file=file, rules=hook(config, file=file) if hook else ())
 
 
 # --------------------------------------------------------------------------- manifest parts

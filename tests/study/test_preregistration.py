@@ -19,7 +19,7 @@ import pytest
 import yaml
 
 from lbg_net.errors import ConfigError
-from lbg_net.study import ch4, preregistration as prereg, runner
+from lbg_net.study import ch2, ch3, ch4, preregistration as prereg, runner
 from lbg_net.study.runner import StudyResult, load_study, read_manifest, run_study
 from lbg_net.trials.drive import COLUMNS, DriveTrial
 
@@ -34,10 +34,14 @@ def _study(path: Path) -> tuple[str, object]:
     return yaml.safe_load(path.read_text())["study"], cfg
 
 
+def _entries(study: str, cfg, file: str | None = None) -> list[prereg.Entry]:
+    return runner.preregistration({"ch2": ch2, "ch3": ch3, "ch4": ch4}[study], study, cfg, file)
+
+
 @pytest.mark.parametrize("path", STUDY_CONFIGS, ids=[p.stem for p in STUDY_CONFIGS])
 def test_every_value_of_every_study_config_has_a_source(path):
     study, cfg = _study(path)
-    items = prereg.entries(study, cfg, file=str(path))
+    items = _entries(study, cfg, str(path))
     keys = [e.key for e in items]
     assert len(keys) == len(set(keys))
     assert set(prereg.flatten(cfg)) <= set(keys)  # every leaf of the typed config
@@ -53,7 +57,7 @@ def test_every_value_of_every_study_config_has_a_source(path):
 @pytest.mark.parametrize("path", STUDY_CONFIGS, ids=[p.stem for p in STUDY_CONFIGS])
 def test_every_rule_recomputes_from_its_inputs_and_reads_no_subject_or_outcome(path):
     study, cfg = _study(path)
-    computed = [e for e in prereg.entries(study, cfg, file=str(path)) if e.kind in prereg.COMPUTED]
+    computed = [e for e in _entries(study, cfg, str(path)) if e.kind in prereg.COMPUTED]
     assert computed
     for e in computed:
         value = e.value["max_j"] if isinstance(e.value, dict) else e.value
@@ -111,7 +115,7 @@ def _ch4(tmp_path, **extra) -> tuple[Path, object]:
 def test_rule_options_resolve_to_the_preregistered_values(tmp_path):
     path, cfg = _ch4(tmp_path, training={"damping_max": "rule", "stiffness_max": "rule"}, tank="device",
                      sizing={"zeta": 0.5})
-    values = {e.key: e for e in prereg.entries("ch4", cfg, file=str(path))}
+    values = {e.key: e for e in _entries("ch4", cfg, str(path))}
     assert values["training.damping_max"].kind == "physical_rule"
     resolved = ch4.resolve(cfg)
     assert resolved.training.stiffness_max == pytest.approx(0.24)
@@ -134,7 +138,7 @@ def test_bad_sizing_inputs_name_the_file_and_key(tmp_path):
     path, cfg = _ch4(tmp_path, guidance={"steer_torque_limit_nm": 0.0}, training={"stiffness_max": "rule"})
     with pytest.raises(ConfigError, match=r"ch4_test.yaml: guidance.steer_torque_limit_nm: a pre-registration "
                                           r"rule needs this constant"):
-        prereg.entries("ch4", cfg, file=str(path))
+        _entries("ch4", cfg, str(path))
     with pytest.raises(ConfigError, match="lbg-net experiment.* needs a number"):
         from lbg_net.training.drive import DriveTrainingConfig, TrainingDrives, train_from_drives
         train_from_drives(TrainingDrives([], [], [], []), tmp_path / "m", DriveTrainingConfig(damping_max="rule"))
@@ -214,10 +218,10 @@ def test_a_changed_preregistration_stops_the_run_with_nothing_written(tmp_path, 
 def test_a_changed_rule_input_names_the_rule(tmp_path):
     path, cfg = _ch4(tmp_path, training={"damping_max": "rule"})
     file = tmp_path / prereg.FILE
-    prereg.write(file, prereg.document("ch4", prereg.entries("ch4", cfg, file=str(path)), str(path)))
+    prereg.write(file, prereg.document("ch4", _entries("ch4", cfg, str(path)), str(path)))
     _, changed = _ch4(tmp_path, training={"damping_max": "rule"}, sizing={"zeta": 0.9})
     with pytest.raises(ConfigError, match=r"preregistration.json: training.damping_max: value changed .*\(0.1062\d* -> 0.1366\d*\)"):
-        prereg.check_unchanged(file, prereg.document("ch4", prereg.entries("ch4", changed), str(path)))
+        prereg.check_unchanged(file, prereg.document("ch4", _entries("ch4", changed), str(path)))
     # a rule whose inputs changed but not its value still stops (the record is of the inputs too)
     body = json.loads(file.read_text())
     for e in body["entries"]:
@@ -225,7 +229,7 @@ def test_a_changed_rule_input_names_the_rule(tmp_path):
             e["inputs"] = {"torque_max_nm": 1.5, "angle_rad": 3.0}  # the same 4.5 J
     file.write_text(json.dumps(body))
     with pytest.raises(ConfigError, match=r"rule.tank.max_j: inputs changed"):
-        prereg.check_unchanged(file, prereg.document("ch4", prereg.entries("ch4", cfg), str(path)))
+        prereg.check_unchanged(file, prereg.document("ch4", _entries("ch4", cfg), str(path)))
 
 
 def test_the_simulated_protocol_executor_preregisters_its_experiment(tmp_path):

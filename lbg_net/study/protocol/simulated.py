@@ -57,9 +57,11 @@ def preregister(chapter: str, cfg, protocol: Protocol, folder: Path) -> None:
     them, :mod:`lbg_net.study.preregistration`), written before the first trial; a folder
     whose pre-registration differs stops the session naming the file and key."""
     from lbg_net.study import preregistration as prereg
+    from lbg_net.study.runner import preregistration
 
     source = str(protocol.simulation.experiment)
-    body = prereg.document(chapter, prereg.entries(chapter, cfg, file=source), source)
+    module = {"ch4": ch4, "ch2": ch2, "ch3": ch3}[chapter]
+    body = prereg.document(chapter, preregistration(module, chapter, cfg, source), source)
     prereg.check_unchanged(Path(folder) / prereg.FILE, body)
     prereg.write(Path(folder) / prereg.FILE, body)
 
