@@ -396,8 +396,8 @@ def damping_share_report(cfg: Ch4Config, shares: list[tuple[str, float]]) -> tup
                      "damping_ratio_at_d_ref": values["derived.guidance_damping_ratio"],
                      "reference_lateral_m": values["rule.reference_lateral_m"],
                      "passivity": cfg.passivity, "arms": {}}
-    lines = [f"damping share of the guidance law's wheel torque: sum|B(rate - rate_ref)| / "
-             f"(sum|K(angle - ref)| + sum|B(rate - rate_ref)|) over the 50 Hz commands",
+    lines = ["damping share of the guidance law's wheel torque: sum|B(rate - rate_ref)| / "
+             "(sum|K(angle - ref)| + sum|B(rate - rate_ref)|) over the 50 Hz commands",
              f"  B_LbG top {cfg.training.damping_max:.6g} N·m·s, K_LbG top {cfg.training.stiffness_max:.6g} N·m, "
              f"damping ratio at d sin φ = {values['rule.reference_lateral_m']:.3g} m: "
              f"{values['derived.guidance_damping_ratio']:.3f}"]

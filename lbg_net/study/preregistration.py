@@ -225,6 +225,8 @@ TABLES: dict[str, tuple[tuple[str, str, str], ...]] = {
         ("guidance.pedal_torque_limit_nm", "device_constant",
          "the guidance's pedal torque ceiling, below the pedal's 2 N·m (lbg_net/guidance/wheel.py)"),
         ("guidance.*", "option", "docs/chapter4.md: gain scales, clamps and the obstacle floor of eq. 35-38"),
+        ("odometry.*", "option", "docs/chapter4.md, Sensors: dead-reckoned wheel odometry and its error "
+                                 "model (rolling-radius error, slip: assumptions)"),
         ("ultrasonic.*", "device_constant", "PING))) datasheet and pan servo (docs/chapter4.md, Sensors)"),
         ("sizing.zeta", "option", "the damping ratio the VIC tops are sized for (a well-damped second-order "
                                   "response, zeta = 0.7; docs/preregistration.md)"),

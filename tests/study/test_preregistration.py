@@ -220,7 +220,8 @@ def test_a_changed_rule_input_names_the_rule(tmp_path):
     file = tmp_path / prereg.FILE
     prereg.write(file, prereg.document("ch4", _entries("ch4", cfg, str(path)), str(path)))
     _, changed = _ch4(tmp_path, training={"damping_max": "rule"}, sizing={"zeta": 0.9})
-    with pytest.raises(ConfigError, match=r"preregistration.json: training.damping_max: value changed .*\(0.1062\d* -> 0.1366\d*\)"):
+    with pytest.raises(ConfigError, match=r"preregistration.json: training.damping_max: value changed "
+                                          r".*\(0.1062\d* -> 0.1366\d*\)"):
         prereg.check_unchanged(file, prereg.document("ch4", _entries("ch4", changed), str(path)))
     # a rule whose inputs changed but not its value still stops (the record is of the inputs too)
     body = json.loads(file.read_text())
