@@ -21,6 +21,9 @@ drives every mode).
   (``recognition.txt``).
 * ``negative_control``: an extra arm, MG-VIC with both gain ranges set to zero;
   it must equal NG (``negative_control.txt``; not in the ANOVA).
+* ``tank_arm`` (with ``passivity: none``, the thesis's renderer): the tank measured as
+  its own arm: every guided mode again with the tank (``tank``), on the same tracks and
+  noise (``tank_arm.txt``: tank minus no tank per metric; not in the ANOVA).
 * ``thesis_comparison.md``: Table 7 beside ours, every effect the thesis states
   marked reproduced / not reproduced / reversed.
 * ``damping_share.txt`` / ``.json``: the damping term's share of the guidance law's
@@ -65,6 +68,7 @@ from lbg_net.trials.drive import DriveSetup, DriveTrial, run_drive
 
 MODES = {"NG": "none", "SG-VIC": "sg_vic", "MG-VIC": "mg_vic"}
 CONTROL = "MG-VIC zero-gain"
+TANK_ARM = " tank"  # label suffix of the tank arm
 METRICS = ("obstacles_hit_pct", "collisions", "collided_pct", "time_s", "closeness_m", "guidance_torque_rms_nm")
 #: identity and trial seed blocks of the study's people (training people use lbg_net.training.drive's)
 PEOPLE, TRIALS = 50_000, 60_000
@@ -112,6 +116,8 @@ class Ch4Config:
     skill_spread: float = 0.15                    # log-normal σ of the per-subject novice parameters
     compliance_sd: float = 0.3                    # σ of the per-subject compliance (yield > 0, resist < 0)
     negative_control: bool = False
+    #: with ``passivity: none``: every guided mode again with the tank, as its own arm
+    tank_arm: bool = False
     recognition: RecognitionConfig = RecognitionConfig()
     max_time_s: float = 90.0
     #: the robot's sensors: a PING))) on a pan servo (``model: oracle_fan``: the simulator's
@@ -132,6 +138,9 @@ class Ch4Config:
             tank_or_none(self.passivity, WHEEL_TANK)
         except ValueError as exc:
             raise ConfigError(str(exc), key="passivity") from None
+        if self.tank_arm and self.passivity != "none":
+            raise ConfigError("the tank arm measures the tank beside the study's renderer without one: "
+                              "use passivity: none", key="tank_arm")
         existing_file("world", self.world)
         existing_file("models", self.models)
         if self.subjects < 2:
@@ -142,8 +151,13 @@ class Ch4Config:
         if unknown or not self.modes:
             raise ValueError(f"modes must be some of {list(MODES)} (got {list(self.modes)})")
 
+    def tank_arms(self) -> list[str]:
+        """The guided modes the tank arm repeats with the tank ([] without ``tank_arm``)."""
+        return [m for m in self.modes if MODES[m] != "none"] if self.tank_arm else []
+
     def test_track_seeds(self) -> list[int]:
-        per_subject = self.trials * (1 if self.paired_noise else len(self.modes) + self.negative_control)
+        arms = len(self.modes) + self.negative_control + len(self.tank_arms())
+        per_subject = self.trials * (1 if self.paired_noise else arms)
         return list(range(self.track_seed, self.track_seed + self.subjects * per_subject))
 
 
@@ -321,18 +335,21 @@ def run(cfg: Ch4Config, out_dir: Path, quiet: bool = False,
     if not quiet:
         bic = Path(spec_path).with_name("bic.txt")
         print(bic.read_text() if bic.exists() else f"states (fixed): {record.get('n_states')}", flush=True)
-    arms = [(label, MODES[label], spec) for label in cfg.modes]
+    arms = [(label, MODES[label], spec, None) for label in cfg.modes]
     if cfg.negative_control:
-        arms.append((CONTROL, "mg_vic", zero_gain(spec)))
+        arms.append((CONTROL, "mg_vic", zero_gain(spec), None))
+    arms += [(f"{label}{TANK_ARM}", MODES[label], spec, "tank") for label in cfg.tank_arms()]
     seeds = iter(cfg.test_track_seeds())
     records, shares = [], []
     for s in range(cfg.subjects):
         person = study_person(cfg, s)
         for k in range(cfg.trials):
             shared = next(seeds)
-            for a, (label, mode, arm_spec) in enumerate(arms):
+            for a, (label, mode, arm_spec, passivity) in enumerate(arms):
                 track = shared if cfg.paired_noise else (shared if a == 0 else next(seeds))
                 setup = trial_setup(cfg, base, track)
+                if passivity is not None:
+                    setup = dataclasses.replace(setup, passivity=passivity)
                 seed = trial_seed(cfg, track)
                 tr = drive_mode(setup, person, mode, arm_spec, cfg.guidance, seed)
                 records.append(trial_record(s, label, k, tr, track_seed=None if cfg.world else track, seed=seed,
@@ -367,6 +384,22 @@ def negative_control_report(records: list[dict]) -> tuple[str, float]:
     return "\n".join(lines) + "\n", max(worst.values(), default=float("nan"))
 
 
+def tank_arm_report(records: list[dict], modes: list[str]) -> str:
+    """Per guided mode and metric: the mean over paired trials of (with the tank − without)."""
+    by = {(r["mode"], r["subject"], r["trial"]): r for r in records}
+    lines = ["tank arm: each guided mode with the tank minus the same mode without (passivity: none), "
+             "same tracks and noise; mean over paired trials"]
+    for mode in modes:
+        pairs = [(by[(mode + TANK_ARM, s, k)], r) for (m, s, k), r in by.items()
+                 if m == mode and (mode + TANK_ARM, s, k) in by]
+        for metric in METRICS:
+            d = [float(a[metric]) - float(b[metric]) for a, b in pairs]
+            d = [x for x in d if math.isfinite(x)]
+            mean = sum(d) / len(d) if d else float("nan")
+            lines.append(f"  {mode:<8} {metric:<24} {mean:+.6g} ({len(d)} pairs)")
+    return "\n".join(lines) + "\n"
+
+
 def _write_extras(cfg, out_dir, spec, spec_path, base, drives, records, quiet) -> None:
     texts = []
     if cfg.recognition.enabled:
@@ -379,6 +412,10 @@ def _write_extras(cfg, out_dir, spec, spec_path, base, drives, records, quiet) -
     if cfg.negative_control:
         text, _ = negative_control_report(records)
         (out_dir / "negative_control.txt").write_text(text)
+        texts.append(text)
+    if cfg.tank_arm:
+        text = tank_arm_report(records, cfg.tank_arms())
+        (out_dir / "tank_arm.txt").write_text(text)
         texts.append(text)
     comparison = thesis_comparison([r for r in records if r["mode"] in cfg.modes], cfg.modes)
     (out_dir / "thesis_comparison.md").write_text(comparison)

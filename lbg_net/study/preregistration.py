@@ -235,6 +235,7 @@ TABLES: dict[str, tuple[tuple[str, str, str], ...]] = {
         ("sizing.tank_angle_rad", "device_constant",
          "null: the teleop's full-lock angle (rule.full_lock_rad; docs/preregistration.md)"),
         ("passivity", "option", "the thesis has no tank ('none'); 'tank' the project's default (docs/passivity.md)"),
+        ("tank_arm", "option", "the tank measured as its own arm beside passivity: none (docs/preregistration.md)"),
         ("tank", "option", "WHEEL_TANK, sized by hand after results (docs/passivity.md), or 'device' (rule)"),
         ("tank.*", "option", "WHEEL_TANK, sized by hand after results (docs/passivity.md)"),
         ("*", "option", "docs/chapter4.md: simulated people and world options"),

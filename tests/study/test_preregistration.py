@@ -145,6 +145,20 @@ def test_bad_sizing_inputs_name_the_file_and_key(tmp_path):
     assert not (tmp_path / "m").exists()  # refused before anything was written
 
 
+def test_the_tank_arm_needs_the_thesis_renderer(tmp_path):
+    with pytest.raises(ConfigError, match=r"ch4_test.yaml: tank_arm: .*use passivity: none"):
+        _ch4(tmp_path, tank_arm=True)
+    _, cfg = _ch4(tmp_path, tank_arm=True, passivity="none", paired_noise=False)
+    assert cfg.tank_arms() == ["SG-VIC", "MG-VIC"]
+    # unpaired: every arm its own track (3 modes + zero-gain control + 2 tank arms)
+    assert len(cfg.test_track_seeds()) == cfg.subjects * cfg.trials * 6
+    records = [{"mode": m, "subject": 0, "trial": 0, **{k: v for k in ch4.METRICS}}
+               for m, v in (("SG-VIC", 1.0), ("SG-VIC tank", 1.5), ("MG-VIC", 2.0), ("MG-VIC tank", 2.0))]
+    text = ch4.tank_arm_report(records, ["SG-VIC", "MG-VIC"])
+    assert "SG-VIC   time_s                   +0.5 (1 pairs)" in text
+    assert "MG-VIC   time_s                   +0 (1 pairs)" in text
+
+
 def test_damping_share_of_the_law_torque():
     data = {c: np.zeros(4) for c in COLUMNS}
     tr = DriveTrial(data, True, 1.0, 0, 1.0)
