@@ -46,6 +46,7 @@ from typing import Literal
 
 import numpy as np
 
+from lbg_net.control.passivity import PASSIVITY_CHOICES, Passivity
 from lbg_net.errors import ConfigError
 from lbg_net.guidance.stylus import StylusGuidance, StylusGuidanceConfig
 from lbg_net.sim.operators.stylus import TaskPath, blend_skill, peg_task, square_task
@@ -88,12 +89,17 @@ class Config:
     max_time_s: float = 60.0
     constant_stiffness: float = 118.0
     damping: float = 0.0
+    #: the stylus renderer's energy tank: ``tank`` (STYLUS_TANK, hand-sized: docs/passivity.md)
+    #: or ``none`` (the law as printed, as the thesis; docs/preregistration.md)
+    passivity: Passivity = "tank"
     models_dir: Path | None = None
     training: StylusTrainingConfig = field(default_factory=StylusTrainingConfig)
 
     def __post_init__(self) -> None:
         if self.subjects < 2:
             raise ConfigError("a repeated-measures ANOVA needs >= 2 subjects", key="subjects")
+        if self.passivity not in PASSIVITY_CHOICES:
+            raise ConfigError(f"must be one of {list(PASSIVITY_CHOICES)} (got {self.passivity!r})", key="passivity")
         if self.trials < 1:
             raise ConfigError("must be >= 1", key="trials")
         unknown = [m for m in self.modes if m not in MODES]
@@ -214,7 +220,7 @@ def run(config: Config, out_dir, quiet: bool = False,
         for m, spec in learned.items()
         if m in config.modes
     }
-    setup = TrialSetup(max_time_s=config.max_time_s)
+    setup = TrialSetup(max_time_s=config.max_time_s, passivity=config.passivity)
     records, step_times = [], {m: [] for m in config.modes}
     for i, u in enumerate(subject_draws(config)):
         name = f"s{i + 1:02d}"

@@ -143,6 +143,8 @@ THESIS = "thesis"
 #: equation or section; the others name the option's docs page or the device file.
 TABLES: dict[str, tuple[tuple[str, str, str], ...]] = {
     "ch2": (
+        ("passivity", "option", "the thesis has no tank ('none'); 'tank': STYLUS_TANK, sized by hand after "
+                                "results (docs/passivity.md)"),
         ("constant_stiffness", THESIS, "ch. 2 CS-HG: K = 118 N/m, best of 44, 118, 166, 222 (EQUATIONS.md)"),
         ("damping", THESIS, "eq. 9/16: f = -K_V (x - x_d), a spring only"),
         ("modes", THESIS, "ch. 2.5: NHG, CS-HG, HMM-HG, HCRF-HG"),
@@ -286,6 +288,7 @@ def entries(study: str, config: Any, *, file: str | None = None, rules: Sequence
 def stylus_entries() -> list[Entry]:
     """The Phantom's constants and the stylus damping rule (its value for reference: the
     thesis's stylus guidance is a spring, eq. 9/16, so the ch. 2/3 studies render none)."""
+    from lbg_net.control.passivity import STYLUS_TANK
     from lbg_net.sim.world.stylus import SimStylusParams
 
     p = SimStylusParams()
@@ -301,9 +304,9 @@ def stylus_entries() -> list[Entry]:
         Entry("rule.stylus.damping_max_ns_m", stylus_damping_max(**inputs), "physical_rule", fn="stylus_damping_max",
               rule="B_max = min(2 zeta sqrt(K_max m), driver limit), zeta = 0.7 (not rendered: eq. 9/16 is a spring)",
               source="docs/preregistration.md", inputs=inputs),
-        Entry("passivity.stylus", "tank", "option",
+        Entry("device.stylus.tank_j", STYLUS_TANK.max_j, "option",
               source="STYLUS_TANK (50 mJ, 0.05 W refill), sized by hand after results (docs/passivity.md); "
-                     "the thesis has no tank"),
+                     "the thesis has no tank (ch2 passivity: none; the ch3 drill does not expose it)"),
     ]
 
 

@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from lbg_net.control.passivity import STYLUS_TANK, Passivity, TankParams, tank_or_none
 from lbg_net.control.paths import Polyline
 from lbg_net.sim.operators.stylus import StylusOperator, StylusSkill, TaskPath
 from lbg_net.sim.world.stylus import RenderedStylus, SimStylusParams
@@ -68,6 +69,9 @@ class TrialSetup:
     settle_s: float = 0.3  # simulated after the operator finished (not part of the metrics)
     max_time_s: float = 60.0
     aae_min_step_m: float = 1e-4  # at 50 Hz: 5 mm/s
+    #: the renderer's energy tank (``none``: the law as printed, as the thesis)
+    passivity: Passivity = "tank"
+    tank: TankParams = STYLUS_TANK
 
 
 @dataclass
@@ -129,7 +133,7 @@ def run_guided_trial(
 
     setup = setup or TrialSetup()
     op = StylusOperator(task, skill, seed=seed)
-    dev = RenderedStylus(setup.stylus)
+    dev = RenderedStylus(setup.stylus, tank=tank_or_none(setup.passivity, setup.tank))
     dev.reset(task.points[0])
     if engine is not None:
         engine.reset(RIG)

@@ -262,3 +262,27 @@ def test_the_simulated_protocol_executor_preregisters_its_experiment(tmp_path):
     changed = dataclasses.replace(protocol, seed=protocol.seed + 1)
     with pytest.raises(ConfigError, match=r"preregistration.json: seed: value changed"):
         SimulatedDrive(changed, str(path), tmp_path, log=lambda _: None)
+
+
+def test_ch2_passivity_option_reaches_the_stylus_renderer(tmp_path):
+    from lbg_net.control.passivity import TankParams
+    from lbg_net.trials.stylus import TrialSetup
+
+    body = yaml.safe_load((ROOT / "configs" / "experiments" / "ch2_small.yaml").read_text())
+    bad = tmp_path / "ch2_bad.yaml"
+    bad.write_text(yaml.safe_dump({**body, "passivity": "off"}))
+    with pytest.raises(ConfigError, match=r"ch2_bad.yaml: passivity: must be one of \['tank', 'none'\]"):
+        load_study(bad)
+    cfg = dataclasses.replace(load_study(ROOT / "configs" / "experiments" / "ch2_small.yaml")[1], max_time_s=20.0)
+    task = ch2.route_for(cfg, "square", 0)
+
+    def trial(setup):
+        record, _ = ch2.run_trial(cfg, None, setup, task, "square", 0, "s01", 0, 0.2,
+                                  ch2.subject_skill(cfg, 0.2, "s01"), 0, "CS-HG")
+        return {k: record[k] for k in ("time_s", "path_length_m", "rmse_mm")}
+
+    none = trial(TrialSetup(max_time_s=20.0, passivity="none"))
+    starved = trial(TrialSetup(max_time_s=20.0, tank=TankParams(initial_j=1e-6, max_j=1e-6)))
+    assert none != starved  # the option decides whether the tank renders: a starved tank changes the trial
+    assert trial(TrialSetup(max_time_s=20.0, passivity="none",
+                            tank=TankParams(initial_j=1e-6, max_j=1e-6))) == none  # none ignores the size

@@ -24,6 +24,7 @@ import numpy as np
 from lbg_net.bus.config import positive
 from lbg_net.bus.messages import StylusImpedanceCommand
 from lbg_net.control.limits import StylusLimits
+from lbg_net.control.passivity import STYLUS_TANK, TankParams
 from lbg_net.control.stylus_render import StylusRenderer
 
 Vec3 = tuple[float, float, float]
@@ -118,9 +119,10 @@ class RenderedStylus(StylusPlant):
     """The plant with the device's local impedance renderer, as a stylus driver runs it,
     for lock-step trials without a device driver."""
 
-    def __init__(self, params: SimStylusParams = SimStylusParams(), fade_s: float = 0.02):
+    def __init__(self, params: SimStylusParams = SimStylusParams(), fade_s: float = 0.02,
+                 tank: TankParams | None = STYLUS_TANK):
         super().__init__(params)
-        self.renderer = StylusRenderer(self.limits, fade_s)
+        self.renderer = StylusRenderer(self.limits, fade_s, tank=tank)
 
     def set_command(self, cmd: StylusImpedanceCommand, received_s: float) -> None:
         self.renderer.set_command(cmd, received_s)

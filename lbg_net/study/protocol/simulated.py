@@ -199,7 +199,7 @@ class SimulatedStylus:
         u = self.skills[i]
         k = plan.repetition + (STYLUS_PRACTICE_K if plan.phase == "practice" else 0)
         record, _ = ch2.run_trial(self.cfg, self.engines.get(plan.guidance), TrialSetup(
-            max_time_s=self.cfg.max_time_s), ch2.route_for(self.cfg, task_name, i), task_name,
+            max_time_s=self.cfg.max_time_s, passivity=self.cfg.passivity), ch2.route_for(self.cfg, task_name, i), task_name,
             self.cfg.tasks.index(task_name), plan.subject, i, u, ch2.subject_skill(self.cfg, u, plan.subject), k,
             STYLUS_LABEL[plan.guidance], guidance=self.guidance[plan.condition])
         return TrialOutcome({c: record[c] for c in COLUMNS["stylus"]},
