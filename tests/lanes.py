@@ -46,7 +46,7 @@ BESIDE_OTHERS = {
     # subprocesses without a wall-clock bound: a study killed and resumed, kernels compiled
     "study/test_protocol_resume.py", "models/test_kernels.py", "test_numba_cache.py",
     "study/test_study_workers.py", "test_smoke_lane.py", "test_simd.py", "test_cpu_hog.py",
-    "test_lanes.py", "test_odometry.py", "models/test_fb_kernels.py",
+    "test_lanes.py", "test_odometry.py", "models/test_fb_kernels.py", "study/test_preregistration.py",
 }
 # the small studies are run once per worker process (the small_study fixture): their
 # readers share one lane so each study runs once
