@@ -36,7 +36,7 @@ BESIDE_OTHERS = {
     "study/test_ch4_study_parts.py", "study/test_ch4_tracks.py", "study/test_ch4_training.py",
     "study/test_committed_results.py", "study/test_posthoc_oracles.py",
     "study/test_protocol.py", "study/test_protocol_checks.py",
-    "study/test_protocol_simulated.py", "study/test_report_tables.py",
+    "study/test_protocol_simulated.py", "study/test_report_tables.py", "study/test_pretest.py",
     "study/test_rm_anova_oracles.py", "study/test_stats_input.py",
     "study/test_study_run_identity.py", "study/test_study_setup.py", "stylus/test_ch2_study.py",
     "stylus/test_stylus_guidance.py", "stylus/test_stylus_sim.py",
