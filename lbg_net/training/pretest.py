@@ -26,8 +26,10 @@ does not depend on how many windows each group happened to give.
 pooled scores (E is piecewise constant between them, so a midpoint reaches every
 attainable value), plus one below the smallest and one above the largest score.
 The argmin is taken; on a tie (a flat stretch of minimal error, common when the
-classes separate) the *median* of the tied candidates is returned: the middle of
-the separating gap, the choice that does not lean towards either class. The range
+classes separate) the middle tied candidate is returned (the lower of the two
+middle ones for an even count): a candidate itself, so its error is the minimum
+even when the tied candidates lie in separate stretches, and within one stretch
+the middle of it, leaning towards neither class. The range
 is then [t, S_max] with S_max as printed (0): eq. 10 / 17 map windows at or below
 the threshold, where the recognition calls the motion a novice's, to K_max.
 """
@@ -49,7 +51,7 @@ class ThresholdCurve:
     error: np.ndarray               # (m,) balanced error rate E(t)
     expert_error: np.ndarray        # (m,) share of expert windows with S < t
     novice_error: np.ndarray        # (m,) share of novice windows with S >= t
-    threshold: float                # the argmin (median of ties)
+    threshold: float                # the argmin (the middle tied candidate)
     min_error: float
     n_expert: int
     n_novice: int
@@ -62,7 +64,7 @@ class ThresholdCurve:
                                int(np.searchsorted(self.thresholds, self.threshold))].clip(0, m - 1))
         return {
             "definition": "balanced window recognition error: mean of P(expert window S < t) and "
-                          "P(novice window S >= t); t = argmin (median of ties) over all midpoints",
+                          "P(novice window S >= t); t = argmin (middle tied candidate) over all midpoints",
             "threshold": float(self.threshold),
             "min_error": float(self.min_error),
             "expert_error_at_threshold": float(_rate(self.thresholds, self.expert_error, self.threshold)),
@@ -117,8 +119,7 @@ def recognition_threshold(expert_scores, novice_scores) -> tuple[float, Threshol
     err, ee, ne = error_curve(e, n, candidates)
     best = float(err.min())
     tied = candidates[np.isclose(err, best, rtol=0.0, atol=1e-12)]
-    threshold = float(tied[(len(tied) - 1) // 2]) if len(tied) % 2 else float(0.5 * (
-        tied[len(tied) // 2 - 1] + tied[len(tied) // 2]))
+    threshold = float(tied[(len(tied) - 1) // 2])  # the middle tied candidate (lower of two)
     curve = ThresholdCurve(candidates, err, ee, ne, threshold, best, int(e.size), int(n.size))
     return threshold, curve
 

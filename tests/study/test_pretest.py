@@ -45,15 +45,21 @@ def test_error_definition_counts_each_class_once():
     assert err[0] == pytest.approx(0.5)
 
 
-def test_separated_classes_tie_and_the_median_of_the_gap_is_returned():
+def test_ties_give_the_middle_tied_candidate():
     t, curve = recognition_threshold([10.0, 11.0, 12.0], [0.0, 1.0, 2.0])
     assert curve.min_error == 0.0
     assert t == pytest.approx(6.0)  # the one zero-error midpoint: between 2 and 10
     # two tied stretches of 1/8 error: (2, 5) (novice 8 called expert) and (8, 10) (expert 5
-    # called novice); (5, 8) errs on both (1/4); candidates 3.5 and 9, the median of the ties 6.25
+    # called novice); (5, 8) errs on both (1/4); tied candidates 3.5 and 9: the lower middle one,
+    # never a point between them (6.25 would err 1/4)
     t, curve = recognition_threshold([5.0, 10.0, 11.0, 12.0], [0.0, 1.0, 2.0, 8.0])
     assert curve.min_error == pytest.approx(0.125)
-    assert t == pytest.approx(6.25)
+    assert t == pytest.approx(3.5)
+    assert error_curve([5.0, 10.0, 11.0, 12.0], [0.0, 1.0, 2.0, 8.0], [t])[0][0] == curve.min_error
+    # a flat stretch of three candidates (2, 5, 8 all err 1/3: crossing 4 and 6, where an expert
+    # and a novice window coincide, trades one error for the other): the middle one
+    t, curve = recognition_threshold([4.0, 6.0, 10.0], [0.0, 4.0, 6.0])
+    assert curve.min_error == pytest.approx(1 / 3) and t == pytest.approx(5.0)
 
 
 def test_minus_infinity_counts_as_below_every_threshold():
