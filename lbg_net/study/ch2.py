@@ -57,6 +57,7 @@ from lbg_net.training.stylus import (
     HCRF_SPEC,
     HMM_SPEC,
     StylusTrainingConfig,
+    check_pretest_cohort,
     models_current,
     train_stylus_models,
 )
@@ -118,6 +119,8 @@ class Config:
             for name in (HMM_SPEC, HCRF_SPEC):
                 if not (self.models_dir / name).is_file():
                     raise ConfigError(f"{name} not found in {self.models_dir}", key="models_dir")
+        if self.training.calibration == "pretest":
+            check_pretest_cohort(self.training, study_arm_ids(self), key="training.seed")
 
 
 def route_for(config: Config, task: str, subject: int) -> TaskPath:
@@ -155,6 +158,17 @@ def trial_seed(config: Config, subject: int, t_index: int, k: int, mode: str) ->
     """One noise stream per trial (as a person's are): subject, task, trial, mode; a mode's
     noise does not depend on the other modes run."""
     return config.seed * 1_000_000 + 10_000 * subject + 1000 * t_index + 10 * k + MODES.index(mode)
+
+
+def study_arm_ids(config: Config) -> dict[str, set]:
+    """The names and trial seeds of every study arm ("study arm <mode>/people|seeds")."""
+    names = {f"s{i + 1:02d}" for i in range(config.subjects)}
+    out: dict[str, set] = {}
+    for mode in config.modes:
+        out[f"study arm {mode}/people"] = names
+        out[f"study arm {mode}/seeds"] = {trial_seed(config, i, t, k, mode) for i in range(config.subjects)
+                                          for t in range(len(config.tasks)) for k in range(config.trials)}
+    return out
 
 
 def subject_draws(config: Config) -> list[float]:

@@ -37,10 +37,21 @@
    * ``"percentile"``: GS_max as above, GS_min = the ``s_min_percentile`` of the
      novices' windows.
 
-   Both data-driven options use the training users' held-out and the pretest
-   novices' strokes (never a test route). The measured GS percentiles of experts and
-   novices, and the share of their windows at K_min / K_max under the range chosen,
-   are written to ``training.json`` whatever the option.
+   * ``"pretest"``: the thesis's recipe ("GS_min was selected based on the results of
+     a pretest user study, in which the objective was achieving a minimum gesture
+     recognition error rate"): a pretest cohort of ``pretest_experts`` expert users
+     (skill as the training users) and ``pretest_novices`` novices, their own names
+     and seeds (asserted disjoint from the training and held-out users and from every
+     study trial: :func:`pretest_ids`, checked by the ch. 2 study config), performs the
+     strokes; GS_min = the threshold minimising the balanced window recognition error
+     (:mod:`lbg_net.training.pretest`), GS_max as printed (0; the HCRF's posterior max
+     0 too). The error-vs-threshold curve and its argmin go to ``training.json``
+     (``ranges.<kind>.pretest``) and ``pretest.png``.
+
+   The mean_gain and percentile options use the training users' held-out and the
+   pretest novices' strokes (never a test route). The measured GS percentiles of
+   experts and novices, and the share of their windows at K_min / K_max under the
+   range chosen, are written to ``training.json`` whatever the option.
 5. Output: model files (npz + JSON), ``inference_hmm.yaml`` and ``inference_hcrf.yaml``
    (the :class:`~lbg_net.guidance.inference.InferenceSpec` the inference service and
    the study load) and ``training.json``.
@@ -89,6 +100,7 @@ class StylusTrainingConfig:
     user_skill_high: float = 1.0
     heldout_users: int = 2  # other users, for the recognition accuracy and the GS scale
     pretest_novices: int = 2  # novices performing the same strokes (GS scale, calibration)
+    pretest_experts: int = 2  # expert users of the pretest cohort (calibration: pretest only)
     hmm_gestures: tuple[str, ...] = THESIS_HMM_GESTURES
     hcrf_gestures: tuple[str, ...] = GESTURE_LABELS
     n_states: int = 15
@@ -103,7 +115,7 @@ class StylusTrainingConfig:
     filter_window: int = 3
     k_min: float = 0.0
     k_max: float = 222.0
-    calibration: Literal["thesis", "mean_gain", "percentile"] = "thesis"
+    calibration: Literal["thesis", "pretest", "mean_gain", "percentile"] = "thesis"
     hcrf_range: Literal["posterior", "thesis"] = "posterior"
     feature_units: Literal["SI", "mm"] = "SI"
     target_gain: float = 118.0
@@ -118,6 +130,7 @@ class StylusTrainingConfig:
             "repetitions",
             "heldout_users",
             "pretest_novices",
+            "pretest_experts",
             "n_states",
             "n_mix",
             "n_iter",
@@ -171,13 +184,19 @@ class Recording:
     trial: StylusTrial
 
 
+GROUPS = ("train", "heldout", "novice", "pretest_expert")
+#: the pretest cohort of ``calibration: pretest``: the novices and the pretest experts
+PRETEST_GROUPS = ("pretest_expert", "novice")
+
+
 def _group_seed(cfg: StylusTrainingConfig, group: str) -> int:
-    return cfg.seed + {"train": 0, "heldout": 100_000, "novice": 200_000}[group]
+    return cfg.seed + {"train": 0, "heldout": 100_000, "novice": 200_000, "pretest_expert": 300_000}[group]
 
 
 def _users(cfg: StylusTrainingConfig, group: str) -> list[tuple[str, float, int]]:
-    """(name, skill fraction, seed) of every user of ``group`` (train | heldout | novice)."""
-    count = {"train": cfg.users, "heldout": cfg.heldout_users, "novice": cfg.pretest_novices}[group]
+    """(name, skill fraction, seed) of every user of ``group`` (:data:`GROUPS`)."""
+    count = {"train": cfg.users, "heldout": cfg.heldout_users, "novice": cfg.pretest_novices,
+             "pretest_expert": cfg.pretest_experts}[group]
     rng = np.random.default_rng(_group_seed(cfg, group))
     lo, hi = (0.0, 0.0) if group == "novice" else (cfg.user_skill_low, cfg.user_skill_high)
     return [
@@ -200,7 +219,34 @@ def user_strokes(cfg: StylusTrainingConfig, group: str) -> list[tuple[str, float
 
 def training_routes(cfg: StylusTrainingConfig) -> list[TaskPath]:
     """Every path traced in training and calibration (all groups)."""
-    return [s for group in ("train", "heldout", "novice") for *_, s in user_strokes(cfg, group)]
+    return [s for group in GROUPS for *_, s in user_strokes(cfg, group)]
+
+
+def group_ids(cfg: StylusTrainingConfig, group: str) -> dict[str, set]:
+    """{"people": names, "seeds": every seed} of ``group``: the users' seeds and their strokes'."""
+    users = _users(cfg, group)
+    strokes = user_strokes(cfg, group)
+    return {"people": {name for name, _, _ in users},
+            "seeds": {seed for *_, seed in users} | {seed for _, _, seed, _ in strokes}}
+
+
+def pretest_ids(cfg: StylusTrainingConfig) -> dict[str, set]:
+    """The pretest cohort's names and seeds (:data:`PRETEST_GROUPS`)."""
+    out: dict[str, set] = {"people": set(), "seeds": set()}
+    for group in PRETEST_GROUPS:
+        for kind, ids in group_ids(cfg, group).items():
+            out[kind] |= ids
+    return out
+
+
+def check_pretest_cohort(cfg: StylusTrainingConfig, arms: dict[str, set] | None = None,
+                         file: str | None = None, key: str = "seed") -> None:
+    """ConfigError naming ``key`` when the pretest cohort shares a name or a seed with the
+    training or held-out users, or with ``arms`` ("<arm>/people" or "<arm>/seeds" -> ids)."""
+    from lbg_net.training.pretest import check_cohort_disjoint
+
+    others = {f"the {g} users/{kind}": ids for g in ("train", "heldout") for kind, ids in group_ids(cfg, g).items()}
+    check_cohort_disjoint(pretest_ids(cfg), others | dict(arms or {}), file=file, key=key)
 
 
 def record(cfg: StylusTrainingConfig, group: str) -> list[Recording]:
@@ -446,7 +492,8 @@ def train_stylus_models(
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    recordings = {group: record(cfg, group) for group in ("train", "heldout", "novice")}
+    groups = GROUPS if cfg.calibration == "pretest" else ("train", "heldout", "novice")
+    recordings = {group: record(cfg, group) for group in groups}
     feats = {g: [trial_features(r.trial) for r in recs] for g, recs in recordings.items()}
     say(
         f"recorded {len(recordings['train'])} strokes of {cfg.users} users (+ "
@@ -496,7 +543,8 @@ def train_stylus_models(
 
     experts = [r.trial for r in recordings["heldout"]]
     novices = [r.trial for r in recordings["novice"]]
-    scales, ranges = set_ranges(out, cfg, hmm_files, experts, novices, say)
+    pretest = [r.trial for r in recordings.get("pretest_expert", [])]
+    scales, ranges = set_ranges(out, cfg, hmm_files, experts, novices, say, pretest)
     report = {
         "config": json.loads(json.dumps(asdict(cfg))),
         "summary": summary,
@@ -507,39 +555,89 @@ def train_stylus_models(
         },
         "score_percentiles": scales,
         "ranges": ranges,
+        "pretest_cohort": _cohort(cfg),
     }
     (out / "training.json").write_text(json.dumps(report, indent=2))
     return out
 
 
+def _cohort(cfg: StylusTrainingConfig) -> dict | None:
+    """Who the pretest cohort is (names, skill, seed), for training.json (None unless used)."""
+    if cfg.calibration != "pretest":
+        return None
+    return {g: [{"user": n, "skill": u, "seed": seed} for n, u, seed in _users(cfg, g)] for g in PRETEST_GROUPS}
+
+
+def pretest_range(expert: np.ndarray, novice: np.ndarray, cfg: StylusTrainingConfig, kind: str):
+    """(S_min, S_max) of ``calibration: pretest`` and the error curve: S_min = the threshold
+    minimising the balanced window recognition error of the pretest experts' and novices'
+    windows, S_max as printed (:func:`thesis_range`'s upper end)."""
+    from lbg_net.errors import ConfigError
+    from lbg_net.training.pretest import recognition_threshold
+
+    s_max = thesis_range(kind, cfg)[1]
+    try:
+        t, curve = recognition_threshold(expert, novice)
+    except ValueError as exc:
+        raise ConfigError(f"{kind}: {exc}", key="training.calibration") from None
+    if not t < s_max:
+        raise ConfigError(f"{kind}: the pretest threshold {t:.4g} is not below the printed upper end "
+                          f"{s_max:.4g} (feature_units {cfg.feature_units}): the printed range does not "
+                          "cover these scores; try feature_units: mm", key="training.calibration")
+    return (t, s_max), curve
+
+
 def set_ranges(out: Path, cfg: StylusTrainingConfig, hmm_files: list[str], experts, novices,
-               say=log.info) -> tuple[dict, dict]:
+               say=log.info, pretest_experts=None) -> tuple[dict, dict]:
     """Score ``experts`` and ``novices`` (unguided trials) through both engines, choose the
-    eq. 10 ranges for ``cfg`` and (re)write both specs in ``out``; (scales, ranges)."""
+    eq. 10 ranges for ``cfg`` and (re)write both specs in ``out``; (scales, ranges).
+    ``pretest_experts``: the pretest experts' trials (``calibration: pretest``; the novices
+    are the cohort's other half); the curves go to ``out/pretest.png``."""
+    from lbg_net.training.pretest import plot_curves
+
     kinds = {
         "hmm": (out / HMM_SPEC, hmm_files, cfg.hmm_gestures),
         "hcrf": (out / HCRF_SPEC, [HCRF_FILE], cfg.hcrf_gestures),
     }
-    scales, ranges = {}, {}
+    if cfg.calibration == "pretest" and not pretest_experts:
+        raise ValueError("calibration: pretest needs the pretest experts' trials")
+    scales, ranges, curves = {}, {}, {}
     for kind, (spec, files, gestures) in kinds.items():
         write_spec(spec, files, thesis_range(kind, cfg), cfg, "provisional")  # to score through
         e = window_similarities(spec, experts, gestures)
         n = window_similarities(spec, novices, gestures)
-        r = similarity_range(e, n, cfg, kind)
+        if cfg.calibration == "pretest":
+            pe = window_similarities(spec, pretest_experts, gestures)
+            r, curves[kind] = pretest_range(pe, n, cfg, kind)
+        else:
+            r = similarity_range(e, n, cfg, kind)
         ranges[kind] = {"s_min": r[0], "s_max": r[1]}
         scales[kind] = {"expert": _scale(e, r), "novice": _scale(n, r)}
+        if kind in curves:
+            shift = units_shift(cfg) if kind == "hmm" else 0.0
+            ranges[kind]["pretest"] = curves[kind].to_dict() | {
+                "scores": f"the engine's ({'SI' if shift else cfg.feature_units} features); subtract "
+                          f"{shift:.6g} for {cfg.feature_units} log-likelihoods",
+                "threshold_in_feature_units": curves[kind].threshold - shift,
+                "cohort": {"groups": list(PRETEST_GROUPS), "expert_trials": len(pretest_experts),
+                           "novice_trials": len(novices)}}
+            scales[kind]["pretest_expert"] = _scale(pe, r)
         write_spec(spec, files, r, cfg, f"{kind}, calibration {cfg.calibration}")
         say(
             f"{kind}: window GS expert median {np.median(e):.4g}, novice median "
             f"{np.median(n):.4g}; eq. 10 range [{r[0]:.4g}, {r[1]:.4g}] "
             f"-> K [{cfg.k_min:g}, {cfg.k_max:g}] N/m"
         )
+    if curves:
+        plot_curves(curves, out / "pretest.png", title=f"ch. 2 pretest: balanced window recognition error "
+                                                        f"({cfg.feature_units} features)")
     return scales, ranges
+
 
 
 #: the fields that only set the eq. 10 ranges and the filter, not the models
 RANGE_FIELDS = frozenset({
-    "calibration", "hcrf_range", "feature_units", "target_gain", "s_min_percentile",
+    "calibration", "hcrf_range", "feature_units", "target_gain", "s_min_percentile", "pretest_experts",
     "thesis_s_min", "thesis_s_max", "k_min", "k_max", "filter_window",
 })
 
@@ -566,7 +664,10 @@ def rerange(models_dir: str | Path, out_dir: str | Path, cfg: StylusTrainingConf
         shutil.copyfile(src / name, out / name)
     experts = [r.trial for r in record(cfg, "heldout")]
     novices = [r.trial for r in record(cfg, "novice")]
-    report["score_percentiles"], report["ranges"] = set_ranges(out, cfg, hmm_files, experts, novices)
+    pretest = [r.trial for r in record(cfg, "pretest_expert")] if cfg.calibration == "pretest" else None
+    report["score_percentiles"], report["ranges"] = set_ranges(out, cfg, hmm_files, experts, novices,
+                                                               pretest_experts=pretest)
+    report["pretest_cohort"] = _cohort(cfg)
     report["config"] = json.loads(json.dumps(asdict(cfg)))
     (out / "training.json").write_text(json.dumps(report, indent=2))
     return out

@@ -195,3 +195,69 @@ def test_rerange_changes_only_the_range(tiny_models, tiny_config, tmp_path):
         assert (out / p.name).read_bytes() == p.read_bytes()  # the same models
     with pytest.raises(ValueError, match="n_states"):
         rerange(tiny_models, tmp_path / "no", replace(tiny_config, n_states=7))
+
+
+def test_pretest_range_is_the_recognition_threshold_of_its_own_cohort(tiny_models, tiny_config, tmp_path):
+    """calibration: pretest: GS_min = the balanced-error argmin over the pretest experts' and
+    novices' windows (scored again here through the written spec), GS_max as printed; the
+    curve in training.json and pretest.png; the cohort's people and seeds are their own."""
+    from lbg_net.training.pretest import recognition_threshold
+    from lbg_net.training.stylus import (group_ids, pretest_ids, rerange, thesis_range,
+                                         window_similarities)
+
+    cfg = replace(tiny_config, calibration="pretest", feature_units="mm")
+    out = rerange(tiny_models, tmp_path / "pretest", cfg)
+    report = json.loads((out / "training.json").read_text())
+    assert (out / "pretest.png").read_bytes()[:4] == b"\x89PNG"
+    experts = [r.trial for r in record(cfg, "pretest_expert")]
+    novices = [r.trial for r in record(cfg, "novice")]
+    for kind, spec, gestures in (("hmm", HMM_SPEC, cfg.hmm_gestures), ("hcrf", HCRF_SPEC, cfg.hcrf_gestures)):
+        m = load_inference_spec(out / spec).stiffness.modulation
+        pre = report["ranges"][kind]["pretest"]
+        assert m.s_max == pytest.approx(thesis_range(kind, cfg)[1])  # printed upper end
+        assert m.s_min == pytest.approx(pre["threshold"]) and m.s_min < m.s_max
+        t, curve = recognition_threshold(window_similarities(out / spec, experts, gestures),
+                                         window_similarities(out / spec, novices, gestures))
+        assert t == pytest.approx(m.s_min) and pre["min_error"] == pytest.approx(curve.min_error)
+        assert pre["min_error"] == pytest.approx(min(pre["curve"]["error"]))
+        assert pre["min_error"] < 0.5  # the models tell the cohort's experts from its novices
+    # the HMM threshold in mm log-likelihoods lies in the printed [-400, 0]
+    assert -400.0 < report["ranges"]["hmm"]["pretest"]["threshold_in_feature_units"] < 0.0
+    ids = pretest_ids(cfg)
+    for group in ("train", "heldout"):
+        other = group_ids(cfg, group)
+        assert not ids["seeds"] & other["seeds"] and not ids["people"] & other["people"]
+    assert {u["user"] for u in report["pretest_cohort"]["pretest_expert"]} == {"pretest_expert1",
+                                                                               "pretest_expert2"}
+
+
+def test_pretest_range_in_si_is_refused_by_name(tiny_models, tiny_config, tmp_path):
+    from lbg_net.errors import ConfigError
+    from lbg_net.training.stylus import rerange
+
+    with pytest.raises(ConfigError, match="training.calibration: hmm: the pretest threshold .* not below "
+                                          "the printed upper end 0 .*feature_units: mm"):
+        rerange(tiny_models, tmp_path / "si", replace(tiny_config, calibration="pretest"))
+
+
+def test_pretest_cohort_overlapping_a_study_arm_stops_before_anything_is_written(tmp_path):
+    """32 subjects and training.seed 8000: the study's trial seeds reach the pretest cohort's."""
+    import subprocess
+    import sys
+
+    from lbg_net.errors import ConfigError
+
+    config = tmp_path / "overlap.yaml"
+    config.write_text("study: ch2\nsubjects: 32\ntasks: [square]\nmodes: [NHG, HMM-HG]\n"
+                      "training: {calibration: pretest, seed: 8000}\n")
+    with pytest.raises(ConfigError, match=r"overlap\.yaml: training\.seed: the pretest cohort shares "
+                                          r"\d+ seeds with study arm NHG"):
+        load_study(config)
+    ok = tmp_path / "ok.yaml"
+    ok.write_text(config.read_text().replace("seed: 8000", "seed: 1000"))
+    load_study(ok)  # the default training seed keeps the cohort apart
+    out = tmp_path / "out"
+    run = subprocess.run([sys.executable, "-m", "lbg_net.cli", "experiment", str(config), "--out", str(out),
+                          "--quiet"], capture_output=True, text=True, timeout=120)
+    assert run.returncode == 2 and "training.seed" in run.stderr and "overlap.yaml" in run.stderr
+    assert not out.exists()
