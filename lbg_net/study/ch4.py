@@ -62,8 +62,8 @@ from lbg_net.sim.world.tracks import TrackConfig, check_disjoint, generate_track
 from lbg_net.study.ch4_recognition import RecognitionConfig, recognition_report
 from lbg_net.study.ch4_thesis import thesis_comparison
 from lbg_net.study.runner import StudyResult
-from lbg_net.training.drive import (DriveTrainingConfig, collect_drives, load_inference_spec, train_from_drives,
-                                    training_record)
+from lbg_net.training.drive import (DriveTrainingConfig, check_pretest_cohort, collect_drives, load_inference_spec,
+                                    train_from_drives, training_record)
 from lbg_net.trials.drive import DriveSetup, DriveTrial, run_drive
 
 MODES = {"NG": "none", "SG-VIC": "sg_vic", "MG-VIC": "mg_vic"}
@@ -150,6 +150,11 @@ class Ch4Config:
         unknown = [m for m in self.modes if m not in MODES]
         if unknown or not self.modes:
             raise ValueError(f"modes must be some of {list(MODES)} (got {list(self.modes)})")
+        if self.training.s_range == "pretest":
+            people = {PEOPLE + self.seed * 1000 + s for s in range(self.subjects)}
+            seeds = {trial_seed(self, t) for t in self.test_track_seeds()}
+            check_pretest_cohort(self.training, {"the study's subjects/people": people,
+                                                 "the study's trials/seeds": seeds}, key="training.seed")
 
     def tank_arms(self) -> list[str]:
         """The guided modes the tank arm repeats with the tank ([] without ``tank_arm``)."""

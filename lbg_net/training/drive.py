@@ -30,11 +30,23 @@
    naming the keys to change (or, under BIC, that candidate is skipped and
    reported); so is a fit that fails (LinAlgError) at some K. A NaN in a
    demonstration is an error naming it and the feature.
-3. Modulation ranges: S_max = median expert window similarity (held-out runs of
-   the same experts), S_min = the ``s_min_percentile`` of the windows of
-   ``calibration_runs`` pretest novices (other people than any study's
-   subjects), all on training tracks: the thesis chose MS_min/MS_max from a
-   pretest user study.
+3. Modulation ranges (``s_range``): the thesis chose MS_min/MS_max "based on the
+   results of a pretest user study to minimize motion recognition error rate" and
+   prints no values for ch. 4.
+
+   * ``percentile`` (default): S_max = median expert window similarity (held-out
+     runs of the same experts), S_min = the ``s_min_percentile`` of the windows of
+     ``calibration_runs`` pretest novices (other people than any study's subjects),
+     all on training tracks.
+   * ``pretest``: the recipe. A pretest cohort of ``calibration_runs`` expert
+     subjects who gave no demonstration (ids from ``PRETEST_EXPERT_IDS``) and the
+     ``calibration_runs`` pretest novices, one run each on the training tracks, its
+     own ids and trial seeds (asserted disjoint from the demonstrators, their runs
+     and every study subject and trial: :func:`check_pretest_cohort`); S_min = the
+     threshold minimising the balanced window recognition error of its windows
+     (:mod:`lbg_net.training.pretest`), S_max = the median of its experts' windows
+     (no printed upper end in ch. 4). Curves in ``training.json`` (``pretest``) and
+     ``pretest.png``.
 4. Output: model files (npz + JSON, with the BIC table in their ``training``
    metadata), ``bic.png`` and ``bic.txt``, ``training.json`` (tracks, people and
    K of every model) and ``inference.yaml``, the spec the service and the studies load.
@@ -72,8 +84,8 @@ POLICY_OUTPUTS = ("steer", "steer_rate", "pedal", "pedal_rate")
 POLICY_CONTEXT = ("x", "y", "heading", "distance")
 
 #: seed offsets of the people and runs (identity seeds; trial seeds add their own block)
-EXPERT_IDS, NOVICE_IDS = 0, 700
-DEMO_TRIALS, HELDOUT_TRIALS, PRETEST_TRIALS = 100_000, 200_000, 300_000
+EXPERT_IDS, NOVICE_IDS, PRETEST_EXPERT_IDS = 0, 700, 800
+DEMO_TRIALS, HELDOUT_TRIALS, PRETEST_TRIALS, PRETEST_EXPERT_TRIALS = 100_000, 200_000, 300_000, 400_000
 
 
 def gmr_features(axis: str, context: bool) -> tuple[tuple[str, ...], list[int], list[int]]:
@@ -118,6 +130,7 @@ class DriveTrainingConfig:
     damping_max: float | Literal["rule"] = 0.01
     filter_window: int = 5
     s_min_percentile: float = 50.0
+    s_range: Literal["percentile", "pretest"] = "percentile"
     seed: int = 1000                   # identity and trial seeds of the people start here
 
     def __post_init__(self) -> None:
@@ -150,6 +163,8 @@ class DriveTrainingConfig:
             raise ConfigError(f"must be >= 0 (got {self.setpoint_check_starts})", key="setpoint_check_starts")
         if not 0.0 <= self.s_min_percentile <= 100.0:
             raise ConfigError(f"must be in [0, 100] (got {self.s_min_percentile})", key="s_min_percentile")
+        if self.s_range not in ("percentile", "pretest"):
+            raise ConfigError(f"must be percentile or pretest (got {self.s_range!r})", key="s_range")
 
     @property
     def state_candidates(self) -> tuple[int, ...]:
@@ -169,6 +184,7 @@ class TrainingDrives:
     pretest: list[DriveTrial]            # novice runs (S_min, recognition)
     track_seeds: list[int]
     people: dict[str, list[int]] = field(default_factory=dict)  # identity seeds per role
+    pretest_experts: list[DriveTrial] = field(default_factory=list)  # s_range: pretest only
 
     def by_subject(self) -> dict[str, list[DriveTrial]]:
         """Drives grouped by person ("expert<id>", "novice<id>"): demos, held-out and pretest."""
@@ -206,7 +222,44 @@ def collect_drives(setup: DriveSetup, cfg: DriveTrainingConfig = DriveTrainingCo
     novice_ids = [cfg.seed + NOVICE_IDS + j for j in range(cfg.calibration_runs)]
     pretest = [_drive(setup, cfg, subject("novice", i, cfg.subject_spread), i, cfg.seed + PRETEST_TRIALS + j,
                       tracks[j % len(tracks)]) for j, i in enumerate(novice_ids)]
-    return TrainingDrives(demos, heldout, pretest, cfg.track_seeds(), {"expert": expert_ids, "novice": novice_ids})
+    people = {"expert": expert_ids, "novice": novice_ids}
+    pretest_experts = []
+    if cfg.s_range == "pretest":
+        people["pretest_expert"] = pretest_expert_ids(cfg)
+        pretest_experts = [_drive(setup, cfg, subject("expert", i, cfg.subject_spread), i,
+                                  cfg.seed + PRETEST_EXPERT_TRIALS + j, tracks[j % len(tracks)])
+                           for j, i in enumerate(people["pretest_expert"])]
+    return TrainingDrives(demos, heldout, pretest, cfg.track_seeds(), people, pretest_experts)
+
+
+def pretest_expert_ids(cfg: DriveTrainingConfig) -> list[int]:
+    return [cfg.seed + PRETEST_EXPERT_IDS + j for j in range(cfg.calibration_runs)]
+
+
+def pretest_ids(cfg: DriveTrainingConfig) -> dict[str, set]:
+    """The pretest cohort of ``s_range: pretest``: its people's identity seeds and its trial seeds."""
+    novices = {cfg.seed + NOVICE_IDS + j for j in range(cfg.calibration_runs)}
+    runs = range(cfg.calibration_runs)
+    return {"people": novices | set(pretest_expert_ids(cfg)),
+            "seeds": {cfg.seed + PRETEST_TRIALS + j for j in runs} | {cfg.seed + PRETEST_EXPERT_TRIALS + j
+                                                                      for j in runs}}
+
+
+def training_ids(cfg: DriveTrainingConfig) -> dict[str, set]:
+    """The demonstrators' identity seeds and every trial seed their demonstrations (up to the
+    10 x ``demonstrations`` tries) and held-out runs may use."""
+    return {"people": {cfg.seed + EXPERT_IDS + e for e in range(cfg.experts)},
+            "seeds": {cfg.seed + DEMO_TRIALS + t for t in range(10 * cfg.demonstrations)}
+            | {cfg.seed + HELDOUT_TRIALS + k for k in range(cfg.calibration_runs)}}
+
+
+def check_pretest_cohort(cfg: DriveTrainingConfig, arms: dict[str, set], key: str = "training.seed") -> None:
+    """ConfigError naming ``key`` if the pretest cohort shares a person or a trial seed with the
+    demonstrators and their runs or with ``arms`` ("<arm>/people|seeds" -> ids)."""
+    from lbg_net.training.pretest import check_cohort_disjoint
+
+    others = {f"the demonstrators/{kind}": ids for kind, ids in training_ids(cfg).items()}
+    check_cohort_disjoint(pretest_ids(cfg), others | arms, key=key)
 
 
 # ---------------------------------------------------------------------------- fitting
@@ -304,6 +357,22 @@ def _window_scores(model_path: Path, trials: list[DriveTrial], window: int, star
     return out[np.isfinite(out)]
 
 
+def pretest_range(expert: np.ndarray, novice: np.ndarray, label: str):
+    """((S_min, S_max), curve) of ``s_range: pretest``: S_min the balanced-error threshold,
+    S_max the median of the pretest experts' windows."""
+    from lbg_net.training.pretest import recognition_threshold
+
+    try:
+        t, curve = recognition_threshold(expert, novice)
+    except ValueError as exc:
+        raise ConfigError(f"{label}: {exc}", key="training.s_range") from None
+    s_max = float(np.median(expert))
+    if not t < s_max:
+        raise ConfigError(f"{label}: the pretest threshold {t:.4g} is not below the pretest experts' median "
+                          f"window similarity {s_max:.4g}", key="training.s_range")
+    return (t, s_max), curve
+
+
 def _model_plan(cfg: DriveTrainingConfig) -> list[tuple[str, tuple[str, ...], int, tuple[list[int], list[int]] | None]]:
     """(label, features, n_mix, (θ dims, θ̇ dims) for HMM-GMR models) of every model to fit."""
     plan = [("lambda_K", LAMBDA_K, cfg.n_mix, None), ("lambda_B", LAMBDA_B, cfg.n_mix, None)]
@@ -360,11 +429,16 @@ def train_from_drives(drives: TrainingDrives, out_dir: str | Path, cfg: DriveTra
         plot_bic(tables, out / "bic.png", title=f"ch. 4 skill models, {len(demos)} demonstrations")
         (out / "bic.txt").write_text("\n\n".join(format_bic(k, t) for k, t in tables.items()) + "\n")
     spec = {"window": window, "rate_hz": 50.0, "start_prior": start_prior}
-    calibration = {}
+    calibration, curves = {}, {}
     for gain, label, top in (("stiffness", "lambda_K", cfg.stiffness_max), ("damping", "lambda_B", cfg.damping_max)):
-        s_max = float(np.median(_window_scores(paths[label], drives.heldout, window, start_prior)))
-        s_min = float(np.percentile(_window_scores(paths[label], drives.pretest, window, start_prior),
-                                    cfg.s_min_percentile))
+        if cfg.s_range == "pretest":
+            (s_min, s_max), curves[label] = pretest_range(
+                _window_scores(paths[label], drives.pretest_experts, window, start_prior),
+                _window_scores(paths[label], drives.pretest, window, start_prior), label)
+        else:
+            s_max = float(np.median(_window_scores(paths[label], drives.heldout, window, start_prior)))
+            s_min = float(np.percentile(_window_scores(paths[label], drives.pretest, window, start_prior),
+                                        cfg.s_min_percentile))
         if not s_min < s_max:
             s_min = s_max - 1.0
         calibration[gain] = [s_min, s_max]
@@ -375,12 +449,18 @@ def train_from_drives(drives: TrainingDrives, out_dir: str | Path, cfg: DriveTra
         spec["setpoints"] = {"policy": paths["lambda_theta"].name}
     else:
         spec["setpoints"] = {"steer": paths["lambda_theta_steer"].name, "pedal": paths["lambda_theta_pedal"].name}
+    if curves:
+        from lbg_net.training.pretest import plot_curves
+
+        plot_curves(curves, out / "pretest.png", title="ch. 4 pretest: balanced window recognition error")
     setpoint_checks = {label: c for label, c in setpoint_checks.items() if c}
     if setpoint_checks:
         (out / "setpoints.md").write_text(format_setpoint_checks(setpoint_checks))
     record = summary | {"people": drives.people, "n_states": chosen, "n_states_reason": why, "fit_seconds": fit_s,
                         "setpoint_model": cfg.setpoint_model, "setpoint_checks": setpoint_checks,
                         "similarity_range": calibration, "config": dataclasses.asdict(cfg)}
+    if curves:
+        record["pretest"] = {label: c.to_dict() for label, c in curves.items()}
     (out / "training.json").write_text(json.dumps(record, indent=2, default=list))
     target = out / "inference.yaml"
     target.write_text("# written by lbg_net.training.drive; paths are relative to this file\n"

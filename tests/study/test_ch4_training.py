@@ -172,3 +172,45 @@ def test_too_few_demonstrations_for_k_is_a_clear_error(oracle_drives):
     assert "samples" in rows[too_many].error and rows[2].ok and model.n_components in (2, 3)
     with pytest.raises(ConfigError, match="bic_states"):
         DriveTrainingConfig(n_states=None, bic_states=())
+
+
+def test_pretest_range_is_the_recognition_threshold_of_its_own_cohort(tmp_path):
+    """s_range: pretest: experts who gave no demonstration and the pretest novices, their own ids
+    and trial seeds; S_min = the balanced-error argmin of their windows, S_max their experts'
+    median window; the curve in training.json and pretest.png."""
+    from lbg_net.training.drive import _window_scores, pretest_ids, training_ids
+    from lbg_net.training.pretest import recognition_threshold
+
+    cfg = dataclasses.replace(TINY, s_range="pretest", calibration_runs=2)
+    setup = DriveSetup(World(generate_track(TrackConfig(), 0)), max_time_s=60)
+    drives = collect_drives(setup, cfg)
+    assert {d.meta["skill"] for d in drives.pretest_experts} == {"expert"} and len(drives.pretest_experts) == 2
+    demonstrators = {d.meta["person"] for d in drives.demos + drives.heldout}
+    assert not demonstrators & {d.meta["person"] for d in drives.pretest_experts}
+    ids, train = pretest_ids(cfg), training_ids(cfg)
+    assert not ids["people"] & train["people"] and not ids["seeds"] & train["seeds"]
+    spec_path = train_from_drives(drives, tmp_path, cfg)
+    spec = load_inference_spec(spec_path)
+    record = json.loads(spec_path.with_name("training.json").read_text())
+    assert spec_path.with_name("pretest.png").read_bytes()[:4] == b"\x89PNG"
+    for gain, label in (("stiffness", "lambda_K"), ("damping", "lambda_B")):
+        e = _window_scores(tmp_path / f"{label}.npz", drives.pretest_experts, 5, "occupancy")
+        n = _window_scores(tmp_path / f"{label}.npz", drives.pretest, 5, "occupancy")
+        t, curve = recognition_threshold(e, n)
+        m = getattr(spec, gain).modulation
+        assert (m.s_min, m.s_max) == pytest.approx((t, float(np.median(e))))
+        assert record["pretest"][label]["threshold"] == pytest.approx(t)
+        assert record["pretest"][label]["min_error"] == pytest.approx(curve.min_error)
+    assert record["people"]["pretest_expert"] == [cfg.seed + 800, cfg.seed + 801]
+
+
+def test_pretest_cohort_overlapping_the_study_stops_before_anything_is_written(tmp_path):
+    from lbg_net.study.runner import load_study
+
+    config = tmp_path / "ch4_overlap.yaml"
+    config.write_text("study: ch4\nsubjects: 4\ntraining: {s_range: pretest, seed: 49200}\n")
+    with pytest.raises(ConfigError, match=r"ch4_overlap\.yaml: training\.seed: the pretest cohort shares 4 people "
+                                          r"with the study's subjects"):
+        load_study(config)
+    config.write_text("study: ch4\nsubjects: 4\ntraining: {s_range: pretest}\n")
+    load_study(config)  # the default training seed keeps them apart
