@@ -17,6 +17,14 @@ What uses the recorded layers and what does not:
   The one exception is :class:`TrueLayerLbG`, an ablation that is handed the
   simulator's layer under the tip and says so (``reads_true_layer``).
 
+Feature units (``SkillModelParams.feature_units``): the simulator records SI (m, m/s,
+m/s², N); ``"mm"`` feeds the models position, velocity and acceleration in mm, mm/s,
+mm/s² (the Phantom's API units) and the force in N, in training, scoring and at run
+time alike (:func:`feature_scale`). The HCRF standardises every feature by its
+training mean and standard deviation, so a per-feature change of units leaves z, the
+fitted weights and every posterior the same up to rounding: MS is unit-free, and the
+printed [-2500, 0] covers the same MS in mm as in SI (measured: docs/chapter3.md).
+
 Motion similarity, eq. 15: MS = max_y log P(y | O_n, θ*) over the last n = 5
 samples under the expert HCRF (eq. 13, a normalised posterior).  Eq. 15 prints
 ``arg max``; the value it feeds to eq. 17 is the maximum itself.
@@ -47,9 +55,28 @@ def layer_name(layer: int | Layer) -> str:
     return Layer(int(layer)).name.lower()
 
 
+FeatureUnits = Literal["SI", "mm"]
+#: the 12 features of a DrillTrial: position, velocity, acceleration (3 each), force (3)
+_MM = np.r_[np.full(9, 1e3), np.ones(3)]
+
+
+def feature_scale(units: FeatureUnits) -> np.ndarray | None:
+    """The per-feature factor from the simulator's SI features to ``units`` (None for SI)."""
+    if units == "SI":
+        return None
+    if units == "mm":
+        return _MM
+    raise ValueError(f"feature_units must be 'SI' or 'mm' (got {units!r})")
+
+
+def in_units(features: np.ndarray, scale: np.ndarray | None) -> np.ndarray:
+    return features if scale is None else features * scale
+
+
 @dataclass(frozen=True)
 class SkillModelParams:
-    """HCRF sizes (thesis: 9 expert, 12 resident hidden states) and training limits."""
+    """HCRF sizes (thesis: 9 expert, 12 resident hidden states), training limits and the
+    units the models see the features in."""
 
     expert_hidden: int = 9
     resident_hidden: int = 12
@@ -58,8 +85,10 @@ class SkillModelParams:
     window: int = 5
     window_step: int = 5
     random_state: int = 0
+    feature_units: FeatureUnits = "SI"
 
     def __post_init__(self) -> None:
+        feature_scale(self.feature_units)  # a bad unit name is an error here
         for name in ("expert_hidden", "resident_hidden", "max_iter", "window", "window_step"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be >= 1")
@@ -72,9 +101,10 @@ def feature_windows(features: np.ndarray, window: int = 5, step: int = 5) -> lis
     return [features[s:s + window] for s in range(0, len(features) - window + 1, step)]
 
 
-def trial_windows(trial: DrillTrial, window: int = 5, step: int = 5) -> tuple[list[np.ndarray], np.ndarray]:
-    """Training view: the windows of one trial and their majority layer names (n,)."""
-    windows = feature_windows(trial.features, window, step)
+def trial_windows(trial: DrillTrial, window: int = 5, step: int = 5,
+                  units: FeatureUnits = "SI") -> tuple[list[np.ndarray], np.ndarray]:
+    """Training view: the windows of one trial (features in ``units``) and their majority layer names (n,)."""
+    windows = feature_windows(in_units(trial.features, feature_scale(units)), window, step)
     labels = [layer_name(np.bincount(trial.labels[s:s + window], minlength=len(Layer)).argmax())
               for s in range(0, len(trial.labels) - window + 1, step)]
     return windows, np.array(labels, dtype=object).astype(str)
@@ -83,7 +113,7 @@ def trial_windows(trial: DrillTrial, window: int = 5, step: int = 5) -> tuple[li
 def _pooled(trials: Sequence[DrillTrial], params: SkillModelParams) -> tuple[list[np.ndarray], np.ndarray]:
     windows, labels = [], []
     for trial in trials:
-        w, lab = trial_windows(trial, params.window, params.window_step)
+        w, lab = trial_windows(trial, params.window, params.window_step, params.feature_units)
         windows += w
         labels.append(lab)
     return windows, np.concatenate(labels) if labels else np.array([], dtype=str)
@@ -181,7 +211,8 @@ class SkillModels:
         return self
 
     def trial_scores(self, trial: DrillTrial) -> TrialScores:
-        windows = feature_windows(trial.features, self.params.window, self.params.window_step)
+        windows = feature_windows(in_units(trial.features, feature_scale(self.params.feature_units)),
+                                  self.params.window, self.params.window_step)
         if not windows:
             raise ValueError(f"the trial is shorter than one window ({self.params.window} samples)")
         log_e = self.expert_.predict_log_proba(windows)
@@ -244,7 +275,7 @@ def recognition_report(trials: Sequence[DrillTrial], folds: Sequence[Fold],
     truth, predicted = [], []
     for fold in folds:
         for j in fold.test:
-            windows, labels = trial_windows(trials[j], params.window, params.window_step)
+            windows, labels = trial_windows(trials[j], params.window, params.window_step, params.feature_units)
             if windows:
                 truth.append(labels)
                 predicted.append(np.asarray(fold.model.predict(windows)).astype(str))
@@ -272,6 +303,7 @@ class DrillingLbG:
     window : n of eq. 15 (5 samples at 50 Hz).
     modulation : eq. 17 map (default: chapter 3, MS in [-2500, 0] -> K in [0, 250] N/m).
     smoothing : moving-average length of the gain (3 in chapter 3).
+    feature_units : the units ``expert`` was trained in (the SI samples pushed are converted).
 
     ``update(features)`` sees the 12 features only.  Attributes after updates:
     ``last_similarity``, ``last_gain``.
@@ -280,9 +312,10 @@ class DrillingLbG:
     reads_true_layer = False
 
     def __init__(self, expert: HCRF, window: int = 5, modulation: LinearModulation = CH3_DRILLING,
-                 smoothing: int = WINDOW_CH3):
+                 smoothing: int = WINDOW_CH3, feature_units: FeatureUnits = "SI"):
         self.expert = expert
         self.window = int(window)
+        self._scale = feature_scale(feature_units)
         self.modulation = modulation
         self._scorer = HCRFWindowScorer(expert, self.window)
         self._filter = MovingAverage(smoothing)
@@ -296,7 +329,7 @@ class DrillingLbG:
 
     def window_log_proba(self, features: np.ndarray) -> np.ndarray:
         """Push one sample (12,); log P(y | O_n) of the last ``window`` samples, (n_classes,)."""
-        return self._scorer.push(0, features)
+        return self._scorer.push(0, in_units(features, self._scale))
 
     def motion_similarity(self, features: np.ndarray) -> float:
         """Push one sample (12,) and return eq. 15, max_y log P(y | O_n)."""
@@ -322,8 +355,8 @@ class TrueLayerLbG(DrillingLbG):
     reads_true_layer = True
 
     def __init__(self, expert: HCRF, window: int = 5, modulation: LinearModulation = CH3_DRILLING,
-                 smoothing: int = WINDOW_CH3):
-        super().__init__(expert, window, modulation, smoothing)
+                 smoothing: int = WINDOW_CH3, feature_units: FeatureUnits = "SI"):
+        super().__init__(expert, window, modulation, smoothing, feature_units)
         self._classes = [str(c) for c in expert.classes_]
 
     def similarity_to_layer(self, features: np.ndarray, layer: Layer) -> float:
@@ -342,17 +375,30 @@ Similarity = Literal["max", "true_layer"]
 
 
 def make_lbg(expert: HCRF, similarity: Similarity, window: int, modulation: LinearModulation,
-             smoothing: int) -> DrillingLbG:
+             smoothing: int, feature_units: FeatureUnits = "SI") -> DrillingLbG:
     """The guidance gain source for a similarity setting (``"max"``: eq. 15, the default)."""
     if similarity == "max":
-        return DrillingLbG(expert, window, modulation, smoothing)
+        return DrillingLbG(expert, window, modulation, smoothing, feature_units)
     if similarity == "true_layer":
-        return TrueLayerLbG(expert, window, modulation, smoothing)
+        return TrueLayerLbG(expert, window, modulation, smoothing, feature_units)
     raise ValueError(f"similarity must be 'max' or 'true_layer' (got {similarity!r})")
 
 
+def motion_similarities(expert: HCRF, trials: Sequence[DrillTrial], similarity: Similarity = "max",
+                        window: int = 5, feature_units: FeatureUnits = "SI") -> list[np.ndarray]:
+    """Per trial, the streaming MS at every sample (the run-time scorer, no gain filter);
+    the first ``window - 1`` values are of partial windows. ``true_layer`` reads the recorded layers."""
+    lbg = make_lbg(expert, similarity, window, CH3_DRILLING, 1, feature_units)
+    out = []
+    for trial in trials:
+        lbg.reset()
+        out.append(np.array([lbg.similarity_to_layer(row, Layer(int(label))) if similarity == "true_layer"
+                             else lbg.motion_similarity(row) for row, label in zip(trial.features, trial.labels)]))
+    return out
+
+
 def pretest_ms_min(expert: HCRF, trials: Sequence[DrillTrial], similarity: Similarity = "max",
-                   percentile: float = 5.0, window: int = 5) -> float:
+                   percentile: float = 5.0, window: int = 5, feature_units: FeatureUnits = "SI") -> float:
     """MS_min from a 'pretest': a low percentile of the expert model's MS over ``trials``.
 
     The thesis chose [MS_min, MS_max] "based on the results of a pretest user
@@ -361,14 +407,8 @@ def pretest_ms_min(expert: HCRF, trials: Sequence[DrillTrial], similarity: Simil
     motions it will meet.  With ``similarity="true_layer"`` the pretest reads the
     recorded layers (that variant reads them at run time too).
     """
-    lbg = make_lbg(expert, similarity, window, CH3_DRILLING, 1)
-    values = []
-    for trial in trials:
-        lbg.reset()
-        for row, label in zip(trial.features, trial.labels):
-            values.append(lbg.similarity_to_layer(row, Layer(int(label))) if similarity == "true_layer"
-                          else lbg.motion_similarity(row))
-    finite = np.asarray(values)[np.isfinite(values)]
+    values = np.concatenate(motion_similarities(expert, trials, similarity, window, feature_units) or [np.zeros(0)])
+    finite = values[np.isfinite(values)]
     if not finite.size:
         raise ValueError("the pretest trials gave no finite motion similarity")
     return float(np.percentile(finite, percentile))

@@ -18,6 +18,17 @@ leave-one-trial-out recognition (``cross_validation: trial``) and skill
 discrimination by comparing the two models on the trial's motion labels
 (``discrimination: label_vote``).
 
+``ms_range: pretest`` (a named option) is the thesis's recipe, "selected based on the
+results of a pretest user study to minimize motion recognition error rate": a pretest
+cohort (``pretest_experts`` experts P-E and ``pretest_residents`` residents P-R, drawn
+from ``pretest_seed``: other people with their own random streams, asserted disjoint from
+every study arm, E-NG and R-NG being also the HCRFs' training sets) drills unguided,
+``trials`` trials each; MS_min = the threshold minimising the balanced window recognition
+error of the expert HCRF's MS on their windows (:mod:`lbg_net.training.pretest`), MS_max
+as printed (0). The curve and its argmin go to ``training.json`` and ``pretest.png``.
+(``calibrated``, the 5th percentile of the R-NG arm's MS, stays a named option.)
+``feature_units: mm`` trains and scores the HCRFs on mm features (:mod:`lbg_net.guidance.drilling`).
+
 ``compare_options`` re-runs the R-LbG subjects -- the same simulated people with
 the same random streams -- under other settings (``none``: no guidance;
 ``zero_gain``: the guidance pipeline with K_max = 0; ``<similarity>/<ms_range>``)
@@ -56,6 +67,7 @@ from lbg_net.guidance.drilling import (
     decide,
     loo_folds,
     make_lbg,
+    motion_similarities,
     pretest_ms_min,
     recognition_report,
 )
@@ -77,9 +89,14 @@ MODES = ("E-NG", "R-LbG", "R-NG")
 METRICS = ("time_s", "rmse_mm", "temperature_c")
 GROUP_CODE = {"E-NG": 0, "R-LbG": 1, "R-NG": 2}  # seeds: (seed, group, subject, trial)
 LEVEL = {"E-NG": "expert", "R-LbG": "resident", "R-NG": "resident"}
-MsRange = Literal["thesis", "calibrated"]
+MsRange = Literal["thesis", "calibrated", "pretest"]
 SIMILARITIES = ("max", "true_layer")
-MS_RANGES = ("thesis", "calibrated")
+MS_RANGES = ("thesis", "calibrated", "pretest")
+#: the pretest cohort's groups: (skill level, group code within the pretest seed's streams).
+#: The codes are E-NG's and R-NG's, so a pretest_seed equal to ``seed`` would draw the same
+#: people as those arms (refused, :meth:`Config.__post_init__`).
+PRETEST = {"P-E": ("expert", 0), "P-R": ("resident", 2)}
+LEVEL.update({mode: level for mode, (level, _) in PRETEST.items()})
 
 
 def option_names() -> tuple[str, ...]:
@@ -111,6 +128,10 @@ class Config:
     ms_min: float = -2500.0
     ms_max: float = 0.0
     ms_calibration_percentile: float = 5.0
+    pretest_experts: int = 3
+    pretest_residents: int = 3
+    pretest_seed: int = 1000
+    feature_units: Literal["SI", "mm"] = "SI"
     k_min: float = 0.0
     k_max: float = 250.0
     smoothing: int = 3
@@ -144,12 +165,24 @@ class Config:
                                   key="compare_options")
         if len(set(self.compare_options)) != len(self.compare_options):
             raise ConfigError("an option is listed twice", key="compare_options")
+        if self.uses_pretest:
+            for name in ("pretest_experts", "pretest_residents"):
+                if getattr(self, name) < 1:
+                    raise ConfigError(f"the pretest needs >= 1 (got {getattr(self, name)})", key=name)
+            from lbg_net.training.pretest import check_cohort_disjoint
+
+            check_cohort_disjoint(_ids(self, PRETEST), _arm_ids(self), key="pretest_seed")
 
     @property
     def model_params(self) -> SkillModelParams:
         return SkillModelParams(expert_hidden=self.expert_hidden, resident_hidden=self.resident_hidden,
                                 sigma2=self.sigma2, max_iter=self.max_iter, window=self.window,
-                                window_step=self.window, random_state=self.seed)
+                                window_step=self.window, random_state=self.seed, feature_units=self.feature_units)
+
+    @property
+    def uses_pretest(self) -> bool:
+        """True if the default or a compared option takes MS_min from the pretest cohort."""
+        return self.ms_range == "pretest" or any(o.endswith("/pretest") for o in self.compare_options)
 
     @property
     def default_option(self) -> str:
@@ -181,9 +214,36 @@ def trial_metrics(trial: DrillTrial) -> dict:
     }
 
 
+def _stream(config: Config, mode: str, subject: int, trial: int) -> tuple[int, int, int, int]:
+    """(entropy, group code, subject, trial) of one random stream: the study's arms draw from
+    ``seed``, the pretest cohort (:data:`PRETEST`) from ``pretest_seed``."""
+    if mode in PRETEST:
+        return config.pretest_seed, PRETEST[mode][1], subject, trial
+    return config.seed, GROUP_CODE[mode], subject, trial
+
+
 def _rng(config: Config, mode: str, subject: int, trial: int) -> np.random.Generator:
     """One stream per (group, subject, trial): trial 0 draws the subject, trial k its k-th noise."""
-    return np.random.default_rng(np.random.SeedSequence(config.seed, spawn_key=(GROUP_CODE[mode], subject, trial)))
+    entropy, *key = _stream(config, mode, subject, trial)
+    return np.random.default_rng(np.random.SeedSequence(entropy, spawn_key=tuple(key)))
+
+
+def _group_size(config: Config, mode: str) -> int:
+    return {"E-NG": config.experts, "R-LbG": config.residents_lbg, "R-NG": config.residents_ng,
+            "P-E": config.pretest_experts, "P-R": config.pretest_residents}[mode]
+
+
+def _ids(config: Config, modes) -> dict[str, set]:
+    """The people (entropy, code, subject) and streams (… , trial) of ``modes``."""
+    people = {_stream(config, m, i, 0)[:3] for m in modes for i in range(_group_size(config, m))}
+    seeds = {_stream(config, m, i, k) for m in modes for i in range(_group_size(config, m))
+             for k in range(config.trials + 1)}
+    return {"people": people, "seeds": seeds}
+
+
+def _arm_ids(config: Config) -> dict[str, set]:
+    return {f"study arm {m}{' (trains the ' + LEVEL[m] + ' HCRF)' if m != 'R-LbG' else ''}/{kind}": ids
+            for m in MODES for kind, ids in _ids(config, [m]).items()}
 
 
 def world(config: Config):
@@ -216,7 +276,7 @@ def _run_group(level: str, mode: str, config: Config, log,
     """Run a group; with ``subjects`` given, replay those people (same skill, same noise).
     With ``pool`` (see :func:`trial_pool`) the trials run in its processes: every trial has
     its own random stream and its own copy of the volume, so the results are the same."""
-    n = {"E-NG": config.experts, "R-LbG": config.residents_lbg, "R-NG": config.residents_ng}[mode]
+    n = _group_size(config, mode)
     skills = [subjects[i].trials[0].skill if subjects else subject_skill(config, mode, i) for i in range(n)]
     jobs = [(config, mode, i, k, skills[i], guidance_factory) for i in range(n) for k in range(config.trials)]
     done = map(_timed_trial, jobs) if pool is None else pool.map(_timed_trial, jobs)
@@ -292,8 +352,10 @@ def _all_methods(models: SkillModels, trial: DrillTrial, scores=None) -> dict[st
     return {m: decide(scores, m, models.threshold_) for m in DISCRIMINATION_METHODS}
 
 
-def guidance_factory(expert, option: str, config: Config, ms_min_calibrated: dict[str, float]):
-    """A factory of fresh gain sources for an option name (None: no guidance)."""
+def guidance_factory(expert, option: str, config: Config, ms_min_calibrated: dict[str, float],
+                     ms_min_pretest: dict[str, float] | None = None):
+    """A factory of fresh gain sources for an option name (None: no guidance).
+    ``ms_min_pretest``: MS_min per similarity from the pretest cohort (``*/pretest`` options)."""
     if option == "none":
         return None
     if option == "zero_gain":
@@ -302,9 +364,14 @@ def guidance_factory(expert, option: str, config: Config, ms_min_calibrated: dic
         similarity, ms_range = option.split("/")
         k_max = config.k_max
     k_min = min(config.k_min, k_max)
-    ms_min = ms_min_calibrated[similarity] if ms_range == "calibrated" else config.ms_min
+    if ms_range == "pretest":
+        if ms_min_pretest is None or similarity not in ms_min_pretest:
+            raise ValueError(f"option {option}: run the pretest cohort first (pretest_ranges)")
+        ms_min = ms_min_pretest[similarity]
+    else:
+        ms_min = ms_min_calibrated[similarity] if ms_range == "calibrated" else config.ms_min
     modulation = LinearModulation(s_min=ms_min, s_max=config.ms_max, k_min=k_min, k_max=k_max)
-    return GuidanceFactory(expert, similarity, config.window, modulation, config.smoothing)
+    return GuidanceFactory(expert, similarity, config.window, modulation, config.smoothing, config.feature_units)
 
 
 @dataclass(frozen=True)
@@ -317,9 +384,11 @@ class GuidanceFactory:
     window: int
     modulation: LinearModulation
     smoothing: int
+    feature_units: str = "SI"
 
     def __call__(self):
-        return make_lbg(self.expert, self.similarity, self.window, self.modulation, self.smoothing)
+        return make_lbg(self.expert, self.similarity, self.window, self.modulation, self.smoothing,
+                        self.feature_units)
 
 
 def _calibrations(models: SkillModels, resident_trials, config: Config) -> dict[str, float]:
@@ -329,9 +398,48 @@ def _calibrations(models: SkillModels, resident_trials, config: Config) -> dict[
     out = {}
     for similarity in sorted(needed):
         value = pretest_ms_min(models.expert_, resident_trials, similarity, config.ms_calibration_percentile,
-                               config.window)
+                               config.window, config.feature_units)
         out[similarity] = min(value, config.ms_max - 1e-6)
     return out
+
+
+def pretest_similarities(config: Config) -> tuple[str, ...]:
+    """The similarities whose MS_min an option takes from the pretest cohort."""
+    needed = {config.similarity} if config.ms_range == "pretest" else set()
+    return tuple(sorted(needed | {o.split("/")[0] for o in config.compare_options if o.endswith("/pretest")}))
+
+
+def pretest_ranges(expert, pretest: dict[str, list[_Subject]], config: Config):
+    """({similarity: MS_min}, {similarity: curve}) of the pretest recipe: the expert HCRF's
+    streaming MS on every full window of the P-E and P-R trials; MS_min = the balanced
+    window-recognition-error threshold (P-E windows expert-like, P-R windows novice-like)."""
+    from lbg_net.training.pretest import recognition_threshold
+
+    ms_min, curves = {}, {}
+    for similarity in pretest_similarities(config):
+        scores = {}
+        for mode, subjects in pretest.items():
+            trials = [t for s in subjects for t in s.trials]
+            per_trial = motion_similarities(expert, trials, similarity, config.window, config.feature_units)
+            scores[mode] = np.concatenate([v[config.window - 1:] for v in per_trial])
+        try:
+            t, curves[similarity] = recognition_threshold(scores["P-E"], scores["P-R"])
+        except ValueError as exc:
+            raise ConfigError(str(exc), key="pretest_experts") from None
+        ms_min[similarity] = min(t, config.ms_max - 1e-6)
+    return ms_min, curves
+
+
+def _write_pretest(out: Path, config: Config, pretest: dict[str, list[_Subject]], ms_min: dict, curves: dict) -> None:
+    from lbg_net.training.pretest import plot_curves
+
+    record = {"pretest": {s: c.to_dict() | {"ms_min": ms_min[s], "ms_max": config.ms_max} for s, c in curves.items()},
+              "cohort": {mode: [{"subject": s.name, "stream": list(_stream(config, mode, s.index, 0)[:3]),
+                                 "trials": len(s.trials)} for s in subjects] for mode, subjects in pretest.items()},
+              "feature_units": config.feature_units}
+    (out / "training.json").write_text(json.dumps(record, indent=2))
+    plot_curves({f"MS ({s})": c for s, c in curves.items()}, out / "pretest.png",
+                title=f"ch. 3 pretest: balanced window recognition error, expert HCRF ({config.feature_units})")
 
 
 def run(config: Config, out_dir, quiet: bool = False, workers: int = 1) -> StudyResult:
@@ -364,7 +472,14 @@ def _run(config: Config, out: Path, log, pool) -> StudyResult:
     models, calibrated = train(config, expert_trials, resident_trials)
     log(f"trained expert HCRF ({params.expert_hidden} states) and resident HCRF "
         f"({params.resident_hidden}) in {time.perf_counter() - t0:.1f} s")
-    factories = {o: guidance_factory(models.expert_, o, config, calibrated)
+    ms_min_pretest = None
+    if config.uses_pretest:
+        cohort = {mode: _run_group(LEVEL[mode], mode, config, log, pool=pool) for mode in PRETEST}
+        ms_min_pretest, curves = pretest_ranges(models.expert_, cohort, config)
+        _write_pretest(out, config, cohort, ms_min_pretest, curves)
+        log("pretest MS_min: " + ", ".join(f"{s} {v:.4g} (error {100 * curves[s].min_error:.1f} %)"
+                                           for s, v in ms_min_pretest.items()))
+    factories = {o: guidance_factory(models.expert_, o, config, calibrated, ms_min_pretest)
                  for o in (config.default_option, *config.compare_options)}
     residents_lbg = _run_group("resident", "R-LbG", config, log,
                                guidance_factory=factories[config.default_option], pool=pool)
@@ -407,7 +522,8 @@ def _run(config: Config, out: Path, log, pool) -> StudyResult:
              for m in DISCRIMINATION_METHODS}
     summary = {
         "config": asdict(config),
-        "ms_range": {"thesis": [config.ms_min, config.ms_max], "calibrated_ms_min": calibrated},
+        "ms_range": {"thesis": [config.ms_min, config.ms_max], "calibrated_ms_min": calibrated,
+                     **({"pretest_ms_min": ms_min_pretest} if ms_min_pretest is not None else {})},
         "discrimination_rate": rates[config.discrimination],
         "discrimination_rates": rates,
         "recognition": {lv: {"accuracy": r.accuracy,

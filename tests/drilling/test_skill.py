@@ -155,3 +155,48 @@ def test_operator_rejects_curved_paths(world):
     bent = np.array([path[0], (path[0] + path[1]) / 2 + [0, 1e-3, 0], path[1]])
     with pytest.raises(ValueError, match="straight"):
         run_trial(volume, bent, SKILL_LEVELS["expert"].mean, np.random.default_rng(0))
+
+
+def test_mm_features_give_the_same_models_and_similarity(data):
+    """feature_units: mm scales position, velocity, acceleration by 1000 before the HCRF; its
+    per-feature standardisation makes MS unit-free (the printed [-2500, 0] covers the same MS)."""
+    from dataclasses import replace
+
+    from lbg_net.guidance.drilling import motion_similarities
+
+    train_e = [t for s in data["expert"] for t in s[:1]]
+    train_r = [t for s in data["resident"] for t in s[:1]]
+    quick = replace(PARAMS, max_iter=10)
+    si = SkillModels(quick).fit(train_e, train_r)
+    mm = SkillModels(replace(quick, feature_units="mm")).fit(train_e, train_r)
+    np.testing.assert_allclose(mm.expert_.feature_mean_[:9], 1e3 * si.expert_.feature_mean_[:9], rtol=1e-9)
+    held = data["resident"][0][2]
+    a, b = si.trial_scores(held), mm.trial_scores(held)
+    np.testing.assert_allclose(b.expert_ms, a.expert_ms, atol=1e-6)
+    ms_si = motion_similarities(si.expert_, [held])[0]
+    ms_mm = motion_similarities(mm.expert_, [held], feature_units="mm")[0]
+    np.testing.assert_allclose(ms_mm, ms_si, atol=1e-6)
+    # the models see what they were trained on: mm models fed SI features give other scores
+    assert not np.allclose(motion_similarities(mm.expert_, [held])[0], ms_si, atol=1e-3)
+    with pytest.raises(ValueError, match="feature_units"):
+        SkillModelParams(feature_units="inch")
+
+
+def test_pretest_range_is_the_recognition_threshold_of_the_cohort(data, models):
+    """MS_min of ms_range: pretest: the balanced-error threshold between the expert HCRF's MS
+    on the pretest experts' full windows and on the pretest residents'."""
+    from lbg_net.guidance.drilling import motion_similarities
+    from lbg_net.study.ch3 import Config, _Subject, pretest_ranges
+    from lbg_net.training.pretest import recognition_threshold
+
+    cfg = Config(ms_range="pretest", compare_options=("none", "true_layer/pretest"))
+    cohort = {"P-E": [_Subject("P-E-01", "expert", "P-E", 0, [data["expert"][0][2], data["expert"][1][2]])],
+              "P-R": [_Subject("P-R-01", "resident", "P-R", 0, [data["resident"][0][2], data["resident"][1][2]])]}
+    ms_min, curves = pretest_ranges(models.expert_, cohort, cfg)
+    assert set(ms_min) == {"max", "true_layer"}
+    e = np.concatenate([v[4:] for v in motion_similarities(models.expert_, cohort["P-E"][0].trials)])
+    r = np.concatenate([v[4:] for v in motion_similarities(models.expert_, cohort["P-R"][0].trials)])
+    t, curve = recognition_threshold(e, r)
+    assert ms_min["max"] == pytest.approx(min(t, -1e-6)) and curves["max"].min_error == curve.min_error
+    assert -math.log(5) <= ms_min["max"] < 0.0  # a log posterior over the five layers
+    assert curves["max"].n_expert == e.size and curves["max"].n_novice == r.size

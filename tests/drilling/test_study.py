@@ -44,6 +44,27 @@ def test_bad_config_names_the_key(tmp_path):
     assert "similarity" in str(err.value)
 
 
+def test_a_pretest_cohort_drawing_the_arms_people_is_refused_by_name(tmp_path):
+    """pretest_seed = seed: the P-E / P-R cohort would be the E-NG / R-NG people, who also
+    train the HCRFs: the config is refused naming the file and the key (nothing run)."""
+    bad = tmp_path / "overlap.yaml"
+    bad.write_text("study: ch3\nseed: 4\nms_range: pretest\npretest_seed: 4\n")
+    with pytest.raises(ConfigError, match=r"overlap\.yaml: pretest_seed: the pretest cohort shares \d+ people with "
+                                          r"study arm E-NG \(trains the expert HCRF\)"):
+        load_study(bad)
+    bad.write_text("study: ch3\nseed: 4\ncompare_options: [none, max/pretest]\npretest_seed: 4\n")
+    with pytest.raises(ConfigError, match="pretest_seed"):
+        load_study(bad)
+    bad.write_text("study: ch3\nseed: 4\nms_range: pretest\npretest_residents: 0\n")
+    with pytest.raises(ConfigError, match="pretest_residents"):
+        load_study(bad)
+    bad.write_text("study: ch3\nseed: 4\nms_range: pretest\n")
+    _, config = load_study(bad)  # pretest_seed 1000: other people
+    from lbg_net.study.ch3 import PRETEST, _ids
+    ids = _ids(config, PRETEST)
+    assert len(ids["people"]) == config.pretest_experts + config.pretest_residents
+
+
 def test_the_shipped_configs_are_the_thesis_method():
     for path in (SMALL, FULL):
         _, config = load_study(path)
