@@ -629,8 +629,11 @@ def set_ranges(out: Path, cfg: StylusTrainingConfig, hmm_files: list[str], exper
             f"-> K [{cfg.k_min:g}, {cfg.k_max:g}] N/m"
         )
     if curves:
-        plot_curves(curves, out / "pretest.png", title=f"ch. 2 pretest: balanced window recognition error "
-                                                        f"({cfg.feature_units} features)")
+        shift = units_shift(cfg)
+        named = {(f"hmm (engine scores; {cfg.feature_units} = engine - {shift:.1f})" if kind == "hmm" and shift
+                  else kind): c for kind, c in curves.items()}
+        plot_curves(named, out / "pretest.png", title=f"ch. 2 pretest: balanced window recognition error "
+                                                       f"(range in {cfg.feature_units} features)")
     return scales, ranges
 
 
