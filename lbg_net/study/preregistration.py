@@ -164,9 +164,13 @@ TABLES: dict[str, tuple[tuple[str, str, str], ...]] = {
         ("training.k_max", THESIS, "eq. 10: K in [0, 222] N/m; Phantom stable below 1015 N/m"),
         ("training.thesis_s_min", THESIS, "eq. 10: GS in [-400, 0]"),
         ("training.thesis_s_max", THESIS, "eq. 10: GS in [-400, 0]"),
-        ("training.calibration", "option", "docs/chapter2.md: 'thesis' uses the printed GS range"),
+        ("training.calibration", "option", "docs/chapter2.md: 'thesis' uses the printed GS range; 'pretest' the "
+                                           "thesis's recipe (GS_min = the balanced window-recognition-error "
+                                           "threshold of the pretest cohort, lbg_net/training/pretest.py)"),
         ("training.s_min_percentile", "pretest_cohort",
-         "docs/chapter2.md: with calibration 'pretest', GS_min = this percentile of the pretest novices' scores"),
+         "docs/chapter2.md: with calibration 'percentile', GS_min = this percentile of the pretest novices' scores"),
+        ("training.pretest_experts", "pretest_cohort",
+         "docs/chapter2.md: the pretest cohort's experts (calibration 'pretest'; other people, asserted)"),
         ("training.pretest_novices", "pretest_cohort", "docs/chapter2.md: the pretest cohort's size (other people)"),
         ("training.heldout_users", "pretest_cohort", "docs/chapter2.md: held-out experts calibrating GS_max"),
         ("training.target_gain", THESIS, "ch. 2 CS-HG's 118 N/m: the HCRF range's target (docs/chapter2.md)"),
@@ -184,7 +188,12 @@ TABLES: dict[str, tuple[tuple[str, str, str], ...]] = {
         ("k_max", THESIS, "eq. 17: K in [0, 250] N/m"),
         ("sigma2", "option", "eq. 13's sigma^2 (the thesis gives no value): docs/chapter3.md"),
         ("ms_calibration_percentile", "pretest_cohort",
-         "docs/chapter3.md: the 'calibrated' MS_min = this percentile of the pretest residents' scores"),
+         "docs/chapter3.md: the 'calibrated' MS_min = this percentile of the R-NG residents' scores"),
+        ("ms_range", "option", "docs/chapter3.md: 'thesis' the printed range; 'pretest' the thesis's recipe "
+                               "(MS_min = the balanced window-recognition-error threshold of the pretest cohort)"),
+        ("pretest_experts", "pretest_cohort", "docs/chapter3.md: the pretest cohort's experts (ms_range 'pretest')"),
+        ("pretest_residents", "pretest_cohort", "docs/chapter3.md: the pretest cohort's residents (ms_range 'pretest')"),
+        ("pretest_seed", "design", "the pretest cohort's entropy (disjoint from every arm, asserted)"),
         ("experts", "design", "ch. 3: 5 experts"),
         ("residents_lbg", "design", "ch. 3: 7 residents with LbG"),
         ("residents_ng", "design", "ch. 3: 7 residents without guidance"),
@@ -205,7 +214,10 @@ TABLES: dict[str, tuple[tuple[str, str, str], ...]] = {
          "S_min = this percentile of the pretest novices' window scores (training.calibration_runs "
          "novices, other people: docs/chapter4.md)"),
         ("training.calibration_runs", "pretest_cohort",
-         "the pretest cohort: novices for S_min, held-out expert runs for S_max (median), disjoint people"),
+         "the pretest cohort: novices for S_min, held-out expert runs for S_max (median), disjoint people; "
+         "with s_range 'pretest' also as many experts who gave no demonstration"),
+        ("training.s_range", "option", "docs/chapter4.md: 'percentile'; 'pretest' the thesis's recipe (S_min = "
+                                       "the balanced window-recognition-error threshold of the pretest cohort)"),
         ("training.stiffness_max", "option", "K_LbG top, set by hand (rule: training.stiffness_max: rule)"),
         ("training.damping_max", "option",
          "B_LbG top, set by hand and cut 0.05 -> 0.01 after seeing results (rule: training.damping_max: rule)"),
