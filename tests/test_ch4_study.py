@@ -8,7 +8,7 @@ import json
 
 import pytest
 
-from lbg_net.study.ch4 import CONTROL, METRICS, MODES
+from lbg_net.study.ch4 import CONTROL, METRICS, MODES, TANK_ARM
 from lbg_net.study.ch4_thesis import CLAIMS
 
 pytestmark = pytest.mark.slow
@@ -17,11 +17,18 @@ pytestmark = pytest.mark.slow
 def test_small_ch4_study(small_study):
     result, table, out = small_study("ch4")  # configs/experiments/ch4_small.yaml, run once a session
     rows = list(csv.DictReader(open(out / "trials.csv")))
-    assert {r["mode"] for r in rows} == set(MODES) | {CONTROL}
-    assert len(result.records) == 4 * 1 * (len(MODES) + 1)
+    # the three modes, the negative control and the tank arm (each guided mode again with
+    # the tank; the study renders without one, as the thesis: issue 24)
+    tank = {m + TANK_ARM for m in MODES if m != "NG"}
+    assert {r["mode"] for r in rows} == set(MODES) | {CONTROL} | tank
+    assert len(result.records) == 4 * 1 * (len(MODES) + 1 + len(tank))
     for mode in MODES:
         assert mode in table
-    assert CONTROL not in table  # the control arm is reported apart, not in the ANOVA
+    for arm in (CONTROL, *tank):
+        assert arm not in table  # the control and tank arms are reported apart, not in the ANOVA
+    report = (out / "tank_arm.txt").read_text()
+    for mode in ("SG-VIC", "MG-VIC"):   # every guided mode paired with its tank run on the 4 subjects
+        assert f"  {mode:<8} obstacles_hit_pct" in report and "(4 pairs)" in report
     for metric in METRICS:
         assert metric in table and (out / f"{metric}.png").exists()
     assert "F(2,6)" in table

@@ -12,3 +12,7 @@ square_side_m: 0.10
 modes: [NHG, CS-HG, HMM-HG]
 skill_low: 0.0
 skill_high: 0.4
+training:
+  calibration: pretest   # the thesis's pretest recipe (issue 24)
+  feature_units: mm
+passivity: none         # the thesis's renderer

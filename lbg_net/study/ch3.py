@@ -270,7 +270,7 @@ def train(config: Config, expert_trials, resident_trials) -> tuple[SkillModels, 
     return models, _calibrations(models, resident_trials, config)
 
 
-def _run_group(level: str, mode: str, config: Config, log,
+def run_group(level: str, mode: str, config: Config, log,
                guidance_factory: Callable[[], object] | None = None, subjects=None,
                pool: Executor | None = None) -> list[_Subject]:
     """Run a group; with ``subjects`` given, replay those people (same skill, same noise).
@@ -463,8 +463,8 @@ def run(config: Config, out_dir, quiet: bool = False, workers: int = 1) -> Study
 def _run(config: Config, out: Path, log, pool) -> StudyResult:
     params = config.model_params
 
-    experts = _run_group("expert", "E-NG", config, log, pool=pool)
-    residents_ng = _run_group("resident", "R-NG", config, log, pool=pool)
+    experts = run_group("expert", "E-NG", config, log, pool=pool)
+    residents_ng = run_group("resident", "R-NG", config, log, pool=pool)
     expert_trials = [t for s in experts for t in s.trials]
     resident_trials = [t for s in residents_ng for t in s.trials]
 
@@ -474,20 +474,20 @@ def _run(config: Config, out: Path, log, pool) -> StudyResult:
         f"({params.resident_hidden}) in {time.perf_counter() - t0:.1f} s")
     ms_min_pretest = None
     if config.uses_pretest:
-        cohort = {mode: _run_group(LEVEL[mode], mode, config, log, pool=pool) for mode in PRETEST}
+        cohort = {mode: run_group(LEVEL[mode], mode, config, log, pool=pool) for mode in PRETEST}
         ms_min_pretest, curves = pretest_ranges(models.expert_, cohort, config)
         _write_pretest(out, config, cohort, ms_min_pretest, curves)
         log("pretest MS_min: " + ", ".join(f"{s} {v:.4g} (error {100 * curves[s].min_error:.1f} %)"
                                            for s, v in ms_min_pretest.items()))
     factories = {o: guidance_factory(models.expert_, o, config, calibrated, ms_min_pretest)
                  for o in (config.default_option, *config.compare_options)}
-    residents_lbg = _run_group("resident", "R-LbG", config, log,
+    residents_lbg = run_group("resident", "R-LbG", config, log,
                                guidance_factory=factories[config.default_option], pool=pool)
     options = {config.default_option: residents_lbg}
     for option in config.compare_options:
         if option not in options:
             log(f"option {option}: replaying the R-LbG subjects")
-            options[option] = _run_group("resident", "R-LbG", config, log,
+            options[option] = run_group("resident", "R-LbG", config, log,
                                          guidance_factory=factories[option], subjects=residents_lbg, pool=pool)
 
     # Table 5 (leave one trial out, or one subject) and the discrimination, from the same folds.

@@ -66,9 +66,12 @@ def test_a_pretest_cohort_drawing_the_arms_people_is_refused_by_name(tmp_path):
 
 
 def test_the_shipped_configs_are_the_thesis_method():
+    """Eq. 15-17 as printed, with MS_min by the thesis's pretest recipe (issue 24; the
+    printed MS_min -2500 stays as the `max/thesis` option) and the Phantom's mm."""
     for path in (SMALL, FULL):
         _, config = load_study(path)
-        assert (config.similarity, config.ms_range, config.ms_min, config.ms_max) == ("max", "thesis", -2500.0, 0.0)
+        assert (config.similarity, config.ms_range, config.ms_min, config.ms_max) == ("max", "pretest", -2500.0, 0.0)
+        assert config.feature_units == "mm" and "max/thesis" in config.compare_options
         assert (config.k_min, config.k_max, config.smoothing, config.window) == (0.0, 250.0, 3, 5)
         assert (config.discrimination, config.cross_validation) == ("label_vote", "trial")
 

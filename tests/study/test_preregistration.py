@@ -123,11 +123,15 @@ def test_rule_options_resolve_to_the_preregistered_values(tmp_path):
     assert values["derived.guidance_damping_ratio"].value == pytest.approx(0.5)
     assert resolved.tank == ch4.TankParams(initial_j=4.5, max_j=4.5, refill_fraction=1.0, refill_w=0.0)
     assert ch4.base_setup(resolved).tank.max_j == 4.5
-    # the defaults are untouched: the committed studies run as before
-    _, default = _ch4(tmp_path)
-    assert ch4.resolve(default) == default and default.tank == ch4.WHEEL_TANK and default.passivity == "tank"
-    _, off = _ch4(tmp_path, passivity="none")
-    assert ch4.base_setup(ch4.resolve(off)).passivity == "none"
+    # the shipped config pre-registers both rules (zeta 0.7) and the thesis's renderer with
+    # the tank as its own arm (issue 24)
+    _, shipped = _ch4(tmp_path)
+    resolved = ch4.resolve(shipped)
+    assert resolved.training.stiffness_max == pytest.approx(0.24)
+    assert resolved.training.damping_max == pytest.approx(2 * 0.7 * math.sqrt(0.24 * 0.04 * 0.18))
+    assert shipped.passivity == "none" and shipped.tank_arm and ch4.base_setup(resolved).passivity == "none"
+    _, on = _ch4(tmp_path, passivity="tank", tank_arm=False)
+    assert ch4.base_setup(ch4.resolve(on)).passivity == "tank"
 
 
 def test_bad_sizing_inputs_name_the_file_and_key(tmp_path):
@@ -147,7 +151,7 @@ def test_bad_sizing_inputs_name_the_file_and_key(tmp_path):
 
 def test_the_tank_arm_needs_the_thesis_renderer(tmp_path):
     with pytest.raises(ConfigError, match=r"ch4_test.yaml: tank_arm: .*use passivity: none"):
-        _ch4(tmp_path, tank_arm=True)
+        _ch4(tmp_path, passivity="tank", tank_arm=True)
     _, cfg = _ch4(tmp_path, tank_arm=True, passivity="none", paired_noise=False)
     assert cfg.tank_arms() == ["SG-VIC", "MG-VIC"]
     # unpaired: every arm its own track (3 modes + zero-gain control + 2 tank arms)
@@ -230,10 +234,10 @@ def test_a_changed_preregistration_stops_the_run_with_nothing_written(tmp_path, 
 
 
 def test_a_changed_rule_input_names_the_rule(tmp_path):
-    path, cfg = _ch4(tmp_path, training={"damping_max": "rule"})
+    path, cfg = _ch4(tmp_path, training={"damping_max": "rule", "stiffness_max": 0.8})
     file = tmp_path / prereg.FILE
     prereg.write(file, prereg.document("ch4", _entries("ch4", cfg, str(path)), str(path)))
-    _, changed = _ch4(tmp_path, training={"damping_max": "rule"}, sizing={"zeta": 0.9})
+    _, changed = _ch4(tmp_path, training={"damping_max": "rule", "stiffness_max": 0.8}, sizing={"zeta": 0.9})
     with pytest.raises(ConfigError, match=r"preregistration.json: training.damping_max: value changed "
                                           r".*\(0.1062\d* -> 0.1366\d*\)"):
         prereg.check_unchanged(file, prereg.document("ch4", _entries("ch4", changed), str(path)))

@@ -83,6 +83,7 @@ def test_shipped_small_config_trains_in_the_run_and_caches(small_study, tmp_path
     again = yaml.safe_load((first / CONFIG_COPY).read_text())
     again.update(subjects=2, tasks=["square"], modes=["HMM-HG", "HCRF-HG"])
     (tmp_path / "again.yaml").write_text(yaml.safe_dump(again))
+    (out / "preregistration.json").unlink()   # another study into the folder: a new pre-registration
     run_study(tmp_path / "again.yaml", out, quiet=True)
     assert (out / "models" / "training.json").stat().st_mtime_ns == stamp  # cached, not retrained
     # ... and the cached models drive exactly as in the first run (n_ms is normalised over a study)

@@ -281,7 +281,8 @@ class SimulatedDrill:
         config = json.dumps(dataclasses.asdict(self.cfg), sort_keys=True, default=str)
         if mark.is_file() and json.loads(mark.read_text())["config"] == config:
             self.log(f"using the trained chapter 3 models in {models}")
-            calibrated = json.loads(mark.read_text())["calibrated"]
+            saved = json.loads(mark.read_text())
+            calibrated, ms_min_pretest = saved["calibrated"], saved.get("pretest")
             expert = load_model(models / "expert_hcrf.npz").model
         else:
             drills = {"expert": [], "resident": []}
@@ -293,11 +294,17 @@ class SimulatedDrill:
             self.log(f"training the chapter 3 models on {len(drills['expert'])} expert and "
                      f"{len(drills['resident'])} resident drills (once per study)")
             trained, calibrated = ch3.train(self.cfg, drills["expert"], drills["resident"])
+            expert = trained.expert_
+            ms_min_pretest = None
+            if self.cfg.uses_pretest:   # the pretest cohort: its own people and streams, as the study's
+                cohort = {mode: ch3.run_group(ch3.LEVEL[mode], mode, self.cfg, self.log) for mode in ch3.PRETEST}
+                ms_min_pretest, _ = ch3.pretest_ranges(expert, cohort, self.cfg)
+                self.log("pretest MS_min: " + ", ".join(f"{k} {v:.4g}" for k, v in ms_min_pretest.items()))
             models.mkdir(parents=True, exist_ok=True)
             ch3.save_models(models, trained, self.cfg)
-            mark.write_text(json.dumps({"config": config, "calibrated": calibrated}))   # last: the training is whole
-            expert = trained.expert_
-        self.lbg = ch3.guidance_factory(expert, self.cfg.default_option, self.cfg, calibrated)
+            mark.write_text(json.dumps({"config": config, "calibrated": calibrated,   # last: the training is whole
+                                        "pretest": ms_min_pretest}))
+        self.lbg = ch3.guidance_factory(expert, self.cfg.default_option, self.cfg, calibrated, ms_min_pretest)
         return self.lbg
 
     def close(self) -> None:
