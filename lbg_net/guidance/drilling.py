@@ -254,13 +254,21 @@ class Fold:
     model: HCRF
 
 
+def _fit_fold(job) -> object:
+    trials, n_hidden, params = job
+    return fit_hcrf(trials, n_hidden, params)
+
+
 def loo_folds(trials: Sequence[DrillTrial], n_hidden: int, params: SkillModelParams,
-              groups: Sequence | None = None, on_fold=None) -> list[Fold]:
-    """Leave one trial out (or one group, e.g. a subject): a model per fold, trained on the rest."""
-    folds = []
+              groups: Sequence | None = None, on_fold=None, pool=None) -> list[Fold]:
+    """Leave one trial out (or one group, e.g. a subject): a model per fold, trained on the rest.
+    With ``pool`` (a ``concurrent.futures`` executor) the folds are fitted in its processes:
+    each fit depends on its training trials and ``params`` only, so the folds are the same."""
     splits = leave_one_out(len(trials), groups)
-    for i, (train, test) in enumerate(splits):
-        model = fit_hcrf([trials[j] for j in train], n_hidden, params)
+    jobs = [([trials[j] for j in train], n_hidden, params) for train, _ in splits]
+    fitted = map(_fit_fold, jobs) if pool is None else pool.map(_fit_fold, jobs)
+    folds = []
+    for i, ((_, test), model) in enumerate(zip(splits, fitted)):
         folds.append(Fold(tuple(int(j) for j in test), model))
         if on_fold is not None:
             on_fold(i, len(splits))

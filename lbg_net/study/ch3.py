@@ -496,7 +496,7 @@ def _run(config: Config, out: Path, log, pool) -> StudyResult:
                                     ("resident", residents_ng, params.resident_hidden)):
         trials = [t for s in subjects for t in s.trials]
         t0 = time.perf_counter()
-        folds[level] = loo_folds(trials, hidden, params, _groups(subjects, config.cross_validation))
+        folds[level] = loo_folds(trials, hidden, params, _groups(subjects, config.cross_validation), pool=pool)
         recognition[level] = recognition_report(trials, folds[level], params)
         log(f"{level} recognition ({config.cross_validation} LOO, {time.perf_counter() - t0:.1f} s): "
             f"{100 * recognition[level].accuracy:.1f} %")

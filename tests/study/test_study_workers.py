@@ -16,7 +16,7 @@ from lbg_net.study import ch3
 TINY = {"study": "ch3", "experts": 1, "residents_lbg": 1, "residents_ng": 1, "trials": 2, "seed": 5,
         "path": "shallow", "spacing_m": 0.001, "cortical_thickness_m": 0.0015, "max_time_s": 20.0,
         "max_iter": 10, "compare_options": ["none", "max/calibrated"]}
-COMPARED = ("trials.csv", "table.txt", "summary.json", "recognition.txt", "discrimination.txt",
+COMPARED = ("trials.csv", "table.txt", "summary.json", "recognition.txt", "discrimination.txt",  # LOO folds: the pool too
             "options/trials.csv")
 
 
