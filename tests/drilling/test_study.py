@@ -93,9 +93,12 @@ def test_small_study_writes_every_table_column(small_study):
         trials = list(csv.DictReader(fh))
     assert len(trials) == 3 * 2 * 2  # 3 groups x 2 subjects x 2 trials
     assert {r["mode"] for r in trials} == {"E-NG", "R-LbG", "R-NG"}
-    # thesis range: eq. 15 is a log posterior >= -ln 5, so K <= 250 ln 5 / 2500 N/m
-    assert all(0 < float(r["mean_gain_n_m"]) <= 0.161 for r in trials if r["mode"] == "R-LbG")
+    # the pretest range guides: K within eq. 17's [0, 250] N/m and above the printed range's
+    # ceiling (eq. 15 is a log posterior >= -ln 5, so [-2500, 0] gives K <= 0.161 N/m)
+    assert all(0.161 < float(r["mean_gain_n_m"]) <= 250.0 for r in trials if r["mode"] == "R-LbG")
     assert all(float(r["mean_gain_n_m"]) == 0 for r in trials if r["mode"] != "R-LbG")
+    pretest = json.loads((out / "training.json").read_text())["pretest"]["max"]
+    assert pretest["ms_max"] == 0.0 and pretest["ms_min"] == pretest["threshold"] < 0.0
     for name in ("table.txt", "time_s.png", "rmse_mm.png", "temperature_c.png", "recognition.txt",
                  "discrimination.txt", "thesis_comparison.md", "expert_hcrf.npz", "resident_hcrf.npz",
                  "options/table.txt", "options/trials.csv"):
@@ -103,11 +106,11 @@ def test_small_study_writes_every_table_column(small_study):
     summary = json.loads((out / "summary.json").read_text())
     assert 0.0 <= summary["discrimination_rate"] <= 1.0
     options = summary["options"]
-    assert set(options) == {"max/thesis", "none", "zero_gain", "max/calibrated"}
+    assert set(options) == {"max/pretest", "none", "zero_gain", "max/thesis"}
     # the negative control: the guidance pipeline with K_max = 0 is exactly no guidance
     for metric in ("time_s", "rmse_mm", "temperature_c"):
         assert options["zero_gain"][metric] == options["none"][metric]
-    assert options["max/calibrated"]["mean_gain_n_m"] > 1.0  # the calibrated range does guide
+    assert 0 < options["max/thesis"]["mean_gain_n_m"] <= 0.161  # the printed range: nearly inert
     comparison = (out / "thesis_comparison.md").read_text()
     assert comparison.count("| time_s |") == 4 and "R-LbG vs R-NG" in comparison
     for level in ("expert", "resident"):
