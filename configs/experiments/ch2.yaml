@@ -39,3 +39,4 @@ training:
   hcrf_range: posterior # HCRF GS in [-ln 6, 0] (eq. 8's whole domain); or thesis ([-400, 0] as printed)
   feature_units: mm     # as the Phantom reports (OpenHaptics: mm); or SI
 passivity: none         # the thesis's renderer (no energy tank); tank: docs/passivity.md
+negative_control: true     # HMM-HG with the gain range [0, 0] on NHG's noise: must equal NHG (negative_control.txt)

@@ -23,3 +23,4 @@ training:
   hcrf_hidden: 4
   hcrf_max_iter: 25
 passivity: none         # the thesis's renderer
+negative_control: true     # HMM-HG with the gain range [0, 0] on NHG's noise: must equal NHG (negative_control.txt)

@@ -90,6 +90,9 @@ class Config:
     max_time_s: float = 60.0
     constant_stiffness: float = 118.0
     damping: float = 0.0
+    #: an extra arm, HMM-HG with the gain range [0, 0] on NHG's noise: it must equal NHG to
+    #: the last bit (negative_control.txt; not in the tables)
+    negative_control: bool = False
     #: the stylus renderer's energy tank: ``tank`` (STYLUS_TANK, hand-sized: docs/passivity.md)
     #: or ``none`` (the law as printed, as the thesis; docs/preregistration.md)
     passivity: Passivity = "tank"
@@ -179,12 +182,13 @@ def subject_draws(config: Config) -> list[float]:
 
 def run_trial(config: Config, engine, setup: TrialSetup, task: TaskPath, task_name: str, t_index: int,
               name: str, i: int, u: float, skill, k: int, mode: str,
-              guidance: StylusGuidanceConfig | None = None) -> tuple[dict, np.ndarray]:
+              guidance: StylusGuidanceConfig | None = None, noise_of: str | None = None) -> tuple[dict, np.ndarray]:
     """One trial of subject ``name`` (index ``i``, skill position ``u``) in ``mode``: its record
-    (without ``n_ms``, see :func:`add_n_ms`) and the step times of its 50 Hz loop."""
+    (without ``n_ms``, see :func:`add_n_ms`) and the step times of its 50 Hz loop.
+    ``noise_of``: draw the noise of that mode's trial instead (the negative control)."""
     gcfg = guidance or StylusGuidanceConfig(mode=GUIDANCE_MODE[mode], constant_stiffness=config.constant_stiffness,
                                             damping=config.damping)
-    seed = trial_seed(config, i, t_index, k, mode)
+    seed = trial_seed(config, i, t_index, k, noise_of or mode)
     trial = run_guided_trial(task, skill, seed=seed, guidance=StylusGuidance(gcfg, task.points), engine=engine,
                              setup=setup, timing=True)
     m = trial.metrics
@@ -198,6 +202,22 @@ def run_trial(config: Config, engine, setup: TrialSetup, task: TaskPath, task_na
         "finished": bool(m["finished"]),
     }
     return record, trial.step_times_s
+
+
+CONTROL = "HMM-HG zero-gain"
+CONTROL_METRICS = ("time_s", "path_length_m", "aae_deg", "rmse_mm", "ms_cost", "mean_stiffness_n_m")
+
+
+def negative_control_text(records: list[dict], controls: list[dict]) -> str:
+    """Largest |zero-gain HMM-HG − NHG| per metric over the paired trials (same noise)."""
+    ng = {(r["subject"], r["task"], r["trial"]): r for r in records if r["mode"] == "NHG"}
+    lines = [f"negative control: {CONTROL} (HMM-HG, gain range [0, 0], NHG's noise) vs NHG, "
+             f"{len(controls)} paired trials"]
+    for metric in CONTROL_METRICS:
+        worst = max((abs(float(c[metric]) - float(ng[(c["subject"], c["task"], c["trial"])][metric]))
+                     for c in controls), default=float("nan"))
+        lines.append(f"  {metric:<22} max |difference| = {worst:.6g}")
+    return "\n".join(lines) + "\n"
 
 
 def add_n_ms(records: list[dict]) -> None:
@@ -235,7 +255,12 @@ def run(config: Config, out_dir, quiet: bool = False,
         if m in config.modes
     }
     setup = TrialSetup(max_time_s=config.max_time_s, passivity=config.passivity)
-    records, step_times = [], {m: [] for m in config.modes}
+    control = None
+    if config.negative_control and "HMM-HG" in engines and "NHG" in config.modes:
+        from lbg_net.study.ch4 import zero_gain
+
+        control = InferenceEngine(zero_gain(load_inference_spec(models / HMM_SPEC)))
+    records, step_times, controls = [], {m: [] for m in config.modes}, []
     for i, u in enumerate(subject_draws(config)):
         name = f"s{i + 1:02d}"
         skill = subject_skill(config, u, name)
@@ -260,6 +285,12 @@ def run(config: Config, out_dir, quiet: bool = False,
                         f"K={m['mean_stiffness_n_m']:.0f} N/m "
                         f"({time.perf_counter() - t0:.1f} s wall)"
                     )
+                if control is not None:
+                    record, _ = run_trial(config, control, setup, task, task_name, t_index, name, i, u, skill, k,
+                                          "HMM-HG", noise_of="NHG")
+                    controls.append({**record, "mode": CONTROL})
+    if control is not None:
+        (out / "negative_control.txt").write_text(negative_control_text(records, controls))
     add_n_ms(records)
     verdicts = write_thesis_tables(records, config.modes, config.tasks, out)
     _write_summary(out, config, models, step_times, records, verdicts)
