@@ -5,7 +5,8 @@
 #   lbg-net experiment configs/experiments/ch2.yaml --out results/ch2
 # The gesture models are trained in the run on basic-gesture strokes (never on the
 # square or the peg route) and cached in <out>/models; set models_dir to reuse a
-# `lbg-net demonstrate ch2` folder. Thesis-form eq. 10 ranges by default.
+# `lbg-net demonstrate ch2` folder. Eq. 10's GS_min from the pretest recipe by default
+# (issue 24; docs/preregistration.md).
 study: ch2
 subjects: 18
 trials: 1
@@ -31,6 +32,11 @@ training:
   window: 5             # 0.1 s at 50 Hz
   filter_window: 3      # 3-point moving average of K
   k_max: 222.0          # eq. 10: K in [0, 222] N/m
-  calibration: thesis   # HMM GS in [-400, 0]; or mean_gain | percentile (see lbg_net/training/stylus.py)
+  # issue 24: the thesis's pretest recipe (GS_min = the threshold minimising the pretest
+  # cohort's balanced window recognition error, GS_max as printed); printed constants:
+  # calibration: thesis; also mean_gain | percentile (lbg_net/training/stylus.py)
+  calibration: pretest
   hcrf_range: posterior # HCRF GS in [-ln 6, 0] (eq. 8's whole domain); or thesis ([-400, 0] as printed)
-  feature_units: SI     # or mm: [-400, 0] read as log-likelihoods of features in mm
+  feature_units: mm     # as the Phantom reports (OpenHaptics: mm); or SI
+passivity: none         # the thesis's renderer (no energy tank); tank: docs/passivity.md
+negative_control: true     # HMM-HG with the gain range [0, 0] on NHG's noise: must equal NHG (negative_control.txt)

@@ -11,6 +11,8 @@ modes: [NHG, CS-HG, HMM-HG, HCRF-HG]
 skill_low: 0.0
 skill_high: 0.3
 training:
+  calibration: pretest   # the thesis's pretest recipe (issue 24)
+  feature_units: mm
   users: 2
   repetitions: 3
   heldout_users: 1
@@ -20,3 +22,5 @@ training:
   n_iter: 5
   hcrf_hidden: 4
   hcrf_max_iter: 25
+passivity: none         # the thesis's renderer
+negative_control: true     # HMM-HG with the gain range [0, 0] on NHG's noise: must equal NHG (negative_control.txt)

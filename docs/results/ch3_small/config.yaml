@@ -12,4 +12,8 @@ spacing_m: 0.001
 cortical_thickness_m: 0.0015
 max_time_s: 40.0
 max_iter: 40
-compare_options: [none, zero_gain, max/calibrated]   # the true-layer ablations: tests/study/test_ch3_runtime_path.py and ch3.yaml
+ms_range: pretest          # the thesis's pretest recipe (issue 24)
+feature_units: mm
+pretest_experts: 1
+pretest_residents: 1
+compare_options: [none, zero_gain, max/thesis]   # the true-layer ablations: tests/study/test_ch3_runtime_path.py and ch3.yaml

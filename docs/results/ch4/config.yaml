@@ -11,6 +11,9 @@ seed: 0
 track_seed: 0                 # test tracks 0..39; training tracks from training.track_seed (10000)
 tracks: {cones: 4}
 training:
+  s_range: pretest        # issue 24: S_min by the pretest recipe (docs/chapter4.md)
+  damping_max: rule       # zeta 0.7 on the wheel inertia at d_ref (docs/preregistration.md)
+  stiffness_max: rule     # a full-lock error at d_ref asks the torque limit
   demonstrations: 8
   experts: 4
   calibration_runs: 4
@@ -18,3 +21,5 @@ training:
 guidance: {pedal_gain_scale: 10.0}
 negative_control: true
 recognition: {enabled: true}
+passivity: none            # the thesis's renderer (no tank)
+tank_arm: true             # the tank measured as its own arm (tank_arm.txt)

@@ -7,6 +7,9 @@ seed: 0
 track_seed: 0
 tracks: {cones: 2}
 training:
+  s_range: pretest        # issue 24: S_min by the pretest recipe (docs/chapter4.md)
+  damping_max: rule       # zeta 0.7 on the wheel inertia at d_ref (docs/preregistration.md)
+  stiffness_max: rule     # a full-lock error at d_ref asks the torque limit
   demonstrations: 3
   experts: 3
   calibration_runs: 2
@@ -16,3 +19,4 @@ training:
   n_iter: 4
 guidance: {pedal_gain_scale: 10.0}
 recognition: {enabled: false}
+passivity: none            # the thesis's renderer (no tank)

@@ -1,4 +1,4 @@
-# written by lbg_net.training.stylus (hcrf, calibration thesis); paths are relative to this file
+# written by lbg_net.training.stylus (hcrf, calibration pretest); paths are relative to this file
 window: 5
 rate_hz: 50.0
 start_prior: occupancy
@@ -7,7 +7,7 @@ stiffness:
   - gestures_hcrf.npz
   filter_window: 3
   modulation:
-    s_min: -1.791759469228055
+    s_min: -1.0407258253408713e-05
     s_max: 0.0
     k_min: 0.0
     k_max: 222.0

@@ -1,4 +1,4 @@
-# written by lbg_net.training.stylus (hmm, calibration thesis); paths are relative to this file
+# written by lbg_net.training.stylus (hmm, calibration pretest); paths are relative to this file
 window: 5
 rate_hz: 50.0
 start_prior: occupancy
@@ -10,7 +10,7 @@ stiffness:
   - hmm_up.npz
   filter_window: 3
   modulation:
-    s_min: -400.0
-    s_max: 0.0
+    s_min: 50.48965762570519
+    s_max: 310.8489875541961
     k_min: 0.0
     k_max: 222.0

@@ -7,19 +7,19 @@ stiffness:
   - lambda_K.npz
   filter_window: 5
   modulation:
-    s_min: -126.94216452672472
-    s_max: 11.720459545681095
+    s_min: -29.747473818168512
+    s_max: 7.8509524135371365
     k_min: 0.0
-    k_max: 0.8
+    k_max: 0.24
 damping:
   models:
   - lambda_B.npz
   filter_window: 5
   modulation:
-    s_min: -108.38986458596034
-    s_max: 39.79669511096374
+    s_min: 29.67912814375552
+    s_max: 39.70307793740925
     k_min: 0.0
-    k_max: 0.01
+    k_max: 0.058196907134314274
 setpoints:
   steer: lambda_theta_steer.npz
   pedal: lambda_theta_pedal.npz

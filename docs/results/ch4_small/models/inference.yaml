@@ -7,19 +7,19 @@ stiffness:
   - lambda_K.npz
   filter_window: 5
   modulation:
-    s_min: -154.55119395706407
-    s_max: 6.353280630472362
+    s_min: -70.5738068103892
+    s_max: -0.9835224012760015
     k_min: 0.0
-    k_max: 0.8
+    k_max: 0.24
 damping:
   models:
   - lambda_B.npz
   filter_window: 5
   modulation:
-    s_min: -130.33885362066354
-    s_max: 42.103638944288534
+    s_min: -13.851792432832426
+    s_max: 30.303047472757434
     k_min: 0.0
-    k_max: 0.01
+    k_max: 0.058196907134314274
 setpoints:
   steer: lambda_theta_steer.npz
   pedal: lambda_theta_pedal.npz
