@@ -45,6 +45,8 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
+
 from lbg_net.bus.config import existing_file
 from lbg_net.control.passivity import WHEEL_TANK, Passivity, TankParams, tank_or_none
 from lbg_net.control.teleop import TeleopMapping
@@ -277,7 +279,11 @@ def trial_record(subject_id: int, mode: str, trial: int, tr: DriveTrial, **extra
             "obstacles_hit_pct": tr.obstacles_hit_pct, "collisions": tr.collisions,
             "collided_pct": 100.0 * (tr.collisions > 0), "time_s": tr.completion_time_s,
             "closeness_m": tr.mean_closeness_m, "guidance_torque_rms_nm": tr.guidance_torque_rms_nm(),
-            "finished": tr.finished}
+            "finished": tr.finished,
+            # the learned gains K_LbG (N·m) and B_LbG (N·m·s) the inference gave, mean over the
+            # 50 Hz commands (before ÷ d sin φ on the wheel); not in the ANOVA
+            "mean_stiffness": float(np.mean(tr.data["stiffness"])) if len(tr.data["stiffness"]) else float("nan"),
+            "mean_damping": float(np.mean(tr.data["damping"])) if len(tr.data["damping"]) else float("nan")}
 
 
 def base_setup(cfg: Ch4Config) -> DriveSetup:
