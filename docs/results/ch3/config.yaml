@@ -19,7 +19,10 @@ sigma2: 10.0
 max_iter: 100
 window: 5                  # n of eq. 15 (0.1 s at 50 Hz)
 similarity: max            # eq. 15: max_y log P(y | O_n); true_layer: log P(layer under the tip | O_n) (ablation)
-ms_range: thesis           # eq. 17 with ms_min..ms_max below; calibrated: ms_min = pretest percentile
+ms_range: pretest          # issue 24: ms_min = the threshold minimising the pretest cohort's balanced
+                           # window recognition error (its own people, pretest_seed), ms_max below;
+                           # thesis: the printed ms_min..ms_max; calibrated: a resident percentile
+feature_units: mm          # the Phantom's units (the HCRF standardises: the same MS)
 ms_min: -2500.0
 ms_max: 0.0
 ms_calibration_percentile: 5.0
@@ -30,4 +33,4 @@ discrimination: label_vote # thesis: per motion label, the more similar model; a
 cross_validation: trial    # thesis: leave one trial out (subject: leave one subject out)
 # the R-LbG subjects replayed (same people, same noise) under other settings, written to options/;
 # zero_gain (the negative control, identical to none) is in ch3_small.yaml, where it is cheap
-compare_options: [none, max/calibrated, true_layer/thesis, true_layer/calibrated]
+compare_options: [none, zero_gain, max/thesis, max/calibrated, true_layer/pretest]
