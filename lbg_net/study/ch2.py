@@ -93,6 +93,9 @@ class Config:
     #: an extra arm, HMM-HG with the gain range [0, 0] on NHG's noise: it must equal NHG to
     #: the last bit (negative_control.txt; not in the tables)
     negative_control: bool = False
+    #: with ``passivity: none`` (the thesis's renderer): every guided mode again with the
+    #: stylus tank (STYLUS_TANK) on the same noise, as its own arm (tank_arm.txt; not in the tables)
+    tank_arm: bool = False
     #: the stylus renderer's energy tank: ``tank`` (STYLUS_TANK, hand-sized: docs/passivity.md)
     #: or ``none`` (the law as printed, as the thesis; docs/preregistration.md)
     passivity: Passivity = "tank"
@@ -104,6 +107,9 @@ class Config:
             raise ConfigError("a repeated-measures ANOVA needs >= 2 subjects", key="subjects")
         if self.passivity not in PASSIVITY_CHOICES:
             raise ConfigError(f"must be one of {list(PASSIVITY_CHOICES)} (got {self.passivity!r})", key="passivity")
+        if self.tank_arm and self.passivity != "none":
+            raise ConfigError("the tank arm measures the tank beside the study's renderer without one: "
+                              "use passivity: none", key="tank_arm")
         if self.trials < 1:
             raise ConfigError("must be >= 1", key="trials")
         unknown = [m for m in self.modes if m not in MODES]
@@ -220,6 +226,21 @@ def negative_control_text(records: list[dict], controls: list[dict]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def tank_arm_text(records: list[dict], tank_runs: list[dict]) -> str:
+    """Per guided mode and metric: the mean over paired trials (same noise) of the run with
+    the stylus tank minus the study's run without one, and the largest |difference|."""
+    plain = {(r["subject"], r["task"], r["trial"], r["mode"]): r for r in records}
+    lines = ["tank arm: each guided mode with the stylus tank (STYLUS_TANK) minus the same mode without "
+             "(passivity: none), same noise; mean and max |difference| over paired trials"]
+    for mode in dict.fromkeys(r["mode"] for r in tank_runs):
+        pairs = [(t, plain[(t["subject"], t["task"], t["trial"], mode)]) for t in tank_runs if t["mode"] == mode]
+        for metric in CONTROL_METRICS:
+            d = [float(a[metric]) - float(b[metric]) for a, b in pairs]
+            lines.append(f"  {mode:<8} {metric:<22} mean {sum(d) / len(d):+.6g}  max |d| "
+                         f"{max(map(abs, d)):.6g} ({len(d)} pairs)")
+    return "\n".join(lines) + "\n"
+
+
 def add_n_ms(records: list[dict]) -> None:
     """N-MS = 1 - MS / max(MS over the study's trials) (see the module docstring), in place."""
     ms_max = max(float(r["ms_cost"]) for r in records) or 1.0
@@ -260,7 +281,8 @@ def run(config: Config, out_dir, quiet: bool = False,
         from lbg_net.study.ch4 import zero_gain
 
         control = InferenceEngine(zero_gain(load_inference_spec(models / HMM_SPEC)))
-    records, step_times, controls = [], {m: [] for m in config.modes}, []
+    tanked = replace(setup, passivity="tank") if config.tank_arm else None
+    records, step_times, controls, tank_runs = [], {m: [] for m in config.modes}, [], []
     for i, u in enumerate(subject_draws(config)):
         name = f"s{i + 1:02d}"
         skill = subject_skill(config, u, name)
@@ -289,8 +311,14 @@ def run(config: Config, out_dir, quiet: bool = False,
                     record, _ = run_trial(config, control, setup, task, task_name, t_index, name, i, u, skill, k,
                                           "HMM-HG", noise_of="NHG")
                     controls.append({**record, "mode": CONTROL})
+                for mode in (m for m in config.modes if tanked is not None and m != "NHG"):
+                    record, _ = run_trial(config, engines.get(mode), tanked, task, task_name, t_index, name, i, u,
+                                          skill, k, mode)
+                    tank_runs.append(record)
     if control is not None:
         (out / "negative_control.txt").write_text(negative_control_text(records, controls))
+    if tanked is not None:
+        (out / "tank_arm.txt").write_text(tank_arm_text(records, tank_runs))
     add_n_ms(records)
     verdicts = write_thesis_tables(records, config.modes, config.tasks, out)
     _write_summary(out, config, models, step_times, records, verdicts)

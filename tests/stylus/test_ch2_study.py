@@ -79,6 +79,10 @@ def test_shipped_small_config_trains_in_the_run_and_caches(small_study, tmp_path
     control = (first / "negative_control.txt").read_text().splitlines()
     assert "6 paired trials" in control[0], control[0]   # 3 subjects x 2 tasks
     assert len(control) == 7 and all(line.endswith("max |difference| = 0") for line in control[1:]), control
+    # the tank arm: every guided mode again with the stylus tank, paired on the same noise
+    arm = (first / "tank_arm.txt").read_text().splitlines()
+    assert len(arm) == 1 + 3 * 6 and all(line.endswith("(6 pairs)") for line in arm[1:]), arm
+    assert {line.split()[0] for line in arm[1:]} == {"CS-HG", "HMM-HG", "HCRF-HG"}
     assert json.loads((first / "models" / "training.json").read_text())["config"]["n_iter"] == 5  # trained in the run
     out = tmp_path / "out"
     shutil.copytree(first, out)  # the shared run stays as it is; copy2 keeps the mtimes
@@ -96,3 +100,10 @@ def test_shipped_small_config_trains_in_the_run_and_caches(small_study, tmp_path
             return [{k: v for k, v in r.items() if k != "n_ms"} for r in csv.DictReader(f)
                     if r["task"] == "square" and r["mode"] in ("HMM-HG", "HCRF-HG") and r["subject"] in ("s01", "s02")]
     assert len(learned_trials(out)) == 4 and learned_trials(out) == learned_trials(first)
+
+
+def test_the_tank_arm_needs_the_thesis_renderer(tmp_path):
+    bad = tmp_path / "ch2_tank.yaml"
+    bad.write_text("study: ch2\npassivity: tank\ntank_arm: true\n")
+    with pytest.raises(ConfigError, match=r"ch2_tank\.yaml: tank_arm: .*use passivity: none"):
+        load_study(bad)
