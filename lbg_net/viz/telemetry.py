@@ -62,7 +62,7 @@ from lbg_net.bus.messages import (
 
 APP_ID = "lbg_net"
 #: keys drawn in the map/stylus scenes (decimated to ``map_rate_hz``)
-_SCENE_KEYS = ("/robot/state", "/robot/ultrasonic", "/phantom/state", "/impedance/stylus")
+_SCENE_KEYS = ("/robot/state", "/robot/truth", "/robot/ultrasonic", "/phantom/state", "/impedance/stylus")
 TIMELINE = "time"
 
 
@@ -288,6 +288,12 @@ class TelemetryLogger:
 
     def _robot_state(self, key: str, m: RobotState) -> None:
         rr = self.rr
+        if key.endswith("/robot/truth"):
+            # a simulator's true body, beside what the robot reports (its odometry): drawn
+            # apart, so the robot's pose, trail and rates stay the robot's own
+            self.rec.log("/map/robot/truth", rr.Points2D([_flip(m.x_m, m.y_m)], radii=0.05,
+                                                         colors=[[120, 120, 120]]))
+            return
         self._robot = m
         pos = _flip(m.x_m, m.y_m)
         self._trail.append(pos)

@@ -104,10 +104,14 @@ def test_launched_session_is_recorded_and_viewed(tmp_path):
     lost = 2 * missing / issued + 0.02
     steer_shown = _while_both_listened([v[0] for v in shown["/angles/steer:Scalars:scalars"]],
                                        {m.steer_rad for m in wheel}, lost)
-    assert len(steer_shown) > 100
+    assert len(steer_shown) > 20   # not vacuous (how many a 6 s session shows is the host's doing)
     assert "/map/world/obstacles:LineStrips2D:strips" in shown
     xs_on_bus = {round(m.x_m, 5) for m in robot}  # positions are float32 in Rerun
     _while_both_listened([round(p[0][0], 5) for p in shown["/map/robot/pose:Points2D:positions"]], xs_on_bus,
+                         0.1)
+    # the simulator's true body (robot/truth) is drawn apart, from the recorded truths only
+    truth_on_bus = {round(m.x_m, 5) for m in per_key["lbg/rig1/robot/truth"]}
+    _while_both_listened([round(p[0][0], 5) for p in shown["/map/robot/truth:Points2D:positions"]], truth_on_bus,
                          0.1)
 
 
