@@ -32,8 +32,13 @@ def write(tmp_path, **body):
 
 def test_small_study_writes_every_table(tmp_path, tiny_models):
     result, table, out = run_study(
-        write(tmp_path, models_dir=str(tiny_models)), tmp_path / "out", quiet=True
+        write(tmp_path, models_dir=str(tiny_models), passivity="none", tank_arm=True), tmp_path / "out", quiet=True
     )
+    # the tank arm: every guided mode again with the stylus tank, paired on the same noise,
+    # reported apart (trials.csv holds the study's modes only)
+    arm = (out / "tank_arm.txt").read_text().splitlines()
+    assert len(arm) == 1 + 3 * 6 and all(line.endswith("(4 pairs)") for line in arm[1:]), arm
+    assert {line.split()[0] for line in arm[1:]} == {"CS-HG", "HMM-HG", "HCRF-HG"}
     assert result.design == "repeated" and result.second_factor == "task"
     assert result.modes == MODES
     with open(out / "trials.csv") as f:
@@ -79,10 +84,6 @@ def test_shipped_small_config_trains_in_the_run_and_caches(small_study, tmp_path
     control = (first / "negative_control.txt").read_text().splitlines()
     assert "6 paired trials" in control[0], control[0]   # 3 subjects x 2 tasks
     assert len(control) == 7 and all(line.endswith("max |difference| = 0") for line in control[1:]), control
-    # the tank arm: every guided mode again with the stylus tank, paired on the same noise
-    arm = (first / "tank_arm.txt").read_text().splitlines()
-    assert len(arm) == 1 + 3 * 6 and all(line.endswith("(6 pairs)") for line in arm[1:]), arm
-    assert {line.split()[0] for line in arm[1:]} == {"CS-HG", "HMM-HG", "HCRF-HG"}
     assert json.loads((first / "models" / "training.json").read_text())["config"]["n_iter"] == 5  # trained in the run
     out = tmp_path / "out"
     shutil.copytree(first, out)  # the shared run stays as it is; copy2 keeps the mtimes
