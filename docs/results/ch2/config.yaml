@@ -40,3 +40,4 @@ training:
   feature_units: mm     # as the Phantom reports (OpenHaptics: mm); or SI
 passivity: none         # the thesis's renderer (no energy tank); tank: docs/passivity.md
 negative_control: true     # HMM-HG with the gain range [0, 0] on NHG's noise: must equal NHG (negative_control.txt)
+tank_arm: true             # the stylus tank as its own arm: every guided mode again with it (tank_arm.txt)

@@ -24,3 +24,4 @@ training:
   hcrf_max_iter: 25
 passivity: none         # the thesis's renderer
 negative_control: true     # HMM-HG with the gain range [0, 0] on NHG's noise: must equal NHG (negative_control.txt)
+# tank_arm: the full ch2.yaml drives it; tests/stylus/test_ch2_study.py on a tiny config (CI time)
