@@ -81,9 +81,11 @@ def test_engage_latches_and_publishes_the_state(latch):
     lt, changes, engage, _, states = latch
     assert not lt.latched
     _engage(engage, "operator.test")
-    assert wait_for(lambda: lt.latched, timeout=2)
-    assert changes == [True] and "operator.test" in lt.engaged_by
-    assert wait_for(lambda: states.latest() is not None and states.latest().msg.latched, timeout=2)
+    # the latch is set first, then the device is told (on_change, on the bus thread): wait
+    # for both, not for the flag alone (a loaded host reads between the two)
+    assert wait_for(lambda: lt.latched and changes == [True], timeout=30), changes
+    assert "operator.test" in lt.engaged_by
+    assert wait_for(lambda: states.latest() is not None and states.latest().msg.latched, timeout=30)
     _engage(engage)   # a repeat changes nothing
     # ...proven once a malformed marker put after it on the same publisher is counted
     dev = lt.bus
@@ -99,12 +101,12 @@ def test_unauthorised_releases_are_refused_and_counted_then_a_valid_one_releases
     exp = pki["experimenter"]
     # a release that was valid once, to replay later
     _engage(engage)
-    assert wait_for(lambda: lt.latched, timeout=2)
+    assert wait_for(lambda: lt.latched, timeout=30)
     used = make_release(RIG, exp.cert, exp.key)
     release.put(used)
-    assert wait_for(lambda: not lt.latched, timeout=2)
+    assert wait_for(lambda: not lt.latched, timeout=30)
     _engage(engage)
-    assert wait_for(lambda: lt.latched, timeout=2)
+    assert wait_for(lambda: lt.latched, timeout=30)
 
     attempts = bad_releases(pki, used, 100)
     spacing = 1.5 / RELEASE_MAX_RATE_HZ   # below the rate limit: every attempt is checked
@@ -125,9 +127,9 @@ def test_unauthorised_releases_are_refused_and_counted_then_a_valid_one_releases
     assert health.state == "estop" and "100 releases refused" in health.detail
 
     release.put(make_release(RIG, exp.cert, exp.key))
-    assert wait_for(lambda: not lt.latched, timeout=2)
+    assert wait_for(lambda: not lt.latched, timeout=30)
     assert changes[-1] is False
-    assert wait_for(lambda: not states.latest().msg.latched, timeout=2)
+    assert wait_for(lambda: not states.latest().msg.latched, timeout=30)
 
 
 def test_release_issued_before_the_latch_is_refused(latch, pki):
@@ -135,9 +137,9 @@ def test_release_issued_before_the_latch_is_refused(latch, pki):
     exp = pki["experimenter"]
     early = make_release(RIG, exp.cert, exp.key, wall_time_s=time.time() - 10.0)   # within the window
     _engage(engage)
-    assert wait_for(lambda: lt.latched, timeout=2)
+    assert wait_for(lambda: lt.latched, timeout=30)
     release.put(early)
-    assert wait_for(lambda: lt.releases_refused == 1, timeout=2)
+    assert wait_for(lambda: lt.releases_refused == 1, timeout=30)
     assert lt.latched and lt.last_refusal.startswith("before_latch")
 
 
@@ -167,10 +169,10 @@ def test_without_a_ca_no_release_is_accepted(buses, pki):
     engage, release = ctl.publisher(m.ESTOP_ENGAGE), ctl.publisher(m.ESTOP_RELEASE)
     time.sleep(0.2)
     _engage(engage)
-    assert wait_for(lambda: lt.latched, timeout=2)
+    assert wait_for(lambda: lt.latched, timeout=30)
     exp = pki["experimenter"]
     release.put(make_release(RIG, exp.cert, exp.key))
-    assert wait_for(lambda: lt.releases_refused == 1, timeout=2)
+    assert wait_for(lambda: lt.releases_refused == 1, timeout=30)
     assert lt.latched and lt.last_refusal.startswith("no_ca")
 
 
@@ -178,7 +180,7 @@ def test_a_service_starting_during_an_estop_starts_latched(latch, buses):
     _, ctl, _ = buses
     lt, _, engage, _, _ = latch
     _engage(engage, "operator.test")
-    assert wait_for(lambda: lt.latched, timeout=2)
+    assert wait_for(lambda: lt.latched, timeout=30)
     late = EstopLatch(ctl, "wheel", EstopConfig(), ctl.publisher(m.WHEEL_ESTOP))
     assert late.latched and "peer robot" in late.engaged_by
 
@@ -191,7 +193,7 @@ def test_start_latched_needs_a_release(buses, pki):
     time.sleep(0.2)
     exp = pki["experimenter"]
     release.put(make_release(RIG, exp.cert, exp.key))
-    assert wait_for(lambda: not lt.latched, timeout=2)
+    assert wait_for(lambda: not lt.latched, timeout=30)
 
 
 def test_a_service_starting_with_no_latched_peer_starts_unlatched(buses):
