@@ -203,8 +203,9 @@ class Launcher:
         threading.Thread(target=self._forward, args=(child.name, child.proc), daemon=True).start()
 
     def _forward(self, name: str, proc: subprocess.Popen) -> None:
-        for line in proc.stdout:
-            self.on_line(name, line.rstrip("\n"))
+        with proc.stdout:   # closed at the child's EOF: an unclosed pipe warns when collected
+            for line in proc.stdout:
+                self.on_line(name, line.rstrip("\n"))
 
     def event(self, text: str) -> None:
         self.events.append(text)
