@@ -26,6 +26,7 @@ from lbg_net.bus.estop import EstopConfig, EstopLatch
 from lbg_net.bus.messages import DRIVE, ROBOT_ESTOP, ROBOT_STATE, ROBOT_TRUTH, ULTRASONIC, RobotState, UltrasonicReading
 from lbg_net.bus.config import check_range, check_realtime_priority
 from lbg_net.bus.runtime import RealtimeBoost, Service, set_realtime
+from lbg_net.devices.robot.base import RobotFeedback
 from lbg_net.errors import ConfigError
 
 
@@ -127,19 +128,8 @@ class RobotProxyService(Service):
         truth = self.device.true_state()
         if truth is not None:   # a simulator's body: the same cycle and seq as the state, sent first so
             # whatever acts on the state (the study's goal line) has the truth before it
-            body, lin_true, ang_true = truth
-            self.truth_pub.put(RobotState(
-                seq=seq, stamp_s=now, x_m=body.x_m, y_m=body.y_m, heading_rad=body.heading_rad,
-                linear_m_s=lin_true, angular_rad_s=ang_true, wheel_left_rad_s=body.wheel_left_rad_s,
-                wheel_right_rad_s=body.wheel_right_rad_s, collision=body.collision, collisions=body.collisions,
-                finished=body.finished, stop_reason=reason,
-            ))
-        self.state_pub.put(RobotState(
-            seq=seq, stamp_s=now, x_m=fb.x_m, y_m=fb.y_m, heading_rad=fb.heading_rad,
-            linear_m_s=lin, angular_rad_s=ang, wheel_left_rad_s=fb.wheel_left_rad_s,
-            wheel_right_rad_s=fb.wheel_right_rad_s, collision=fb.collision, collisions=fb.collisions,
-            finished=fb.finished, stop_reason=reason,
-        ))
+            self.truth_pub.put(_robot_state(seq, now, *truth, reason))
+        self.state_pub.put(_robot_state(seq, now, fb, lin, ang, reason))
         self.echo_pub.put(UltrasonicReading(
             seq=seq, stamp_s=now, distance_m=fb.distance_m, angle_rad=fb.angle_rad,
             range_m=fb.range_m, valid=fb.echo_valid,
@@ -160,3 +150,11 @@ class RobotProxyService(Service):
         self.device.close()
         if getattr(self, "router_link", None) is not None:
             self.router_link.undeclare()
+
+
+def _robot_state(seq: int, now: float, fb: RobotFeedback, lin: float, ang: float, reason: str) -> RobotState:
+    """A robot/state (or robot/truth) message of feedback ``fb`` with body rates (m/s, rad/s)."""
+    return RobotState(seq=seq, stamp_s=now, x_m=fb.x_m, y_m=fb.y_m, heading_rad=fb.heading_rad,
+                      linear_m_s=lin, angular_rad_s=ang, wheel_left_rad_s=fb.wheel_left_rad_s,
+                      wheel_right_rad_s=fb.wheel_right_rad_s, collision=fb.collision, collisions=fb.collisions,
+                      finished=fb.finished, stop_reason=reason)

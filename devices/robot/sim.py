@@ -40,6 +40,7 @@ class SimRobotLink(RobotLink):
                            params.wheel_time_constant_s, params.seed, params.odometry),
         )
         self._last = None
+        self._echo = None  # the last poll's echo (true_state is None before the first poll)
 
     def _send(self, left_rad_s: float, right_rad_s: float) -> None:
         self.body.command(left_rad_s, right_rad_s)
@@ -59,7 +60,7 @@ class SimRobotLink(RobotLink):
                              echo.valid, b.p.ultrasonic.range_m, b.collision, b.collisions, b.finished)
 
     def true_state(self) -> tuple[RobotFeedback, float, float] | None:
-        b, echo = self.body, getattr(self, "_echo", None)
+        b, echo = self.body, self._echo
         if echo is None:
             return None
         v, w = b.velocity

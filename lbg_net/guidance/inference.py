@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Hashable, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Literal
 
@@ -95,6 +95,14 @@ class InferenceSpec:
     window: int = 5
     rate_hz: float = 50.0
     start_prior: Literal["occupancy", "forward", "model"] = "occupancy"
+
+
+def zero_gain(spec: InferenceSpec) -> InferenceSpec:
+    """The same models and set-points with both gain ranges [0, 0]: guidance that renders nothing."""
+    def zero(g):
+        return None if g is None else replace(
+            g, modulation=replace(g.modulation, k_min=0.0, k_max=0.0))
+    return replace(spec, stiffness=zero(spec.stiffness), damping=zero(spec.damping))
 
 
 @dataclass(frozen=True)

@@ -255,7 +255,7 @@ def _silent(msg: str) -> None:
 def run(config: Config, out_dir, quiet: bool = False,
         progress: Callable[[int, int, str], None] | None = None) -> StudyResult:
     """``progress(done, total, note)`` after each trial (a command's progress bar), instead of its line."""
-    from lbg_net.guidance.inference import InferenceEngine
+    from lbg_net.guidance.inference import InferenceEngine, zero_gain
     from lbg_net.study.ch2_tables import write_thesis_tables
     from lbg_net.training.drive import load_inference_spec
 
@@ -278,8 +278,6 @@ def run(config: Config, out_dir, quiet: bool = False,
     setup = TrialSetup(max_time_s=config.max_time_s, passivity=config.passivity)
     control = None
     if config.negative_control and "HMM-HG" in engines and "NHG" in config.modes:
-        from lbg_net.study.ch4 import zero_gain
-
         control = InferenceEngine(zero_gain(load_inference_spec(models / HMM_SPEC)))
     tanked = replace(setup, passivity="tank") if config.tank_arm else None
     records, step_times, controls, tank_runs = [], {m: [] for m in config.modes}, [], []

@@ -56,7 +56,7 @@ from lbg_net.sim.world.wheel_pedal import SimWheelPedalParams
 from lbg_net.errors import ConfigError
 from lbg_net.study import preregistration as prereg
 from lbg_net.study.preregistration import Entry
-from lbg_net.guidance.inference import InferenceEngine, InferenceSpec
+from lbg_net.guidance.inference import InferenceEngine, InferenceSpec, zero_gain
 from lbg_net.guidance.wheel import WheelGuidance, WheelGuidanceConfig
 from lbg_net.sim.operators.driver import DriverParams, subject
 from lbg_net.sim.world.obstacles import World
@@ -255,14 +255,6 @@ def resolve(cfg: Ch4Config, *, file: str | None = None) -> Ch4Config:
                                    damping_max=values.get("training.damping_max", cfg.training.damping_max))
     tank = TankParams(**values["tank"]) if cfg.tank == "device" else cfg.tank
     return dataclasses.replace(cfg, training=training, tank=tank)
-
-
-def zero_gain(spec: InferenceSpec) -> InferenceSpec:
-    """The same models and set-points with both gain ranges [0, 0]: guidance that renders nothing."""
-    def zero(g):
-        return None if g is None else dataclasses.replace(
-            g, modulation=dataclasses.replace(g.modulation, k_min=0.0, k_max=0.0))
-    return dataclasses.replace(spec, stiffness=zero(spec.stiffness), damping=zero(spec.damping))
 
 
 def drive_mode(setup: DriveSetup, person, mode: str, spec: InferenceSpec | None, guidance: WheelGuidanceConfig,
