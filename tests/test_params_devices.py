@@ -58,6 +58,15 @@ def stylus_beyond_the_workspace(now: float) -> m.StylusImpedanceCommand:
                                     valid_until_s=now + 0.1, path_m=(0.2, 0.0, 0.0))
 
 
+def _swing(now: float, amplitude: float) -> float:
+    """A set-point that jumps between +-amplitude every 0.25 s: guidance that keeps injecting.
+
+    The tank accounts a late servo cycle at one period, so under load a single step's
+    injection is spread over fewer cycles and drains less; a target that keeps moving drains
+    it at any loop rate (drain and refill both count per cycle)."""
+    return amplitude if int(now / 0.25) % 2 == 0 else -amplitude
+
+
 class Running:
     """A device service on its own bus in a thread, observed (states, health) and commanded."""
 
@@ -244,7 +253,7 @@ def test_the_wheel_publishes_its_tank_level_and_it_falls_when_guidance_injects(b
         assert _tank_words(run.healths.latest().msg.detail) == pytest.approx(
             {"steer": WHEEL_TANK.initial_j, "pedal": WHEEL_TANK.initial_j})
         cmd = Commander(run.observer, m.IMPEDANCE_STEER, lambda now: m.ImpedanceCommand(
-            seq=1, stamp_s=now, axis="steer", stiffness=10.0, damping=0.0, setpoint_rad=0.6,
+            seq=1, stamp_s=now, axis="steer", stiffness=10.0, damping=0.0, setpoint_rad=_swing(now, 0.6),
             setpoint_rate_rad_s=0.0, force_limit=3.0, valid_until_s=now + 0.1))
         t0 = time.monotonic()
         cmd.start()
@@ -256,7 +265,7 @@ def test_the_wheel_publishes_its_tank_level_and_it_falls_when_guidance_injects(b
         for s in run.states:
             assert 0.0 <= s.steer_tank_j <= WHEEL_TANK.max_j + 1e-12
             assert s.pedal_tank_j == pytest.approx(WHEEL_TANK.initial_j)
-        assert max(s.steer_rad for s in run.since(t0)) > 0.1   # it did move the wheel
+        assert max(abs(s.steer_rad) for s in run.since(t0)) > 0.1   # it did move the wheel
     finally:
         if cmd is not None:
             cmd.stop()
@@ -274,7 +283,7 @@ def test_the_stylus_publishes_its_tank_level_and_it_falls_when_guidance_injects(
         assert _tank_words(run.healths.latest().msg.detail) == pytest.approx({"stylus": STYLUS_TANK.initial_j})
         cmd = Commander(run.observer, m.IMPEDANCE_STYLUS, lambda now: m.StylusImpedanceCommand(
             seq=1, stamp_s=now, stiffness=150.0, damping=0.0, force_limit=3.0, valid_until_s=now + 0.1,
-            path_m=(0.03, 0.0, 0.0)))
+            path_m=(_swing(now, 0.03), 0.0, 0.0)))
         t0 = time.monotonic()
         cmd.start()
         low = 0.5 * STYLUS_TANK.initial_j
@@ -283,7 +292,7 @@ def test_the_stylus_publishes_its_tank_level_and_it_falls_when_guidance_injects(
         assert wait_for(lambda: run.healths.latest().msg.stamp_s > t1 + 0.1, timeout=5)
         assert _tank_words(run.healths.latest().msg.detail)["stylus"] < 0.9 * STYLUS_TANK.initial_j
         assert all(0.0 <= s.tank_j <= STYLUS_TANK.max_j + 1e-12 for s in run.states)
-        assert max(s.position_m[0] for s in run.since(t0)) > 0.005   # pulled towards the point
+        assert max(abs(s.position_m[0]) for s in run.since(t0)) > 0.005   # pulled towards the point
     finally:
         if cmd is not None:
             cmd.stop()

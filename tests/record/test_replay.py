@@ -95,6 +95,8 @@ def test_replay_1x_reproduces_the_live_sequence_and_timing(
     report = replayer.run()
     elapsed = time.monotonic() - t_run
     assert wait(lambda: len(replayed.of(KEYS)) >= len(recorded), timeout=30)
+    # the typed subscriber is a second callback: it may still be behind the raw capture
+    assert wait(lambda: len(typed) >= 500, timeout=30)
     replayer.close()
     assert replayed.of(KEYS) == live.of(KEYS)
     assert [m.seq for m in typed] == list(range(500))
