@@ -17,6 +17,7 @@ training:
   bic_states: [3, 6]
   n_mix: 1
   n_iter: 4
+  setpoint_check_starts: 100   # as ch4_small: the training report, not the study (CI size)
 guidance: {pedal_gain_scale: 10.0}
 recognition: {enabled: false}
 passivity: none            # the thesis's renderer (no tank)

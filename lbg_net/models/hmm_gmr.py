@@ -101,6 +101,9 @@ class HMMGMR(Backend):
         self._slots: dict[Hashable, int] = {}
         self._free: list[int] = []
         self._log_h = np.zeros((0, self._n_rows, self._K))
+        # the last batch's ids and slots: a batch repeated every cycle (a pool of streams, a
+        # convergence check from 1000 starts) skips the per-id lookups; a reset forgets it
+        self._last_batch: tuple[list, np.ndarray] | None = None
 
     def _build(self) -> None:
         m = self.model
@@ -197,6 +200,7 @@ class HMMGMR(Backend):
         i = self._slots.pop(stream_id, None)
         if i is not None:
             self._free.append(i)
+            self._last_batch = None
 
     def weights_of(self, stream_id: Hashable) -> np.ndarray:
         """Current GMR weights h (n_rows, K): row 0 for θ̂, row 1 for θ̂̇ (one row unless "input")."""
@@ -289,6 +293,10 @@ class HMMGMR(Backend):
 
     def _slots_of(self, stream_ids: Sequence[Hashable]) -> tuple[np.ndarray, np.ndarray | None]:
         """Pool slots of the streams (allocated for new ones) and which are new (None: none)."""
+        ids = stream_ids if type(stream_ids) is list else list(stream_ids)
+        last = self._last_batch
+        if last is not None and last[0] == ids:
+            return last[1].copy(), None
         idx = np.empty(len(stream_ids), dtype=np.intp)
         fresh = None
         for b, s in enumerate(stream_ids):
@@ -303,6 +311,8 @@ class HMMGMR(Backend):
                     fresh = np.zeros(len(stream_ids), dtype=bool)
                 fresh[b] = True
             idx[b] = i
+        if len(ids) > 1:
+            self._last_batch = (list(ids), idx.copy())
         return idx, fresh
 
     def _predict(self, log_h: np.ndarray, fresh: np.ndarray | None) -> np.ndarray:

@@ -199,6 +199,30 @@ def test_streams_join_leave_and_reorder():
             np.testing.assert_allclose(got[1][b], want[1], rtol=1e-10, atol=1e-10)
 
 
+def test_a_repeated_batch_keeps_its_streams_through_resets_and_in_place_edits():
+    """The same id list every cycle (the cached path): a reset stream still restarts from
+    the prior, and a list the caller edits in place is looked up anew."""
+    rng = np.random.default_rng(4)
+    model = bakis_skill(rng)
+    xs = drives(rng, model, 3, 14, 5.0)
+    alone = HMMGMR(model, [0, 1], [2, 3], weights="input")
+    batched = HMMGMR(model, [0, 1], [2, 3], weights="input")
+    ids = [0, 1, 2]
+    for t in range(14):
+        if t == 7:
+            alone.reset(1)
+            batched.reset(1)
+        if t == 10:
+            ids.reverse()   # the same object, other order
+        th = np.array([xs[i, t, :2] for i in ids])
+        thd = np.array([xs[i, t, 2:] for i in ids])
+        got = batched.step_many(ids, th, thd)
+        for b, i in enumerate(ids):
+            want = alone.step(i, th[b], thd[b])
+            np.testing.assert_allclose(got[0][b], want[0], rtol=1e-10, atol=1e-10)
+            np.testing.assert_allclose(got[1][b], want[1], rtol=1e-10, atol=1e-10)
+
+
 def test_step_many_rejects_repeated_streams():
     model = bakis_skill(np.random.default_rng(0))
     g = HMMGMR(model, [0, 1], [2, 3])
