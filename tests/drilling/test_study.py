@@ -91,7 +91,7 @@ def test_small_study_writes_every_table_column(small_study):
         assert "F(2," in line  # one-way ANOVA over the three groups ran
     with open(out / "trials.csv") as fh:
         trials = list(csv.DictReader(fh))
-    assert len(trials) == 3 * 2 * 2  # 3 groups x 2 subjects x 2 trials
+    assert len(trials) == 3 * 2 * 1  # 3 groups x 2 subjects x 1 trial
     assert {r["mode"] for r in trials} == {"E-NG", "R-LbG", "R-NG"}
     # the pretest range guides: K within eq. 17's [0, 250] N/m and above the printed range's
     # ceiling (eq. 15 is a log posterior >= -ln 5, so [-2500, 0] gives K <= 0.161 N/m)

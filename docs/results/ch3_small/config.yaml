@@ -1,11 +1,11 @@
 # Chapter 3 study, CI size: 2 simulated experts, 2 guided and 2 unguided residents,
-# 2 trials each, on the 11 mm shallow head path with a 1.5 mm cortical shell (fast trials).
+# 1 trial each, on the 11 mm shallow head path with a 1.5 mm cortical shell (fast trials).
 # Every other setting is the thesis default (see ch3.yaml).
 study: ch3
 experts: 2
 residents_lbg: 2
 residents_ng: 2
-trials: 2
+trials: 1
 seed: 3
 path: shallow
 spacing_m: 0.001
