@@ -301,13 +301,30 @@ def compare_results(fresh_dir: str | Path, committed_dir: str | Path, *,
     return diffs
 
 
+#: hand-written files of a committed results folder that an export keeps
+EXPORT_KEEPS = ("deviations.md",)
+
+
 def export_results(run_dir: str | Path, dest: str | Path) -> list[Path]:
-    """Copy what :func:`compare_results` reads (manifest, tables, CSVs, config copy, charts)
-    from a results folder to ``dest`` -- not the models or study-specific extras."""
+    """Make ``dest`` a copy of the results folder ``run_dir``: every file the run wrote
+    (sub-folders too: models, options), and no file of an earlier run, but for the
+    hand-written :data:`EXPORT_KEEPS` at its top. A ``dest`` that is not empty and not a
+    results folder (no manifest) is refused, so a mistyped path deletes nothing."""
     run, dest = Path(run_dir), Path(dest)
-    manifest = read_manifest(run)
-    dest.mkdir(parents=True, exist_ok=True)
-    names = [MANIFEST, *manifest["outputs"], *manifest.get("plots", {})]
-    if (run / "preregistration.json").is_file():
-        names.append("preregistration.json")
-    return [Path(shutil.copyfile(run / name, dest / name)) for name in names]
+    read_manifest(run)
+    if dest.is_dir() and any(dest.iterdir()) and not (dest / MANIFEST).is_file():
+        raise ConfigError("not a results folder (no manifest) and not empty: refusing to export into it",
+                          file=str(dest))
+    wanted = {p.relative_to(run) for p in run.rglob("*") if p.is_file()}
+    if dest.is_dir():
+        for p in sorted(dest.rglob("*"), key=lambda q: len(q.parts), reverse=True):
+            rel = p.relative_to(dest)
+            if p.is_file() and rel not in wanted and str(rel) not in EXPORT_KEEPS:
+                p.unlink()
+            elif p.is_dir() and not any(p.iterdir()):
+                p.rmdir()
+    copied = []
+    for rel in sorted(wanted):
+        (dest / rel).parent.mkdir(parents=True, exist_ok=True)
+        copied.append(Path(shutil.copyfile(run / rel, dest / rel)))
+    return copied

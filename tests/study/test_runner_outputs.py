@@ -144,9 +144,11 @@ def test_cli_compare_and_export(tmp_path, capsys):
     committed = tmp_path / "docs_results"
     assert cli_main(["experiment", str(config), "--out", str(tmp_path / "run1"), "--quiet",
                      "--export", str(committed)]) == 0
-    exported = {p.name for p in committed.iterdir()}
+    run1 = tmp_path / "run1"
+    exported = {p.relative_to(committed) for p in committed.rglob("*") if p.is_file()}
     m = read_manifest(committed)
-    assert exported == {"manifest.json", "preregistration.json", *m["outputs"], *m["plots"]}
+    assert {Path(n) for n in ("manifest.json", "preregistration.json", *m["outputs"], *m["plots"])} <= exported
+    assert exported == {p.relative_to(run1) for p in run1.rglob("*") if p.is_file()}   # the whole run
     assert cli_main(["experiment", str(config), "--out", str(tmp_path / "run2"), "--quiet",
                      "--compare", str(committed)]) == 0
     assert "tables identical" in capsys.readouterr().out
@@ -155,6 +157,28 @@ def test_cli_compare_and_export(tmp_path, capsys):
                      "--compare", str(committed)]) == 1
     assert "trials.csv: line 2 differs" in capsys.readouterr().err
     assert export_results(tmp_path / "run3", tmp_path / "again")  # the copy helper itself
+
+
+def test_export_replaces_an_earlier_run_but_keeps_deviations_and_refuses_a_foreign_folder(tmp_path):
+    config = write(tmp_path)
+    committed = tmp_path / "docs_results"
+    assert cli_main(["experiment", str(config), "--out", str(tmp_path / "run1"), "--quiet",
+                     "--export", str(committed)]) == 0
+    (committed / "deviations.md").write_text("# hand-written\n")
+    (committed / "old_extra").mkdir()
+    (committed / "old_extra" / "stale.txt").write_text("from a run before")
+    (committed / "summary_old.json").write_text("{}")
+    run1 = tmp_path / "run1"
+    export_results(run1, committed)
+    assert not (committed / "summary_old.json").exists() and not (committed / "old_extra").exists()
+    assert (committed / "deviations.md").read_text() == "# hand-written\n"
+    assert (committed / "trials.csv").read_bytes() == (run1 / "trials.csv").read_bytes()
+    foreign = tmp_path / "notes"
+    foreign.mkdir()
+    (foreign / "mine.txt").write_text("keep me")
+    with pytest.raises(ConfigError, match="not a results folder"):
+        export_results(run1, foreign)
+    assert (foreign / "mine.txt").read_text() == "keep me"
 
 
 def test_cli_bad_config_exits_2_naming_file_and_key(tmp_path, capsys):
