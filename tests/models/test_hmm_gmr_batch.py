@@ -177,17 +177,14 @@ def test_far_jump_on_the_chain_restarts_from_the_prior_in_both_paths():
     assert np.all(np.isfinite(batched.step_many(ids, xs[:, -1, :2], xs[:, -1, 2:])[0]))
 
 
-def test_streams_join_leave_and_reorder():
-    """New streams start from the prior next to running ones; a reset stream restarts;
-    the order of streams in a call does not matter."""
-    rng = np.random.default_rng(3)
-    model = bakis_skill(rng)
-    xs = drives(rng, model, 4, 12, 5.0)
+def _batched_equals_alone(xs, model, ids_at, reset_at: int, steps: int) -> None:
+    """step_many over ``ids_at(t)`` equals stepping each stream alone, stream 1 reset at
+    ``reset_at`` in both."""
     alone = HMMGMR(model, [0, 1], [2, 3], weights="input")
     batched = HMMGMR(model, [0, 1], [2, 3], weights="input")
-    for t in range(12):
-        ids = [i for i in (3, 1, 0, 2) if i != 2 or t >= 5][:: 1 if t % 2 else -1]
-        if t == 7:
+    for t in range(steps):
+        ids = ids_at(t)
+        if t == reset_at:
             alone.reset(1)
             batched.reset(1)
         th = np.array([xs[i, t, :2] for i in ids])
@@ -197,6 +194,16 @@ def test_streams_join_leave_and_reorder():
             want = alone.step(i, th[b], thd[b])
             np.testing.assert_allclose(got[0][b], want[0], rtol=1e-10, atol=1e-10)
             np.testing.assert_allclose(got[1][b], want[1], rtol=1e-10, atol=1e-10)
+
+
+def test_streams_join_leave_and_reorder():
+    """New streams start from the prior next to running ones; a reset stream restarts;
+    the order of streams in a call does not matter."""
+    rng = np.random.default_rng(3)
+    model = bakis_skill(rng)
+    xs = drives(rng, model, 4, 12, 5.0)
+    _batched_equals_alone(xs, model, lambda t: [i for i in (3, 1, 0, 2) if i != 2 or t >= 5][:: 1 if t % 2 else -1],
+                          reset_at=7, steps=12)
 
 
 def test_a_repeated_batch_keeps_its_streams_through_resets_and_in_place_edits():
@@ -205,22 +212,14 @@ def test_a_repeated_batch_keeps_its_streams_through_resets_and_in_place_edits():
     rng = np.random.default_rng(4)
     model = bakis_skill(rng)
     xs = drives(rng, model, 3, 14, 5.0)
-    alone = HMMGMR(model, [0, 1], [2, 3], weights="input")
-    batched = HMMGMR(model, [0, 1], [2, 3], weights="input")
     ids = [0, 1, 2]
-    for t in range(14):
-        if t == 7:
-            alone.reset(1)
-            batched.reset(1)
+
+    def same_list(t: int) -> list[int]:
         if t == 10:
             ids.reverse()   # the same object, other order
-        th = np.array([xs[i, t, :2] for i in ids])
-        thd = np.array([xs[i, t, 2:] for i in ids])
-        got = batched.step_many(ids, th, thd)
-        for b, i in enumerate(ids):
-            want = alone.step(i, th[b], thd[b])
-            np.testing.assert_allclose(got[0][b], want[0], rtol=1e-10, atol=1e-10)
-            np.testing.assert_allclose(got[1][b], want[1], rtol=1e-10, atol=1e-10)
+        return ids
+
+    _batched_equals_alone(xs, model, same_list, reset_at=7, steps=14)
 
 
 def test_step_many_rejects_repeated_streams():
