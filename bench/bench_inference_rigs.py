@@ -47,6 +47,7 @@ from lbg_net.sim.operators.driver import preset
 from lbg_net.guidance.inference import InferenceEngine
 from lbg_net.trials.drive import DriveSetup, run_drive
 from lbg_net.training.drive import DriveTrainingConfig, load_inference_spec, train_drive_models
+from lbg_net.study.ch4 import preregistered_training
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -76,7 +77,7 @@ def run(args) -> None:
     if args.models:
         spec_path = Path(args.models) / "inference.yaml"
     else:
-        spec_path = train_drive_models(setup, tempfile.mkdtemp(), DriveTrainingConfig(setpoints="thesis"))
+        spec_path = train_drive_models(setup, tempfile.mkdtemp(), preregistered_training(DriveTrainingConfig(setpoints="thesis")))
     spec = load_inference_spec(spec_path)
     # same models, separate rig state
     engines = {"InferenceEngine.step, rig by rig": InferenceEngine(spec),
@@ -209,7 +210,7 @@ if __name__ == "__main__":
             spec = Path(args.models) / "inference.yaml"
         else:
             setup = DriveSetup.from_world_file(ROOT / "configs" / "worlds" / "slalom.yaml")
-            spec = train_drive_models(setup, tempfile.mkdtemp(), DriveTrainingConfig(setpoints="thesis"))
+            spec = train_drive_models(setup, tempfile.mkdtemp(), preregistered_training(DriveTrainingConfig(setpoints="thesis")))
         startup(spec, args.runs)
     else:
         run(args)

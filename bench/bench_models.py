@@ -315,10 +315,11 @@ def bench_batched(rng, baseline: str | None, n_streams: int = 50, n_steps: int =
 def bench_setpoints(n_states: int = 25) -> None:
     from lbg_net.models.hmm_gmr import WEIGHTS, HMMGMR
     from lbg_net.training.drive import DriveTrainingConfig, collect_drives, gmr_features
+    from lbg_net.study.ch4 import preregistered_training
     from lbg_net.trials.drive import DriveSetup
 
     root = Path(__file__).resolve().parents[1]
-    cfg = DriveTrainingConfig(n_states=n_states)
+    cfg = preregistered_training(DriveTrainingConfig(n_states=n_states))
     t0 = time.perf_counter()
     drives = collect_drives(DriveSetup.from_world_file(root / "configs" / "worlds" / "slalom.yaml"), cfg)
     print(f"\n== HMM-GMR set-point error on {len(drives.heldout)} held-out expert drives "

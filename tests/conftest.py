@@ -199,13 +199,14 @@ def tiny_drive_models(tmp_path_factory):
     (test_inference_service, test_params_inference, record/test_replay_inference), which
     each trained the same set. Read them; never write into the spec's folder."""
     from lbg_net.sim.operators.driver import preset
+    from lbg_net.study.ch4 import preregistered_training
     from lbg_net.training.drive import DriveTrainingConfig, train_drive_models
     from lbg_net.trials.drive import DriveSetup, run_drive
 
     setup = DriveSetup.from_world_file(Path(__file__).resolve().parents[1] / "configs" / "worlds" / "slalom.yaml",
                                        max_time_s=30)
     spec = train_drive_models(setup, tmp_path_factory.mktemp("tiny_drive_models"),
-                              DriveTrainingConfig(**TINY_DRIVE_TRAINING))
+                              preregistered_training(DriveTrainingConfig(**TINY_DRIVE_TRAINING)))
     return spec, run_drive(setup, preset("novice", 3), seed=3)
 
 

@@ -36,6 +36,7 @@ from lbg_net.ops.demo import drive_once, guided_setup
 from lbg_net.sim.operators.driver import preset
 from lbg_net.trials.drive import DriveSetup, DriveTrial, run_drive
 from lbg_net.training.drive import DriveTrainingConfig, train_drive_models
+from lbg_net.study.ch4 import preregistered_training
 
 pytestmark = pytest.mark.slow
 ROOT = Path(__file__).resolve().parents[1]
@@ -45,7 +46,7 @@ DEEP_M = 0.05        # an unguided lock-step run must enter a cone by this much 
 SEEDS_TRIED = 30     # novice seeds scanned in lock-step to find them
 MODES = ("none", "mg_vic")
 #: the models' training: K = 30 is BIC's choice over (10, 15, 20, 25, 30) for every model here
-TRAINING = DriveTrainingConfig(demonstrations=4, n_iter=8, n_states=30, setpoint_check_starts=0)
+TRAINING = preregistered_training(DriveTrainingConfig(demonstrations=4, n_iter=8, n_states=30, setpoint_check_starts=0))
 
 
 def deepest_penetration_m(setup: DriveSetup, trial: DriveTrial) -> float:

@@ -12,11 +12,12 @@ from lbg_net.guidance.inference import InferenceEngine
 from lbg_net.services.inference import InferenceParams, InferenceService
 from lbg_net.testing import delivered, connector_config, wait_for
 from lbg_net.training.drive import DriveTrainingConfig, load_inference_spec
+from lbg_net.study.ch4 import preregistered_training
 from lbg_net.bus.transport import Bus
 from tests.conftest import TINY_DRIVE_TRAINING
 
 ROOT = Path(__file__).resolve().parents[1]
-TINY = DriveTrainingConfig(**TINY_DRIVE_TRAINING)
+TINY = preregistered_training(DriveTrainingConfig(**TINY_DRIVE_TRAINING))
 
 
 @pytest.fixture(scope="module")

@@ -19,6 +19,7 @@ from lbg_net.guidance.inference import InferenceEngine
 from lbg_net.services.inference import InferenceParams, InferenceService
 from lbg_net.testing import delivered, connector_config, wait_for
 from lbg_net.training.drive import DriveTrainingConfig, load_inference_spec, train_drive_models
+from lbg_net.study.ch4 import preregistered_training
 from lbg_net.trials.drive import DriveSetup
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -29,8 +30,8 @@ def two_model_sets(tmp_path_factory, tiny_drive_models):
     """Set A: the session's tiny models (conftest); set B: another K and seed on the same slalom."""
     a, novice = tiny_drive_models
     setup = DriveSetup.from_world_file(ROOT / "configs" / "worlds" / "slalom.yaml", max_time_s=30)
-    b = train_drive_models(setup, tmp_path_factory.mktemp("b"), DriveTrainingConfig(
-        demonstrations=2, calibration_runs=1, n_states=3, n_mix=1, n_iter=3, seed=2000, setpoint_check_starts=0))
+    b = train_drive_models(setup, tmp_path_factory.mktemp("b"), preregistered_training(DriveTrainingConfig(
+        demonstrations=2, calibration_runs=1, n_states=3, n_mix=1, n_iter=3, seed=2000, setpoint_check_starts=0)))
     return a, b, novice
 
 

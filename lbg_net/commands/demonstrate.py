@@ -24,10 +24,12 @@ def main(args) -> int:
         print(demonstrate(args.out, args.quick))
         return 0
     from lbg_net.ops.demo import shipped_config
+    from lbg_net.study.ch4 import preregistered_training
     from lbg_net.trials.drive import DriveSetup
     from lbg_net.training.drive import DriveTrainingConfig, train_drive_models
 
     world = args.world or shipped_config("worlds/slalom.yaml")
-    cfg = DriveTrainingConfig(demonstrations=4, n_iter=8) if args.quick else DriveTrainingConfig()
+    cfg = preregistered_training(DriveTrainingConfig(demonstrations=4, n_iter=8) if args.quick
+                                 else DriveTrainingConfig())
     print(train_drive_models(DriveSetup.from_world_file(world), args.out, cfg))
     return 0

@@ -125,6 +125,7 @@ def run_full_demo(out: str | None, *, timeout_s: float, verbose: bool, quick: bo
     (a command's progress bar)."""
     import tempfile
 
+    from lbg_net.study.ch4 import preregistered_training
     from lbg_net.trials.drive import DriveSetup
     from lbg_net.training.drive import DriveTrainingConfig, train_drive_models, training_record
 
@@ -133,7 +134,8 @@ def run_full_demo(out: str | None, *, timeout_s: float, verbose: bool, quick: bo
     print("lbg-net demo: learning-based guidance on a simulated haptic wheel and pedal (thesis ch. 4)")
     print(f"  working folder: {work}")
     t0 = time.monotonic()
-    cfg = DriveTrainingConfig(demonstrations=4, experts=2, bic_heldout=False) if quick else DriveTrainingConfig()
+    cfg = preregistered_training(DriveTrainingConfig(demonstrations=4, experts=2, bic_heldout=False) if quick
+                                 else DriveTrainingConfig())
     states = f"K = {cfg.n_states}" if cfg.n_states else (
         f"K by BIC with effective sample counts ({cfg.bic_effective} of the features' autocorrelation times), "
         f"grid {', '.join(map(str, cfg.state_candidates))} extended while the minimum is on an edge "

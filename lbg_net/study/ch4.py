@@ -257,6 +257,14 @@ def resolve(cfg: Ch4Config, *, file: str | None = None) -> Ch4Config:
     return dataclasses.replace(cfg, training=training, tank=tank)
 
 
+def preregistered_training(training: DriveTrainingConfig = DriveTrainingConfig()) -> DriveTrainingConfig:
+    """``training`` with its ``rule`` gain tops resolved as the default ch. 4 study resolves them
+    (its guidance limits, robot radius and damping ratio, the device constants): what
+    ``lbg-net demo`` and ``lbg-net demonstrate ch4`` train with, so that no hand-set top
+    remains outside a study."""
+    return resolve(Ch4Config(training=training)).training
+
+
 def drive_mode(setup: DriveSetup, person, mode: str, spec: InferenceSpec | None, guidance: WheelGuidanceConfig,
                seed: int) -> DriveTrial:
     """One drive of ``person`` in guidance ``mode`` (``none``, ``sg_vic``, ``mg_vic``)."""

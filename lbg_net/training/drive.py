@@ -122,12 +122,13 @@ class DriveTrainingConfig:
     seds_stability_margin: float = 0.05  # SEDS's ε (the class default, fixed before any ch. 4 run)
     setpoint_check_starts: int = 1000  # closed-loop convergence check of every set-point option (0: off)
     gmr_weights: Literal["thesis", "joint", "input"] = "thesis"
-    #: K_LbG range top (N·m: eq. 35 divides by a distance); ``rule``: from the wheel's torque
-    #: limit (a study resolves it, lbg_net.study.preregistration.wheel_stiffness_max)
-    stiffness_max: float | Literal["rule"] = 0.8
-    #: B_LbG range top (N·m·s); set by hand (cut 0.05 -> 0.01 after a run); ``rule``: a damping
-    #: ratio on the wheel inertia (a study resolves it, lbg_net.study.preregistration.wheel_damping_max)
-    damping_max: float | Literal["rule"] = 0.01
+    #: K_LbG range top (N·m: eq. 35 divides by a distance); ``rule`` (default): from the wheel's
+    #: torque limit, resolved before training by the study's pre-registration
+    #: (lbg_net.study.ch4.resolve; lbg_net.study.ch4.preregistered_training for the demo)
+    stiffness_max: float | Literal["rule"] = "rule"
+    #: B_LbG range top (N·m·s); ``rule`` (default): a damping ratio on the wheel inertia at the
+    #: K top, resolved the same way (lbg_net.study.preregistration.wheel_damping_max)
+    damping_max: float | Literal["rule"] = "rule"
     filter_window: int = 5
     s_min_percentile: float = 50.0
     s_range: Literal["percentile", "pretest"] = "percentile"
@@ -392,7 +393,8 @@ def train_from_drives(drives: TrainingDrives, out_dir: str | Path, cfg: DriveTra
     for name in ("stiffness_max", "damping_max"):
         if not isinstance(getattr(cfg, name), float):
             raise ConfigError(f"{getattr(cfg, name)!r} is resolved by a study's pre-registration (lbg-net "
-                              "experiment); training on its own needs a number", key=f"training.{name}")
+                              "experiment, or lbg_net.study.ch4.preregistered_training for the default ch. 4 "
+                              "study's values); training on its own needs a number", key=f"training.{name}")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     demos = drives.demos

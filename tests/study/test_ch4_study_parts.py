@@ -22,10 +22,12 @@ from lbg_net.study.ch4_thesis import thesis_comparison, verdict
 from lbg_net.guidance.inference import InferenceEngine
 from lbg_net.guidance.wheel import WheelGuidance, WheelGuidanceConfig
 from lbg_net.training.drive import DriveTrainingConfig, load_inference_spec, train_drive_models
+from lbg_net.study.ch4 import preregistered_training
 from lbg_net.trials.drive import DriveSetup, run_drive
 
-TINY = DriveTrainingConfig(demonstrations=2, experts=2, calibration_runs=2, training_tracks=2, n_states=4, n_mix=1,
-                           n_iter=3, setpoint_check_starts=0)
+TINY = preregistered_training(DriveTrainingConfig(
+    demonstrations=2, experts=2, calibration_runs=2, training_tracks=2, n_states=4, n_mix=1, n_iter=3,
+    setpoint_check_starts=0))
 GUIDANCE = WheelGuidanceConfig(pedal_gain_scale=10.0)
 SHORT = TrackConfig(cones=2)  # test drives on two-cone tracks: half the time
 

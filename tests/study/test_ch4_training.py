@@ -19,11 +19,13 @@ from lbg_net.sim.world.obstacles import UltrasonicParams, World
 from lbg_net.sim.world.tracks import TrackConfig, generate_track
 from lbg_net.training.drive import (LAMBDA_B, LAMBDA_K, DriveTrainingConfig, collect_drives, fit_skill_hmm,
                                     heldout_groups, load_inference_spec, samples_needed, supports, train_from_drives)
+from lbg_net.study.ch4 import preregistered_training
 from lbg_net.sim.world.robot import OdometryParams
 from lbg_net.trials.drive import DriveSetup
 
-TINY = DriveTrainingConfig(demonstrations=2, experts=2, calibration_runs=2, training_tracks=2, n_states=4, n_mix=1,
-                           n_iter=3, setpoint_check_starts=50)
+TINY = preregistered_training(DriveTrainingConfig(
+    demonstrations=2, experts=2, calibration_runs=2, training_tracks=2, n_states=4, n_mix=1, n_iter=3,
+    setpoint_check_starts=50))
 
 
 @pytest.fixture(scope="module")
@@ -53,6 +55,7 @@ def test_defaults_are_the_thesis_form():
     assert cfg.bic_effective == "max" and cfg.bic_heldout and cfg.bic_max_states >= 25
     assert cfg.n_iter >= 300 and cfg.min_covar == 1e-4  # measured: docs/chapter4.md
     assert cfg.bic_heldout_by == "track"  # the check column leaves one training track out
+    assert cfg.stiffness_max == cfg.damping_max == "rule"  # the gain tops by the pre-registered rules
 
 
 def test_heldout_groups_are_the_tracks_unless_one_track(drives):

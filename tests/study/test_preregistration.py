@@ -149,6 +149,31 @@ def test_bad_sizing_inputs_name_the_file_and_key(tmp_path):
     assert not (tmp_path / "m").exists()  # refused before anything was written
 
 
+
+def test_training_outside_a_study_takes_the_default_studys_rules_not_a_hand_set_top():
+    """The demo and `lbg-net demonstrate ch4` train with ``preregistered_training``: the gain
+    tops the default ch. 4 study's rules give (recomputed here from the device constants),
+    never a number typed into the training config."""
+    from lbg_net.training.drive import DriveTrainingConfig
+
+    assert DriveTrainingConfig().stiffness_max == "rule" and DriveTrainingConfig().damping_max == "rule"
+    got = ch4.preregistered_training(DriveTrainingConfig(demonstrations=3))
+    rules = {e.key: e for e in ch4.sizing_entries(ch4.Ch4Config())}
+    k, b = rules["rule.training.stiffness_max"], rules["rule.training.damping_max"]
+    assert got.stiffness_max == pytest.approx(prereg.RULES[k.fn](**k.inputs))
+    assert got.damping_max == pytest.approx(prereg.RULES[b.fn](**b.inputs))
+    assert got.demonstrations == 3  # everything else is the caller's
+    # the wheel's own constants, by hand: K = tau d_ref / theta_lock, B = 2 zeta sqrt(K I_s d_ref)
+    wheel, cfg = ch4.WHEEL, ch4.Ch4Config()
+    lock = ch4.MAPPING.max_angular_rad_s / ch4.MAPPING.steer_gain
+    d_ref = cfg.tracks.robot_radius_m
+    k_hand = cfg.guidance.steer_torque_limit_nm * d_ref / (lock * cfg.guidance.steer_gain_scale)
+    assert got.stiffness_max == pytest.approx(k_hand)
+    assert got.damping_max == pytest.approx(
+        2 * cfg.sizing.zeta * math.sqrt(k_hand * wheel.steer_inertia * d_ref / cfg.guidance.steer_gain_scale))
+    # a number given stays the caller's (an option, recorded as such by a study)
+    assert ch4.preregistered_training(DriveTrainingConfig(stiffness_max=0.5)).stiffness_max == 0.5
+
 def test_the_tank_arm_needs_the_thesis_renderer(tmp_path):
     with pytest.raises(ConfigError, match=r"ch4_test.yaml: tank_arm: .*use passivity: none"):
         _ch4(tmp_path, passivity="tank", tank_arm=True)
@@ -173,7 +198,12 @@ def test_damping_share_of_the_law_torque():
     text, summary = ch4.damping_share_report(ch4.resolve(ch4.Ch4Config()), [("SG-VIC", 0.0), ("MG-VIC", 0.25),
                                                                             ("MG-VIC", 0.75), ("NG", math.nan)])
     assert summary["arms"]["MG-VIC"]["mean"] == pytest.approx(0.5) and summary["arms"]["NG"]["trials"] == 0
-    assert summary["damping_ratio_at_d_ref"] == pytest.approx(0.0659, abs=1e-4) and "MG-VIC" in text
+    # the default tops are the rules': the guidance damping ratio at d_ref is the rule's ζ
+    assert summary["damping_ratio_at_d_ref"] == pytest.approx(ch4.Ch4Config().sizing.zeta) and "MG-VIC" in text
+    from lbg_net.training.drive import DriveTrainingConfig
+    hand = ch4.Ch4Config(training=DriveTrainingConfig(stiffness_max=0.8, damping_max=0.01))
+    _, summary = ch4.damping_share_report(ch4.resolve(hand), [("MG-VIC", 0.25)])
+    assert summary["damping_ratio_at_d_ref"] == pytest.approx(0.0659, abs=1e-4)  # the old hand-set tops
 
 
 # --------------------------------------------------------------------------- the runner, with this module as a study
