@@ -131,9 +131,12 @@ class Ch4Config:
     #: the wheel/pedal renderers' energy tank: ``tank`` (default, ``tank``'s size) or ``none``
     #: (the law as printed, as the thesis)
     passivity: Passivity = "tank"
-    #: the tank's size: WHEEL_TANK (hand-sized, docs/passivity.md) or ``device`` (the wheel's
-    #: torque limit over ``sizing.tank_angle_rad``, strict: no refill)
+    #: the tank's size: WHEEL_TANK (hand-sized, docs/passivity.md) or ``device``: each axis
+    #: from its own device, strict (no refill): the wheel's torque limit over
+    #: ``sizing.tank_angle_rad``, the pedal's torque limit over its travel (``pedal_tank``)
     tank: TankParams | Literal["device"] = WHEEL_TANK
+    #: the pedal's own tank (None: ``tank``'s; ``tank: device`` sets it from the pedal)
+    pedal_tank: TankParams | None = None
 
     def __post_init__(self) -> None:
         try:
@@ -203,12 +206,18 @@ def sizing_entries(cfg: Ch4Config, *, file: str | None = None) -> list[Entry]:
     angle = lock if cfg.sizing.tank_angle_rad is None else cfg.sizing.tank_angle_rad
     e_in = {"torque_max_nm": tau_dev, "angle_rad": angle}
     e_rule = prereg.device_tank_j(**e_in)
+    pedal_in = {"torque_max_nm": need(WHEEL.pedal_torque_max_nm, file=_WHEEL_SRC, key="pedal_torque_max_nm"),
+                "angle_rad": need(WHEEL.pedal_range_rad, file=_WHEEL_SRC, key="pedal_range_rad")}
+    pedal_rule = prereg.device_tank_j(**pedal_in)
     b_used = b_rule if cfg.training.damping_max == "rule" else cfg.training.damping_max
     zeta_used = b_used / 2.0 / math.sqrt(k_used * i_s * d_ref / g)
     doc = "docs/preregistration.md"
     out = [
         Entry("device.wheel.steer_inertia", i_s, "device_constant", source=_WHEEL_SRC + " (I_s, kg·m²)"),
         Entry("device.wheel.steer_torque_max_nm", tau_dev, "device_constant", source=_WHEEL_SRC),
+        Entry("device.wheel.pedal_torque_max_nm", pedal_in["torque_max_nm"], "device_constant", source=_WHEEL_SRC),
+        Entry("device.wheel.pedal_range_rad", pedal_in["angle_rad"], "device_constant",
+              source=_WHEEL_SRC + " (the pedal's travel)"),
         Entry("device.teleop.max_angular_rad_s", MAPPING.max_angular_rad_s, "device_constant",
               source="lbg_net/control/teleop.py TeleopMapping (DaNI's heading-rate limit)"),
         Entry("device.teleop.steer_gain", MAPPING.steer_gain, "option",
@@ -227,6 +236,8 @@ def sizing_entries(cfg: Ch4Config, *, file: str | None = None) -> list[Entry]:
         Entry("rule.tank.max_j", e_rule, "physical_rule", fn="device_tank_j", inputs=e_in, source=doc,
               rule="device tank: the wheel's torque limit over the stated angle (full lock unless "
                    "sizing.tank_angle_rad), strict (no refill)"),
+        Entry("rule.pedal_tank.max_j", pedal_rule, "physical_rule", fn="device_tank_j", inputs=pedal_in, source=doc,
+              rule="device pedal tank: the pedal's torque limit over its whole travel, strict (no refill)"),
         Entry("derived.guidance_damping_ratio", zeta_used, "option", source=doc,
               rule="ζ of the B and K tops in use at d_ref: B / (2 sqrt(K I_s d_ref / g)) (a consequence, "
                    "not an input)"),
@@ -240,6 +251,9 @@ def sizing_entries(cfg: Ch4Config, *, file: str | None = None) -> list[Entry]:
     if cfg.tank == "device":
         out.append(Entry("tank", {"initial_j": e_rule, "max_j": e_rule, "refill_fraction": 1.0, "refill_w": 0.0},
                          "physical_rule", fn="device_tank_j", inputs=e_in, source=doc, rule="tank: device"))
+        out.append(Entry("pedal_tank", {"initial_j": pedal_rule, "max_j": pedal_rule, "refill_fraction": 1.0,
+                                        "refill_w": 0.0}, "physical_rule", fn="device_tank_j", inputs=pedal_in,
+                         source=doc, rule="tank: device (the pedal from its own limits)"))
     return out
 
 
@@ -253,8 +267,10 @@ def resolve(cfg: Ch4Config, *, file: str | None = None) -> Ch4Config:
     training = dataclasses.replace(cfg.training, stiffness_max=values.get("training.stiffness_max",
                                                                           cfg.training.stiffness_max),
                                    damping_max=values.get("training.damping_max", cfg.training.damping_max))
-    tank = TankParams(**values["tank"]) if cfg.tank == "device" else cfg.tank
-    return dataclasses.replace(cfg, training=training, tank=tank)
+    if cfg.tank != "device":
+        return dataclasses.replace(cfg, training=training)
+    return dataclasses.replace(cfg, training=training, tank=TankParams(**values["tank"]),
+                               pedal_tank=TankParams(**values["pedal_tank"]))
 
 
 def preregistered_training(training: DriveTrainingConfig = DriveTrainingConfig()) -> DriveTrainingConfig:
@@ -295,7 +311,7 @@ def base_setup(cfg: Ch4Config) -> DriveSetup:
     if not isinstance(cfg.tank, TankParams):
         raise ConfigError("tank: device is resolved by the pre-registration (ch4.resolve)", key="tank")
     return DriveSetup(world, ultrasonic=cfg.ultrasonic, odometry=cfg.odometry, max_time_s=cfg.max_time_s,
-                      passivity=cfg.passivity, tank=cfg.tank)
+                      passivity=cfg.passivity, tank=cfg.tank, pedal_tank=cfg.pedal_tank)
 
 
 def training_config(cfg: Ch4Config) -> DriveTrainingConfig:

@@ -252,6 +252,9 @@ TABLES: dict[str, tuple[tuple[str, str, str], ...]] = {
         ("tank_arm", "option", "the tank measured as its own arm beside passivity: none (docs/preregistration.md)"),
         ("tank", "option", "WHEEL_TANK, sized by hand after results (docs/passivity.md), or 'device' (rule)"),
         ("tank.*", "option", "WHEEL_TANK, sized by hand after results (docs/passivity.md)"),
+        ("pedal_tank", "option", "null: the pedal shares tank's size; tank: device sizes it from the pedal "
+                                 "(rule.pedal_tank.max_j)"),
+        ("pedal_tank.*", "option", "a pedal tank given by hand"),
         ("*", "option", "docs/chapter4.md: simulated people and world options"),
     ),
 }

@@ -52,6 +52,8 @@ class DriveSetup:
     #: the wheel/pedal renderers' energy tank (``none``: the law as printed)
     passivity: Passivity = "tank"
     tank: TankParams = WHEEL_TANK
+    #: the pedal renderer's own tank (None: ``tank``, one size for both axes)
+    pedal_tank: TankParams | None = None
 
     @classmethod
     def from_world_file(cls, path: str | Path, **kw) -> DriveSetup:
@@ -128,8 +130,9 @@ def run_drive(setup: DriveSetup, operator: DriverParams, *, engine: InferenceEng
               guidance: WheelGuidance | None = None, seed: int = 0) -> DriveTrial:
     """Drive the track once with ``operator``; guidance (and the engine it needs) optional."""
     dev = WheelPedalPlant(setup.wheel)
-    tank = tank_or_none(setup.passivity, setup.tank)
-    renderers = {axis: ImpedanceRenderer(lim, tank=tank, period_s=1.0 / SERVO_HZ)
+    tanks = {"steer": tank_or_none(setup.passivity, setup.tank),
+             "pedal": tank_or_none(setup.passivity, setup.pedal_tank or setup.tank)}
+    renderers = {axis: ImpedanceRenderer(lim, tank=tanks[axis], period_s=1.0 / SERVO_HZ)
                  for axis, lim in (("steer", dev.steer_limits), ("pedal", dev.pedal_limits))}
     op = DriverOperator(operator, setup.world, setup.mapping, setup.wheel)
     body = SimRobotBody(setup.world, SimRobotParams("", setup.kinematics, setup.ultrasonic, 0.05, seed,

@@ -60,6 +60,37 @@ def test_zero_gain_guidance_is_no_guidance(trained):
     assert worst == 0.0 and "max |difference| = 0" in text
 
 
+
+def test_the_pedal_renders_through_its_own_tank(trained):
+    """``pedal_tank`` is the pedal renderer's tank, ``tank`` the wheel's (None: one size for
+    both). Identity and causality on one seeded drive: the same size given twice is the same
+    drive bit for bit; an empty strict pedal tank changes the pedal's torque first, with the
+    wheel's unchanged until then; an empty wheel tank changes the wheel's first."""
+    from lbg_net.control.passivity import TankParams
+
+    setup, spec = trained
+    person = subject("novice", PEOPLE, 0.15, 0.3)
+    big, empty = TankParams(initial_j=1e3, max_j=1e3), TankParams(initial_j=0.0, max_j=1e-9)
+    track = dataclasses.replace(setup.on(generate_track(SHORT, 1)), passivity="tank", tank=big)
+
+    def drive(**tanks):
+        return drive_mode(dataclasses.replace(track, **tanks), person, "mg_vic", spec, GUIDANCE, seed=5).data
+
+    shared = drive()
+    assert all(np.array_equal(v, shared[k]) for k, v in drive(pedal_tank=big).items())
+
+    def first_change(data, col):
+        n = min(len(data[col]), len(shared[col]))  # a drive that changed may finish sooner
+        changed = np.flatnonzero(data[col][:n] != shared[col][:n])
+        return int(changed[0]) if changed.size else None
+
+    pedal_empty = drive(pedal_tank=empty)
+    n = first_change(pedal_empty, "pedal_torque")
+    assert n is not None and np.array_equal(pedal_empty["steer_torque"][:n + 1], shared["steer_torque"][:n + 1])
+    wheel_empty = drive(tank=empty, pedal_tank=big)
+    n = first_change(wheel_empty, "steer_torque")
+    assert n is not None and np.array_equal(wheel_empty["pedal_torque"][:n + 1], shared["pedal_torque"][:n + 1])
+
 def test_a_guidance_spring_pulls_the_wheel_toward_its_set_point(trained):
     """Physics: a torque −K(θ − θ̂) on a spring-damper arm shrinks |θ − θ̂|. Both arms run the
     same engine (set-points recorded); only the guided one renders it, with stiff gains."""

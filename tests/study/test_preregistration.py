@@ -123,6 +123,11 @@ def test_rule_options_resolve_to_the_preregistered_values(tmp_path):
     assert values["derived.guidance_damping_ratio"].value == pytest.approx(0.5)
     assert resolved.tank == ch4.TankParams(initial_j=4.5, max_j=4.5, refill_fraction=1.0, refill_w=0.0)
     assert ch4.base_setup(resolved).tank.max_j == 4.5
+    # the pedal from its own device: 2 N·m over its 0.35 rad travel, not the wheel's 4.5 J
+    assert resolved.pedal_tank == ch4.TankParams(initial_j=0.7, max_j=0.7, refill_fraction=1.0, refill_w=0.0)
+    assert ch4.base_setup(resolved).pedal_tank == resolved.pedal_tank
+    assert values["rule.pedal_tank.max_j"].value == pytest.approx(
+        ch4.WHEEL.pedal_torque_max_nm * ch4.WHEEL.pedal_range_rad)
     # the shipped config pre-registers both rules (zeta 0.7) and the thesis's renderer with
     # the tank as its own arm (issue 24)
     _, shipped = _ch4(tmp_path)
@@ -130,6 +135,7 @@ def test_rule_options_resolve_to_the_preregistered_values(tmp_path):
     assert resolved.training.stiffness_max == pytest.approx(0.24)
     assert resolved.training.damping_max == pytest.approx(2 * 0.7 * math.sqrt(0.24 * 0.04 * 0.18))
     assert shipped.passivity == "none" and shipped.tank_arm and ch4.base_setup(resolved).passivity == "none"
+    assert shipped.tank == "device" and resolved.tank.max_j == 4.5 and resolved.pedal_tank.max_j == 0.7
     _, on = _ch4(tmp_path, passivity="tank", tank_arm=False)
     assert ch4.base_setup(ch4.resolve(on)).passivity == "tank"
 
