@@ -46,7 +46,7 @@ from typing import Literal
 
 import numpy as np
 
-from lbg_net.control.passivity import PASSIVITY_CHOICES, Passivity
+from lbg_net.control.passivity import PASSIVITY_CHOICES, STYLUS_TANK, Passivity, TankParams
 from lbg_net.errors import ConfigError
 from lbg_net.guidance.stylus import StylusGuidance, StylusGuidanceConfig
 from lbg_net.sim.operators.stylus import TaskPath, blend_skill, peg_task, square_task
@@ -94,11 +94,14 @@ class Config:
     #: the last bit (negative_control.txt; not in the tables)
     negative_control: bool = False
     #: with ``passivity: none`` (the thesis's renderer): every guided mode again with the
-    #: stylus tank (STYLUS_TANK) on the same noise, as its own arm (tank_arm.txt; not in the tables)
+    #: stylus tank (``tank``) on the same noise, as its own arm (tank_arm.txt; not in the tables)
     tank_arm: bool = False
-    #: the stylus renderer's energy tank: ``tank`` (STYLUS_TANK, hand-sized: docs/passivity.md)
-    #: or ``none`` (the law as printed, as the thesis; docs/preregistration.md)
+    #: the stylus renderer's energy tank: ``tank`` (``tank``'s size) or ``none`` (the law as
+    #: printed, as the thesis; docs/preregistration.md)
     passivity: Passivity = "tank"
+    #: the tank's size: STYLUS_TANK (hand-sized after a run: docs/passivity.md) or ``device``
+    #: (the peak force over the stroke at which K_max asks it, F²/K_max, strict)
+    tank: TankParams | Literal["device"] = STYLUS_TANK
     models_dir: Path | None = None
     training: StylusTrainingConfig = field(default_factory=StylusTrainingConfig)
 
@@ -110,6 +113,8 @@ class Config:
         if self.tank_arm and self.passivity != "none":
             raise ConfigError("the tank arm measures the tank beside the study's renderer without one: "
                               "use passivity: none", key="tank_arm")
+        if isinstance(self.tank, str) and self.tank != "device":
+            raise ConfigError(f"must be device or a tank's sizes (got {self.tank!r})", key="tank")
         if self.trials < 1:
             raise ConfigError("must be >= 1", key="trials")
         unknown = [m for m in self.modes if m not in MODES]
@@ -226,11 +231,12 @@ def negative_control_text(records: list[dict], controls: list[dict]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def tank_arm_text(records: list[dict], tank_runs: list[dict]) -> str:
+def tank_arm_text(records: list[dict], tank_runs: list[dict], tank: TankParams = STYLUS_TANK) -> str:
     """Per guided mode and metric: the mean over paired trials (same noise) of the run with
     the stylus tank minus the study's run without one, and the largest |difference|."""
     plain = {(r["subject"], r["task"], r["trial"], r["mode"]): r for r in records}
-    lines = ["tank arm: each guided mode with the stylus tank (STYLUS_TANK) minus the same mode without "
+    size = f"E(0) = E_max = {tank.max_j * 1e3:.4g} mJ, refill {tank.refill_w:g} W"
+    lines = [f"tank arm: each guided mode with the stylus tank ({size}) minus the same mode without "
              "(passivity: none), same noise; mean and max |difference| over paired trials"]
     for mode in dict.fromkeys(r["mode"] for r in tank_runs):
         pairs = [(t, plain[(t["subject"], t["task"], t["trial"], mode)]) for t in tank_runs if t["mode"] == mode]
@@ -275,7 +281,7 @@ def run(config: Config, out_dir, quiet: bool = False,
         for m, spec in learned.items()
         if m in config.modes
     }
-    setup = TrialSetup(max_time_s=config.max_time_s, passivity=config.passivity)
+    setup = TrialSetup(max_time_s=config.max_time_s, passivity=config.passivity, tank=stylus_tank(config))
     control = None
     if config.negative_control and "HMM-HG" in engines and "NHG" in config.modes:
         control = InferenceEngine(zero_gain(load_inference_spec(models / HMM_SPEC)))
@@ -316,7 +322,7 @@ def run(config: Config, out_dir, quiet: bool = False,
     if control is not None:
         (out / "negative_control.txt").write_text(negative_control_text(records, controls))
     if tanked is not None:
-        (out / "tank_arm.txt").write_text(tank_arm_text(records, tank_runs))
+        (out / "tank_arm.txt").write_text(tank_arm_text(records, tank_runs, setup.tank))
     add_n_ms(records)
     verdicts = write_thesis_tables(records, config.modes, config.tasks, out)
     _write_summary(out, config, models, step_times, records, verdicts)
@@ -374,8 +380,16 @@ def _write_summary(
 
 
 def preregistration_entries(config: Config, *, file: str | None = None) -> list:
-    """The runner's hook: the Phantom's constants and the stylus damping rule
+    """The runner's hook: the Phantom's constants, the stylus damping and tank rules
     (:func:`lbg_net.study.preregistration.stylus_entries`)."""
     from lbg_net.study.preregistration import stylus_entries
 
-    return stylus_entries()
+    return stylus_entries(config.tank if isinstance(config.tank, str) else None)
+
+
+def stylus_tank(config: Config) -> TankParams:
+    """The stylus tank of the study's renderer and tank arm: ``tank``, or the device rule's."""
+    if not isinstance(config.tank, str):
+        return config.tank
+    entry = next(e for e in preregistration_entries(config) if e.key == "tank")
+    return TankParams(**entry.value)

@@ -114,12 +114,20 @@ def stylus_damping_max(zeta: float, mass_kg: float, stiffness_max_n_m: float, da
     return min(2.0 * zeta * math.sqrt(stiffness_max_n_m * mass_kg), damping_limit_ns_m)
 
 
+def stylus_tank_j(force_peak_n: float, stiffness_max_n_m: float) -> float:
+    """E_max (J) of a device-sized stylus tank: the device's peak force over the stroke at
+    which the top guidance stiffness asks it (x = F/K): E = F · F/K, the stylus analogue
+    of the wheel's torque limit over the full-lock error that asks it."""
+    return force_peak_n * force_peak_n / stiffness_max_n_m
+
+
 RULES: dict[str, Callable[..., float]] = {
     "wheel_damping_max": wheel_damping_max,
     "wheel_stiffness_max": wheel_stiffness_max,
     "full_lock_rad": full_lock_rad,
     "device_tank_j": device_tank_j,
     "stylus_damping_max": stylus_damping_max,
+    "stylus_tank_j": stylus_tank_j,
 }
 
 
@@ -145,6 +153,8 @@ TABLES: dict[str, tuple[tuple[str, str, str], ...]] = {
     "ch2": (
         ("passivity", "option", "the thesis has no tank ('none'); 'tank': STYLUS_TANK, sized by hand after "
                                 "results (docs/passivity.md)"),
+        ("tank", "option", "STYLUS_TANK, sized by hand after results (docs/passivity.md), or 'device' (rule)"),
+        ("tank.*", "option", "STYLUS_TANK, sized by hand after results (docs/passivity.md)"),
         ("constant_stiffness", THESIS, "ch. 2 CS-HG: K = 118 N/m, best of 44, 118, 166, 222 (EQUATIONS.md)"),
         ("damping", THESIS, "eq. 9/16: f = -K_V (x - x_d), a spring only"),
         ("modes", THESIS, "ch. 2.5: NHG, CS-HG, HMM-HG, HCRF-HG"),
@@ -300,9 +310,10 @@ def entries(study: str, config: Any, *, file: str | None = None, rules: Sequence
     return out + list(by_key.values())
 
 
-def stylus_entries() -> list[Entry]:
-    """The Phantom's constants and the stylus damping rule (its value for reference: the
-    thesis's stylus guidance is a spring, eq. 9/16, so the ch. 2/3 studies render none)."""
+def stylus_entries(tank: str | None = None) -> list[Entry]:
+    """The Phantom's constants, the stylus damping rule (its value for reference: the
+    thesis's stylus guidance is a spring, eq. 9/16, so the ch. 2/3 studies render none) and
+    the device tank rule (the study's ``tank`` entry too when ``tank == "device"``)."""
     from lbg_net.control.passivity import STYLUS_TANK
     from lbg_net.sim.world.stylus import SimStylusParams
 
@@ -310,6 +321,7 @@ def stylus_entries() -> list[Entry]:
     src = "lbg_net/sim/world/stylus.py SimStylusParams"
     inputs = {"zeta": 0.7, "mass_kg": p.mass_kg[0], "stiffness_max_n_m": p.stiffness_max_n_m,
               "damping_limit_ns_m": p.damping_max_ns_m}
+    tank_in = {"force_peak_n": p.force_peak_n, "stiffness_max_n_m": p.stiffness_max_n_m}
     return [
         Entry("device.stylus.mass_kg", p.mass_kg[0], "device_constant", source=src + " (apparent mass, per axis)"),
         Entry("device.stylus.stiffness_max_n_m", p.stiffness_max_n_m, "thesis",
@@ -322,7 +334,14 @@ def stylus_entries() -> list[Entry]:
         Entry("device.stylus.tank_j", STYLUS_TANK.max_j, "option",
               source="STYLUS_TANK (50 mJ, 0.05 W refill), sized by hand after results (docs/passivity.md); "
                      "the thesis has no tank (ch2 passivity: none; the ch3 drill does not expose it)"),
-    ]
+        Entry("rule.stylus.tank_j", stylus_tank_j(**tank_in), "physical_rule", fn="stylus_tank_j",
+              inputs=tank_in, source="docs/preregistration.md",
+              rule="device stylus tank: the peak force over the stroke at which K_max asks it, F^2 / K_max, "
+                   "strict (no refill)"),
+    ] + ([Entry("tank", {"initial_j": stylus_tank_j(**tank_in), "max_j": stylus_tank_j(**tank_in),
+                         "refill_fraction": 1.0, "refill_w": 0.0}, "physical_rule", fn="stylus_tank_j",
+                inputs=tank_in, source="docs/preregistration.md", rule="tank: device")]
+         if tank == "device" else [])
 
 
 # --------------------------------------------------------------------------- the file

@@ -98,6 +98,26 @@ def test_stiffness_tank_and_stylus_rules_by_hand():
     # 2 · 0.7 · sqrt(222 N/m · 0.08 kg) = 5.90 N·s/m, above the driver's 2 N·s/m limit
     assert prereg.stylus_damping_max(0.7, 0.08, 222.0, 2.0) == 2.0
     assert prereg.stylus_damping_max(0.7, 0.08, 222.0, 10.0) == pytest.approx(5.8999, rel=1e-4)
+    # the stylus tank: 3.3 N over the stroke at which 222 N/m asks it (14.9 mm)
+    assert prereg.stylus_tank_j(3.3, 222.0) == pytest.approx(3.3 * (3.3 / 222.0))
+
+
+def test_the_ch2_tank_arm_runs_the_device_sized_tank(tmp_path):
+    _, cfg = _study(ROOT / "configs" / "experiments" / "ch2.yaml")
+    assert cfg.tank == "device" and cfg.tank_arm and cfg.passivity == "none"
+    values = {e.key: e for e in _entries("ch2", cfg)}
+    assert values["tank"].kind == "physical_rule" and values["tank"].fn == "stylus_tank_j"
+    tank = ch2.stylus_tank(cfg)
+    assert tank.max_j == tank.initial_j == pytest.approx(3.3 ** 2 / 222.0) and tank.refill_w == 0.0  # strict
+    # the hand-sized STYLUS_TANK stays an option, recorded as one
+    hand = dataclasses.replace(cfg, tank=ch2.STYLUS_TANK)
+    assert ch2.stylus_tank(hand) == ch2.STYLUS_TANK
+    assert {e.key: e for e in _entries("ch2", hand)}["tank.max_j"].kind == "option"
+    body = yaml.safe_load((ROOT / "configs" / "experiments" / "ch2_small.yaml").read_text())
+    bad = tmp_path / "ch2_bad_tank.yaml"
+    bad.write_text(yaml.safe_dump({**body, "tank": "huge"}))
+    with pytest.raises(ConfigError, match=r"ch2_bad_tank.yaml: tank"):
+        load_study(bad)
 
 
 def _ch4(tmp_path, **extra) -> tuple[Path, object]:

@@ -32,12 +32,13 @@ def write(tmp_path, **body):
 
 def test_small_study_writes_every_table(tmp_path, tiny_models):
     result, table, out = run_study(
-        write(tmp_path, models_dir=str(tiny_models), passivity="none", tank_arm=True), tmp_path / "out", quiet=True
-    )
+        write(tmp_path, models_dir=str(tiny_models), passivity="none", tank_arm=True, tank="device"),
+        tmp_path / "out", quiet=True)
     # the tank arm: every guided mode again with the stylus tank, paired on the same noise,
     # reported apart (trials.csv holds the study's modes only)
     arm = (out / "tank_arm.txt").read_text().splitlines()
     assert len(arm) == 1 + 3 * 6 and all(line.endswith("(4 pairs)") for line in arm[1:]), arm
+    assert "E(0) = E_max = 49.05 mJ, refill 0 W" in arm[0]  # the device-sized strict tank (F²/K_max)
     assert {line.split()[0] for line in arm[1:]} == {"CS-HG", "HMM-HG", "HCRF-HG"}
     assert result.design == "repeated" and result.second_factor == "task"
     assert result.modes == MODES
