@@ -411,10 +411,14 @@ def negative_control_report(records: list[dict]) -> tuple[str, float]:
     return "\n".join(lines) + "\n", max(worst.values(), default=float("nan"))
 
 
-def tank_arm_report(records: list[dict], modes: list[str]) -> str:
-    """Per guided mode and metric: the mean over paired trials of (with the tank − without)."""
+def tank_arm_report(records: list[dict], modes: list[str], tank: TankParams | None = None,
+                    pedal_tank: TankParams | None = None) -> str:
+    """Per guided mode and metric: the mean over paired trials of (with the tank − without);
+    the first line names the tanks' sizes when given."""
     by = {(r["mode"], r["subject"], r["trial"]): r for r in records}
-    lines = ["tank arm: each guided mode with the tank minus the same mode without (passivity: none), "
+    size = lambda t: f"E(0) = E_max = {t.max_j:.4g} J, refill {t.refill_w:g} W"  # noqa: E731
+    sizes = "" if tank is None else f" (wheel {size(tank)}; pedal {size(pedal_tank or tank)})"
+    lines = [f"tank arm: each guided mode with the tank{sizes} minus the same mode without (passivity: none), "
              "same tracks and noise; mean over paired trials"]
     for mode in modes:
         pairs = [(by[(mode + TANK_ARM, s, k)], r) for (m, s, k), r in by.items()
@@ -441,7 +445,8 @@ def _write_extras(cfg, out_dir, spec, spec_path, base, drives, records, quiet) -
         (out_dir / "negative_control.txt").write_text(text)
         texts.append(text)
     if cfg.tank_arm:
-        text = tank_arm_report(records, cfg.tank_arms())
+        text = tank_arm_report(records, cfg.tank_arms(), cfg.tank if isinstance(cfg.tank, TankParams) else None,
+                               cfg.pedal_tank)
         (out_dir / "tank_arm.txt").write_text(text)
         texts.append(text)
     comparison = thesis_comparison([r for r in records if r["mode"] in cfg.modes], cfg.modes)

@@ -212,6 +212,9 @@ def test_the_tank_arm_needs_the_thesis_renderer(tmp_path):
     text = ch4.tank_arm_report(records, ["SG-VIC", "MG-VIC"])
     assert "SG-VIC   time_s                   +0.5 (1 pairs)" in text
     assert "MG-VIC   time_s                   +0 (1 pairs)" in text
+    resolved = ch4.resolve(load_study(ROOT / "configs" / "experiments" / "ch4_small.yaml")[1])
+    text = ch4.tank_arm_report(records, ["SG-VIC"], resolved.tank, resolved.pedal_tank)
+    assert "(wheel E(0) = E_max = 4.5 J, refill 0 W; pedal E(0) = E_max = 0.7 J, refill 0 W)" in text
 
 
 def test_damping_share_of_the_law_torque():
