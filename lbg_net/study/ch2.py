@@ -384,7 +384,7 @@ def preregistration_entries(config: Config, *, file: str | None = None) -> list:
     (:func:`lbg_net.study.preregistration.stylus_entries`)."""
     from lbg_net.study.preregistration import stylus_entries
 
-    return stylus_entries(config.tank if isinstance(config.tank, str) else None)
+    return stylus_entries(config.tank if isinstance(config.tank, str) else None, with_tank=True)
 
 
 def stylus_tank(config: Config) -> TankParams:

@@ -310,10 +310,11 @@ def entries(study: str, config: Any, *, file: str | None = None, rules: Sequence
     return out + list(by_key.values())
 
 
-def stylus_entries(tank: str | None = None) -> list[Entry]:
+def stylus_entries(tank: str | None = None, *, with_tank: bool = False) -> list[Entry]:
     """The Phantom's constants, the stylus damping rule (its value for reference: the
-    thesis's stylus guidance is a spring, eq. 9/16, so the ch. 2/3 studies render none) and
-    the device tank rule (the study's ``tank`` entry too when ``tank == "device"``)."""
+    thesis's stylus guidance is a spring, eq. 9/16, so the ch. 2/3 studies render none) and,
+    ``with_tank`` (a study with a tank option: ch. 2), the device tank rule (the study's
+    ``tank`` entry too when ``tank == "device"``)."""
     from lbg_net.control.passivity import STYLUS_TANK
     from lbg_net.sim.world.stylus import SimStylusParams
 
@@ -334,11 +335,10 @@ def stylus_entries(tank: str | None = None) -> list[Entry]:
         Entry("device.stylus.tank_j", STYLUS_TANK.max_j, "option",
               source="STYLUS_TANK (50 mJ, 0.05 W refill), sized by hand after results (docs/passivity.md); "
                      "the thesis has no tank (ch2 passivity: none; the ch3 drill does not expose it)"),
-        Entry("rule.stylus.tank_j", stylus_tank_j(**tank_in), "physical_rule", fn="stylus_tank_j",
-              inputs=tank_in, source="docs/preregistration.md",
-              rule="device stylus tank: the peak force over the stroke at which K_max asks it, F^2 / K_max, "
-                   "strict (no refill)"),
-    ] + ([Entry("tank", {"initial_j": stylus_tank_j(**tank_in), "max_j": stylus_tank_j(**tank_in),
+    ] + ([Entry("rule.stylus.tank_j", stylus_tank_j(**tank_in), "physical_rule", fn="stylus_tank_j",
+                inputs=tank_in, source="docs/preregistration.md",
+                rule="device stylus tank: the peak force over the stroke at which K_max asks it, F^2 / K_max, "
+                     "strict (no refill)")] if with_tank else []) + ([Entry("tank", {"initial_j": stylus_tank_j(**tank_in), "max_j": stylus_tank_j(**tank_in),
                          "refill_fraction": 1.0, "refill_w": 0.0}, "physical_rule", fn="stylus_tank_j",
                 inputs=tank_in, source="docs/preregistration.md", rule="tank: device")]
          if tank == "device" else [])
