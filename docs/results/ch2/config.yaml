@@ -41,3 +41,4 @@ training:
 passivity: none         # the thesis's renderer (no energy tank); tank: docs/passivity.md
 negative_control: true     # HMM-HG with the gain range [0, 0] on NHG's noise: must equal NHG (negative_control.txt)
 tank_arm: true             # the stylus tank as its own arm: every guided mode again with it (tank_arm.txt)
+tank: device               # the arm's tank from the device: peak force over the stroke at which K_max asks it (F^2/K_max), strict

@@ -23,3 +23,4 @@ negative_control: true
 recognition: {enabled: true}
 passivity: none            # the thesis's renderer (no tank)
 tank_arm: true             # the tank measured as its own arm (tank_arm.txt)
+tank: device               # the arm's tanks sized from the devices alone (rule.tank.max_j, rule.pedal_tank.max_j), strict
