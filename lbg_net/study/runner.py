@@ -136,6 +136,7 @@ def run_study(path: str | Path, out_dir: str | Path | None = None, *, quiet: boo
     out.mkdir(parents=True, exist_ok=True)
     prereg_sha = prereg.write(out / prereg.FILE, registered)
     shutil.copyfile(path, out / CONFIG_COPY)
+    code = git_state()
     takes = inspect.signature(module.run).parameters
     extra: dict = {}
     if progress is not None and "progress" in takes:
@@ -151,7 +152,7 @@ def run_study(path: str | Path, out_dir: str | Path | None = None, *, quiet: boo
         "config_file": str(path),
         "config": _jsonable(dataclasses.asdict(config)),
         "seeds": find_seeds(config, result.records),
-        "git": git_state(),
+        "git": code,
         "package": {"name": "lbg-net", "version": _version("lbg-net")},
         "environment": {"python": platform.python_version(),
                         **{lib: _version(lib) for lib in ("numpy", "scipy", "matplotlib")},
@@ -209,8 +210,14 @@ def find_seeds(config: Any, records: list[dict] | None = None) -> dict[str, Any]
     return found
 
 
+#: committed study outputs: a run exporting into them while another runs is not a code change
+RESULTS_DIR = "docs/results"
+
+
 def git_state(repo: Path = _REPO) -> dict[str, Any]:
-    """{'commit': sha or None, 'dirty': bool or None (tracked files changed), 'reason': why None}."""
+    """{'commit': sha or None, 'dirty': bool or None, 'reason': why None}: dirty when a tracked
+    file outside :data:`RESULTS_DIR` differs from the commit. Taken when the run starts, so
+    it describes the code that ran, not what was edited while it ran."""
     def git(*args: str) -> str:
         # --no-optional-locks: status must not take .git/index.lock (a concurrent commit would fail)
         return subprocess.run(["git", "--no-optional-locks", "-C", str(repo), *args], check=True,
@@ -218,7 +225,8 @@ def git_state(repo: Path = _REPO) -> dict[str, Any]:
 
     try:
         commit = git("rev-parse", "HEAD").strip()
-        dirty = bool(git("status", "--porcelain", "--untracked-files=no").strip())
+        dirty = bool(git("status", "--porcelain", "--untracked-files=no", "--", ".",
+                         f":(exclude){RESULTS_DIR}").strip())
     except (OSError, subprocess.SubprocessError) as exc:
         return {"commit": None, "dirty": None, "reason": f"git unavailable: {exc}"}
     return {"commit": commit, "dirty": dirty}

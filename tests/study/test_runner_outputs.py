@@ -76,6 +76,29 @@ def test_manifest_records_config_seeds_commit_version_and_wall_time(tmp_path):
     assert (out / "table.txt").read_text() == table
 
 
+
+def test_git_state_is_dirty_for_code_not_for_exported_results(tmp_path):
+    """A run exporting into docs/results while another study runs must not mark that study's
+    code dirty; a changed code file must."""
+    def git(*args):
+        subprocess.run(["git", "-C", str(tmp_path), *args], check=True, capture_output=True)
+
+    try:
+        git("init", "-q")
+    except (OSError, subprocess.CalledProcessError):
+        pytest.skip("git is not available")
+    (tmp_path / "docs" / "results" / "ch4").mkdir(parents=True)
+    (tmp_path / "docs" / "results" / "ch4" / "trials.csv").write_text("a\n")
+    (tmp_path / "code.py").write_text("x = 1\n")
+    git("add", "-A")
+    git("-c", "user.name=t", "-c", "user.email=t@t", "commit", "-qm", "init")
+    assert runner.git_state(tmp_path)["dirty"] is False
+    (tmp_path / "docs" / "results" / "ch4" / "trials.csv").write_text("b\n")  # another run's export
+    assert runner.git_state(tmp_path)["dirty"] is False
+    (tmp_path / "code.py").write_text("x = 2\n")
+    state = runner.git_state(tmp_path)
+    assert state["dirty"] is True and len(state["commit"]) == 40
+
 def test_compare_names_the_file_and_line_that_changed(tmp_path):
     config = write(tmp_path)
     run_study(config, tmp_path / "committed", quiet=True)
