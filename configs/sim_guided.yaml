@@ -30,4 +30,4 @@ services:
     kind: wheel_guidance
     params:
       mode: mg_vic
-      wheel: {pedal_gain_scale: 10.0}
+      wheel: {pedal_gain_scale: 33.06}   # the ch4 experiments' pre-registered g_p (rule.guidance.pedal_gain_scale)

@@ -37,7 +37,7 @@ services:
     kind: wheel_guidance
     params:
       mode: none    # the study sets each condition's mode before its trial
-      wheel: {pedal_gain_scale: 10.0}   # as the ch4 experiments' guidance
+      wheel: {pedal_gain_scale: 33.06}   # the ch4 experiments' pre-registered g_p (rule.guidance.pedal_gain_scale)
   viewer:
     kind: viewer
     required: false

@@ -19,6 +19,7 @@ from dataclasses import dataclass
 from typing import Literal
 
 from lbg_net.bus.config import check_range
+from lbg_net.errors import ConfigError
 from lbg_net.control.laws import (AxisGains, AxisImpedance, AxisReading, ObstacleScaling, WheelPedalObservation,
                                   WheelPedalReference, axis_command, wheel_pedal_guidance)
 from lbg_net.control.limits import AxisLimits
@@ -60,7 +61,9 @@ class WheelGuidanceConfig:
     mode: Mode = "none"
     valid_for_s: float = 0.1
     steer_gain_scale: float = 1.0
-    pedal_gain_scale: float = 1.0
+    #: ``rule``: resolved by a study's pre-registration (lbg_net.study.ch4: at the robot's top
+    #: speed a top-speed pedal error asks the pedal torque limit); a running guidance needs a number
+    pedal_gain_scale: float | Literal["rule"] = 1.0
     steer_torque_limit_nm: float = 2.0
     pedal_torque_limit_nm: float = 1.5
     steer_stiffness_max: float = 20.0
@@ -77,11 +80,16 @@ class WheelGuidanceConfig:
         check_range(self, 0.0, 100.0, "steer_torque_limit_nm", "pedal_torque_limit_nm")
         check_range(self, 0.0, 1e5, "steer_stiffness_max", "pedal_stiffness_max")
         check_range(self, 0.0, 1e4, "steer_damping_max", "pedal_damping_max")
-        check_range(self, 0.0, math.inf, "steer_gain_scale", "pedal_gain_scale")
+        check_range(self, 0.0, math.inf, "steer_gain_scale")
+        if self.pedal_gain_scale != "rule":
+            check_range(self, 0.0, math.inf, "pedal_gain_scale")
 
 
 class WheelGuidance:
     def __init__(self, cfg: WheelGuidanceConfig):
+        if cfg.pedal_gain_scale == "rule":
+            raise ConfigError("'rule' is resolved by a study's pre-registration (lbg-net experiment); "
+                              "a running guidance needs a number", key="pedal_gain_scale")
         self.cfg = cfg
         self.scaling = cfg.obstacle.build()
         self.steer_limits = AxisLimits(cfg.steer_stiffness_max, cfg.steer_damping_max, cfg.steer_torque_limit_nm)

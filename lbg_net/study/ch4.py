@@ -114,7 +114,7 @@ class Ch4Config:
     paired_noise: bool = True
     models: Path | None = None                    # an inference.yaml; trained when absent
     training: DriveTrainingConfig = DriveTrainingConfig()
-    guidance: WheelGuidanceConfig = WheelGuidanceConfig(pedal_gain_scale=10.0)
+    guidance: WheelGuidanceConfig = WheelGuidanceConfig(pedal_gain_scale="rule")  # g_p pre-registered (resolve)
     skill_spread: float = 0.15                    # log-normal σ of the per-subject novice parameters
     compliance_sd: float = 0.3                    # σ of the per-subject compliance (yield > 0, resist < 0)
     negative_control: bool = False
@@ -210,6 +210,14 @@ def sizing_entries(cfg: Ch4Config, *, file: str | None = None) -> list[Entry]:
                 "angle_rad": need(WHEEL.pedal_range_rad, file=_WHEEL_SRC, key="pedal_range_rad")}
     pedal_rule = prereg.device_tank_j(**pedal_in)
     b_used = b_rule if cfg.training.damping_max == "rule" else cfg.training.damping_max
+    mapping_src = "lbg_net/control/teleop.py TeleopMapping"
+    top_in = {"max_linear_m_s": need(MAPPING.max_linear_m_s, file=mapping_src, key="max_linear_m_s"),
+              "pedal_gain": need(MAPPING.pedal_gain, file=mapping_src, key="pedal_gain")}
+    top = prereg.top_speed_pedal_rad(**top_in)
+    gp_in = {"torque_limit_nm": need(cfg.guidance.pedal_torque_limit_nm, file=file,
+                                     key="guidance.pedal_torque_limit_nm"),
+             "stiffness_max": k_used, "speed_max_m_s": top_in["max_linear_m_s"], "top_speed_pedal_rad": top}
+    gp_rule = prereg.pedal_gain_scale(**gp_in)
     zeta_used = b_used / 2.0 / math.sqrt(k_used * i_s * d_ref / g)
     doc = "docs/preregistration.md"
     out = [
@@ -222,6 +230,15 @@ def sizing_entries(cfg: Ch4Config, *, file: str | None = None) -> list[Entry]:
               source="lbg_net/control/teleop.py TeleopMapping (DaNI's heading-rate limit)"),
         Entry("device.teleop.steer_gain", MAPPING.steer_gain, "option",
               source="lbg_net/control/teleop.py TeleopMapping (teleop mapping gain)"),
+        Entry("device.teleop.max_linear_m_s", MAPPING.max_linear_m_s, "device_constant",
+              source="lbg_net/control/teleop.py TeleopMapping (DaNI's top speed)"),
+        Entry("device.teleop.pedal_gain", MAPPING.pedal_gain, "option",
+              source="lbg_net/control/teleop.py TeleopMapping (teleop mapping gain)"),
+        Entry("rule.top_speed_pedal_rad", top, "physical_rule", fn="top_speed_pedal_rad", inputs=top_in, source=doc,
+              rule="the pedal angle at which the speed saturates: max_linear_m_s / pedal_gain"),
+        Entry("rule.guidance.pedal_gain_scale", gp_rule, "physical_rule", fn="pedal_gain_scale", inputs=gp_in,
+              source=doc, rule="g_p of eq. 36: at the top speed (cos φ = 1) a top-speed pedal error asks the "
+                               "pedal guidance's torque limit at the K top: g_p = τ_p / (K v_max θ_top)"),
         Entry("rule.full_lock_rad", lock, "physical_rule", fn="full_lock_rad", inputs=lock_in, source=doc,
               rule="the steering angle at which the heading rate saturates: max_angular_rad_s / steer_gain"),
         Entry("rule.reference_lateral_m", d_ref, "device_constant", source=doc,
@@ -248,6 +265,9 @@ def sizing_entries(cfg: Ch4Config, *, file: str | None = None) -> list[Entry]:
     if cfg.training.damping_max == "rule":
         out.append(Entry("training.damping_max", b_rule, "physical_rule", fn="wheel_damping_max",
                          inputs=b_in, source=doc, rule="training.damping_max: rule"))
+    if cfg.guidance.pedal_gain_scale == "rule":
+        out.append(Entry("guidance.pedal_gain_scale", gp_rule, "physical_rule", fn="pedal_gain_scale", inputs=gp_in,
+                         source=doc, rule="guidance.pedal_gain_scale: rule"))
     if cfg.tank == "device":
         out.append(Entry("tank", {"initial_j": e_rule, "max_j": e_rule, "refill_fraction": 1.0, "refill_w": 0.0},
                          "physical_rule", fn="device_tank_j", inputs=e_in, source=doc, rule="tank: device"))
@@ -267,10 +287,12 @@ def resolve(cfg: Ch4Config, *, file: str | None = None) -> Ch4Config:
     training = dataclasses.replace(cfg.training, stiffness_max=values.get("training.stiffness_max",
                                                                           cfg.training.stiffness_max),
                                    damping_max=values.get("training.damping_max", cfg.training.damping_max))
+    guidance = dataclasses.replace(cfg.guidance, pedal_gain_scale=values.get("guidance.pedal_gain_scale",
+                                                                             cfg.guidance.pedal_gain_scale))
+    cfg = dataclasses.replace(cfg, training=training, guidance=guidance)
     if cfg.tank != "device":
-        return dataclasses.replace(cfg, training=training)
-    return dataclasses.replace(cfg, training=training, tank=TankParams(**values["tank"]),
-                               pedal_tank=TankParams(**values["pedal_tank"]))
+        return cfg
+    return dataclasses.replace(cfg, tank=TankParams(**values["tank"]), pedal_tank=TankParams(**values["pedal_tank"]))
 
 
 def preregistered_training(training: DriveTrainingConfig = DriveTrainingConfig()) -> DriveTrainingConfig:

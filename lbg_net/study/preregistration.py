@@ -101,6 +101,20 @@ def full_lock_rad(max_angular_rad_s: float, steer_gain: float) -> float:
     return max_angular_rad_s / steer_gain
 
 
+def top_speed_pedal_rad(max_linear_m_s: float, pedal_gain: float) -> float:
+    """The teleop mapping's top-speed pedal angle (rad): v saturates at θ_p = v_max / gain."""
+    return max_linear_m_s / pedal_gain
+
+
+def pedal_gain_scale(torque_limit_nm: float, stiffness_max: float, speed_max_m_s: float,
+                     top_speed_pedal_rad: float) -> float:
+    """g_p of eq. 36 (f_p = −g_p K ‖v‖ cos φ (θ_p − θ̂_p)): at the robot's top speed with the
+    obstacle dead ahead (cos φ = 1) a pedal set-point error of the top-speed angle asks
+    exactly the pedal guidance's torque limit at the K top: g_p K v_max θ_top = τ_p (the
+    pedal's counterpart of :func:`wheel_stiffness_max`)."""
+    return torque_limit_nm / (stiffness_max * speed_max_m_s * top_speed_pedal_rad)
+
+
 def device_tank_j(torque_max_nm: float, angle_rad: float) -> float:
     """E_max (J) of a device-sized tank: the energy the device may inject at its torque
     limit over the stated angle (or force limit over a stated stroke)."""
@@ -125,6 +139,8 @@ RULES: dict[str, Callable[..., float]] = {
     "wheel_damping_max": wheel_damping_max,
     "wheel_stiffness_max": wheel_stiffness_max,
     "full_lock_rad": full_lock_rad,
+    "top_speed_pedal_rad": top_speed_pedal_rad,
+    "pedal_gain_scale": pedal_gain_scale,
     "device_tank_j": device_tank_j,
     "stylus_damping_max": stylus_damping_max,
     "stylus_tank_j": stylus_tank_j,
@@ -246,6 +262,7 @@ TABLES: dict[str, tuple[tuple[str, str, str], ...]] = {
         ("guidance.pedal.*", "design", "constant mode only; unused by NG/SG-VIC/MG-VIC"),
         ("guidance.steer_torque_limit_nm", "device_constant",
          "the guidance's wheel torque ceiling, below the wheel's 3 N·m (lbg_net/guidance/wheel.py)"),
+        ("guidance.pedal_gain_scale", "option", "a number given by hand (rule: guidance.pedal_gain_scale: rule)"),
         ("guidance.pedal_torque_limit_nm", "device_constant",
          "the guidance's pedal torque ceiling, below the pedal's 2 N·m (lbg_net/guidance/wheel.py)"),
         ("guidance.*", "option", "docs/chapter4.md: gain scales, clamps and the obstacle floor of eq. 35-38"),

@@ -98,6 +98,10 @@ def test_stiffness_tank_and_stylus_rules_by_hand():
     # 2 · 0.7 · sqrt(222 N/m · 0.08 kg) = 5.90 N·s/m, above the driver's 2 N·s/m limit
     assert prereg.stylus_damping_max(0.7, 0.08, 222.0, 2.0) == 2.0
     assert prereg.stylus_damping_max(0.7, 0.08, 222.0, 10.0) == pytest.approx(5.8999, rel=1e-4)
+    # the pedal: at 0.55 m/s a top-speed error (0.55 / 1.6 rad) asks the 1.5 N·m limit at K = 0.24
+    theta = prereg.top_speed_pedal_rad(0.55, 1.6)
+    g = prereg.pedal_gain_scale(1.5, 0.24, 0.55, theta)
+    assert math.isclose(g * 0.24 * 0.55 * 1.0 * theta, 1.5) and g == pytest.approx(33.0579, rel=1e-5)
     # the stylus tank: 3.3 N over the stroke at which 222 N/m asks it (14.9 mm)
     assert prereg.stylus_tank_j(3.3, 222.0) == pytest.approx(3.3 * (3.3 / 222.0))
 
@@ -156,6 +160,13 @@ def test_rule_options_resolve_to_the_preregistered_values(tmp_path):
     assert resolved.training.damping_max == pytest.approx(2 * 0.7 * math.sqrt(0.24 * 0.04 * 0.18))
     assert shipped.passivity == "none" and shipped.tank_arm and ch4.base_setup(resolved).passivity == "none"
     assert shipped.tank == "device" and resolved.tank.max_j == 4.5 and resolved.pedal_tank.max_j == 0.7
+    assert shipped.guidance.pedal_gain_scale == "rule"
+    assert resolved.guidance.pedal_gain_scale == pytest.approx(
+        resolved.guidance.pedal_torque_limit_nm / (0.24 * ch4.MAPPING.max_linear_m_s ** 2 / ch4.MAPPING.pedal_gain))
+    with pytest.raises(ConfigError, match="pedal_gain_scale: 'rule' is resolved by a study's pre-registration"):
+        ch4.WheelGuidance(shipped.guidance)  # a running guidance never sees an unresolved rule
+    _, hand = _ch4(tmp_path, guidance={"pedal_gain_scale": 10.0})
+    assert ch4.resolve(hand).guidance.pedal_gain_scale == 10.0  # a number given stays (an option)
     _, on = _ch4(tmp_path, passivity="tank", tank_arm=False)
     assert ch4.base_setup(ch4.resolve(on)).passivity == "tank"
 
