@@ -18,7 +18,7 @@ training:
   experts: 4
   calibration_runs: 4
   n_mix: 2
-guidance: {pedal_gain_scale: 10.0}
+guidance: {pedal_gain_scale: rule}   # eq. 36's g_p: a top-speed pedal error at v_max asks the pedal torque limit (docs/preregistration.md)
 negative_control: true
 recognition: {enabled: true}
 passivity: none            # the thesis's renderer (no tank)

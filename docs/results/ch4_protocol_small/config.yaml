@@ -18,6 +18,6 @@ training:
   n_mix: 1
   n_iter: 4
   setpoint_check_starts: 100   # as ch4_small: the training report, not the study (CI size)
-guidance: {pedal_gain_scale: 10.0}
+guidance: {pedal_gain_scale: rule}   # eq. 36's g_p: a top-speed pedal error at v_max asks the pedal torque limit (docs/preregistration.md)
 recognition: {enabled: false}
 passivity: none            # the thesis's renderer (no tank)

@@ -17,7 +17,7 @@ training:
   bic_states: [3, 6, 9]
   n_mix: 1
   setpoint_check_starts: 100
-guidance: {pedal_gain_scale: 10.0}
+guidance: {pedal_gain_scale: rule}   # eq. 36's g_p: a top-speed pedal error at v_max asks the pedal torque limit (docs/preregistration.md)
 negative_control: true
 recognition: {enabled: true, n_iter: 4}
 passivity: none            # the thesis's renderer (no tank)
