@@ -51,6 +51,7 @@ MODES = ("none", "mg_vic")
 #: smaller (docs/results/ch4) and two novices under load did not halve their cones (ci18)
 TRAINING = DriveTrainingConfig(demonstrations=4, n_iter=8, n_states=30, setpoint_check_starts=0,
                                stiffness_max=0.8, damping_max=0.01)
+PEDAL_GAIN_SCALE = 10.0  # the scenario's pedal scale (the hand-set value before the rule's 33.06)
 
 
 def deepest_penetration_m(setup: DriveSetup, trial: DriveTrial) -> float:
@@ -76,7 +77,7 @@ def crashing_novices(setup: DriveSetup, n: int) -> list[int]:
 
 def setup_file(work: Path, spec: Path, mode: str, seed: int) -> Path:
     """The demo's guided setup, with a rig of its own so two launches can run side by side."""
-    path = guided_setup(work, spec, mode, seed=seed, world=WORLD)
+    path = guided_setup(work, spec, mode, seed=seed, world=WORLD, pedal_gain_scale=PEDAL_GAIN_SCALE)
     data = yaml.safe_load(path.read_text())
     data["rig"] = f"novice{seed}_{mode}"
     path.write_text(yaml.safe_dump(data, sort_keys=False))

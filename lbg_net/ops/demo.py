@@ -81,7 +81,7 @@ services:
     params: {{spec: {spec}}}
   guidance:
     kind: wheel_guidance
-    params: {{mode: {mode}, wheel: {{pedal_gain_scale: 10.0}}}}
+    params: {{mode: {mode}, wheel: {{pedal_gain_scale: {pedal_gain_scale}}}}}
 """
 
 
@@ -107,11 +107,15 @@ ROBOTS = {
 
 
 def guided_setup(work: Path, spec: Path, mode: str, *, skill: str = "novice", seed: int = 3,
-                 world: Path | None = None, robot: str = "sim") -> Path:
+                 world: Path | None = None, robot: str = "sim", pedal_gain_scale: float | None = None) -> Path:
+    """A guided setup file; ``pedal_gain_scale`` None: the default ch. 4 study's pre-registered g_p."""
+    from lbg_net.study.ch4 import preregistered_pedal_gain_scale
+
     world = world or shipped_config("worlds/slalom.yaml")
     path = work / f"setup_{skill}_{mode}_{robot}.yaml"
+    scale = preregistered_pedal_gain_scale() if pedal_gain_scale is None else pedal_gain_scale
     path.write_text(GUIDED_SETUP.format(skill=skill, seed=seed, world=world, spec=spec, mode=mode,
-                                        robot=ROBOTS[robot].format(world=world)))
+                                        robot=ROBOTS[robot].format(world=world), pedal_gain_scale=repr(scale)))
     return path
 
 

@@ -295,6 +295,12 @@ def resolve(cfg: Ch4Config, *, file: str | None = None) -> Ch4Config:
     return dataclasses.replace(cfg, tank=TankParams(**values["tank"]), pedal_tank=TankParams(**values["pedal_tank"]))
 
 
+def preregistered_pedal_gain_scale() -> float:
+    """Eq. 36's g_p as the default ch. 4 study resolves it (``rule``): what the demo's guided
+    setups run (33.06 with the shipped devices)."""
+    return float(resolve(Ch4Config()).guidance.pedal_gain_scale)
+
+
 def preregistered_training(training: DriveTrainingConfig = DriveTrainingConfig()) -> DriveTrainingConfig:
     """``training`` with its ``rule`` gain tops resolved as the default ch. 4 study resolves them
     (its guidance limits, robot radius and damping ratio, the device constants): what

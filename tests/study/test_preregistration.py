@@ -208,6 +208,14 @@ def test_training_outside_a_study_takes_the_default_studys_rules_not_a_hand_set_
     assert got.stiffness_max == pytest.approx(k_hand)
     assert got.damping_max == pytest.approx(
         2 * cfg.sizing.zeta * math.sqrt(k_hand * wheel.steer_inertia * d_ref / cfg.guidance.steer_gain_scale))
+    # the demo's guided setups run the same study's g_p
+    from lbg_net.ops.demo import guided_setup
+    assert ch4.preregistered_pedal_gain_scale() == pytest.approx(ch4.resolve(ch4.Ch4Config()).guidance.pedal_gain_scale)
+    import tempfile
+    with tempfile.TemporaryDirectory() as work:
+        setup = yaml.safe_load(guided_setup(Path(work), Path(work) / "inference.yaml", "mg_vic").read_text())
+    assert setup["services"]["guidance"]["params"]["wheel"]["pedal_gain_scale"] == \
+        pytest.approx(ch4.preregistered_pedal_gain_scale())
     # a number given stays the caller's (an option, recorded as such by a study)
     assert ch4.preregistered_training(DriveTrainingConfig(stiffness_max=0.5)).stiffness_max == 0.5
 
