@@ -135,6 +135,11 @@ def stylus_tank_j(force_peak_n: float, stiffness_max_n_m: float) -> float:
     return force_peak_n * force_peak_n / stiffness_max_n_m
 
 
+def strict_tank(energy_j: float) -> dict[str, float]:
+    """A device-sized tank's sizes as recorded: full at its rule's energy, no refill."""
+    return {"initial_j": energy_j, "max_j": energy_j, "refill_fraction": 1.0, "refill_w": 0.0}
+
+
 RULES: dict[str, Callable[..., float]] = {
     "wheel_damping_max": wheel_damping_max,
     "wheel_stiffness_max": wheel_stiffness_max,
@@ -355,10 +360,9 @@ def stylus_entries(tank: str | None = None, *, with_tank: bool = False) -> list[
     ] + ([Entry("rule.stylus.tank_j", stylus_tank_j(**tank_in), "physical_rule", fn="stylus_tank_j",
                 inputs=tank_in, source="docs/preregistration.md",
                 rule="device stylus tank: the peak force over the stroke at which K_max asks it, F^2 / K_max, "
-                     "strict (no refill)")] if with_tank else []) + ([Entry("tank", {"initial_j": stylus_tank_j(**tank_in), "max_j": stylus_tank_j(**tank_in),
-                         "refill_fraction": 1.0, "refill_w": 0.0}, "physical_rule", fn="stylus_tank_j",
-                inputs=tank_in, source="docs/preregistration.md", rule="tank: device")]
-         if tank == "device" else [])
+                     "strict (no refill)")] if with_tank else []) + (
+        [Entry("tank", strict_tank(stylus_tank_j(**tank_in)), "physical_rule", fn="stylus_tank_j", inputs=tank_in,
+               source="docs/preregistration.md", rule="tank: device")] if tank == "device" else [])
 
 
 # --------------------------------------------------------------------------- the file
