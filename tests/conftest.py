@@ -6,7 +6,7 @@ import pytest
 
 from lbg_net.testing import connector_config, listener_config, wait_for  # noqa: F401
 from lbg_net.bus.transport import Bus, close_open_buses
-from tests.lanes import EXCLUSIVE, bus_lane, group_of, lane_of, lane_scheduler, module_of
+from tests.lanes import EXCLUSIVE, UNTIMED, bus_lane, group_of, lane_of, lane_scheduler, module_of
 
 
 @pytest.fixture
@@ -86,14 +86,43 @@ def run_root(tmp_path_factory) -> Path:
 @pytest.fixture(scope="module", autouse=True)
 def _bus_lane_share(request, tmp_path_factory):
     """Bus modules run two at a time under xdist (each in its own worker), an :data:`EXCLUSIVE` one
-    alone (:func:`tests.lanes.bus_lane`), held for the whole module: its module fixtures
-    launch setups too."""
+    alone, an :data:`UNTIMED` one beside any but an exclusive one (:func:`tests.lanes.bus_lane`),
+    held for the whole module: its module fixtures launch setups too."""
     module = module_of(request.path)
     if lane_of(module) != "bus" or not hasattr(request.config, "workerinput"):
         yield
         return
-    with bus_lane(run_root(tmp_path_factory), exclusive=module in EXCLUSIVE):
+    asked = time.monotonic()
+    with bus_lane(run_root(tmp_path_factory), exclusive=module in EXCLUSIVE, slot=module not in UNTIMED):
+        note_lane_wait(run_root(tmp_path_factory), request, time.monotonic() - asked)
         yield
+
+
+#: per run (in :func:`run_root`): the time each module's first test waited for the bus lane
+LANE_WAITS = "bus-lane-waits.jsonl"
+
+
+def note_lane_wait(root: Path, request, waited_s: float) -> None:
+    """Bill the wait for the lane to the lane, not to the test whose setup it was in (the
+    module's first test here: a module's tests run in one worker, in collection order)."""
+    import json
+
+    if waited_s < 0.5:
+        return
+    first = next(item.nodeid for item in request.session.items if item.path == request.path)
+    with open(root / LANE_WAITS, "a") as fh:
+        fh.write(json.dumps({"nodeid": first, "wait_s": round(waited_s, 2)}) + "\n")
+
+
+def lane_waits(config) -> dict[str, float]:
+    """nodeid -> seconds its setup waited for the bus lane (xdist workers wrote them)."""
+    import json
+
+    factory = getattr(config, "_tmp_path_factory", None)
+    path = factory.getbasetemp() / LANE_WAITS if factory is not None else None
+    if path is None or not path.is_file():
+        return {}
+    return {w["nodeid"]: w["wait_s"] for w in map(json.loads, path.read_text().splitlines())}
 
 
 def pytest_xdist_auto_num_workers(config):
@@ -131,7 +160,13 @@ def pytest_terminal_summary(terminalreporter, exitstatus, config):
     for r in [r for reports in terminalreporter.stats.values() for r in reports]:
         if getattr(r, "when", "") in ("setup", "call", "teardown") and hasattr(r, "duration"):
             spent[r.nodeid] = spent.get(r.nodeid, 0.0) + r.duration
-    slow = sorted(((d, n) for n, d in spent.items() if d > SLOW_TEST_S), reverse=True)
+    # the wait for the bus lane in a module's first setup is the lane's time, not the test's
+    waits = lane_waits(config)
+    if waits:
+        terminalreporter.write_line(f"conftest: {len(waits)} modules waited for the bus lane, "
+                                    f"{sum(waits.values()):.1f} s in all (not billed to their first tests)")
+    own = {n: d - waits.get(n, 0.0) for n, d in spent.items()}
+    slow = sorted(((d, n) for n, d in own.items() if d > SLOW_TEST_S), reverse=True)
     for duration, nodeid in slow:
         terminalreporter.write_line(f"conftest: over {SLOW_TEST_S:.0f} s: {duration:.1f} s {nodeid}")
 

@@ -64,6 +64,15 @@ EXCLUSIVE = {
     "record/test_session.py",       # a whole setup with recorder and viewer processes
 }
 
+#: bus modules with no wall-clock bound (what a launched setup recorded must all come out;
+#: a causal order of publish times): in the bus lane, so the run beside the CPU hog has
+#: them, but they take no slot: they run beside the bus modules, never beside an
+#: EXCLUSIVE one. Each held a slot for minutes that the bus modules waiting on it needed.
+UNTIMED = {
+    "record/test_setup_exports.py",
+    "multihost/test_hlc_order.py",
+}
+
 
 def module_of(path) -> str:
     """A test module's path relative to tests/ (the names the tables above use)."""
@@ -87,6 +96,7 @@ def group_of(module: str) -> str:
 #: them. Only an order hint: a stale entry costs minutes, never a failure.
 LONG_FIRST = (
     "small_studies", "study/test_protocol_live.py", "record/test_setup_exports.py",
+    "study/test_protocol_live_shipped.py",
     "test_guidance_loop.py", "study/test_protocol_simulated.py", "study/test_protocol_resume.py",
     "drilling/test_skill.py", "test_e2e_drive.py", "faults/test_faults.py",
     "study/test_study_workers.py", "multihost/test_netns_teleop.py",
@@ -94,9 +104,11 @@ LONG_FIRST = (
 
 
 def kind_of(group: str) -> str:
-    """"exclusive", "bus" or "beside": what a group (a module, or small_studies) needs."""
+    """"exclusive", "bus", "untimed" or "beside": what a group (a module, or small_studies) needs."""
     if group in EXCLUSIVE:
         return "exclusive"
+    if group in UNTIMED:
+        return "untimed"
     return "beside" if group == "small_studies" else lane_of(group)
 
 
@@ -105,16 +117,25 @@ BUS_SLOTS = 2
 
 
 @contextmanager
-def bus_lane(root: Path, exclusive: bool):
+def bus_lane(root: Path, exclusive: bool, slot: bool = True):
     """Hold the run's bus lane (lock files in ``root``, shared by the workers): one of its
-    :data:`BUS_SLOTS` slots for a bus module, all of them for an exclusive one. A turnstile
-    lets a waiting exclusive module in before the next shared one."""
+    :data:`BUS_SLOTS` slots for a bus module, all of them for an exclusive one; an
+    :data:`UNTIMED` module (``slot=False``) takes none, only keeps an exclusive one out
+    (a lock the untimed share and an exclusive module takes alone). A turnstile lets a
+    waiting exclusive module in before the next shared one."""
     with ExitStack() as held:
         slots = [held.enter_context(open(root / f"bus-lane.slot{i}", "a")) for i in range(BUS_SLOTS)]
+        apart = held.enter_context(open(root / "bus-lane.untimed", "a"))
         with open(root / "bus-lane.turnstile", "a") as turn:
             fcntl.flock(turn, fcntl.LOCK_EX)
             try:
-                mine = _take_all(slots) if exclusive else [_take_one(slots)]
+                if exclusive:
+                    mine = _take_all([*slots, apart])
+                elif slot:
+                    mine = [_take_one(slots)]
+                else:
+                    fcntl.flock(apart, fcntl.LOCK_SH)
+                    mine = [apart]
             finally:
                 fcntl.flock(turn, fcntl.LOCK_UN)
         try:
@@ -156,7 +177,8 @@ def pick_group(queued: list[tuple[str, int]], others: list[str]) -> int:
 
     A group the bus lane would make wait is passed over while another can start now:
     beside an exclusive group only beside groups; beside bus groups a bus group while a
-    slot is free, never an exclusive one; a CPU_HEAVY group not beside another. Among
+    slot is free, never an exclusive one; an untimed group beside anything but an
+    exclusive one; a CPU_HEAVY group not beside another. Among
     those that can start: beside a CPU_HEAVY group bus groups first; then LONG_FIRST
     first, then more tests first."""
     kinds = [kind_of(g) for g in others]
@@ -170,8 +192,10 @@ def pick_group(queued: list[tuple[str, int]], others: list[str]) -> int:
             return True
         if "exclusive" in kinds:
             return False
+        if kind == "untimed":
+            return True
         buses = kinds.count("bus")
-        return buses < BUS_SLOTS if kind == "bus" else buses == 0
+        return buses < BUS_SLOTS if kind == "bus" else buses == 0 and "untimed" not in kinds
 
     def rank(i: int):
         group, tests = queued[i]

@@ -19,8 +19,9 @@ the bus"):
 * The models are trained once a module (``scenario``) with K = 30 states fixed: the
   K that BIC picks over 10..30 for all four models on this world and these
   demonstrations; fitting K = 30 alone gives the same parameters to the bit in 40 %
-  of the training time. The first novice's bus runs are billed to the first test,
-  the second novice's to the second, which judges both.
+  of the training time. The training and selection are billed to the first test,
+  the first novice's bus runs to the second, the second novice's to the third, which
+  judges both.
 """
 
 from __future__ import annotations
@@ -130,6 +131,16 @@ def check_run(mode: str, seed: int, obs, launcher) -> None:
     # well-formed traffic only: nothing dropped anywhere (a command that reached the
     # wheel before its setup finished used to be counted as a handler fault)
     assert {n: h.rejected for n, h in obs.health.items() if h.rejected} == {}, mode
+
+
+def test_the_scenario_drives_novices_that_err_unguided(scenario):
+    """The module's training and novice selection (billed here, not to the first drive):
+    each selected novice, unguided in lock-step, enters a cone by at least DEEP_M."""
+    assert len(scenario.seeds) == NOVICES and scenario.spec.is_file()
+    setup = DriveSetup.from_world_file(WORLD)
+    for seed in scenario.seeds:
+        trial = run_drive(setup, preset("novice", seed), seed=seed)
+        assert trial.collisions and deepest_penetration_m(setup, trial) >= DEEP_M, seed
 
 
 def test_first_novice_drives_both_arms_over_zenoh(scenario):

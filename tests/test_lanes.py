@@ -1,12 +1,13 @@
 """The suite's lanes (tests/lanes.py): the scheduler's choice of a worker's next module and
 the bus-lane lock, held by real processes, that the choice relies on."""
 
+import contextlib
 import multiprocessing
 import time
 
 import pytest
 
-from tests.lanes import BUS_SLOTS, CPU_HEAVY, EXCLUSIVE, LONG_FIRST, bus_lane, kind_of, pick_group
+from tests.lanes import BUS_SLOTS, CPU_HEAVY, EXCLUSIVE, LONG_FIRST, UNTIMED, bus_lane, kind_of, pick_group
 
 EXCL = sorted(EXCLUSIVE)[0]
 BUS = "test_service_bus.py"
@@ -46,8 +47,20 @@ def test_with_nothing_that_can_start_the_queue_is_still_served():
     assert queue[pick_group(queue, [EXCL])][0] in {EXCL, "test_service_bus.py"}
 
 
-def _hold(root, exclusive, log, hold_s):
-    with bus_lane(root, exclusive):
+def test_an_untimed_group_starts_beside_full_bus_slots_but_never_beside_an_exclusive_one():
+    untimed = sorted(UNTIMED)[0]
+    assert kind_of(untimed) == "untimed"
+    queue = [(untimed, 3), (EXCL, 9), ("test_service_bus.py", 4)]
+    full = ["test_launch.py", "record/test_replay.py"][:BUS_SLOTS]
+    assert queue[pick_group(queue, full)][0] == untimed
+    assert queue[pick_group(queue, [EXCL])][0] != untimed
+    # an exclusive group waits for a running untimed one, bus groups do not
+    rest = queue[1:]
+    assert rest[pick_group(rest, [untimed])][0] == "test_service_bus.py"
+
+
+def _hold(root, exclusive, log, hold_s, slot=True):
+    with bus_lane(root, exclusive, slot=slot):
         log.put(("in", exclusive, time.monotonic()))
         time.sleep(hold_s)
         log.put(("out", exclusive, time.monotonic()))
@@ -77,3 +90,37 @@ def test_the_bus_lane_lets_two_bus_modules_in_and_an_exclusive_one_alone(tmp_pat
         else:
             inside.remove("exclusive" if exclusive else "bus")
     assert inside == []
+
+
+@pytest.mark.timeout(120)
+def test_an_untimed_module_takes_no_slot_and_keeps_an_exclusive_one_out(tmp_path):
+    """Causality, not timing: an untimed holder gets in while this process holds every
+    bus slot; an exclusive one is not in while this process holds the untimed lock, and
+    gets in once it lets go."""
+    ctx = multiprocessing.get_context("spawn")
+    log = ctx.Queue()
+    with contextlib.ExitStack() as held:
+        for _ in range(BUS_SLOTS):
+            held.enter_context(bus_lane(tmp_path, exclusive=False))
+        untimed = ctx.Process(target=_hold, args=(tmp_path, False, log, 0.0, False))
+        untimed.start()
+        assert log.get(timeout=60)[0] == "in"   # while both slots are still held here
+        assert log.get(timeout=60)[0] == "out"
+        untimed.join(timeout=30)
+    with bus_lane(tmp_path, exclusive=False, slot=False):
+        excl = ctx.Process(target=_hold, args=(tmp_path, True, log, 0.0))
+        excl.start()
+        time.sleep(1.0)
+        assert log.empty(), "an exclusive module got in beside an untimed one"
+    assert log.get(timeout=60)[0] == "in"
+    excl.join(timeout=30)
+    assert excl.exitcode == 0
+
+
+def test_every_module_the_lanes_name_exists():
+    """A renamed or split module must not fall out of its lane silently."""
+    from tests.lanes import BESIDE_OTHERS, SMALL_STUDY_READERS, TESTS
+
+    named = BESIDE_OTHERS | SMALL_STUDY_READERS | EXCLUSIVE | UNTIMED | CPU_HEAVY | set(LONG_FIRST)
+    missing = sorted(m for m in named - {"small_studies"} if not (TESTS / m).is_file())
+    assert missing == []

@@ -24,7 +24,7 @@ from lbg_net.devices.robot.udp import UdpRobotLink, UdpRobotLinkParams
 
 from lbg_net.bus.config import SessionConfig
 from lbg_net.errors import DeviceError
-from lbg_net.bus.messages import DRIVE, ROBOT_STATE, DriveCommand, health_topic
+from lbg_net.bus.messages import ROBOT_STATE, health_topic
 from lbg_net.bus.transport import Bus, open_session
 
 REPO = Path(__file__).resolve().parents[2]

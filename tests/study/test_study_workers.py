@@ -11,11 +11,11 @@ import yaml
 from lbg_net.cli import main
 from lbg_net.study import ch3
 
-# 1 subject per group, 2 trials each, a short path: every stage runs (two groups, training,
+# 1 subject per group, 2 trials each cut at 4 s, a short path: every stage runs (two groups, training,
 # the guided group with its gain sources sent to the pool, one compared option)
 TINY = {"study": "ch3", "experts": 1, "residents_lbg": 1, "residents_ng": 1, "trials": 2, "seed": 5,
-        "path": "shallow", "spacing_m": 0.001, "cortical_thickness_m": 0.0015, "max_time_s": 20.0,
-        "max_iter": 10, "compare_options": ["none", "max/calibrated"]}
+        "path": "shallow", "spacing_m": 0.001, "cortical_thickness_m": 0.0015, "max_time_s": 4.0,
+        "max_iter": 5, "compare_options": ["none", "max/calibrated"]}
 COMPARED = ("trials.csv", "table.txt", "summary.json", "recognition.txt", "discrimination.txt",  # LOO folds: the pool too
             "options/trials.csv")
 

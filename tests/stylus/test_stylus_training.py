@@ -15,7 +15,7 @@ from lbg_net.guidance.inference import InferenceEngine
 from lbg_net.models.hcrf import HCRF
 from lbg_net.models.hmm import GMMHMM
 from lbg_net.models.modelfile import load_model
-from lbg_net.sim.operators.stylus import StylusOperator, peg_task, run_trial, square_task, stylus_preset
+from lbg_net.sim.operators.stylus import StylusOperator, run_trial, square_task, stylus_preset
 from lbg_net.study.runner import load_study
 from lbg_net.training.drive import load_inference_spec
 from lbg_net.training.stylus import (
