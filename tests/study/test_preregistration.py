@@ -346,6 +346,33 @@ def test_the_simulated_protocol_executor_preregisters_its_experiment(tmp_path):
         SimulatedDrive(changed, str(path), tmp_path, log=lambda _: None)
 
 
+PROTOCOLS = sorted((ROOT / "configs" / "studies").glob("*.yaml"))
+
+
+@pytest.mark.parametrize("path", PROTOCOLS, ids=[p.stem for p in PROTOCOLS])
+def test_every_shipped_protocol_preregisters_its_conditions_and_session(path, tmp_path):
+    """A protocol's own numbers (each condition's mode and params, rest, practice, trial
+    end) are in its preregistration.json beside the experiment's, each with a source; a
+    condition's params are classified as the experiment key they override."""
+    from lbg_net.study.protocol.schema import load_protocol
+    from lbg_net.study.protocol.simulated import simulated_executor
+
+    protocol = load_protocol(path, warn=False)
+    simulated_executor(protocol, str(path), tmp_path, log=lambda _: None)
+    body = json.loads((tmp_path / prereg.FILE).read_text())
+    by_key = {e["key"]: e for e in body["entries"]}
+    assert [e["source"] for e in body["entries"] if e["source"] in ("", "unclassified")] == []
+    for c in protocol.conditions:
+        assert by_key[f"conditions.{c.name}.guidance"]["value"] == c.guidance
+        for key in c.params:
+            assert f"conditions.{c.name}.{key}" in by_key, (path.name, c.name, key)
+    assert by_key["protocol.end.time_limit_s"]["value"] == protocol.end.time_limit_s
+    assert by_key["protocol.rest.seconds"]["value"] == protocol.rest.seconds
+    if path.stem == "ch2":  # CS-HG's 118 N/m is the thesis's constant
+        assert by_key["conditions.CS-HG.constant_stiffness"] == {**by_key["conditions.CS-HG.constant_stiffness"],
+                                                                  "value": 118.0, "kind": "thesis"}
+
+
 def test_ch2_passivity_option_reaches_the_stylus_renderer(tmp_path):
     from lbg_net.control.passivity import TankParams
     from lbg_net.trials.stylus import TrialSetup

@@ -61,9 +61,45 @@ def preregister(chapter: str, cfg, protocol: Protocol, folder: Path) -> None:
 
     source = str(protocol.simulation.experiment)
     module = {"ch4": ch4, "ch2": ch2, "ch3": ch3}[chapter]
-    body = prereg.document(chapter, preregistration(module, chapter, cfg, source), source)
+    items = preregistration(module, chapter, cfg, source) + protocol_entries(chapter, protocol)
+    body = prereg.document(chapter, items, source)
     prereg.check_unchanged(Path(folder) / prereg.FILE, body)
     prereg.write(Path(folder) / prereg.FILE, body)
+
+
+#: where a condition's ``params`` keys sit in its chapter's experiment config (the row of
+#: the chapter's pre-registration table that classifies them)
+PARAM_PREFIX = {"ch4": "guidance.", "ch2": "", "ch3": ""}
+
+
+def protocol_entries(chapter: str, protocol: Protocol) -> list:
+    """The protocol's own numbers beside its experiment's: each condition's guidance mode
+    and ``params`` (classified as the experiment key they override: a thesis constant, a
+    design choice, an option), and the session's rest, practice and trial-end settings."""
+    from lbg_net.study import preregistration as prereg
+
+    out = []
+    for c in protocol.conditions:
+        out.append(prereg.Entry(f"conditions.{c.name}.guidance", c.guidance, "design",
+                                source="the protocol's condition: its guidance mode"))
+        for key, value in _leaves(c.params).items():
+            kind, src = prereg.classify(chapter, PARAM_PREFIX[chapter] + key) or ("option", "unclassified")
+            out.append(prereg.Entry(f"conditions.{c.name}.{key}", value, kind, source=src))
+    session = {"practice": protocol.practice, "end": protocol.end, "rest": protocol.rest}
+    for part, value in session.items():
+        for key, leaf in prereg.flatten(value).items():
+            out.append(prereg.Entry(f"protocol.{part}.{key}", leaf, "design",
+                                    source="the protocol's session (docs/studies.md)"))
+    return out
+
+
+def _leaves(params: dict, where: str = "") -> dict:
+    """A condition's nested ``params`` by dotted key."""
+    out = {}
+    for key, value in params.items():
+        dotted = f"{where}.{key}" if where else key
+        out.update(_leaves(value, dotted) if isinstance(value, dict) else {dotted: value})
+    return out
 
 
 def _guidance_configs(protocol: Protocol, base, file: str) -> dict[str, object]:
