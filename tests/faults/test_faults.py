@@ -54,7 +54,8 @@ def test_operator_side_fault_stops_the_robot(rig, service, sig):
     """The first stopped robot state is stamped (the proxy's clock) after the fault and
     within _robot_stop_allowed. An injection is repeated (at most twice) only when the
     observer lost the states around the stop, so the moment lies in that gap
-    (Injection.unresolved): a gap in what it saw, not a slow host."""
+    (Injection.unresolved): a gap in what it saw, not a slow host; or when the setup was
+    not driving at the injection (Injection.not_ready: no valid test of the stop then)."""
     for _ in range(N):
         for _attempt in range(3):
             assert rig.wait_ready(30) is not None, rig.log_tail()
@@ -65,8 +66,9 @@ def test_operator_side_fault_stops_the_robot(rig, service, sig):
             assert inj.robot_stop_s is not None, (inj.describe(), rig.log_tail())
             assert inj.recovered_s is not None, (inj.describe(), rig.log_tail())
             allowed = _robot_stop_allowed(rig, inj)
-            if not inj.unresolved(allowed):
+            if not inj.not_ready and not inj.unresolved(allowed):
                 break
+        assert not inj.not_ready, ("never ready at an injection", inj.describe(), rig.log_tail())
         assert 0 < inj.robot_stop_s <= allowed, (allowed, inj.describe(), rig.log_tail())
 
 
@@ -74,7 +76,9 @@ def test_operator_side_fault_stops_the_robot(rig, service, sig):
 def test_guidance_fault_fades_the_force(rig, sig):
     """The first zero-torque wheel state is stamped (the wheel's clock) within
     _fade_allowed of the last command's valid_until; repeated (at most twice) only
-    when the observer lost the states around the zero (Injection.unresolved).
+    when the observer lost the states around the zero (Injection.unresolved) or the
+    setup was not rendering a fresh force at the injection (Injection.not_ready: a
+    loaded host had already broken the route, so the fade was not what was tested).
     bench/faults_inject.py reports the raw figures against 20 ms."""
     for _ in range(N):
         for _attempt in range(3):
@@ -87,8 +91,9 @@ def test_guidance_fault_fades_the_force(rig, sig):
             assert not inj.notes, inj.describe()
             assert inj.recovered_s is not None, (inj.describe(), rig.log_tail())
             allowed = _fade_allowed(rig, inj)
-            if not inj.unresolved(allowed):
+            if not inj.not_ready and not inj.unresolved(allowed):
                 break
+        assert not inj.not_ready, ("never ready at an injection", inj.describe(), rig.log_tail())
         assert inj.fade_s <= allowed, (allowed, inj.describe())
 
 
