@@ -269,9 +269,10 @@ def sizing_entries(cfg: Ch4Config, *, file: str | None = None) -> list[Entry]:
         out.append(Entry("guidance.pedal_gain_scale", gp_rule, "physical_rule", fn="pedal_gain_scale", inputs=gp_in,
                          source=doc, rule="guidance.pedal_gain_scale: rule"))
     if cfg.tank == "device":
-        out.append(Entry("tank", prereg.strict_tank(e_rule), "physical_rule", fn="device_tank_j", inputs=e_in, source=doc, rule="tank: device"))
-        out.append(Entry("pedal_tank", prereg.strict_tank(pedal_rule), "physical_rule", fn="device_tank_j", inputs=pedal_in,
-                         source=doc, rule="tank: device (the pedal from its own limits)"))
+        out.append(Entry("tank", prereg.strict_tank(e_rule), "physical_rule", fn="device_tank_j", inputs=e_in,
+                         source=doc, rule="tank: device"))
+        out.append(Entry("pedal_tank", prereg.strict_tank(pedal_rule), "physical_rule", fn="device_tank_j",
+                         inputs=pedal_in, source=doc, rule="tank: device (the pedal from its own limits)"))
     return out
 
 

@@ -293,13 +293,17 @@ TABLES: dict[str, tuple[tuple[str, str, str], ...]] = {
 
 
 def flatten(config: Any) -> dict[str, Any]:
-    """Every leaf of a config dataclass by dotted key (empty dataclasses/None are leaves)."""
+    """Every leaf of a config dataclass (or of a mapping, e.g. a protocol condition's
+    ``params``) by dotted key (empty dataclasses/mappings and None are leaves)."""
     out: dict[str, Any] = {}
 
     def walk(value: Any, where: str) -> None:
         if dataclasses.is_dataclass(value) and not isinstance(value, type):
             for f in dataclasses.fields(value):
                 walk(getattr(value, f.name), f"{where}.{f.name}" if where else f.name)
+        elif isinstance(value, Mapping) and value:
+            for key, item in value.items():
+                walk(item, f"{where}.{key}" if where else str(key))
         else:
             out[where] = value
 

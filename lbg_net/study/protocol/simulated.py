@@ -21,6 +21,7 @@ from lbg_net.bus.config import build
 from lbg_net.errors import ConfigError
 from lbg_net.guidance.stylus import StylusGuidanceConfig
 from lbg_net.study import ch2, ch3, ch4
+from lbg_net.study import preregistration as prereg
 from lbg_net.study.protocol.schedule import TrialPlan, schedule_for, training_subjects
 from lbg_net.study.protocol.schema import Protocol
 from lbg_net.study.protocol.tasks import COLUMNS
@@ -56,7 +57,6 @@ def preregister(chapter: str, cfg, protocol: Protocol, folder: Path) -> None:
     """The session's ``preregistration.json`` (the experiment's values as the protocol runs
     them, :mod:`lbg_net.study.preregistration`), written before the first trial; a folder
     whose pre-registration differs stops the session naming the file and key."""
-    from lbg_net.study import preregistration as prereg
     from lbg_net.study.runner import preregistration
 
     source = str(protocol.simulation.experiment)
@@ -76,13 +76,11 @@ def protocol_entries(chapter: str, protocol: Protocol) -> list:
     """The protocol's own numbers beside its experiment's: each condition's guidance mode
     and ``params`` (classified as the experiment key they override: a thesis constant, a
     design choice, an option), and the session's rest, practice and trial-end settings."""
-    from lbg_net.study import preregistration as prereg
-
     out = []
     for c in protocol.conditions:
         out.append(prereg.Entry(f"conditions.{c.name}.guidance", c.guidance, "design",
                                 source="the protocol's condition: its guidance mode"))
-        for key, value in _leaves(c.params).items():
+        for key, value in prereg.flatten(c.params).items():
             kind, src = prereg.classify(chapter, PARAM_PREFIX[chapter] + key) or ("option", "unclassified")
             out.append(prereg.Entry(f"conditions.{c.name}.{key}", value, kind, source=src))
     session = {"practice": protocol.practice, "end": protocol.end, "rest": protocol.rest}
@@ -90,15 +88,6 @@ def protocol_entries(chapter: str, protocol: Protocol) -> list:
         for key, leaf in prereg.flatten(value).items():
             out.append(prereg.Entry(f"protocol.{part}.{key}", leaf, "design",
                                     source="the protocol's session (docs/studies.md)"))
-    return out
-
-
-def _leaves(params: dict, where: str = "") -> dict:
-    """A condition's nested ``params`` by dotted key."""
-    out = {}
-    for key, value in params.items():
-        dotted = f"{where}.{key}" if where else key
-        out.update(_leaves(value, dotted) if isinstance(value, dict) else {dotted: value})
     return out
 
 
