@@ -82,9 +82,11 @@ def test_config_errors(tmp_path):
 def test_shipped_small_config_trains_in_the_run_and_caches(small_study, tmp_path):
     _, _, first = small_study("ch2")  # configs/experiments/ch2_small.yaml, run once a session
     # the negative control: HMM-HG with the gain range [0, 0] on NHG's noise is NHG, exactly
+    config = yaml.safe_load((first / CONFIG_COPY).read_text())
+    pairs = config["subjects"] * len(config["tasks"]) * config["trials"]
     control = (first / "negative_control.txt").read_text().splitlines()
-    assert "6 paired trials" in control[0], control[0]   # 3 subjects x 2 tasks
-    assert len(control) == 7 and all(line.endswith("max |difference| = 0") for line in control[1:]), control
+    assert f"{pairs} paired trials" in control[0], control[0]   # subjects x tasks x trials
+    assert len(control) == 1 + pairs and all(line.endswith("max |difference| = 0") for line in control[1:]), control
     assert json.loads((first / "models" / "training.json").read_text())["config"]["n_iter"] == 5  # trained in the run
     out = tmp_path / "out"
     shutil.copytree(first, out)  # the shared run stays as it is; copy2 keeps the mtimes
