@@ -10,6 +10,7 @@ import pytest
 import yaml
 
 from lbg_net.errors import ConfigError
+from lbg_net.study.ch2 import CONTROL_METRICS
 from lbg_net.study.runner import CONFIG_COPY, load_study, run_study
 
 MODES = ("NHG", "CS-HG", "HMM-HG", "HCRF-HG")
@@ -86,7 +87,7 @@ def test_shipped_small_config_trains_in_the_run_and_caches(small_study, tmp_path
     pairs = config["subjects"] * len(config["tasks"]) * config["trials"]
     control = (first / "negative_control.txt").read_text().splitlines()
     assert f"{pairs} paired trials" in control[0], control[0]   # subjects x tasks x trials
-    assert len(control) == 1 + pairs and all(line.endswith("max |difference| = 0") for line in control[1:]), control
+    assert len(control) == 1 + len(CONTROL_METRICS) and all(line.endswith("max |difference| = 0") for line in control[1:]), control
     assert json.loads((first / "models" / "training.json").read_text())["config"]["n_iter"] == 5  # trained in the run
     out = tmp_path / "out"
     shutil.copytree(first, out)  # the shared run stays as it is; copy2 keeps the mtimes

@@ -1,8 +1,8 @@
-# Small chapter 2 study for CI: 3 subjects, both tasks (5 cm square, the peg route),
+# Small chapter 2 study for CI: 2 subjects, both tasks (5 cm square, the peg route),
 # tiny models trained in the run on basic-gesture strokes.
 #   lbg-net experiment configs/experiments/ch2_small.yaml --out docs/results/ch2_small
 study: ch2
-subjects: 3
+subjects: 2             # 3 until issue 22 (CI time: no test over 60 s); docs/chapter2.md
 trials: 1
 seed: 0
 tasks: [square, peg]

@@ -2,7 +2,7 @@
 # set-points, BIC, recognition, negative control), few people and small models.
 # lbg-net experiment configs/experiments/ch4_small.yaml --out docs/results/ch4_small
 study: ch4
-subjects: 4
+subjects: 3               # 4 until issue 22 (CI time: no test over 60 s); docs/chapter4.md
 trials: 1
 seed: 0
 track_seed: 0
