@@ -229,10 +229,12 @@ def sizing_entries(cfg: Ch4Config, *, file: str | None = None) -> list[Entry]:
         Entry("device.teleop.max_angular_rad_s", MAPPING.max_angular_rad_s, "device_constant",
               source="lbg_net/control/teleop.py TeleopMapping (DaNI's heading-rate limit)"),
         Entry("device.teleop.steer_gain", MAPPING.steer_gain, "option",
+              rule="the teleop mapping's gain, the same in every arm (the rules read the angle it saturates at)",
               source="lbg_net/control/teleop.py TeleopMapping (teleop mapping gain)"),
         Entry("device.teleop.max_linear_m_s", MAPPING.max_linear_m_s, "device_constant",
               source="lbg_net/control/teleop.py TeleopMapping (DaNI's top speed)"),
         Entry("device.teleop.pedal_gain", MAPPING.pedal_gain, "option",
+              rule="the teleop mapping's gain, the same in every arm (the rules read the angle it saturates at)",
               source="lbg_net/control/teleop.py TeleopMapping (teleop mapping gain)"),
         Entry("rule.top_speed_pedal_rad", top, "physical_rule", fn="top_speed_pedal_rad", inputs=top_in, source=doc,
               rule="the pedal angle at which the speed saturates: max_linear_m_s / pedal_gain"),
@@ -268,11 +270,34 @@ def sizing_entries(cfg: Ch4Config, *, file: str | None = None) -> list[Entry]:
     if cfg.guidance.pedal_gain_scale == "rule":
         out.append(Entry("guidance.pedal_gain_scale", gp_rule, "physical_rule", fn="pedal_gain_scale", inputs=gp_in,
                          source=doc, rule="guidance.pedal_gain_scale: rule"))
+    gp_used = gp_rule if cfg.guidance.pedal_gain_scale == "rule" else cfg.guidance.pedal_gain_scale
+    out += ceiling_entries(cfg, k_used, b_used, gp_used, top_in["max_linear_m_s"])
     if cfg.tank == "device":
         out.append(Entry("tank", prereg.strict_tank(e_rule), "physical_rule", fn="device_tank_j", inputs=e_in,
                          source=doc, rule="tank: device"))
         out.append(Entry("pedal_tank", prereg.strict_tank(pedal_rule), "physical_rule", fn="device_tank_j",
                          inputs=pedal_in, source=doc, rule="tank: device (the pedal from its own limits)"))
+    return out
+
+
+def ceiling_entries(cfg: Ch4Config, k_top: float, b_top: float, pedal_gain_scale: float,
+                    speed_max_m_s: float) -> list[Entry]:
+    """What eq. 35-38 can ask of each axis at the K and B tops in use: the renderer's
+    stiffness and damping ceilings (guidance.*_max) are safety clamps that must lie above
+    them, so that no clamp decides a result (a test asserts it for the shipped studies)."""
+    floor = cfg.guidance.obstacle.lateral_floor_m
+    out = []
+    for what, top in (("stiffness", k_top), ("damping", b_top)):
+        s_in = {"gain_top": top, "steer_gain_scale": cfg.guidance.steer_gain_scale, "lateral_floor_m": floor}
+        p_in = {"gain_top": top, "pedal_gain_scale": pedal_gain_scale, "speed_max_m_s": speed_max_m_s}
+        out.append(Entry(f"rule.guidance.steer_{what}_ask", prereg.steer_gain_ask(**s_in), "physical_rule",
+                         fn="steer_gain_ask", inputs=s_in, source="docs/preregistration.md",
+                         rule=f"the largest wheel {what} eq. 35/37 asks: g top / lateral_floor; "
+                              f"guidance.steer_{what}_max must not be below it"))
+        out.append(Entry(f"rule.guidance.pedal_{what}_ask", prereg.pedal_gain_ask(**p_in), "physical_rule",
+                         fn="pedal_gain_ask", inputs=p_in, source="docs/preregistration.md",
+                         rule=f"the largest pedal {what} eq. 36/38 asks: g_p top v_max; "
+                              f"guidance.pedal_{what}_max must not be below it"))
     return out
 
 

@@ -13,10 +13,18 @@ A study's numbers come from a few sources only (``docs/preregistration.md``):
   percentile of the pretest novices' window scores;
 * ``option``: a named option or modelling assumption with its source (a docs page),
   among them the values set by hand (the ones tuned after a run say so);
-* ``design``: the size and seeds of the simulated study (how many people, which seeds).
+* ``design``: the study's arms, size, seeds and task (how many people, which seeds, the
+  tracks), the same for every arm;
+* ``simulation``: the simulated people, robot, material and world (what a rig's people
+  and world supply; the method never reads them), the same in every arm.
+
+Every entry but a thesis one states its ``rule``: what fixed the value and why it cannot
+decide a verdict (:mod:`lbg_net.study.preregistration_tables`; a test asserts none is
+empty in the shipped studies).
 
 :func:`entries` walks a study's typed config (every leaf, dotted key) and classifies
-each by its study's table (:data:`TABLES`, first matching pattern wins); the rule values
+each by its study's table (:data:`~lbg_net.study.preregistration_tables.TABLES`, first
+matching pattern wins); the rule values
 are computed by the study module's ``preregistration_entries(config, file=...)`` (ch4:
 the VIC tops and the tank; ch2/ch3: :func:`stylus_entries`) from the config and the
 device constants only -- nothing here takes a record, a subject or an outcome. ``lbg-net experiment --out``
@@ -40,11 +48,13 @@ from pathlib import Path
 from typing import Any, Literal
 
 from lbg_net.errors import ConfigError
+from lbg_net.study.preregistration_tables import TABLES
 
 FILE = "preregistration.json"
 SCHEMA = "lbg.preregistration/1"
-Kind = Literal["thesis", "device_constant", "physical_rule", "pretest_cohort", "option", "design"]
-KINDS: tuple[str, ...] = ("thesis", "device_constant", "physical_rule", "pretest_cohort", "option", "design")
+Kind = Literal["thesis", "device_constant", "physical_rule", "pretest_cohort", "option", "design", "simulation"]
+KINDS: tuple[str, ...] = ("thesis", "device_constant", "physical_rule", "pretest_cohort", "option", "design",
+                          "simulation")
 #: kinds whose value is computed by a rule in :data:`RULES` from the entry's inputs
 COMPUTED = ("physical_rule",)
 
@@ -115,6 +125,18 @@ def pedal_gain_scale(torque_limit_nm: float, stiffness_max: float, speed_max_m_s
     return torque_limit_nm / (stiffness_max * speed_max_m_s * top_speed_pedal_rad)
 
 
+def steer_gain_ask(gain_top: float, steer_gain_scale: float, lateral_floor_m: float) -> float:
+    """The largest wheel stiffness (N·m/rad) or damping (N·m·s/rad) eq. 35/37 can ask:
+    g · top / (d sin φ) at the floor of d sin φ."""
+    return steer_gain_scale * gain_top / lateral_floor_m
+
+
+def pedal_gain_ask(gain_top: float, pedal_gain_scale: float, speed_max_m_s: float) -> float:
+    """The largest pedal stiffness or damping eq. 36/38 can ask: g_p · top · |v| cos φ at
+    the robot's top speed with the obstacle dead ahead."""
+    return pedal_gain_scale * gain_top * speed_max_m_s
+
+
 def device_tank_j(torque_max_nm: float, angle_rad: float) -> float:
     """E_max (J) of a device-sized tank: the energy the device may inject at its torque
     limit over the stated angle (or force limit over a stated stroke)."""
@@ -147,6 +169,8 @@ RULES: dict[str, Callable[..., float]] = {
     "top_speed_pedal_rad": top_speed_pedal_rad,
     "pedal_gain_scale": pedal_gain_scale,
     "device_tank_j": device_tank_j,
+    "steer_gain_ask": steer_gain_ask,
+    "pedal_gain_ask": pedal_gain_ask,
     "stylus_damping_max": stylus_damping_max,
     "stylus_tank_j": stylus_tank_j,
 }
@@ -167,131 +191,6 @@ def require_constant(value: Any, *, file: str | None, key: str) -> float:
 
 
 # --------------------------------------------------------------------------- classification
-THESIS = "thesis"
-#: (pattern over the dotted key, kind, source); first match wins. The thesis rows cite the
-#: equation or section; the others name the option's docs page or the device file.
-TABLES: dict[str, tuple[tuple[str, str, str], ...]] = {
-    "ch2": (
-        ("passivity", "option", "the thesis has no tank ('none'); 'tank': STYLUS_TANK, sized by hand after "
-                                "results (docs/passivity.md)"),
-        ("tank", "option", "STYLUS_TANK, sized by hand after results (docs/passivity.md), or 'device' (rule)"),
-        ("tank.*", "option", "STYLUS_TANK, sized by hand after results (docs/passivity.md)"),
-        ("constant_stiffness", THESIS, "ch. 2 CS-HG: K = 118 N/m, best of 44, 118, 166, 222 (EQUATIONS.md)"),
-        ("damping", THESIS, "eq. 9/16: f = -K_V (x - x_d), a spring only"),
-        ("modes", THESIS, "ch. 2.5: NHG, CS-HG, HMM-HG, HCRF-HG"),
-        ("tasks", THESIS, "ch. 2.5.3: square (Low) and peg (Medium) tasks"),
-        ("subjects", "design", "ch. 2.5: 18 subjects in the thesis; fewer in the CI-sized configs"),
-        ("trials", "design", "trials per subject, task and mode"),
-        ("seed", "design", "identity and noise seeds of the simulated people (any value; recorded)"),
-        ("training.seed", "design", "seeds of the training people (disjoint from the study's, asserted)"),
-        ("training.n_states", THESIS, "ch. 2: HMM 15 states"),
-        ("training.n_mix", THESIS, "ch. 2: 2 mixtures"),
-        ("training.hcrf_hidden", THESIS, "ch. 2: HCRF 15 hidden states"),
-        ("training.hcrf_gestures", THESIS, "ch. 2: HCRF over 6 gestures"),
-        ("training.hmm_gestures", THESIS, "ch. 2: the square task's 4 gestures"),
-        ("training.window", THESIS, "eq. 7: O = the last n = 5 observations"),
-        ("training.filter_window", THESIS, "ch. 2, 3: 3-point moving average of the gain"),
-        ("training.k_min", THESIS, "eq. 10: K in [0, 222] N/m"),
-        ("training.k_max", THESIS, "eq. 10: K in [0, 222] N/m; Phantom stable below 1015 N/m"),
-        ("training.thesis_s_min", THESIS, "eq. 10: GS in [-400, 0]"),
-        ("training.thesis_s_max", THESIS, "eq. 10: GS in [-400, 0]"),
-        ("training.calibration", "option", "docs/chapter2.md: 'thesis' uses the printed GS range; 'pretest' the "
-                                           "thesis's recipe (GS_min = the balanced window-recognition-error "
-                                           "threshold of the pretest cohort, lbg_net/training/pretest.py)"),
-        ("training.s_min_percentile", "pretest_cohort",
-         "docs/chapter2.md: with calibration 'percentile', GS_min = this percentile of the pretest novices' scores"),
-        ("training.pretest_experts", "pretest_cohort",
-         "docs/chapter2.md: the pretest cohort's experts (calibration 'pretest'; other people, asserted)"),
-        ("training.pretest_novices", "pretest_cohort", "docs/chapter2.md: the pretest cohort's size (other people)"),
-        ("training.heldout_users", "pretest_cohort", "docs/chapter2.md: held-out experts calibrating GS_max"),
-        ("training.target_gain", THESIS, "ch. 2 CS-HG's 118 N/m: the HCRF range's target (docs/chapter2.md)"),
-        ("training.*", "option", "docs/chapter2.md, docs/models.md: training size and fitting options"),
-        ("*", "option", "docs/chapter2.md: simulated operator and task options"),
-    ),
-    "ch3": (
-        ("expert_hidden", THESIS, "ch. 3: expert HCRF 9 hidden states"),
-        ("resident_hidden", THESIS, "ch. 3: resident HCRF 12 hidden states"),
-        ("window", THESIS, "eq. 15: the last n = 5 observations"),
-        ("smoothing", THESIS, "ch. 3: 3-point moving average of the gain"),
-        ("ms_min", THESIS, "eq. 17: MS in [-2500, 0]"),
-        ("ms_max", THESIS, "eq. 17: MS in [-2500, 0]"),
-        ("k_min", THESIS, "eq. 17: K in [0, 250] N/m"),
-        ("k_max", THESIS, "eq. 17: K in [0, 250] N/m"),
-        ("sigma2", "option", "eq. 13's sigma^2 (the thesis gives no value): docs/chapter3.md"),
-        ("ms_calibration_percentile", "pretest_cohort",
-         "docs/chapter3.md: the 'calibrated' MS_min = this percentile of the R-NG residents' scores"),
-        ("ms_range", "option", "docs/chapter3.md: 'thesis' the printed range; 'pretest' the thesis's recipe "
-                               "(MS_min = the balanced window-recognition-error threshold of the pretest cohort)"),
-        ("pretest_experts", "pretest_cohort", "docs/chapter3.md: the pretest cohort's experts (ms_range 'pretest')"),
-        ("pretest_residents", "pretest_cohort", "docs/chapter3.md: the pretest cohort's residents (ms_range 'pretest')"),
-        ("pretest_seed", "design", "the pretest cohort's entropy (disjoint from every arm, asserted)"),
-        ("experts", "design", "ch. 3: 5 experts"),
-        ("residents_lbg", "design", "ch. 3: 7 residents with LbG"),
-        ("residents_ng", "design", "ch. 3: 7 residents without guidance"),
-        ("trials", "design", "trials per person"),
-        ("seed", "design", "identity and noise seeds (any value; recorded)"),
-        ("*", "option", "docs/chapter3.md, docs/drilling.md: task, material and model options"),
-    ),
-    "ch4": (
-        ("modes", THESIS, "ch. 4 Table 7: NG, SG-VIC, MG-VIC"),
-        ("training.n_mix", THESIS, "ch. 4.3.1: 2 mixtures"),
-        ("training.bic_*", THESIS, "ch. 4.3.1: states by BIC (the grid and its extension: docs/chapter4.md)"),
-        ("training.n_states", THESIS, "ch. 4.3.1: states by BIC (None)"),
-        ("training.filter_window", THESIS, "ch. 4: 5-point moving average of the gains"),
-        ("training.setpoints", THESIS, "eq. 19-22: lambda_theta_s, lambda_theta_p over (theta, theta_dot)"),
-        ("training.setpoint_model", THESIS, "ch. 4.3.1: HMM-GMR trained with SEDS"),
-        ("training.gmr_weights", THESIS, "eq. 20: h_i the normalised forward variable"),
-        ("training.s_min_percentile", "pretest_cohort",
-         "S_min = this percentile of the pretest novices' window scores (training.calibration_runs "
-         "novices, other people: docs/chapter4.md)"),
-        ("training.calibration_runs", "pretest_cohort",
-         "the pretest cohort: novices for S_min, held-out expert runs for S_max (median), disjoint people; "
-         "with s_range 'pretest' also as many experts who gave no demonstration"),
-        ("training.s_range", "option", "docs/chapter4.md: 'percentile'; 'pretest' the thesis's recipe (S_min = "
-                                       "the balanced window-recognition-error threshold of the pretest cohort)"),
-        ("training.stiffness_max", "option", "K_LbG top, set by hand (rule: training.stiffness_max: rule)"),
-        ("training.damping_max", "option",
-         "B_LbG top, set by hand and cut 0.05 -> 0.01 after seeing results (rule: training.damping_max: rule)"),
-        ("training.seed", "design", "identity seeds of the training people (disjoint from the study's, asserted)"),
-        ("training.track_seed", "design", "first training track (disjoint from the test tracks, asserted)"),
-        ("training.tracks.*", "option", "the study's track generator (replaced by tracks.*)"),
-        ("training.*", "option", "docs/chapter4.md: training size and EM options"),
-        ("subjects", "design", "ch. 4: the thesis's subject count; fewer in the CI-sized configs"),
-        ("trials", "design", "thesis: 'a random track' per mode; tracks per subject and mode"),
-        ("seed", "design", "identity and noise seeds of the study's people (any value; recorded)"),
-        ("track_seed", "design", "first test track"),
-        ("tracks.robot_radius_m", "device_constant", "DaNI robot's body radius (lbg_net/sim/world/tracks.py)"),
-        ("tracks.*", "option", "docs/chapter4.md: random slalom generator (thesis: 'a random track')"),
-        ("guidance.mode", "design", "set per arm by the study"),
-        ("guidance.steer.*", "design", "constant mode only; unused by NG/SG-VIC/MG-VIC"),
-        ("guidance.pedal.*", "design", "constant mode only; unused by NG/SG-VIC/MG-VIC"),
-        ("guidance.steer_torque_limit_nm", "device_constant",
-         "the guidance's wheel torque ceiling, below the wheel's 3 N·m (lbg_net/guidance/wheel.py)"),
-        ("guidance.pedal_gain_scale", "option", "a number given by hand (rule: guidance.pedal_gain_scale: rule)"),
-        ("guidance.pedal_torque_limit_nm", "device_constant",
-         "the guidance's pedal torque ceiling, below the pedal's 2 N·m (lbg_net/guidance/wheel.py)"),
-        ("guidance.*", "option", "docs/chapter4.md: gain scales, clamps and the obstacle floor of eq. 35-38"),
-        ("odometry.*", "option", "docs/chapter4.md, Sensors: dead-reckoned wheel odometry and its error "
-                                 "model (rolling-radius error, slip: assumptions)"),
-        ("ultrasonic.*", "device_constant", "PING))) datasheet and pan servo (docs/chapter4.md, Sensors)"),
-        ("sizing.zeta", "option", "the damping ratio the VIC tops are sized for (a well-damped second-order "
-                                  "response, zeta = 0.7; docs/preregistration.md)"),
-        ("sizing.reference_lateral_m", "device_constant",
-         "null: d_ref = tracks.robot_radius_m (docs/preregistration.md)"),
-        ("sizing.tank_angle_rad", "device_constant",
-         "null: the teleop's full-lock angle (rule.full_lock_rad; docs/preregistration.md)"),
-        ("passivity", "option", "the thesis has no tank ('none'); 'tank' the project's default (docs/passivity.md)"),
-        ("tank_arm", "option", "the tank measured as its own arm beside passivity: none (docs/preregistration.md)"),
-        ("tank", "option", "WHEEL_TANK, sized by hand after results (docs/passivity.md), or 'device' (rule)"),
-        ("tank.*", "option", "WHEEL_TANK, sized by hand after results (docs/passivity.md)"),
-        ("pedal_tank", "option", "null: the pedal shares tank's size; tank: device sizes it from the pedal "
-                                 "(rule.pedal_tank.max_j)"),
-        ("pedal_tank.*", "option", "a pedal tank given by hand"),
-        ("*", "option", "docs/chapter4.md: simulated people and world options"),
-    ),
-}
-
-
 def flatten(config: Any) -> dict[str, Any]:
     """Every leaf of a config dataclass (or of a mapping, e.g. a protocol condition's
     ``params``) by dotted key (empty dataclasses/mappings and None are leaves)."""
@@ -311,11 +210,11 @@ def flatten(config: Any) -> dict[str, Any]:
     return out
 
 
-def classify(study: str, key: str) -> tuple[str, str] | None:
-    """(kind, source) of ``key`` in ``study``'s table; None when no row matches."""
-    for pattern, kind, source in TABLES.get(study, ()):
-        if fnmatch.fnmatchcase(key, pattern):
-            return kind, source
+def classify(study: str, key: str) -> tuple[str, str, str] | None:
+    """(kind, source, rule) of ``key`` in ``study``'s table; None when no row matches."""
+    for row in TABLES.get(study, ()):
+        if fnmatch.fnmatchcase(key, row.pattern):
+            return row.kind, row.source, row.rule
     return None
 
 
@@ -331,8 +230,8 @@ def entries(study: str, config: Any, *, file: str | None = None, rules: Sequence
         if key in by_key:
             out.append(by_key.pop(key))
             continue
-        kind, source = classify(study, key) or ("option", "unclassified")
-        out.append(Entry(key, value, kind, source=source))  # type: ignore[arg-type]
+        kind, source, rule = classify(study, key) or ("option", "unclassified", "")
+        out.append(Entry(key, value, kind, rule=rule, source=source))  # type: ignore[arg-type]
     return out + list(by_key.values())
 
 
@@ -359,6 +258,7 @@ def stylus_entries(tank: str | None = None, *, with_tank: bool = False) -> list[
               rule="B_max = min(2 zeta sqrt(K_max m), driver limit), zeta = 0.7 (not rendered: eq. 9/16 is a spring)",
               source="docs/preregistration.md", inputs=inputs),
         Entry("device.stylus.tank_j", STYLUS_TANK.max_j, "option",
+              rule="used by passivity: tank only; the thesis's renderer has none",
               source="STYLUS_TANK (50 mJ, 0.05 W refill), sized by hand after results (docs/passivity.md); "
                      "the thesis has no tank (ch2 passivity: none; the ch3 drill does not expose it)"),
     ] + ([Entry("rule.stylus.tank_j", stylus_tank_j(**tank_in), "physical_rule", fn="stylus_tank_j",

@@ -54,6 +54,54 @@ def test_every_value_of_every_study_config_has_a_source(path):
     assert {e.kind for e in items} >= {"thesis", "design", "option", "pretest_cohort", "physical_rule"}
 
 
+#: the kinds whose value a rule fixed (a device constant names its device file as its source)
+RULED = ("option", "design", "simulation", "pretest_cohort", "physical_rule")
+
+
+@pytest.mark.parametrize("path", STUDY_CONFIGS, ids=[p.stem for p in STUDY_CONFIGS])
+def test_every_value_the_thesis_does_not_give_states_its_rule(path):
+    study, cfg = _study(path)
+    items = _entries(study, cfg, str(path))
+    missing = [e.key for e in items if e.kind in RULED and not e.rule]
+    assert not missing, f"{path.name}: no rule for {missing}"
+    assert not [e.key for e in items if "unclassified" in e.rule], path.name
+    assert all(e.source for e in items if e.kind == "device_constant")
+    # the simulated people are a kind of their own, never an option of the method
+    people = {"ch2": "skill_low", "ch3": "noise_std", "ch4": "skill_spread"}[study]
+    assert next(e for e in items if e.key == people).kind == "simulation"
+
+
+def test_a_key_no_table_row_names_is_reported_unclassified():
+    """A new config key without its row gets the catch-all's "unclassified" rule, which
+    the test above refuses for a shipped config."""
+    for study in prereg.TABLES:
+        kind, source, rule = prereg.classify(study, "a_key_nobody_wrote")
+        assert kind == "option" and "unclassified" in rule, study
+
+
+@pytest.mark.parametrize("path", [p for p in STUDY_CONFIGS if yaml.safe_load(p.read_text())["study"] == "ch4"],
+                         ids=lambda p: p.stem)
+def test_no_guidance_ceiling_binds_in_a_shipped_ch4_study(path):
+    """The renderer's stiffness and damping ceilings (guidance.*_max, safety clamps set
+    by hand) lie above everything eq. 35-38 can ask at the K and B tops in use, so no
+    clamp decides a result; the asks are rules recomputed from their inputs."""
+    _, cfg = _study(path)
+    asks = {e.key: e for e in _entries("ch4", cfg, str(path)) if e.key.endswith("_ask")}
+    assert len(asks) == 4
+    for key, e in asks.items():
+        axis_what = key.removeprefix("rule.guidance.").removesuffix("_ask")  # e.g. steer_stiffness
+        ceiling = getattr(cfg.guidance, f"{axis_what}_max")
+        assert 0 < e.value <= ceiling, (path.name, key, e.value, ceiling)
+        assert math.isclose(prereg.recompute(e), e.value)
+    # the ask follows the law: halving the floor of d sin(phi) doubles the wheel's
+    halved = dataclasses.replace(cfg, guidance=dataclasses.replace(
+        cfg.guidance, obstacle=dataclasses.replace(cfg.guidance.obstacle,
+                                                   lateral_floor_m=cfg.guidance.obstacle.lateral_floor_m / 2)))
+    again = {e.key: e.value for e in _entries("ch4", halved, str(path)) if e.key.endswith("_ask")}
+    assert math.isclose(again["rule.guidance.steer_stiffness_ask"], 2 * asks["rule.guidance.steer_stiffness_ask"].value)
+    assert again["rule.guidance.pedal_stiffness_ask"] == asks["rule.guidance.pedal_stiffness_ask"].value
+
+
 @pytest.mark.parametrize("path", STUDY_CONFIGS, ids=[p.stem for p in STUDY_CONFIGS])
 def test_every_rule_recomputes_from_its_inputs_and_reads_no_subject_or_outcome(path):
     study, cfg = _study(path)
@@ -362,6 +410,7 @@ def test_every_shipped_protocol_preregisters_its_conditions_and_session(path, tm
     body = json.loads((tmp_path / prereg.FILE).read_text())
     by_key = {e["key"]: e for e in body["entries"]}
     assert [e["source"] for e in body["entries"] if e["source"] in ("", "unclassified")] == []
+    assert [e["key"] for e in body["entries"] if e["kind"] in RULED and not e["rule"]] == []
     for c in protocol.conditions:
         assert by_key[f"conditions.{c.name}.guidance"]["value"] == c.guidance
         for key in c.params:

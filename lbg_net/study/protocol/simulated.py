@@ -79,14 +79,16 @@ def protocol_entries(chapter: str, protocol: Protocol) -> list:
     out = []
     for c in protocol.conditions:
         out.append(prereg.Entry(f"conditions.{c.name}.guidance", c.guidance, "design",
+                                rule="the protocol's arms, fixed before the first session",
                                 source="the protocol's condition: its guidance mode"))
         for key, value in prereg.flatten(c.params).items():
-            kind, src = prereg.classify(chapter, PARAM_PREFIX[chapter] + key) or ("option", "unclassified")
-            out.append(prereg.Entry(f"conditions.{c.name}.{key}", value, kind, source=src))
+            kind, src, rule = prereg.classify(chapter, PARAM_PREFIX[chapter] + key) or ("option", "unclassified", "")
+            out.append(prereg.Entry(f"conditions.{c.name}.{key}", value, kind, rule=rule, source=src))
     session = {"practice": protocol.practice, "end": protocol.end, "rest": protocol.rest}
     for part, value in session.items():
         for key, leaf in prereg.flatten(value).items():
             out.append(prereg.Entry(f"protocol.{part}.{key}", leaf, "design",
+                                    rule="the session's schedule, the same for every subject",
                                     source="the protocol's session (docs/studies.md)"))
     return out
 
