@@ -67,9 +67,10 @@ def test_stylus_protocol_trials_equal_the_chapter_2_study(tmp_path):
 def drill_protocol(tmp_path: Path) -> Path:
     experiment = tmp_path / "ch3_tiny.yaml"
     small = yaml.safe_load((ROOT / "configs" / "experiments" / "ch3_small.yaml").read_text())
-    # trials cut at 8 s (most take 8-17 s): the equality with the study holds for any length
-    experiment.write_text(yaml.safe_dump({**small, "trials": 1, "compare_options": [], "max_iter": 15,
-                                          "max_time_s": 8.0}))
+    # trials cut at 5 s (most take 8-17 s) and small HCRF fits: the equality with the study
+    # holds for any length and any fit (CI time: this test was 64 s on a slow host at 8 s, 15)
+    experiment.write_text(yaml.safe_dump({**small, "trials": 1, "compare_options": [], "max_iter": 8,
+                                          "max_time_s": 5.0}))
     path = tmp_path / "drill.yaml"
     path.write_text(yaml.safe_dump({
         "task": "drill", "design": "between", "subjects": 6, "seed": small["seed"],
@@ -79,7 +80,7 @@ def drill_protocol(tmp_path: Path) -> Path:
                    {"name": "R-LbG", "condition": "R-LbG", "subjects": 2, "population": "resident"},
                    {"name": "R-NG", "condition": "R-NG", "subjects": 2, "population": "resident"}],
         "training": {"from_groups": ["E-NG", "R-NG"], "before": ["R-LbG"]},
-        "end": {"time_limit_s": 8.0},
+        "end": {"time_limit_s": 5.0},
         "analysis": {"metrics": ["time_s", "rmse_mm", "temperature_c"], "design": "between", "posthoc": "tukey"},
         "simulation": {"experiment": str(experiment)},
     }))
