@@ -48,7 +48,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 from lbg_net.errors import ConfigError
-from lbg_net.study.preregistration_tables import TABLES
+from lbg_net.study.preregistration_tables import TABLES, UNCLASSIFIED
 
 FILE = "preregistration.json"
 SCHEMA = "lbg.preregistration/1"
@@ -210,12 +210,13 @@ def flatten(config: Any) -> dict[str, Any]:
     return out
 
 
-def classify(study: str, key: str) -> tuple[str, str, str] | None:
-    """(kind, source, rule) of ``key`` in ``study``'s table; None when no row matches."""
+def classify(study: str, key: str) -> tuple[str, str, str]:
+    """(kind, source, rule) of ``key`` in ``study``'s table (first matching row); a key no
+    row matches is an ``option`` with source "unclassified" (refused for shipped studies)."""
     for row in TABLES.get(study, ()):
         if fnmatch.fnmatchcase(key, row.pattern):
             return row.kind, row.source, row.rule
-    return None
+    return "option", "unclassified", UNCLASSIFIED
 
 
 def entries(study: str, config: Any, *, file: str | None = None, rules: Sequence[Entry] = ()) -> list[Entry]:
@@ -230,7 +231,7 @@ def entries(study: str, config: Any, *, file: str | None = None, rules: Sequence
         if key in by_key:
             out.append(by_key.pop(key))
             continue
-        kind, source, rule = classify(study, key) or ("option", "unclassified", "")
+        kind, source, rule = classify(study, key)
         out.append(Entry(key, value, kind, rule=rule, source=source))  # type: ignore[arg-type]
     return out + list(by_key.values())
 

@@ -34,6 +34,13 @@ ARMS = "the study's design: which arms run, fixed before the first trial, record
 #: a named alternative of the method whose default is the thesis's method
 NAMED = "a named option (docs); the default is the thesis's method or the device's units"
 
+#: a pretest cohort's size
+COHORT = "the pretest cohort's size: other people than every arm and the training (asserted)"
+#: a trial's time limit
+TIMEOUT = "a time-out far above every trial's completion time (a trial that hits it is reported)"
+#: the catch-all row's rule, refused for a shipped config (tests/study/test_preregistration.py)
+UNCLASSIFIED = "unclassified: a new key states its rule in lbg_net/study/preregistration_tables.py"
+
 TABLES: dict[str, tuple[Row, ...]] = {
     "ch2": (
         Row("passivity", THESIS, "ch. 2: the stylus guidance is a spring, eq. 9/16, rendered without a tank "
@@ -75,9 +82,9 @@ TABLES: dict[str, tuple[Row, ...]] = {
             "used by calibration 'percentile' only, on the pretest cohort"),
         Row("training.pretest_experts", "pretest_cohort",
             "docs/chapter2.md: the pretest cohort's experts (calibration 'pretest'; other people, asserted)",
-            "the pretest cohort's size: other people than every arm and the training (asserted)"),
+            COHORT),
         Row("training.pretest_novices", "pretest_cohort", "docs/chapter2.md: the pretest cohort's size (other people)",
-            "the pretest cohort's size: other people than every arm and the training (asserted)"),
+            COHORT),
         Row("training.heldout_users", "pretest_cohort", "docs/chapter2.md: held-out experts calibrating GS_max",
             "held-out experts, other people than the training users (asserted)"),
         Row("training.target_gain", THESIS, "ch. 2 CS-HG's 118 N/m: the HCRF range's target (docs/chapter2.md)"),
@@ -101,7 +108,7 @@ TABLES: dict[str, tuple[Row, ...]] = {
         Row("peg_route", "design", "docs/chapter2.md: the peg task's route", TASK),
         Row("square_side_m", "design", "docs/chapter2.md: the square task's side", TASK),
         Row("max_time_s", "design", "docs/chapter2.md: a trial's time limit",
-            "a time-out far above every trial's completion time (a trial that hits it is reported)"),
+            TIMEOUT),
         Row("negative_control", "design", "docs/chapter2.md: the zero-gain arm", ARMS),
         Row("tank_arm", "design", "docs/chapter2.md: the tank's own arm", ARMS),
         Row("models_dir", "design", "docs/chapter2.md: trained in the run (null) or a trained folder",
@@ -113,7 +120,7 @@ TABLES: dict[str, tuple[Row, ...]] = {
             PEOPLE),
         Row("arm_stiffness_scale", "simulation", "docs/chapter2.md: the operators' arm stiffness", PEOPLE),
         Row("*", "option", "docs/chapter2.md: simulated operator and task options",
-            "unclassified: a new key states its rule in lbg_net/study/preregistration_tables.py"),
+            UNCLASSIFIED),
     ),
     "ch3": (
         Row("expert_hidden", THESIS, "ch. 3: expert HCRF 9 hidden states"),
@@ -151,7 +158,7 @@ TABLES: dict[str, tuple[Row, ...]] = {
             "the bone model's 3 mm cortical wall (docs/drilling.md); the same bone in every arm"),
         Row("noise_std", "simulation", "docs/drilling.md: the residents' force noise", PEOPLE),
         Row("max_time_s", "design", "docs/chapter3.md: a trial's time limit",
-            "a time-out far above every trial's completion time (a trial that hits it is reported)"),
+            TIMEOUT),
         Row("feature_units", "option", "docs/chapter3.md: the Phantom's units (mm, mm/s, N)",
             "the device's units: OpenHaptics reports mm (issue 24 part 3)"),
         Row("similarity", "option", "docs/chapter3.md: MS from the expert HCRF's score", NAMED),
@@ -160,7 +167,7 @@ TABLES: dict[str, tuple[Row, ...]] = {
             "trial-wise as the thesis reports it; subject-wise as an option (docs/chapter3.md)"),
         Row("compare_options", "design", "docs/chapter3.md: the option arms run beside the thesis's", ARMS),
         Row("*", "option", "docs/chapter3.md, docs/drilling.md: task, material and model options",
-            "unclassified: a new key states its rule in lbg_net/study/preregistration_tables.py"),
+            UNCLASSIFIED),
     ),
     "ch4": (
         Row("modes", THESIS, "ch. 4 Table 7: NG, SG-VIC, MG-VIC"),
@@ -214,7 +221,7 @@ TABLES: dict[str, tuple[Row, ...]] = {
         Row("training.setpoint_check_starts", "design", "docs/models.md: random starts of the convergence check",
             "a check, not a parameter: issue 23's 1 000 random starts (fewer in CI configs)"),
         Row("training.*", "option", "docs/chapter4.md: training size and EM options",
-            "unclassified: a new key states its rule in lbg_net/study/preregistration_tables.py"),
+            UNCLASSIFIED),
         Row("subjects", "design", "ch. 4: the thesis's subject count; fewer in the CI-sized configs",
             "the thesis's count, or a CI size (recorded)"),
         Row("trials", "design", "thesis: 'a random track' per mode; tracks per subject and mode",
@@ -261,7 +268,7 @@ TABLES: dict[str, tuple[Row, ...]] = {
         Row("guidance.obstacle.pedal_without_obstacle", "option", "docs/chapter4.md: eq. 36's factor without an echo",
             "no echo, no obstacle term: eq. 36's distance factor is 0"),
         Row("guidance.*", "option", "docs/chapter4.md: gain scales, clamps and the obstacle floor of eq. 35-38",
-            "unclassified: a new key states its rule in lbg_net/study/preregistration_tables.py"),
+            UNCLASSIFIED),
         Row("skill_spread", "simulation", "docs/chapter4.md: the novices' spread", PEOPLE),
         Row("compliance_sd", "simulation", "docs/chapter4.md: the novices' compliance with a guidance force", PEOPLE),
         Row("negative_control", "design", "docs/chapter4.md: the zero-gain arm", ARMS),
@@ -297,6 +304,6 @@ TABLES: dict[str, tuple[Row, ...]] = {
                                     "(rule.pedal_tank.max_j)", "used by the tank arm only"),
         Row("pedal_tank.*", "option", "a pedal tank given by hand", "used by the tank arm only"),
         Row("*", "option", "docs/chapter4.md: simulated people and world options",
-            "unclassified: a new key states its rule in lbg_net/study/preregistration_tables.py"),
+            UNCLASSIFIED),
     ),
 }

@@ -82,7 +82,7 @@ def protocol_entries(chapter: str, protocol: Protocol) -> list:
                                 rule="the protocol's arms, fixed before the first session",
                                 source="the protocol's condition: its guidance mode"))
         for key, value in prereg.flatten(c.params).items():
-            kind, src, rule = prereg.classify(chapter, PARAM_PREFIX[chapter] + key) or ("option", "unclassified", "")
+            kind, src, rule = prereg.classify(chapter, PARAM_PREFIX[chapter] + key)
             out.append(prereg.Entry(f"conditions.{c.name}.{key}", value, kind, rule=rule, source=src))
     session = {"practice": protocol.practice, "end": protocol.end, "rest": protocol.rest}
     for part, value in session.items():
